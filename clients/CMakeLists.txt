@@ -1,0 +1,1 @@
+# clients: the markerfill command-line tool.

@@ -1,0 +1,6 @@
+file(GLOB_RECURSE MARKERFILL_FORMATS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(markerfill_formats STATIC ${MARKERFILL_FORMATS_SOURCES})
+add_library(markerfill::formats ALIAS markerfill_formats)
+target_include_directories(markerfill_formats PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+markerfill_configure_target(markerfill_formats)
+target_link_libraries(markerfill_formats PUBLIC markerfill::engine)

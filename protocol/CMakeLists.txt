@@ -1,0 +1,5 @@
+file(GLOB_RECURSE MARKERFILL_PROTOCOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(markerfill_protocol STATIC ${MARKERFILL_PROTOCOL_SOURCES})
+add_library(markerfill::protocol ALIAS markerfill_protocol)
+target_include_directories(markerfill_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+markerfill_configure_target(markerfill_protocol)

@@ -1,0 +1,1 @@
+#include "markerfill/protocol/version.hpp"

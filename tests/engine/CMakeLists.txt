@@ -1,0 +1,2 @@
+# Tests for engine/.
+add_subdirectory(baselines)
