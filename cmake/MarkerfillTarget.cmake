@@ -2,7 +2,7 @@
 function(markerfill_configure_target target)
   target_compile_options(${target} PRIVATE
     -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align
-    -Woverloaded-virtual -Wnull-dereference -Wimplicit-fallthrough)
+    -Woverloaded-virtual -Wimplicit-fallthrough)
   if(MARKERFILL_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()

@@ -12,6 +12,8 @@ const char* to_string(SampleState state) {
       return "coasted";
     case SampleState::unfillable:
       return "unfillable";
+    case SampleState::missing:
+      return "missing";
   }
   return "unknown";
 }

@@ -1,2 +1,7 @@
 # Tests for engine/.
 add_subdirectory(baselines)
+
+foreach(name training_stats subspace_model kalman_filter rts_smoother fixed_lag_smoother
+             offline_filler streaming_filler)
+  markerfill_add_test(engine_${name}_test SOURCES ${name}_test.cpp LIBS markerfill::engine)
+endforeach()

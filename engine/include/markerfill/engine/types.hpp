@@ -20,6 +20,7 @@ enum class SampleState : std::uint8_t {
   filled = 1,      // missing in the input, estimated from the subspace model
   coasted = 2,     // missing, and no marker at all was observed in the frame: model prediction
   unfillable = 3,  // the model has no information for this marker (never observed in training)
+  missing = 4,     // missing and not estimated (streaming: no model yet)
 };
 
 const char* to_string(SampleState state);

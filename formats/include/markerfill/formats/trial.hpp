@@ -21,6 +21,16 @@ struct Trial {
   std::vector<engine::SampleState> states;  // frames × markers, frame-major
   engine::FrameMatrix sd;                   // frames × markers, 1σ in `units`; NaN = none
 
+  // Metadata for display and for writing back; empty / 0 when the source has none.
+  std::string source_format;  // how the file stored the data, e.g. "C3D Intel float, POINT:SCALE -0.1"
+  std::vector<std::string> descriptions;  // per marker (C3D POINT:DESCRIPTIONS); empty = none
+  // C3D residuals: frames × markers in `units`, >= 0 for a valid sample (0 = the source marked
+  // it interpolated or modelled); NaN where the sample is missing or its residual is unknown.
+  engine::FrameMatrix residuals;
+  // Quantum of the C3D residual byte (|POINT:SCALE|, in `units`); lets writers store the
+  // residuals back exactly. 0 = unknown.
+  double residual_step = 0.0;
+
   [[nodiscard]] std::ptrdiff_t frame_count() const { return positions.rows(); }
   [[nodiscard]] std::ptrdiff_t marker_count() const {
     return static_cast<std::ptrdiff_t>(labels.size());
@@ -30,5 +40,12 @@ struct Trial {
 // Millimetres per unit for the usual spellings ("mm", "cm", "m", "millimeters", ...),
 // std::nullopt when the unit is empty or unknown.
 std::optional<double> millimetres_per_unit(const std::string& units);
+
+// Why the fields of `trial` do not fit together (positions columns vs labels, states / sd /
+// residuals / descriptions sizes), or std::nullopt when they do. Writers refuse such trials.
+std::optional<std::string> shape_problem(const Trial& trial);
+
+// Number of marker samples that are missing (any coordinate non-finite).
+std::ptrdiff_t missing_sample_count(const Trial& trial);
 
 }  // namespace markerfill::formats

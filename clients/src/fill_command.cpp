@@ -1,0 +1,184 @@
+#include "fill_command.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+#include "markerfill/formats/trial_io.hpp"
+#include "progress.hpp"
+#include "trial_units.hpp"
+
+namespace markerfill::clients {
+
+CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
+  CLI::App* fill = app.add_subcommand(
+      "fill", "Fill gaps in a C3D/TRC/CSV recording (formats by file extension).");
+  fill->add_option("input", args.input, "Input recording (.c3d, .trc, .csv)")->required();
+  fill->add_option("output", args.output, "Output recording (.c3d, .trc, .csv)")->required();
+  fill->add_option("--lag", args.lag_frames,
+                   "Streaming computation with this fixed lag in frames (as markerfilld); "
+                   "without it: offline, model from the whole trial, full RTS smoother")
+      ->check(CLI::NonNegativeNumber);
+  fill->add_option("--warmup", args.warmup_frames,
+                   "With --lag: frames before the model is learned (default 2 s of frames)")
+      ->check(CLI::PositiveNumber);
+  CLI::Option* tol = fill->add_option("--tol", args.tol,
+                                      "Rank rule: keep singular values holding >= 1-tol of "
+                                      "their sum (default 0.0025)");
+  CLI::Option* rank = fill->add_option("--rank", args.rank, "Fixed subspace rank")
+                          ->check(CLI::PositiveNumber);
+  tol->excludes(rank);
+  rank->excludes(tol);
+  fill->add_option("--sigma-r", args.sigma_r, "Measurement noise variance R = sigma_r*I, mm^2")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  fill->add_option("--training", args.training,
+                   "Frames the PCA learns from: auto (complete frames when enough), complete, all")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"auto", "complete", "all"}));
+  fill->add_option("--process-noise", args.process_noise,
+                   "Q from the std (as the reference code) or the variance of frame differences")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"std", "var"}));
+  fill->add_flag("--model-estimate", args.model_estimate,
+                 "Write the model estimate for observed samples too (default: keep measured)");
+  fill->add_option("--units", args.units,
+                   "Length unit of inputs that do not state one (CSV): mm, cm or m (default mm)");
+  fill->add_flag("-q,--quiet", args.quiet, "No summary line");
+  return fill;
+}
+
+std::optional<std::string> model_options_from(const FillArgs& args, engine::ModelOptions& model) {
+  if (args.tol) {
+    if (!(*args.tol > 0.0 && *args.tol < 1.0)) return "--tol must be in (0, 1)";
+    model.tol = *args.tol;
+  }
+  if (args.rank) model.rank = *args.rank;
+  model.sigma_r = args.sigma_r;
+  if (args.training == "complete") model.training = engine::TrainingFrames::complete_only;
+  if (args.training == "all") model.training = engine::TrainingFrames::all_frames;
+  if (args.process_noise == "var") model.process_noise = engine::ProcessNoise::diff_variance;
+  return std::nullopt;
+}
+
+long default_warmup_frames(double rate_hz) {
+  return rate_hz > 0.0 ? std::max(1L, std::lround(2.0 * rate_hz)) : 240L;
+}
+
+engine::FillResult fill_streaming(const engine::FrameMatrix& frames_mm,
+                                  const engine::StreamingOptions& options,
+                                  engine::FillReport& report, bool show_progress) {
+  const Eigen::Index T = frames_mm.rows();
+  const Eigen::Index N = frames_mm.cols() / 3;
+  engine::StreamingFiller filler(frames_mm.cols(), options);
+  engine::FillResult result;
+  result.positions.resize(T, 3 * N);
+  result.states.resize(static_cast<std::size_t>(T * N));
+  result.sd.resize(T, N);
+  std::vector<engine::StreamFrame> smoothed;
+  Eigen::Index written = 0;
+  auto drain = [&]() {
+    for (engine::StreamFrame& f : smoothed) {
+      result.positions.row(f.index) = f.positions.transpose();
+      result.sd.row(f.index) = f.sd.transpose();
+      std::copy(f.states.begin(), f.states.end(),
+                result.states.begin() + static_cast<std::ptrdiff_t>(f.index * N));
+      ++written;
+    }
+    smoothed.clear();
+  };
+  Progress progress("fill", T);
+  for (Eigen::Index t = 0; t < T; ++t) {
+    filler.push(frames_mm.row(t).transpose(), smoothed);
+    drain();
+    if (show_progress) progress.update(t + 1);
+  }
+  filler.flush(smoothed);
+  drain();
+  progress.finish();
+  report = engine::FillReport{};
+  report.model = filler.model();
+  for (engine::SampleState s : result.states) {
+    report.filled_samples += s == engine::SampleState::filled || s == engine::SampleState::coasted;
+    report.unfillable_samples +=
+        s == engine::SampleState::unfillable || s == engine::SampleState::missing;
+  }
+  return result;
+}
+
+engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz,
+                            const FillArgs& args, const engine::ModelOptions& model,
+                            engine::FillReport& report, bool show_progress) {
+  engine::OutputOptions output;
+  output.keep_observed = !args.model_estimate;
+  if (!args.lag_frames) {
+    return engine::fill_offline(frames_mm, engine::FillOptions{model, output}, &report);
+  }
+  engine::StreamingOptions options;
+  options.lag_frames = *args.lag_frames;
+  options.warmup_frames = args.warmup_frames ? *args.warmup_frames : default_warmup_frames(rate_hz);
+  options.model = model;
+  options.output = output;
+  return fill_streaming(frames_mm, options, report, show_progress);
+}
+
+int run_fill_command(const FillArgs& args) {
+  const auto start = std::chrono::steady_clock::now();
+  engine::ModelOptions model;
+  if (const std::optional<std::string> problem = model_options_from(args, model)) {
+    std::fprintf(stderr, "markerfill fill: %s\n", problem->c_str());
+    return 2;
+  }
+  formats::ReadOptions read_options;
+  read_options.fallback_units = args.units;
+  formats::Result<formats::Trial> read = formats::read_trial(args.input, read_options);
+  if (!read) {
+    std::fprintf(stderr, "markerfill fill: %s\n", read.error().message.c_str());
+    return 1;
+  }
+  formats::Trial trial = std::move(read).value();
+  formats::Result<UnitScale> scale = unit_scale(trial, args.input);
+  if (!scale) {
+    std::fprintf(stderr, "markerfill fill: %s\n", scale.error().message.c_str());
+    return 1;
+  }
+  if (scale->assumed) {
+    std::fprintf(stderr, "markerfill fill: %s states no length unit; assuming mm (use --units)\n",
+                 args.input.c_str());
+    trial.units = scale->units;
+  }
+
+  const engine::FrameMatrix frames_mm = trial.positions * scale->mm_per_unit;
+  engine::FillReport report;
+  engine::FillResult result = run_fill(frames_mm, trial.rate_hz, args, model, report, !args.quiet);
+
+  trial.positions = result.positions / scale->mm_per_unit;
+  trial.sd = result.sd / scale->mm_per_unit;
+  trial.states = std::move(result.states);
+  formats::Result<void> written = formats::write_trial(args.output, trial);
+  if (!written) {
+    std::fprintf(stderr, "markerfill fill: %s\n", written.error().message.c_str());
+    return 1;
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!args.quiet) {
+    const std::string mode =
+        args.lag_frames ? "lag " + std::to_string(*args.lag_frames) + " frames" : "offline";
+    const std::string model_text =
+        report.model ? "rank " + std::to_string(report.model->rank()) + " (" +
+                           report.model->training_source + ")"
+                     : std::string("no model");
+    std::fprintf(stderr,
+                 "markerfill fill: %lld frames, %lld markers, %lld samples filled, %lld "
+                 "unfillable, %s, %s, %.3f s\n",
+                 static_cast<long long>(trial.frame_count()),
+                 static_cast<long long>(trial.marker_count()),
+                 static_cast<long long>(report.filled_samples),
+                 static_cast<long long>(report.unfillable_samples), model_text.c_str(),
+                 mode.c_str(), seconds);
+  }
+  return 0;
+}
+
+}  // namespace markerfill::clients

@@ -1,0 +1,50 @@
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "markerfill/engine/offline_filler.hpp"
+#include "markerfill/engine/streaming_filler.hpp"
+#include "markerfill/formats/trial.hpp"
+
+namespace markerfill::clients {
+
+struct FillArgs {
+  std::string input;
+  std::string output;
+  std::optional<long> lag_frames;      // set: the streaming computation
+  std::optional<long> warmup_frames;   // default: 2 s of frames (240 when the rate is unknown)
+  std::optional<double> tol;
+  std::optional<long> rank;
+  double sigma_r = 1e-3;               // mm²
+  std::string training = "auto";       // auto | complete | all
+  std::string process_noise = "std";   // std | var
+  bool model_estimate = false;         // output the model estimate for observed samples too
+  std::string units;                   // for files without units (CSV)
+  bool quiet = false;
+};
+
+CLI::App* add_fill_command(CLI::App& app, FillArgs& args);
+
+// Engine options from the command line (shared with `evaluate`). Errors are one line.
+std::optional<std::string> model_options_from(const FillArgs& args, engine::ModelOptions& model);
+
+// Runs the filler on a trial already in millimetres: offline, or the streaming computation when
+// args.lag_frames is set. Returns the filled result (positions in mm).
+engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz,
+                            const FillArgs& args, const engine::ModelOptions& model,
+                            engine::FillReport& report, bool show_progress);
+
+// The streaming computation of markerfilld over a whole trial, collected into a FillResult.
+engine::FillResult fill_streaming(const engine::FrameMatrix& frames_mm,
+                                  const engine::StreamingOptions& options,
+                                  engine::FillReport& report, bool show_progress);
+
+// Default warm-up: 2 s of frames, or 240 frames when the rate is unknown.
+long default_warmup_frames(double rate_hz);
+
+int run_fill_command(const FillArgs& args);
+
+}  // namespace markerfill::clients

@@ -1,0 +1,36 @@
+// markerfill: command-line tools for gap filling of optical motion-capture marker data.
+//
+// Exit codes: 0 success; 1 input/output error (unreadable, corrupt or unwritable file, daemon
+// unreachable); 2 usage error (bad flags or option values).
+#include <CLI/CLI.hpp>
+
+#include "fill_command.hpp"
+#include "info_command.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"markerfill: fill gaps in optical motion-capture marker data "
+               "(Burke & Lasenby 2016 low-dimensional Kalman smoothing)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "markerfill 0.1.0");
+
+  markerfill::clients::FillArgs fill_args;
+  CLI::App* fill = markerfill::clients::add_fill_command(app, fill_args);
+  markerfill::clients::InfoArgs info_args;
+  CLI::App* info = markerfill::clients::add_info_command(app, info_args);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  }
+  if (fill->parsed()) return markerfill::clients::run_fill_command(fill_args);
+  if (info->parsed()) return markerfill::clients::run_info_command(info_args);
+  return 2;
+}

@@ -1,0 +1,93 @@
+#include "markerfill/engine/offline_filler.hpp"
+
+#include <cmath>
+
+#include "markerfill/engine/kalman_filter.hpp"
+#include "markerfill/engine/rts_smoother.hpp"
+
+namespace markerfill::engine {
+
+FillResult pass_through(const FrameMatrix& frames) {
+  const Eigen::Index T = frames.rows();
+  const Eigen::Index N = frames.cols() / 3;
+  FillResult result;
+  result.positions = frames;
+  result.states.assign(static_cast<std::size_t>(T * N), SampleState::observed);
+  result.sd = FrameMatrix::Constant(T, N, std::nan(""));
+  for (Eigen::Index t = 0; t < T; ++t) {
+    for (Eigen::Index k = 0; k < N; ++k) {
+      if (!marker_observed(frames, t, k)) {
+        result.positions.row(t).segment(3 * k, 3).setConstant(std::nan(""));
+        result.states[static_cast<std::size_t>(t * N + k)] = SampleState::unfillable;
+      }
+    }
+  }
+  return result;
+}
+
+FillResult fill_with_model(const FrameMatrix& frames, std::shared_ptr<const SubspaceModel> model,
+                           const OutputOptions& options, FillReport* report) {
+  const Eigen::Index T = frames.rows();
+  const Eigen::Index N = frames.cols() / 3;
+  SubspaceKalmanFilter filter(model);
+  std::vector<FilterStep> steps;
+  steps.reserve(static_cast<std::size_t>(T));
+  std::vector<std::vector<std::uint8_t>> masks(static_cast<std::size_t>(T));
+  std::vector<std::vector<std::uint8_t>> needs(static_cast<std::size_t>(T));
+  std::vector<std::uint8_t> want_covariance(static_cast<std::size_t>(T), 0);
+  for (Eigen::Index t = 0; t < T; ++t) {
+    const std::size_t ts = static_cast<std::size_t>(t);
+    const Vector y = frames.row(t).transpose();
+    masks[ts] = observation_mask(*model, y);
+    steps.push_back(filter.step(y, masks[ts]));
+    needs[ts] = markers_to_estimate(*model, masks[ts], options);
+    for (std::uint8_t n : needs[ts]) want_covariance[ts] = want_covariance[ts] || n != 0;
+  }
+  const SmoothedTrial smoothed = rts_smooth(steps, want_covariance);
+
+  FillResult result;
+  result.positions.resize(T, 3 * N);
+  result.states.resize(static_cast<std::size_t>(T * N));
+  result.sd.resize(T, N);
+  FillReport local;
+  for (Eigen::Index t = 0; t < T; ++t) {
+    const std::size_t ts = static_cast<std::size_t>(t);
+    Vector variance;
+    if (want_covariance[ts] != 0) {
+      const Matrix U = estimate_directions(*model, needs[ts]);
+      const Matrix PU = smoothed.P[ts] * U;
+      variance = (U.array() * PU.array()).colwise().sum().transpose();
+    }
+    Vector positions(3 * N);
+    Vector sd(N);
+    write_estimate(*model, frames.row(t).transpose(), masks[ts], needs[ts], smoothed.x[ts],
+                   variance, steps[ts].coasted, options, positions, &result.states[ts * static_cast<std::size_t>(N)], sd);
+    result.positions.row(t) = positions.transpose();
+    result.sd.row(t) = sd.transpose();
+    local.coasted_frames += steps[ts].coasted;
+  }
+  for (SampleState s : result.states) {
+    local.filled_samples += s == SampleState::filled || s == SampleState::coasted;
+    local.unfillable_samples += s == SampleState::unfillable;
+  }
+  local.model = std::move(model);
+  local.steady_state_steps = filter.steady_state_steps();
+  if (report != nullptr) *report = std::move(local);
+  return result;
+}
+
+FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, FillReport* report) {
+  std::optional<SubspaceModel> model = fit_subspace(frames, options.model);
+  if (!model) {
+    FillResult result = pass_through(frames);
+    if (report != nullptr) {
+      *report = FillReport{};
+      for (SampleState s : result.states) report->unfillable_samples += s == SampleState::unfillable;
+    }
+    return result;
+  }
+  return fill_with_model(frames, std::make_shared<const SubspaceModel>(std::move(*model)),
+                         options.output, report);
+}
+
+}  // namespace markerfill::engine

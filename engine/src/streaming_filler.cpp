@@ -1,0 +1,135 @@
+#include "markerfill/engine/streaming_filler.hpp"
+
+#include <cmath>
+
+namespace markerfill::engine {
+
+StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions options)
+    : coordinate_count_(coordinate_count),
+      options_(std::move(options)),
+      smoother_(options_.lag_frames) {
+  if (options_.warmup_frames < 1) options_.warmup_frames = 1;
+}
+
+StreamFrame StreamingFiller::pass_through_frame(std::int64_t index, const Vector& frame,
+                                                bool warming_up) const {
+  const Eigen::Index N = coordinate_count_ / 3;
+  StreamFrame out;
+  out.index = index;
+  out.positions = frame;
+  out.states.assign(static_cast<std::size_t>(N), SampleState::observed);
+  out.sd = Vector::Constant(N, std::nan(""));
+  out.warming_up = warming_up;
+  for (Eigen::Index k = 0; k < N; ++k) {
+    const bool seen = std::isfinite(frame(3 * k)) && std::isfinite(frame(3 * k + 1)) &&
+                      std::isfinite(frame(3 * k + 2));
+    if (!seen) {
+      out.positions.segment(3 * k, 3).setConstant(std::nan(""));
+      out.states[static_cast<std::size_t>(k)] = SampleState::missing;
+    }
+  }
+  return out;
+}
+
+StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
+                                  std::vector<StreamFrame>& smoothed) {
+  const std::int64_t index = pushed_++;
+  const Vector y = frame;
+  if (!model_) {
+    if (warmup_.empty()) warmup_first_index_ = index;
+    warmup_.push_back(y);
+    StreamFrame live = pass_through_frame(index, y, true);
+    if (static_cast<Eigen::Index>(warmup_.size()) >= options_.warmup_frames) start_model(smoothed);
+    return live;
+  }
+  StreamFrame live;
+  filter_frame(index, y, &live, smoothed);
+  return live;
+}
+
+void StreamingFiller::start_model(std::vector<StreamFrame>& smoothed) {
+  const Eigen::Index T = static_cast<Eigen::Index>(warmup_.size());
+  FrameMatrix frames(T, coordinate_count_);
+  for (Eigen::Index t = 0; t < T; ++t) frames.row(t) = warmup_[static_cast<std::size_t>(t)].transpose();
+  std::optional<SubspaceModel> fitted = fit_subspace(frames, options_.model);
+  if (!fitted) {
+    // Nothing to learn from yet: these frames leave unfilled; try again after another window.
+    for (Eigen::Index t = 0; t < T; ++t) {
+      smoothed.push_back(
+          pass_through_frame(warmup_first_index_ + t, warmup_[static_cast<std::size_t>(t)], true));
+    }
+    warmup_.clear();
+    return;
+  }
+  fitted->version = ++model_versions_;
+  model_ = std::make_shared<const SubspaceModel>(std::move(*fitted));
+  filter_.emplace(model_);
+  std::vector<Vector> held = std::move(warmup_);
+  warmup_.clear();
+  for (Eigen::Index t = 0; t < T; ++t) {
+    filter_frame(warmup_first_index_ + t, held[static_cast<std::size_t>(t)], nullptr, smoothed);
+  }
+}
+
+void StreamingFiller::filter_frame(std::int64_t index, const Vector& frame, StreamFrame* live,
+                                   std::vector<StreamFrame>& smoothed) {
+  const SubspaceModel& model = *model_;
+  const Eigen::Index N = model.marker_count();
+  std::vector<std::uint8_t> mask = observation_mask(model, frame);
+  FilterStep step = filter_->step(frame, mask);
+
+  if (live != nullptr) {
+    const std::vector<std::uint8_t> need = markers_to_estimate(model, mask, options_.output);
+    const Matrix U = estimate_directions(model, need);
+    Vector variance;
+    if (U.cols() > 0) {
+      const Matrix PU = step.matrices->P_post * U;
+      variance = (U.array() * PU.array()).colwise().sum().transpose();
+    }
+    live->index = index;
+    live->positions.resize(3 * N);
+    live->states.resize(static_cast<std::size_t>(N));
+    live->sd.resize(N);
+    live->model_version = model.version;
+    write_estimate(model, frame, mask, need, step.x_post, variance, step.coasted, options_.output,
+                   live->positions, live->states.data(), live->sd);
+  }
+
+  pending_.push_back(Pending{index, frame, std::move(mask), step.coasted});
+  smoother_.push(std::move(step));
+  if (smoother_.ready()) emit_oldest(smoothed);
+}
+
+void StreamingFiller::emit_oldest(std::vector<StreamFrame>& smoothed) {
+  const SubspaceModel& model = *model_;
+  const Eigen::Index N = model.marker_count();
+  const Pending& p = pending_.front();
+  const std::vector<std::uint8_t> need = markers_to_estimate(model, p.mask, options_.output);
+  bool any = false;
+  for (std::uint8_t n : need) any = any || n != 0;
+
+  StreamFrame out;
+  out.index = p.index;
+  out.positions.resize(3 * N);
+  out.states.resize(static_cast<std::size_t>(N));
+  out.sd.resize(N);
+  out.model_version = model.version;
+  Vector x;
+  Vector variance;
+  if (any) {
+    x = smoother_.oldest_state();
+    variance = smoother_.oldest_variance(estimate_directions(model, need));
+  }
+  write_estimate(model, p.frame, p.mask, need, x, variance, p.coasted, options_.output,
+                 out.positions, out.states.data(), out.sd);
+  smoothed.push_back(std::move(out));
+  smoother_.pop();
+  pending_.pop_front();
+}
+
+void StreamingFiller::flush(std::vector<StreamFrame>& smoothed) {
+  if (!model_ && !warmup_.empty()) start_model(smoothed);
+  while (!smoother_.empty()) emit_oldest(smoothed);
+}
+
+}  // namespace markerfill::engine

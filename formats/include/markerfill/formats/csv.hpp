@@ -1,0 +1,35 @@
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <string_view>
+
+#include "markerfill/formats/read_options.hpp"
+#include "markerfill/formats/result.hpp"
+#include "markerfill/formats/trial.hpp"
+
+namespace markerfill::formats {
+
+// Comma separated marker data, in one of two layouts:
+//  - with a header row: optional leading `frame` and `time` columns, then per marker the
+//    columns `<label>_x,<label>_y,<label>_z`, optionally followed by `<label>_state` (a name
+//    from engine::to_string) and `<label>_sd` columns, which are read into Trial::states and
+//    Trial::sd;
+//  - without a header (the MoGapFill layout): 3·N numeric columns, markers named M1..MN.
+// A coordinate that is empty or NaN (any case) makes the sample missing. CSV carries no units
+// (ReadOptions::fallback_units applies). The rate is taken from a uniform `time` column when
+// there is one, else ReadOptions::fallback_rate_hz (0 = unknown). Trial::first_frame is the
+// first `frame` value (1 without a frame column). Rows with a different number of fields or
+// non-numeric fields are errors.
+Result<Trial> read_csv(const std::filesystem::path& path, const ReadOptions& options = {});
+Result<Trial> parse_csv(std::string_view text, std::string_view source_name,
+                        const ReadOptions& options = {});
+
+// Writes the header layout: `frame`, `time` (only when rate_hz > 0, as i / rate_hz), the
+// coordinate columns, then `_state` and `_sd` columns when the trial has states / sd. Missing
+// values are written as NaN; numbers use the shortest text that reads back exactly. Labels
+// must be non-empty and free of commas, quotes, line breaks and edge white space.
+Result<void> write_csv(const std::filesystem::path& path, const Trial& trial);
+Result<std::string> encode_csv(const Trial& trial, std::string_view source_name);
+
+}  // namespace markerfill::formats

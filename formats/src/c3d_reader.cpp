@@ -1,0 +1,323 @@
+#include "markerfill/formats/c3d_reader.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <limits>
+#include <new>
+#include <optional>
+#include <string>
+
+#include "c3d_common.hpp"
+#include "file_io.hpp"
+
+namespace markerfill::formats {
+
+namespace {
+
+using detail::C3dDecoder;
+using detail::C3dParameter;
+using detail::C3dParameters;
+using detail::C3dProcessor;
+using detail::kC3dBlockBytes;
+
+// Frame counts above this are treated as corrupt (C3D frame numbers are at most 32 bits and
+// the data must fit in the file anyway).
+constexpr double kMaxFrameCount = 2147483647.0;
+
+std::string format_number(double value) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof buffer, "%g", value);
+  return buffer;
+}
+
+std::optional<std::size_t> count_from(std::optional<double> value) {
+  if (!value || !std::isfinite(*value) || *value < 0.0 || *value > kMaxFrameCount ||
+      std::floor(*value) != *value) {
+    return std::nullopt;
+  }
+  return static_cast<std::size_t>(*value);
+}
+
+// A 32-bit frame number from a TRIAL:ACTUAL_*_FIELD parameter (two unsigned 16-bit words,
+// low word first).
+std::optional<std::uint64_t> trial_field(const C3dParameters& parameters, std::string_view name) {
+  const C3dParameter* parameter = parameters.find("TRIAL", name);
+  if (parameter == nullptr || parameter->type != detail::C3dType::int16 ||
+      parameter->element_count < 2) {
+    return std::nullopt;
+  }
+  const std::optional<double> low = parameters.unsigned_number(*parameter, 0);
+  const std::optional<double> high = parameters.unsigned_number(*parameter, 1);
+  if (!low || !high) {
+    return std::nullopt;
+  }
+  return static_cast<std::uint64_t>(*low) + 65536U * static_cast<std::uint64_t>(*high);
+}
+
+// Concatenation of POINT:<base>, POINT:<base>2, POINT:<base>3, ... (strings continued in the
+// numbered parameters once the first is full).
+std::vector<std::string> continued_strings(const C3dParameters& parameters, std::string_view base,
+                                           std::size_t wanted, bool& found) {
+  std::vector<std::string> out;
+  found = false;
+  for (int k = 1; out.size() < wanted; ++k) {
+    const std::string name = k == 1 ? std::string(base) : std::string(base) + std::to_string(k);
+    const C3dParameter* parameter = parameters.find("POINT", name);
+    if (parameter == nullptr) {
+      break;
+    }
+    found = true;
+    for (std::string& text : parameters.strings(*parameter)) {
+      out.push_back(std::move(text));
+    }
+  }
+  if (out.size() > wanted) {
+    out.resize(wanted);
+  }
+  return out;
+}
+
+Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::string_view name,
+                                  const ReadOptions& options) {
+  const std::size_t size = bytes.size();
+  if (size == 0) {
+    return io_error(name, "empty file");
+  }
+  if (size < kC3dBlockBytes) {
+    return io_error(name, "too small for a C3D header (" + std::to_string(size) +
+                              " bytes, a header block is 512)");
+  }
+  if (bytes[1] != detail::kC3dHeaderKey) {
+    char problem[96];
+    std::snprintf(problem, sizeof problem,
+                  "not a C3D file (header byte 2 is 0x%02x, expected 0x50)", bytes[1]);
+    return io_error(name, problem);
+  }
+  const std::size_t parameter_block = bytes[0];
+  if (parameter_block == 0) {
+    return io_error(name, "corrupt header: parameter section in block 0");
+  }
+  const std::size_t section_start = (parameter_block - 1) * kC3dBlockBytes;
+  if (section_start + 4 > size) {
+    return io_error(name, "truncated parameter section at byte " + std::to_string(section_start));
+  }
+  const std::uint8_t processor_code = bytes[section_start + 3];
+  if (processor_code < 84 || processor_code > 86) {
+    return io_error(name, "unsupported processor type " + std::to_string(processor_code) +
+                              " (expected 84 Intel, 85 DEC or 86 MIPS)");
+  }
+  const auto processor = static_cast<C3dProcessor>(processor_code);
+  const C3dDecoder decoder(bytes, processor);
+
+  // Header words are numbered from 1 as in the C3D manual.
+  auto word = [&](std::size_t number) { return decoder.u16(2 * (number - 1)); };
+  const std::size_t point_count = word(2);
+  const std::size_t analog_words_per_frame = word(3);
+  const std::size_t header_first = word(4);
+  const std::size_t header_last = word(5);
+  const double header_scale = decoder.f32(12);
+  const std::size_t header_data_start = word(9);
+  const double header_rate = decoder.f32(20);
+
+  Result<C3dParameters> parsed = C3dParameters::parse(decoder, section_start, name);
+  if (!parsed) {
+    return parsed.error();
+  }
+  const C3dParameters& parameters = parsed.value();
+  auto number = [&](std::string_view group, std::string_view parameter_name) {
+    const C3dParameter* parameter = parameters.find(group, parameter_name);
+    return parameter != nullptr ? parameters.number(*parameter) : std::nullopt;
+  };
+  auto unsigned_number = [&](std::string_view group, std::string_view parameter_name) {
+    const C3dParameter* parameter = parameters.find(group, parameter_name);
+    return parameter != nullptr ? parameters.unsigned_number(*parameter) : std::nullopt;
+  };
+
+  const double scale = number("POINT", "SCALE").value_or(header_scale);
+  if (!std::isfinite(scale) || scale == 0.0) {
+    return io_error(name, "invalid POINT:SCALE " + format_number(scale));
+  }
+  const bool float_storage = scale < 0.0;
+  const double abs_scale = std::abs(scale);
+
+  double rate_hz = number("POINT", "RATE").value_or(header_rate);
+  if (!std::isfinite(rate_hz) || rate_hz < 0.0) {
+    return io_error(name, "invalid POINT:RATE " + format_number(rate_hz));
+  }
+  if (rate_hz == 0.0) {
+    rate_hz = options.fallback_rate_hz;
+  }
+
+  std::size_t data_start_block = header_data_start;
+  if (const std::optional<std::size_t> block = count_from(unsigned_number("POINT", "DATA_START"));
+      block && *block > 0) {
+    data_start_block = *block;
+  }
+  if (data_start_block < 2) {
+    return io_error(name, "invalid data start block " + std::to_string(data_start_block));
+  }
+  const std::size_t data_offset = (data_start_block - 1) * kC3dBlockBytes;
+  if (data_offset > size) {
+    return io_error(name, "truncated file: the data section starts at byte " +
+                              std::to_string(data_offset) + " but the file has " +
+                              std::to_string(size) + " bytes");
+  }
+  const std::size_t available = size - data_offset;
+  const std::size_t word_bytes = float_storage ? 4 : 2;
+  const std::size_t frame_bytes = (4 * point_count + analog_words_per_frame) * word_bytes;
+
+  // Frame count; see the header comment for the order of preference.
+  const std::optional<std::size_t> header_count =
+      header_last >= header_first ? std::optional<std::size_t>(header_last - header_first + 1)
+                                  : std::nullopt;
+  const std::optional<std::size_t> parameter_count =
+      count_from(unsigned_number("POINT", "FRAMES"));
+  std::optional<std::size_t> trial_count;
+  const std::optional<std::uint64_t> trial_start = trial_field(parameters, "ACTUAL_START_FIELD");
+  const std::optional<std::uint64_t> trial_end = trial_field(parameters, "ACTUAL_END_FIELD");
+  if (trial_start && trial_end && *trial_end >= *trial_start) {
+    trial_count = count_from(static_cast<double>(*trial_end - *trial_start + 1));
+  }
+  auto fits = [&](std::size_t frames) {
+    return frame_bytes == 0 || frames <= available / frame_bytes;
+  };
+  std::size_t frame_count = 0;
+  std::int64_t first_frame = static_cast<std::int64_t>(header_first);
+  if (frame_bytes == 0) {
+    frame_count = header_count.value_or(0);
+  } else if (header_count && (!parameter_count || *parameter_count == *header_count) &&
+             fits(*header_count)) {
+    frame_count = *header_count;
+  } else if (trial_count && fits(*trial_count) &&
+             (!parameter_count || *parameter_count == *trial_count ||
+              *parameter_count == (*trial_count & 0xffffU))) {
+    frame_count = *trial_count;
+    first_frame = static_cast<std::int64_t>(*trial_start);
+  } else if (parameter_count && fits(*parameter_count)) {
+    frame_count = *parameter_count;
+  } else if (header_count && fits(*header_count)) {
+    frame_count = *header_count;
+  } else if (header_count || parameter_count) {
+    const std::size_t wanted = header_count ? *header_count : *parameter_count;
+    return io_error(name, "truncated data section: " + std::to_string(wanted) + " frames of " +
+                              std::to_string(frame_bytes) + " bytes need " +
+                              std::to_string(wanted * frame_bytes) + " bytes from byte " +
+                              std::to_string(data_offset) + ", the file has " +
+                              std::to_string(available));
+  }
+
+  // The header holds 16-bit frame numbers; a writer that needed more saturates them and puts
+  // the real first frame in TRIAL:ACTUAL_START_FIELD.
+  if (trial_start && trial_count && *trial_count == frame_count && *trial_start > 0xffffU &&
+      header_first == 0xffffU) {
+    first_frame = static_cast<std::int64_t>(*trial_start);
+  }
+
+  Trial trial;
+  bool found_labels = false;
+  trial.labels = continued_strings(parameters, "LABELS", point_count, found_labels);
+  trial.labels.resize(point_count);
+  for (std::size_t i = 0; i < point_count; ++i) {
+    if (trial.labels[i].empty()) {
+      trial.labels[i] = "M" + std::to_string(i + 1);
+    }
+  }
+  bool found_descriptions = false;
+  trial.descriptions =
+      continued_strings(parameters, "DESCRIPTIONS", point_count, found_descriptions);
+  if (found_descriptions) {
+    trial.descriptions.resize(point_count);
+  } else {
+    trial.descriptions.clear();
+  }
+  if (const C3dParameter* units = parameters.find("POINT", "UNITS"); units != nullptr) {
+    const std::vector<std::string> texts = parameters.strings(*units);
+    if (!texts.empty()) {
+      trial.units = texts.front();
+    }
+  }
+  if (trial.units.empty()) {
+    trial.units = options.fallback_units;
+  }
+  trial.rate_hz = rate_hz;
+  trial.first_frame = first_frame;
+  trial.residual_step = abs_scale;
+  trial.source_format = std::string("C3D ") + detail::processor_name(processor) +
+                        (float_storage ? " float" : " int16") + ", POINT:SCALE " +
+                        format_number(scale);
+  if (analog_words_per_frame > 0) {
+    trial.source_format += ", " + std::to_string(analog_words_per_frame) + " analog words/frame";
+  }
+
+  const auto frames = static_cast<std::ptrdiff_t>(frame_count);
+  const auto points = static_cast<std::ptrdiff_t>(point_count);
+  trial.positions.resize(frames, 3 * points);
+  trial.residuals.resize(frames, points);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const std::size_t point_bytes = 4 * word_bytes;
+  for (std::ptrdiff_t f = 0; f < frames && point_count > 0; ++f) {
+    const std::size_t frame_offset = data_offset + static_cast<std::size_t>(f) * frame_bytes;
+    for (std::ptrdiff_t p = 0; p < points; ++p) {
+      const std::size_t offset = frame_offset + static_cast<std::size_t>(p) * point_bytes;
+      double x = 0.0;
+      double y = 0.0;
+      double z = 0.0;
+      bool valid = true;
+      double residual = nan;
+      if (float_storage) {
+        x = decoder.f32(offset);
+        y = decoder.f32(offset + 4);
+        z = decoder.f32(offset + 8);
+        const double word4 = decoder.f32(offset + 12);
+        valid = !(word4 < 0.0);
+        if (valid && std::isfinite(word4)) {
+          const auto packed = static_cast<std::uint32_t>(std::min(word4, 65535.0));
+          residual = static_cast<double>(packed & 0xffU) * abs_scale;
+        }
+      } else {
+        x = decoder.i16(offset) * scale;
+        y = decoder.i16(offset + 2) * scale;
+        z = decoder.i16(offset + 4) * scale;
+        const std::int16_t word4 = decoder.i16(offset + 6);
+        valid = word4 >= 0;
+        residual = static_cast<double>(word4 & 0xff) * abs_scale;
+      }
+      const bool missing = !valid || !std::isfinite(x) || !std::isfinite(y) ||
+                           !std::isfinite(z) || (x == 0.0 && y == 0.0 && z == 0.0);
+      if (missing) {
+        x = y = z = residual = nan;
+      }
+      trial.positions(f, 3 * p) = x;
+      trial.positions(f, 3 * p + 1) = y;
+      trial.positions(f, 3 * p + 2) = z;
+      trial.residuals(f, p) = residual;
+    }
+  }
+  return trial;
+}
+
+}  // namespace
+
+Result<Trial> parse_c3d(std::span<const std::uint8_t> bytes, std::string_view source_name,
+                        const ReadOptions& options) {
+  try {
+    return parse_c3d_unchecked(bytes, source_name, options);
+  } catch (const std::bad_alloc&) {
+    return io_error(source_name, "out of memory while reading the C3D data");
+  } catch (const std::exception& e) {
+    return io_error(source_name, std::string("unexpected error: ") + e.what());
+  } catch (...) {
+    return io_error(source_name, "unexpected error");
+  }
+}
+
+Result<Trial> read_c3d(const std::filesystem::path& path, const ReadOptions& options) {
+  Result<std::vector<std::uint8_t>> bytes = detail::read_file_bytes(path);
+  if (!bytes) {
+    return bytes.error();
+  }
+  return parse_c3d(bytes.value(), path.string(), options);
+}
+
+}  // namespace markerfill::formats

@@ -1,0 +1,337 @@
+#include "markerfill/formats/c3d_writer.hpp"
+
+#include <algorithm>
+#include <cfloat>
+#include <cmath>
+#include <exception>
+#include <new>
+#include <string>
+
+#include "c3d_common.hpp"
+#include "file_io.hpp"
+
+namespace markerfill::formats {
+
+namespace {
+
+using detail::kC3dBlockBytes;
+using detail::put_f32_le;
+using detail::put_u16_le;
+using detail::put_u8;
+
+constexpr std::uint8_t kIntelProcessor = 84;
+constexpr std::int8_t kPointGroup = 1;
+constexpr std::int8_t kAnalogGroup = 2;
+constexpr std::int8_t kTrialGroup = 3;
+constexpr std::size_t kMaxMarkers = 32767;       // POINT:USED is a signed 16-bit word
+constexpr std::size_t kMaxStringBytes = 255;     // C3D dimensions are single bytes
+constexpr std::size_t kMaxParameterData = 32000; // keeps the 16-bit "offset to next" positive
+constexpr std::uint64_t kMaxFrameNumber = 0xffffffffULL;  // TRIAL:ACTUAL_*_FIELD hold 32 bits
+
+// Appends group and parameter records to the parameter section.
+class ParameterWriter {
+ public:
+  explicit ParameterWriter(std::vector<std::uint8_t>& out) : out_(out) {}
+
+  void group(std::int8_t id, std::string_view name) {
+    start_entry(name, static_cast<std::int8_t>(-id));
+    put_u8(out_, 0);  // description length
+    finish_entry();
+  }
+
+  // Returns the byte offset of the parameter's data in `out`.
+  std::size_t parameter(std::int8_t group_id, std::string_view name, detail::C3dType type,
+                        const std::vector<std::uint8_t>& dimensions,
+                        const std::vector<std::uint8_t>& data) {
+    start_entry(name, group_id);
+    put_u8(out_, static_cast<std::uint8_t>(static_cast<std::int8_t>(type)));
+    put_u8(out_, static_cast<std::uint8_t>(dimensions.size()));
+    out_.insert(out_.end(), dimensions.begin(), dimensions.end());
+    const std::size_t data_offset = out_.size();
+    out_.insert(out_.end(), data.begin(), data.end());
+    put_u8(out_, 0);  // description length
+    finish_entry();
+    return data_offset;
+  }
+
+  std::size_t int16(std::int8_t group_id, std::string_view name,
+                    const std::vector<std::uint16_t>& values, bool as_array) {
+    std::vector<std::uint8_t> data;
+    for (std::uint16_t v : values) {
+      put_u16_le(data, v);
+    }
+    const std::vector<std::uint8_t> dims =
+        as_array ? std::vector<std::uint8_t>{static_cast<std::uint8_t>(values.size())}
+                 : std::vector<std::uint8_t>{};
+    return parameter(group_id, name, detail::C3dType::int16, dims, data);
+  }
+
+  void real(std::int8_t group_id, std::string_view name, float value) {
+    std::vector<std::uint8_t> data;
+    put_f32_le(data, value);
+    parameter(group_id, name, detail::C3dType::real, {}, data);
+  }
+
+  void text(std::int8_t group_id, std::string_view name, std::string_view value) {
+    const std::string padded = value.empty() ? std::string(" ") : std::string(value);
+    const std::vector<std::uint8_t> data(padded.begin(), padded.end());
+    parameter(group_id, name, detail::C3dType::character,
+              {static_cast<std::uint8_t>(padded.size())}, data);
+  }
+
+  // Strings of equal width (space padded), split over NAME, NAME2, NAME3, ... so that each
+  // parameter has at most 255 strings and a 16-bit offset.
+  void string_array(std::int8_t group_id, std::string_view name,
+                    const std::vector<std::string>& values) {
+    std::size_t width = 1;
+    for (const std::string& v : values) {
+      width = std::max(width, v.size());
+    }
+    const std::size_t per_parameter = std::min<std::size_t>(255, kMaxParameterData / width);
+    std::size_t index = 0;
+    for (int chunk = 1; index < values.size(); ++chunk) {
+      const std::size_t count = std::min(per_parameter, values.size() - index);
+      std::vector<std::uint8_t> data;
+      data.reserve(count * width);
+      for (std::size_t i = index; i < index + count; ++i) {
+        data.insert(data.end(), values[i].begin(), values[i].end());
+        data.insert(data.end(), width - values[i].size(), static_cast<std::uint8_t>(' '));
+      }
+      const std::string chunk_name =
+          chunk == 1 ? std::string(name) : std::string(name) + std::to_string(chunk);
+      parameter(group_id, chunk_name, detail::C3dType::character,
+                {static_cast<std::uint8_t>(width), static_cast<std::uint8_t>(count)}, data);
+      index += count;
+    }
+  }
+
+ private:
+  void start_entry(std::string_view name, std::int8_t id) {
+    put_u8(out_, static_cast<std::uint8_t>(name.size()));
+    put_u8(out_, static_cast<std::uint8_t>(id));
+    out_.insert(out_.end(), name.begin(), name.end());
+    offset_position_ = out_.size();
+    put_u16_le(out_, 0);
+  }
+
+  void finish_entry() {
+    // "Offset to next" counts from the first byte of the offset field itself.
+    const std::size_t offset = out_.size() - offset_position_;
+    detail::set_u16_le(out_, offset_position_, static_cast<std::uint16_t>(offset));
+  }
+
+  std::vector<std::uint8_t>& out_;
+  std::size_t offset_position_ = 0;
+};
+
+// Residual byte quantum for the file: the trial's own when all residuals fit in 8 bits with it.
+double choose_residual_step(const Trial& trial, double max_residual) {
+  const double step = trial.residual_step;
+  if (std::isfinite(step) && step > 0.0 && max_residual / step < 255.5) {
+    return step;
+  }
+  if (max_residual > 0.0) {
+    return max_residual / 255.0;
+  }
+  const std::optional<double> mm = millimetres_per_unit(trial.units);
+  return mm ? 0.1 / *mm : 0.1;
+}
+
+Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial,
+                                                       std::string_view name) {
+  if (const std::optional<std::string> problem = shape_problem(trial)) {
+    return io_error(name, "cannot write C3D: " + *problem);
+  }
+  const std::size_t markers = trial.labels.size();
+  const auto frames = static_cast<std::uint64_t>(trial.positions.rows());
+  if (markers > kMaxMarkers) {
+    return io_error(name, "cannot write C3D: " + std::to_string(markers) +
+                              " markers, the format allows at most 32767");
+  }
+  if (trial.first_frame < 1) {
+    return io_error(name, "cannot write C3D: frame numbers start at 1 in C3D, the trial starts at " +
+                              std::to_string(trial.first_frame));
+  }
+  const auto first = static_cast<std::uint64_t>(trial.first_frame);
+  if (first + frames - (frames > 0 ? 1 : 0) > kMaxFrameNumber) {
+    return io_error(name, "cannot write C3D: frame numbers beyond 2^32 - 1");
+  }
+  const std::uint64_t last = first + frames - 1;  // first - 1 for an empty trial
+  if (!std::isfinite(trial.rate_hz) || trial.rate_hz < 0.0 || trial.rate_hz > FLT_MAX) {
+    return io_error(name, "cannot write C3D: invalid rate");
+  }
+  for (const std::string& label : trial.labels) {
+    if (label.size() > kMaxStringBytes) {
+      return io_error(name, "cannot write C3D: label '" + label.substr(0, 40) +
+                                "...' is longer than 255 bytes");
+    }
+  }
+  for (const std::string& description : trial.descriptions) {
+    if (description.size() > kMaxStringBytes) {
+      return io_error(name, "cannot write C3D: a description is longer than 255 bytes");
+    }
+  }
+  if (trial.units.size() > kMaxStringBytes) {
+    return io_error(name, "cannot write C3D: unit name longer than 255 bytes");
+  }
+
+  // What each sample becomes: 0 invalid, 1 modelled (residual 0), 2 observed.
+  enum class Kind : std::uint8_t { invalid, modelled, observed };
+  const auto rows = static_cast<std::ptrdiff_t>(frames);
+  const auto columns = static_cast<std::ptrdiff_t>(markers);
+  auto kind_of = [&](std::ptrdiff_t f, std::ptrdiff_t m) {
+    if (!engine::marker_observed(trial.positions, f, m)) {
+      return Kind::invalid;
+    }
+    if (!trial.states.empty()) {
+      switch (trial.states[static_cast<std::size_t>(f * columns + m)]) {
+        case engine::SampleState::filled:
+        case engine::SampleState::coasted:
+          return Kind::modelled;
+        case engine::SampleState::unfillable:
+          return Kind::invalid;
+        case engine::SampleState::observed:
+          break;
+      }
+    }
+    return Kind::observed;
+  };
+  auto known_residual = [&](std::ptrdiff_t f, std::ptrdiff_t m) {
+    if (trial.residuals.size() == 0) {
+      return -1.0;
+    }
+    const double r = trial.residuals(f, m);
+    return std::isfinite(r) && r >= 0.0 ? r : -1.0;
+  };
+  double max_residual = 0.0;
+  for (std::ptrdiff_t f = 0; f < rows; ++f) {
+    for (std::ptrdiff_t m = 0; m < columns; ++m) {
+      if (kind_of(f, m) == Kind::observed) {
+        max_residual = std::max(max_residual, known_residual(f, m));
+      }
+      for (int axis = 0; axis < 3; ++axis) {
+        const double v = trial.positions(f, 3 * m + axis);
+        if (std::isfinite(v) && std::abs(v) > FLT_MAX) {
+          return io_error(name, "cannot write C3D: coordinate out of 32-bit float range");
+        }
+      }
+    }
+  }
+  const double step = choose_residual_step(trial, max_residual);
+
+  // Parameter section, starting in block 2.
+  std::vector<std::uint8_t> section;
+  put_u8(section, 1);
+  put_u8(section, detail::kC3dHeaderKey);
+  put_u8(section, 0);  // number of parameter blocks, patched below
+  put_u8(section, kIntelProcessor);
+  ParameterWriter writer(section);
+  writer.group(kPointGroup, "POINT");
+  writer.int16(kPointGroup, "USED", {static_cast<std::uint16_t>(markers)}, false);
+  writer.real(kPointGroup, "SCALE", static_cast<float>(-step));
+  writer.real(kPointGroup, "RATE", static_cast<float>(trial.rate_hz));
+  if (frames <= 32767) {
+    writer.int16(kPointGroup, "FRAMES", {static_cast<std::uint16_t>(frames)}, false);
+  } else {
+    writer.real(kPointGroup, "FRAMES", static_cast<float>(frames));
+  }
+  const std::size_t data_start_offset = writer.int16(kPointGroup, "DATA_START", {0}, false);
+  writer.text(kPointGroup, "UNITS", trial.units);
+  if (markers > 0) {
+    writer.string_array(kPointGroup, "LABELS", trial.labels);
+    std::vector<std::string> descriptions = trial.descriptions;
+    descriptions.resize(markers);
+    writer.string_array(kPointGroup, "DESCRIPTIONS", descriptions);
+  }
+  writer.group(kAnalogGroup, "ANALOG");
+  writer.int16(kAnalogGroup, "USED", {0}, false);
+  writer.real(kAnalogGroup, "RATE", static_cast<float>(trial.rate_hz));
+  writer.group(kTrialGroup, "TRIAL");
+  const std::uint64_t end_field = last;  // before the start field for an empty trial
+  writer.int16(kTrialGroup, "ACTUAL_START_FIELD",
+               {static_cast<std::uint16_t>(first & 0xffffU), static_cast<std::uint16_t>(first >> 16)},
+               true);
+  writer.int16(kTrialGroup, "ACTUAL_END_FIELD",
+               {static_cast<std::uint16_t>(end_field & 0xffffU),
+                static_cast<std::uint16_t>(end_field >> 16)},
+               true);
+  // The last entry's offset points at a zero name length, which ends the chain.
+  put_u8(section, 0);
+  put_u8(section, 0);
+  const std::size_t parameter_blocks = (section.size() + kC3dBlockBytes - 1) / kC3dBlockBytes;
+  if (parameter_blocks > 255) {
+    return io_error(name, "cannot write C3D: parameter section too large");
+  }
+  section.resize(parameter_blocks * kC3dBlockBytes, 0);
+  section[2] = static_cast<std::uint8_t>(parameter_blocks);
+  const std::size_t data_start_block = 2 + parameter_blocks;
+  detail::set_u16_le(section, data_start_offset, static_cast<std::uint16_t>(data_start_block));
+
+  const std::size_t data_bytes = static_cast<std::size_t>(frames) * markers * 16;
+  std::vector<std::uint8_t> out;
+  out.reserve(kC3dBlockBytes + section.size() + data_bytes + kC3dBlockBytes);
+
+  // Header block (word numbers as in the C3D manual).
+  out.resize(kC3dBlockBytes, 0);
+  out[0] = 2;  // parameter section starts in block 2
+  out[1] = detail::kC3dHeaderKey;
+  detail::set_u16_le(out, 2, static_cast<std::uint16_t>(markers));   // word 2
+  detail::set_u16_le(out, 4, 0);                                     // word 3: analog words
+  detail::set_u16_le(out, 6, static_cast<std::uint16_t>(std::min<std::uint64_t>(first, 0xffff)));
+  detail::set_u16_le(out, 8, static_cast<std::uint16_t>(std::min<std::uint64_t>(last, 0xffff)));
+  detail::set_u16_le(out, 10, 0);  // word 6: maximum interpolation gap
+  detail::set_f32_le(out, 12, static_cast<float>(-step));  // words 7-8
+  detail::set_u16_le(out, 16, static_cast<std::uint16_t>(data_start_block));  // word 9
+  detail::set_u16_le(out, 18, 0);  // word 10: analog samples per frame
+  detail::set_f32_le(out, 20, static_cast<float>(trial.rate_hz));  // words 11-12
+
+  out.insert(out.end(), section.begin(), section.end());
+
+  for (std::ptrdiff_t f = 0; f < rows; ++f) {
+    for (std::ptrdiff_t m = 0; m < columns; ++m) {
+      const Kind kind = kind_of(f, m);
+      if (kind == Kind::invalid) {
+        put_f32_le(out, 0.0F);
+        put_f32_le(out, 0.0F);
+        put_f32_le(out, 0.0F);
+        put_f32_le(out, -1.0F);
+        continue;
+      }
+      for (int axis = 0; axis < 3; ++axis) {
+        put_f32_le(out, static_cast<float>(trial.positions(f, 3 * m + axis)));
+      }
+      long residual_word = 0;
+      if (kind == Kind::observed) {
+        const double r = known_residual(f, m);
+        residual_word = r < 0.0 ? 1 : std::clamp(std::lround(r / step), r > 0.0 ? 1L : 0L, 255L);
+      }
+      put_f32_le(out, static_cast<float>(residual_word));
+    }
+  }
+  out.resize((out.size() + kC3dBlockBytes - 1) / kC3dBlockBytes * kC3dBlockBytes, 0);
+  return out;
+}
+
+}  // namespace
+
+Result<std::vector<std::uint8_t>> encode_c3d(const Trial& trial, std::string_view source_name) {
+  try {
+    return encode_c3d_unchecked(trial, source_name);
+  } catch (const std::bad_alloc&) {
+    return io_error(source_name, "out of memory while encoding C3D");
+  } catch (const std::exception& e) {
+    return io_error(source_name, std::string("unexpected error: ") + e.what());
+  }
+}
+
+Result<void> write_c3d(const std::filesystem::path& path, const Trial& trial) {
+  Result<std::vector<std::uint8_t>> bytes = encode_c3d(trial, path.string());
+  if (!bytes) {
+    return bytes.error();
+  }
+  const std::vector<std::uint8_t>& data = bytes.value();
+  return detail::write_file(
+      path, std::string_view(reinterpret_cast<const char*>(data.data()), data.size()));
+}
+
+}  // namespace markerfill::formats

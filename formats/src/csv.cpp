@@ -1,0 +1,433 @@
+#include "markerfill/formats/csv.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <exception>
+#include <limits>
+#include <map>
+#include <new>
+#include <optional>
+#include <vector>
+
+#include "file_io.hpp"
+#include "text_fields.hpp"
+
+namespace markerfill::formats {
+
+namespace {
+
+using detail::CoordinateField;
+using engine::SampleState;
+
+constexpr std::size_t kNone = static_cast<std::size_t>(-1);
+
+std::string at_line(std::size_t line) { return "line " + std::to_string(line) + ": "; }
+
+std::string_view unquote(std::string_view field) {
+  field = detail::trim(field);
+  if (field.size() >= 2 && field.front() == '"' && field.back() == '"') {
+    field = field.substr(1, field.size() - 2);
+  }
+  return field;
+}
+
+// Where each piece of a trial sits in a CSV row.
+struct Layout {
+  std::size_t column_count = 0;
+  std::size_t frame_column = kNone;
+  std::size_t time_column = kNone;
+  std::vector<std::array<std::size_t, 3>> xyz;  // per marker
+  std::vector<std::size_t> state;               // per marker, or empty
+  std::vector<std::size_t> sd;                  // per marker, or empty
+};
+
+bool looks_numeric(std::string_view field) {
+  const std::string_view token = unquote(field);
+  return token.empty() || detail::parse_double(token).has_value();
+}
+
+std::optional<SampleState> parse_state(std::string_view text) {
+  for (SampleState state : {SampleState::observed, SampleState::filled, SampleState::coasted,
+                            SampleState::unfillable}) {
+    if (detail::iequals(text, engine::to_string(state))) {
+      return state;
+    }
+  }
+  return std::nullopt;
+}
+
+// Assigns `<label><suffix>` columns to the markers with that label, in order of appearance.
+Result<void> assign_extra_columns(const std::vector<std::pair<std::string, std::size_t>>& extra,
+                                  const std::vector<std::string>& labels, const char* suffix,
+                                  std::vector<std::size_t>& out, std::string_view name) {
+  if (extra.empty()) {
+    return {};
+  }
+  std::map<std::string, std::vector<std::size_t>> markers_by_label;
+  for (std::size_t m = 0; m < labels.size(); ++m) {
+    markers_by_label[labels[m]].push_back(m);
+  }
+  std::map<std::string, std::size_t> used;
+  out.assign(labels.size(), kNone);
+  for (const auto& [label, column] : extra) {
+    const auto found = markers_by_label.find(label);
+    std::size_t& k = used[label];
+    if (found == markers_by_label.end() || k >= found->second.size()) {
+      return io_error(name, at_line(1) + "column " + std::to_string(column + 1) + " " +
+                                detail::quote_field(label + suffix) +
+                                " has no matching _x/_y/_z columns");
+    }
+    out[found->second[k]] = column;
+    ++k;
+  }
+  for (std::size_t m = 0; m < labels.size(); ++m) {
+    if (out[m] == kNone) {
+      return io_error(name, at_line(1) + "marker " + detail::quote_field(labels[m]) + " has no " +
+                                suffix + " column while other markers do");
+    }
+  }
+  return {};
+}
+
+Result<Layout> header_layout(const std::vector<std::string_view>& fields,
+                             std::vector<std::string>& labels, std::string_view name) {
+  Layout layout;
+  layout.column_count = fields.size();
+  std::vector<std::string> titles;
+  titles.reserve(fields.size());
+  for (std::string_view field : fields) {
+    titles.emplace_back(unquote(field));
+  }
+  std::size_t i = 0;
+  if (i < titles.size() && (detail::iequals(titles[i], "frame") || detail::iequals(titles[i], "frame#"))) {
+    layout.frame_column = i++;
+  }
+  if (i < titles.size() && detail::iequals(titles[i], "time")) {
+    layout.time_column = i++;
+  }
+  std::vector<std::pair<std::string, std::size_t>> state_columns;
+  std::vector<std::pair<std::string, std::size_t>> sd_columns;
+  while (i < titles.size()) {
+    const std::string& title = titles[i];
+    if (detail::iends_with(title, "_x")) {
+      const std::string label = title.substr(0, title.size() - 2);
+      if (i + 2 >= titles.size() || !detail::iends_with(titles[i + 1], "_y") ||
+          !detail::iends_with(titles[i + 2], "_z") ||
+          titles[i + 1].substr(0, titles[i + 1].size() - 2) != label ||
+          titles[i + 2].substr(0, titles[i + 2].size() - 2) != label) {
+        return io_error(name, at_line(1) + "column " + std::to_string(i + 1) + " " +
+                                  detail::quote_field(title) + " must be followed by " +
+                                  detail::quote_field(label + "_y") + " and " +
+                                  detail::quote_field(label + "_z"));
+      }
+      labels.push_back(label);
+      layout.xyz.push_back({i, i + 1, i + 2});
+      i += 3;
+    } else if (detail::iends_with(title, "_state")) {
+      state_columns.emplace_back(title.substr(0, title.size() - 6), i++);
+    } else if (detail::iends_with(title, "_sd")) {
+      sd_columns.emplace_back(title.substr(0, title.size() - 3), i++);
+    } else {
+      return io_error(name, at_line(1) + "unexpected column " + std::to_string(i + 1) + " " +
+                                detail::quote_field(title) +
+                                " (expected frame, time, <label>_x/_y/_z, _state or _sd)");
+    }
+  }
+  if (Result<void> r = assign_extra_columns(state_columns, labels, "_state", layout.state, name); !r) {
+    return r.error();
+  }
+  if (Result<void> r = assign_extra_columns(sd_columns, labels, "_sd", layout.sd, name); !r) {
+    return r.error();
+  }
+  return layout;
+}
+
+// Rate from a time column, when it is uniform; 0 otherwise.
+double rate_from_times(const std::vector<double>& times) {
+  if (times.size() < 2) {
+    return 0.0;
+  }
+  const double span = times.back() - times.front();
+  const double step = span / static_cast<double>(times.size() - 1);
+  if (!std::isfinite(step) || step <= 0.0) {
+    return 0.0;
+  }
+  for (std::size_t i = 0; i < times.size(); ++i) {
+    const double expected = times.front() + static_cast<double>(i) * step;
+    if (!std::isfinite(times[i]) || std::abs(times[i] - expected) > 1e-3 * step) {
+      return 0.0;
+    }
+  }
+  const double rate = 1.0 / step;
+  // Times printed with limited digits give a rate a hair off the intended one; snap to a
+  // micro-hertz grid when that is within rounding of it.
+  const double snapped = std::round(rate * 1e6) / 1e6;
+  return std::abs(snapped - rate) <= 1e-9 * rate ? snapped : rate;
+}
+
+Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
+                                  const ReadOptions& options) {
+  if (text.size() >= 3 && text.substr(0, 3) == "\xEF\xBB\xBF") {
+    text.remove_prefix(3);
+  }
+  detail::LineReader lines(text);
+  std::string_view line;
+  bool have_line = false;
+  while (lines.next(line)) {
+    if (!detail::is_blank(line)) {
+      have_line = true;
+      break;
+    }
+  }
+  if (!have_line) {
+    return io_error(name, "empty file");
+  }
+  std::vector<std::string_view> fields;
+  detail::split(line, ',', fields);
+  const bool has_header = !std::all_of(fields.begin(), fields.end(), looks_numeric);
+
+  Trial trial;
+  Layout layout;
+  bool first_row_pending = false;  // the line already read is data (no header)
+  if (has_header) {
+    Result<Layout> parsed = header_layout(fields, trial.labels, name);
+    if (!parsed) {
+      return parsed.error();
+    }
+    layout = std::move(parsed.value());
+  } else {
+    if (fields.size() % 3 != 0) {
+      return io_error(name, at_line(lines.line_number()) + "a CSV without header needs 3 columns "
+                                                         "per marker, found " +
+                                std::to_string(fields.size()));
+    }
+    layout.column_count = fields.size();
+    for (std::size_t m = 0; m < fields.size() / 3; ++m) {
+      trial.labels.push_back("M" + std::to_string(m + 1));
+      layout.xyz.push_back({3 * m, 3 * m + 1, 3 * m + 2});
+    }
+    first_row_pending = true;
+  }
+  const std::size_t markers = trial.labels.size();
+  const bool with_states = !layout.state.empty();
+  const bool with_sd = !layout.sd.empty();
+
+  std::vector<double> values;
+  std::vector<double> sd_values;
+  std::vector<SampleState> states;
+  std::vector<double> times;
+  std::int64_t first_frame = 1;
+  std::size_t rows = 0;
+  while (first_row_pending || lines.next(line)) {
+    first_row_pending = false;
+    if (detail::is_blank(line)) {
+      continue;
+    }
+    const std::size_t line_number = lines.line_number();
+    detail::split(line, ',', fields);
+    while (fields.size() > layout.column_count && detail::is_blank(fields.back())) {
+      fields.pop_back();
+    }
+    if (fields.size() != layout.column_count) {
+      return io_error(name, at_line(line_number) + "expected " +
+                                std::to_string(layout.column_count) + " fields, found " +
+                                std::to_string(fields.size()));
+    }
+    if (layout.frame_column != kNone) {
+      const std::optional<std::int64_t> frame = detail::parse_integer(fields[layout.frame_column]);
+      if (!frame) {
+        return io_error(name, at_line(line_number) + "frame is not an integer: " +
+                                  detail::quote_field(fields[layout.frame_column]));
+      }
+      if (rows == 0) {
+        first_frame = *frame;
+      }
+    }
+    if (layout.time_column != kNone) {
+      const std::optional<double> time = detail::parse_double(fields[layout.time_column]);
+      if (!time) {
+        return io_error(name, at_line(line_number) + "time is not a number: " +
+                                  detail::quote_field(fields[layout.time_column]));
+      }
+      times.push_back(*time);
+    }
+    for (std::size_t m = 0; m < markers; ++m) {
+      double xyz[3];
+      bool missing = false;
+      for (std::size_t axis = 0; axis < 3; ++axis) {
+        const std::size_t column = layout.xyz[m][axis];
+        const CoordinateField kind = detail::parse_coordinate(fields[column], xyz[axis]);
+        if (kind == CoordinateField::invalid) {
+          return io_error(name, at_line(line_number) + "field " + std::to_string(column + 1) +
+                                    " is not a number: " + detail::quote_field(fields[column]));
+        }
+        missing = missing || !std::isfinite(xyz[axis]);
+      }
+      for (double v : xyz) {
+        values.push_back(missing ? std::numeric_limits<double>::quiet_NaN() : v);
+      }
+      if (with_states) {
+        const std::string_view text_state = detail::trim(fields[layout.state[m]]);
+        const std::optional<SampleState> state = parse_state(text_state);
+        if (!state) {
+          return io_error(name, at_line(line_number) + "field " +
+                                    std::to_string(layout.state[m] + 1) +
+                                    " is not a sample state: " + detail::quote_field(text_state));
+        }
+        states.push_back(*state);
+      }
+      if (with_sd) {
+        double sd = 0.0;
+        if (detail::parse_coordinate(fields[layout.sd[m]], sd) == CoordinateField::invalid) {
+          return io_error(name, at_line(line_number) + "field " +
+                                    std::to_string(layout.sd[m] + 1) + " is not a number: " +
+                                    detail::quote_field(fields[layout.sd[m]]));
+        }
+        sd_values.push_back(sd);
+      }
+    }
+    ++rows;
+  }
+
+  const auto frames = static_cast<std::ptrdiff_t>(rows);
+  const auto columns = static_cast<std::ptrdiff_t>(markers);
+  trial.positions.resize(frames, 3 * columns);
+  std::copy(values.begin(), values.end(), trial.positions.data());
+  if (with_states) {
+    trial.states = std::move(states);
+  }
+  if (with_sd) {
+    trial.sd.resize(frames, columns);
+    std::copy(sd_values.begin(), sd_values.end(), trial.sd.data());
+  }
+  trial.first_frame = first_frame;
+  trial.rate_hz = rate_from_times(times);
+  if (trial.rate_hz == 0.0) {
+    trial.rate_hz = options.fallback_rate_hz;
+  }
+  trial.units = options.fallback_units;
+  if (!has_header) {
+    trial.source_format = "CSV without header (3 columns per marker)";
+  } else if (layout.time_column != kNone && trial.rate_hz == 0.0 && rows >= 2) {
+    trial.source_format = "CSV with header (time column not uniform)";
+  } else {
+    trial.source_format = "CSV with header";
+  }
+  return trial;
+}
+
+}  // namespace
+
+Result<Trial> parse_csv(std::string_view text, std::string_view source_name,
+                        const ReadOptions& options) {
+  try {
+    return parse_csv_unchecked(text, source_name, options);
+  } catch (const std::bad_alloc&) {
+    return io_error(source_name, "out of memory while reading the CSV data");
+  } catch (const std::exception& e) {
+    return io_error(source_name, std::string("unexpected error: ") + e.what());
+  } catch (...) {
+    return io_error(source_name, "unexpected error");
+  }
+}
+
+Result<Trial> read_csv(const std::filesystem::path& path, const ReadOptions& options) {
+  Result<std::string> text = detail::read_file_text(path);
+  if (!text) {
+    return text.error();
+  }
+  return parse_csv(text.value(), path.string(), options);
+}
+
+namespace {
+
+Result<std::string> encode_csv_unchecked(const Trial& trial, std::string_view name) {
+  if (const std::optional<std::string> problem = shape_problem(trial)) {
+    return io_error(name, "cannot write CSV: " + *problem);
+  }
+  if (!std::isfinite(trial.rate_hz) || trial.rate_hz < 0.0) {
+    return io_error(name, "cannot write CSV: invalid rate");
+  }
+  for (const std::string& label : trial.labels) {
+    if (label.empty() || label.find_first_of(",\"\r\n") != std::string::npos ||
+        detail::trim(label) != label) {
+      return io_error(name, "cannot write CSV: label " + detail::quote_field(label) +
+                                " is empty, padded, or contains a comma, quote or line break");
+    }
+  }
+  const std::ptrdiff_t frames = trial.positions.rows();
+  const std::ptrdiff_t markers = trial.marker_count();
+  const bool with_time = trial.rate_hz > 0.0;
+  const bool with_states = !trial.states.empty();
+  const bool with_sd = trial.sd.size() != 0;
+
+  std::string out;
+  out.reserve(static_cast<std::size_t>(frames * (markers * (3 * 12 + 20) + 24)) + 256);
+  out += with_time ? "frame,time" : "frame";
+  for (const std::string& label : trial.labels) {
+    out += ',' + label + "_x," + label + "_y," + label + "_z";
+  }
+  if (with_states) {
+    for (const std::string& label : trial.labels) {
+      out += ',' + label + "_state";
+    }
+  }
+  if (with_sd) {
+    for (const std::string& label : trial.labels) {
+      out += ',' + label + "_sd";
+    }
+  }
+  out += '\n';
+  for (std::ptrdiff_t f = 0; f < frames; ++f) {
+    detail::append_integer(out, trial.first_frame + f);
+    if (with_time) {
+      out += ',';
+      detail::append_double(out, static_cast<double>(f) / trial.rate_hz);
+    }
+    for (std::ptrdiff_t m = 0; m < markers; ++m) {
+      const bool present = engine::marker_observed(trial.positions, f, m);
+      for (int axis = 0; axis < 3; ++axis) {
+        out += ',';
+        detail::append_double(out, present ? trial.positions(f, 3 * m + axis)
+                                           : std::numeric_limits<double>::quiet_NaN());
+      }
+    }
+    if (with_states) {
+      for (std::ptrdiff_t m = 0; m < markers; ++m) {
+        out += ',';
+        out += engine::to_string(trial.states[static_cast<std::size_t>(f * markers + m)]);
+      }
+    }
+    if (with_sd) {
+      for (std::ptrdiff_t m = 0; m < markers; ++m) {
+        out += ',';
+        detail::append_double(out, trial.sd(f, m));
+      }
+    }
+    out += '\n';
+  }
+  return out;
+}
+
+}  // namespace
+
+Result<std::string> encode_csv(const Trial& trial, std::string_view source_name) {
+  try {
+    return encode_csv_unchecked(trial, source_name);
+  } catch (const std::bad_alloc&) {
+    return io_error(source_name, "out of memory while encoding CSV");
+  } catch (const std::exception& e) {
+    return io_error(source_name, std::string("unexpected error: ") + e.what());
+  }
+}
+
+Result<void> write_csv(const std::filesystem::path& path, const Trial& trial) {
+  Result<std::string> text = encode_csv(trial, path.string());
+  if (!text) {
+    return text.error();
+  }
+  return detail::write_file(path, text.value());
+}
+
+}  // namespace markerfill::formats

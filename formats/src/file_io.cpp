@@ -1,0 +1,112 @@
+#include "file_io.hpp"
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <new>
+#include <system_error>
+
+namespace markerfill::formats::detail {
+
+namespace {
+
+struct FileCloser {
+  void operator()(std::FILE* file) const { std::fclose(file); }
+};
+using FilePtr = std::unique_ptr<std::FILE, FileCloser>;
+
+std::string errno_text(int error) { return std::strerror(error); }
+
+// Reads the whole file into `out` (vector<uint8_t> or string).
+template <class Buffer>
+Result<void> read_into(const std::filesystem::path& path, Buffer& out) {
+  const std::string name = path.string();
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    return io_error(name, "is a directory, not a file");
+  }
+  errno = 0;
+  FilePtr file(std::fopen(name.c_str(), "rb"));
+  if (!file) {
+    return io_error(name, "cannot open for reading: " + errno_text(errno));
+  }
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  if (!ec && size > kMaxFileBytes) {
+    return io_error(name, "file is too large (" + std::to_string(size) + " bytes)");
+  }
+  try {
+    out.clear();
+    if (!ec) {
+      out.reserve(static_cast<std::size_t>(size));
+    }
+    char chunk[1 << 16];
+    while (true) {
+      const std::size_t got = std::fread(chunk, 1, sizeof chunk, file.get());
+      if (got > 0) {
+        if (out.size() + got > kMaxFileBytes) {
+          return io_error(name, "file is too large");
+        }
+        out.insert(out.end(), chunk, chunk + got);
+      }
+      if (got < sizeof chunk) {
+        if (std::ferror(file.get()) != 0) {
+          return io_error(name, "read error: " + errno_text(errno));
+        }
+        break;
+      }
+    }
+  } catch (const std::bad_alloc&) {
+    return io_error(name, "out of memory while reading the file");
+  }
+  return {};
+}
+
+}  // namespace
+
+Result<std::vector<std::uint8_t>> read_file_bytes(const std::filesystem::path& path) {
+  std::vector<std::uint8_t> bytes;
+  Result<void> status = read_into(path, bytes);
+  if (!status) {
+    return status.error();
+  }
+  return bytes;
+}
+
+Result<std::string> read_file_text(const std::filesystem::path& path) {
+  std::string text;
+  Result<void> status = read_into(path, text);
+  if (!status) {
+    return status.error();
+  }
+  return text;
+}
+
+Result<void> write_file(const std::filesystem::path& path, std::string_view bytes) {
+  const std::string name = path.string();
+  const std::string partial = name + ".partial";
+  {
+    errno = 0;
+    FilePtr file(std::fopen(partial.c_str(), "wb"));
+    if (!file) {
+      return io_error(name, "cannot open " + partial + " for writing: " + errno_text(errno));
+    }
+    const std::size_t written = std::fwrite(bytes.data(), 1, bytes.size(), file.get());
+    const int write_errno = errno;
+    const bool flushed = std::fflush(file.get()) == 0;
+    const int close_result = std::fclose(file.release());
+    if (written != bytes.size() || !flushed || close_result != 0) {
+      std::remove(partial.c_str());
+      return io_error(name, "write failed: " + errno_text(write_errno != 0 ? write_errno : errno));
+    }
+  }
+  std::error_code ec;
+  std::filesystem::rename(partial, path, ec);
+  if (ec) {
+    std::remove(partial.c_str());
+    return io_error(name, "cannot move " + partial + " into place: " + ec.message());
+  }
+  return {};
+}
+
+}  // namespace markerfill::formats::detail

@@ -1,0 +1,25 @@
+#pragma once
+
+// Whole-file reads and writes for the format readers / writers. Internal to markerfill_formats.
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "markerfill/formats/result.hpp"
+
+namespace markerfill::formats::detail {
+
+// Files larger than this are refused before anything is allocated.
+inline constexpr std::uintmax_t kMaxFileBytes = std::uintmax_t{4} << 30;
+
+Result<std::vector<std::uint8_t>> read_file_bytes(const std::filesystem::path& path);
+Result<std::string> read_file_text(const std::filesystem::path& path);
+
+// Writes to "<path>.partial" and renames it over `path`, so a failed write never leaves a
+// half-written file under the requested name.
+Result<void> write_file(const std::filesystem::path& path, std::string_view bytes);
+
+}  // namespace markerfill::formats::detail

@@ -1,0 +1,87 @@
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <utility>
+#include <variant>
+
+namespace markerfill::protocol {
+
+// Why a byte sequence is not a valid message. Decoders return these; they never throw.
+enum class DecodeError : std::uint8_t {
+  too_short,              // shorter than the fixed header, or than the type's fixed body
+  bad_magic,              // does not start with "MKFL"
+  unsupported_version,    // protocol version other than protocol_version
+  unknown_type,           // message type byte is not a known MessageType
+  bad_flags,              // a flag bit that is reserved, or not defined for this type, is set
+  bad_length,             // header total length disagrees with the buffer size or the name
+  bad_name,               // stream name empty (where required), longer than 64, or bad charset
+  bad_padding,            // an alignment padding byte is not zero
+  marker_count_mismatch,  // marker count disagrees with the total length
+  bad_state,              // a per-marker state byte is not a known MarkerState
+  bad_json,               // JSON body does not parse, is too deeply nested, or is not an object
+  bad_field,              // JSON body parses but a field is missing, mistyped or out of range
+  too_large,              // buffer or declared length exceeds DecodeOptions::max_message_bytes
+  unexpected_type,        // a valid message, but not of the type the caller asked for
+};
+
+const char* to_string(DecodeError error);
+
+// Why a message could not be encoded. Encoders return these; they never throw.
+enum class EncodeError : std::uint8_t {
+  bad_name,       // stream name empty (where required), longer than 64, or bad charset
+  size_mismatch,  // positions / states / sd lengths disagree with each other
+  bad_state,      // a state value outside MarkerState
+  bad_field,      // a metadata/status/control field is out of range or not valid UTF-8
+  too_large,      // the encoded message would exceed EncodeOptions::max_message_bytes
+};
+
+const char* to_string(EncodeError error);
+
+// Success, or one typed error.
+template <typename E>
+class [[nodiscard]] Status {
+ public:
+  Status() = default;
+  Status(E error) : error_(error) {}  // NOLINT(google-explicit-constructor): `return E::x;`
+
+  [[nodiscard]] bool ok() const { return !error_.has_value(); }
+  explicit operator bool() const { return ok(); }
+  // Precondition: !ok().
+  [[nodiscard]] E error() const { return *error_; }
+
+  friend bool operator==(const Status&, const Status&) = default;
+
+ private:
+  std::optional<E> error_;
+};
+
+using DecodeStatus = Status<DecodeError>;
+using EncodeStatus = Status<EncodeError>;
+
+// A decoded value, or the DecodeError that prevented decoding it.
+template <typename T>
+class [[nodiscard]] DecodeResult {
+ public:
+  DecodeResult(T value) : storage_(std::move(value)) {}    // NOLINT(google-explicit-constructor)
+  DecodeResult(DecodeError error) : storage_(error) {}     // NOLINT(google-explicit-constructor)
+
+  [[nodiscard]] bool ok() const { return std::holds_alternative<T>(storage_); }
+  explicit operator bool() const { return ok(); }
+
+  // Preconditions: ok() for value(), !ok() for error().
+  [[nodiscard]] const T& value() const& { return std::get<T>(storage_); }
+  [[nodiscard]] T& value() & { return std::get<T>(storage_); }
+  [[nodiscard]] T&& value() && { return std::get<T>(std::move(storage_)); }
+  [[nodiscard]] DecodeError error() const { return std::get<DecodeError>(storage_); }
+
+  [[nodiscard]] const T& operator*() const& { return value(); }
+  [[nodiscard]] T& operator*() & { return value(); }
+  [[nodiscard]] const T* operator->() const { return &value(); }
+  [[nodiscard]] T* operator->() { return &value(); }
+
+ private:
+  std::variant<T, DecodeError> storage_;
+};
+
+}  // namespace markerfill::protocol

@@ -1,0 +1,95 @@
+#include "markerfill/engine/fixed_lag_smoother.hpp"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "markerfill/engine/rts_smoother.hpp"
+#include "synthetic.hpp"
+
+namespace markerfill::engine {
+namespace {
+
+struct Problem {
+  std::shared_ptr<const SubspaceModel> model;
+  std::vector<FilterStep> steps;
+};
+
+Problem make_problem(unsigned seed, Eigen::Index T, Eigen::Index markers) {
+  FrameMatrix y = testing::low_rank_motion(T, markers, 3, 1.0, seed);
+  ModelOptions options;
+  options.rank = 3;
+  Problem p;
+  p.model = std::make_shared<const SubspaceModel>(*fit_subspace(y, options));
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<Eigen::Index> pick(0, markers - 1);
+  for (int g = 0; g < 4; ++g) testing::punch_gap(y, pick(rng), pick(rng) * T / markers, T / 6);
+  SubspaceKalmanFilter filter(p.model);
+  for (Eigen::Index t = 0; t < T; ++t) p.steps.push_back(filter.step(y.row(t).transpose()));
+  return p;
+}
+
+// Law: a lag at least as long as the trial gives the offline RTS estimate for the first frame,
+// and, draining the window, for every frame; over seeds and sizes.
+TEST(FixedLagSmoother, LongLagEqualsOfflineRts) {
+  for (unsigned seed = 1; seed <= 5; ++seed) {
+    const Eigen::Index T = 40 + 10 * seed;
+    const Problem p = make_problem(seed, T, 5 + seed % 3);
+    std::vector<std::uint8_t> want(static_cast<std::size_t>(T), 1);
+    const SmoothedTrial rts = rts_smooth(p.steps, want);
+    FixedLagSmoother smoother(T - 1);
+    for (const FilterStep& s : p.steps) smoother.push(s);
+    ASSERT_TRUE(smoother.ready());
+    const Matrix U = Matrix::Identity(3, 3);
+    for (Eigen::Index t = 0; t < T; ++t) {
+      const Vector x = smoother.oldest_state();
+      const Vector& ref = rts.x[static_cast<std::size_t>(t)];
+      ASSERT_LE((x - ref).norm(), 1e-9 * (1.0 + ref.norm())) << "seed " << seed << " t " << t;
+      const Vector v = smoother.oldest_variance(U);
+      const Vector ref_v = rts.P[static_cast<std::size_t>(t)].diagonal();
+      ASSERT_LE((v - ref_v).norm(), 1e-9 * (1.0 + ref_v.norm())) << "seed " << seed << " t " << t;
+      smoother.pop();
+    }
+    EXPECT_TRUE(smoother.empty());
+  }
+}
+
+// Law: lag 0 returns the forward filter estimate.
+TEST(FixedLagSmoother, ZeroLagEqualsForwardFilter) {
+  const Problem p = make_problem(3, 60, 6);
+  FixedLagSmoother smoother(0);
+  const Matrix U = Matrix::Identity(3, 3);
+  for (const FilterStep& s : p.steps) {
+    smoother.push(s);
+    ASSERT_TRUE(smoother.ready());
+    EXPECT_EQ(smoother.oldest_state(), s.x_post);
+    EXPECT_TRUE(smoother.oldest_variance(U).isApprox(s.matrices->P_post.diagonal()));
+    smoother.pop();
+  }
+}
+
+// Law: for an intermediate lag L, the output equals RTS run over frames 0..t+L only.
+TEST(FixedLagSmoother, IntermediateLagEqualsTruncatedRts) {
+  const Problem p = make_problem(8, 80, 6);
+  const Eigen::Index L = 7;
+  FixedLagSmoother smoother(L);
+  std::size_t next_out = 0;
+  for (std::size_t t = 0; t < p.steps.size(); ++t) {
+    smoother.push(p.steps[t]);
+    if (!smoother.ready()) continue;
+    const std::vector<FilterStep> prefix(p.steps.begin(), p.steps.begin() + static_cast<std::ptrdiff_t>(t + 1));
+    std::vector<std::uint8_t> want(prefix.size(), 0);
+    want[next_out] = 1;
+    const SmoothedTrial rts = rts_smooth(prefix, want);
+    EXPECT_LE((smoother.oldest_state() - rts.x[next_out]).norm(), 1e-9 * (1 + rts.x[next_out].norm()));
+    const Matrix U = p.model->basis.topRows(6).transpose();
+    const Vector v = smoother.oldest_variance(U);
+    const Vector ref = (U.transpose() * rts.P[next_out] * U).diagonal();
+    EXPECT_LE((v - ref).norm(), 1e-9 * (1 + ref.norm()));
+    smoother.pop();
+    ++next_out;
+  }
+}
+
+}  // namespace
+}  // namespace markerfill::engine

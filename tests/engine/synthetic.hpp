@@ -1,0 +1,53 @@
+#pragma once
+
+#include <cmath>
+#include <random>
+
+#include "markerfill/engine/types.hpp"
+
+namespace markerfill::engine::testing {
+
+// Low-rank marker motion: y_t = mean + A z_t + noise, z_t smooth (sums of sinusoids), so the
+// true subspace has dimension `rank` and frame-to-frame motion is slow next to the spread.
+inline FrameMatrix low_rank_motion(Eigen::Index frames, Eigen::Index markers, Eigen::Index rank,
+                                   double noise_sd, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  const Eigen::Index D = 3 * markers;
+  Matrix A(D, rank);
+  for (Eigen::Index i = 0; i < D; ++i) {
+    for (Eigen::Index j = 0; j < rank; ++j) A(i, j) = 50.0 * normal(rng);
+  }
+  Vector mean(D);
+  for (Eigen::Index i = 0; i < D; ++i) mean(i) = 500.0 * normal(rng);
+  Matrix freq(rank, 3);
+  Matrix phase(rank, 3);
+  for (Eigen::Index j = 0; j < rank; ++j) {
+    for (int h = 0; h < 3; ++h) {
+      freq(j, h) = 0.002 + 0.02 * uniform(rng);
+      phase(j, h) = 6.28318 * uniform(rng);
+    }
+  }
+  FrameMatrix y(frames, D);
+  for (Eigen::Index t = 0; t < frames; ++t) {
+    Vector z(rank);
+    for (Eigen::Index j = 0; j < rank; ++j) {
+      z(j) = 0.0;
+      for (int h = 0; h < 3; ++h) z(j) += std::sin(6.28318 * freq(j, h) * static_cast<double>(t) + phase(j, h));
+    }
+    Vector row = mean + A * z;
+    for (Eigen::Index i = 0; i < D; ++i) row(i) += noise_sd * normal(rng);
+    y.row(t) = row.transpose();
+  }
+  return y;
+}
+
+// Hides marker `marker` for frames [start, start + length).
+inline void punch_gap(FrameMatrix& y, Eigen::Index marker, Eigen::Index start, Eigen::Index length) {
+  for (Eigen::Index t = start; t < start + length && t < y.rows(); ++t) {
+    y.row(t).segment(3 * marker, 3).setConstant(std::nan(""));
+  }
+}
+
+}  // namespace markerfill::engine::testing
