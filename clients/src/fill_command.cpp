@@ -112,7 +112,11 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
   engine::OutputOptions output;
   output.keep_observed = !args.model_estimate;
   if (!args.lag_frames) {
-    return engine::fill_offline(frames_mm, engine::FillOptions{model, output}, &report);
+    engine::FillOptions options;
+    options.model = model;
+    options.output = output;
+    if (args.rank || args.tol) options.tolerance_candidates.clear();
+    return engine::fill_offline(frames_mm, options, &report);
   }
   engine::StreamingOptions options;
   options.lag_frames = *args.lag_frames;

@@ -25,8 +25,20 @@ FillResult pass_through(const FrameMatrix& frames) {
   return result;
 }
 
+FillOptions FillOptions::published() {
+  FillOptions o;
+  o.model.training = TrainingFrames::complete_only;
+  o.model.process_noise = ProcessNoise::diff_std;
+  o.model.tol = 0.0025;
+  o.model.sigma_r = 1e-3;
+  o.refine = false;
+  o.tolerance_candidates.clear();
+  return o;
+}
+
 FillResult fill_with_model(const FrameMatrix& frames, std::shared_ptr<const SubspaceModel> model,
-                           const OutputOptions& options, FillReport* report) {
+                           const OutputOptions& options, FillReport* report,
+                           FrameMatrix* model_estimate) {
   const Eigen::Index T = frames.rows();
   const Eigen::Index N = frames.cols() / 3;
   SubspaceKalmanFilter filter(model);
@@ -44,6 +56,12 @@ FillResult fill_with_model(const FrameMatrix& frames, std::shared_ptr<const Subs
     for (std::uint8_t n : needs[ts]) want_covariance[ts] = want_covariance[ts] || n != 0;
   }
   const SmoothedTrial smoothed = rts_smooth(steps, want_covariance);
+  if (model_estimate != nullptr) {
+    model_estimate->resize(T, 3 * N);
+    for (Eigen::Index t = 0; t < T; ++t) {
+      model_estimate->row(t) = (model->mean + model->basis * smoothed.x[static_cast<std::size_t>(t)]).transpose();
+    }
+  }
 
   FillResult result;
   result.positions.resize(T, 3 * N);
@@ -77,7 +95,13 @@ FillResult fill_with_model(const FrameMatrix& frames, std::shared_ptr<const Subs
 }
 
 FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, FillReport* report) {
-  std::optional<SubspaceModel> model = fit_subspace(frames, options.model);
+  ModelOptions model_options = options.model;
+  // Validation blocks of ~1/20 of the trial (at least 10 frames) keep train and test apart in time.
+  const Eigen::Index block = std::max<Eigen::Index>(10, frames.rows() / 20);
+  if (!options.tolerance_candidates.empty() && !model_options.rank) {
+    model_options.tol = select_tolerance(frames, model_options, options.tolerance_candidates, block);
+  }
+  std::optional<SubspaceModel> model = fit_subspace(frames, model_options);
   if (!model) {
     FillResult result = pass_through(frames);
     if (report != nullptr) {
@@ -86,8 +110,18 @@ FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, F
     }
     return result;
   }
-  return fill_with_model(frames, std::make_shared<const SubspaceModel>(std::move(*model)),
-                         options.output, report);
+  std::shared_ptr<const SubspaceModel> shared = std::make_shared<const SubspaceModel>(std::move(*model));
+  if (!options.refine) {
+    FillResult result = fill_with_model(frames, shared, options.output, report);
+    if (report != nullptr) report->tolerance = model_options.tol;
+    return result;
+  }
+  FrameMatrix estimate;
+  FillResult result = fill_with_model(frames, shared, options.output, report, &estimate);
+  const Vector model_error = held_out_marker_error(frames, model_options, block);
+  refine_gaps(frames, estimate, model_error, result.states, options.refinement, result.positions);
+  if (report != nullptr) report->tolerance = model_options.tol;
+  return result;
 }
 
 }  // namespace markerfill::engine

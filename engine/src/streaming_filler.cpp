@@ -4,11 +4,53 @@
 
 namespace markerfill::engine {
 
-StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions options)
+StreamingOptions streaming_defaults(double rate_hz, double lag_s) {
+  const double rate = rate_hz > 0.0 ? rate_hz : 120.0;
+  StreamingOptions options;
+  options.warmup_frames = std::max<Eigen::Index>(1, std::lround(2.0 * rate));
+  options.lag_frames = std::max<Eigen::Index>(0, std::lround(lag_s * rate));
+  options.refit_interval_frames = std::max<Eigen::Index>(1, std::lround(0.25 * rate));
+  options.refit_delay_frames = std::max<Eigen::Index>(0, std::lround(0.1 * rate));
+  return options;
+}
+
+StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions options,
+                                 RefitLauncher launcher)
     : coordinate_count_(coordinate_count),
       options_(std::move(options)),
-      smoother_(options_.lag_frames) {
+      smoother_(options_.lag_frames),
+      launcher_(std::move(launcher)),
+      stats_(options_.refit_interval_frames > 0 ? coordinate_count : 0) {
   if (options_.warmup_frames < 1) options_.warmup_frames = 1;
+  if (!launcher_) {
+    launcher_ = [](std::function<std::optional<SubspaceModel>()> fit) {
+      return std::async(std::launch::deferred, std::move(fit));
+    };
+  }
+}
+
+void StreamingFiller::schedule_refit(std::int64_t index) {
+  // Copying the statistics is O(D²); the fit (an eigen-decomposition, O(D³)) runs wherever the
+  // launcher puts it.
+  std::shared_ptr<const TrainingStats> snapshot = std::make_shared<const TrainingStats>(stats_);
+  ModelOptions options = options_.model;
+  refit_ = launcher_([snapshot, options]() { return fit_subspace(*snapshot, options); });
+  swap_at_ = index + options_.refit_delay_frames;
+}
+
+void StreamingFiller::install_model(SubspaceModel model) {
+  model.version = ++model_versions_;
+  model_ = std::make_shared<const SubspaceModel>(std::move(model));
+  filter_.emplace(model_);
+  // Re-filter the frames still in the smoothing window with the new model, so the window
+  // holds steps of one model only.
+  smoother_.clear();
+  for (Pending& p : pending_) {
+    p.mask = observation_mask(*model_, p.frame);
+    FilterStep step = filter_->step(p.frame, p.mask);
+    p.coasted = step.coasted;
+    smoother_.push(std::move(step));
+  }
 }
 
 StreamFrame StreamingFiller::pass_through_frame(std::int64_t index, const Vector& frame,
@@ -35,6 +77,17 @@ StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
                                   std::vector<StreamFrame>& smoothed) {
   const std::int64_t index = pushed_++;
   const Vector y = frame;
+  if (options_.refit_interval_frames > 0) {
+    if (refit_.valid() && index >= swap_at_) {
+      std::optional<SubspaceModel> fitted = refit_.get();
+      if (fitted && model_) install_model(std::move(*fitted));
+    }
+    stats_.add(y);
+    if (model_ && !refit_.valid() && index >= next_refit_at_) {
+      schedule_refit(index);
+      next_refit_at_ = index + options_.refit_interval_frames;
+    }
+  }
   if (!model_) {
     if (warmup_.empty()) warmup_first_index_ = index;
     warmup_.push_back(y);
@@ -64,6 +117,7 @@ void StreamingFiller::start_model(std::vector<StreamFrame>& smoothed) {
   fitted->version = ++model_versions_;
   model_ = std::make_shared<const SubspaceModel>(std::move(*fitted));
   filter_.emplace(model_);
+  next_refit_at_ = pushed_ + options_.refit_interval_frames;
   std::vector<Vector> held = std::move(warmup_);
   warmup_.clear();
   for (Eigen::Index t = 0; t < T; ++t) {

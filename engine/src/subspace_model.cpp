@@ -127,7 +127,7 @@ Eigen::Index rank_for_tolerance(const Vector& singular_values_descending, double
 
 std::optional<SubspaceModel> fit_subspace(const TrainingStats& stats, const ModelOptions& options) {
   const Eigen::Index D = stats.coordinate_count();
-  const Matrix& n = stats.pair_counts();
+  const Matrix n = stats.pair_counts();
   const std::int64_t complete = stats.complete_frame_count();
   const Vector& shift = stats.shift();
   const Vector spread = diff_spread_from(stats, options.process_noise);
@@ -147,8 +147,8 @@ std::optional<SubspaceModel> fit_subspace(const TrainingStats& stats, const Mode
   if (std::none_of(active.begin(), active.end(), [](std::uint8_t a) { return a != 0; })) {
     return std::nullopt;
   }
-  const Matrix& s1 = stats.pair_sums();
-  const Matrix& s2 = stats.pair_products();
+  const Matrix s1 = stats.pair_sums();
+  const Matrix s2 = stats.pair_products();
   Vector centred_mean = Vector::Zero(D);
   for (Eigen::Index i = 0; i < D; ++i) {
     if (counts(i) > 0) centred_mean(i) = s1(i, i) / counts(i);

@@ -47,8 +47,9 @@ void TrainingStats::add(const Eigen::Ref<const Vector>& frame) {
     complete_block_.row(complete_rows_) = block_values_.row(block_rows_);
     ++complete_rows_;
     ++complete_count_;
+  } else {
+    ++block_rows_;
   }
-  ++block_rows_;
   ++frame_count_;
   if (block_rows_ == block_frames_ || complete_rows_ == block_frames_) fold_block();
 }
@@ -70,17 +71,21 @@ void TrainingStats::fold_block() const {
   }
 }
 
-const Matrix& TrainingStats::pair_counts() const {
+Matrix TrainingStats::pair_counts() const {
   fold_block();
-  return pair_counts_;
+  Matrix n = pair_counts_;
+  n.array() += static_cast<double>(complete_count_);
+  return n;
 }
-const Matrix& TrainingStats::pair_sums() const {
+Matrix TrainingStats::pair_sums() const {
   fold_block();
-  return pair_sums_;
+  Matrix s = pair_sums_;
+  s.colwise() += complete_sum_;
+  return s;
 }
-const Matrix& TrainingStats::pair_products() const {
+Matrix TrainingStats::pair_products() const {
   fold_block();
-  return pair_products_;
+  return pair_products_ + complete_products_;
 }
 const Vector& TrainingStats::complete_sum() const {
   fold_block();

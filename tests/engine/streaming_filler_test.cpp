@@ -36,7 +36,12 @@ TEST(StreamingFiller, WholeTrialWarmupAndLongLagEqualsOffline) {
     options.warmup_frames = y.rows();
     options.lag_frames = y.rows();
     const std::vector<StreamFrame> smoothed = run(y, options);
-    const FillResult offline = fill_offline(y, FillOptions{options.model, options.output});
+    FillOptions fill_options;
+    fill_options.model = options.model;
+    fill_options.output = options.output;
+    fill_options.refine = false;
+    fill_options.tolerance_candidates.clear();
+    const FillResult offline = fill_offline(y, fill_options);
     ASSERT_EQ(static_cast<Eigen::Index>(smoothed.size()), y.rows());
     for (Eigen::Index t = 0; t < y.rows(); ++t) {
       const StreamFrame& f = smoothed[static_cast<std::size_t>(t)];

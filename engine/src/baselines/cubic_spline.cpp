@@ -29,46 +29,42 @@ std::vector<double> spline_second_derivatives(const std::vector<double>& x,
     return second;
   }
 
-  std::vector<double> h(n - 1);
-  std::vector<double> d(n - 1);
+  // One buffer holding h, d (n - 1 each) and the four tridiagonal rows (n - 2 each).
+  const std::size_t m = n - 2;
+  std::vector<double> buffer(2 * (n - 1) + 4 * m);
+  double* const h = buffer.data();
+  double* const d = h + (n - 1);
+  double* const lower = d + (n - 1);
+  double* const diag = lower + m;
+  double* const upper = diag + m;
+  double* const rhs = upper + m;
   for (std::size_t i = 0; i + 1 < n; ++i) {
     h[i] = x[i + 1] - x[i];
     d[i] = (y[i + 1] - y[i]) / h[i];
   }
 
   // Unknowns M_1 .. M_{n-2}; row k of the system is the equation for knot k + 1.
-  const std::size_t m = n - 2;
-  std::vector<double> lower(m, 0.0);
-  std::vector<double> diag(m, 0.0);
-  std::vector<double> upper(m, 0.0);
-  std::vector<double> rhs(m, 0.0);
   for (std::size_t k = 0; k < m; ++k) {
-    const std::size_t i = k + 1;
-    lower[k] = h[i - 1];
-    diag[k] = 2.0 * (h[i - 1] + h[i]);
-    upper[k] = h[i];
-    rhs[k] = 6.0 * (d[i] - d[i - 1]);
+    lower[k] = h[k];
+    diag[k] = 2.0 * (h[k] + h[k + 1]);
+    upper[k] = h[k + 1];
+    rhs[k] = 6.0 * (d[k + 1] - d[k]);
   }
-  // Left end: M_0 = ((h0 + h1) M_1 - h0 M_2) / h1, substituted into row 0 and scaled by h1.
-  {
-    const double h0 = h[0];
-    const double h1 = h[1];
-    diag[0] = (h0 + h1) * (h0 + 2.0 * h1);
-    upper[0] = (h1 - h0) * (h1 + h0);
-    rhs[0] *= h1;
-    lower[0] = 0.0;
-  }
-  // Right end: M_{n-1} = ((a + b) M_{n-2} - b M_{n-3}) / a with a = h_{n-3}, b = h_{n-2}.
-  {
-    const double a = h[n - 3];
-    const double b = h[n - 2];
-    lower[m - 1] = (a - b) * (a + b);
-    diag[m - 1] = (a + b) * (2.0 * a + b);
-    rhs[m - 1] *= a;
-    upper[m - 1] = 0.0;
-  }
+  // Left end: M_0 = ((h0 + h1) M_1 - h0 M_2) / h1, substituted into row 0 and scaled by h1
+  // (lower[0] then multiplies nothing). Right end: M_{n-1} = ((a + b) M_{n-2} - b M_{n-3}) / a
+  // with a = h_{n-3}, b = h_{n-2}, substituted into row m - 1 and scaled by a.
+  const double h0 = h[0];
+  const double h1 = h[1];
+  const double a = h[n - 3];
+  const double b = h[n - 2];
+  diag[0] = (h0 + h1) * (h0 + 2.0 * h1);
+  upper[0] = (h1 - h0) * (h1 + h0);
+  rhs[0] *= h1;
+  lower[m - 1] = (a - b) * (a + b);
+  diag[m - 1] = (a + b) * (2.0 * a + b);
+  rhs[m - 1] *= a;
 
-  // Thomas algorithm: forward elimination, back substitution.
+  // Thomas algorithm: forward elimination, back substitution into second[1 .. n-2].
   for (std::size_t k = 1; k < m; ++k) {
     const double factor = lower[k] / diag[k - 1];
     diag[k] -= factor * upper[k - 1];
@@ -78,13 +74,8 @@ std::vector<double> spline_second_derivatives(const std::vector<double>& x,
   for (std::size_t k = m - 1; k-- > 0;) {
     second[k + 1] = (rhs[k] - upper[k] * second[k + 2]) / diag[k];
   }
-
-  second[0] = ((h[0] + h[1]) * second[1] - h[0] * second[2]) / h[1];
-  {
-    const double a = h[n - 3];
-    const double b = h[n - 2];
-    second[n - 1] = ((a + b) * second[n - 2] - b * second[n - 3]) / a;
-  }
+  second.front() = ((h0 + h1) * second[1] - h0 * second[2]) / h1;
+  second.back() = ((a + b) * second[n - 2] - b * second[n - 3]) / a;
   return second;
 }
 

@@ -19,6 +19,11 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 bool positive_finite(double value) { return std::isfinite(value) && value > 0.0; }
 
+// Smallest q used, so that Q stays positive definite and the smoother's (P-)^-1 well defined.
+double acceleration_psd_floor(double dt_s, double measurement_variance) {
+  return 1e-9 * measurement_variance / (dt_s * dt_s * dt_s);
+}
+
 // Discretised white-noise-acceleration model (Bar-Shalom, Li & Kirubarajan 2001, "Estimation
 // with Applications to Tracking and Navigation", sec. 6.2.2):
 //   F = [1 dt; 0 1],  Q = q [dt^3/3  dt^2/2; dt^2/2  dt].
@@ -64,15 +69,12 @@ struct AxisWork {
 };
 
 // RMS velocity between consecutive observed samples, in length unit / s.
-double rms_knot_velocity(const std::vector<double>& y, const std::vector<std::ptrdiff_t>& knots,
-                         double dt_s) {
+double rms_knot_velocity(const Vector& y, const std::vector<std::ptrdiff_t>& knots, double dt_s) {
   double sum_squared = 0.0;
   std::size_t count = 0;
   for (std::size_t i = 0; i + 1 < knots.size(); ++i) {
     const double elapsed_s = static_cast<double>(knots[i + 1] - knots[i]) * dt_s;
-    const double velocity =
-        (y[static_cast<std::size_t>(knots[i + 1])] - y[static_cast<std::size_t>(knots[i])]) /
-        elapsed_s;
+    const double velocity = (y(knots[i + 1]) - y(knots[i])) / elapsed_s;
     sum_squared += velocity * velocity;
     ++count;
   }
@@ -80,23 +82,23 @@ double rms_knot_velocity(const std::vector<double>& y, const std::vector<std::pt
 }
 
 // Kalman filter + RTS smoother for one coordinate; y is indexed by frame and read at knots only.
-// Filter (Kalman 1960; Bar-Shalom et al. sec. 5.2.4, scalar measurement H = [1 0]):
+// Filter (Kalman 1960; Bar-Shalom et al. 2001 ch. 5, scalar measurement H = [1 0]):
 //   m- = F m,  P- = F P F^T + Q,  S = P-_00 + r,  K = P- H^T / S,
 //   m = m- + K (y - m-_0),  P = P- - K S K^T.
 // Smoother (Rauch, Tung & Striebel 1965; Särkkä 2013, "Bayesian Filtering and Smoothing",
-// Theorem 8.2):
+// sec. 8.2):
 //   G_k = P_k F^T (P-_{k+1})^-1,  ms_k = m_k + G_k (ms_{k+1} - m-_{k+1}),
-//   Ps_k = P_k + G_k (Ps_{k+1} - P-_{k+1}) G_k^T.
-void smooth_axis(const std::vector<double>& y, const std::vector<bool>& observed,
+//   Ps_k = P_k + G_k (Ps_{k+1} - P-_{k+1}) G_k^T  (evaluated in an equivalent stable form).
+void smooth_axis(const Vector& y, const std::vector<bool>& observed,
                  const std::vector<std::ptrdiff_t>& knots, const CvModel& model, double r,
                  double initial_velocity_variance, AxisWork& work) {
   const auto first = static_cast<std::size_t>(knots.front());
   const auto last = static_cast<std::size_t>(knots.back());
-  const std::size_t frame_count = y.size();
+  const auto frame_count = static_cast<std::size_t>(y.size());
   const Matrix2d& f = model.transition;
 
   // Posterior after the first measurement with a flat position prior and N(0, sv^2) velocity.
-  work.filtered_mean[first] = Vector2d(y[first], 0.0);
+  work.filtered_mean[first] = Vector2d(y(knots.front()), 0.0);
   work.filtered_cov[first] = Eigen::Vector2d(r, initial_velocity_variance).asDiagonal();
   for (std::size_t k = first + 1; k <= last; ++k) {
     const Vector2d predicted_mean = f * work.filtered_mean[k - 1];
@@ -111,7 +113,8 @@ void smooth_axis(const std::vector<double>& y, const std::vector<bool>& observed
     }
     const double innovation_variance = predicted_cov(0, 0) + r;
     const Vector2d gain = predicted_cov.col(0) / innovation_variance;
-    work.filtered_mean[k] = predicted_mean + gain * (y[k] - predicted_mean(0));
+    const double measured = y(static_cast<std::ptrdiff_t>(k));
+    work.filtered_mean[k] = predicted_mean + gain * (measured - predicted_mean(0));
     // P - K S K^T written entrywise; the first row in the r / S form avoids cancellation.
     Matrix2d cov;
     cov(0, 0) = predicted_cov(0, 0) * r / innovation_variance;
@@ -132,9 +135,15 @@ void smooth_axis(const std::vector<double>& y, const std::vector<bool>& observed
         work.filtered_cov[k] * f.transpose() * work.predicted_cov[k + 1].inverse();
     smoothed_mean = work.filtered_mean[k] +
                     smoother_gain * (smoothed_mean - work.predicted_mean[k + 1]);
-    smoothed_cov = symmetrised(work.filtered_cov[k] + smoother_gain *
-                                                          (smoothed_cov - work.predicted_cov[k + 1]) *
-                                                          smoother_gain.transpose());
+    // Ps_k = P_k + G (Ps_{k+1} - P-_{k+1}) G^T rewritten as a sum of PSD terms,
+    //   (I - G F) P_k (I - G F)^T + G (Q + Ps_{k+1}) G^T,
+    // (expand and use G P-_{k+1} G^T = P_k F^T G^T). The difference form cancels P_k against
+    // G P- G^T, which at a marker's first frame (huge prior velocity variance, near-singular P-)
+    // loses every significant digit; this form only loses what the small I - G F carries.
+    const Matrix2d residual = Matrix2d::Identity() - smoother_gain * f;
+    smoothed_cov = symmetrised(residual * work.filtered_cov[k] * residual.transpose() +
+                               smoother_gain * (model.process_noise + smoothed_cov) *
+                                   smoother_gain.transpose());
     work.position[k] = smoothed_mean(0);
     work.position_variance[k] = smoothed_cov(0, 0);
     first_mean = smoothed_mean;
@@ -167,7 +176,7 @@ void smooth_axis(const std::vector<double>& y, const std::vector<bool>& observed
 double estimate_acceleration_psd(const Eigen::Ref<const Vector>& positions, double dt_s,
                                  double measurement_variance) {
   const double dt3 = dt_s * dt_s * dt_s;
-  const double floor = 1e-9 * measurement_variance / dt3;
+  const double floor = acceleration_psd_floor(dt_s, measurement_variance);
   double sum_squared = 0.0;
   std::size_t count = 0;
   for (std::ptrdiff_t k = 1; k + 1 < positions.size(); ++k) {
@@ -204,9 +213,8 @@ CvKalmanResult fill_cv_kalman(const FrameMatrix& frames, double rate_hz,
 
   const auto frame_total = static_cast<std::size_t>(frame_count);
   AxisWork work(frame_total);
-  std::vector<double> y(frame_total);
+  Vector y(frame_count);  // one coordinate, NaN where the marker is not observed
   std::vector<bool> observed(frame_total);
-  Vector column(frame_count);
   std::vector<double> variance_sum(frame_total);  // sum over the 3 axes, per frame
 
   for (std::ptrdiff_t marker = 0; marker < marker_count; ++marker) {
@@ -220,19 +228,15 @@ CvKalmanResult fill_cv_kalman(const FrameMatrix& frames, double rate_hz,
     for (std::ptrdiff_t axis = 0; axis < 3; ++axis) {
       const std::ptrdiff_t col = 3 * marker + axis;
       for (std::ptrdiff_t frame = 0; frame < frame_count; ++frame) {
-        const auto index = static_cast<std::size_t>(frame);
-        y[index] = observed[index] ? frames(frame, col) : kNaN;
-        column(frame) = y[index];
+        y(frame) = observed[static_cast<std::size_t>(frame)] ? frames(frame, col) : kNaN;
       }
-      const double q =
-          options.acceleration_psd ? *options.acceleration_psd
-                                   : estimate_acceleration_psd(column, dt_s, r);
-      double velocity_sd = 0.0;
-      if (options.initial_velocity_sd) {
-        velocity_sd = *options.initial_velocity_sd;
-      } else {
-        velocity_sd = 10.0 * rms_knot_velocity(y, knots, dt_s) + std::sqrt(2.0 * r) / dt_s;
-      }
+      const double q = options.acceleration_psd
+                           ? std::max(*options.acceleration_psd, acceleration_psd_floor(dt_s, r))
+                           : estimate_acceleration_psd(y, dt_s, r);
+      const double velocity_sd =
+          options.initial_velocity_sd
+              ? *options.initial_velocity_sd
+              : 10.0 * rms_knot_velocity(y, knots, dt_s) + std::sqrt(2.0 * r) / dt_s;
       const CvModel model(dt_s, q);
       smooth_axis(y, observed, knots, model, r, velocity_sd * velocity_sd, work);
 

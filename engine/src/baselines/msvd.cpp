@@ -84,7 +84,10 @@ MsvdResult fill_msvd_detailed(const FrameMatrix& frames, const MsvdOptions& opti
   const auto active_count = static_cast<std::ptrdiff_t>(active_markers.size());
   const std::ptrdiff_t active_cols = 3 * active_count;
 
-  // Initial guess: linear interpolation inside the observed span, column mean outside it.
+  // Initial guess: linear interpolation inside the observed span; outside it the nearest
+  // observation (fill_linear already holds edges) or the column mean. Whatever the rank rule
+  // keeps of the initial error is never corrected, so a poor edge guess is locked in when d
+  // exceeds the true rank: on slowly varying data holding the edge is far closer than the mean.
   const FrameMatrix linear = fill_linear(frames);
   Matrix x(frame_count, active_cols);
   std::vector<MissingEntry> missing;
@@ -98,8 +101,10 @@ MsvdResult fill_msvd_detailed(const FrameMatrix& frames, const MsvdOptions& opti
       for (const std::ptrdiff_t frame : knots) sum += frames(frame, source_col);
       const double observed_mean = sum / static_cast<double>(knots.size());
       for (std::ptrdiff_t frame = 0; frame < frame_count; ++frame) {
-        x(frame, col) = (frame < knots.front() || frame > knots.back()) ? observed_mean
-                                                                        : linear(frame, source_col);
+        const bool edge = frame < knots.front() || frame > knots.back();
+        x(frame, col) = (edge && options.edge_init == MsvdEdgeInit::column_mean)
+                            ? observed_mean
+                            : linear(frame, source_col);
       }
     }
     std::size_t next_knot = 0;

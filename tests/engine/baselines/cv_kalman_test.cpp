@@ -82,14 +82,21 @@ TEST(EstimateAccelerationPsd, RecoversSimulatedSpectralDensity) {
   }
 }
 
-// Constant-velocity tracks (no acceleration at all) with measurement noise matching the default
-// r, default options (q estimated): every filled sample is within 5 reported sigma of the truth
-// and within 0.2 mm (~6 measurement sigma) absolutely.
+// Constant-velocity tracks (no acceleration at all) with measurement noise N(0, r), gaps of up to
+// 40 frames. Two settings:
+//  - default options (q estimated): errors are Gaussian with the reported sd when the model is
+//    adequate, so every filled sample must be within 5 reported sigma (P(|z| > 5) = 6e-7);
+//  - q = 0, the true model: the smoother is the least-squares line through all observations, so
+//    inside the observed span the posterior sd is at most the measurement sigma and every
+//    interior error is within 5 sqrt(r) = 0.16 mm. Edge gaps extrapolate and only get the sigma
+//    bound.
 TEST(FillCvKalman, ConstantVelocityTrackWithNoiseFilledWithinBound) {
+  const double rate_hz = 100.0;
+  const double r = 1e-3;
+  CvKalmanOptions true_model;
+  true_model.acceleration_psd = 0.0;
   for (std::uint64_t seed = 0; seed < 10; ++seed) {
     std::mt19937_64 rng(seed + 500);
-    const double rate_hz = 100.0;
-    const double r = 1e-3;
     const std::ptrdiff_t frame_count = 800;
     const std::ptrdiff_t marker_count = 4;
     std::normal_distribution<double> normal(0.0, 1.0);
@@ -107,22 +114,43 @@ TEST(FillCvKalman, ConstantVelocityTrackWithNoiseFilledWithinBound) {
     const testing::ObservationMask mask =
         testing::random_gaps(rng, frame_count, marker_count, 0.02, 40, 10);
     const FrameMatrix input = testing::apply_mask(measured, mask);
-    const CvKalmanResult result = fill_cv_kalman(input, rate_hz);
-    testing::expect_observed_passthrough(input, result.positions);
-
+    std::vector<std::ptrdiff_t> first(static_cast<std::size_t>(marker_count), frame_count);
+    std::vector<std::ptrdiff_t> last(static_cast<std::size_t>(marker_count), -1);
     for (std::ptrdiff_t frame = 0; frame < frame_count; ++frame) {
       for (std::ptrdiff_t marker = 0; marker < marker_count; ++marker) {
-        if (mask.at(frame, marker)) {
-          EXPECT_TRUE(std::isnan(result.sd(frame, marker)));
-          continue;
-        }
-        const double sd = result.sd(frame, marker);
-        ASSERT_TRUE(std::isfinite(sd) && sd > 0.0);
-        for (std::ptrdiff_t axis = 0; axis < 3; ++axis) {
-          const std::ptrdiff_t col = 3 * marker + axis;
-          const double error = std::abs(result.positions(frame, col) - truth(frame, col));
-          ASSERT_LE(error, 5.0 * sd) << "seed=" << seed << " frame=" << frame << " col=" << col;
-          ASSERT_LE(error, 0.2) << "seed=" << seed << " frame=" << frame << " col=" << col;
+        if (!mask.at(frame, marker)) continue;
+        const auto m = static_cast<std::size_t>(marker);
+        first[m] = std::min(first[m], frame);
+        last[m] = frame;
+      }
+    }
+
+    for (const bool use_true_model : {false, true}) {
+      const CvKalmanResult result = use_true_model ? fill_cv_kalman(input, rate_hz, true_model)
+                                                   : fill_cv_kalman(input, rate_hz);
+      testing::expect_observed_passthrough(input, result.positions);
+      for (std::ptrdiff_t frame = 0; frame < frame_count; ++frame) {
+        for (std::ptrdiff_t marker = 0; marker < marker_count; ++marker) {
+          if (mask.at(frame, marker)) {
+            ASSERT_TRUE(std::isnan(result.sd(frame, marker)));
+            continue;
+          }
+          const double sd = result.sd(frame, marker);
+          ASSERT_TRUE(std::isfinite(sd) && sd > 0.0);
+          const auto m = static_cast<std::size_t>(marker);
+          const bool interior = frame > first[m] && frame < last[m];
+          if (use_true_model && interior) {
+            ASSERT_LE(sd, std::sqrt(r)) << "seed=" << seed << " frame=" << frame;
+          }
+          for (std::ptrdiff_t axis = 0; axis < 3; ++axis) {
+            const std::ptrdiff_t col = 3 * marker + axis;
+            const double error = std::abs(result.positions(frame, col) - truth(frame, col));
+            ASSERT_LE(error, 5.0 * sd) << "seed=" << seed << " frame=" << frame << " col=" << col
+                                       << " true_model=" << use_true_model;
+            if (use_true_model && interior) {
+              ASSERT_LE(error, 5.0 * std::sqrt(r)) << "seed=" << seed << " frame=" << frame;
+            }
+          }
         }
       }
     }
@@ -247,12 +275,21 @@ BatchPosterior batch_posterior(const std::vector<double>& y, const std::vector<b
   return posterior;
 }
 
-TEST(FillCvKalman, AgreesWithDenseBatchPosteriorOnSmallProblem) {
-  const double rate_hz = 20.0;
+struct BatchCase {
+  double rate_hz;
+  double q;
+  double r;
+  double velocity_sd;
+};
+
+// The second case (nearly deterministic motion, vague velocity prior) makes the predicted
+// covariance after a marker's first frame near-singular; the textbook difference form of the RTS
+// covariance update loses all digits there, which this comparison catches.
+class CvKalmanBatchAgreement : public ::testing::TestWithParam<BatchCase> {};
+
+TEST_P(CvKalmanBatchAgreement, AgreesWithDenseBatchPosteriorOnSmallProblem) {
+  const auto [rate_hz, q, r, velocity_sd] = GetParam();
   const double dt = 1.0 / rate_hz;
-  const double q = 200.0;
-  const double r = 0.05;
-  const double velocity_sd = 50.0;
   CvKalmanOptions options;
   options.acceleration_psd = q;
   options.measurement_variance = r;
@@ -260,12 +297,14 @@ TEST(FillCvKalman, AgreesWithDenseBatchPosteriorOnSmallProblem) {
 
   for (std::uint64_t seed = 0; seed < 10; ++seed) {
     std::mt19937_64 rng(seed + 4242);
-    const std::ptrdiff_t frame_count = 16;
+    const std::ptrdiff_t frame_count = 40;
     const std::ptrdiff_t marker_count = 2;
     const Simulated sim = simulate_cv(rng, frame_count, marker_count, rate_hz, q, r, velocity_sd);
     testing::ObservationMask mask(frame_count, marker_count);
     // Marker 0: leading, interior and trailing gaps. Marker 1: random gaps, >= 2 observations.
-    for (const std::ptrdiff_t frame : {0, 1, 5, 6, 7, 10, 14, 15}) mask.set(frame, 0, false);
+    for (const std::ptrdiff_t frame : {0, 1, 5, 6, 7, 10, 14, 15, 16, 17, 18, 19, 20, 38, 39}) {
+      mask.set(frame, 0, false);
+    }
     std::bernoulli_distribution drop(0.4);
     for (std::ptrdiff_t frame = 0; frame < frame_count; ++frame) mask.set(frame, 1, !drop(rng));
     mask.set(3, 1, true);
@@ -288,10 +327,11 @@ TEST(FillCvKalman, AgreesWithDenseBatchPosteriorOnSmallProblem) {
         }
         const BatchPosterior reference = batch_posterior(y, observed, dt, q, r, velocity_sd);
         variance_sum += reference.position_variance;
+        // Relative to the column's magnitude: the dense solve itself is only that accurate.
+        const double tolerance = 1e-9 * (1.0 + sim.measured.col(col).cwiseAbs().maxCoeff());
         for (std::ptrdiff_t frame = 0; frame < frame_count; ++frame) {
           if (mask.at(frame, marker)) continue;
-          EXPECT_NEAR(result.positions(frame, col), reference.position_mean(frame),
-                      1e-7 * (1.0 + std::abs(reference.position_mean(frame))))
+          EXPECT_NEAR(result.positions(frame, col), reference.position_mean(frame), tolerance)
               << "seed=" << seed << " frame=" << frame << " col=" << col;
         }
       }
@@ -304,6 +344,11 @@ TEST(FillCvKalman, AgreesWithDenseBatchPosteriorOnSmallProblem) {
     }
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(ModelSettings, CvKalmanBatchAgreement,
+                         ::testing::Values(BatchCase{20.0, 200.0, 0.05, 50.0},
+                                           BatchCase{100.0, 1e-3, 1e-3, 3000.0},
+                                           BatchCase{250.0, 1e6, 1e-2, 10.0}));
 
 TEST(FillCvKalman, NeverObservedAndInvalidArguments) {
   FrameMatrix frames = FrameMatrix::Constant(6, 6, kNaN);

@@ -71,15 +71,17 @@ TEST(FillLinear, ExactOnPiecewiseLinearSignals) {
           }
           if (frame_count > 1) points.push_back(frame_count - 1);
           for (std::ptrdiff_t axis = 0; axis < 3; ++axis) {
-            std::vector<double> knot_values;
-            for (std::size_t i = 0; i < points.size(); ++i) knot_values.push_back(value(rng));
+            Vector knot_values(static_cast<std::ptrdiff_t>(points.size()));
+            for (std::ptrdiff_t i = 0; i < knot_values.size(); ++i) knot_values(i) = value(rng);
             for (std::size_t i = 0; i < points.size(); ++i) {
-              truth(points[i], 3 * marker + axis) = knot_values[i];
+              const auto knot = static_cast<std::ptrdiff_t>(i);
+              truth(points[i], 3 * marker + axis) = knot_values(knot);
               if (i + 1 == points.size()) break;
               const double span = static_cast<double>(points[i + 1] - points[i]);
               for (std::ptrdiff_t frame = points[i] + 1; frame < points[i + 1]; ++frame) {
                 const double t = static_cast<double>(frame - points[i]) / span;
-                truth(frame, 3 * marker + axis) = (1.0 - t) * knot_values[i] + t * knot_values[i + 1];
+                truth(frame, 3 * marker + axis) =
+                    (1.0 - t) * knot_values(knot) + t * knot_values(knot + 1);
               }
             }
           }

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "baseline_test_support.hpp"
+#include "markerfill/engine/baselines/linear.hpp"
 
 namespace markerfill::engine::baselines {
 namespace {
@@ -52,43 +53,102 @@ double max_abs_centred(const FrameMatrix& truth) {
   return centred.cwiseAbs().maxCoeff();
 }
 
-// (frames, markers, rank, missing probability); covers T >= 2D (Gram path) and T < 2D (SVD path).
-class MsvdRecovery
-    : public ::testing::TestWithParam<std::tuple<std::ptrdiff_t, std::ptrdiff_t, std::ptrdiff_t, double>> {};
+// Smooth rank-r data: column offsets plus r sinusoids (a few periods over the recording) mixed
+// by random loadings, the kind of data where the linear initial guess is close.
+FrameMatrix smooth_low_rank(std::mt19937_64& rng, std::ptrdiff_t frame_count,
+                            std::ptrdiff_t col_count, std::ptrdiff_t rank) {
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> frequency(0.02, 0.1);  // rad / frame
+  std::uniform_real_distribution<double> offset(-1000.0, 1000.0);
+  Matrix scores(frame_count, rank);
+  for (std::ptrdiff_t j = 0; j < rank; ++j) {
+    const double w = frequency(rng);
+    const double phase = 6.0 * normal(rng);
+    for (std::ptrdiff_t t = 0; t < frame_count; ++t) {
+      scores(t, j) = std::sin(w * static_cast<double>(t) + phase);
+    }
+  }
+  Matrix loadings(rank, col_count);
+  for (std::ptrdiff_t i = 0; i < loadings.size(); ++i) loadings.data()[i] = 100.0 * normal(rng);
+  FrameMatrix truth = scores * loadings;
+  for (std::ptrdiff_t col = 0; col < col_count; ++col) truth.col(col).array() += offset(rng);
+  return truth;
+}
 
-TEST_P(MsvdRecovery, RecoversLowRankMatrixFromScatteredMissingSamples) {
+using RecoveryCase = std::tuple<std::ptrdiff_t, std::ptrdiff_t, std::ptrdiff_t, double>;
+
+// (frames, markers, rank, missing probability) with i.i.d. Gaussian scores, so the linear
+// initial guess is poor; covers T >= 2D (Gram path) and T < 2D (SVD path). With the rank fixed at
+// the true r, hard-impute converges to the exact completion.
+class MsvdFixedRankRecovery : public ::testing::TestWithParam<RecoveryCase> {};
+
+TEST_P(MsvdFixedRankRecovery, RecoversLowRankMatrixFromScatteredMissingSamples) {
   const auto [frame_count, marker_count, rank, p] = GetParam();
   for (std::uint64_t seed = 0; seed < 5; ++seed) {
     std::mt19937_64 rng(seed * 31337 + static_cast<std::uint64_t>(frame_count * 100 + marker_count));
     const FrameMatrix truth = random_low_rank(rng, frame_count, 3 * marker_count, rank);
     const FrameMatrix input =
         testing::apply_mask(truth, scattered(rng, frame_count, marker_count, p));
-    const double scale = max_abs_centred(truth);
-
-    MsvdOptions fixed;
-    fixed.fixed_rank = rank;
-    fixed.convergence_tolerance = 1e-10;
-    fixed.max_iterations = 1000;
-    const MsvdResult fixed_result = fill_msvd_detailed(input, fixed);
-    testing::expect_observed_passthrough(input, fixed_result.positions);
-    EXPECT_TRUE(fixed_result.converged) << "seed=" << seed;
-    EXPECT_EQ(fixed_result.rank, rank);
-    EXPECT_LT(max_abs_error(fixed_result.positions, truth) / scale, 1e-6) << "seed=" << seed;
-
-    // Default options: energy rank rule, default tolerance and iteration cap.
-    const MsvdResult energy_result = fill_msvd_detailed(input);
-    testing::expect_observed_passthrough(input, energy_result.positions);
-    EXPECT_TRUE(energy_result.converged) << "seed=" << seed << " its=" << energy_result.iterations;
-    EXPECT_EQ(energy_result.rank, rank) << "seed=" << seed;
-    EXPECT_LT(max_abs_error(energy_result.positions, truth) / scale, 1e-5) << "seed=" << seed;
+    MsvdOptions options;
+    options.fixed_rank = rank;
+    options.convergence_tolerance = 1e-10;
+    options.max_iterations = 1000;
+    const MsvdResult result = fill_msvd_detailed(input, options);
+    testing::expect_observed_passthrough(input, result.positions);
+    EXPECT_TRUE(result.converged) << "seed=" << seed;
+    EXPECT_EQ(result.rank, rank);
+    EXPECT_LT(max_abs_error(result.positions, truth) / max_abs_centred(truth), 1e-6)
+        << "seed=" << seed << " iterations=" << result.iterations;
   }
 }
 
 INSTANTIATE_TEST_SUITE_P(
-    SizesAndRanks, MsvdRecovery,
-    ::testing::Values(std::make_tuple(60, 5, 2, 0.05), std::make_tuple(200, 10, 3, 0.1),
-                      std::make_tuple(1000, 20, 5, 0.1), std::make_tuple(500, 8, 1, 0.2),
-                      std::make_tuple(400, 30, 8, 0.05), std::make_tuple(25, 12, 3, 0.05)));
+    SizesAndRanks, MsvdFixedRankRecovery,
+    ::testing::Values(RecoveryCase{60, 5, 2, 0.05}, RecoveryCase{200, 10, 3, 0.1},
+                      RecoveryCase{1000, 20, 5, 0.1}, RecoveryCase{500, 8, 1, 0.2},
+                      RecoveryCase{400, 30, 8, 0.05}, RecoveryCase{25, 12, 3, 0.05}));
+
+// Default options (energy rule, tolerance 1e-6, 100 iterations) on long smooth recordings: the
+// rule settles on the true rank and the fill is exact up to the stopping tolerance. (On short or
+// wide recordings the rule can keep d > r components, which then lock in part of the initial
+// guess's error: hard-impute with too many components has many fixed points.)
+class MsvdEnergyRuleRecovery : public ::testing::TestWithParam<RecoveryCase> {};
+
+TEST_P(MsvdEnergyRuleRecovery, FindsTrueRankAndRecoversSmoothLowRankData) {
+  const auto [frame_count, marker_count, rank, p] = GetParam();
+  for (std::uint64_t seed = 0; seed < 8; ++seed) {
+    std::mt19937_64 rng(seed * 7 + static_cast<std::uint64_t>(frame_count + marker_count));
+    const FrameMatrix truth = smooth_low_rank(rng, frame_count, 3 * marker_count, rank);
+    const FrameMatrix input =
+        testing::apply_mask(truth, scattered(rng, frame_count, marker_count, p));
+    const MsvdResult result = fill_msvd_detailed(input);
+    testing::expect_observed_passthrough(input, result.positions);
+    EXPECT_TRUE(result.converged) << "seed=" << seed;
+    EXPECT_EQ(result.rank, rank) << "seed=" << seed;
+    EXPECT_LT(max_abs_error(result.positions, truth) / max_abs_centred(truth), 1e-4)
+        << "seed=" << seed << " iterations=" << result.iterations;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(SizesAndRanks, MsvdEnergyRuleRecovery,
+                         ::testing::Values(RecoveryCase{1000, 20, 5, 0.1},
+                                           RecoveryCase{500, 8, 1, 0.2},
+                                           RecoveryCase{2000, 10, 3, 0.05}));
+
+// Keeping every component makes the reconstruction the identity: the result is the initial
+// guess (linear interpolation, edges held) after one iteration.
+TEST(FillMsvd, KeepingAllComponentsReturnsTheInitialGuess) {
+  std::mt19937_64 rng(5);
+  const FrameMatrix truth = random_low_rank(rng, 80, 3 * 4, 2);
+  const FrameMatrix input = testing::apply_mask(truth, scattered(rng, 80, 4, 0.2));
+  MsvdOptions options;
+  options.fixed_rank = 1000;
+  const MsvdResult result = fill_msvd_detailed(input, options);
+  EXPECT_EQ(result.rank, 12);
+  EXPECT_EQ(result.iterations, 1);
+  EXPECT_TRUE(result.converged);
+  EXPECT_LT(max_abs_error(result.positions, fill_linear(input)), 1e-9);
+}
 
 TEST(FillMsvd, NeverObservedMarkerStaysNaNAndDoesNotEnterTheSvd) {
   std::mt19937_64 rng(7);

@@ -2,6 +2,8 @@
 
 #include <cstdint>
 #include <deque>
+#include <functional>
+#include <future>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -19,7 +21,23 @@ struct StreamingOptions {
   Eigen::Index lag_frames = 30;      // fixed lag of the smoothed output
   ModelOptions model;
   OutputOptions output;
+  // Keep learning: every refit_interval_frames frames (0 = never) the statistics of every
+  // frame seen so far are snapshot and a new model is fitted from them; it replaces the
+  // current one refit_delay_frames frames later. The schedule depends only on frame counts,
+  // so a refit computed on another thread gives the same output as one computed inline.
+  Eigen::Index refit_interval_frames = 0;
+  Eigen::Index refit_delay_frames = 0;
 };
+
+// The settings markerfilld uses for a stream of the given rate (0 = unknown: 120 Hz assumed):
+// 2 s warm-up, the given lag, refit every 0.25 s from everything seen so far, swapped in
+// 0.1 s after the snapshot.
+StreamingOptions streaming_defaults(double rate_hz, double lag_s);
+
+// Runs a model fit, possibly on another thread. The default runs it inline when its result
+// is needed.
+using RefitLauncher = std::function<std::future<std::optional<SubspaceModel>>(
+    std::function<std::optional<SubspaceModel>()>)>;
 
 // One output frame of the streaming filler (live or smoothed).
 struct StreamFrame {
@@ -37,7 +55,8 @@ struct StreamFrame {
 // yields exactly one live frame (from push) and, eventually, one smoothed frame, in order.
 class StreamingFiller {
  public:
-  StreamingFiller(Eigen::Index coordinate_count, StreamingOptions options);
+  StreamingFiller(Eigen::Index coordinate_count, StreamingOptions options,
+                  RefitLauncher launcher = {});
 
   // Pushes frame `index = frames_pushed()`; returns its live output and appends every smoothed
   // frame that became final to `smoothed` (a burst when the first model is fitted).
@@ -49,6 +68,7 @@ class StreamingFiller {
   [[nodiscard]] std::int64_t frames_pushed() const { return pushed_; }
   [[nodiscard]] const std::shared_ptr<const SubspaceModel>& model() const { return model_; }
   [[nodiscard]] const StreamingOptions& options() const { return options_; }
+  [[nodiscard]] std::uint32_t refits() const { return model_versions_ > 0 ? model_versions_ - 1 : 0; }
 
  private:
   struct Pending {
@@ -59,6 +79,8 @@ class StreamingFiller {
   };
 
   void start_model(std::vector<StreamFrame>& smoothed);
+  void schedule_refit(std::int64_t index);
+  void install_model(SubspaceModel model);
   void filter_frame(std::int64_t index, const Vector& frame, StreamFrame* live,
                     std::vector<StreamFrame>& smoothed);
   void emit_oldest(std::vector<StreamFrame>& smoothed);
@@ -74,6 +96,12 @@ class StreamingFiller {
   std::optional<SubspaceKalmanFilter> filter_;
   FixedLagSmoother smoother_;
   std::deque<Pending> pending_;  // input frames matching the smoother's window
+
+  RefitLauncher launcher_;
+  TrainingStats stats_;
+  std::int64_t next_refit_at_ = 0;          // frame index at which the next snapshot is taken
+  std::int64_t swap_at_ = -1;               // frame index before which the pending refit lands
+  std::future<std::optional<SubspaceModel>> refit_;
 };
 
 }  // namespace markerfill::engine

@@ -16,7 +16,9 @@ namespace markerfill::engine {
 //   frames where both are observed and the sums of y_i and y_i·y_j over those frames. This
 //   gives a covariance estimate that uses partial frames too.
 // Frames are staged in a block and folded in with matrix products (a block of B frames costs
-// three D×B·B×D products instead of 3·B rank-one updates).
+// a few D×B·B×D products instead of B rank-one updates). Complete frames go only into the
+// complete-frame sums (one product); the pairwise moments add them back when read, so a
+// stream without gaps pays one D² product per frame, not three.
 class TrainingStats {
  public:
   explicit TrainingStats(Eigen::Index coordinate_count, Eigen::Index block_frames = 64);
@@ -33,9 +35,9 @@ class TrainingStats {
   // Moments are of y - shift(), where shift is the first observed value of each coordinate
   // (keeps the sums small so that variances do not cancel catastrophically in long sessions).
   [[nodiscard]] const Vector& shift() const { return shift_; }
-  [[nodiscard]] const Matrix& pair_counts() const;    // n_ij
-  [[nodiscard]] const Matrix& pair_sums() const;      // (i, j): Σ y_i over frames with i and j
-  [[nodiscard]] const Matrix& pair_products() const;  // Σ y_i·y_j over those frames
+  [[nodiscard]] Matrix pair_counts() const;    // n_ij
+  [[nodiscard]] Matrix pair_sums() const;      // (i, j): Σ y_i over frames with i and j
+  [[nodiscard]] Matrix pair_products() const;  // Σ y_i·y_j over those frames
   [[nodiscard]] const Vector& complete_sum() const;
   [[nodiscard]] const Matrix& complete_products() const;
 
@@ -58,6 +60,7 @@ class TrainingStats {
   mutable Eigen::Index block_rows_ = 0;
   mutable Eigen::Index complete_rows_ = 0;
 
+  // Pairwise moments of the partial frames only.
   mutable Matrix pair_counts_;
   mutable Matrix pair_sums_;
   mutable Matrix pair_products_;

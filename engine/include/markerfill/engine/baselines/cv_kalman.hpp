@@ -12,7 +12,8 @@ struct CvKalmanOptions {
   // Measurement noise variance r per coordinate, in (input length unit)^2. Must be > 0.
   double measurement_variance = 1e-3;
   // Spectral density q of the white acceleration noise, in (length unit)^2 / s^3, used for every
-  // coordinate. Empty: estimated per coordinate by estimate_acceleration_psd.
+  // coordinate; values below 1e-9 r / dt^3 (including 0) are raised to that floor so that Q stays
+  // positive definite. Empty: estimated per coordinate by estimate_acceleration_psd.
   std::optional<double> acceleration_psd;
   // Prior standard deviation of the velocity (length unit / s) at a marker's first observed
   // frame (prior mean 0; the position prior there is flat). Empty: 10 times the RMS velocity

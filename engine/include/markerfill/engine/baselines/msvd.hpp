@@ -7,7 +7,15 @@
 
 namespace markerfill::engine::baselines {
 
+// Initial guess for missing samples before the first iteration. Interior gaps are always
+// linearly interpolated; this chooses what leading / trailing gaps (one neighbour only) get.
+enum class MsvdEdgeInit {
+  hold_nearest,  // the first / last observed value, as fill_linear
+  column_mean,   // the mean of the column's observed values
+};
+
 struct MsvdOptions {
+  MsvdEdgeInit edge_init = MsvdEdgeInit::hold_nearest;
   // Rank rule when fixed_rank is empty: the smallest d whose first d singular values hold
   // >= (1 - energy_tolerance) of the sum of all singular values of the centred matrix.
   double energy_tolerance = 0.0025;
@@ -31,8 +39,8 @@ struct MsvdResult {
 // Burke & Lasenby 2016).
 //
 // Missing marker samples (any coordinate non-finite; all three coordinates are then estimated)
-// are initialised by linear interpolation across interior gaps and by the column mean of the
-// observed values in leading / trailing gaps. Then, repeatedly: take the column means, the SVD of
+// are initialised by linear interpolation across interior gaps and per options.edge_init in
+// leading / trailing gaps. Then, repeatedly: take the column means, the SVD of
 // the centred matrix, the rank-d reconstruction, and overwrite only the missing entries.
 // Columns of markers that are never observed are left out of the SVD and stay NaN. Observed
 // samples are returned bit for bit.

@@ -1,0 +1,51 @@
+#pragma once
+
+#include <cstdint>
+
+#include "markerfill/engine/subspace_model.hpp"
+#include "markerfill/engine/types.hpp"
+
+namespace markerfill::engine {
+
+// Offline refinements on top of the smoothed subspace estimate (our defaults; the published
+// method has none of them):
+// - boundary correction: the model's error on a marker changes slowly, so its residual
+//   (measured − model estimate) at the observed frames next to a gap is carried across the
+//   gap by cubic Hermite interpolation (values and least-squares slopes from up to
+//   boundary_frames frames on each side; slopes damped for long gaps);
+// - spline blending: for short gaps a cubic spline through the marker's own samples is more
+//   accurate than any subspace estimate. Each gap is filled with the inverse-variance
+//   weighted mean of the two, both error levels estimated on the trial itself (the model's by
+//   leave-one-marker-out reconstruction on held-out frames, the spline's by hiding stretches
+//   of the same length where the marker is observed).
+struct RefineOptions {
+  bool boundary_correction = true;
+  bool spline_blend = true;
+  int boundary_frames = 3;
+  double slope_damping_frames = 10.0;  // slope weight = min(1, this / gap length)
+  unsigned seed = 1;                   // for the simulated spline gaps (deterministic)
+};
+
+// Per-marker RMS 3-D error of reconstructing each marker from all the others with `model`,
+// over (at most max_frames of) the frames in which every active marker is observed.
+// NaN for inactive markers or when there is no such frame.
+Vector leave_one_out_marker_error(const SubspaceModel& model, const FrameMatrix& frames,
+                                  const std::vector<Eigen::Index>& frame_rows);
+
+// Model fitted on alternate 1-second-ish blocks of the trial and validated on the others:
+// returns per-marker leave-one-out error on the held-out blocks, for the given options.
+Vector held_out_marker_error(const FrameMatrix& frames, const ModelOptions& options,
+                             Eigen::Index block_frames);
+
+// Chooses the rank tolerance among `candidates` with the lowest mean held-out error.
+double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
+                        const std::vector<double>& candidates, Eigen::Index block_frames);
+
+// Refines the filled samples of `positions` (observed samples untouched). `model_estimate`
+// holds the model's estimate for every active marker at every frame (also where observed).
+// `model_error` is the per-marker RMS 3-D error level of the model (e.g. held-out).
+void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
+                 const Vector& model_error, const std::vector<SampleState>& states,
+                 const RefineOptions& options, FrameMatrix& positions);
+
+}  // namespace markerfill::engine

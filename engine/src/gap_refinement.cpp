@@ -1,0 +1,238 @@
+#include "markerfill/engine/gap_refinement.hpp"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <random>
+
+#include "markerfill/engine/baselines/cubic_spline.hpp"
+
+namespace markerfill::engine {
+namespace {
+
+std::vector<Eigen::Index> complete_rows(const FrameMatrix& frames,
+                                        const std::vector<std::uint8_t>& active) {
+  std::vector<Eigen::Index> rows;
+  for (Eigen::Index t = 0; t < frames.rows(); ++t) {
+    bool complete = true;
+    for (std::size_t k = 0; k < active.size() && complete; ++k) {
+      if (active[k] != 0) complete = marker_observed(frames, t, static_cast<Eigen::Index>(k));
+    }
+    if (complete) rows.push_back(t);
+  }
+  return rows;
+}
+
+// Least-squares value and slope (per frame) of the residual at `from`, walking `dir`.
+bool boundary_fit(const FrameMatrix& frames, const FrameMatrix& estimate, Eigen::Index marker,
+                  Eigen::Index from, int dir, int count, Eigen::Vector3d& value,
+                  Eigen::Vector3d& slope) {
+  double sx = 0, sxx = 0, n = 0;
+  Eigen::Vector3d sy = Eigen::Vector3d::Zero();
+  Eigen::Vector3d sxy = Eigen::Vector3d::Zero();
+  for (Eigen::Index u = from; u >= 0 && u < frames.rows() && n < count; u += dir) {
+    if (!marker_observed(frames, u, marker)) break;
+    const Eigen::Vector3d r =
+        frames.row(u).segment(3 * marker, 3).transpose() - estimate.row(u).segment(3 * marker, 3).transpose();
+    if (!r.allFinite()) break;
+    const double x = static_cast<double>(u - from);
+    sx += x;
+    sxx += x * x;
+    sy += r;
+    sxy += x * r;
+    n += 1;
+  }
+  if (n == 0) return false;
+  const double den = n * sxx - sx * sx;
+  slope = den > 0 ? Eigen::Vector3d((n * sxy - sx * sy) / den) : Eigen::Vector3d::Zero();
+  value = (sy - slope * sx) / n;
+  return true;
+}
+
+// RMS 3-D error of the spline on stretches of `gap` frames hidden where `marker` is observed.
+double spline_error(const FrameMatrix& frames, Eigen::Index marker, Eigen::Index gap,
+                    unsigned seed) {
+  const Eigen::Index T = frames.rows();
+  FrameMatrix series = frames.middleCols(3 * marker, 3);
+  std::mt19937 rng(seed + 7919U * static_cast<unsigned>(marker) + 104729U * static_cast<unsigned>(gap));
+  std::vector<std::pair<Eigen::Index, Eigen::Index>> hidden;  // [start, start + gap)
+  FrameMatrix punched = series;
+  if (T < gap + 3) return std::nan("");
+  std::uniform_int_distribution<Eigen::Index> pick(1, T - gap - 1);
+  for (int attempt = 0; attempt < 64 && hidden.size() < 6; ++attempt) {
+    const Eigen::Index s = pick(rng);
+    bool ok = true;
+    for (Eigen::Index u = s - 1; u <= s + gap && ok; ++u) ok = marker_observed(punched, u, 0);
+    for (const auto& [a, b] : hidden) ok = ok && (s + gap + 2 < a || s > b + 2);
+    if (!ok) continue;
+    for (Eigen::Index u = s; u < s + gap; ++u) punched.row(u).setConstant(std::nan(""));
+    hidden.emplace_back(s, s + gap);
+  }
+  if (hidden.empty()) return std::nan("");
+  const FrameMatrix filled = baselines::fill_cubic_spline(punched);
+  double sq = 0;
+  double n = 0;
+  for (const auto& [a, b] : hidden) {
+    for (Eigen::Index u = a; u < b; ++u) {
+      sq += (filled.row(u) - series.row(u)).squaredNorm();
+      n += 1;
+    }
+  }
+  return std::sqrt(sq / n);
+}
+
+}  // namespace
+
+Vector leave_one_out_marker_error(const SubspaceModel& model, const FrameMatrix& frames,
+                                  const std::vector<Eigen::Index>& frame_rows) {
+  const Eigen::Index N = model.marker_count();
+  const Eigen::Index d = model.rank();
+  const Eigen::Index F = static_cast<Eigen::Index>(frame_rows.size());
+  Vector error = Vector::Constant(N, std::nan(""));
+  if (F == 0) return error;
+  const double noise = std::max(model.sigma_r, model.residual_variance.mean());
+  Matrix gram = model.basis.transpose() * model.basis;
+  gram.diagonal() += noise * model.component_variance.cwiseInverse();
+  Matrix centred(model.coordinate_count(), F);
+  for (Eigen::Index f = 0; f < F; ++f) {
+    Vector y = frames.row(frame_rows[static_cast<std::size_t>(f)]).transpose() - model.mean;
+    for (Eigen::Index i = 0; i < y.size(); ++i) {
+      if (!std::isfinite(y(i))) y(i) = 0.0;
+    }
+    centred.col(f) = y;
+  }
+  const Matrix projected = model.basis.transpose() * centred;  // d × F
+  for (Eigen::Index k = 0; k < N; ++k) {
+    if (model.active_markers[static_cast<std::size_t>(k)] == 0) continue;
+    const Matrix Ck = model.basis.middleRows(3 * k, 3);
+    const Matrix G = gram - Ck.transpose() * Ck;
+    const Eigen::LDLT<Matrix> solver(G);
+    const Matrix rhs = projected - Ck.transpose() * centred.middleRows(3 * k, 3);
+    const Matrix x = solver.solve(rhs);
+    const Matrix predicted = Ck * x;  // 3 × F, centred
+    error(k) = std::sqrt((predicted - centred.middleRows(3 * k, 3)).squaredNorm() / static_cast<double>(F));
+    (void)d;
+  }
+  return error;
+}
+
+Vector held_out_marker_error(const FrameMatrix& frames, const ModelOptions& options,
+                             Eigen::Index block_frames) {
+  const Eigen::Index T = frames.rows();
+  const Eigen::Index block = std::max<Eigen::Index>(1, block_frames);
+  std::vector<Eigen::Index> train;
+  std::vector<Eigen::Index> test;
+  for (Eigen::Index t = 0; t < T; ++t) ((t / block) % 2 == 0 ? train : test).push_back(t);
+  if (train.size() < 4 || test.empty()) return Vector::Constant(frames.cols() / 3, std::nan(""));
+  FrameMatrix train_frames(static_cast<Eigen::Index>(train.size()), frames.cols());
+  for (std::size_t i = 0; i < train.size(); ++i) train_frames.row(static_cast<Eigen::Index>(i)) = frames.row(train[i]);
+  const std::optional<SubspaceModel> model = fit_subspace(train_frames, options);
+  if (!model) return Vector::Constant(frames.cols() / 3, std::nan(""));
+  std::vector<Eigen::Index> rows;
+  for (Eigen::Index t : complete_rows(frames, model->active_markers)) {
+    if ((t / block) % 2 == 1) rows.push_back(t);
+  }
+  // At most ~400 evaluation frames, evenly spread.
+  if (rows.size() > 400) {
+    std::vector<Eigen::Index> thinned;
+    const double step = static_cast<double>(rows.size()) / 400.0;
+    for (int i = 0; i < 400; ++i) thinned.push_back(rows[static_cast<std::size_t>(i * step)]);
+    rows = std::move(thinned);
+  }
+  return leave_one_out_marker_error(*model, frames, rows);
+}
+
+double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
+                        const std::vector<double>& candidates, Eigen::Index block_frames) {
+  double best_tol = options.tol;
+  double best = std::numeric_limits<double>::infinity();
+  for (double tol : candidates) {
+    ModelOptions o = options;
+    o.tol = tol;
+    const Vector e = held_out_marker_error(frames, o, block_frames);
+    double sum = 0;
+    int n = 0;
+    for (Eigen::Index k = 0; k < e.size(); ++k) {
+      if (std::isfinite(e(k))) {
+        sum += e(k);
+        ++n;
+      }
+    }
+    if (n > 0 && sum / n < best) {
+      best = sum / n;
+      best_tol = tol;
+    }
+  }
+  return best_tol;
+}
+
+void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
+                 const Vector& model_error, const std::vector<SampleState>& states,
+                 const RefineOptions& options, FrameMatrix& positions) {
+  const Eigen::Index T = frames.rows();
+  const Eigen::Index N = frames.cols() / 3;
+  std::map<std::pair<Eigen::Index, Eigen::Index>, double> spline_errors;  // (marker, gap)
+  FrameMatrix spline;
+  if (options.spline_blend) spline = baselines::fill_cubic_spline(frames);
+  for (Eigen::Index k = 0; k < N; ++k) {
+    Eigen::Index t = 0;
+    while (t < T) {
+      if (marker_observed(frames, t, k)) {
+        ++t;
+        continue;
+      }
+      const Eigen::Index s = t;
+      while (t < T && !marker_observed(frames, t, k)) ++t;
+      const SampleState state = states[static_cast<std::size_t>(s * N + k)];
+      if (state != SampleState::filled && state != SampleState::coasted) continue;
+      const Eigen::Index gap = t - s;
+      if (options.boundary_correction) {
+        Eigen::Vector3d v0, s0, v1, s1;
+        const bool h0 = s > 0 && boundary_fit(frames, model_estimate, k, s - 1, -1,
+                                              options.boundary_frames, v0, s0);
+        const bool h1 = t < T && boundary_fit(frames, model_estimate, k, t, +1,
+                                              options.boundary_frames, v1, s1);
+        if (h0 || h1) {
+          if (!h0) v0 = v1;
+          if (!h1) v1 = v0;
+          if (!h0 || !h1) {
+            s0.setZero();
+            s1.setZero();
+          }
+          const double w = std::min(1.0, options.slope_damping_frames / static_cast<double>(gap));
+          const double L = static_cast<double>(gap + 1);
+          for (Eigen::Index u = s; u < t; ++u) {
+            const double a = static_cast<double>(u - s + 1) / L;
+            const double h00 = 2 * a * a * a - 3 * a * a + 1;
+            const double h10 = a * a * a - 2 * a * a + a;
+            const double h01 = -2 * a * a * a + 3 * a * a;
+            const double h11 = a * a * a - a * a;
+            const Eigen::Vector3d c = h00 * v0 + h01 * v1 + w * L * (h10 * s0 + h11 * s1);
+            positions.row(u).segment(3 * k, 3) += c.transpose();
+          }
+        }
+      }
+      // Spline blending only for interior gaps, where the spline interpolates.
+      if (options.spline_blend && s > 0 && t < T && std::isfinite(model_error(k))) {
+        auto key = std::make_pair(k, gap);
+        auto it = spline_errors.find(key);
+        if (it == spline_errors.end()) {
+          it = spline_errors.emplace(key, spline_error(frames, k, gap, options.seed)).first;
+        }
+        const double es = it->second;
+        if (std::isfinite(es)) {
+          const double em = model_error(k);
+          const double w_spline = em * em / std::max(1e-12, em * em + es * es);
+          for (Eigen::Index u = s; u < t; ++u) {
+            positions.row(u).segment(3 * k, 3) =
+                w_spline * spline.row(u).segment(3 * k, 3) +
+                (1.0 - w_spline) * positions.row(u).segment(3 * k, 3);
+          }
+        }
+      }
+    }
+  }
+}
+
+}  // namespace markerfill::engine
