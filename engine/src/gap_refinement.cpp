@@ -3,7 +3,6 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
-#include <map>
 #include <random>
 
 #include "markerfill/engine/baselines/cubic_spline.hpp"
@@ -50,16 +49,20 @@ bool boundary_fit(const FrameMatrix& frames, const FrameMatrix& estimate, Eigen:
   return true;
 }
 
-// RMS 3-D error of the spline on stretches of `gap` frames hidden where `marker` is observed.
+// RMS 3-D error of the spline on stretches of `gap` frames hidden where `marker` is observed,
+// within [from, to) — near the real gap, since the spline's error depends on how fast the
+// marker moves there.
 double spline_error(const FrameMatrix& frames, Eigen::Index marker, Eigen::Index gap,
-                    unsigned seed) {
+                    Eigen::Index from, Eigen::Index to, unsigned seed) {
   const Eigen::Index T = frames.rows();
   FrameMatrix series = frames.middleCols(3 * marker, 3);
   std::mt19937 rng(seed + 7919U * static_cast<unsigned>(marker) + 104729U * static_cast<unsigned>(gap));
   std::vector<std::pair<Eigen::Index, Eigen::Index>> hidden;  // [start, start + gap)
   FrameMatrix punched = series;
-  if (T < gap + 3) return std::nan("");
-  std::uniform_int_distribution<Eigen::Index> pick(1, T - gap - 1);
+  const Eigen::Index lo = std::max<Eigen::Index>(1, from);
+  const Eigen::Index hi = std::min<Eigen::Index>(T - gap - 1, to - gap);
+  if (hi < lo) return std::nan("");
+  std::uniform_int_distribution<Eigen::Index> pick(lo, hi);
   for (int attempt = 0; attempt < 64 && hidden.size() < 6; ++attempt) {
     const Eigen::Index s = pick(rng);
     bool ok = true;
@@ -172,7 +175,6 @@ void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
                  const RefineOptions& options, FrameMatrix& positions) {
   const Eigen::Index T = frames.rows();
   const Eigen::Index N = frames.cols() / 3;
-  std::map<std::pair<Eigen::Index, Eigen::Index>, double> spline_errors;  // (marker, gap)
   FrameMatrix spline;
   if (options.spline_blend) spline = baselines::fill_cubic_spline(frames);
   for (Eigen::Index k = 0; k < N; ++k) {
@@ -214,13 +216,10 @@ void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
         }
       }
       // Spline blending only for interior gaps, where the spline interpolates.
-      if (options.spline_blend && s > 0 && t < T && std::isfinite(model_error(k))) {
-        auto key = std::make_pair(k, gap);
-        auto it = spline_errors.find(key);
-        if (it == spline_errors.end()) {
-          it = spline_errors.emplace(key, spline_error(frames, k, gap, options.seed)).first;
-        }
-        const double es = it->second;
+      if (options.spline_blend && gap <= options.max_spline_gap_frames && s > 0 && t < T &&
+          std::isfinite(model_error(k))) {
+        const double es = spline_error(frames, k, gap, s - 2 * gap - 1, t + 2 * gap + 1,
+                                       options.seed + static_cast<unsigned>(s));
         if (std::isfinite(es)) {
           const double em = model_error(k);
           const double w_spline = em * em / std::max(1e-12, em * em + es * es);

@@ -23,6 +23,10 @@ struct RefineOptions {
   bool spline_blend = true;
   int boundary_frames = 3;
   double slope_damping_frames = 10.0;  // slope weight = min(1, this / gap length)
+  // Longest gap blended with the spline. The spline's error estimate is unreliable for long
+  // gaps (measured: blending 1 s gaps of a 250 Hz sprint doubled the error), so long gaps keep
+  // the subspace estimate.
+  Eigen::Index max_spline_gap_frames = 30;
   unsigned seed = 1;                   // for the simulated spline gaps (deterministic)
 };
 
