@@ -1,11 +1,13 @@
 # clients: the markerfill command-line tool.
 find_package(CLI11 REQUIRED)
+find_package(cppzmq REQUIRED)
 
 file(GLOB MARKERFILL_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 list(REMOVE_ITEM MARKERFILL_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
 add_library(markerfill_cli STATIC ${MARKERFILL_CLI_SOURCES})
 target_include_directories(markerfill_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(markerfill_cli PUBLIC markerfill::engine markerfill::formats CLI11::CLI11)
+target_link_libraries(markerfill_cli PUBLIC markerfill::engine markerfill::formats
+                                            markerfill::protocol CLI11::CLI11 cppzmq)
 markerfill_configure_target(markerfill_cli)
 
 add_executable(markerfill src/main.cpp)

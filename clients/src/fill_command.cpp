@@ -40,6 +40,8 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
                    "Q from the std (as the reference code) or the variance of frame differences")
       ->capture_default_str()
       ->check(CLI::IsMember({"std", "var"}));
+  fill->add_flag("--no-refit", args.no_refit,
+                 "With --lag: never refit the warm-up model (as markerfilld --no-refit)");
   fill->add_flag("--model-estimate", args.model_estimate,
                  "Write the model estimate for observed samples too (default: keep measured)");
   fill->add_option("--units", args.units,
@@ -118,8 +120,10 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
     if (args.rank || args.tol) options.tolerance_candidates.clear();
     return engine::fill_offline(frames_mm, options, &report);
   }
-  engine::StreamingOptions options;
+  // Exactly markerfilld's settings for a stream of this rate (refits included).
+  engine::StreamingOptions options = engine::streaming_defaults(rate_hz, 0.0);
   options.lag_frames = *args.lag_frames;
+  if (args.no_refit) options.refit_interval_frames = 0;
   options.warmup_frames = args.warmup_frames ? *args.warmup_frames : default_warmup_frames(rate_hz);
   options.model = model;
   options.output = output;

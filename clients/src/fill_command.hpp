@@ -22,6 +22,7 @@ struct FillArgs {
   std::string training = "auto";       // auto | complete | all
   std::string process_noise = "std";   // std | var
   bool model_estimate = false;         // output the model estimate for observed samples too
+  bool no_refit = false;               // with --lag: keep the warm-up model (markerfilld --no-refit)
   std::string units;                   // for files without units (CSV)
   bool quiet = false;
 };

@@ -4,8 +4,12 @@
 // unreachable); 2 usage error (bad flags or option values).
 #include <CLI/CLI.hpp>
 
+#include "evaluate_command.hpp"
 #include "fill_command.hpp"
 #include "info_command.hpp"
+#include "record_command.hpp"
+#include "replay_command.hpp"
+#include "tail_command.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"markerfill: fill gaps in optical motion-capture marker data "
@@ -17,6 +21,14 @@ int main(int argc, char** argv) {
   CLI::App* fill = markerfill::clients::add_fill_command(app, fill_args);
   markerfill::clients::InfoArgs info_args;
   CLI::App* info = markerfill::clients::add_info_command(app, info_args);
+  markerfill::clients::EvaluateArgs evaluate_args;
+  CLI::App* evaluate = markerfill::clients::add_evaluate_command(app, evaluate_args);
+  markerfill::clients::ReplayArgs replay_args;
+  CLI::App* replay = markerfill::clients::add_replay_command(app, replay_args);
+  markerfill::clients::RecordArgs record_args;
+  CLI::App* record = markerfill::clients::add_record_command(app, record_args);
+  markerfill::clients::TailArgs tail_args;
+  CLI::App* tail = markerfill::clients::add_tail_command(app, tail_args);
 
   try {
     app.parse(argc, argv);
@@ -32,5 +44,9 @@ int main(int argc, char** argv) {
   }
   if (fill->parsed()) return markerfill::clients::run_fill_command(fill_args);
   if (info->parsed()) return markerfill::clients::run_info_command(info_args);
+  if (evaluate->parsed()) return markerfill::clients::run_evaluate_command(evaluate_args);
+  if (replay->parsed()) return markerfill::clients::run_replay_command(replay_args);
+  if (record->parsed()) return markerfill::clients::run_record_command(record_args);
+  if (tail->parsed()) return markerfill::clients::run_tail_command(tail_args);
   return 2;
 }

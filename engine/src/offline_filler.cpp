@@ -46,16 +46,18 @@ FillResult fill_with_model(const FrameMatrix& frames, std::shared_ptr<const Subs
   steps.reserve(static_cast<std::size_t>(T));
   std::vector<std::vector<std::uint8_t>> masks(static_cast<std::size_t>(T));
   std::vector<std::vector<std::uint8_t>> needs(static_cast<std::size_t>(T));
-  std::vector<std::uint8_t> want_covariance(static_cast<std::size_t>(T), 0);
+  std::vector<Matrix> directions(static_cast<std::size_t>(T));
   for (Eigen::Index t = 0; t < T; ++t) {
     const std::size_t ts = static_cast<std::size_t>(t);
     const Vector y = frames.row(t).transpose();
     masks[ts] = observation_mask(*model, y);
     steps.push_back(filter.step(y, masks[ts]));
     needs[ts] = markers_to_estimate(*model, masks[ts], options);
-    for (std::uint8_t n : needs[ts]) want_covariance[ts] = want_covariance[ts] || n != 0;
+    bool any = false;
+    for (std::uint8_t n : needs[ts]) any = any || n != 0;
+    if (any) directions[ts] = estimate_directions(*model, needs[ts]);
   }
-  const SmoothedTrial smoothed = rts_smooth(steps, want_covariance);
+  const SmoothedTrial smoothed = rts_smooth(steps, directions);
   if (model_estimate != nullptr) {
     model_estimate->resize(T, 3 * N);
     for (Eigen::Index t = 0; t < T; ++t) {
@@ -70,12 +72,7 @@ FillResult fill_with_model(const FrameMatrix& frames, std::shared_ptr<const Subs
   FillReport local;
   for (Eigen::Index t = 0; t < T; ++t) {
     const std::size_t ts = static_cast<std::size_t>(t);
-    Vector variance;
-    if (want_covariance[ts] != 0) {
-      const Matrix U = estimate_directions(*model, needs[ts]);
-      const Matrix PU = smoothed.P[ts] * U;
-      variance = (U.array() * PU.array()).colwise().sum().transpose();
-    }
+    const Vector& variance = smoothed.variance[ts];
     Vector positions(3 * N);
     Vector sd(N);
     write_estimate(*model, frames.row(t).transpose(), masks[ts], needs[ts], smoothed.x[ts],

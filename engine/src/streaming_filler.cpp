@@ -1,5 +1,6 @@
 #include "markerfill/engine/streaming_filler.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace markerfill::engine {
@@ -125,31 +126,126 @@ void StreamingFiller::start_model(std::vector<StreamFrame>& smoothed) {
   }
 }
 
+double StreamingFiller::residual_ratio(const Vector& frame, const std::vector<std::uint8_t>& mask,
+                                       const Vector& x) const {
+  const SubspaceModel& model = *model_;
+  double sum = 0.0;
+  int count = 0;
+  for (std::size_t k = 0; k < mask.size(); ++k) {
+    if (mask[k] == 0) continue;
+    const Eigen::Index r = 3 * static_cast<Eigen::Index>(k);
+    const Eigen::Vector3d fitted = model.mean.segment(r, 3) + model.basis.middleRows(r, 3) * x;
+    for (Eigen::Index a = 0; a < 3; ++a) {
+      const double e = frame(r + a) - fitted(a);
+      sum += e * e / std::max(model.residual_variance(r + a), model.sigma_r);
+      ++count;
+    }
+  }
+  return count > 0 ? sum / count : 0.0;
+}
+
+bool StreamingFiller::residual_test_failed(double ratio) {
+  constexpr std::size_t history = 256;
+  bool failed = false;
+  if (ratio_history_.size() >= 32) {
+    std::vector<double> sorted = ratio_history_;
+    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+    const double median = sorted[sorted.size() / 2];
+    // ρ ≈ 1 is a residual at the training level; a near-zero median (rank close to the
+    // number of coordinates) must not make every small residual look like a failure.
+    failed = ratio > options_.residual_test_threshold * std::max(median, 1.0);
+  }
+  if (!failed) {
+    if (ratio_history_.size() < history) {
+      ratio_history_.push_back(ratio);
+    } else {
+      ratio_history_[ratio_next_] = ratio;
+      ratio_next_ = (ratio_next_ + 1) % history;
+    }
+  }
+  return failed;
+}
+
+Vector StreamingFiller::local_prediction(const Vector& frame,
+                                         const std::vector<std::uint8_t>& mask) const {
+  Vector out = last_output_;
+  Eigen::Vector3d now = Eigen::Vector3d::Zero();
+  Eigen::Vector3d before = Eigen::Vector3d::Zero();
+  int n = 0;
+  for (std::size_t k = 0; k < mask.size(); ++k) {
+    const Eigen::Index r = 3 * static_cast<Eigen::Index>(k);
+    if (mask[k] == 0 || !last_output_.segment(r, 3).allFinite()) continue;
+    now += frame.segment(r, 3);
+    before += last_output_.segment(r, 3);
+    ++n;
+  }
+  const Eigen::Vector3d shift = n > 0 ? Eigen::Vector3d((now - before) / n) : Eigen::Vector3d::Zero();
+  for (std::size_t k = 0; k < mask.size(); ++k) {
+    const Eigen::Index r = 3 * static_cast<Eigen::Index>(k);
+    out.segment(r, 3) = mask[k] != 0 ? Eigen::Vector3d(frame.segment(r, 3))
+                                     : Eigen::Vector3d(last_output_.segment(r, 3) + shift);
+  }
+  return out;
+}
+
 void StreamingFiller::filter_frame(std::int64_t index, const Vector& frame, StreamFrame* live,
                                    std::vector<StreamFrame>& smoothed) {
   const SubspaceModel& model = *model_;
   const Eigen::Index N = model.marker_count();
   std::vector<std::uint8_t> mask = observation_mask(model, frame);
   FilterStep step = filter_->step(frame, mask);
+  const std::vector<std::uint8_t> need = markers_to_estimate(model, mask, options_.output);
+  bool any_missing = false;
+  for (std::size_t k = 0; k < mask.size(); ++k) any_missing = any_missing || (need[k] != 0 && mask[k] == 0);
+  // The residual test needs a previous output to predict from, and only matters when
+  // something is missing.
+  // ρ is tracked on every 8th frame and on every frame with a gap (O(D·d) each).
+  bool local = false;
+  if (options_.residual_test_threshold > 0.0 && !step.coasted && (any_missing || index % 8 == 0)) {
+    const double ratio = residual_ratio(frame, mask, step.x_post);
+    local = residual_test_failed(ratio) && any_missing && last_output_.size() == frame.size();
+  }
+  Vector local_positions;
+  if (local) {
+    local_positions = local_prediction(frame, mask);
+    ++local_fill_frames_;
+  }
 
-  if (live != nullptr) {
-    const std::vector<std::uint8_t> need = markers_to_estimate(model, mask, options_.output);
+  {
+    StreamFrame scratch;
+    StreamFrame* out = live != nullptr ? live : &scratch;
     const Matrix U = estimate_directions(model, need);
     Vector variance;
     if (U.cols() > 0) {
       const Matrix PU = step.matrices->P_post * U;
       variance = (U.array() * PU.array()).colwise().sum().transpose();
     }
-    live->index = index;
-    live->positions.resize(3 * N);
-    live->states.resize(static_cast<std::size_t>(N));
-    live->sd.resize(N);
-    live->model_version = model.version;
+    out->index = index;
+    out->positions.resize(3 * N);
+    out->states.resize(static_cast<std::size_t>(N));
+    out->sd.resize(N);
+    out->model_version = model.version;
     write_estimate(model, frame, mask, need, step.x_post, variance, step.coasted, options_.output,
-                   live->positions, live->states.data(), live->sd);
+                   out->positions, out->states.data(), out->sd);
+    if (local) {
+      for (Eigen::Index k = 0; k < N; ++k) {
+        if (mask[static_cast<std::size_t>(k)] == 0 && need[static_cast<std::size_t>(k)] != 0) {
+          out->positions.segment(3 * k, 3) = local_positions.segment(3 * k, 3);
+        }
+      }
+      out->local_fill = true;
+    }
+    last_output_ = out->positions;
   }
 
-  pending_.push_back(Pending{index, frame, std::move(mask), step.coasted});
+  Pending pending;
+  pending.index = index;
+  pending.frame = frame;
+  pending.mask = std::move(mask);
+  pending.coasted = step.coasted;
+  pending.local_fill = local;
+  if (local) pending.local_positions = std::move(local_positions);
+  pending_.push_back(std::move(pending));
   smoother_.push(std::move(step));
   if (smoother_.ready()) emit_oldest(smoothed);
 }
@@ -176,6 +272,14 @@ void StreamingFiller::emit_oldest(std::vector<StreamFrame>& smoothed) {
   }
   write_estimate(model, p.frame, p.mask, need, x, variance, p.coasted, options_.output,
                  out.positions, out.states.data(), out.sd);
+  if (p.local_fill) {
+    for (Eigen::Index k = 0; k < N; ++k) {
+      if (p.mask[static_cast<std::size_t>(k)] == 0 && need[static_cast<std::size_t>(k)] != 0) {
+        out.positions.segment(3 * k, 3) = p.local_positions.segment(3 * k, 3);
+      }
+    }
+    out.local_fill = true;
+  }
   smoothed.push_back(std::move(out));
   smoother_.pop();
   pending_.pop_front();

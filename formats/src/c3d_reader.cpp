@@ -10,6 +10,7 @@
 
 #include "c3d_common.hpp"
 #include "file_io.hpp"
+#include "text_fields.hpp"
 
 namespace markerfill::formats {
 
@@ -145,6 +146,9 @@ Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::stri
   if (!std::isfinite(rate_hz) || rate_hz < 0.0) {
     return io_error(name, "invalid POINT:RATE " + format_number(rate_hz));
   }
+  if (rate_hz == 0.0 && std::isfinite(header_rate) && header_rate > 0.0) {
+    rate_hz = header_rate;
+  }
   if (rate_hz == 0.0) {
     rate_hz = options.fallback_rate_hz;
   }
@@ -167,51 +171,58 @@ Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::stri
   const std::size_t word_bytes = float_storage ? 4 : 2;
   const std::size_t frame_bytes = (4 * point_count + analog_words_per_frame) * word_bytes;
 
-  // Frame count; see the header comment for the order of preference.
-  const std::optional<std::size_t> header_count =
-      header_last >= header_first ? std::optional<std::size_t>(header_last - header_first + 1)
-                                  : std::nullopt;
-  const std::optional<std::size_t> parameter_count =
-      count_from(unsigned_number("POINT", "FRAMES"));
-  std::optional<std::size_t> trial_count;
+  // Frame count; see the header comment for the order of preference. kUnknown marks a
+  // candidate the file does not provide.
+  constexpr std::size_t kUnknown = static_cast<std::size_t>(-1);
+  const std::size_t header_count =
+      header_last >= header_first ? header_last - header_first + 1 : kUnknown;
+  const std::size_t parameter_count =
+      count_from(unsigned_number("POINT", "FRAMES")).value_or(kUnknown);
+  std::size_t trial_count = kUnknown;
   const std::optional<std::uint64_t> trial_start = trial_field(parameters, "ACTUAL_START_FIELD");
   const std::optional<std::uint64_t> trial_end = trial_field(parameters, "ACTUAL_END_FIELD");
+  const std::uint64_t trial_start_frame = trial_start.value_or(0);
   if (trial_start && trial_end && *trial_end >= *trial_start) {
-    trial_count = count_from(static_cast<double>(*trial_end - *trial_start + 1));
+    trial_count = count_from(static_cast<double>(*trial_end - *trial_start + 1)).value_or(kUnknown);
   }
   auto fits = [&](std::size_t frames) {
-    return frame_bytes == 0 || frames <= available / frame_bytes;
+    return frames != kUnknown && (frame_bytes == 0 || frames <= available / frame_bytes);
   };
   std::size_t frame_count = 0;
-  std::int64_t first_frame = static_cast<std::int64_t>(header_first);
+  auto first_frame = static_cast<std::int64_t>(header_first);
   if (frame_bytes == 0) {
-    frame_count = header_count.value_or(0);
-  } else if (header_count && (!parameter_count || *parameter_count == *header_count) &&
-             fits(*header_count)) {
-    frame_count = *header_count;
-  } else if (trial_count && fits(*trial_count) &&
-             (!parameter_count || *parameter_count == *trial_count ||
-              *parameter_count == (*trial_count & 0xffffU))) {
-    frame_count = *trial_count;
-    first_frame = static_cast<std::int64_t>(*trial_start);
-  } else if (parameter_count && fits(*parameter_count)) {
-    frame_count = *parameter_count;
-  } else if (header_count && fits(*header_count)) {
-    frame_count = *header_count;
-  } else if (header_count || parameter_count) {
-    const std::size_t wanted = header_count ? *header_count : *parameter_count;
-    return io_error(name, "truncated data section: " + std::to_string(wanted) + " frames of " +
-                              std::to_string(frame_bytes) + " bytes need " +
-                              std::to_string(wanted * frame_bytes) + " bytes from byte " +
-                              std::to_string(data_offset) + ", the file has " +
-                              std::to_string(available));
+    frame_count = header_count != kUnknown ? header_count : 0;
+  } else if ((parameter_count == kUnknown || parameter_count == header_count) &&
+             fits(header_count)) {
+    frame_count = header_count;
+  } else if (fits(trial_count) &&
+             (parameter_count == kUnknown || parameter_count == trial_count ||
+              parameter_count == (trial_count & 0xffffU))) {
+    frame_count = trial_count;
+    first_frame = static_cast<std::int64_t>(trial_start_frame);
+  } else if (fits(parameter_count)) {
+    frame_count = parameter_count;
+  } else if (fits(header_count)) {
+    frame_count = header_count;
+  } else if (header_count != kUnknown || parameter_count != kUnknown) {
+    const std::size_t wanted = header_count != kUnknown ? header_count : parameter_count;
+    std::string problem = "truncated data section: ";
+    problem += std::to_string(wanted);
+    problem += " frames of ";
+    problem += std::to_string(frame_bytes);
+    problem += " bytes need ";
+    problem += std::to_string(wanted * frame_bytes);
+    problem += " bytes from byte ";
+    problem += std::to_string(data_offset);
+    problem += ", the file has ";
+    problem += std::to_string(available);
+    return io_error(name, problem);
   }
 
   // The header holds 16-bit frame numbers; a writer that needed more saturates them and puts
   // the real first frame in TRIAL:ACTUAL_START_FIELD.
-  if (trial_start && trial_count && *trial_count == frame_count && *trial_start > 0xffffU &&
-      header_first == 0xffffU) {
-    first_frame = static_cast<std::int64_t>(*trial_start);
+  if (trial_count == frame_count && trial_start_frame > 0xffffU && header_first == 0xffffU) {
+    first_frame = static_cast<std::int64_t>(trial_start_frame);
   }
 
   Trial trial;
@@ -220,7 +231,7 @@ Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::stri
   trial.labels.resize(point_count);
   for (std::size_t i = 0; i < point_count; ++i) {
     if (trial.labels[i].empty()) {
-      trial.labels[i] = "M" + std::to_string(i + 1);
+      trial.labels[i] = detail::default_marker_label(i);
     }
   }
   bool found_descriptions = false;
@@ -243,11 +254,15 @@ Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::stri
   trial.rate_hz = rate_hz;
   trial.first_frame = first_frame;
   trial.residual_step = abs_scale;
-  trial.source_format = std::string("C3D ") + detail::processor_name(processor) +
-                        (float_storage ? " float" : " int16") + ", POINT:SCALE " +
-                        format_number(scale);
+  trial.source_format = "C3D ";
+  trial.source_format += detail::processor_name(processor);
+  trial.source_format += float_storage ? " float" : " int16";
+  trial.source_format += ", POINT:SCALE ";
+  trial.source_format += format_number(scale);
   if (analog_words_per_frame > 0) {
-    trial.source_format += ", " + std::to_string(analog_words_per_frame) + " analog words/frame";
+    trial.source_format += ", ";
+    trial.source_format += std::to_string(analog_words_per_frame);
+    trial.source_format += " analog words/frame";
   }
 
   const auto frames = static_cast<std::ptrdiff_t>(frame_count);

@@ -189,6 +189,7 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial,
         case engine::SampleState::coasted:
           return Kind::modelled;
         case engine::SampleState::unfillable:
+        case engine::SampleState::missing:
           return Kind::invalid;
         case engine::SampleState::observed:
           break;
@@ -218,6 +219,9 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial,
     }
   }
   const double step = choose_residual_step(trial, max_residual);
+  if (!(step < 1e30)) {
+    return io_error(name, "cannot write C3D: residuals out of range");
+  }
 
   // Parameter section, starting in block 2.
   std::vector<std::uint8_t> section;

@@ -49,7 +49,7 @@ bool looks_numeric(std::string_view field) {
 
 std::optional<SampleState> parse_state(std::string_view text) {
   for (SampleState state : {SampleState::observed, SampleState::filled, SampleState::coasted,
-                            SampleState::unfillable}) {
+                            SampleState::unfillable, SampleState::missing}) {
     if (detail::iequals(text, engine::to_string(state))) {
       return state;
     }
@@ -204,7 +204,7 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
     }
     layout.column_count = fields.size();
     for (std::size_t m = 0; m < fields.size() / 3; ++m) {
-      trial.labels.push_back("M" + std::to_string(m + 1));
+      trial.labels.push_back(detail::default_marker_label(m));
       layout.xyz.push_back({3 * m, 3 * m + 1, 3 * m + 2});
     }
     first_row_pending = true;
@@ -213,7 +213,11 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   const bool with_states = !layout.state.empty();
   const bool with_sd = !layout.sd.empty();
 
+  // Each row has column_count - 1 commas and a line break, which bounds the rows to reserve.
+  const std::size_t row_estimate = std::min(detail::count_lines(text),
+                                            text.size() / std::max<std::size_t>(1, layout.column_count) + 1);
   std::vector<double> values;
+  values.reserve(row_estimate * 3 * markers);
   std::vector<double> sd_values;
   std::vector<SampleState> states;
   std::vector<double> times;
@@ -358,6 +362,9 @@ Result<std::string> encode_csv_unchecked(const Trial& trial, std::string_view na
   }
   const std::ptrdiff_t frames = trial.positions.rows();
   const std::ptrdiff_t markers = trial.marker_count();
+  if (trial.first_frame > std::numeric_limits<std::int64_t>::max() - frames) {
+    return io_error(name, "cannot write CSV: frame numbers overflow");
+  }
   const bool with_time = trial.rate_hz > 0.0;
   const bool with_states = !trial.states.empty();
   const bool with_sd = trial.sd.size() != 0;

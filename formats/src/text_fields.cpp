@@ -32,13 +32,14 @@ bool LineReader::next(std::string_view& line) {
 }
 
 std::size_t count_lines(std::string_view text) {
-  LineReader reader(text);
-  std::string_view line;
   std::size_t count = 0;
-  while (reader.next(line)) {
-    ++count;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    if (text[i] == '\n' || (text[i] == '\r' && (i + 1 == text.size() || text[i + 1] != '\n'))) {
+      ++count;
+    }
   }
-  return count;
+  const char last = text.empty() ? '\n' : text.back();
+  return count + ((last == '\n' || last == '\r') ? 0 : 1);
 }
 
 namespace {
@@ -181,6 +182,17 @@ std::optional<std::int64_t> parse_integer(std::string_view token) {
 }
 
 CoordinateField parse_coordinate(std::string_view field, double& out) {
+  // Fast path for the common case, an unpadded decimal number.
+  if (!field.empty()) {
+    const char c = field.front();
+    if ((c >= '0' && c <= '9') || c == '-' || c == '.') {
+      const char* last = field.data() + field.size();
+      const std::from_chars_result result = std::from_chars(field.data(), last, out);
+      if (result.ec == std::errc() && result.ptr == last) {
+        return std::isnan(out) ? CoordinateField::missing : CoordinateField::value;
+      }
+    }
+  }
   const std::string_view token = trim(field);
   if (token.empty() || is_nan_token(token)) {
     out = std::numeric_limits<double>::quiet_NaN();
@@ -213,6 +225,13 @@ void append_integer(std::string& out, std::int64_t value) {
   char buffer[24];
   const std::to_chars_result result = std::to_chars(buffer, buffer + sizeof buffer, value);
   out.append(buffer, result.ptr);
+}
+
+std::string default_marker_label(std::size_t index) {
+  // Built piecewise: GCC 12 reports a bogus -Wrestrict for "M" + std::to_string(...).
+  std::string label = "M";
+  label += std::to_string(index + 1);
+  return label;
 }
 
 std::string quote_field(std::string_view field) {

@@ -60,6 +60,9 @@ CoordinateField parse_coordinate(std::string_view field, double& out);
 void append_double(std::string& out, double value);
 void append_integer(std::string& out, std::int64_t value);
 
+// Name for the marker with 0-based `index` when a file gives none: "M1", "M2", ...
+std::string default_marker_label(std::size_t index);
+
 // Shortened, printable copy of a field for error messages.
 std::string quote_field(std::string_view field);
 

@@ -1,5 +1,6 @@
 #include "markerfill/formats/trc.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <exception>
 #include <limits>
@@ -151,9 +152,11 @@ Result<Trial> parse_trc_unchecked(std::string_view text, std::string_view name,
                               std::to_string(fields.size()));
   }
 
-  // Every data row has at least 3·markers + 1 separators, which bounds the rows worth reserving.
-  const std::size_t row_estimate = std::min<std::size_t>(
-      static_cast<std::size_t>(*header.frames), text.size() / (3 * markers + 2) + 1);
+  // Rows are bounded by NumFrames, the line count and (each row has 3·markers + 1 tabs) the
+  // text size; reserving that much never exceeds a small multiple of the input size.
+  const std::size_t row_estimate =
+      std::min({static_cast<std::size_t>(*header.frames), detail::count_lines(text),
+                text.size() / (3 * markers + 2) + 1});
   std::vector<double> values;
   values.reserve(row_estimate * 3 * markers);
   std::int64_t first_frame = 1;
@@ -279,6 +282,9 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
   }
   const std::ptrdiff_t frames = trial.positions.rows();
   const std::ptrdiff_t markers = trial.marker_count();
+  if (trial.first_frame > std::numeric_limits<std::int64_t>::max() - frames) {
+    return io_error(source, "cannot write TRC: frame numbers overflow");
+  }
   std::string display_name(file_name);
   for (char& c : display_name) {
     if (c == '\t' || c == '\r' || c == '\n') c = ' ';

@@ -17,7 +17,8 @@ template <typename U>
   static_assert(std::is_unsigned_v<U>);
   U value = 0;
   for (std::size_t i = 0; i < sizeof(U); ++i) {
-    value = static_cast<U>(value | (static_cast<U>(std::to_integer<std::uint8_t>(p[i])) << (8 * i)));
+    value =
+        static_cast<U>(value | (static_cast<U>(std::to_integer<std::uint8_t>(p[i])) << (8 * i)));
   }
   return value;
 }
@@ -30,17 +31,37 @@ void store_unsigned_le(std::byte* p, U value) {
   }
 }
 
-[[nodiscard]] inline std::uint8_t load_u8(const std::byte* p) { return std::to_integer<std::uint8_t>(*p); }
-[[nodiscard]] inline std::uint16_t load_u16(const std::byte* p) { return load_unsigned_le<std::uint16_t>(p); }
-[[nodiscard]] inline std::uint32_t load_u32(const std::byte* p) { return load_unsigned_le<std::uint32_t>(p); }
-[[nodiscard]] inline std::uint64_t load_u64(const std::byte* p) { return load_unsigned_le<std::uint64_t>(p); }
-[[nodiscard]] inline std::int64_t load_i64(const std::byte* p) { return static_cast<std::int64_t>(load_u64(p)); }
+[[nodiscard]] inline std::uint8_t load_u8(const std::byte* p) {
+  return std::to_integer<std::uint8_t>(*p);
+}
+[[nodiscard]] inline std::uint16_t load_u16(const std::byte* p) {
+  return load_unsigned_le<std::uint16_t>(p);
+}
+[[nodiscard]] inline std::uint32_t load_u32(const std::byte* p) {
+  return load_unsigned_le<std::uint32_t>(p);
+}
+[[nodiscard]] inline std::uint64_t load_u64(const std::byte* p) {
+  return load_unsigned_le<std::uint64_t>(p);
+}
+[[nodiscard]] inline std::int64_t load_i64(const std::byte* p) {
+  return static_cast<std::int64_t>(load_u64(p));
+}
 
-inline void store_u8(std::byte* p, std::uint8_t v) { *p = static_cast<std::byte>(v); }
-inline void store_u16(std::byte* p, std::uint16_t v) { store_unsigned_le(p, v); }
-inline void store_u32(std::byte* p, std::uint32_t v) { store_unsigned_le(p, v); }
-inline void store_u64(std::byte* p, std::uint64_t v) { store_unsigned_le(p, v); }
-inline void store_i64(std::byte* p, std::int64_t v) { store_u64(p, static_cast<std::uint64_t>(v)); }
+inline void store_u8(std::byte* p, std::uint8_t v) {
+  *p = static_cast<std::byte>(v);
+}
+inline void store_u16(std::byte* p, std::uint16_t v) {
+  store_unsigned_le(p, v);
+}
+inline void store_u32(std::byte* p, std::uint32_t v) {
+  store_unsigned_le(p, v);
+}
+inline void store_u64(std::byte* p, std::uint64_t v) {
+  store_unsigned_le(p, v);
+}
+inline void store_i64(std::byte* p, std::int64_t v) {
+  store_u64(p, static_cast<std::uint64_t>(v));
+}
 
 // Bulk copies of IEEE-754 arrays; a plain memcpy on little-endian hosts. Bit patterns
 // (including NaN payloads) are preserved exactly.

@@ -97,9 +97,8 @@ EncodeStatus encode(const FrameMessage& frame, std::vector<std::byte>& out,
   if (frame.has_sd() && frame.sd_mm.size() != markers) return EncodeError::size_mismatch;
   if (markers > std::numeric_limits<std::uint32_t>::max()) return EncodeError::too_large;
   const bool state_out_of_range =
-      std::any_of(frame.states.begin(), frame.states.end(), [](MarkerState s) {
-        return static_cast<std::uint8_t>(s) > max_marker_state;
-      });
+      std::any_of(frame.states.begin(), frame.states.end(),
+                  [](MarkerState s) { return static_cast<std::uint8_t>(s) > max_marker_state; });
   if (state_out_of_range) return EncodeError::bad_state;
 
   const std::size_t body = body_offset_for(frame.stream.size());

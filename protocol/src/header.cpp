@@ -56,7 +56,8 @@ DecodeResult<MessageHeader> peek_header(std::span<const std::byte> bytes,
   if (bytes.size() < fixed_header_bytes) return DecodeError::too_short;
   const std::byte* p = bytes.data();
   for (std::size_t i = 0; i < sizeof magic; ++i) {
-    if (detail::load_u8(p + i) != static_cast<std::uint8_t>(magic[i])) return DecodeError::bad_magic;
+    if (detail::load_u8(p + i) != static_cast<std::uint8_t>(magic[i]))
+      return DecodeError::bad_magic;
   }
   MessageHeader header;
   header.version = detail::load_u16(p + 4);
@@ -73,7 +74,8 @@ DecodeResult<MessageHeader> peek_header(std::span<const std::byte> bytes,
   const std::size_t name_bytes = detail::load_u8(p + 12);
   header.body_offset = body_offset_for(name_bytes);
   if (header.body_offset > bytes.size()) return DecodeError::bad_length;
-  header.stream = std::string_view(reinterpret_cast<const char*>(p + fixed_header_bytes), name_bytes);
+  header.stream =
+      std::string_view(reinterpret_cast<const char*>(p + fixed_header_bytes), name_bytes);
   const bool empty_ok = header.stream.empty() && type_allows_empty_stream(header.type);
   if (!empty_ok && !is_valid_stream_name(header.stream)) return DecodeError::bad_name;
   for (std::size_t i = fixed_header_bytes + name_bytes; i < header.body_offset; ++i) {
@@ -86,7 +88,8 @@ namespace detail {
 
 void write_header(std::byte* out, std::uint8_t type, std::uint8_t flags, std::uint32_t total_length,
                   std::string_view stream) {
-  for (std::size_t i = 0; i < sizeof magic; ++i) store_u8(out + i, static_cast<std::uint8_t>(magic[i]));
+  for (std::size_t i = 0; i < sizeof magic; ++i)
+    store_u8(out + i, static_cast<std::uint8_t>(magic[i]));
   store_u16(out + 4, protocol_version);
   store_u8(out + 6, type);
   store_u8(out + 7, flags);

@@ -32,7 +32,9 @@ bool are_valid_marker_names(const std::vector<std::string>& names) {
   return std::adjacent_find(sorted.begin(), sorted.end()) == sorted.end();
 }
 
-bool is_valid_rate(double rate_hz) { return std::isfinite(rate_hz) && rate_hz > 0.0; }
+bool is_valid_rate(double rate_hz) {
+  return std::isfinite(rate_hz) && rate_hz > 0.0;
+}
 
 }  // namespace
 
@@ -63,7 +65,8 @@ std::optional<ModelState> parse_model_state(std::string_view text) {
 EncodeStatus encode(const MetadataMessage& message, std::vector<std::byte>& out,
                     const EncodeOptions& options) {
   if (!are_valid_marker_names(message.marker_names) || !is_valid_rate(message.rate_hz) ||
-      !detail::is_valid_utf8(message.source) || !parse_model_state(to_string(message.model_state))) {
+      !detail::is_valid_utf8(message.source) ||
+      !parse_model_state(to_string(message.model_state))) {
     return EncodeError::bad_field;
   }
   nlohmann::json body = {
@@ -93,7 +96,8 @@ DecodeResult<MetadataMessage> decode_metadata(std::span<const std::byte> bytes,
       !detail::read_uint(body, "metadata_version", true, u32_max, metadata_version) ||
       !detail::read_string(body, "units", true, units) || units != wire_length_unit ||
       !detail::read_number(body, "rate_hz", true, message.rate_hz) ||
-      !is_valid_rate(message.rate_hz) || !detail::read_string(body, "source", false, message.source)) {
+      !is_valid_rate(message.rate_hz) ||
+      !detail::read_string(body, "source", false, message.source)) {
     return DecodeError::bad_field;
   }
   message.metadata_version = static_cast<std::uint32_t>(metadata_version);

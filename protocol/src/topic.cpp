@@ -20,8 +20,8 @@ const char* to_string(TopicKind kind) {
 }
 
 std::optional<TopicKind> parse_topic_kind(std::string_view suffix) {
-  for (TopicKind k : {TopicKind::live, TopicKind::smoothed, TopicKind::meta, TopicKind::status,
-                      TopicKind::eos}) {
+  for (TopicKind k :
+       {TopicKind::live, TopicKind::smoothed, TopicKind::meta, TopicKind::status, TopicKind::eos}) {
     if (suffix == to_string(k)) return k;
   }
   return std::nullopt;

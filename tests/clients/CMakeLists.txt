@@ -1,1 +1,24 @@
 # Tests for clients/.
+foreach(name gap_simulation evaluate_metrics evaluate)
+  markerfill_add_test(clients_${name}_test SOURCES ${name}_test.cpp LIBS markerfill_cli)
+endforeach()
+
+# markerfill replay / record / tail against real loopback sockets.
+find_package(cppzmq REQUIRED)
+foreach(name stream_occlusion stream_replay stream_record stream_tail)
+  markerfill_add_test(clients_${name}_test SOURCES ${name}_test.cpp LIBS markerfill_cli cppzmq)
+endforeach()
+
+# End to end: replay -> markerfilld -> record, compared with `markerfill fill --lag --warmup`.
+# Skipped (exit 77) when the daemon target does not exist.
+if(TARGET markerfilld)
+  set(MARKERFILL_E2E_DAEMON $<TARGET_FILE:markerfilld>)
+else()
+  set(MARKERFILL_E2E_DAEMON "not-built")
+endif()
+add_test(NAME clients_e2e_replay_record
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_replay_record.sh $<TARGET_FILE:markerfill>
+                 ${MARKERFILL_E2E_DAEMON}
+                 ${MARKERFILL_TEST_DATA_DIR}/ktk_derrick_tennis-serve-nan.c3d
+                 ${CMAKE_CURRENT_BINARY_DIR}/e2e_replay_record)
+set_tests_properties(clients_e2e_replay_record PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)

@@ -35,8 +35,8 @@ TEST(FixedLagSmoother, LongLagEqualsOfflineRts) {
   for (unsigned seed = 1; seed <= 5; ++seed) {
     const Eigen::Index T = 40 + 10 * seed;
     const Problem p = make_problem(seed, T, 5 + seed % 3);
-    std::vector<std::uint8_t> want(static_cast<std::size_t>(T), 1);
-    const SmoothedTrial rts = rts_smooth(p.steps, want);
+    const std::vector<Matrix> all(static_cast<std::size_t>(T), Matrix::Identity(3, 3));
+    const SmoothedTrial rts = rts_smooth(p.steps, all);
     FixedLagSmoother smoother(T - 1);
     for (const FilterStep& s : p.steps) smoother.push(s);
     ASSERT_TRUE(smoother.ready());
@@ -46,7 +46,7 @@ TEST(FixedLagSmoother, LongLagEqualsOfflineRts) {
       const Vector& ref = rts.x[static_cast<std::size_t>(t)];
       ASSERT_LE((x - ref).norm(), 1e-9 * (1.0 + ref.norm())) << "seed " << seed << " t " << t;
       const Vector v = smoother.oldest_variance(U);
-      const Vector ref_v = rts.P[static_cast<std::size_t>(t)].diagonal();
+      const Vector ref_v = rts.variance[static_cast<std::size_t>(t)];
       ASSERT_LE((v - ref_v).norm(), 1e-9 * (1.0 + ref_v.norm())) << "seed " << seed << " t " << t;
       smoother.pop();
     }
@@ -78,13 +78,13 @@ TEST(FixedLagSmoother, IntermediateLagEqualsTruncatedRts) {
     smoother.push(p.steps[t]);
     if (!smoother.ready()) continue;
     const std::vector<FilterStep> prefix(p.steps.begin(), p.steps.begin() + static_cast<std::ptrdiff_t>(t + 1));
-    std::vector<std::uint8_t> want(prefix.size(), 0);
-    want[next_out] = 1;
+    const Matrix U = p.model->basis.topRows(6).transpose();
+    std::vector<Matrix> want(prefix.size());
+    want[next_out] = U;
     const SmoothedTrial rts = rts_smooth(prefix, want);
     EXPECT_LE((smoother.oldest_state() - rts.x[next_out]).norm(), 1e-9 * (1 + rts.x[next_out].norm()));
-    const Matrix U = p.model->basis.topRows(6).transpose();
     const Vector v = smoother.oldest_variance(U);
-    const Vector ref = (U.transpose() * rts.P[next_out] * U).diagonal();
+    const Vector& ref = rts.variance[next_out];
     EXPECT_LE((v - ref).norm(), 1e-9 * (1 + ref.norm()));
     smoother.pop();
     ++next_out;

@@ -29,11 +29,11 @@ TEST(RtsSmoother, ScalarRandomWalkHandChecked) {
   EXPECT_NEAR(steps[1].matrices->P_post(0, 0), 0.6, 1e-14);
   EXPECT_NEAR(steps[0].matrices->J(0, 0), 1.0 / 3.0, 1e-14);
 
-  const SmoothedTrial s = rts_smooth(steps, {1, 1});
+  const SmoothedTrial s = rts_smooth(steps, {Matrix::Ones(1, 1), Matrix::Ones(1, 1)});
   EXPECT_NEAR(s.x[1](0), 1.4, 1e-14);
   EXPECT_NEAR(s.x[0](0), 0.8, 1e-14);
-  EXPECT_NEAR(s.P[1](0, 0), 0.6, 1e-14);
-  EXPECT_NEAR(s.P[0](0, 0), 0.4, 1e-14);
+  EXPECT_NEAR(s.variance[1](0), 0.6, 1e-14);
+  EXPECT_NEAR(s.variance[0](0), 0.4, 1e-14);
 }
 
 }  // namespace

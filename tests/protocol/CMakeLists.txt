@@ -1,4 +1,5 @@
 # Tests for protocol/.
+cmake_path(SET _markerfill_repo NORMALIZE "${CMAKE_CURRENT_SOURCE_DIR}/../..")
 markerfill_add_test(protocol_tests
   SOURCES
     test_support.cpp
@@ -11,7 +12,7 @@ markerfill_add_test(protocol_tests
     golden_example_test.cpp
   LIBS markerfill::protocol)
 target_compile_definitions(protocol_tests PRIVATE
-  MARKERFILL_PROTOCOL_README="${CMAKE_SOURCE_DIR}/protocol/README.md"
+  MARKERFILL_PROTOCOL_README="${_markerfill_repo}/protocol/README.md"
   MARKERFILL_PROTOCOL_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 
 # Golden bytes from the C++ encoder for the Python client's unit test.
@@ -44,7 +45,7 @@ if(MARKERFILL_PYTHON3)
   set_tests_properties(protocol_python_fixtures PROPERTIES FIXTURES_SETUP protocol_python)
   add_test(NAME protocol_python_client
            COMMAND ${MARKERFILL_PYTHON3} -B -m unittest -v test_markerfill_client
-           WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}/clients/python)
+           WORKING_DIRECTORY ${_markerfill_repo}/clients/python)
   set_tests_properties(protocol_python_client PROPERTIES
     FIXTURES_REQUIRED protocol_python
     ENVIRONMENT "MARKERFILL_PROTOCOL_FIXTURE_DIR=${_fixture_dir};MARKERFILL_REQUIRE_FIXTURES=1"

@@ -37,7 +37,8 @@ std::string readme_example_hex() {
 }
 
 TEST(GoldenExample, EncoderMatchesTheFixtureByteForByte) {
-  const std::string text = read_text(std::string(MARKERFILL_PROTOCOL_TEST_DATA_DIR) + "/example_frame.hex");
+  const std::string text =
+      read_text(std::string(MARKERFILL_PROTOCOL_TEST_DATA_DIR) + "/example_frame.hex");
   std::vector<std::byte> expected;
   ASSERT_FALSE(text.empty());
   ASSERT_TRUE(test::parse_hex(text, expected));
@@ -61,8 +62,8 @@ TEST(GoldenExample, HandCheckedFieldsDecode) {
   const std::vector<std::byte> bytes = test::encode_or_die(test::example_frame());
   ASSERT_EQ(bytes.size(), 168u);
   const auto byte = [&](std::size_t i) { return std::to_integer<int>(bytes[i]); };
-  EXPECT_EQ(byte(8), 168);  // total length 0x000000A8
-  EXPECT_EQ(byte(12), 4);   // "walk"
+  EXPECT_EQ(byte(8), 168);    // total length 0x000000A8
+  EXPECT_EQ(byte(12), 4);     // "walk"
   EXPECT_EQ(byte(24), 0xEF);  // session id 0x0123456789ABCDEF, little-endian
   EXPECT_EQ(byte(31), 0x01);
   EXPECT_EQ(byte(32), 42);  // sequence

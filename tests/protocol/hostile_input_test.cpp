@@ -80,12 +80,14 @@ TEST(HostileInput, TruncationsWithAConsistentLengthFieldAreRejectedByTheBodyChec
     const DecodeResult<MessageHeader> header = peek_header(original);
     ASSERT_TRUE(header.ok());
     for (std::size_t length = header->body_offset; length < original.size(); ++length) {
-      std::vector<std::byte> bytes(original.begin(), original.begin() + static_cast<std::ptrdiff_t>(length));
+      std::vector<std::byte> bytes(original.begin(),
+                                   original.begin() + static_cast<std::ptrdiff_t>(length));
       test::patch_u32(bytes, 8, static_cast<std::uint32_t>(length));
       const DecodeError error = decode_error(bytes);
       switch (header->type) {
         case MessageType::frame:
-          EXPECT_TRUE(error == DecodeError::too_short || error == DecodeError::marker_count_mismatch)
+          EXPECT_TRUE(error == DecodeError::too_short ||
+                      error == DecodeError::marker_count_mismatch)
               << to_string(error);
           break;
         case MessageType::end_of_stream:
@@ -101,7 +103,7 @@ TEST(HostileInput, TruncationsWithAConsistentLengthFieldAreRejectedByTheBodyChec
 TEST(HostileInput, RandomByteFlipsGiveAnErrorOrACanonicalMessage) {
   std::size_t accepted = 0;
   std::size_t rejected = 0;
-  for (std::uint64_t seed = 0; seed < 40; ++seed) {
+  for (std::uint64_t seed = 0; seed < 100; ++seed) {
     test::Rng rng(1000 + seed);
     for (const std::vector<std::byte>& original : test::sample_encodings(rng)) {
       for (int trial = 0; trial < 20; ++trial) {

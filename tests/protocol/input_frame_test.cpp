@@ -33,9 +33,9 @@ TEST(PrepareInputFrame, DerivesStatesFromNanWhenAllUnset) {
 }
 
 TEST(PrepareInputFrame, KeepsExplicitStatesAndClearsMissingPositions) {
-  FrameMessage frame = producer_frame({1, 2, 3, 4, 5, 6, nan, 8, 9},
-                                      {MarkerState::missing, MarkerState::observed,
-                                       MarkerState::observed});
+  FrameMessage frame =
+      producer_frame({1, 2, 3, 4, 5, 6, nan, 8, 9},
+                     {MarkerState::missing, MarkerState::observed, MarkerState::observed});
   ASSERT_FALSE(prepare_input_frame(frame).has_value());
   EXPECT_EQ(frame.states, (std::vector<MarkerState>{MarkerState::missing, MarkerState::observed,
                                                     MarkerState::missing}));
@@ -49,7 +49,8 @@ TEST(PrepareInputFrame, ObservedIffFiniteOverRandomFrames) {
     test::Rng rng(seed);
     const std::size_t markers = seed % 60;
     FrameMessage frame = producer_frame({}, std::vector<MarkerState>(markers, MarkerState::unset));
-    for (std::size_t i = 0; i < 3 * markers; ++i) frame.positions_mm.push_back(test::random_position_mm(rng));
+    for (std::size_t i = 0; i < 3 * markers; ++i)
+      frame.positions_mm.push_back(test::random_position_mm(rng));
     if (seed % 2 == 1) {
       for (MarkerState& s : frame.states) {
         s = rng() % 2 ? MarkerState::observed : MarkerState::missing;
@@ -74,8 +75,8 @@ TEST(PrepareInputFrame, ObservedIffFiniteOverRandomFrames) {
 }
 
 TEST(PrepareInputFrame, RejectsOutputFramesAndBadStatesWithoutChangingThem) {
-  const FrameMessage base = producer_frame({1, 2, 3, nan, nan, nan},
-                                           {MarkerState::observed, MarkerState::missing});
+  const FrameMessage base =
+      producer_frame({1, 2, 3, nan, nan, nan}, {MarkerState::observed, MarkerState::missing});
   struct Case {
     void (*mutate)(FrameMessage&);
     InputFrameError expected;
@@ -85,9 +86,14 @@ TEST(PrepareInputFrame, RejectsOutputFramesAndBadStatesWithoutChangingThem) {
       {[](FrameMessage& f) { f.receive_time_ns = 1; }, InputFrameError::daemon_fields_set},
       {[](FrameMessage& f) { f.publish_time_ns = -1; }, InputFrameError::daemon_fields_set},
       {[](FrameMessage& f) { f.smoothed = true; }, InputFrameError::output_flags_set},
-      {[](FrameMessage& f) { f.sd_mm = {1.0f, 2.0f}; }, InputFrameError::output_flags_set},
-      {[](FrameMessage& f) { f.states[1] = MarkerState::filled_live; }, InputFrameError::bad_input_state},
-      {[](FrameMessage& f) { f.states[0] = MarkerState::input_rejected; }, InputFrameError::bad_input_state},
+      {[](FrameMessage& f) {
+         f.sd_mm = {1.0f, 2.0f};
+       },
+       InputFrameError::output_flags_set},
+      {[](FrameMessage& f) { f.states[1] = MarkerState::filled_live; },
+       InputFrameError::bad_input_state},
+      {[](FrameMessage& f) { f.states[0] = MarkerState::input_rejected; },
+       InputFrameError::bad_input_state},
       {[](FrameMessage& f) { f.states[0] = MarkerState::unset; }, InputFrameError::mixed_states},
       {[](FrameMessage& f) { f.positions_mm.push_back(0.0); }, InputFrameError::size_mismatch},
   };

@@ -38,10 +38,9 @@ TEST(MetadataCodec, BodyIsTheDocumentedJson) {
   std::vector<std::byte> bytes;
   ASSERT_TRUE(encode(message, bytes).ok());
   const std::string body(reinterpret_cast<const char*>(bytes.data()) + 24, bytes.size() - 24);
-  EXPECT_EQ(body,
-            R"({"marker_names":["LASI","RASI"],"metadata_version":1,)"
-            R"("model":{"state":"ready","version":2},"rate_hz":100.0,"session_id":0,)"
-            R"("source":"Vicon","units":"mm"})");
+  EXPECT_EQ(body, R"({"marker_names":["LASI","RASI"],"metadata_version":1,)"
+                  R"("model":{"state":"ready","version":2},"rate_hz":100.0,"session_id":0,)"
+                  R"("source":"Vicon","units":"mm"})");
 }
 
 TEST(MetadataCodec, AcceptsMinimalProducerMetadata) {
@@ -61,10 +60,10 @@ TEST(MetadataCodec, AcceptsMinimalProducerMetadata) {
 }
 
 TEST(MetadataCodec, IgnoresUnknownKeys) {
-  const std::vector<std::byte> bytes = raw_json_message(
-      MessageType::metadata, "s",
-      R"({"metadata_version":0,"marker_names":[],"units":"mm","rate_hz":50.5,)"
-      R"("future":{"x":[1,2]},"model":{"state":"training","later":true}})");
+  const std::vector<std::byte> bytes =
+      raw_json_message(MessageType::metadata, "s",
+                       R"({"metadata_version":0,"marker_names":[],"units":"mm","rate_hz":50.5,)"
+                       R"("future":{"x":[1,2]},"model":{"state":"training","later":true}})");
   const DecodeResult<MetadataMessage> decoded = decode_metadata(bytes);
   ASSERT_TRUE(decoded.ok()) << to_string(decoded.error());
   EXPECT_EQ(decoded->model_state, ModelState::training);
@@ -73,27 +72,29 @@ TEST(MetadataCodec, IgnoresUnknownKeys) {
 
 TEST(MetadataCodec, RejectsInvalidFieldsAsBadField) {
   const char* const bodies[] = {
-      R"({"marker_names":["a"],"units":"mm","rate_hz":100})",                            // no version
-      R"({"metadata_version":1,"units":"mm","rate_hz":100})",                            // no names
-      R"({"metadata_version":1,"marker_names":["a"],"rate_hz":100})",                    // no units
-      R"({"metadata_version":1,"marker_names":["a"],"units":"mm"})",                     // no rate
-      R"({"metadata_version":1,"marker_names":["a"],"units":"m","rate_hz":100})",        // not mm
-      R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":0})",         // rate 0
+      R"({"marker_names":["a"],"units":"mm","rate_hz":100})",                      // no version
+      R"({"metadata_version":1,"units":"mm","rate_hz":100})",                      // no names
+      R"({"metadata_version":1,"marker_names":["a"],"rate_hz":100})",              // no units
+      R"({"metadata_version":1,"marker_names":["a"],"units":"mm"})",               // no rate
+      R"({"metadata_version":1,"marker_names":["a"],"units":"m","rate_hz":100})",  // not mm
+      R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":0})",   // rate 0
       R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":-100})",
       R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":"100"})",
       R"({"metadata_version":-1,"marker_names":["a"],"units":"mm","rate_hz":100})",
       R"({"metadata_version":1.0,"marker_names":["a"],"units":"mm","rate_hz":100})",
       R"({"metadata_version":4294967296,"marker_names":["a"],"units":"mm","rate_hz":100})",
       R"({"metadata_version":1,"marker_names":"a","units":"mm","rate_hz":100})",
-      R"({"metadata_version":1,"marker_names":["a","a"],"units":"mm","rate_hz":100})",   // dup
-      R"({"metadata_version":1,"marker_names":[""],"units":"mm","rate_hz":100})",        // empty
-      R"({"metadata_version":1,"marker_names":["a\u0001"],"units":"mm","rate_hz":100})", // control
+      R"({"metadata_version":1,"marker_names":["a","a"],"units":"mm","rate_hz":100})",    // dup
+      R"({"metadata_version":1,"marker_names":[""],"units":"mm","rate_hz":100})",         // empty
+      R"({"metadata_version":1,"marker_names":["a\u0001"],"units":"mm","rate_hz":100})",  // control
       R"({"metadata_version":1,"marker_names":[1],"units":"mm","rate_hz":100})",
       R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":100,"source":7})",
       R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":100,"session_id":-2})",
       R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":100,"model":[]})",
-      R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":100,"model":{"state":"great"}})",
-      R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":100,"model":{"version":-1}})",
+      R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":100,)"
+      R"("model":{"state":"great"}})",
+      R"({"metadata_version":1,"marker_names":["a"],"units":"mm","rate_hz":100,)"
+      R"("model":{"version":-1}})",
   };
   for (const char* body : bodies) {
     const std::vector<std::byte> bytes = raw_json_message(MessageType::metadata, "s", body);
@@ -190,14 +191,15 @@ TEST(StatusCodec, RoundTripsRandomMessages) {
 
 TEST(StatusCodec, ValidatesFields) {
   EXPECT_TRUE(decode_status(raw_json_message(MessageType::status, "", R"({"time_ns":-5})")).ok());
-  const DecodeResult<StatusMessage> minimal =
-      decode_status(raw_json_message(MessageType::status, "x", R"({"time_ns":9223372036854775807})"));
+  const DecodeResult<StatusMessage> minimal = decode_status(
+      raw_json_message(MessageType::status, "x", R"({"time_ns":9223372036854775807})"));
   ASSERT_TRUE(minimal.ok());
   EXPECT_EQ(minimal->time_ns, std::numeric_limits<std::int64_t>::max());
   EXPECT_TRUE(minimal->details.is_object() && minimal->details.empty());
-  for (const char* body : {R"({})", R"({"time_ns":"1"})", R"({"time_ns":1.5})",
-                           R"({"time_ns":9223372036854775808})", R"({"time_ns":1,"details":[]})",
-                           R"({"time_ns":1,"message":null})", R"({"time_ns":1,"session_id":1e3})"}) {
+  for (const char* body :
+       {R"({})", R"({"time_ns":"1"})", R"({"time_ns":1.5})", R"({"time_ns":9223372036854775808})",
+        R"({"time_ns":1,"details":[]})", R"({"time_ns":1,"message":null})",
+        R"({"time_ns":1,"session_id":1e3})"}) {
     EXPECT_EQ(decode_status(raw_json_message(MessageType::status, "x", body)).error(),
               DecodeError::bad_field)
         << body;
@@ -240,7 +242,8 @@ TEST(ControlCodec, DecodesTheIssueExampleAndRejectsUnknownRequests) {
 TEST(JsonBodies, MalformedJsonIsBadJson) {
   const std::string deep_ok = std::string(63, '[') + std::string(63, ']');
   const std::string too_deep = std::string(65, '[') + std::string(65, ']');
-  const std::string brackets_in_string = R"({"time_ns":1,"message":")" + std::string(500, '[') + "\"}";
+  const std::string brackets_in_string =
+      R"({"time_ns":1,"message":")" + std::string(500, '[') + "\"}";
   ASSERT_TRUE(decode_status(raw_json_message(MessageType::status, "", brackets_in_string)).ok());
   const std::string bodies[] = {
       "",
@@ -253,13 +256,15 @@ TEST(JsonBodies, MalformedJsonIsBadJson) {
       R"({"time_ns":})",
       R"({"time_ns":1}garbage)",
       R"({"time_ns":1,})",
-      "{\"time_ns\":1,\"message\":\"\xFF\"}",    // invalid UTF-8
+      "{\"time_ns\":1,\"message\":\"\xFF\"}",     // invalid UTF-8
       "{\"time_ns\":1,\"message\":\"\\ud800\"}",  // lone surrogate escape
       "{\"time_ns\":1} // comment",
       R"({"time_ns":1,"details":{"a":)" + too_deep + "}}",
       std::string(100000, '[') + std::string(100000, ']'),
       std::string(100000, '{'),
       std::string("{\"time_ns\":1\0}", 14),
+      R"({"time_ns":1,"details":{"x":NaN}})",
+      R"({"time_ns":1,"details":{"x":1e400}})",  // overflows binary64
   };
   for (const std::string& body : bodies) {
     EXPECT_EQ(decode_status(raw_json_message(MessageType::status, "", body)).error(),
@@ -268,6 +273,13 @@ TEST(JsonBodies, MalformedJsonIsBadJson) {
   }
   const std::string nested = R"({"time_ns":1,"details":{"a":)" + deep_ok.substr(2, 122) + "}}";
   EXPECT_TRUE(decode_status(raw_json_message(MessageType::status, "", nested)).ok()) << nested;
+}
+
+TEST(JsonBodies, ToleratesAByteOrderMarkAndWhitespace) {
+  const DecodeResult<StatusMessage> decoded = decode_status(
+      raw_json_message(MessageType::status, "", "\xEF\xBB\xBF {\"time_ns\" : 3 }\r\n"));
+  ASSERT_TRUE(decoded.ok()) << to_string(decoded.error());
+  EXPECT_EQ(decoded->time_ns, 3);
 }
 
 TEST(JsonBodies, CapIsConfigurable) {
@@ -290,11 +302,14 @@ TEST(JsonBodies, JsonTypesRejectFrameFlags) {
 }
 
 TEST(JsonBodies, EmptyStreamOnlyForStatusAndControl) {
-  EXPECT_TRUE(decode_control(raw_json_message(MessageType::control, "", R"({"request":"status"})")).ok());
-  EXPECT_EQ(decode_metadata(raw_json_message(MessageType::metadata, "",
-                                             R"({"metadata_version":1,"marker_names":[],"units":"mm","rate_hz":1})"))
-                .error(),
-            DecodeError::bad_name);
+  EXPECT_TRUE(
+      decode_control(raw_json_message(MessageType::control, "", R"({"request":"status"})")).ok());
+  EXPECT_EQ(
+      decode_metadata(
+          raw_json_message(MessageType::metadata, "",
+                           R"({"metadata_version":1,"marker_names":[],"units":"mm","rate_hz":1})"))
+          .error(),
+      DecodeError::bad_name);
 }
 
 }  // namespace

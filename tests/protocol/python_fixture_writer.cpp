@@ -107,7 +107,8 @@ class FixtureWriter {
  private:
   bool write(const std::string& name, const std::vector<std::byte>& bytes) {
     std::ofstream out(dir_ / (name + ".bin"), std::ios::binary);
-    out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+    out.write(reinterpret_cast<const char*>(bytes.data()),
+              static_cast<std::streamsize>(bytes.size()));
     return static_cast<bool>(out);
   }
 
@@ -175,14 +176,19 @@ int main(int argc, char** argv) {
   bytes = example;
   bytes[14] = std::byte{'/'};
   ok = ok && writer.add_invalid("bad_name", bytes);
-  ok = ok && writer.add_invalid("bad_json",
-                                mp::test::raw_json_message(mp::MessageType::status, "", "{\"time_ns\":"));
+  ok = ok && writer.add_invalid("bad_json", mp::test::raw_json_message(mp::MessageType::status, "",
+                                                                       "{\"time_ns\":"));
+  ok = ok &&
+       writer.add_invalid(
+           "bad_field",
+           mp::test::raw_json_message(
+               mp::MessageType::metadata, "s",
+               R"({"metadata_version":1,"marker_names":["a","a"],"units":"mm","rate_hz":100})"));
   ok = ok && writer.add_invalid(
-                 "bad_field", mp::test::raw_json_message(mp::MessageType::metadata, "s",
-                                                         R"({"metadata_version":1,"marker_names":["a","a"],"units":"mm","rate_hz":100})"));
-  ok = ok && writer.add_invalid(
-                 "bad_units", mp::test::raw_json_message(mp::MessageType::metadata, "s",
-                                                         R"({"metadata_version":1,"marker_names":["a"],"units":"m","rate_hz":100})"));
+                 "bad_units",
+                 mp::test::raw_json_message(
+                     mp::MessageType::metadata, "s",
+                     R"({"metadata_version":1,"marker_names":["a"],"units":"m","rate_hz":100})"));
   ok = ok && writer.finish();
   if (!ok) {
     std::cerr << "failed to write fixtures to " << dir << "\n";

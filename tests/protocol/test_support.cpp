@@ -10,8 +10,7 @@ namespace markerfill::protocol::test {
 
 namespace {
 
-constexpr char stream_chars[] =
-    "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_.-";
+constexpr char stream_chars[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_.-";
 
 std::size_t uniform_size(Rng& rng, std::size_t lo, std::size_t hi) {
   return std::uniform_int_distribution<std::size_t>(lo, hi)(rng);
@@ -19,7 +18,15 @@ std::size_t uniform_size(Rng& rng, std::size_t lo, std::size_t hi) {
 
 // Random well-formed UTF-8 mixing ASCII, 2-, 3- and 4-byte sequences; no control characters.
 std::string random_text(Rng& rng, std::size_t max_code_points) {
-  static const char* const pieces[] = {"a", "Z", "7", " ", ":", "_", "\"", "\\", "/",
+  static const char* const pieces[] = {"a",
+                                       "Z",
+                                       "7",
+                                       " ",
+                                       ":",
+                                       "_",
+                                       "\"",
+                                       "\\",
+                                       "/",
                                        "\xC3\xA9",           // é
                                        "\xCE\xA9",           // Ω
                                        "\xE2\x82\xAC",       // €
@@ -35,7 +42,8 @@ nlohmann::json random_json_value(Rng& rng, int depth) {
   const std::size_t kind = uniform_size(rng, 0, depth > 0 ? 6 : 4);
   switch (kind) {
     case 0:
-      return std::uniform_int_distribution<std::int64_t>(-1'000'000'000'000, 1'000'000'000'000)(rng);
+      return std::uniform_int_distribution<std::int64_t>(-1'000'000'000'000,
+                                                         1'000'000'000'000)(rng);
     case 1:
       return std::uniform_real_distribution<double>(-1e6, 1e6)(rng);
     case 2:
@@ -109,7 +117,8 @@ double random_position_mm(Rng& rng) {
     case 4:
       return uniform_size(rng, 0, 1) ? 0.0 : -0.0;
     case 5:
-      return std::numeric_limits<double>::denorm_min() * static_cast<double>(uniform_size(rng, 1, 9));
+      return std::numeric_limits<double>::denorm_min() *
+             static_cast<double>(uniform_size(rng, 1, 9));
     default:
       return std::uniform_real_distribution<double>(-5000.0, 5000.0)(rng);
   }
@@ -258,7 +267,8 @@ std::vector<std::byte> raw_message(std::uint8_t type, std::uint8_t flags, std::s
                                    std::span<const std::byte> body) {
   std::vector<std::byte> bytes;
   const auto put = [&](std::uint64_t value, int width) {
-    for (int i = 0; i < width; ++i) bytes.push_back(static_cast<std::byte>((value >> (8 * i)) & 0xFF));
+    for (int i = 0; i < width; ++i)
+      bytes.push_back(static_cast<std::byte>((value >> (8 * i)) & 0xFF));
   };
   for (char c : std::string_view("MKFL")) bytes.push_back(static_cast<std::byte>(c));
   put(1, 2);
@@ -281,7 +291,8 @@ std::vector<std::byte> raw_json_message(MessageType type, std::string_view strea
 }
 
 void patch_u32(std::vector<std::byte>& bytes, std::size_t offset, std::uint32_t value) {
-  for (std::size_t i = 0; i < 4; ++i) bytes[offset + i] = static_cast<std::byte>((value >> (8 * i)) & 0xFF);
+  for (std::size_t i = 0; i < 4; ++i)
+    bytes[offset + i] = static_cast<std::byte>((value >> (8 * i)) & 0xFF);
 }
 
 }  // namespace markerfill::protocol::test

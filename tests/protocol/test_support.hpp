@@ -16,8 +16,12 @@
 namespace markerfill::protocol {
 
 // Readable GoogleTest failure messages (found by argument-dependent lookup).
-inline void PrintTo(DecodeError error, std::ostream* os) { *os << to_string(error); }
-inline void PrintTo(EncodeError error, std::ostream* os) { *os << to_string(error); }
+inline void PrintTo(DecodeError error, std::ostream* os) {
+  *os << to_string(error);
+}
+inline void PrintTo(EncodeError error, std::ostream* os) {
+  *os << to_string(error);
+}
 template <typename E>
 void PrintTo(const Status<E>& status, std::ostream* os) {
   *os << (status.ok() ? "ok" : to_string(status.error()));

@@ -47,9 +47,9 @@ TEST(Topic, ParseInvertsTopicForRandomStreams) {
 }
 
 TEST(Topic, ParseRejectsMalformedTopics) {
-  for (const char* text : {"", "walk", "walk/", "/live", "walk/Live", "walk/live/", "walk/live ",
-                           "wa lk/live", "a/b/live", "$daemon/live", "$daemon/status/x",
-                           "walk/daemon_status", "$daemon"}) {
+  for (const char* text :
+       {"", "walk", "walk/", "/live", "walk/Live", "walk/live/", "walk/live ", "wa lk/live",
+        "a/b/live", "$daemon/live", "$daemon/status/x", "walk/daemon_status", "$daemon"}) {
     EXPECT_FALSE(parse_topic(text).has_value()) << text;
   }
   EXPECT_FALSE(parse_topic(std::string(65, 'a') + "/live").has_value());
@@ -72,9 +72,12 @@ TEST(Topic, PublishTopicFollowsMessageTypeAndFlags) {
   const struct {
     Message message;
     std::string expected;
-  } cases[] = {{frame, "walk/live"},     {smoothed, "walk/smoothed"},
-               {metadata, "walk/meta"},  {eos, "walk/eos"},
-               {status, "walk/status"},  {test::random_status(rng, true), "$daemon/status"},
+  } cases[] = {{frame, "walk/live"},
+               {smoothed, "walk/smoothed"},
+               {metadata, "walk/meta"},
+               {eos, "walk/eos"},
+               {status, "walk/status"},
+               {test::random_status(rng, true), "$daemon/status"},
                {test::random_control(rng, false), ""}};
   for (const auto& c : cases) {
     const std::vector<std::byte> bytes = test::encode_or_die(c.message);

@@ -17,7 +17,9 @@ using Eigen::Vector2d;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-bool positive_finite(double value) { return std::isfinite(value) && value > 0.0; }
+bool positive_finite(double value) {
+  return std::isfinite(value) && value > 0.0;
+}
 
 // Smallest q used, so that Q stays positive definite and the smoother's (P-)^-1 well defined.
 double acceleration_psd_floor(double dt_s, double measurement_variance) {
@@ -120,7 +122,8 @@ void smooth_axis(const Vector& y, const std::vector<bool>& observed,
     cov(0, 0) = predicted_cov(0, 0) * r / innovation_variance;
     cov(0, 1) = predicted_cov(0, 1) * r / innovation_variance;
     cov(1, 0) = cov(0, 1);
-    cov(1, 1) = predicted_cov(1, 1) - predicted_cov(0, 1) * predicted_cov(0, 1) / innovation_variance;
+    cov(1, 1) =
+        predicted_cov(1, 1) - predicted_cov(0, 1) * predicted_cov(0, 1) / innovation_variance;
     work.filtered_cov[k] = cov;
   }
 
@@ -133,8 +136,8 @@ void smooth_axis(const Vector& y, const std::vector<bool>& observed,
   for (std::size_t k = last; k-- > first;) {
     const Matrix2d smoother_gain =
         work.filtered_cov[k] * f.transpose() * work.predicted_cov[k + 1].inverse();
-    smoothed_mean = work.filtered_mean[k] +
-                    smoother_gain * (smoothed_mean - work.predicted_mean[k + 1]);
+    smoothed_mean =
+        work.filtered_mean[k] + smoother_gain * (smoothed_mean - work.predicted_mean[k + 1]);
     // Ps_k = P_k + G (Ps_{k+1} - P-_{k+1}) G^T rewritten as a sum of PSD terms,
     //   (I - G F) P_k (I - G F)^T + G (Q + Ps_{k+1}) G^T,
     // (expand and use G P-_{k+1} G^T = P_k F^T G^T). The difference form cancels P_k against

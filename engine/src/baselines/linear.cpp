@@ -20,7 +20,8 @@ FrameMatrix fill_linear(const FrameMatrix& frames) {
 
     for (std::ptrdiff_t axis = 0; axis < 3; ++axis) {
       const std::ptrdiff_t col = 3 * marker + axis;
-      for (std::ptrdiff_t frame = 0; frame < first; ++frame) result(frame, col) = frames(first, col);
+      for (std::ptrdiff_t frame = 0; frame < first; ++frame)
+        result(frame, col) = frames(first, col);
       for (std::ptrdiff_t frame = last + 1; frame < frame_count; ++frame) {
         result(frame, col) = frames(last, col);
       }

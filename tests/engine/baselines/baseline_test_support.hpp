@@ -47,7 +47,8 @@ inline ObservationMask random_gaps(std::mt19937_64& rng, std::ptrdiff_t frame_co
                                    std::ptrdiff_t max_gap_frames, std::ptrdiff_t min_observed = 1) {
   ObservationMask mask(frame_count, marker_count);
   std::bernoulli_distribution start(gap_start_probability);
-  std::uniform_int_distribution<std::ptrdiff_t> length(1, std::max<std::ptrdiff_t>(max_gap_frames, 1));
+  std::uniform_int_distribution<std::ptrdiff_t> length(1,
+                                                       std::max<std::ptrdiff_t>(max_gap_frames, 1));
   for (std::ptrdiff_t marker = 0; marker < marker_count; ++marker) {
     for (std::ptrdiff_t frame = 0; frame < frame_count; ++frame) {
       if (!start(rng)) continue;
@@ -78,7 +79,9 @@ inline FrameMatrix apply_mask(const FrameMatrix& truth, const ObservationMask& m
   return result;
 }
 
-inline std::uint64_t bits_of(double value) { return std::bit_cast<std::uint64_t>(value); }
+inline std::uint64_t bits_of(double value) {
+  return std::bit_cast<std::uint64_t>(value);
+}
 
 // Every fully observed marker sample of `input` is in `output` bit for bit; every other sample
 // of `output` is either finite in all three coordinates or NaN in all three.

@@ -185,10 +185,11 @@ TEST(FillCubicSpline, AgreesWithDensePiecewiseSolveOnRandomData) {
 // h <= L + 1). Hall & Meyer (1976): the complete (clamped) spline s_c has
 // |f - s_c| <= 5/384 h^4 |f''''| = 5/384 h^4 A w^4. The not-a-knot spline differs from s_c by a
 // spline e vanishing at every knot, whose knot slopes obey
-// h_i e'_{i-1} + 2 (h_{i-1} + h_i) e'_i + h_{i-1} e'_{i+1} = 0, hence |e'_i| <= max of its neighbours
-// / 2: the end-condition error decays at least like 2^-k over k knots. Gaps start >= 40 unit-spaced
-// knots from either end, so that term (<= 2^-40 h/4 times an O(A w) end slope error) is covered by
-// a 1e-9 A allowance. Linear interpolation would err by up to w^2 h^2 / 8 A, ~8x the bound here.
+// h_i e'_{i-1} + 2 (h_{i-1} + h_i) e'_i + h_{i-1} e'_{i+1} = 0, hence |e'_i| <= max of its
+// neighbours / 2: the end-condition error decays at least like 2^-k over k knots. Gaps start >= 40
+// unit-spaced knots from either end, so that term (<= 2^-40 h/4 times an O(A w) end slope error) is
+// covered by a 1e-9 A allowance. Linear interpolation would err by up to w^2 h^2 / 8 A, ~8x the
+// bound here.
 TEST(FillCubicSpline, SineErrorWithinHallMeyerBound) {
   for (std::uint64_t seed = 0; seed < 40; ++seed) {
     std::mt19937_64 rng(seed + 1000);

@@ -32,7 +32,8 @@ Simulated simulate_cv(std::mt19937_64& rng, std::ptrdiff_t frame_count, std::ptr
   const Eigen::Matrix2d noise_factor = process_noise.llt().matrixL();
   std::normal_distribution<double> normal(0.0, 1.0);
   std::uniform_real_distribution<double> start(-1000.0, 1000.0);
-  Simulated sim{FrameMatrix(frame_count, 3 * marker_count), FrameMatrix(frame_count, 3 * marker_count)};
+  Simulated sim{FrameMatrix(frame_count, 3 * marker_count),
+                FrameMatrix(frame_count, 3 * marker_count)};
   for (std::ptrdiff_t col = 0; col < 3 * marker_count; ++col) {
     double position = start(rng);
     double velocity = velocity_sd * normal(rng);
@@ -177,13 +178,15 @@ TEST(FillCvKalman, ReportedSigmaIsCalibratedWhenTheModelIsTrue) {
     const Simulated sim = simulate_cv(rng, frame_count, marker_count, rate_hz, q, r, velocity_sd);
     testing::ObservationMask mask = testing::random_gaps(rng, frame_count, marker_count, 0.02, 30);
     for (std::ptrdiff_t marker = 0; marker < marker_count; ++marker) mask.set(0, marker, true);
-    const CvKalmanResult result = fill_cv_kalman(testing::apply_mask(sim.measured, mask), rate_hz, options);
+    const CvKalmanResult result =
+        fill_cv_kalman(testing::apply_mask(sim.measured, mask), rate_hz, options);
     for (std::ptrdiff_t frame = 0; frame < frame_count; ++frame) {
       for (std::ptrdiff_t marker = 0; marker < marker_count; ++marker) {
         if (mask.at(frame, marker)) continue;
         for (std::ptrdiff_t axis = 0; axis < 3; ++axis) {
           const std::ptrdiff_t col = 3 * marker + axis;
-          const double z = (result.positions(frame, col) - sim.truth(frame, col)) / result.sd(frame, marker);
+          const double z =
+              (result.positions(frame, col) - sim.truth(frame, col)) / result.sd(frame, marker);
           sum_squared += z * z;
           ++count;
         }
@@ -265,7 +268,8 @@ BatchPosterior batch_posterior(const std::vector<double>& y, const std::vector<b
     precision(2 * k, 2 * k) += 1.0 / r;
     information(2 * k) += y[static_cast<std::size_t>(k)] / r;
   }
-  const Matrix covariance = precision.ldlt().solve(Matrix::Identity(2 * frame_count, 2 * frame_count));
+  const Matrix covariance =
+      precision.ldlt().solve(Matrix::Identity(2 * frame_count, 2 * frame_count));
   const Vector mean = covariance * information;
   BatchPosterior posterior{Vector(frame_count), Vector(frame_count)};
   for (std::ptrdiff_t k = 0; k < frame_count; ++k) {
@@ -366,8 +370,8 @@ TEST(FillCvKalman, NeverObservedAndInvalidArguments) {
 
   CvKalmanOptions bad_noise;
   bad_noise.measurement_variance = 0.0;
-  for (const CvKalmanResult& invalid :
-       {fill_cv_kalman(frames, 0.0), fill_cv_kalman(frames, kNaN), fill_cv_kalman(frames, 100.0, bad_noise)}) {
+  for (const CvKalmanResult& invalid : {fill_cv_kalman(frames, 0.0), fill_cv_kalman(frames, kNaN),
+                                        fill_cv_kalman(frames, 100.0, bad_noise)}) {
     testing::expect_observed_passthrough(frames, invalid.positions);
     EXPECT_TRUE(testing::marker_all_nan(invalid.positions.middleRows(1, 1), 0));
     EXPECT_TRUE(invalid.sd.array().isNaN().all());

@@ -57,12 +57,14 @@ TEST(FillLinear, ExactOnPiecewiseLinearSignals) {
   for (const std::ptrdiff_t frame_count : {2, 7, 50, 300}) {
     for (const std::ptrdiff_t marker_count : {1, 3, 10}) {
       for (std::uint64_t seed = 0; seed < 20; ++seed) {
-        std::mt19937_64 rng(seed * 7919 + static_cast<std::uint64_t>(frame_count * 31 + marker_count));
+        std::mt19937_64 rng(seed * 7919 +
+                            static_cast<std::uint64_t>(frame_count * 31 + marker_count));
         std::uniform_real_distribution<double> value(-1000.0, 1000.0);
         std::bernoulli_distribution is_breakpoint(0.08);
 
         FrameMatrix truth(frame_count, 3 * marker_count);
-        std::vector<std::vector<std::ptrdiff_t>> breakpoints(static_cast<std::size_t>(marker_count));
+        std::vector<std::vector<std::ptrdiff_t>> breakpoints(
+            static_cast<std::size_t>(marker_count));
         for (std::ptrdiff_t marker = 0; marker < marker_count; ++marker) {
           auto& points = breakpoints[static_cast<std::size_t>(marker)];
           points.push_back(0);

@@ -85,7 +85,8 @@ class MsvdFixedRankRecovery : public ::testing::TestWithParam<RecoveryCase> {};
 TEST_P(MsvdFixedRankRecovery, RecoversLowRankMatrixFromScatteredMissingSamples) {
   const auto [frame_count, marker_count, rank, p] = GetParam();
   for (std::uint64_t seed = 0; seed < 5; ++seed) {
-    std::mt19937_64 rng(seed * 31337 + static_cast<std::uint64_t>(frame_count * 100 + marker_count));
+    std::mt19937_64 rng(seed * 31337 +
+                        static_cast<std::uint64_t>(frame_count * 100 + marker_count));
     const FrameMatrix truth = random_low_rank(rng, frame_count, 3 * marker_count, rank);
     const FrameMatrix input =
         testing::apply_mask(truth, scattered(rng, frame_count, marker_count, p));

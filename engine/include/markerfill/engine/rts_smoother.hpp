@@ -11,11 +11,13 @@ namespace markerfill::engine {
 // with J_t = P⁺_t (P⁻_{t+1})⁻¹ stored in each step.
 struct SmoothedTrial {
   std::vector<Vector> x;  // x̂_t for every step
-  // P̂_t, computed only for the steps where `want_covariance[t]` was set (empty elsewhere).
-  std::vector<Matrix> P;
+  // diag(U_tᵀ P̂_t U_t) for the steps with a non-empty direction matrix U_t (empty elsewhere).
+  // Only these vectors are kept, never the T matrices P̂_t (a long trial would need GBs).
+  std::vector<Vector> variance;
 };
 
-SmoothedTrial rts_smooth(const std::vector<FilterStep>& steps,
-                         const std::vector<std::uint8_t>& want_covariance);
+// `directions[t]` is U_t (d × k_t) or empty. In stretches where the step matrices are shared
+// (steady state) and P̂ has converged, the covariance recursion is skipped.
+SmoothedTrial rts_smooth(const std::vector<FilterStep>& steps, const std::vector<Matrix>& directions);
 
 }  // namespace markerfill::engine

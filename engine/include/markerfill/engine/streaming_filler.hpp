@@ -27,6 +27,16 @@ struct StreamingOptions {
   // so a refit computed on another thread gives the same output as one computed inline.
   Eigen::Index refit_interval_frames = 0;
   Eigen::Index refit_delay_frames = 0;
+  // Residual test: ρ = mean squared residual of the observed coordinates after the update
+  // (the part of the frame the subspace cannot explain), scaled by the training residual
+  // variance. When ρ exceeds residual_test_threshold × the median ρ of recent frames, the
+  // missing markers of that frame are filled by the local predictor instead (0 = off).
+  // Relative to the recent median because the training residual understates the residual
+  // of new frames for high ranks. The local predictor is far worse than a mediocre subspace
+  // fit (measured on hdm05 with 1 s gaps: an absolute threshold of 25 fired on 4 % of frames
+  // and made the error 5× worse; 25 × median still 4×), so the default only catches gross
+  // failures: at 400 it fired on none of the hdm05 / camargo / tennis test gaps.
+  double residual_test_threshold = 400.0;
 };
 
 // The settings markerfilld uses for a stream of the given rate (0 = unknown: 120 Hz assumed):
@@ -46,6 +56,8 @@ struct StreamFrame {
   std::vector<SampleState> states;    // N
   Vector sd;                          // N; 1σ of filled samples, NaN elsewhere
   bool warming_up = false;            // no model yet: passed through unfilled
+  bool local_fill = false;            // the subspace failed the residual test: filled samples
+                                      // come from the local predictor (rigid translation)
   std::uint32_t model_version = 0;    // 0 = no model
 };
 
@@ -68,14 +80,17 @@ class StreamingFiller {
   [[nodiscard]] std::int64_t frames_pushed() const { return pushed_; }
   [[nodiscard]] const std::shared_ptr<const SubspaceModel>& model() const { return model_; }
   [[nodiscard]] const StreamingOptions& options() const { return options_; }
+  [[nodiscard]] std::int64_t local_fill_frames() const { return local_fill_frames_; }
   [[nodiscard]] std::uint32_t refits() const { return model_versions_ > 0 ? model_versions_ - 1 : 0; }
 
  private:
   struct Pending {
-    std::int64_t index;
+    std::int64_t index = 0;
     Vector frame;
     std::vector<std::uint8_t> mask;
-    bool coasted;
+    bool coasted = false;
+    bool local_fill = false;
+    Vector local_positions;  // the local predictor's frame when local_fill
   };
 
   void start_model(std::vector<StreamFrame>& smoothed);
@@ -96,6 +111,16 @@ class StreamingFiller {
   std::optional<SubspaceKalmanFilter> filter_;
   FixedLagSmoother smoother_;
   std::deque<Pending> pending_;  // input frames matching the smoother's window
+
+  // Local predictor: every marker moves with the centroid of the markers observed now.
+  double residual_ratio(const Vector& frame, const std::vector<std::uint8_t>& mask,
+                        const Vector& x) const;
+  bool residual_test_failed(double ratio);
+  Vector local_prediction(const Vector& frame, const std::vector<std::uint8_t>& mask) const;
+  Vector last_output_;  // previous live output positions (all finite once a model exists)
+  std::int64_t local_fill_frames_ = 0;
+  std::vector<double> ratio_history_;  // ring of recent ρ
+  std::size_t ratio_next_ = 0;
 
   RefitLauncher launcher_;
   TrainingStats stats_;

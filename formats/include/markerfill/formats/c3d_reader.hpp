@@ -21,8 +21,11 @@ namespace markerfill::formats {
 //
 // Frame count: header last − first + 1 when POINT:FRAMES agrees (or is absent); otherwise
 // TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD, then POINT:FRAMES (float, or int16 read as
-// unsigned), whichever fits in the data section. Labels come from POINT:LABELS, LABELS2, ...;
-// points without a label are named "M<n>" (1-based).
+// unsigned), whichever fits in the data section; a data section too short for the count is an
+// error, never a shorter trial. The point count is header word 2 (it fixes the data layout).
+// Labels come from POINT:LABELS, LABELS2, ...; points without a label are named "M<n>"
+// (1-based). Parameters are located through their "offset to next" fields only, so files that
+// omit a description length byte (OptiTrack exports) read correctly.
 Result<Trial> read_c3d(const std::filesystem::path& path, const ReadOptions& options = {});
 
 // The same from bytes in memory; `source_name` prefixes error messages.

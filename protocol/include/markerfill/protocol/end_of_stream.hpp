@@ -17,8 +17,9 @@ inline constexpr std::size_t end_of_stream_body_bytes = 24;
 // <stream>/eos once every frame before it has been published (live and smoothed).
 struct EndOfStreamMessage {
   std::string stream;
-  std::uint64_t session_id = 0;   // 0 from producers
-  std::uint64_t frame_count = 0;  // frames the sender sent on this stream (lets receivers count loss)
+  std::uint64_t session_id = 0;  // 0 from producers
+  std::uint64_t frame_count =
+      0;  // frames the sender sent on this stream (lets receivers count loss)
   std::int64_t last_source_frame = 0;  // source_frame of the last frame; 0 when frame_count is 0
 
   friend bool operator==(const EndOfStreamMessage&, const EndOfStreamMessage&) = default;

@@ -63,8 +63,8 @@ using EncodeStatus = Status<EncodeError>;
 template <typename T>
 class [[nodiscard]] DecodeResult {
  public:
-  DecodeResult(T value) : storage_(std::move(value)) {}    // NOLINT(google-explicit-constructor)
-  DecodeResult(DecodeError error) : storage_(error) {}     // NOLINT(google-explicit-constructor)
+  DecodeResult(T value) : storage_(std::move(value)) {}  // NOLINT(google-explicit-constructor)
+  DecodeResult(DecodeError error) : storage_(error) {}   // NOLINT(google-explicit-constructor)
 
   [[nodiscard]] bool ok() const { return std::holds_alternative<T>(storage_); }
   explicit operator bool() const { return ok(); }

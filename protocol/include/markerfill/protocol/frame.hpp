@@ -32,18 +32,18 @@ inline constexpr std::size_t frame_fixed_body_bytes = 56;
 // One frame of one stream, producer input or daemon output.
 struct FrameMessage {
   std::string stream;
-  bool smoothed = false;  // header flag: published on <stream>/smoothed rather than /live
-  std::uint64_t session_id = 0;  // daemon run identifier; 0 from producers
-  std::uint64_t sequence = 0;    // per stream and session, counts frames sent from 0
+  bool smoothed = false;          // header flag: published on <stream>/smoothed rather than /live
+  std::uint64_t session_id = 0;   // daemon run identifier; 0 from producers
+  std::uint64_t sequence = 0;     // per stream and session, counts frames sent from 0
   std::int64_t source_frame = 0;  // the producer's own frame number, passed through
-  std::int64_t capture_time_ns = 0;  // producer clock, ns since the Unix epoch (0 = unknown)
-  std::int64_t receive_time_ns = 0;  // daemon clock at receipt; 0 from producers
-  std::int64_t publish_time_ns = 0;  // daemon clock at publication; 0 from producers
+  std::int64_t capture_time_ns = 0;    // producer clock, ns since the Unix epoch (0 = unknown)
+  std::int64_t receive_time_ns = 0;    // daemon clock at receipt; 0 from producers
+  std::int64_t publish_time_ns = 0;    // daemon clock at publication; 0 from producers
   std::uint32_t metadata_version = 0;  // of the MetadataMessage this frame's markers follow
 
   std::vector<double> positions_mm;  // x, y, z per marker in wire order; NaN = no estimate
   std::vector<MarkerState> states;   // one per marker; defines the marker count
-  std::vector<float> sd_mm;          // empty (no sd block) or one 1σ per marker; NaN = none
+  std::vector<float> sd_mm;          // empty (no sd block) or per-axis 1σ per marker; NaN = none
 
   [[nodiscard]] std::size_t marker_count() const { return states.size(); }
   [[nodiscard]] bool has_sd() const { return !sd_mm.empty(); }
@@ -53,8 +53,8 @@ struct FrameMessage {
 };
 
 // Encoded size in bytes of a Frame (no overflow for any marker_count below 2^32).
-[[nodiscard]] std::uint64_t encoded_frame_bytes(std::size_t stream_bytes, std::uint64_t marker_count,
-                                                bool has_sd);
+[[nodiscard]] std::uint64_t encoded_frame_bytes(std::size_t stream_bytes,
+                                                std::uint64_t marker_count, bool has_sd);
 
 // Replaces the contents of `out` with the encoded frame. Once `out` has grown to the largest
 // frame it sees, this never allocates.

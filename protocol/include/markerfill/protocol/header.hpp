@@ -24,8 +24,8 @@ inline constexpr char magic[4] = {'M', 'K', 'F', 'L'};
 
 // Header flag bits. Only Frame defines any; every other bit, and every bit on other message
 // types, must be zero (DecodeError::bad_flags otherwise).
-inline constexpr std::uint8_t frame_flag_has_sd = 0x01;     // per-marker f32 sd block present
-inline constexpr std::uint8_t frame_flag_smoothed = 0x02;   // output of the fixed-lag smoother
+inline constexpr std::uint8_t frame_flag_has_sd = 0x01;    // per-marker f32 sd block present
+inline constexpr std::uint8_t frame_flag_smoothed = 0x02;  // output of the fixed-lag smoother
 inline constexpr std::uint8_t frame_flags_defined = frame_flag_has_sd | frame_flag_smoothed;
 
 // Bytes before the stream name: magic, version, type, flags, total length, name length.
@@ -67,8 +67,7 @@ struct MessageHeader {
 
 // Offset of the body for a stream name of `stream_bytes` bytes.
 [[nodiscard]] constexpr std::size_t body_offset_for(std::size_t stream_bytes) {
-  return (fixed_header_bytes + stream_bytes + body_alignment - 1) / body_alignment *
-         body_alignment;
+  return (fixed_header_bytes + stream_bytes + body_alignment - 1) / body_alignment * body_alignment;
 }
 
 // Validates the size cap, magic, version, type, flags, total length, stream name and padding,

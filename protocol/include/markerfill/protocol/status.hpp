@@ -17,8 +17,8 @@ namespace markerfill::protocol {
 struct StatusMessage {
   std::string stream;  // "" = the daemon as a whole
   std::uint64_t session_id = 0;
-  std::int64_t time_ns = 0;  // daemon clock, ns since the Unix epoch
-  std::string message;       // human-readable summary; may be empty
+  std::int64_t time_ns = 0;                           // daemon clock, ns since the Unix epoch
+  std::string message;                                // human-readable summary; may be empty
   nlohmann::json details = nlohmann::json::object();  // always an object
 
   friend bool operator==(const StatusMessage&, const StatusMessage&) = default;

@@ -29,9 +29,9 @@ struct MsvdOptions {
 
 struct MsvdResult {
   FrameMatrix positions;
-  int iterations = 0;         // SVD reconstructions performed
-  bool converged = false;     // convergence_tolerance reached within max_iterations
-  std::ptrdiff_t rank = 0;    // rank used in the final iteration
+  int iterations = 0;            // SVD reconstructions performed
+  bool converged = false;        // convergence_tolerance reached within max_iterations
+  std::ptrdiff_t rank = 0;       // rank used in the final iteration
   double relative_change = 0.0;  // the convergence measure of the final iteration
 };
 

@@ -1,0 +1,36 @@
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "markerfill/engine/types.hpp"
+#include "markerfill/protocol/frame.hpp"
+
+namespace markerfill::clients {
+
+struct RecordArgs {
+  std::string endpoint;          // the daemon's PUB output
+  std::string stream;
+  std::string output;            // .c3d, .trc or .csv
+  std::string topic = "live";    // live | smoothed
+  std::optional<long> frames;    // stop after this many frames (default: at end-of-stream)
+  long timeout_ms = 10000;       // no message of the stream for this long is an error
+  bool quiet = false;
+};
+
+CLI::App* add_record_command(CLI::App& app, RecordArgs& args);
+
+// Wire state → file state: observed → observed, filled_live / filled_smoothed → filled,
+// unfillable → unfillable, missing → missing; input_rejected is filled when it carries an
+// estimate and missing otherwise; unset (never in daemon output) is derived from the position.
+[[nodiscard]] engine::SampleState sample_state_from_wire(protocol::MarkerState state,
+                                                         bool has_position);
+
+// Subscribes to <stream>/ on the endpoint and writes the frames of one topic to a file, with
+// the stream's labels and rate from its Metadata, positions in mm, states and sd.
+// Exit codes: 0; 1 (timeout, unwritable file, marker set unusable); 2 (usage).
+int run_record_command(const RecordArgs& args);
+
+}  // namespace markerfill::clients

@@ -1,0 +1,87 @@
+#include "stream_support.hpp"
+
+#include <atomic>
+#include <cerrno>
+#include <csignal>
+
+namespace markerfill::clients {
+
+namespace {
+
+// Lock-free, so safe to store from a signal handler.
+std::atomic<bool> interrupt_flag{false};
+static_assert(std::atomic<bool>::is_always_lock_free);
+
+extern "C" void on_interrupt(int /*signal*/) { interrupt_flag.store(true); }
+
+}  // namespace
+
+void install_interrupt_handlers() {
+  struct sigaction action = {};
+  action.sa_handler = on_interrupt;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = 0;
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
+
+bool interrupted() { return interrupt_flag.load(); }
+
+std::int64_t unix_time_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+std::string stream_name_from_path(const std::filesystem::path& path) {
+  std::string name = path.stem().string();
+  for (char& c : name) {
+    const bool allowed = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') ||
+                         (c >= '0' && c <= '9') || c == '_' || c == '.' || c == '-';
+    if (!allowed) c = '_';
+  }
+  if (name.size() > 64) name.resize(64);
+  return name.empty() ? std::string("stream") : name;
+}
+
+ReceiveOutcome receive_published(zmq::socket_t& socket,
+                                 std::optional<std::chrono::steady_clock::time_point> deadline,
+                                 PublishedMessage& out) {
+  zmq::message_t part;
+  while (true) {
+    if (interrupted()) return ReceiveOutcome::interrupted;
+    zmq::recv_result_t received;
+    try {
+      received = socket.recv(part, zmq::recv_flags::none);
+    } catch (const zmq::error_t& e) {
+      if (e.num() == EINTR) continue;
+      throw;
+    }
+    if (received) break;
+    if (deadline && std::chrono::steady_clock::now() >= *deadline) {
+      return ReceiveOutcome::timed_out;
+    }
+  }
+  // The remaining parts of a multi-part message arrive atomically with the first.
+  std::size_t parts = 1;
+  out.topic.assign(static_cast<const char*>(part.data()), part.size());
+  out.payload.clear();
+  while (part.more()) {
+    zmq::recv_result_t received;
+    try {
+      received = socket.recv(part, zmq::recv_flags::none);
+    } catch (const zmq::error_t& e) {
+      if (e.num() == EINTR) continue;
+      throw;
+    }
+    if (!received) continue;
+    ++parts;
+    if (parts == 2) {
+      const auto* bytes = static_cast<const std::byte*>(part.data());
+      out.payload.assign(bytes, bytes + part.size());
+    }
+  }
+  return parts == 2 ? ReceiveOutcome::message : ReceiveOutcome::malformed;
+}
+
+}  // namespace markerfill::clients

@@ -1,0 +1,49 @@
+#pragma once
+
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <zmq.hpp>
+
+namespace markerfill::clients {
+
+// SIGINT / SIGTERM set a flag (without SA_RESTART, so blocking ZeroMQ calls return EINTR)
+// that the streaming commands poll to finish cleanly.
+void install_interrupt_handlers();
+[[nodiscard]] bool interrupted();
+
+// Wall clock, ns since the Unix epoch: the protocol's *_time_ns fields.
+[[nodiscard]] std::int64_t unix_time_ns();
+
+// A valid protocol stream name from a file name: the stem with every character outside
+// [A-Za-z0-9_.-] replaced by '_', cut to 64 bytes ("stream" if nothing is left).
+[[nodiscard]] std::string stream_name_from_path(const std::filesystem::path& path);
+
+// One [topic, payload] message as the daemon publishes it.
+struct PublishedMessage {
+  std::string topic;
+  std::vector<std::byte> payload;
+};
+
+enum class ReceiveOutcome {
+  message,      // `out` holds a two-part message
+  malformed,    // a message arrived but was not two parts (its parts are discarded)
+  timed_out,    // nothing arrived before the deadline
+  interrupted,  // SIGINT / SIGTERM
+};
+
+// Waits for the next message on a SUB socket whose ZMQ_RCVTIMEO is short (the wait is sliced
+// by it so interrupts are noticed). No deadline waits until a message or an interrupt.
+ReceiveOutcome receive_published(zmq::socket_t& socket,
+                                 std::optional<std::chrono::steady_clock::time_point> deadline,
+                                 PublishedMessage& out);
+
+// Receive slice for ZMQ_RCVTIMEO on sockets used with receive_published.
+inline constexpr int receive_slice_ms = 100;
+
+}  // namespace markerfill::clients

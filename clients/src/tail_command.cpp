@@ -1,0 +1,180 @@
+#include "tail_command.hpp"
+
+#include <array>
+#include <chrono>
+#include <span>
+
+#include <zmq.hpp>
+
+#include "markerfill/protocol/end_of_stream.hpp"
+#include "markerfill/protocol/frame.hpp"
+#include "markerfill/protocol/metadata.hpp"
+#include "markerfill/protocol/status.hpp"
+#include "markerfill/protocol/topic.hpp"
+#include "stream_support.hpp"
+
+namespace markerfill::clients {
+
+CLI::App* add_tail_command(CLI::App& app, TailArgs& args) {
+  CLI::App* tail = app.add_subcommand(
+      "tail", "Print what markerfilld publishes, one line per message.");
+  tail->add_option("--from", args.endpoint, "The daemon's output endpoint")->required();
+  tail->add_option("--stream", args.stream, "Only this stream (default: all, and daemon status)");
+  tail->add_option("--frames", args.frames, "Stop after this many frames")
+      ->check(CLI::PositiveNumber);
+  tail->add_option("--timeout-ms", args.timeout_ms,
+                   "Fail when nothing arrives for this long (default: wait forever)")
+      ->check(CLI::PositiveNumber);
+  return tail;
+}
+
+namespace {
+
+std::string printable(std::string_view text, std::size_t limit = 80) {
+  std::string out;
+  for (char c : text.substr(0, limit)) {
+    const auto u = static_cast<unsigned char>(c);
+    out += (u < 0x20 || u == 0x7f) ? '?' : c;
+  }
+  if (text.size() > limit) out += "...";
+  return out;
+}
+
+double milliseconds(std::int64_t ns) { return static_cast<double>(ns) / 1e6; }
+
+void print_frame(std::FILE* out, const std::string& topic, const protocol::FrameMessage& frame,
+                 std::int64_t now_ns) {
+  std::array<long, protocol::max_marker_state + 1> counts{};
+  for (protocol::MarkerState s : frame.states) ++counts[static_cast<std::size_t>(s)];
+  std::fprintf(out, "%s seq=%llu frame=%lld meta=v%u markers=%zu", topic.c_str(),
+               static_cast<unsigned long long>(frame.sequence),
+               static_cast<long long>(frame.source_frame), frame.metadata_version,
+               frame.marker_count());
+  for (std::size_t s = 0; s < counts.size(); ++s) {
+    if (counts[s] > 0) {
+      std::fprintf(out, " %s=%ld", protocol::to_string(static_cast<protocol::MarkerState>(s)),
+                   counts[s]);
+    }
+  }
+  // Both ends stamp with the wall clock, so these are meaningful on one machine (or with
+  // synchronised clocks).
+  if (frame.capture_time_ns != 0) {
+    std::fprintf(out, " latency=%.3fms", milliseconds(now_ns - frame.capture_time_ns));
+  }
+  if (frame.receive_time_ns != 0 && frame.publish_time_ns != 0) {
+    std::fprintf(out, " daemon=%.3fms", milliseconds(frame.publish_time_ns - frame.receive_time_ns));
+  }
+  std::fputc('\n', out);
+}
+
+}  // namespace
+
+int run_tail_command(const TailArgs& args, std::FILE* out) {
+  const char* const me = "markerfill tail";
+  if (!args.stream.empty() && !protocol::is_valid_stream_name(args.stream)) {
+    std::fprintf(stderr, "%s: stream name '%s' is not 1..64 characters of [A-Za-z0-9_.-]\n", me,
+                 args.stream.c_str());
+    return 2;
+  }
+  install_interrupt_handlers();
+  zmq::context_t context(1);
+  zmq::socket_t socket(context, zmq::socket_type::sub);
+  socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
+  socket.set(zmq::sockopt::linger, 0);
+  try {
+    socket.connect(args.endpoint);
+  } catch (const zmq::error_t& e) {
+    std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
+    return 2;
+  }
+  socket.set(zmq::sockopt::subscribe,
+             args.stream.empty() ? std::string() : protocol::stream_subscription_prefix(args.stream));
+
+  using Clock = std::chrono::steady_clock;
+  long frames_seen = 0;
+  long messages = 0;
+  long decode_errors = 0;
+  int exit_code = 0;
+  PublishedMessage message;
+  protocol::FrameMessage frame;
+  while (!args.frames || frames_seen < *args.frames) {
+    std::optional<Clock::time_point> deadline;
+    if (args.timeout_ms) deadline = Clock::now() + std::chrono::milliseconds(*args.timeout_ms);
+    const ReceiveOutcome outcome = receive_published(socket, deadline, message);
+    if (outcome == ReceiveOutcome::interrupted) break;
+    if (outcome == ReceiveOutcome::timed_out) {
+      std::fprintf(stderr, "%s: nothing from %s for %ld ms\n", me, args.endpoint.c_str(),
+                   *args.timeout_ms);
+      exit_code = 1;
+      break;
+    }
+    ++messages;
+    if (outcome == ReceiveOutcome::malformed) {
+      ++decode_errors;
+      std::fprintf(out, "! message that is not [topic, payload]\n");
+      std::fflush(out);
+      continue;
+    }
+    const std::string topic = printable(message.topic);
+    const std::span<const std::byte> bytes(message.payload);
+    auto report = [&](const char* problem) {
+      ++decode_errors;
+      std::fprintf(out, "! %s: %s (%zu bytes)\n", topic.c_str(), problem, bytes.size());
+    };
+    const protocol::DecodeResult<protocol::MessageHeader> header = protocol::peek_header(bytes);
+    if (!header) {
+      report(protocol::to_string(header.error()));
+    } else if (!protocol::topic_matches(message.topic, *header)) {
+      report("topic does not match the payload");
+    } else if (header->type == protocol::MessageType::frame) {
+      if (protocol::DecodeStatus status = protocol::decode_frame_into(bytes, frame); !status) {
+        report(protocol::to_string(status.error()));
+      } else {
+        print_frame(out, topic, frame, unix_time_ns());
+        ++frames_seen;
+      }
+    } else if (header->type == protocol::MessageType::metadata) {
+      const protocol::DecodeResult<protocol::MetadataMessage> meta = protocol::decode_metadata(bytes);
+      if (!meta) {
+        report(protocol::to_string(meta.error()));
+      } else {
+        std::fprintf(out, "%s v%u session=%llu markers=%zu rate=%gHz model=%s/v%u source=\"%s\"\n",
+                     topic.c_str(), meta->metadata_version,
+                     static_cast<unsigned long long>(meta->session_id), meta->marker_names.size(),
+                     meta->rate_hz, protocol::to_string(meta->model_state), meta->model_version,
+                     printable(meta->source).c_str());
+      }
+    } else if (header->type == protocol::MessageType::status) {
+      const protocol::DecodeResult<protocol::StatusMessage> status = protocol::decode_status(bytes);
+      if (!status) {
+        report(protocol::to_string(status.error()));
+      } else {
+        std::fprintf(out, "%s session=%llu time_ns=%lld \"%s\" %s\n", topic.c_str(),
+                     static_cast<unsigned long long>(status->session_id),
+                     static_cast<long long>(status->time_ns), printable(status->message).c_str(),
+                     printable(status->details.dump(), 400).c_str());
+      }
+    } else if (header->type == protocol::MessageType::end_of_stream) {
+      const protocol::DecodeResult<protocol::EndOfStreamMessage> end =
+          protocol::decode_end_of_stream(bytes);
+      if (!end) {
+        report(protocol::to_string(end.error()));
+      } else {
+        std::fprintf(out, "%s session=%llu frames=%llu last_frame=%lld\n", topic.c_str(),
+                     static_cast<unsigned long long>(end->session_id),
+                     static_cast<unsigned long long>(end->frame_count),
+                     static_cast<long long>(end->last_source_frame));
+      }
+    } else {
+      report("unexpected message type");
+    }
+    std::fflush(out);
+  }
+  if (decode_errors > 0) {
+    std::fprintf(stderr, "%s: %ld of %ld messages could not be decoded\n", me, decode_errors,
+                 messages);
+  }
+  return exit_code;
+}
+
+}  // namespace markerfill::clients

@@ -1,0 +1,70 @@
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "markerfill/engine/streaming_filler.hpp"
+
+namespace markerfill::server {
+
+// Everything markerfilld can be told, from a JSON file (keys as the field names) and/or the
+// command line (flags `--field-name`). Defaults are the ones documented in the README.
+struct Config {
+  std::string input_endpoint = "tcp://127.0.0.1:5555";   // PULL; producers connect and PUSH
+  std::string output_endpoint = "tcp://127.0.0.1:5556";  // XPUB; subscribers connect and SUB
+
+  // Absent: from each stream's rate via engine::streaming_defaults(rate_hz, lag_s).
+  std::optional<std::int64_t> lag_frames;
+  std::optional<std::int64_t> warmup_frames;
+  double lag_s = 0.25;  // used when lag_frames is absent
+  bool refit = true;    // keep refitting the model (engine::streaming_defaults schedule)
+  engine::ModelOptions model;  // tol, rank, sigma_r (mm²) of the subspace model
+
+  std::int64_t idle_timeout_ms = 1000;        // pending smoothed frames go out after this idle
+  std::int64_t metadata_interval_ms = 1000;   // periodic <stream>/meta republication
+  std::int64_t status_interval_ms = 1000;     // periodic <stream>/status and $daemon/status
+  std::size_t max_message_bytes = std::size_t{4} << 20;  // input cap (decoder and ZMQ_MAXMSGSIZE)
+  int output_hwm = 100;   // ZMQ_SNDHWM of the XPUB socket, messages per subscriber; 0 = none
+  int input_hwm = 10000;  // ZMQ_RCVHWM of the PULL socket
+  std::int64_t max_streams = 256;  // metadata for more streams is rejected (too_many_streams)
+  // Bounds on what one stream's metadata may ask for (memory: the refit statistics hold a
+  // (3·markers)² matrix, the warm-up buffer 2 s of frames): rejected as too_many_markers /
+  // rate_too_high.
+  std::int64_t max_markers = 512;
+  double max_rate_hz = 2000.0;
+  // Input coordinates with a magnitude above this are implausible (input_rejected).
+  double max_abs_position_mm = 1.0e6;
+  std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
+  bool handle_signals = true;      // SIGINT/SIGTERM stop the daemon (off for in-process tests)
+};
+
+// One line saying what is wrong, or std::nullopt when the configuration is usable.
+[[nodiscard]] std::optional<std::string> validate(const Config& config);
+
+// Applies the keys of a JSON object onto `config`; unknown keys and wrong types are errors.
+[[nodiscard]] std::optional<std::string> apply_json(const nlohmann::json& json, Config& config);
+
+// Reads a JSON config file onto `config`.
+[[nodiscard]] std::optional<std::string> load_config_file(const std::string& path, Config& config);
+
+// The streaming settings of a stream of the given rate under this configuration. Both the
+// daemon and the tests that check it build their StreamingFiller from this.
+[[nodiscard]] engine::StreamingOptions stream_options(const Config& config, double rate_hz);
+
+// The result of parsing markerfilld's command line.
+struct CommandLine {
+  Config config;
+  bool check_config = false;     // --check-config: validate, print nothing else, exit
+  std::optional<int> exit_code;  // set when parsing already decided (help, error)
+  std::string message;           // what to print for exit_code (stdout for 0, stderr else)
+};
+
+// Defaults, then --config FILE, then the other flags. A bad file or value gives exit code 2.
+[[nodiscard]] CommandLine parse_command_line(int argc, const char* const* argv);
+
+}  // namespace markerfill::server

@@ -1,0 +1,142 @@
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "markerfill/engine/streaming_filler.hpp"
+#include "markerfill/protocol/end_of_stream.hpp"
+#include "markerfill/protocol/errors.hpp"
+#include "markerfill/protocol/frame.hpp"
+#include "markerfill/protocol/metadata.hpp"
+#include "markerfill/protocol/status.hpp"
+#include "markerfill/protocol/topic.hpp"
+#include "markerfill/server/config.hpp"
+#include "markerfill/server/counter_map.hpp"
+#include "markerfill/server/latency_stats.hpp"
+#include "markerfill/server/publisher.hpp"
+
+namespace markerfill::server {
+
+struct StreamCounters {
+  std::uint64_t frames_in = 0;        // frame messages that decoded, accepted or not
+  std::uint64_t frames_accepted = 0;  // pushed into the filler
+  std::uint64_t live_out = 0;         // published on <stream>/live
+  std::uint64_t smoothed_out = 0;     // published on <stream>/smoothed
+  std::uint64_t live_dropped = 0;     // not published: output high-water mark
+  std::uint64_t smoothed_dropped = 0;
+  std::uint64_t other_dropped = 0;    // meta / status / eos not published
+  std::uint64_t metadata_in = 0;
+  std::uint64_t end_of_streams = 0;
+  std::uint64_t marker_set_changes = 0;  // a new marker set started a new model
+  std::uint64_t idle_flushes = 0;
+  std::uint64_t sequence_gaps = 0;       // a jump forward in the producer's sequence
+  std::uint64_t frames_lost = 0;         // frames skipped by those jumps
+  std::uint64_t duplicates = 0;          // sequence at or below the last one: dropped
+  std::uint64_t source_restarts = 0;     // sequence back to 0: accepted
+  std::uint64_t stale_metadata_version = 0;  // frame names another metadata_version: accepted
+  CounterMap malformed;         // DecodeError names, for messages whose header named us
+  CounterMap rejected_frames;   // frames not pushed, by reason
+  CounterMap rejected_samples;  // marker samples turned input_rejected, by reason
+};
+
+// One stream: its StreamingFiller (one model per marker set), counters, the unit conversion,
+// and the mapping of filler output to published Frame / Metadata / EndOfStream / Status
+// messages. Not thread-safe: the daemon's socket thread owns it; only model refits run
+// elsewhere (through the RefitLauncher).
+class StreamProcessor {
+ public:
+  StreamProcessor(std::string stream, std::uint64_t session_id, const Config& config,
+                  Publisher& publisher, engine::RefitLauncher launcher = {});
+
+  // Producer metadata. A changed marker set (or rate) flushes the current model's window and
+  // starts a new model and output metadata version.
+  void on_metadata(const protocol::MetadataMessage& metadata);
+  // A decoded producer frame (normalised in place); publishes one live frame and every
+  // smoothed frame that became final.
+  void on_frame(protocol::FrameMessage& frame, std::int64_t receive_time_ns);
+  // Flushes the window, publishes the last smoothed frames, then the EndOfStream and a status.
+  void on_end_of_stream(const protocol::EndOfStreamMessage& eos);
+  void on_malformed(protocol::DecodeError error);
+  // Publishes the pending smoothed frames when no frame arrived for idle_timeout_ms.
+  void on_tick(std::int64_t now_ns);
+  // Publishes every pending smoothed frame (smoothed with the data there is).
+  void flush();
+
+  void publish_metadata();
+  void publish_status(std::int64_t now_ns);
+
+  [[nodiscard]] const std::string& stream() const { return stream_; }
+  [[nodiscard]] bool has_metadata() const { return metadata_.has_value(); }
+  [[nodiscard]] const StreamCounters& counters() const { return counters_; }
+  [[nodiscard]] std::size_t pending_smoothed() const { return pending_.size(); }
+  // The metadata as published (session, output version, model), std::nullopt before any.
+  [[nodiscard]] std::optional<protocol::MetadataMessage> output_metadata() const;
+  [[nodiscard]] protocol::StatusMessage status(std::int64_t now_ns) const;
+  [[nodiscard]] nlohmann::json details() const;
+  [[nodiscard]] const LatencyStats& live_latency() const { return live_latency_; }
+  [[nodiscard]] const LatencyStats& smoothed_latency() const { return smoothed_latency_; }
+
+ private:
+  // What the publisher needs of an input frame until its smoothed output is out.
+  struct FrameInfo {
+    std::int64_t index = 0;  // filler index
+    std::uint64_t sequence = 0;  // our output sequence
+    std::int64_t source_frame = 0;
+    std::int64_t capture_time_ns = 0;
+    std::int64_t receive_time_ns = 0;
+    std::vector<std::uint32_t> rejected_markers;
+  };
+
+  void start_epoch();
+  bool check_sequence(std::uint64_t sequence);
+  void reject_frame(const std::string& reason);
+  void publish_frame(const engine::StreamFrame& out, const FrameInfo& info, bool smoothed);
+  void publish_smoothed(std::vector<engine::StreamFrame>& smoothed);
+  std::uint32_t output_version_for(std::uint32_t model_version) const;
+  void ensure_metadata_published(std::uint32_t output_version);
+  bool send(protocol::TopicKind kind);
+
+  std::string stream_;
+  std::array<std::string, 5> topics_;  // by TopicKind: live, smoothed, meta, status, eos
+  std::uint64_t session_id_;
+  const Config& config_;
+  Publisher& publisher_;
+  engine::RefitLauncher launcher_;
+
+  std::optional<protocol::MetadataMessage> metadata_;  // the producer's latest
+  double mm_per_unit_ = 1.0;  // stream length unit → engine millimetres
+  std::unique_ptr<engine::StreamingFiller> filler_;
+  // Output metadata_version = epoch_base_ + model version (0 while warming up), so every
+  // model and every marker set has its own metadata version.
+  std::uint32_t epoch_base_ = 0;
+  std::uint32_t model_version_ = 0;      // newest model version seen in this epoch
+  std::int64_t model_rank_ = 0;          // of the newest model (kept after end of stream)
+  std::uint32_t refits_ = 0;
+  std::uint32_t published_version_ = 0;  // newest metadata_version published (0 = none)
+  bool epoch_open_ = false;
+
+  std::optional<std::uint64_t> next_sequence_;  // expected producer sequence
+  std::uint64_t output_sequence_ = 0;
+  std::deque<FrameInfo> pending_;  // accepted frames whose smoothed output is not out yet
+  std::int64_t last_frame_ns_ = 0;
+
+  engine::Vector input_mm_;
+  std::vector<engine::StreamFrame> smoothed_;
+  protocol::FrameMessage out_frame_;
+  std::vector<std::byte> buffer_;
+  std::vector<std::uint32_t> rejected_scratch_;
+
+  StreamCounters counters_;
+  LatencyStats live_latency_;
+  LatencyStats smoothed_latency_;
+};
+
+}  // namespace markerfill::server

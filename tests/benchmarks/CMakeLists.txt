@@ -1,0 +1,20 @@
+# Speed benchmarks: Google Benchmark programs and a printed harness (not run by ctest).
+find_package(benchmark REQUIRED)
+
+add_library(markerfill_bench_data STATIC bench_data.cpp)
+target_include_directories(markerfill_bench_data PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(markerfill_bench_data PUBLIC markerfill::engine markerfill::formats)
+target_compile_definitions(markerfill_bench_data PRIVATE
+  MARKERFILL_TEST_DATA_DIR="${MARKERFILL_TEST_DATA_DIR}"
+  MARKERFILL_SHARED_DATA_DIR="${markerfill_SOURCE_DIR}/../shared/data")
+markerfill_configure_target(markerfill_bench_data)
+
+# Engine step: StreamingFiller::push (filter + fixed-lag smoother), frames per second.
+add_executable(markerfill_bench_streaming streaming_bench.cpp)
+target_link_libraries(markerfill_bench_streaming PRIVATE markerfill_bench_data benchmark::benchmark)
+markerfill_configure_target(markerfill_bench_streaming)
+
+# Offline fill of a long trial: wall time and peak memory (a printed harness).
+add_executable(markerfill_bench_offline offline_bench.cpp)
+target_link_libraries(markerfill_bench_offline PRIVATE markerfill_bench_data)
+markerfill_configure_target(markerfill_bench_offline)

@@ -1,0 +1,131 @@
+#!/usr/bin/env bash
+# End to end: markerfill replay -> markerfilld -> markerfill record --topic smoothed, compared
+# with `markerfill fill --lag L --warmup W` on the same file (the daemon's computation, offline).
+# Usage: e2e_replay_record.sh MARKERFILL MARKERFILLD INPUT WORKDIR
+# Exit 77 (ctest SKIP_RETURN_CODE) when markerfilld has not been built.
+set -u
+markerfill=$1
+markerfilld=$2
+input=$3
+work=$4
+lag=10
+warmup=200
+stream=e2e_tennis
+
+if [[ -z "$markerfilld" || ! -x "$markerfilld" ]]; then
+  echo "SKIP: markerfilld not built ('$markerfilld'); end-to-end test needs server/markerfilld"
+  exit 77
+fi
+rm -rf "$work" && mkdir -p "$work" || exit 1
+daemon_pid=""
+record_pid=""
+cleanup() {
+  [[ -n "$record_pid" ]] && kill "$record_pid" 2>/dev/null
+  [[ -n "$daemon_pid" ]] && kill "$daemon_pid" 2>/dev/null
+  wait 2>/dev/null
+}
+trap cleanup EXIT
+fail() {
+  echo "FAIL: $*"
+  echo "--- daemon log"; tail -n 20 "$work/daemon.log" 2>/dev/null
+  echo "--- record log"; cat "$work/record.log" 2>/dev/null
+  echo "--- replay log"; cat "$work/replay.log" 2>/dev/null
+  exit 1
+}
+
+# Ephemeral loopback ports; the daemon's first log line says which it bound. An unbounded
+# output high-water mark so that a max-rate replay loses nothing on the way to the recorder.
+# Refits are on (the default) in both the daemon and `fill --lag`: they run on a worker thread
+# in the daemon but swap in at the same frame, so the outputs must still agree.
+"$markerfilld" --input 'tcp://127.0.0.1:*' --output 'tcp://127.0.0.1:*' --lag "$lag" \
+  --warmup "$warmup" --output-hwm 0 >"$work/daemon.log" 2>&1 &
+daemon_pid=$!
+input_ep=""
+output_ep=""
+for _ in $(seq 1 100); do
+  line=$(grep -m1 -o 'listening input=[^ ]* output=[^ ]*' "$work/daemon.log" 2>/dev/null)
+  if [[ -n "$line" ]]; then
+    input_ep=$(sed 's/.*input=\([^ ]*\).*/\1/' <<<"$line")
+    output_ep=$(sed 's/.*output=\([^ ]*\).*/\1/' <<<"$line")
+    break
+  fi
+  kill -0 "$daemon_pid" 2>/dev/null || fail "markerfilld exited"
+  sleep 0.1
+done
+[[ -n "$input_ep" && -n "$output_ep" ]] || fail "no 'listening input=… output=…' line in 10 s"
+echo "daemon input=$input_ep output=$output_ep"
+
+timeout 120 "$markerfill" record --from "$output_ep" --stream "$stream" --topic smoothed \
+  --out "$work/recorded.csv" --timeout-ms 30000 >"$work/record.log" 2>&1 &
+record_pid=$!
+# Let the subscription reach the daemon (ZeroMQ slow joiner). The first smoothed frame is
+# published only after warm-up + lag frames, so this margin is generous.
+sleep 1
+
+timeout 120 "$markerfill" replay "$input" --to "$input_ep" --stream "$stream" --rate max \
+  >"$work/replay.log" 2>&1 || fail "markerfill replay failed"
+wait "$record_pid"
+record_rc=$?
+record_pid=""
+[[ $record_rc -eq 0 ]] || fail "markerfill record exited $record_rc"
+cat "$work/replay.log" "$work/record.log"
+
+"$markerfill" fill "$input" "$work/reference.csv" --lag "$lag" --warmup "$warmup" -q \
+  >"$work/fill.log" 2>&1 || fail "markerfill fill failed: $(cat "$work/fill.log")"
+
+units=$("$markerfill" info "$input" 2>/dev/null | awk '$1 == "units" {print $2}')
+python3 - "$work/recorded.csv" "$work/reference.csv" "${units:-mm}" <<'PY' || fail "recordings differ"
+import csv, math, sys
+
+recorded_path, reference_path, unit = sys.argv[1:4]
+# The recording is in mm (protocol v1); `fill` keeps the file's own unit.
+scale = {"mm": 1.0, "cm": 10.0, "m": 1000.0}[unit]
+
+def table(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], rows[1:]
+
+rec_header, rec = table(recorded_path)
+ref_header, ref = table(reference_path)
+if rec_header != ref_header:
+    sys.exit(f"headers differ: {rec_header[:6]} vs {ref_header[:6]}")
+if len(rec) != len(ref):
+    sys.exit(f"{len(rec)} recorded frames, {len(ref)} expected (every frame exactly once)")
+worst = 0.0
+worst_sd = 0.0
+filled = 0
+for r, (a, b) in enumerate(zip(rec, ref)):
+    for c, name in enumerate(rec_header):
+        x, y = a[c], b[c]
+        if name in ("frame", "time"):
+            if x != y:
+                sys.exit(f"row {r}: {name} {x} != {y}")
+        elif name.endswith("_state"):
+            # The wire has no 'coasted': the daemon sends it as filled.
+            y = "filled" if y == "coasted" else y
+            if x != y:
+                sys.exit(f"row {r} {name}: recorded {x}, fill says {y}")
+            filled += x == "filled"
+        else:
+            fx, fy = float(x), float(y) * scale
+            if math.isnan(fx) or math.isnan(fy):
+                if not (math.isnan(fx) and math.isnan(fy)):
+                    sys.exit(f"row {r} {name}: recorded {x}, fill says {y} {unit}")
+                continue
+            error = abs(fx - fy)
+            if name.endswith("_sd"):
+                # sd travels as f32.
+                worst_sd = max(worst_sd, error)
+                if error > 1e-3 + 1e-6 * abs(fy):
+                    sys.exit(f"row {r} {name}: sd {fx} mm vs {fy} mm")
+            else:
+                worst = max(worst, error)
+                if error > 1e-3:
+                    sys.exit(f"row {r} {name}: {fx} mm vs {fy} mm (|diff| {error:.3g} > 1e-3)")
+if filled == 0:
+    sys.exit("nothing was filled: the comparison would not test the smoother")
+print(f"e2e: {len(rec)} frames match, {filled} filled samples, "
+      f"max |diff| {worst:.3g} mm, sd {worst_sd:.3g} mm")
+PY
+echo "1 passed, 0 failed"

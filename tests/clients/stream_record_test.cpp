@@ -1,0 +1,287 @@
+// markerfill record against a test XPUB socket standing in for markerfilld.
+#include <cmath>
+#include <limits>
+#include <random>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <zmq.hpp>
+
+#include "markerfill/formats/trial_io.hpp"
+#include "markerfill/protocol/codec.hpp"
+#include "record_command.hpp"
+#include "stream_test_support.hpp"
+
+namespace markerfill::clients {
+namespace {
+
+using protocol::MarkerState;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+protocol::MetadataMessage metadata_for(const std::string& stream, std::size_t markers,
+                                       std::uint32_t version = 3) {
+  protocol::MetadataMessage metadata;
+  metadata.stream = stream;
+  metadata.session_id = 99;
+  metadata.metadata_version = version;
+  for (std::size_t m = 0; m < markers; ++m) metadata.marker_names.push_back("Sub:M" + std::to_string(m));
+  metadata.rate_hz = 120.0;
+  metadata.source = "test";
+  metadata.model_state = protocol::ModelState::ready;
+  metadata.model_version = 4;
+  return metadata;
+}
+
+// A daemon-like output frame with every state represented over the frames.
+protocol::FrameMessage output_frame(const std::string& stream, std::uint64_t sequence,
+                                    std::size_t markers, bool smoothed, std::mt19937& rng) {
+  protocol::FrameMessage frame;
+  frame.stream = stream;
+  frame.smoothed = smoothed;
+  frame.session_id = 99;
+  frame.sequence = sequence;
+  frame.source_frame = 500 + static_cast<std::int64_t>(sequence);
+  frame.capture_time_ns = 1'700'000'000'000'000'000 + static_cast<std::int64_t>(sequence);
+  frame.receive_time_ns = frame.capture_time_ns + 10;
+  frame.publish_time_ns = frame.capture_time_ns + 20;
+  frame.metadata_version = 3;
+  std::uniform_real_distribution<double> coordinate(-3000.0, 3000.0);
+  std::uniform_real_distribution<float> sigma(0.01f, 5.0f);
+  for (std::size_t m = 0; m < markers; ++m) {
+    const MarkerState state = static_cast<MarkerState>(1 + (rng() % 6));  // observed..rejected
+    const bool has_estimate = state == MarkerState::observed || state == MarkerState::filled_live ||
+                              state == MarkerState::filled_smoothed ||
+                              (state == MarkerState::input_rejected && rng() % 2 == 0);
+    frame.states.push_back(state);
+    for (int axis = 0; axis < 3; ++axis) {
+      frame.positions_mm.push_back(has_estimate ? coordinate(rng) : kNaN);
+    }
+    const bool filled = state == MarkerState::filled_live || state == MarkerState::filled_smoothed ||
+                        (state == MarkerState::input_rejected && has_estimate);
+    frame.sd_mm.push_back(filled ? sigma(rng) : std::numeric_limits<float>::quiet_NaN());
+  }
+  return frame;
+}
+
+engine::SampleState expected_state(const protocol::FrameMessage& frame, std::size_t m) {
+  const bool finite = std::isfinite(frame.positions_mm[3 * m]);
+  switch (frame.states[m]) {
+    case MarkerState::observed: return engine::SampleState::observed;
+    case MarkerState::filled_live:
+    case MarkerState::filled_smoothed: return engine::SampleState::filled;
+    case MarkerState::unfillable: return engine::SampleState::unfillable;
+    case MarkerState::missing: return engine::SampleState::missing;
+    case MarkerState::input_rejected:
+      return finite ? engine::SampleState::filled : engine::SampleState::missing;
+    case MarkerState::unset: break;
+  }
+  return engine::SampleState::missing;
+}
+
+// Compares a recorded CSV with the frames that were published on the recorded topic.
+void expect_recording(const std::filesystem::path& path,
+                      const std::vector<protocol::FrameMessage>& frames,
+                      const protocol::MetadataMessage& metadata) {
+  formats::Result<formats::Trial> read = formats::read_trial(path);
+  if (!read.ok()) {
+    FAIL() << read.error().message;
+  }
+  const formats::Trial& trial = read.value();
+  EXPECT_EQ(trial.labels, metadata.marker_names);
+  ASSERT_EQ(trial.frame_count(), static_cast<std::ptrdiff_t>(frames.size()));
+  if (!frames.empty()) {
+    EXPECT_EQ(trial.first_frame, frames.front().source_frame);
+  }
+  // A CSV carries its rate in the time column, which needs two frames.
+  if (frames.size() >= 2) {
+    EXPECT_NEAR(trial.rate_hz, metadata.rate_hz, 1e-9);
+  }
+  ASSERT_EQ(trial.states.size(), frames.size() * metadata.marker_names.size());
+  ASSERT_EQ(trial.sd.rows(), trial.frame_count());
+  const std::size_t markers = metadata.marker_names.size();
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    const protocol::FrameMessage& frame = frames[f];
+    const auto row = static_cast<std::ptrdiff_t>(f);
+    for (std::size_t m = 0; m < markers; ++m) {
+      const auto col = static_cast<std::ptrdiff_t>(m);
+      ASSERT_EQ(trial.states[f * markers + m], expected_state(frame, m)) << f << "," << m;
+      for (std::size_t axis = 0; axis < 3; ++axis) {
+        const double sent = frame.positions_mm[3 * m + axis];
+        const double written = trial.positions(row, 3 * col + static_cast<std::ptrdiff_t>(axis));
+        if (std::isnan(sent)) {
+          ASSERT_TRUE(std::isnan(written)) << f << "," << m;
+        } else {
+          ASSERT_EQ(written, sent) << f << "," << m;
+        }
+      }
+      const double sd = static_cast<double>(frame.sd_mm[m]);
+      if (std::isnan(sd)) {
+        ASSERT_TRUE(std::isnan(trial.sd(row, col)));
+      } else {
+        ASSERT_EQ(trial.sd(row, col), sd);
+      }
+    }
+  }
+}
+
+struct FakeDaemon {
+  zmq::context_t context{1};
+  zmq::socket_t xpub{context, zmq::socket_type::xpub};
+  std::string endpoint;
+  FakeDaemon() {
+    xpub.set(zmq::sockopt::linger, 0);
+    xpub.set(zmq::sockopt::sndhwm, 0);
+    endpoint = testing::bind_loopback(xpub);
+  }
+};
+
+TEST(StreamRecord, WritesLabelsPositionsStatesAndSdUntilEndOfStream) {
+  for (const bool smoothed : {false, true}) {
+    SCOPED_TRACE(smoothed ? "smoothed" : "live");
+    testing::TempDir dir;
+    FakeDaemon daemon;
+    RecordArgs args;
+    args.endpoint = daemon.endpoint;
+    args.stream = "walk";
+    args.output = dir.file("walk.csv").string();
+    args.topic = smoothed ? "smoothed" : "live";
+    args.quiet = true;
+    int code = -1;
+    std::thread recorder([&] { code = run_record_command(args); });
+    ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "walk/"));
+
+    std::mt19937 rng(smoothed ? 7 : 8);
+    const std::size_t markers = 5;
+    const protocol::MetadataMessage metadata = metadata_for("walk", markers);
+    std::vector<protocol::FrameMessage> recorded;
+    for (std::uint64_t s = 0; s < 40; ++s) {
+      // Frames of the other topic, of a stream sharing the prefix, and junk are all ignored.
+      protocol::FrameMessage other = output_frame("walk", s, markers, !smoothed, rng);
+      testing::publish(daemon.xpub, other);
+      protocol::FrameMessage frame = output_frame("walk", s, markers, smoothed, rng);
+      testing::publish(daemon.xpub, frame);
+      recorded.push_back(frame);
+      // The first frames arrive before any metadata: they are kept.
+      if (s == 3) testing::publish(daemon.xpub, metadata);
+      if (s == 10) {
+        testing::publish_raw(daemon.xpub, "walk/live", std::vector<std::byte>(12, std::byte{7}));
+      }
+    }
+    protocol::EndOfStreamMessage end;
+    end.stream = "walk";
+    end.frame_count = 40;
+    end.last_source_frame = recorded.back().source_frame;
+    testing::publish(daemon.xpub, end);
+    recorder.join();
+    ASSERT_EQ(code, 0);
+    expect_recording(args.output, recorded, metadata);
+  }
+}
+
+TEST(StreamRecord, WaitsForMetadataThatArrivesAfterTheLastFrame) {
+  testing::TempDir dir;
+  FakeDaemon daemon;
+  RecordArgs args;
+  args.endpoint = daemon.endpoint;
+  args.stream = "late";
+  args.output = dir.file("late.csv").string();
+  args.frames = 6;
+  args.quiet = true;
+  int code = -1;
+  std::thread recorder([&] { code = run_record_command(args); });
+  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "late/"));
+  std::mt19937 rng(3);
+  std::vector<protocol::FrameMessage> recorded;
+  for (std::uint64_t s = 0; s < 6; ++s) {
+    recorded.push_back(output_frame("late", s, 2, false, rng));
+    testing::publish(daemon.xpub, recorded.back());
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  const protocol::MetadataMessage metadata = metadata_for("late", 2);
+  testing::publish(daemon.xpub, metadata);
+  recorder.join();
+  ASSERT_EQ(code, 0);
+  expect_recording(args.output, recorded, metadata);
+}
+
+TEST(StreamRecord, FramesOptionStopsAfterN) {
+  for (const long n : {1L, 4L, 9L}) {
+    testing::TempDir dir;
+    FakeDaemon daemon;
+    RecordArgs args;
+    args.endpoint = daemon.endpoint;
+    args.stream = "n";
+    args.output = dir.file("n.csv").string();
+    args.frames = n;
+    args.quiet = true;
+    int code = -1;
+    std::thread recorder([&] { code = run_record_command(args); });
+    ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "n/"));
+    const protocol::MetadataMessage metadata = metadata_for("n", 3);
+    testing::publish(daemon.xpub, metadata);
+    std::mt19937 rng(static_cast<unsigned>(n));
+    std::vector<protocol::FrameMessage> all;
+    for (std::uint64_t s = 0; s < 12; ++s) {
+      all.push_back(output_frame("n", s, 3, false, rng));
+      testing::publish(daemon.xpub, all.back());
+    }
+    recorder.join();
+    ASSERT_EQ(code, 0);
+    expect_recording(args.output, std::vector<protocol::FrameMessage>(all.begin(), all.begin() + n),
+                     metadata);
+  }
+}
+
+TEST(StreamRecord, SilenceIsExitOneWithOneLine) {
+  testing::TempDir dir;
+  FakeDaemon daemon;
+  RecordArgs args;
+  args.endpoint = daemon.endpoint;
+  args.stream = "quiet";
+  args.output = dir.file("quiet.csv").string();
+  args.timeout_ms = 200;
+  int code = -1;
+  const std::vector<std::string> lines =
+      testing::stderr_lines_of([&] { code = run_record_command(args); });
+  EXPECT_EQ(code, 1);
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_NE(lines[0].find("no frames"), std::string::npos) << lines[0];
+  EXPECT_FALSE(std::filesystem::exists(args.output));
+}
+
+TEST(StreamRecord, UsageErrorsAreExitTwo) {
+  for (const std::string output : {"x.unknown", "x"}) {
+    RecordArgs args;
+    args.endpoint = "tcp://127.0.0.1:1";
+    args.stream = "s";
+    args.output = output;
+    int code = -1;
+    const std::vector<std::string> lines =
+        testing::stderr_lines_of([&] { code = run_record_command(args); });
+    EXPECT_EQ(code, 2);
+    EXPECT_EQ(lines.size(), 1u);
+  }
+  RecordArgs args;
+  args.endpoint = "tcp://127.0.0.1:1";
+  args.stream = "a/b";
+  args.output = "x.csv";
+  EXPECT_EQ(run_record_command(args), 2);
+}
+
+TEST(StreamRecord, WireStateMapping) {
+  using engine::SampleState;
+  EXPECT_EQ(sample_state_from_wire(MarkerState::observed, true), SampleState::observed);
+  EXPECT_EQ(sample_state_from_wire(MarkerState::filled_live, true), SampleState::filled);
+  EXPECT_EQ(sample_state_from_wire(MarkerState::filled_smoothed, true), SampleState::filled);
+  EXPECT_EQ(sample_state_from_wire(MarkerState::unfillable, false), SampleState::unfillable);
+  EXPECT_EQ(sample_state_from_wire(MarkerState::missing, false), SampleState::missing);
+  EXPECT_EQ(sample_state_from_wire(MarkerState::input_rejected, true), SampleState::filled);
+  EXPECT_EQ(sample_state_from_wire(MarkerState::input_rejected, false), SampleState::missing);
+  EXPECT_EQ(sample_state_from_wire(MarkerState::unset, true), SampleState::observed);
+  EXPECT_EQ(sample_state_from_wire(MarkerState::unset, false), SampleState::missing);
+}
+
+}  // namespace
+}  // namespace markerfill::clients

@@ -1,0 +1,73 @@
+#include "markerfill/formats/trial.hpp"
+
+#include <gtest/gtest.h>
+
+#include <limits>
+
+namespace markerfill::formats {
+namespace {
+
+Trial two_markers(std::ptrdiff_t frames) {
+  Trial trial;
+  trial.labels = {"A", "B"};
+  trial.positions = engine::FrameMatrix::Constant(frames, 6, 1.0);
+  return trial;
+}
+
+TEST(MillimetresPerUnit, KnowsTheUsualSpellings) {
+  EXPECT_EQ(millimetres_per_unit("mm"), 1.0);
+  EXPECT_EQ(millimetres_per_unit(" Millimetres "), 1.0);
+  EXPECT_EQ(millimetres_per_unit("cm"), 10.0);
+  EXPECT_EQ(millimetres_per_unit("M"), 1000.0);
+  EXPECT_EQ(millimetres_per_unit("meters"), 1000.0);
+  EXPECT_FALSE(millimetres_per_unit("").has_value());
+  EXPECT_FALSE(millimetres_per_unit("inch").has_value());
+}
+
+TEST(ShapeProblem, AcceptsAConsistentTrial) {
+  Trial trial = two_markers(4);
+  EXPECT_FALSE(shape_problem(trial).has_value());
+  trial.states.assign(8, engine::SampleState::observed);
+  trial.sd = engine::FrameMatrix::Zero(4, 2);
+  trial.residuals = engine::FrameMatrix::Zero(4, 2);
+  trial.descriptions = {"a", "b"};
+  EXPECT_FALSE(shape_problem(trial).has_value());
+  EXPECT_FALSE(shape_problem(Trial{}).has_value());
+}
+
+TEST(ShapeProblem, NamesEachMismatch) {
+  Trial columns = two_markers(3);
+  columns.labels.push_back("C");
+  EXPECT_TRUE(shape_problem(columns).has_value());
+
+  Trial states = two_markers(3);
+  states.states.assign(5, engine::SampleState::filled);
+  ASSERT_TRUE(shape_problem(states).has_value());
+  EXPECT_NE(shape_problem(states)->find("states"), std::string::npos);
+
+  Trial sd = two_markers(3);
+  sd.sd = engine::FrameMatrix::Zero(3, 3);
+  ASSERT_TRUE(shape_problem(sd).has_value());
+  EXPECT_NE(shape_problem(sd)->find("sd"), std::string::npos);
+
+  Trial residuals = two_markers(3);
+  residuals.residuals = engine::FrameMatrix::Zero(2, 2);
+  ASSERT_TRUE(shape_problem(residuals).has_value());
+  EXPECT_NE(shape_problem(residuals)->find("residuals"), std::string::npos);
+
+  Trial descriptions = two_markers(3);
+  descriptions.descriptions = {"only one"};
+  EXPECT_TRUE(shape_problem(descriptions).has_value());
+}
+
+TEST(MissingSampleCount, CountsSamplesWithAnyNonFiniteCoordinate) {
+  Trial trial = two_markers(3);
+  EXPECT_EQ(missing_sample_count(trial), 0);
+  trial.positions(0, 0) = std::numeric_limits<double>::quiet_NaN();  // marker A, frame 0
+  trial.positions(0, 2) = std::numeric_limits<double>::quiet_NaN();  // same sample again
+  trial.positions(2, 4) = std::numeric_limits<double>::infinity();   // marker B, frame 2
+  EXPECT_EQ(missing_sample_count(trial), 2);
+}
+
+}  // namespace
+}  // namespace markerfill::formats
