@@ -18,3 +18,8 @@ markerfill_configure_target(markerfill_bench_streaming)
 add_executable(markerfill_bench_offline offline_bench.cpp)
 target_link_libraries(markerfill_bench_offline PRIVATE markerfill_bench_data)
 markerfill_configure_target(markerfill_bench_offline)
+
+# Streaming accuracy on late gaps (stream vs offline smoother vs linear), a printed harness.
+add_executable(markerfill_bench_streaming_accuracy streaming_accuracy.cpp)
+target_link_libraries(markerfill_bench_streaming_accuracy PRIVATE markerfill::engine markerfill::formats)
+markerfill_configure_target(markerfill_bench_streaming_accuracy)
