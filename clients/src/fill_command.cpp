@@ -125,7 +125,9 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
   options.lag_frames = *args.lag_frames;
   if (args.no_refit) options.refit_interval_frames = 0;
   options.warmup_frames = args.warmup_frames ? *args.warmup_frames : default_warmup_frames(rate_hz);
+  const Eigen::Index rank_cap = options.model.max_rank;  // as markerfilld (server/src/config.cpp)
   options.model = model;
+  if (options.model.max_rank == 0) options.model.max_rank = rank_cap;
   options.output = output;
   return fill_streaming(frames_mm, options, report, show_progress);
 }

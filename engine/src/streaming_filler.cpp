@@ -12,6 +12,7 @@ StreamingOptions streaming_defaults(double rate_hz, double lag_s) {
   options.lag_frames = std::max<Eigen::Index>(0, std::lround(lag_s * rate));
   options.refit_interval_frames = std::max<Eigen::Index>(1, std::lround(0.25 * rate));
   options.refit_delay_frames = std::max<Eigen::Index>(0, std::lround(0.1 * rate));
+  options.model.max_rank = 100;
   return options;
 }
 
@@ -23,6 +24,14 @@ StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions
       launcher_(std::move(launcher)),
       stats_(options_.refit_interval_frames > 0 ? coordinate_count : 0) {
   if (options_.warmup_frames < 1) options_.warmup_frames = 1;
+  if (options_.scale_refit_with_size && coordinate_count > 150) {
+    const double ratio = static_cast<double>(coordinate_count) / 150.0;
+    const double factor = ratio * ratio * ratio;
+    options_.refit_interval_frames = static_cast<Eigen::Index>(
+        std::lround(static_cast<double>(options_.refit_interval_frames) * factor));
+    options_.refit_delay_frames = static_cast<Eigen::Index>(
+        std::lround(static_cast<double>(options_.refit_delay_frames) * factor));
+  }
   if (!launcher_) {
     launcher_ = [](std::function<std::optional<SubspaceModel>()> fit) {
       return std::async(std::launch::deferred, std::move(fit));

@@ -200,7 +200,9 @@ engine::StreamingOptions stream_options(const Config& config, double rate_hz) {
     options.refit_interval_frames = 0;
     options.refit_delay_frames = 0;
   }
+  const Eigen::Index rank_cap = options.model.max_rank;  // streaming default unless configured
   options.model = config.model;
+  if (options.model.max_rank == 0) options.model.max_rank = rank_cap;
   return options;
 }
 

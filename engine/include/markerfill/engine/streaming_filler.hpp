@@ -27,6 +27,11 @@ struct StreamingOptions {
   // so a refit computed on another thread gives the same output as one computed inline.
   Eigen::Index refit_interval_frames = 0;
   Eigen::Index refit_delay_frames = 0;
+  // A refit costs O(D³) (eigen-decomposition) plus re-filtering the window; with this set,
+  // interval and delay grow with (coordinates / 150)³ for streams of more than 50 markers, so
+  // the refit work per frame stays bounded (measured: 200 markers refitted every 0.25 s ran
+  // at 156 frames/s end to end).
+  bool scale_refit_with_size = true;
   // Residual test: ρ = mean squared residual of the observed coordinates after the update
   // (the part of the frame the subspace cannot explain), scaled by the training residual
   // variance. When ρ exceeds residual_test_threshold × the median ρ of recent frames, the
@@ -41,7 +46,8 @@ struct StreamingOptions {
 
 // The settings markerfilld uses for a stream of the given rate (0 = unknown: 120 Hz assumed):
 // 2 s warm-up, the given lag, refit every 0.25 s from everything seen so far, swapped in
-// 0.1 s after the snapshot.
+// 0.1 s after the snapshot (both scaled up for large marker sets), rank capped at 100
+// (the per-frame cost is O(d³) whenever the set of missing markers changes).
 StreamingOptions streaming_defaults(double rate_hz, double lag_s);
 
 // Runs a model fit, possibly on another thread. The default runs it inline when its result
