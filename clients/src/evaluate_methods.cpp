@@ -65,12 +65,7 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
     method.run = [](const engine::FrameMatrix& frames, double) {
       // Burke & Lasenby 2016 as published: PCA from complete frames, Q from the std of frame
       // differences, rank rule tol 0.0025, R = 1e-3·I mm².
-      engine::FillOptions options;
-      options.model.training = engine::TrainingFrames::complete_only;
-      options.model.process_noise = engine::ProcessNoise::diff_std;
-      options.model.tol = 0.0025;
-      options.model.sigma_r = 1e-3;
-      return from_fill(engine::fill_offline(frames, options));
+      return from_fill(engine::fill_offline(frames, engine::FillOptions::published()));
     };
   } else if (name == "ours") {
     method.has_sd = true;
