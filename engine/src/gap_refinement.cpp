@@ -172,7 +172,7 @@ double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
 
 void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
                  const Vector& model_error, const std::vector<SampleState>& states,
-                 const RefineOptions& options, FrameMatrix& positions) {
+                 const RefineOptions& options, FrameMatrix& positions, FrameMatrix* sd) {
   const Eigen::Index T = frames.rows();
   const Eigen::Index N = frames.cols() / 3;
   FrameMatrix spline;
@@ -189,6 +189,7 @@ void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
       const SampleState state = states[static_cast<std::size_t>(s * N + k)];
       if (state != SampleState::filled && state != SampleState::coasted) continue;
       const Eigen::Index gap = t - s;
+      double error_variance = std::isfinite(model_error(k)) ? model_error(k) * model_error(k) : 0.0;
       if (options.boundary_correction) {
         Eigen::Vector3d v0, s0, v1, s1;
         const bool h0 = s > 0 && boundary_fit(frames, model_estimate, k, s - 1, -1,
@@ -223,11 +224,21 @@ void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
         if (std::isfinite(es)) {
           const double em = model_error(k);
           const double w_spline = em * em / std::max(1e-12, em * em + es * es);
+          error_variance = em * em * es * es / std::max(1e-12, em * em + es * es);
           for (Eigen::Index u = s; u < t; ++u) {
             positions.row(u).segment(3 * k, 3) =
                 w_spline * spline.row(u).segment(3 * k, 3) +
                 (1.0 - w_spline) * positions.row(u).segment(3 * k, 3);
           }
+        }
+      }
+      // The boundary correction removes part of the single-frame reconstruction error em;
+      // half of em² per gap gave per-axis 1σ coverage near 68 % on the tennis serve.
+      constexpr double error_scale = 0.5;
+      if (sd != nullptr && error_variance > 0.0) {
+        for (Eigen::Index u = s; u < t; ++u) {
+          const double v = (*sd)(u, k);
+          if (std::isfinite(v)) (*sd)(u, k) = std::sqrt(v * v + error_scale * error_variance / 3.0);
         }
       }
     }

@@ -116,7 +116,8 @@ FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, F
   FrameMatrix estimate;
   FillResult result = fill_with_model(frames, shared, options.output, report, &estimate);
   const Vector model_error = held_out_marker_error(frames, model_options, block);
-  refine_gaps(frames, estimate, model_error, result.states, options.refinement, result.positions);
+  refine_gaps(frames, estimate, model_error, result.states, options.refinement, result.positions,
+              &result.sd);
   if (report != nullptr) report->tolerance = model_options.tol;
   return result;
 }

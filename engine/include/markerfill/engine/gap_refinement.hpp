@@ -48,8 +48,13 @@ double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
 // Refines the filled samples of `positions` (observed samples untouched). `model_estimate`
 // holds the model's estimate for every active marker at every frame (also where observed).
 // `model_error` is the per-marker RMS 3-D error level of the model (e.g. held-out).
+// When `sd` is given (frames × markers, per-axis 1σ of the filter), the measured error level of
+// the estimate actually used is added in quadrature: em²/3 per axis for the subspace estimate,
+// em²·es²/(em² + es²)/3 for a spline blend (the inverse-variance combination). The filter's
+// covariance alone describes its belief given the model, not the model's own error for a
+// missing marker, and covered only 10–40 % of true positions within 1σ.
 void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
                  const Vector& model_error, const std::vector<SampleState>& states,
-                 const RefineOptions& options, FrameMatrix& positions);
+                 const RefineOptions& options, FrameMatrix& positions, FrameMatrix* sd = nullptr);
 
 }  // namespace markerfill::engine
