@@ -39,7 +39,7 @@ void write_estimate(const SubspaceModel& model, const Eigen::Ref<const Vector>& 
     const std::size_t ks = static_cast<std::size_t>(k);
     const Eigen::Index r = 3 * k;
     if (model.active_markers[ks] == 0) {
-      const bool seen = mask.size() > ks && std::isfinite(frame(r)) && std::isfinite(frame(r + 1)) &&
+      const bool seen = std::isfinite(frame(r)) && std::isfinite(frame(r + 1)) &&
                         std::isfinite(frame(r + 2));
       // A marker the model does not know passes through when measured.
       positions.segment(r, 3) = seen ? Vector(frame.segment(r, 3)) : Vector::Constant(3, nan);

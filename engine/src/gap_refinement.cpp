@@ -90,7 +90,6 @@ double spline_error(const FrameMatrix& frames, Eigen::Index marker, Eigen::Index
 Vector leave_one_out_marker_error(const SubspaceModel& model, const FrameMatrix& frames,
                                   const std::vector<Eigen::Index>& frame_rows) {
   const Eigen::Index N = model.marker_count();
-  const Eigen::Index d = model.rank();
   const Eigen::Index F = static_cast<Eigen::Index>(frame_rows.size());
   Vector error = Vector::Constant(N, std::nan(""));
   if (F == 0) return error;
@@ -115,7 +114,6 @@ Vector leave_one_out_marker_error(const SubspaceModel& model, const FrameMatrix&
     const Matrix x = solver.solve(rhs);
     const Matrix predicted = Ck * x;  // 3 × F, centred
     error(k) = std::sqrt((predicted - centred.middleRows(3 * k, 3)).squaredNorm() / static_cast<double>(F));
-    (void)d;
   }
   return error;
 }

@@ -223,11 +223,14 @@ void StreamingFiller::filter_frame(std::int64_t index, const Vector& frame, Stre
   {
     StreamFrame scratch;
     StreamFrame* out = live != nullptr ? live : &scratch;
-    const Matrix U = estimate_directions(model, need);
-    Vector variance;
-    if (U.cols() > 0) {
-      const Matrix PU = step.matrices->P_post * U;
-      variance = (U.array() * PU.array()).colwise().sum().transpose();
+    // Warm-up catch-up frames (no live output) only need positions, for the local predictor.
+    Vector variance = Vector::Zero(3 * N);
+    if (live != nullptr) {
+      const Matrix U = estimate_directions(model, need);
+      if (U.cols() > 0) {
+        const Matrix PU = step.matrices->P_post * U;
+        variance = (U.array() * PU.array()).colwise().sum().transpose();
+      }
     }
     out->index = index;
     out->positions.resize(3 * N);
