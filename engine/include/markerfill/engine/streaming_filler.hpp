@@ -61,6 +61,7 @@ struct StreamFrame {
   Vector positions;                   // D; NaN where there is no estimate
   std::vector<SampleState> states;    // N
   Vector sd;                          // N; 1σ of filled samples, NaN elsewhere
+  std::vector<std::uint8_t> predictors;  // N; PredictorBits per marker (empty = subspace)
   bool warming_up = false;            // no model yet: passed through unfilled
   bool local_fill = false;            // the subspace failed the residual test: filled samples
                                       // come from the local predictor (rigid translation)

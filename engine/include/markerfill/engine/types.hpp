@@ -25,12 +25,25 @@ enum class SampleState : std::uint8_t {
 
 const char* to_string(SampleState state);
 
+// Which predictors contributed to a filled sample: a bit set, 0 for observed, unfillable and
+// missing samples. Numeric values are stable (written to files and to the wire).
+enum PredictorBits : std::uint8_t {
+  predictor_none = 0,
+  predictor_subspace = 1 << 0,   // the low-dimensional Kalman smoother / filter
+  predictor_relational = 1 << 1, // rigid motion of neighbouring markers
+  predictor_spline = 1 << 2,     // cubic spline of the marker's own samples
+  predictor_local = 1 << 3,      // streaming fallback: moved with the observed centroid
+};
+
 // A filled trial: positions for every sample the filler could estimate, a state per marker
 // sample, and a 1-sigma uncertainty for every filled / coasted sample (NaN elsewhere).
 struct FillResult {
   FrameMatrix positions;  // frames × 3·markers; NaN only where state is unfillable
   std::vector<SampleState> states;  // frames × markers, frame-major
   FrameMatrix sd;                   // frames × markers, per-axis 1σ in the input's length unit
+  // frames × markers, frame-major, PredictorBits; empty = not recorded (treated as subspace
+  // for filled / coasted samples).
+  std::vector<std::uint8_t> predictors;
 
   [[nodiscard]] std::ptrdiff_t frame_count() const { return positions.rows(); }
   [[nodiscard]] std::ptrdiff_t marker_count() const { return positions.cols() / 3; }
