@@ -6,8 +6,10 @@ file(GLOB MARKERFILL_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/s
 list(REMOVE_ITEM MARKERFILL_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
 add_library(markerfill_cli STATIC ${MARKERFILL_CLI_SOURCES})
 target_include_directories(markerfill_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+# markerfill::server for the CURVE key files (server/curve_keys.hpp), shared with markerfilld.
 target_link_libraries(markerfill_cli PUBLIC markerfill::engine markerfill::formats
-                                            markerfill::protocol CLI11::CLI11 cppzmq)
+                                            markerfill::protocol markerfill::server CLI11::CLI11
+                                            cppzmq)
 markerfill_configure_target(markerfill_cli)
 
 add_executable(markerfill src/main.cpp)

@@ -1,4 +1,23 @@
 # Shared compile settings for every target we own (not for third-party code).
+#
+# Build variants (each its own build directory; see .ci/run):
+#   MARKERFILL_SANITIZE    AddressSanitizer + UndefinedBehaviorSanitizer
+#   MARKERFILL_TSAN        ThreadSanitizer (CI builds only the server and streaming tests)
+#   MARKERFILL_ASSERTIONS  assert() and libstdc++ assertions on in our code even in Release
+#                          (-UNDEBUG -D_GLIBCXX_ASSERTIONS, the INTERFACE target
+#                          markerfill_assertions; third-party code is untouched)
+#   MARKERFILL_FUZZ        libFuzzer targets in tests/fuzz (clang; ASan + UBSan)
+option(MARKERFILL_TSAN "Build with ThreadSanitizer" OFF)
+option(MARKERFILL_ASSERTIONS "assert() and _GLIBCXX_ASSERTIONS on in our targets" OFF)
+option(MARKERFILL_FUZZ "Build the libFuzzer targets (clang)" OFF)
+
+if(MARKERFILL_SANITIZE AND MARKERFILL_TSAN)
+  message(FATAL_ERROR "MARKERFILL_SANITIZE and MARKERFILL_TSAN exclude each other")
+endif()
+
+add_library(markerfill_assertions INTERFACE)
+target_compile_options(markerfill_assertions INTERFACE -UNDEBUG -D_GLIBCXX_ASSERTIONS)
+
 function(markerfill_configure_target target)
   target_compile_options(${target} PRIVATE
     -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align
@@ -6,10 +25,21 @@ function(markerfill_configure_target target)
   if(MARKERFILL_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()
-  if(MARKERFILL_SANITIZE)
+  if(MARKERFILL_SANITIZE OR MARKERFILL_FUZZ)
     target_compile_options(${target} PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer
                                              -fno-sanitize-recover=undefined)
     target_link_options(${target} PRIVATE -fsanitize=address,undefined)
+  endif()
+  if(MARKERFILL_FUZZ)
+    # Coverage instrumentation for libFuzzer in every library the fuzz targets link.
+    target_compile_options(${target} PRIVATE -fsanitize=fuzzer-no-link)
+  endif()
+  if(MARKERFILL_TSAN)
+    target_compile_options(${target} PRIVATE -fsanitize=thread -fno-omit-frame-pointer)
+    target_link_options(${target} PRIVATE -fsanitize=thread)
+  endif()
+  if(MARKERFILL_ASSERTIONS)
+    target_link_libraries(${target} PRIVATE markerfill_assertions)
   endif()
 endfunction()
 

@@ -1,8 +1,10 @@
 # syntax=docker/dockerfile:1
 # markerfill: build with the same script and CMake options as CI, run markerfilld as non-root.
 #   docker build -f docker/Dockerfile -t markerfill .        (from the repository root)
-#   docker run --rm -p 5555:5555 -p 5556:5556 markerfill
-# Config: /etc/markerfill/markerfilld.json (a volume; mount your own to change it).
+#   docker run --rm -p 5555:5555 -p 5556:5556 -v $PWD/docker/keys:/etc/markerfill/keys:ro markerfill
+# Config: /etc/markerfill/markerfilld.json (a volume; mount your own to change it). It binds
+# 0.0.0.0 with CURVE: mount the keys at /etc/markerfill/keys (server.key, clients.pub; see
+# docker/compose.yaml for making them), or mount a config with "insecure": true instead.
 
 FROM debian:12 AS build
 ARG RUN_TESTS=1

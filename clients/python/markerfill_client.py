@@ -432,20 +432,39 @@ def publish_kind(message: Message) -> Optional[str]:
     return None
 
 
+def read_curve_key(path: str) -> str:
+    """The one Z85 key of a `markerfill keygen` file (NAME.key or NAME.pub; # lines ignored)."""
+    with open(path, encoding="ascii") as f:
+        keys = [line.strip() for line in f if line.strip() and not line.lstrip().startswith("#")]
+    if len(keys) != 1 or len(keys[0]) != 40:
+        raise ValueError(f"{path}: expected one 40-character Z85 CURVE key")
+    return keys[0]
+
+
 def subscribe(endpoint: str, stream: str, kinds: Iterable[str] = ("live",), *,
               context=None, timeout_ms: Optional[int] = None,
-              strict: bool = False) -> Iterator[Tuple[str, Message]]:
+              strict: bool = False, curve_server_key_file: Optional[str] = None,
+              curve_key_file: Optional[str] = None) -> Iterator[Tuple[str, Message]]:
     """Yields (topic, message) from a markerfilld PUB endpoint.
 
     kinds: any of TOPIC_KINDS, or 'daemon_status' for $daemon/status. Undecodable messages and
     messages whose topic disagrees with their payload are skipped, or raise DecodeError when
     strict. With timeout_ms the generator ends after that long without a message.
+    curve_server_key_file (the daemon's NAME.pub) and curve_key_file (our NAME.key) connect
+    with CURVE, as the C++ clients' --curve-server / --curve-key.
     """
     import zmq  # only subscribing needs pyzmq
 
     ctx = context if context is not None else zmq.Context.instance()
     socket = ctx.socket(zmq.SUB)
     try:
+        if curve_server_key_file or curve_key_file:
+            if not (curve_server_key_file and curve_key_file):
+                raise ValueError("curve_server_key_file and curve_key_file go together")
+            secret = read_curve_key(curve_key_file)
+            socket.curve_serverkey = read_curve_key(curve_server_key_file).encode("ascii")
+            socket.curve_secretkey = secret.encode("ascii")
+            socket.curve_publickey = zmq.curve_public(secret.encode("ascii"))
         socket.connect(endpoint)
         for kind in kinds:
             socket.setsockopt(zmq.SUBSCRIBE, topic(stream, kind).encode("ascii"))
@@ -492,6 +511,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--count", type=int, default=0, help="stop after this many frames")
     parser.add_argument("--timeout-ms", type=int, default=None,
                         help="stop after this long without a message")
+    parser.add_argument("--curve-server", default=None,
+                        help="CURVE: the daemon's public key file (NAME.pub)")
+    parser.add_argument("--curve-key", default=None, help="CURVE: our secret key file (NAME.key)")
     args = parser.parse_args(argv)
     kinds = [k for k in args.kinds.split(",") if k]
     try:
@@ -503,7 +525,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     frames = 0
     try:
         for topic_text, message in subscribe(args.endpoint, args.stream, kinds,
-                                             timeout_ms=args.timeout_ms):
+                                             timeout_ms=args.timeout_ms,
+                                             curve_server_key_file=args.curve_server,
+                                             curve_key_file=args.curve_key):
             if isinstance(message, Frame):
                 print(format_frame(topic_text, message), flush=True)
                 frames += 1

@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "markerfill/formats/trial_io.hpp"
+#include "fill_limits.hpp"
 #include "progress.hpp"
 #include "trial_units.hpp"
 
@@ -47,6 +48,10 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
   fill->add_option("--units", args.units,
                    "Length unit of inputs that do not state one (CSV): mm, cm or m (default mm)");
   fill->add_flag("-q,--quiet", args.quiet, "No summary line");
+  fill->add_option("--max-memory-gib", args.max_memory_gib,
+                   "Refuse inputs whose estimated memory exceeds this (0 = no cap)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   return fill;
 }
 
@@ -158,6 +163,17 @@ int run_fill_command(const FillArgs& args) {
     trial.units = scale->units;
   }
 
+  if (const std::optional<std::string> too_large =
+          check_fill_size(trial.frame_count(), trial.marker_count(), args.max_memory_gib)) {
+    std::fprintf(stderr, "markerfill fill: %s: %s\n", args.input.c_str(), too_large->c_str());
+    return 1;
+  }
+  if (trial.marker_count() > slow_fit_markers && !args.quiet) {
+    std::fprintf(stderr,
+                 "markerfill fill: %lld markers: the model fit is O(markers^3) and may take "
+                 "minutes\n",
+                 static_cast<long long>(trial.marker_count()));
+  }
   const engine::FrameMatrix frames_mm = trial.positions * scale->mm_per_unit;
   engine::FillReport report;
   engine::FillResult result = run_fill(frames_mm, trial.rate_hz, args, model, report, !args.quiet);

@@ -25,6 +25,7 @@ struct FillArgs {
   bool no_refit = false;               // with --lag: keep the warm-up model (markerfilld --no-refit)
   std::string units;                   // for files without units (CSV)
   bool quiet = false;
+  double max_memory_gib = 4.0;         // input size cap (fill_limits.hpp); 0 = none
 };
 
 CLI::App* add_fill_command(CLI::App& app, FillArgs& args);

@@ -3,15 +3,21 @@
 // Exit codes: 0 success; 1 input/output error (unreadable, corrupt or unwritable file, daemon
 // unreachable); 2 usage error (bad flags or option values).
 #include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+#include <new>
 
 #include "evaluate_command.hpp"
 #include "fill_command.hpp"
 #include "info_command.hpp"
+#include "keygen_command.hpp"
 #include "record_command.hpp"
 #include "replay_command.hpp"
 #include "tail_command.hpp"
 
-int main(int argc, char** argv) {
+namespace {
+
+int run(int argc, char** argv) {
   CLI::App app{"markerfill: fill gaps in optical motion-capture marker data "
                "(Burke & Lasenby 2016 low-dimensional Kalman smoothing)"};
   app.require_subcommand(1);
@@ -29,6 +35,8 @@ int main(int argc, char** argv) {
   CLI::App* record = markerfill::clients::add_record_command(app, record_args);
   markerfill::clients::TailArgs tail_args;
   CLI::App* tail = markerfill::clients::add_tail_command(app, tail_args);
+  markerfill::clients::KeygenArgs keygen_args;
+  CLI::App* keygen = markerfill::clients::add_keygen_command(app, keygen_args);
 
   try {
     app.parse(argc, argv);
@@ -48,5 +56,22 @@ int main(int argc, char** argv) {
   if (replay->parsed()) return markerfill::clients::run_replay_command(replay_args);
   if (record->parsed()) return markerfill::clients::run_record_command(record_args);
   if (tail->parsed()) return markerfill::clients::run_tail_command(tail_args);
+  if (keygen->parsed()) return markerfill::clients::run_keygen_command(keygen_args);
   return 2;
+}
+
+}  // namespace
+
+// No exception leaves main: out of memory or anything unexpected is one line and exit 1.
+int main(int argc, char** argv) {
+  try {
+    return run(argc, argv);
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "markerfill: out of memory (the input is too large for this machine)\n");
+  } catch (const std::exception& error) {
+    std::fprintf(stderr, "markerfill: internal error: %s\n", error.what());
+  } catch (...) {
+    std::fprintf(stderr, "markerfill: internal error\n");
+  }
+  return 1;
 }

@@ -54,6 +54,7 @@ CLI::App* add_record_command(CLI::App& app, RecordArgs& args) {
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   record->add_flag("-q,--quiet", args.quiet, "No summary line");
+  add_curve_options(*record, args.curve);
   return record;
 }
 
@@ -125,6 +126,10 @@ int run_record_command(const RecordArgs& args) {
   socket.set(zmq::sockopt::linger, 0);
   // The daemon may publish faster than we write; do not drop on a slow disk.
   socket.set(zmq::sockopt::rcvhwm, 0);
+  if (const std::optional<std::string> error = apply_curve_client(socket, args.curve)) {
+    std::fprintf(stderr, "%s: %s\n", me, error->c_str());
+    return 2;
+  }
   try {
     socket.connect(args.endpoint);
   } catch (const zmq::error_t& e) {

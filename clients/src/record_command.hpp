@@ -7,6 +7,7 @@
 
 #include "markerfill/engine/types.hpp"
 #include "markerfill/protocol/frame.hpp"
+#include "stream_support.hpp"
 
 namespace markerfill::clients {
 
@@ -18,6 +19,7 @@ struct RecordArgs {
   std::optional<long> frames;    // stop after this many frames (default: at end-of-stream)
   long timeout_ms = 10000;       // no message of the stream for this long is an error
   bool quiet = false;
+  CurveClientArgs curve;
 };
 
 CLI::App* add_record_command(CLI::App& app, RecordArgs& args);

@@ -15,6 +15,7 @@
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/frame.hpp"
 #include "markerfill/protocol/metadata.hpp"
+#include "daemon_watch.hpp"
 #include "occlusion.hpp"
 #include "stream_support.hpp"
 #include "trial_units.hpp"
@@ -110,6 +111,10 @@ CLI::App* add_replay_command(CLI::App& app, ReplayArgs& args) {
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   replay->add_flag("-q,--quiet", args.quiet, "No occlusion report or summary line");
+  replay->add_option("--status-from", args.status_from,
+                     "The daemon's output endpoint, watched for a rejection of the stream (exit "
+                     "1) and its end-of-stream (default: --to's tcp port + 1; none = off)");
+  add_curve_options(*replay, args.curve);
   return replay;
 }
 
@@ -200,12 +205,39 @@ int run_replay_command(const ReplayArgs& args) {
   socket.set(zmq::sockopt::sndtimeo, timeout_ms);
   // Give queued frames and the EndOfStream time to leave after close.
   socket.set(zmq::sockopt::linger, timeout_ms);
+  if (const std::optional<std::string> error = apply_curve_client(socket, args.curve)) {
+    std::fprintf(stderr, "%s: %s\n", me, error->c_str());
+    return 2;
+  }
   try {
     socket.connect(args.endpoint);
   } catch (const zmq::error_t& e) {
     std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
     return 2;
   }
+  // Watching the daemon's output tells us when it refuses the stream (rate_too_high, …).
+  const bool watch_explicit = !args.status_from.empty() && args.status_from != "none";
+  const std::string watch_endpoint =
+      args.status_from == "none" ? std::string()
+                                 : (watch_explicit ? args.status_from
+                                                   : default_output_endpoint(args.endpoint));
+  DaemonWatch watch(context, watch_endpoint, stream, args.endpoint, args.curve);
+  if (watch.setup_error()) {
+    std::fprintf(stderr, "%s: %s\n", me, watch.setup_error()->c_str());
+    return 2;
+  }
+  if (!watch_endpoint.empty() &&
+      !watch.wait_connected(std::chrono::milliseconds(watch_explicit ? timeout_ms : 500)) &&
+      watch_explicit && !args.quiet) {
+    std::fprintf(stderr, "%s: no status from %s; the stream's acceptance is not checked\n", me,
+                 watch_endpoint.c_str());
+  }
+  auto rejected = [&]() {
+    std::fprintf(stderr, "%s: the daemon rejected stream '%s': %s\n", me, stream.c_str(),
+                 watch.rejection()->c_str());
+    socket.set(zmq::sockopt::linger, 0);
+    return 1;
+  };
   Sender sender(socket, args.timeout_ms);
   auto unreachable = [&](const char* what) {
     if (interrupted()) {
@@ -276,6 +308,10 @@ int run_replay_command(const ReplayArgs& args) {
       }
       if (!sender.send(frame_bytes)) return unreachable("frame");
       ++sent;
+      if (watch.connected() && sent % 32 == 1) {
+        watch.poll();
+        if (watch.rejection()) return rejected();
+      }
       last_source_frame = frame.source_frame;
     }
     ++passes_done;
@@ -294,6 +330,15 @@ int run_replay_command(const ReplayArgs& args) {
   // An interrupt ends the stream cleanly: the daemon still gets its EndOfStream.
   const bool was_interrupted = interrupted();
   if (!sender.send(end_bytes) && !was_interrupted) return unreachable("end-of-stream");
+  if (watch.connected()) {
+    watch.wait_for_end(std::chrono::milliseconds(args.timeout_ms));
+    if (watch.rejection()) return rejected();
+    if (!watch.end_seen() && !was_interrupted) {
+      std::fprintf(stderr, "%s: the daemon published no end-of-stream for '%s' within %ld ms\n",
+                   me, stream.c_str(), args.timeout_ms);
+      return 1;
+    }
+  }
 
   const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
   if (!args.quiet) {

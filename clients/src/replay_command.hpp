@@ -5,6 +5,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "stream_support.hpp"
+
 namespace markerfill::clients {
 
 struct ReplayArgs {
@@ -19,6 +21,10 @@ struct ReplayArgs {
   double metadata_period_s = 1.0;  // Metadata is re-sent this often (steady clock)
   long timeout_ms = 5000;          // connecting, or a send blocked this long, is an error
   bool quiet = false;
+  // The daemon's output endpoint, watched for a rejection of our stream and for its
+  // end-of-stream; "" = next to --to (tcp port + 1, the daemon's default layout), "none" = off.
+  std::string status_from;
+  CurveClientArgs curve;
 };
 
 CLI::App* add_replay_command(CLI::App& app, ReplayArgs& args);

@@ -3,6 +3,9 @@
 #include <atomic>
 #include <cerrno>
 #include <csignal>
+#include <variant>
+
+#include "markerfill/server/curve_keys.hpp"
 
 namespace markerfill::clients {
 
@@ -82,6 +85,37 @@ ReceiveOutcome receive_published(zmq::socket_t& socket,
     }
   }
   return parts == 2 ? ReceiveOutcome::message : ReceiveOutcome::malformed;
+}
+
+void add_curve_options(CLI::App& command, CurveClientArgs& args) {
+  command.add_option("--curve-server", args.server_public_file,
+                     "CURVE: the daemon's public key file (NAME.pub from markerfill keygen)");
+  command.add_option("--curve-key", args.secret_key_file,
+                     "CURVE: our secret key file (NAME.key from markerfill keygen)");
+}
+
+std::optional<std::string> apply_curve_client(zmq::socket_t& socket, const CurveClientArgs& args) {
+  if (args.server_public_file.empty() && args.secret_key_file.empty()) return std::nullopt;
+  if (args.server_public_file.empty() || args.secret_key_file.empty()) {
+    return "--curve-server and --curve-key go together";
+  }
+  if (!server::curve_available()) return "this libzmq was built without CURVE";
+  const auto server_key = server::read_key_file(args.server_public_file);
+  if (const auto* error = std::get_if<server::KeyError>(&server_key)) return error->message;
+  const auto secret = server::read_key_file(args.secret_key_file);
+  if (const auto* error = std::get_if<server::KeyError>(&secret)) return error->message;
+  const auto public_key = server::public_key_of(std::get<std::string>(secret));
+  if (const auto* error = std::get_if<server::KeyError>(&public_key)) {
+    return args.secret_key_file + ": " + error->message;
+  }
+  try {
+    socket.set(zmq::sockopt::curve_serverkey, std::get<std::string>(server_key));
+    socket.set(zmq::sockopt::curve_publickey, std::get<std::string>(public_key));
+    socket.set(zmq::sockopt::curve_secretkey, std::get<std::string>(secret));
+  } catch (const zmq::error_t& e) {
+    return std::string("cannot set CURVE keys: ") + e.what();
+  }
+  return std::nullopt;
 }
 
 }  // namespace markerfill::clients

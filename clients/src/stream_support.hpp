@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include <CLI/CLI.hpp>
 #include <zmq.hpp>
 
 namespace markerfill::clients {
@@ -45,5 +46,19 @@ ReceiveOutcome receive_published(zmq::socket_t& socket,
 
 // Receive slice for ZMQ_RCVTIMEO on sockets used with receive_published.
 inline constexpr int receive_slice_ms = 100;
+
+// CURVE client settings of a command that connects to markerfilld (both or neither).
+struct CurveClientArgs {
+  std::string server_public_file;  // --curve-server FILE.pub: the daemon's public key
+  std::string secret_key_file;     // --curve-key FILE.key: ours (public key derived from it)
+};
+
+// Adds --curve-server and --curve-key to a subcommand.
+void add_curve_options(CLI::App& command, CurveClientArgs& args);
+
+// Makes `socket` a CURVE client when args are set (before connect); an error line if the key
+// files are unusable or only one of the two was given.
+[[nodiscard]] std::optional<std::string> apply_curve_client(zmq::socket_t& socket,
+                                                            const CurveClientArgs& args);
 
 }  // namespace markerfill::clients

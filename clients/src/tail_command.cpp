@@ -25,6 +25,7 @@ CLI::App* add_tail_command(CLI::App& app, TailArgs& args) {
   tail->add_option("--timeout-ms", args.timeout_ms,
                    "Fail when nothing arrives for this long (default: wait forever)")
       ->check(CLI::PositiveNumber);
+  add_curve_options(*tail, args.curve);
   return tail;
 }
 
@@ -81,6 +82,10 @@ int run_tail_command(const TailArgs& args, std::FILE* out) {
   zmq::socket_t socket(context, zmq::socket_type::sub);
   socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
   socket.set(zmq::sockopt::linger, 0);
+  if (const std::optional<std::string> error = apply_curve_client(socket, args.curve)) {
+    std::fprintf(stderr, "%s: %s\n", me, error->c_str());
+    return 2;
+  }
   try {
     socket.connect(args.endpoint);
   } catch (const zmq::error_t& e) {

@@ -6,6 +6,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include "stream_support.hpp"
+
 namespace markerfill::clients {
 
 struct TailArgs {
@@ -13,6 +15,7 @@ struct TailArgs {
   std::string stream;          // "" = every stream and $daemon/status
   std::optional<long> frames;  // stop after this many frames (default: until interrupted)
   std::optional<long> timeout_ms;  // stop with exit 1 after this long without a message
+  CurveClientArgs curve;
 };
 
 CLI::App* add_tail_command(CLI::App& app, TailArgs& args);

@@ -1,12 +1,15 @@
 #include "markerfill/server/config.hpp"
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <limits>
 #include <sstream>
+#include <variant>
 
 #include "markerfill/protocol/header.hpp"
+#include "markerfill/server/endpoint.hpp"
 
 namespace markerfill::server {
 namespace {
@@ -71,6 +74,19 @@ constexpr std::int64_t max_interval_ms = 24LL * 3600 * 1000;
 std::optional<std::string> validate(const Config& config) {
   if (config.input_endpoint.empty()) return "input endpoint is empty";
   if (config.output_endpoint.empty()) return "output endpoint is empty";
+  const bool curve = !config.curve_key_file.empty() || !config.curve_allow_file.empty();
+  if (curve && (config.curve_key_file.empty() || config.curve_allow_file.empty())) {
+    return "curve_key_file and curve_allow_file go together";
+  }
+  for (const std::string* text : {&config.input_endpoint, &config.output_endpoint}) {
+    const std::variant<Endpoint, std::string> parsed = parse_endpoint(*text);
+    if (const std::string* error = std::get_if<std::string>(&parsed)) return *error;
+    if (!curve && !config.insecure && !is_local_only(std::get<Endpoint>(parsed))) {
+      return "endpoint " + *text +
+             " is reachable from other machines: enable CURVE (--curve-key, --curve-allow) or "
+             "pass --insecure";
+    }
+  }
   if (config.input_endpoint == config.output_endpoint &&
       config.input_endpoint.find('*') == std::string::npos) {
     return "input and output endpoints are the same";
@@ -113,6 +129,18 @@ std::optional<std::string> validate(const Config& config) {
     return "max_rate_hz must be in (0, 1000000]";
   }
   if (!(config.max_abs_position_mm > 0.0)) return "max_abs_position_mm must be > 0";
+  if (!(config.max_marker_speed_m_s >= 0.0 && std::isfinite(config.max_marker_speed_m_s))) {
+    return "max_marker_speed_m_s must be finite and >= 0 (0 = off)";
+  }
+  if (config.max_metadata_bytes < 256 ||
+      config.max_metadata_bytes > static_cast<std::int64_t>(config.max_message_bytes)) {
+    return "max_metadata_bytes must be in [256, max_message_bytes]";
+  }
+  if (config.max_streams_per_peer < 1) return "max_streams_per_peer must be >= 1";
+  if (config.memory_budget_bytes < 0) return "memory_budget_bytes must be >= 0 (0 = auto)";
+  if (config.stream_release_ms < 1 || config.stream_release_ms > max_interval_ms) {
+    return "stream_release_ms must be in [1, 86400000]";
+  }
   static const char* const levels[] = {"trace", "debug", "info", "warn",
                                        "error", "critical", "off"};
   bool level_ok = false;
@@ -170,6 +198,28 @@ std::optional<std::string> apply_json(const nlohmann::json& json, Config& config
       error = read_number(value, key, config.max_rate_hz);
     } else if (key == "max_abs_position_mm") {
       error = read_number(value, key, config.max_abs_position_mm);
+    } else if (key == "max_marker_speed_m_s") {
+      error = read_number(value, key, config.max_marker_speed_m_s);
+    } else if (key == "max_metadata_bytes") {
+      error = read_int(value, key, 0, std::numeric_limits<std::int64_t>::max(),
+                       config.max_metadata_bytes);
+    } else if (key == "max_streams_per_peer") {
+      error = read_int(value, key, 0, 1'000'000, config.max_streams_per_peer);
+    } else if (key == "memory_budget_bytes") {
+      error = read_int(value, key, 0, std::numeric_limits<std::int64_t>::max(),
+                       config.memory_budget_bytes);
+    } else if (key == "stream_release_ms") {
+      error = read_int(value, key, 0, max_interval_ms, config.stream_release_ms);
+    } else if (key == "curve_key_file") {
+      error = read_string(value, key, config.curve_key_file);
+    } else if (key == "curve_allow_file") {
+      error = read_string(value, key, config.curve_allow_file);
+    } else if (key == "insecure") {
+      if (!value.is_boolean()) {
+        error = key + ": expected true or false";
+      } else {
+        config.insecure = value.get<bool>();
+      }
     } else if (key == "log_level") {
       error = read_string(value, key, config.log_level);
     } else {
@@ -185,9 +235,30 @@ std::optional<std::string> load_config_file(const std::string& path, Config& con
   if (!in) return "cannot read config file " + path;
   std::ostringstream text;
   text << in.rdbuf();
-  const Json json = Json::parse(text.str(), nullptr, /*allow_exceptions=*/false,
+  // Keys seen so far in each open object; a repeated key would silently override the first.
+  std::vector<std::vector<std::string>> open_objects;
+  std::optional<std::string> duplicate;
+  const Json::parser_callback_t check_keys = [&](int /*depth*/, Json::parse_event_t event,
+                                                 Json& parsed) {
+    if (event == Json::parse_event_t::object_start) {
+      open_objects.emplace_back();
+    } else if (event == Json::parse_event_t::object_end) {
+      if (!open_objects.empty()) open_objects.pop_back();
+    } else if (event == Json::parse_event_t::key && !open_objects.empty() && parsed.is_string()) {
+      const std::string key = parsed.get<std::string>();
+      std::vector<std::string>& keys = open_objects.back();
+      if (std::find(keys.begin(), keys.end(), key) != keys.end()) {
+        if (!duplicate) duplicate = key;
+      } else {
+        keys.push_back(key);
+      }
+    }
+    return true;
+  };
+  const Json json = Json::parse(text.str(), check_keys, /*allow_exceptions=*/false,
                                 /*ignore_comments=*/false);
   if (json.is_discarded()) return path + ": not valid JSON";
+  if (duplicate) return path + ": duplicate key " + *duplicate;
   if (std::optional<std::string> error = apply_json(json, config)) return path + ": " + *error;
   return std::nullopt;
 }
@@ -225,6 +296,14 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   std::optional<std::int64_t> max_markers;
   std::optional<double> max_abs_position_mm;
   std::optional<std::string> log_level;
+  std::optional<double> max_marker_speed_m_s;
+  std::optional<std::int64_t> max_metadata_bytes;
+  std::optional<std::int64_t> max_streams_per_peer;
+  std::optional<std::int64_t> memory_budget_bytes;
+  std::optional<std::int64_t> stream_release_ms;
+  std::optional<std::string> curve_key_file;
+  std::optional<std::string> curve_allow_file;
+  bool insecure = false;
   std::optional<double> tol;
   std::optional<std::int64_t> rank;
   std::optional<double> sigma_r;
@@ -252,6 +331,20 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   app.add_option("--max-abs-position-mm", max_abs_position_mm,
                  "Input coordinates beyond this magnitude are rejected");
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error, critical, off");
+  app.add_option("--max-marker-speed-m-s", max_marker_speed_m_s,
+                 "Faster marker jumps are rejected as outliers (0 = off; default 50)");
+  app.add_option("--max-metadata-bytes", max_metadata_bytes, "Largest metadata message");
+  app.add_option("--max-streams-per-peer", max_streams_per_peer,
+                 "Most streams one producer (CURVE key, else address) may hold");
+  app.add_option("--memory-budget-bytes", memory_budget_bytes,
+                 "Estimated model memory of all streams (0 = half the physical memory)");
+  app.add_option("--stream-release-ms", stream_release_ms,
+                 "Free a stream's slot after this long without input");
+  app.add_option("--curve-key", curve_key_file,
+                 "CURVE: the daemon's secret key file (markerfill keygen NAME writes NAME.key)");
+  app.add_option("--curve-allow", curve_allow_file,
+                 "CURVE: authorised client public keys, one Z85 key per line");
+  app.add_flag("--insecure", insecure, "Allow a non-loopback bind without CURVE");
 
   try {
     app.parse(argc, argv);
@@ -302,6 +395,14 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   if (max_markers) config.max_markers = *max_markers;
   if (max_abs_position_mm) config.max_abs_position_mm = *max_abs_position_mm;
   if (log_level) config.log_level = *log_level;
+  if (max_marker_speed_m_s) config.max_marker_speed_m_s = *max_marker_speed_m_s;
+  if (max_metadata_bytes) config.max_metadata_bytes = *max_metadata_bytes;
+  if (max_streams_per_peer) config.max_streams_per_peer = *max_streams_per_peer;
+  if (memory_budget_bytes) config.memory_budget_bytes = *memory_budget_bytes;
+  if (stream_release_ms) config.stream_release_ms = *stream_release_ms;
+  if (curve_key_file) config.curve_key_file = *curve_key_file;
+  if (curve_allow_file) config.curve_allow_file = *curve_allow_file;
+  if (insecure) config.insecure = true;
 
   if (std::optional<std::string> error = validate(config)) {
     result.exit_code = 2;

@@ -85,7 +85,8 @@ Daemon::Daemon(Config config)
       session_id_(make_session_id()),
       context_(1),
       input_(context_, zmq::socket_type::pull),
-      output_(context_, zmq::socket_type::xpub) {
+      output_(context_, zmq::socket_type::xpub),
+      admission_(config_) {
   spdlog::set_level(spdlog::level::from_str(config_.log_level));
 }
 
@@ -106,6 +107,9 @@ std::optional<std::string> Daemon::bind() {
     output_.set(zmq::sockopt::linger, 300);        // final frames still leave; exit < 1 s
   } catch (const zmq::error_t& error) {
     return std::string("cannot configure sockets: ") + error.what();
+  }
+  if (std::optional<std::string> error = curve_.configure(config_, context_, input_, output_)) {
+    return error;
   }
   try {
     input_.bind(config_.input_endpoint);
@@ -188,6 +192,11 @@ void Daemon::handle_input(const zmq::message_t& message, std::int64_t receive_ti
         count_rejected("unknown_stream", stream);
         return;
       }
+      if (!admission_.may_feed(stream, message_owner(message))) {
+        count_rejected("not_stream_owner", stream);
+        return;
+      }
+      admission_.touch(stream, receive_time_ns);
       const protocol::DecodeStatus status =
           protocol::decode_frame_into(bytes, input_frame_, options);
       if (!status) {
@@ -204,20 +213,32 @@ void Daemon::handle_input(const zmq::message_t& message, std::int64_t receive_ti
         count_malformed(metadata.error(), stream);
         return;
       }
+      // Rejections of a stream's metadata are also told to its <stream>/status subscribers.
+      const auto reject_stream = [&](const std::string& reason) {
+        count_rejected(reason, stream);
+        publish_rejection_notice(*this, session_id_, stream, reason, receive_time_ns);
+      };
       if (static_cast<std::int64_t>(metadata->marker_names.size()) > config_.max_markers) {
-        count_rejected("too_many_markers", stream);
+        reject_stream("too_many_markers");
         return;
       }
       if (metadata->rate_hz > config_.max_rate_hz) {
-        count_rejected("rate_too_high", stream);
+        reject_stream("rate_too_high");
         return;
       }
       StreamProcessor* processor = find_stream(stream);
+      if (processor == nullptr &&
+          static_cast<std::int64_t>(streams_.size()) >= config_.max_streams) {
+        reject_stream("too_many_streams");
+        return;
+      }
+      if (std::optional<std::string> reason = admission_.admit_metadata(
+              stream, message_owner(message), metadata->marker_names.size(), metadata->rate_hz,
+              bytes.size(), receive_time_ns)) {
+        reject_stream(*reason);
+        return;
+      }
       if (processor == nullptr) {
-        if (static_cast<std::int64_t>(streams_.size()) >= config_.max_streams) {
-          count_rejected("too_many_streams", stream);
-          return;
-        }
         auto created = std::make_unique<StreamProcessor>(std::string(stream), session_id_, config_,
                                                          *this, async_launcher());
         processor = created.get();
@@ -240,8 +261,14 @@ void Daemon::handle_input(const zmq::message_t& message, std::int64_t receive_ti
         count_rejected("unknown_stream", stream);
         return;
       }
+      if (!admission_.may_feed(stream, message_owner(message))) {
+        count_rejected("not_stream_owner", stream);
+        return;
+      }
       processor->on_end_of_stream(*eos);
       spdlog::info("end of stream {}: {}", stream, processor->status(wall_time_ns()).message);
+      admission_.release(stream);  // the slot is free; a new stream needs new metadata
+      streams_.erase(streams_.find(stream));
       return;
     }
     case protocol::MessageType::control:
@@ -323,6 +350,8 @@ void Daemon::publish_daemon_status(std::int64_t now_ns, std::string_view message
       {"dropped", counters_.dropped},
       {"malformed", counters_.malformed.to_json()},
       {"rejected", counters_.rejected.to_json()},
+      {"auth", curve_.to_json()},
+      {"admission", admission_.to_json()},
   };
   if (protocol::encode(status, buffer_).ok()) {
     (void)publish(protocol::daemon_status_topic, buffer_);
@@ -376,6 +405,15 @@ int Daemon::run() {
       std::make_unique<PeriodicTimer>(io, std::chrono::milliseconds(tick_ms), [this] {
         const std::int64_t now_ns = wall_time_ns();
         for (auto& [name, processor] : streams_) processor->on_tick(now_ns);
+        for (const std::string& name : admission_.idle_streams(now_ns)) {
+          spdlog::info("stream {} idle for {} ms: released", name, config_.stream_release_ms);
+          if (const auto it = streams_.find(name); it != streams_.end()) {
+            it->second->flush();
+            it->second->publish_status(now_ns);
+            streams_.erase(it);
+          }
+          admission_.release(name);
+        }
       }));
   for (auto& timer : timers) timer->start();
 
@@ -384,6 +422,7 @@ int Daemon::run() {
   publish_daemon_status(started_ns_, "started");
 
   zmq::message_t message;
+  bool fatal = false;
   while (!stop_requested_.load()) {
     io.poll();
     if (stop_requested_.load()) break;
@@ -407,17 +446,34 @@ int Daemon::run() {
       if ((items[0].revents & ZMQ_POLLIN) != 0) {
         for (int i = 0; i < max_messages_per_wakeup && !stop_requested_.load(); ++i) {
           if (!input_.recv(message, zmq::recv_flags::dontwait)) break;
-          handle_input(message, wall_time_ns());
+          if (message.more()) {  // the protocol is single-part: drop every part, count once
+            while (message.more() && input_.recv(message, zmq::recv_flags::none)) {
+            }
+            ++counters_.messages_in;
+            counters_.malformed.add("multipart");
+            continue;
+          }
+          try {
+            handle_input(message, wall_time_ns());
+          } catch (const std::exception& error) {
+            counters_.rejected.add("internal_error");
+            std::uint64_t suppressed = 0;
+            if (log_limiter_.allow("internal_error", wall_time_ns(), suppressed)) {
+              spdlog::error("internal error handling an input message: {} ({} more suppressed)",
+                            error.what(), suppressed);
+            }
+          }
         }
       }
     } catch (const zmq::error_t& error) {
       if (error.num() == EINTR) continue;
       spdlog::critical("socket error: {}", error.what());
+      fatal = true;
       break;
     }
   }
   shutdown();
-  return 0;
+  return fatal ? 1 : 0;
 }
 
 void Daemon::shutdown() {
@@ -429,6 +485,7 @@ void Daemon::shutdown() {
   publish_daemon_status(now_ns, "stopped");
   log_status();
   spdlog::info("stopped");
+  curve_.stop();
   input_.close();
   output_.close();  // lingers up to 300 ms for subscribers to take the last frames
   context_.close();

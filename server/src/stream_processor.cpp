@@ -59,8 +59,10 @@ void StreamProcessor::start_epoch() {
   const auto coordinates = static_cast<Eigen::Index>(3 * metadata_->marker_names.size());
   filler_ = std::make_unique<engine::StreamingFiller>(
       coordinates, stream_options(config_, metadata_->rate_hz), launcher_);
+  plausibility_ = InputPlausibility(config_.max_marker_speed_m_s, metadata_->rate_hz,
+                                    metadata_->marker_names.size());
   epoch_open_ = true;
-  next_sequence_.reset();
+  sequence_tracker_.reset();
 }
 
 void StreamProcessor::on_metadata(const protocol::MetadataMessage& metadata) {
@@ -87,21 +89,14 @@ void StreamProcessor::on_metadata(const protocol::MetadataMessage& metadata) {
 void StreamProcessor::reject_frame(const std::string& reason) { counters_.rejected_frames.add(reason); }
 
 bool StreamProcessor::check_sequence(std::uint64_t sequence) {
-  if (next_sequence_) {
-    const std::uint64_t expected = *next_sequence_;
-    if (sequence > expected) {
-      ++counters_.sequence_gaps;
-      counters_.frames_lost += sequence - expected;
-    } else if (sequence < expected) {
-      if (sequence != 0) {
-        ++counters_.duplicates;
-        return false;
-      }
-      ++counters_.source_restarts;
-    }
-  }
-  next_sequence_ = sequence + 1;
-  return true;
+  last_sequence_verdict_ = sequence_tracker_.observe(sequence);
+  const SequenceCounters& c = sequence_tracker_.counters();
+  counters_.sequence_gaps = c.gaps;
+  counters_.frames_lost = c.frames_lost;
+  counters_.duplicates = c.duplicates;
+  counters_.reordered = c.reordered;
+  counters_.source_restarts = c.restarts;
+  return accepted(last_sequence_verdict_);
 }
 
 void StreamProcessor::on_frame(protocol::FrameMessage& frame, std::int64_t receive_time_ns) {
@@ -152,6 +147,8 @@ void StreamProcessor::on_frame(protocol::FrameMessage& frame, std::int64_t recei
     input_mm_(static_cast<Eigen::Index>(i)) = frame.positions_mm[i] * mm_per_unit_;
   }
   for (std::uint32_t k : rejected_scratch_) input_mm_.segment(3 * k, 3).setConstant(nan);
+  plausibility_.judge(input_mm_, last_sequence_verdict_ == SequenceVerdict::restart,
+                      rejected_scratch_, counters_.rejected_samples);
 
   FrameInfo& info = pending_.emplace_back();
   info.index = filler_->frames_pushed();
@@ -270,7 +267,7 @@ void StreamProcessor::on_end_of_stream(const protocol::EndOfStreamMessage& eos) 
   // The next frame (with or without new metadata) starts a new model.
   filler_.reset();
   epoch_open_ = false;
-  next_sequence_.reset();
+  sequence_tracker_.reset();
 }
 
 void StreamProcessor::on_malformed(protocol::DecodeError error) {
@@ -316,7 +313,8 @@ nlohmann::json StreamProcessor::details() const {
       {"marker_set_changes", c.marker_set_changes},
       {"idle_flushes", c.idle_flushes},
       {"sequence", {{"gaps", c.sequence_gaps}, {"frames_lost", c.frames_lost},
-                    {"duplicates", c.duplicates}, {"restarts", c.source_restarts},
+                    {"duplicates", c.duplicates}, {"reordered", c.reordered},
+                    {"restarts", c.source_restarts},
                     {"stale_metadata_version", c.stale_metadata_version}}},
       {"malformed", c.malformed.to_json()},
       {"rejected_frames", c.rejected_frames.to_json()},

@@ -39,6 +39,23 @@ struct Config {
   double max_rate_hz = 2000.0;
   // Input coordinates with a magnitude above this are implausible (input_rejected).
   double max_abs_position_mm = 1.0e6;
+  // A marker moving faster than this between its accepted samples is an outlier
+  // (input_rejected, implausible_jump; see InputPlausibility); 0 = no jump test.
+  double max_marker_speed_m_s = 50.0;
+  // Resource bounds (see AdmissionControl): metadata messages above max_metadata_bytes are
+  // rejected (metadata_too_large); one peer (CURVE key, else address) may hold at most
+  // max_streams_per_peer streams; the streams' estimated model memory stays within
+  // memory_budget_bytes (0 = half the machine's physical memory); a stream with no input for
+  // stream_release_ms is flushed and its slot freed (end-of-stream frees it at once).
+  std::int64_t max_metadata_bytes = 64 * 1024;
+  std::int64_t max_streams_per_peer = 64;
+  std::int64_t memory_budget_bytes = 0;
+  std::int64_t stream_release_ms = 30'000;
+  // CURVE (see CurveServer): the daemon's secret key file and the authorised client public
+  // keys, one per line; both or neither. Without them a non-loopback bind needs `insecure`.
+  std::string curve_key_file;
+  std::string curve_allow_file;
+  bool insecure = false;
   std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
   bool handle_signals = true;      // SIGINT/SIGTERM stop the daemon (off for in-process tests)
 };

@@ -13,8 +13,10 @@
 #include <zmq.hpp>
 
 #include "markerfill/protocol/frame.hpp"
+#include "markerfill/server/admission_control.hpp"
 #include "markerfill/server/config.hpp"
 #include "markerfill/server/counter_map.hpp"
+#include "markerfill/server/curve_server.hpp"
 #include "markerfill/server/log_limiter.hpp"
 #include "markerfill/server/publisher.hpp"
 #include "markerfill/server/stream_processor.hpp"
@@ -53,7 +55,8 @@ class Daemon final : public Publisher {
   }
 
   // Runs until request_stop() or SIGINT/SIGTERM, then flushes every stream, publishes the
-  // final status and returns the exit code (0). Precondition: bind() succeeded.
+  // final status and returns the exit code (0; 1 after a fatal socket error). Precondition:
+  // bind() succeeded.
   int run();
   // Thread-safe; run() returns within one poll period (≤ 50 ms) plus the final flush.
   void request_stop() { stop_requested_.store(true); }
@@ -76,6 +79,8 @@ class Daemon final : public Publisher {
   zmq::context_t context_;
   zmq::socket_t input_;
   zmq::socket_t output_;
+  CurveServer curve_;           // stopped before context_ closes (shutdown)
+  AdmissionControl admission_;  // stream owners, budgets, idle release
   std::string input_endpoint_;
   std::string output_endpoint_;
   std::atomic<bool> stop_requested_{false};

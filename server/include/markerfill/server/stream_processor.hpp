@@ -20,8 +20,10 @@
 #include "markerfill/protocol/topic.hpp"
 #include "markerfill/server/config.hpp"
 #include "markerfill/server/counter_map.hpp"
+#include "markerfill/server/input_plausibility.hpp"
 #include "markerfill/server/latency_stats.hpp"
 #include "markerfill/server/publisher.hpp"
+#include "markerfill/server/sequence_tracker.hpp"
 
 namespace markerfill::server {
 
@@ -39,8 +41,9 @@ struct StreamCounters {
   std::uint64_t idle_flushes = 0;
   std::uint64_t sequence_gaps = 0;       // a jump forward in the producer's sequence
   std::uint64_t frames_lost = 0;         // frames skipped by those jumps
-  std::uint64_t duplicates = 0;          // sequence at or below the last one: dropped
-  std::uint64_t source_restarts = 0;     // sequence back to 0: accepted
+  std::uint64_t duplicates = 0;          // a sequence seen already: dropped
+  std::uint64_t reordered = 0;           // late within the reorder window: dropped
+  std::uint64_t source_restarts = 0;     // back to 0 or out-of-window jump: accepted
   std::uint64_t stale_metadata_version = 0;  // frame names another metadata_version: accepted
   CounterMap malformed;         // DecodeError names, for messages whose header named us
   CounterMap rejected_frames;   // frames not pushed, by reason
@@ -123,7 +126,9 @@ class StreamProcessor {
   std::uint32_t published_version_ = 0;  // newest metadata_version published (0 = none)
   bool epoch_open_ = false;
 
-  std::optional<std::uint64_t> next_sequence_;  // expected producer sequence
+  SequenceTracker sequence_tracker_;  // the producer's sequence numbers (policy in its header)
+  SequenceVerdict last_sequence_verdict_ = SequenceVerdict::first;
+  InputPlausibility plausibility_;  // zero positions and jumps (policy in its header)
   std::uint64_t output_sequence_ = 0;
   std::deque<FrameInfo> pending_;  // accepted frames whose smoothed output is not out yet
   std::int64_t last_frame_ns_ = 0;

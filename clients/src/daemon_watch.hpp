@@ -1,0 +1,52 @@
+#pragma once
+
+#include <chrono>
+#include <optional>
+#include <string>
+
+#include <zmq.hpp>
+
+#include "stream_support.hpp"
+
+namespace markerfill::clients {
+
+// The daemon's output as seen by a producer: a SUB socket on <stream>/status, <stream>/eos and
+// $daemon/status, so `replay` can notice that the daemon refused its stream (a Status whose
+// details carry "rejected") and that its end-of-stream went out.
+class DaemonWatch {
+ public:
+  // endpoint "" = no watch (every query answers "nothing seen"). `input_endpoint` is where we
+  // send: a daemon whose $daemon/status names another input port is not ours and is ignored.
+  DaemonWatch(zmq::context_t& context, const std::string& endpoint, const std::string& stream,
+              const std::string& input_endpoint, const CurveClientArgs& curve);
+
+  [[nodiscard]] const std::optional<std::string>& setup_error() const { return setup_error_; }
+  // Waits (bounded) for the daemon's answer to our $daemon/status subscription: afterwards
+  // our subscriptions are in place. False: nothing there (the watch stays passive).
+  bool wait_connected(std::chrono::milliseconds timeout);
+  [[nodiscard]] bool connected() const { return connected_; }
+  // Takes every message already queued, without blocking.
+  void poll();
+  // Receives until our end-of-stream or a rejection arrives, or the timeout.
+  void wait_for_end(std::chrono::milliseconds timeout);
+  [[nodiscard]] const std::optional<std::string>& rejection() const { return rejection_; }
+  [[nodiscard]] bool end_seen() const { return end_seen_; }
+
+ private:
+  void take(const PublishedMessage& message);
+
+  std::optional<zmq::socket_t> socket_;
+  std::string stream_;
+  std::string input_port_;  // ":PORT" of the endpoint we send to ("" = not checked)
+  std::optional<std::string> setup_error_;
+  std::optional<std::string> rejection_;
+  bool connected_ = false;
+  bool end_seen_ = false;
+  bool foreign_ = false;  // the endpoint is another daemon's output
+};
+
+// The daemon's default output endpoint next to an input endpoint: tcp://HOST:PORT+1 (the
+// daemon's 5555 / 5556 layout), "" when `input` is not tcp with a numeric port.
+[[nodiscard]] std::string default_output_endpoint(const std::string& input);
+
+}  // namespace markerfill::clients

@@ -1,0 +1,36 @@
+#include "keygen_command.hpp"
+
+#include <cstdio>
+#include <variant>
+
+#include "markerfill/server/curve_keys.hpp"
+
+namespace markerfill::clients {
+
+CLI::App* add_keygen_command(CLI::App& app, KeygenArgs& args) {
+  CLI::App* keygen = app.add_subcommand(
+      "keygen",
+      "Write a CURVE key pair: NAME.key (secret, mode 0600) and NAME.pub (public), Z85. "
+      "markerfilld --curve-key takes a .key, --curve-allow a file of client .pub keys; clients "
+      "take --curve-server DAEMON.pub --curve-key CLIENT.key.");
+  keygen->add_option("name", args.name, "Path prefix of the two files")->required();
+  keygen->add_flag("--force", args.force, "Overwrite existing key files");
+  return keygen;
+}
+
+int run_keygen_command(const KeygenArgs& args) {
+  const auto pair = server::generate_key_pair();
+  if (const auto* error = std::get_if<server::KeyError>(&pair)) {
+    std::fprintf(stderr, "markerfill keygen: %s\n", error->message.c_str());
+    return 1;
+  }
+  if (const std::optional<std::string> error =
+          server::write_key_pair(args.name, std::get<server::CurveKeyPair>(pair), args.force)) {
+    std::fprintf(stderr, "markerfill keygen: %s\n", error->c_str());
+    return 1;
+  }
+  std::printf("%s\n", std::get<server::CurveKeyPair>(pair).public_z85.c_str());
+  return 0;
+}
+
+}  // namespace markerfill::clients

@@ -1,0 +1,116 @@
+#include "markerfill/server/admission_control.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <limits>
+
+#include "markerfill/protocol/status.hpp"
+#include "markerfill/protocol/topic.hpp"
+
+namespace markerfill::server {
+
+AdmissionControl::AdmissionControl(const Config& config)
+    : config_(config),
+      budget_bytes_(config.memory_budget_bytes > 0 ? config.memory_budget_bytes
+                                                   : default_budget_bytes()) {}
+
+std::int64_t AdmissionControl::default_budget_bytes() {
+  const long pages = ::sysconf(_SC_PHYS_PAGES);
+  const long page_bytes = ::sysconf(_SC_PAGE_SIZE);
+  if (pages <= 0 || page_bytes <= 0) return std::int64_t{4} << 30;
+  return static_cast<std::int64_t>(pages) * page_bytes / 2;
+}
+
+std::int64_t AdmissionControl::estimate_stream_bytes(const Config& config, std::size_t markers,
+                                                     double rate_hz) {
+  const double d = 3.0 * static_cast<double>(markers);
+  const engine::StreamingOptions options = stream_options(config, rate_hz);
+  const double warmup = static_cast<double>(std::max<std::int64_t>(options.warmup_frames, 0));
+  const double bytes = 8.0 * (4.0 * d * d + 2.0 * warmup * d) + double{1 << 20};
+  const double cap = static_cast<double>(std::numeric_limits<std::int64_t>::max() / 2);
+  return static_cast<std::int64_t>(std::min(bytes, cap));
+}
+
+std::optional<std::string> AdmissionControl::admit_metadata(std::string_view stream,
+                                                            const std::string& owner,
+                                                            std::size_t markers, double rate_hz,
+                                                            std::size_t message_bytes,
+                                                            std::int64_t now_ns) {
+  const auto known = streams_.find(stream);
+  if (known != streams_.end() && known->second.owner != owner) return "not_stream_owner";
+  if (message_bytes > static_cast<std::size_t>(config_.max_metadata_bytes)) {
+    return "metadata_too_large";
+  }
+  if (known == streams_.end()) {
+    const auto count = streams_per_owner_.find(owner);
+    if (count != streams_per_owner_.end() && count->second >= config_.max_streams_per_peer) {
+      return "too_many_streams_per_peer";
+    }
+  }
+  const std::int64_t estimate = estimate_stream_bytes(config_, markers, rate_hz);
+  const std::int64_t previous = known == streams_.end() ? 0 : known->second.reserved_bytes;
+  if (reserved_bytes_ - previous + estimate > budget_bytes_) return "memory_budget";
+
+  reserved_bytes_ += estimate - previous;
+  if (known == streams_.end()) {
+    streams_.emplace(std::string(stream), Entry{owner, estimate, now_ns});
+    ++streams_per_owner_[owner];
+  } else {
+    known->second.reserved_bytes = estimate;
+    known->second.last_input_ns = now_ns;
+  }
+  return std::nullopt;
+}
+
+bool AdmissionControl::may_feed(std::string_view stream, const std::string& owner) const {
+  const auto it = streams_.find(stream);
+  return it == streams_.end() || it->second.owner == owner;
+}
+
+void AdmissionControl::touch(std::string_view stream, std::int64_t now_ns) {
+  const auto it = streams_.find(stream);
+  if (it != streams_.end()) it->second.last_input_ns = now_ns;
+}
+
+void AdmissionControl::release(std::string_view stream) {
+  const auto it = streams_.find(stream);
+  if (it == streams_.end()) return;
+  reserved_bytes_ -= it->second.reserved_bytes;
+  const auto count = streams_per_owner_.find(it->second.owner);
+  if (count != streams_per_owner_.end() && --count->second <= 0) streams_per_owner_.erase(count);
+  streams_.erase(it);
+}
+
+std::vector<std::string> AdmissionControl::idle_streams(std::int64_t now_ns) const {
+  std::vector<std::string> idle;
+  const std::int64_t release_ns = config_.stream_release_ms * 1'000'000;
+  for (const auto& [name, entry] : streams_) {
+    if (now_ns - entry.last_input_ns >= release_ns) idle.push_back(name);
+  }
+  return idle;
+}
+
+nlohmann::json AdmissionControl::to_json() const {
+  return {{"memory_budget_bytes", budget_bytes_},
+          {"memory_reserved_bytes", reserved_bytes_},
+          {"peers", streams_per_owner_.size()}};
+}
+
+void publish_rejection_notice(Publisher& publisher, std::uint64_t session_id,
+                              std::string_view stream, const std::string& reason,
+                              std::int64_t now_ns) {
+  if (!protocol::is_valid_stream_name(stream)) return;
+  protocol::StatusMessage status;
+  status.stream = std::string(stream);
+  status.session_id = session_id;
+  status.time_ns = now_ns;
+  status.message = "rejected: " + reason;
+  status.details = {{"rejected", reason}};
+  std::vector<std::byte> bytes;
+  if (protocol::encode(status, bytes).ok()) {
+    (void)publisher.publish(protocol::topic(stream, protocol::TopicKind::status), bytes);
+  }
+}
+
+}  // namespace markerfill::server

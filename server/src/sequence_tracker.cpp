@@ -1,0 +1,86 @@
+#include "markerfill/server/sequence_tracker.hpp"
+
+#include <algorithm>
+#include <limits>
+
+namespace markerfill::server {
+namespace {
+
+constexpr std::uint64_t max_count = std::numeric_limits<std::uint64_t>::max();
+
+void saturating_add(std::uint64_t& counter, std::uint64_t n) {
+  counter = n > max_count - counter ? max_count : counter + n;
+}
+
+}  // namespace
+
+const char* to_string(SequenceVerdict verdict) {
+  switch (verdict) {
+    case SequenceVerdict::first:
+      return "first";
+    case SequenceVerdict::in_order:
+      return "in_order";
+    case SequenceVerdict::gap:
+      return "gap";
+    case SequenceVerdict::restart:
+      return "restart";
+    case SequenceVerdict::reordered:
+      return "reordered";
+    case SequenceVerdict::duplicate:
+      return "duplicate";
+  }
+  return "unknown";
+}
+
+SequenceTracker::SequenceTracker(std::uint64_t reorder_window, std::uint64_t forward_window)
+    : reorder_window_(std::min<std::uint64_t>(reorder_window, 63)),
+      forward_window_(std::max<std::uint64_t>(forward_window, 1)) {}
+
+void SequenceTracker::start_at(std::uint64_t sequence) {
+  started_ = true;
+  start_ = sequence;
+  newest_ = sequence;
+  seen_mask_ = 1;
+}
+
+SequenceVerdict SequenceTracker::observe(std::uint64_t sequence) {
+  if (!started_) {
+    start_at(sequence);
+    return SequenceVerdict::first;
+  }
+  if (sequence > newest_) {
+    const std::uint64_t ahead = sequence - newest_;  // ≥ 1, no overflow
+    if (ahead > forward_window_) {
+      saturating_add(counters_.restarts, 1);
+      start_at(sequence);
+      return SequenceVerdict::restart;
+    }
+    seen_mask_ = ahead >= 64 ? 1 : (seen_mask_ << ahead) | 1;
+    newest_ = sequence;
+    if (ahead == 1) return SequenceVerdict::in_order;
+    saturating_add(counters_.gaps, 1);
+    saturating_add(counters_.frames_lost, ahead - 1);
+    return SequenceVerdict::gap;
+  }
+  const std::uint64_t behind = newest_ - sequence;  // 0 = the newest again
+  // Out of the window, or a producer starting over from 0 (even after only a few frames).
+  if (behind > reorder_window_ || (sequence == 0 && behind > 0 && start_ == 0)) {
+    saturating_add(counters_.restarts, 1);
+    start_at(sequence);
+    return SequenceVerdict::restart;
+  }
+  const std::uint64_t bit = std::uint64_t{1} << behind;
+  if ((seen_mask_ & bit) != 0) {
+    saturating_add(counters_.duplicates, 1);
+    return SequenceVerdict::duplicate;
+  }
+  seen_mask_ |= bit;
+  saturating_add(counters_.reordered, 1);
+  // It was counted lost when the sequence jumped past it (unless it precedes the start).
+  if (sequence > start_ && counters_.frames_lost > 0 && counters_.frames_lost != max_count) {
+    --counters_.frames_lost;
+  }
+  return SequenceVerdict::reordered;
+}
+
+}  // namespace markerfill::server

@@ -1,0 +1,688 @@
+// Fault suite (ctest label `faults`, issue 9): the real markerfilld and markerfill binaries on
+// loopback, each test injecting one hostile or careless input and checking what comes out.
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <zmq.hpp>
+
+#include "markerfill/protocol/codec.hpp"
+#include "markerfill/protocol/topic.hpp"
+#include "markerfill/server/curve_keys.hpp"
+#include "test_support.hpp"
+
+namespace markerfill::server::test {
+namespace {
+
+using namespace std::chrono_literals;
+using SteadyClock = std::chrono::steady_clock;
+namespace fs = std::filesystem;
+
+const std::string tennis = "ktk_derrick_tennis-serve-nan.c3d";
+
+// ---- processes ---------------------------------------------------------------------------
+
+struct Child {
+  pid_t pid = -1;
+  int err_fd = -1;
+};
+
+Child spawn(const std::string& program, const std::vector<std::string>& args) {
+  int err_pipe[2];
+  if (pipe(err_pipe) != 0) return {};
+  std::vector<std::string> storage = args;
+  storage.insert(storage.begin(), program);
+  std::vector<char*> argv;
+  for (std::string& a : storage) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const int null_fd = open("/dev/null", O_WRONLY);
+    dup2(null_fd, STDOUT_FILENO);
+    dup2(err_pipe[1], STDERR_FILENO);
+    close(err_pipe[0]);
+    close(err_pipe[1]);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  close(err_pipe[1]);
+  return Child{pid, err_pipe[0]};
+}
+
+std::string read_until(int fd, const std::string& needle, std::chrono::milliseconds timeout) {
+  std::string text;
+  const auto deadline = SteadyClock::now() + timeout;
+  while (SteadyClock::now() < deadline && text.find(needle) == std::string::npos) {
+    pollfd p{fd, POLLIN, 0};
+    if (poll(&p, 1, 50) <= 0) continue;
+    char buffer[4096];
+    const ssize_t n = read(fd, buffer, sizeof buffer);
+    if (n <= 0) break;
+    text.append(buffer, static_cast<std::size_t>(n));
+  }
+  return text;
+}
+
+struct Finished {
+  int exit_code = -1;  // -1: still running at the timeout (killed), 128+n: signal n
+  std::string err;
+};
+
+Finished wait_child(Child child, std::chrono::milliseconds timeout) {
+  Finished result;
+  const auto deadline = SteadyClock::now() + timeout;
+  int status = 0;
+  bool done = false;
+  while (SteadyClock::now() < deadline) {
+    result.err += read_until(child.err_fd, "\x01never", 20ms);
+    if (waitpid(child.pid, &status, WNOHANG) == child.pid) {
+      done = true;
+      break;
+    }
+  }
+  if (!done) {
+    kill(child.pid, SIGKILL);
+    waitpid(child.pid, &status, 0);
+  } else {
+    result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  }
+  result.err += read_until(child.err_fd, "\x01never", 50ms);
+  close(child.err_fd);
+  return result;
+}
+
+Finished run(const std::string& program, const std::vector<std::string>& args,
+             std::chrono::milliseconds timeout = 60s) {
+  return wait_child(spawn(program, args), timeout);
+}
+
+// markerfilld on ephemeral loopback ports; SIGTERM on destruction.
+class Daemon {
+ public:
+  explicit Daemon(std::vector<std::string> args) {
+    const std::vector<std::string> base = {"--input", "tcp://127.0.0.1:*", "--output",
+                                           "tcp://127.0.0.1:*", "--status-interval-ms", "200",
+                                           "--warmup", "30"};
+    args.insert(args.begin(), base.begin(), base.end());
+    child_ = spawn(MARKERFILLD_PATH, args);
+    log_ = read_until(child_.err_fd, "listening", 10s);
+    log_ += read_until(child_.err_fd, "\n", 2s);
+    const std::size_t in = log_.find("input=");
+    const std::size_t out = log_.find(" output=");
+    const std::size_t end = log_.find(" session=");
+    if (in == std::string::npos || out == std::string::npos || end == std::string::npos) return;
+    input_ = log_.substr(in + 6, out - in - 6);
+    output_ = log_.substr(out + 8, end - out - 8);
+  }
+  ~Daemon() {
+    if (child_.pid > 0 && !stopped_) (void)stop();
+  }
+  Finished stop() {
+    stopped_ = true;
+    kill(child_.pid, SIGTERM);
+    return wait_child(child_, 10s);
+  }
+  [[nodiscard]] bool ok() const { return !input_.empty(); }
+  [[nodiscard]] const std::string& input() const { return input_; }
+  [[nodiscard]] const std::string& output() const { return output_; }
+  [[nodiscard]] const std::string& log() const { return log_; }
+
+ private:
+  Child child_;
+  bool stopped_ = false;
+  std::string log_;
+  std::string input_;
+  std::string output_;
+};
+
+// ---- sockets -------------------------------------------------------------------------------
+
+struct Keys {
+  std::string server_public;
+  std::string client_public;
+  std::string client_secret;
+};
+
+zmq::socket_t make_socket(zmq::context_t& context, zmq::socket_type type,
+                          const std::optional<Keys>& keys) {
+  zmq::socket_t socket(context, type);
+  socket.set(zmq::sockopt::linger, 0);
+  if (keys) {
+    socket.set(zmq::sockopt::curve_serverkey, keys->server_public);
+    socket.set(zmq::sockopt::curve_publickey, keys->client_public);
+    socket.set(zmq::sockopt::curve_secretkey, keys->client_secret);
+  }
+  return socket;
+}
+
+void send(zmq::socket_t& push, const protocol::Message& message) {
+  std::vector<std::byte> bytes;
+  ASSERT_TRUE(protocol::encode(message, bytes).ok());
+  push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
+}
+
+struct Got {
+  std::string topic;
+  protocol::Message message;
+};
+
+std::optional<Got> receive(zmq::socket_t& sub, std::chrono::milliseconds timeout) {
+  const auto deadline = SteadyClock::now() + timeout;
+  while (SteadyClock::now() < deadline) {
+    zmq_pollitem_t item{sub.handle(), 0, ZMQ_POLLIN, 0};
+    zmq::poll(&item, 1, 20ms);
+    if ((item.revents & ZMQ_POLLIN) == 0) continue;
+    zmq::message_t topic;
+    zmq::message_t payload;
+    (void)sub.recv(topic);
+    if (!topic.more()) continue;
+    (void)sub.recv(payload);
+    const protocol::DecodeResult<protocol::Message> decoded = protocol::decode(
+        std::span<const std::byte>(static_cast<const std::byte*>(payload.data()), payload.size()));
+    if (!decoded) continue;
+    return Got{topic.to_string(), *decoded};
+  }
+  return std::nullopt;
+}
+
+// The next $daemon/status details (asks for one with a Control message).
+std::optional<nlohmann::json> daemon_status(zmq::socket_t& push, zmq::socket_t& sub) {
+  protocol::ControlMessage control;
+  control.request = protocol::ControlRequest::status;
+  send(push, control);
+  const auto deadline = SteadyClock::now() + 5s;
+  while (SteadyClock::now() < deadline) {
+    std::optional<Got> got = receive(sub, 1s);
+    if (got && got->topic == protocol::daemon_status_topic) {
+      return std::get<protocol::StatusMessage>(got->message).details;
+    }
+  }
+  return std::nullopt;
+}
+
+protocol::MetadataMessage metadata(const std::string& stream, std::size_t markers,
+                                   double rate_hz = 100.0) {
+  protocol::MetadataMessage m;
+  m.stream = stream;
+  m.metadata_version = 1;
+  m.rate_hz = rate_hz;
+  for (std::size_t k = 0; k < markers; ++k) m.marker_names.push_back("M" + std::to_string(k));
+  return m;
+}
+
+// A smooth synthetic frame: marker k at (100 k + 50 sin(t/10), 20 cos(t/7), 1000 + k).
+protocol::FrameMessage frame(const std::string& stream, std::size_t markers, std::uint64_t sequence,
+                             double t) {
+  protocol::FrameMessage f;
+  f.stream = stream;
+  f.sequence = sequence;
+  f.source_frame = static_cast<std::int64_t>(t);
+  f.metadata_version = 1;
+  for (std::size_t k = 0; k < markers; ++k) {
+    const double kk = static_cast<double>(k);
+    f.positions_mm.push_back(100.0 * kk + 50.0 * std::sin(t / 10.0 + kk));
+    f.positions_mm.push_back(20.0 * std::cos(t / 7.0 + kk) + 10.0 * kk);
+    f.positions_mm.push_back(1000.0 + 30.0 * std::sin(t / 13.0 + 2.0 * kk));
+    f.states.push_back(protocol::MarkerState::observed);
+  }
+  return f;
+}
+
+// The stream's last status details before its end-of-stream (all frames then out).
+struct StreamRun {
+  std::size_t live = 0;
+  std::size_t smoothed = 0;
+  std::vector<protocol::FrameMessage> live_frames;
+  std::optional<nlohmann::json> details;
+  bool eos = false;
+};
+
+StreamRun collect(zmq::socket_t& sub, const std::string& stream, std::chrono::seconds total) {
+  StreamRun run;
+  const auto deadline = SteadyClock::now() + total;
+  while (SteadyClock::now() < deadline) {
+    std::optional<Got> got = receive(sub, 500ms);
+    if (!got) {
+      if (run.eos) break;
+      continue;
+    }
+    if (got->topic == protocol::topic(stream, protocol::TopicKind::live)) {
+      ++run.live;
+      run.live_frames.push_back(std::get<protocol::FrameMessage>(got->message));
+    } else if (got->topic == protocol::topic(stream, protocol::TopicKind::smoothed)) {
+      ++run.smoothed;
+    } else if (got->topic == protocol::topic(stream, protocol::TopicKind::status)) {
+      run.details = std::get<protocol::StatusMessage>(got->message).details;
+      if (run.eos) break;  // the status published right after the end-of-stream
+    } else if (got->topic == protocol::topic(stream, protocol::TopicKind::eos)) {
+      run.eos = true;
+    }
+  }
+  return run;
+}
+
+struct Session {
+  zmq::context_t context;
+  zmq::socket_t push;
+  zmq::socket_t sub;
+  Session(const Daemon& daemon, const std::vector<std::string>& prefixes,
+          const std::optional<Keys>& keys = std::nullopt)
+      : push(make_socket(context, zmq::socket_type::push, keys)),
+        sub(make_socket(context, zmq::socket_type::sub, keys)) {
+    sub.connect(daemon.output());
+    sub.set(zmq::sockopt::subscribe, std::string(protocol::daemon_status_topic));
+    for (const std::string& p : prefixes) sub.set(zmq::sockopt::subscribe, p);
+    push.connect(daemon.input());
+  }
+  // True once the daemon answered our $daemon/status subscription.
+  bool connected() {
+    const auto deadline = SteadyClock::now() + 5s;
+    while (SteadyClock::now() < deadline) {
+      std::optional<Got> got = receive(sub, 500ms);
+      if (got && got->topic == protocol::daemon_status_topic) return true;
+    }
+    return false;
+  }
+};
+
+std::uint64_t count(const std::optional<nlohmann::json>& details, const char* group,
+                    const char* key) {
+  if (!details || !details->contains(group) || !(*details)[group].contains(key)) return 0;
+  return (*details)[group][key].get<std::uint64_t>();
+}
+
+fs::path scratch_dir(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() /
+                       ("markerfill_faults_" + std::to_string(getpid()) + "_" + name);
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+std::string read_text(const fs::path& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::string key;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line[0] != '#') key = line;
+  }
+  return key;
+}
+
+// ---- 1. CURVE --------------------------------------------------------------------------------
+
+struct CurveSetup {
+  fs::path dir;
+  Keys alice;
+  Keys bob;
+  Keys stranger;
+};
+
+std::optional<CurveSetup> make_keys(const std::string& name) {
+  CurveSetup setup;
+  setup.dir = scratch_dir(name);
+  for (const char* who : {"server", "alice", "bob", "stranger"}) {
+    const Finished keygen = run(MARKERFILL_PATH, {"keygen", (setup.dir / who).string()});
+    EXPECT_EQ(keygen.exit_code, 0) << keygen.err;
+    if (keygen.exit_code != 0) return std::nullopt;
+  }
+  struct stat info = {};
+  EXPECT_EQ(stat((setup.dir / "server.key").c_str(), &info), 0);
+  EXPECT_EQ(info.st_mode & 0777, 0600U) << "secret key file mode";
+  {
+    std::ofstream allow(setup.dir / "allow");
+    allow << "# authorised producers and subscribers\n"
+          << read_text(setup.dir / "alice.pub") << "\n"
+          << read_text(setup.dir / "bob.pub") << "\n";
+  }
+  const std::string server_public = read_text(setup.dir / "server.pub");
+  auto keys_of = [&](const char* who) {
+    return Keys{server_public, read_text(setup.dir / (std::string(who) + ".pub")),
+                read_text(setup.dir / (std::string(who) + ".key"))};
+  };
+  setup.alice = keys_of("alice");
+  setup.bob = keys_of("bob");
+  setup.stranger = keys_of("stranger");
+  return setup;
+}
+
+TEST(Faults, CurveAdmitsOnlyAllowedKeysAndCountsFailures) {
+  if (!curve_available()) GTEST_SKIP() << "libzmq without CURVE";
+  const std::optional<CurveSetup> keys = make_keys("curve");
+  ASSERT_TRUE(keys);
+  Daemon daemon({"--curve-key", (keys->dir / "server.key").string(), "--curve-allow",
+                 (keys->dir / "allow").string()});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+
+  // Plain-text and unknown-key subscribers get nothing, not even the daemon status.
+  Session plain(daemon, {""});
+  Session stranger(daemon, {""}, keys->stranger);
+  // The authorised producer streams; both intruders listen the whole time.
+  Session alice(daemon, {"cam/"}, keys->alice);
+  ASSERT_TRUE(alice.connected());
+  send(alice.push, metadata("cam", 5));
+  for (std::uint64_t s = 0; s < 100; ++s) send(alice.push, frame("cam", 5, s, static_cast<double>(s)));
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "cam";
+  eos.frame_count = 100;
+  send(alice.push, eos);
+  const StreamRun got = collect(alice.sub, "cam", 20s);
+  EXPECT_EQ(got.live, 100U);
+  EXPECT_EQ(got.smoothed, 100U);
+  EXPECT_FALSE(receive(plain.sub, 300ms)) << "plain-text subscriber received data";
+  EXPECT_FALSE(receive(stranger.sub, 300ms)) << "unknown-key subscriber received data";
+  // A stranger's frames never reach a stream either.
+  send(stranger.push, metadata("evil", 3));
+
+  const std::optional<nlohmann::json> status = daemon_status(alice.push, alice.sub);
+  ASSERT_TRUE(status);
+  EXPECT_TRUE((*status)["auth"]["curve"].get<bool>());
+  EXPECT_GE((*status)["auth"]["denied"].get<std::uint64_t>(), 2U);  // stranger push + sub
+  EXPECT_GE((*status)["auth"]["handshake_failures"].get<std::uint64_t>(), 1U);  // plain
+  EXPECT_EQ((*status)["streams"].size(), 0U) << "evil stream opened";
+  const Finished stopped = daemon.stop();
+  EXPECT_EQ(stopped.exit_code, 0);
+  EXPECT_NE(stopped.err.find("denied"), std::string::npos);
+  fs::remove_all(keys->dir);
+}
+
+TEST(Faults, CurveClientsReplayAndRecordWithKeys) {
+  if (!curve_available()) GTEST_SKIP() << "libzmq without CURVE";
+  const std::optional<CurveSetup> keys = make_keys("curve_cli");
+  ASSERT_TRUE(keys);
+  Daemon daemon({"--curve-key", (keys->dir / "server.key").string(), "--curve-allow",
+                 (keys->dir / "allow").string()});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  const std::string pub = (keys->dir / "server.pub").string();
+  const fs::path out = keys->dir / "out.csv";
+  Child record = spawn(MARKERFILL_PATH, {"record", "--from", daemon.output(), "--stream", "serve",
+                                         "--out", out.string(), "--curve-server", pub,
+                                         "--curve-key", (keys->dir / "bob.key").string(), "-q"});
+  std::this_thread::sleep_for(500ms);  // the recorder subscribes first
+  const Finished replay =
+      run(MARKERFILL_PATH, {"replay", std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis, "--to",
+                            daemon.input(), "--status-from", daemon.output(), "--stream", "serve",
+                            "--rate", "max", "--curve-server", pub, "--curve-key",
+                            (keys->dir / "alice.key").string(), "-q"});
+  EXPECT_EQ(replay.exit_code, 0) << replay.err;
+  const Finished recorded = wait_child(record, 30s);
+  EXPECT_EQ(recorded.exit_code, 0) << recorded.err;
+  EXPECT_GT(fs::exists(out) ? fs::file_size(out) : 0, 1000U);
+  // Without keys the replay cannot get through: it times out, exit 1.
+  const Finished plain =
+      run(MARKERFILL_PATH, {"replay", std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis, "--to",
+                            daemon.input(), "--rate", "max", "--timeout-ms", "1000", "-q"});
+  EXPECT_EQ(plain.exit_code, 1) << plain.err;
+  fs::remove_all(keys->dir);
+}
+
+TEST(Faults, AnotherPeerCannotFeedResetOrEndAStream) {
+  if (!curve_available()) GTEST_SKIP() << "libzmq without CURVE";
+  const std::optional<CurveSetup> keys = make_keys("owner");
+  ASSERT_TRUE(keys);
+  Daemon daemon({"--curve-key", (keys->dir / "server.key").string(), "--curve-allow",
+                 (keys->dir / "allow").string()});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  Session alice(daemon, {"cam/"}, keys->alice);
+  Session bob(daemon, {}, keys->bob);
+  ASSERT_TRUE(alice.connected());
+  ASSERT_TRUE(bob.connected());
+  send(alice.push, metadata("cam", 4));
+  for (std::uint64_t s = 0; s < 50; ++s) send(alice.push, frame("cam", 4, s, static_cast<double>(s)));
+  std::this_thread::sleep_for(200ms);
+  // Bob spoofs frames, resets the model with other metadata, and ends the stream.
+  for (std::uint64_t s = 50; s < 60; ++s) send(bob.push, frame("cam", 4, s, 0.0));
+  send(bob.push, metadata("cam", 4, 50.0));
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "cam";
+  send(bob.push, eos);
+  std::this_thread::sleep_for(200ms);
+  for (std::uint64_t s = 50; s < 100; ++s) send(alice.push, frame("cam", 4, s, static_cast<double>(s)));
+  send(alice.push, eos);
+  const StreamRun got = collect(alice.sub, "cam", 20s);
+  EXPECT_EQ(got.live, 100U);  // Alice's 100 frames, none of Bob's
+  ASSERT_TRUE(got.details);
+  EXPECT_EQ((*got.details)["marker_set_changes"], 0);
+  EXPECT_EQ((*got.details)["end_of_streams"], 1);
+  const std::optional<nlohmann::json> status = daemon_status(alice.push, alice.sub);
+  ASSERT_TRUE(status);
+  EXPECT_EQ(count(status, "rejected", "not_stream_owner"), 12U);
+  fs::remove_all(keys->dir);
+}
+
+TEST(Faults, NonLoopbackBindNeedsCurveOrInsecure) {
+  const Finished refused = run(MARKERFILLD_PATH, {"--input", "tcp://0.0.0.0:*", "--check-config"});
+  EXPECT_EQ(refused.exit_code, 2);
+  EXPECT_NE(refused.err.find("--insecure"), std::string::npos) << refused.err;
+  const Finished allowed = run(MARKERFILLD_PATH, {"--input", "tcp://0.0.0.0:*", "--output",
+                                                  "tcp://127.0.0.1:*", "--insecure",
+                                                  "--check-config"});
+  EXPECT_EQ(allowed.exit_code, 0) << allowed.err;
+}
+
+// ---- 2. sequence policy ------------------------------------------------------------------
+
+TEST(Faults, OneHugeSequenceDoesNotPoisonTheStreamAndReorderIsReordered) {
+  Daemon daemon({});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  Session session(daemon, {"seq/"});
+  ASSERT_TRUE(session.connected());
+  send(session.push, metadata("seq", 4));
+  std::vector<std::uint64_t> order;
+  for (std::uint64_t s = 0; s < 100; ++s) order.push_back(s);
+  order.push_back(std::uint64_t{1} << 62);  // the poison frame of issue 9
+  for (std::uint64_t s = 100; s < 200; ++s) order.push_back(s);
+  order.push_back(201);  // a 1-frame reorder
+  order.push_back(200);
+  for (std::uint64_t s = 202; s < 300; ++s) order.push_back(s);
+  double t = 0;
+  for (std::uint64_t s : order) send(session.push, frame("seq", 4, s, t++));
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "seq";
+  send(session.push, eos);
+  const StreamRun got = collect(session.sub, "seq", 20s);
+  ASSERT_TRUE(got.details);
+  const nlohmann::json& seq = (*got.details)["sequence"];
+  EXPECT_EQ(got.live, order.size() - 1) << seq.dump();  // all but the late frame 200
+  EXPECT_EQ(seq["reordered"], 1);
+  EXPECT_EQ(seq["duplicates"], 0);
+  EXPECT_EQ(seq["frames_lost"], 0);
+  EXPECT_EQ(seq["restarts"], 2);
+}
+
+// ---- 3. lifecycle and budgets --------------------------------------------------------------
+
+TEST(Faults, SlotsAreFreedAtEndOfStreamAndWhenIdle) {
+  Daemon daemon({"--max-streams", "2", "--stream-release-ms", "300"});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  Session session(daemon, {""});
+  ASSERT_TRUE(session.connected());
+  for (int i = 0; i < 5; ++i) {  // five streams one after the other, each ended
+    const std::string name = "s" + std::to_string(i);
+    send(session.push, metadata(name, 3));
+    for (std::uint64_t s = 0; s < 10; ++s) send(session.push, frame(name, 3, s, static_cast<double>(s)));
+    protocol::EndOfStreamMessage eos;
+    eos.stream = name;
+    send(session.push, eos);
+  }
+  // Two streams left open (no end): released after 300 ms idle.
+  send(session.push, metadata("open1", 3));
+  send(session.push, metadata("open2", 3));
+  std::this_thread::sleep_for(1200ms);
+  send(session.push, metadata("late", 3));
+  std::this_thread::sleep_for(300ms);
+  const std::optional<nlohmann::json> status = daemon_status(session.push, session.sub);
+  ASSERT_TRUE(status);
+  EXPECT_EQ(count(status, "rejected", "too_many_streams"), 0U) << status->dump();
+  EXPECT_EQ((*status)["streams"], nlohmann::json::array({"late"}));
+}
+
+TEST(Faults, BudgetsPerPeerMemoryAndMetadataSize) {
+  Daemon daemon({"--max-streams-per-peer", "2", "--max-metadata-bytes", "2048",
+                 "--memory-budget-bytes", "60000000"});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  Session session(daemon, {""});
+  ASSERT_TRUE(session.connected());
+  send(session.push, metadata("a", 3));
+  send(session.push, metadata("b", 3));
+  send(session.push, metadata("c", 3));      // third stream of this peer
+  send(session.push, metadata("big", 500));  // > 2048 bytes of names
+  const std::optional<nlohmann::json> first = daemon_status(session.push, session.sub);
+  ASSERT_TRUE(first);
+  EXPECT_EQ(count(first, "rejected", "too_many_streams_per_peer"), 1U) << first->dump();
+  EXPECT_EQ(count(first, "rejected", "metadata_too_large"), 1U);
+  // 1000 markers: ~300 MB estimated, above the 60 MB budget (names short enough).
+  Daemon roomy({"--max-metadata-bytes", "1000000", "--memory-budget-bytes", "60000000"});
+  ASSERT_TRUE(roomy.ok());
+  Session other(roomy, {""});
+  ASSERT_TRUE(other.connected());
+  protocol::MetadataMessage huge = metadata("huge", 1000);
+  send(other.push, huge);
+  const std::optional<nlohmann::json> second = daemon_status(other.push, other.sub);
+  ASSERT_TRUE(second);
+  EXPECT_EQ(count(second, "rejected", "memory_budget"), 1U) << second->dump();
+  EXPECT_EQ((*second)["streams"].size(), 0U);
+}
+
+TEST(Faults, ReplayReportsTheDaemonsRejectionAndExitsNonZero) {
+  const fs::path dir = scratch_dir("reject");
+  {
+    std::ofstream config(dir / "d.json");
+    config << R"({"max_rate_hz": 50})";
+  }
+  Daemon daemon({"--config", (dir / "d.json").string()});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  const Finished replay =
+      run(MARKERFILL_PATH, {"replay", std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis, "--to",
+                            daemon.input(), "--status-from", daemon.output(), "--rate", "max"});
+  EXPECT_EQ(replay.exit_code, 1) << replay.err;
+  EXPECT_NE(replay.err.find("rate_too_high"), std::string::npos) << replay.err;
+  // Memory budget: the same, reason memory_budget.
+  Daemon tight({"--memory-budget-bytes", "1000000"});
+  ASSERT_TRUE(tight.ok());
+  const Finished budget =
+      run(MARKERFILL_PATH, {"replay", std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis, "--to",
+                            tight.input(), "--status-from", tight.output(), "--rate", "max"});
+  EXPECT_EQ(budget.exit_code, 1) << budget.err;
+  EXPECT_NE(budget.err.find("memory_budget"), std::string::npos) << budget.err;
+  fs::remove_all(dir);
+}
+
+// ---- 4. input plausibility --------------------------------------------------------------------
+
+TEST(Faults, ZeroPositionAndOneMetreJumpAreInputRejected) {
+  Daemon daemon({});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  Session session(daemon, {"p/"});
+  ASSERT_TRUE(session.connected());
+  send(session.push, metadata("p", 4));
+  for (std::uint64_t s = 0; s < 100; ++s) {
+    protocol::FrameMessage f = frame("p", 4, s, static_cast<double>(s));
+    if (s == 60) {
+      f.positions_mm[0] = f.positions_mm[1] = f.positions_mm[2] = 0.0;  // marker 0 at origin
+      f.positions_mm[3] += 1000.0;                                       // marker 1 jumps 1 m
+    }
+    send(session.push, f);
+  }
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "p";
+  send(session.push, eos);
+  const StreamRun got = collect(session.sub, "p", 20s);
+  ASSERT_EQ(got.live_frames.size(), 100U);
+  EXPECT_EQ(got.live_frames[60].states[0], protocol::MarkerState::input_rejected);
+  EXPECT_EQ(got.live_frames[60].states[1], protocol::MarkerState::input_rejected);
+  EXPECT_EQ(got.live_frames[61].states[1], protocol::MarkerState::observed);
+  ASSERT_TRUE(got.details);
+  EXPECT_EQ((*got.details)["rejected_samples"]["zero_position"], 1);
+  EXPECT_EQ((*got.details)["rejected_samples"]["implausible_jump"], 1);
+}
+
+// ---- 5-7. single-part input, config checks, CLI limits ----------------------------------------
+
+TEST(Faults, MultipartInputIsMalformedAndTheDaemonGoesOn) {
+  Daemon daemon({});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  Session session(daemon, {"ok/"});
+  ASSERT_TRUE(session.connected());
+  std::vector<std::byte> bytes;
+  ASSERT_TRUE(protocol::encode(protocol::Message(metadata("mp", 3)), bytes).ok());
+  session.push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::sndmore);
+  session.push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
+  send(session.push, metadata("ok", 3));
+  for (std::uint64_t s = 0; s < 20; ++s) send(session.push, frame("ok", 3, s, static_cast<double>(s)));
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "ok";
+  send(session.push, eos);
+  const StreamRun got = collect(session.sub, "ok", 20s);
+  EXPECT_EQ(got.live, 20U);
+  const std::optional<nlohmann::json> status = daemon_status(session.push, session.sub);
+  ASSERT_TRUE(status);
+  EXPECT_EQ(count(status, "malformed", "multipart"), 1U);
+  EXPECT_EQ((*status)["streams"].size(), 0U) << "the multipart metadata opened a stream";
+}
+
+TEST(Faults, CheckConfigRejectsBadEndpointsDuplicateKeysAndPortsInUse) {
+  const fs::path dir = scratch_dir("config");
+  {
+    std::ofstream dup(dir / "dup.json");
+    dup << R"({"lag_s": 0.1, "lag_s": 0.2})";
+  }
+  zmq::context_t context;
+  zmq::socket_t taken(context, zmq::socket_type::pull);
+  taken.bind("tcp://127.0.0.1:*");
+  const std::string in_use = taken.get(zmq::sockopt::last_endpoint);
+  struct Case {
+    std::vector<std::string> args;
+    std::string expect;
+  };
+  const std::vector<Case> cases = {
+      {{"--input", "tcp://127.0.0.1:99999"}, "port"},
+      {{"--input", "foo://bar"}, "scheme"},
+      {{"--input", "tcp://127.0.0.1"}, "PORT"},
+      {{"--config", (dir / "dup.json").string()}, "duplicate key lag_s"},
+      {{"--input", in_use, "--output", "tcp://127.0.0.1:*"}, "cannot bind"},
+  };
+  for (const Case& c : cases) {
+    std::vector<std::string> args = c.args;
+    args.push_back("--check-config");
+    const Finished result = run(MARKERFILLD_PATH, args);
+    EXPECT_EQ(result.exit_code, 2) << c.args[1] << ": " << result.err;
+    EXPECT_NE(result.err.find(c.expect), std::string::npos) << result.err;
+    EXPECT_EQ(std::count(result.err.begin(), result.err.end(), '\n'), 1) << result.err;
+  }
+  fs::remove_all(dir);
+}
+
+TEST(Faults, FillRefusesAnInputTooLargeInsteadOfAborting) {
+  const fs::path dir = scratch_dir("fill");
+  const fs::path csv = dir / "wide.csv";
+  {
+    std::ofstream out(csv);
+    std::mt19937 rng(1);
+    for (int t = 0; t < 3; ++t) {
+      for (int c = 0; c < 3 * 8000; ++c) out << (c ? "," : "") << (rng() % 1000);
+      out << "\n";
+    }
+  }
+  const Finished fill = run(MARKERFILL_PATH, {"fill", csv.string(), (dir / "o.csv").string()});
+  EXPECT_EQ(fill.exit_code, 1) << fill.err;
+  EXPECT_NE(fill.err.find("--max-memory-gib"), std::string::npos) << fill.err;
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace markerfill::server::test
