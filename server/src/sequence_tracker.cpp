@@ -36,6 +36,15 @@ SequenceTracker::SequenceTracker(std::uint64_t reorder_window, std::uint64_t for
     : reorder_window_(std::min<std::uint64_t>(reorder_window, 63)),
       forward_window_(std::max<std::uint64_t>(forward_window, 1)) {}
 
+void SequenceTracker::restart_at(std::uint64_t sequence) {
+  saturating_add(counters_.restarts, 1);
+  previous_valid_ = true;
+  previous_start_ = start_;
+  previous_newest_ = newest_;
+  previous_mask_ = seen_mask_;
+  start_at(sequence);
+}
+
 void SequenceTracker::start_at(std::uint64_t sequence) {
   started_ = true;
   start_ = sequence;
@@ -48,11 +57,20 @@ SequenceVerdict SequenceTracker::observe(std::uint64_t sequence) {
     start_at(sequence);
     return SequenceVerdict::first;
   }
+  // The frame right after a restart continues the run before it (and not the new one): the
+  // restart frame was a stray, so judge this one against the previous run.
+  const bool just_restarted = previous_valid_;
+  previous_valid_ = false;
+  if (just_restarted && sequence != newest_ + 1 && sequence > previous_newest_ &&
+      sequence - previous_newest_ <= forward_window_) {
+    start_ = previous_start_;
+    newest_ = previous_newest_;
+    seen_mask_ = previous_mask_;
+  }
   if (sequence > newest_) {
     const std::uint64_t ahead = sequence - newest_;  // ≥ 1, no overflow
     if (ahead > forward_window_) {
-      saturating_add(counters_.restarts, 1);
-      start_at(sequence);
+      restart_at(sequence);
       return SequenceVerdict::restart;
     }
     seen_mask_ = ahead >= 64 ? 1 : (seen_mask_ << ahead) | 1;
@@ -65,8 +83,7 @@ SequenceVerdict SequenceTracker::observe(std::uint64_t sequence) {
   const std::uint64_t behind = newest_ - sequence;  // 0 = the newest again
   // Out of the window, or a producer starting over from 0 (even after only a few frames).
   if (behind > reorder_window_ || (sequence == 0 && behind > 0 && start_ == 0)) {
-    saturating_add(counters_.restarts, 1);
-    start_at(sequence);
+    restart_at(sequence);
     return SequenceVerdict::restart;
   }
   const std::uint64_t bit = std::uint64_t{1} << behind;

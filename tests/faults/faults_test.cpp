@@ -220,7 +220,11 @@ protocol::MetadataMessage metadata(const std::string& stream, std::size_t marker
   m.stream = stream;
   m.metadata_version = 1;
   m.rate_hz = rate_hz;
-  for (std::size_t k = 0; k < markers; ++k) m.marker_names.push_back("M" + std::to_string(k));
+  for (std::size_t k = 0; k < markers; ++k) {
+    std::string name = std::to_string(k);
+    name.insert(name.begin(), 'M');  // (not "M" + …: a GCC 12 -Wrestrict false positive)
+    m.marker_names.push_back(std::move(name));
+  }
   return m;
 }
 
@@ -501,7 +505,7 @@ TEST(Faults, OneHugeSequenceDoesNotPoisonTheStreamAndReorderIsReordered) {
   EXPECT_EQ(seq["reordered"], 1);
   EXPECT_EQ(seq["duplicates"], 0);
   EXPECT_EQ(seq["frames_lost"], 0);
-  EXPECT_EQ(seq["restarts"], 2);
+  EXPECT_EQ(seq["restarts"], 1);  // the stray 2^62; frame 100 resumed the run before it
 }
 
 // ---- 3. lifecycle and budgets --------------------------------------------------------------

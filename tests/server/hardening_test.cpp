@@ -191,9 +191,14 @@ TEST(InputPlausibility, AllowanceGrowsWithTheFramesSinceTheLastAcceptedSample) {
 
 TEST(InputPlausibility, RejectsNothingOnTheBundledRecordingsAtTheDefaultSpeed) {
   // Golden: real motion at the default limit passes (this fails if the default is too tight).
-  const std::filesystem::path dir = MARKERFILL_TEST_DATA_DIR;
   int files = 0;
-  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+  std::vector<std::filesystem::directory_entry> entries;
+  for (const std::filesystem::path& dir : {std::filesystem::path(MARKERFILL_TEST_DATA_DIR),
+                                          std::filesystem::path(MARKERFILL_SHARED_DATA_DIR)}) {
+    if (!std::filesystem::is_directory(dir)) continue;  // shared data is optional
+    for (const auto& entry : std::filesystem::directory_iterator(dir)) entries.push_back(entry);
+  }
+  for (const auto& entry : entries) {
     const std::string ext = entry.path().extension().string();
     if (ext != ".c3d" && ext != ".trc" && ext != ".csv") continue;
     formats::Result<formats::Trial> read = formats::read_trial(entry.path().string());

@@ -42,7 +42,10 @@ class SequenceTracker {
 
   SequenceVerdict observe(std::uint64_t sequence);
   // Forgets the expectation (a new model or end of stream); counters are kept.
-  void reset() { started_ = false; }
+  void reset() {
+    started_ = false;
+    previous_valid_ = false;
+  }
 
   [[nodiscard]] const SequenceCounters& counters() const { return counters_; }
   [[nodiscard]] std::uint64_t reorder_window() const { return reorder_window_; }
@@ -50,6 +53,7 @@ class SequenceTracker {
 
  private:
   void start_at(std::uint64_t sequence);
+  void restart_at(std::uint64_t sequence);
 
   std::uint64_t reorder_window_;
   std::uint64_t forward_window_;
@@ -58,6 +62,11 @@ class SequenceTracker {
   std::uint64_t newest_ = 0;  // the highest accepted sequence since the last (re)start
   // Bit i set: sequence newest_ - i was seen (bit 0 = newest_ itself).
   std::uint64_t seen_mask_ = 0;
+  // The run before the last restart, for one frame (see observe).
+  bool previous_valid_ = false;
+  std::uint64_t previous_start_ = 0;
+  std::uint64_t previous_newest_ = 0;
+  std::uint64_t previous_mask_ = 0;
   SequenceCounters counters_;
 };
 
