@@ -116,7 +116,7 @@ class Daemon {
   explicit Daemon(std::vector<std::string> args) {
     const std::vector<std::string> base = {"--input", "tcp://127.0.0.1:*", "--output",
                                            "tcp://127.0.0.1:*", "--status-interval-ms", "200",
-                                           "--warmup", "30"};
+                                           "--warmup", "30", "--output-hwm", "0"};
     args.insert(args.begin(), base.begin(), base.end());
     child_ = spawn(MARKERFILLD_PATH, args);
     log_ = read_until(child_.err_fd, "listening", 10s);
@@ -199,17 +199,20 @@ std::optional<Got> receive(zmq::socket_t& sub, std::chrono::milliseconds timeout
   return std::nullopt;
 }
 
-// The next $daemon/status details (asks for one with a Control message).
-std::optional<nlohmann::json> daemon_status(zmq::socket_t& push, zmq::socket_t& sub) {
+// The $daemon/status details answering a Control status request sent now (after everything
+// sent before it on `push`: one pipe keeps its order); `controls_sent` counts our requests.
+std::optional<nlohmann::json> daemon_status(zmq::socket_t& push, zmq::socket_t& sub,
+                                            std::uint64_t& controls_sent) {
   protocol::ControlMessage control;
   control.request = protocol::ControlRequest::status;
   send(push, control);
+  ++controls_sent;
   const auto deadline = SteadyClock::now() + 5s;
   while (SteadyClock::now() < deadline) {
     std::optional<Got> got = receive(sub, 1s);
-    if (got && got->topic == protocol::daemon_status_topic) {
-      return std::get<protocol::StatusMessage>(got->message).details;
-    }
+    if (!got || got->topic != protocol::daemon_status_topic) continue;
+    const nlohmann::json& details = std::get<protocol::StatusMessage>(got->message).details;
+    if (details.value("controls", std::uint64_t{0}) >= controls_sent) return details;
   }
   return std::nullopt;
 }
@@ -281,6 +284,7 @@ StreamRun collect(zmq::socket_t& sub, const std::string& stream, std::chrono::se
 
 struct Session {
   zmq::context_t context;
+  std::uint64_t controls_sent = 0;
   zmq::socket_t push;
   zmq::socket_t sub;
   Session(const Daemon& daemon, const std::vector<std::string>& prefixes,
@@ -392,7 +396,7 @@ TEST(Faults, CurveAdmitsOnlyAllowedKeysAndCountsFailures) {
   // A stranger's frames never reach a stream either.
   send(stranger.push, metadata("evil", 3));
 
-  const std::optional<nlohmann::json> status = daemon_status(alice.push, alice.sub);
+  const std::optional<nlohmann::json> status = daemon_status(alice.push, alice.sub, alice.controls_sent);
   ASSERT_TRUE(status);
   EXPECT_TRUE((*status)["auth"]["curve"].get<bool>());
   EXPECT_GE((*status)["auth"]["denied"].get<std::uint64_t>(), 2U);  // stranger push + sub
@@ -462,7 +466,7 @@ TEST(Faults, AnotherPeerCannotFeedResetOrEndAStream) {
   ASSERT_TRUE(got.details);
   EXPECT_EQ((*got.details)["marker_set_changes"], 0);
   EXPECT_EQ((*got.details)["end_of_streams"], 1);
-  const std::optional<nlohmann::json> status = daemon_status(alice.push, alice.sub);
+  const std::optional<nlohmann::json> status = daemon_status(alice.push, alice.sub, alice.controls_sent);
   ASSERT_TRUE(status);
   EXPECT_EQ(count(status, "rejected", "not_stream_owner"), 12U);
   fs::remove_all(keys->dir);
@@ -527,9 +531,8 @@ TEST(Faults, SlotsAreFreedAtEndOfStreamAndWhenIdle) {
   send(session.push, metadata("open1", 3));
   send(session.push, metadata("open2", 3));
   std::this_thread::sleep_for(1200ms);
-  send(session.push, metadata("late", 3));
-  std::this_thread::sleep_for(300ms);
-  const std::optional<nlohmann::json> status = daemon_status(session.push, session.sub);
+  send(session.push, metadata("late", 3));  // the status request below follows it at once
+  const std::optional<nlohmann::json> status = daemon_status(session.push, session.sub, session.controls_sent);
   ASSERT_TRUE(status);
   EXPECT_EQ(count(status, "rejected", "too_many_streams"), 0U) << status->dump();
   EXPECT_EQ((*status)["streams"], nlohmann::json::array({"late"}));
@@ -545,18 +548,18 @@ TEST(Faults, BudgetsPerPeerMemoryAndMetadataSize) {
   send(session.push, metadata("b", 3));
   send(session.push, metadata("c", 3));      // third stream of this peer
   send(session.push, metadata("big", 500));  // > 2048 bytes of names
-  const std::optional<nlohmann::json> first = daemon_status(session.push, session.sub);
+  const std::optional<nlohmann::json> first = daemon_status(session.push, session.sub, session.controls_sent);
   ASSERT_TRUE(first);
   EXPECT_EQ(count(first, "rejected", "too_many_streams_per_peer"), 1U) << first->dump();
   EXPECT_EQ(count(first, "rejected", "metadata_too_large"), 1U);
-  // 1000 markers: ~300 MB estimated, above the 60 MB budget (names short enough).
+  // 500 markers: ~72 MB estimated, above the 60 MB budget.
   Daemon roomy({"--max-metadata-bytes", "1000000", "--memory-budget-bytes", "60000000"});
   ASSERT_TRUE(roomy.ok());
   Session other(roomy, {""});
   ASSERT_TRUE(other.connected());
-  protocol::MetadataMessage huge = metadata("huge", 1000);
+  protocol::MetadataMessage huge = metadata("huge", 500);
   send(other.push, huge);
-  const std::optional<nlohmann::json> second = daemon_status(other.push, other.sub);
+  const std::optional<nlohmann::json> second = daemon_status(other.push, other.sub, other.controls_sent);
   ASSERT_TRUE(second);
   EXPECT_EQ(count(second, "rejected", "memory_budget"), 1U) << second->dump();
   EXPECT_EQ((*second)["streams"].size(), 0U);
@@ -566,7 +569,7 @@ TEST(Faults, ReplayReportsTheDaemonsRejectionAndExitsNonZero) {
   const fs::path dir = scratch_dir("reject");
   {
     std::ofstream config(dir / "d.json");
-    config << R"({"max_rate_hz": 50})";
+    config << R"({"max_rate_hz": 40})";  // the recording is 50 Hz
   }
   Daemon daemon({"--config", (dir / "d.json").string()});
   ASSERT_TRUE(daemon.ok()) << daemon.log();
@@ -633,7 +636,7 @@ TEST(Faults, MultipartInputIsMalformedAndTheDaemonGoesOn) {
   send(session.push, eos);
   const StreamRun got = collect(session.sub, "ok", 20s);
   EXPECT_EQ(got.live, 20U);
-  const std::optional<nlohmann::json> status = daemon_status(session.push, session.sub);
+  const std::optional<nlohmann::json> status = daemon_status(session.push, session.sub, session.controls_sent);
   ASSERT_TRUE(status);
   EXPECT_EQ(count(status, "malformed", "multipart"), 1U);
   EXPECT_EQ((*status)["streams"].size(), 0U) << "the multipart metadata opened a stream";
