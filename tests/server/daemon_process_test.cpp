@@ -208,7 +208,9 @@ TEST(DaemonProcess, BadConfigFailsWithOneLineAndExitCode2) {
   const std::string example = std::string(MARKERFILL_TEST_DATA_DIR) +
                               "/../../server/markerfilld.example.json";
   for (const std::string& file : {good, example}) {
-    const RunResult ok = run({"--check-config", "--config", file});
+    // --check-config binds the endpoints: ephemeral ports, so 5555 / 5556 may be in use.
+    const RunResult ok = run({"--check-config", "--config", file, "--input", "tcp://127.0.0.1:*",
+                              "--output", "tcp://127.0.0.1:*"});
     EXPECT_EQ(ok.exit_code, 0) << file << ": " << ok.err;
     EXPECT_TRUE(ok.err.empty()) << ok.err;
   }
