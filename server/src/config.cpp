@@ -132,10 +132,8 @@ std::optional<std::string> validate(const Config& config) {
   if (!(config.max_marker_speed_m_s >= 0.0 && std::isfinite(config.max_marker_speed_m_s))) {
     return "max_marker_speed_m_s must be finite and >= 0 (0 = off)";
   }
-  if (config.max_metadata_bytes < 256 ||
-      config.max_metadata_bytes > static_cast<std::int64_t>(config.max_message_bytes)) {
-    return "max_metadata_bytes must be in [256, max_message_bytes]";
-  }
+  // Above max_message_bytes it changes nothing: the decoder refuses those messages first.
+  if (config.max_metadata_bytes < 256) return "max_metadata_bytes must be >= 256";
   if (config.max_streams_per_peer < 1) return "max_streams_per_peer must be >= 1";
   if (config.memory_budget_bytes < 0) return "memory_budget_bytes must be >= 0 (0 = auto)";
   if (config.stream_release_ms < 1 || config.stream_release_ms > max_interval_ms) {
