@@ -25,13 +25,18 @@ function(markerfill_configure_target target)
   if(MARKERFILL_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()
-  if(MARKERFILL_SANITIZE OR MARKERFILL_FUZZ)
+  # Fuzzing instruments only the code under test (decoders, readers) and the targets.
+  set(_fuzzed OFF)
+  if(MARKERFILL_FUZZ AND target MATCHES "^(markerfill_protocol|markerfill_formats|fuzz_.*)$")
+    set(_fuzzed ON)
+  endif()
+  if(MARKERFILL_SANITIZE OR _fuzzed)
     target_compile_options(${target} PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer
                                              -fno-sanitize-recover=undefined)
     target_link_options(${target} PRIVATE -fsanitize=address,undefined)
   endif()
-  if(MARKERFILL_FUZZ)
-    # Coverage instrumentation for libFuzzer in every library the fuzz targets link.
+  if(_fuzzed)
+    # Coverage instrumentation for libFuzzer.
     target_compile_options(${target} PRIVATE -fsanitize=fuzzer-no-link)
   endif()
   if(MARKERFILL_TSAN)
