@@ -161,6 +161,8 @@ zmq::socket_t make_socket(zmq::context_t& context, zmq::socket_type type,
                           const std::optional<Keys>& keys) {
   zmq::socket_t socket(context, type);
   socket.set(zmq::sockopt::linger, 0);
+  // A PUSH whose peer refused its handshake has no pipe until it reconnects: never block.
+  socket.set(zmq::sockopt::sndtimeo, 2000);
   if (keys) {
     socket.set(zmq::sockopt::curve_serverkey, keys->server_public);
     socket.set(zmq::sockopt::curve_publickey, keys->client_public);
