@@ -426,7 +426,9 @@ TEST(Faults, CurveClientsReplayAndRecordWithKeys) {
   const Finished replay =
       run(MARKERFILL_PATH, {"replay", std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis, "--to",
                             daemon.input(), "--status-from", daemon.output(), "--stream", "serve",
-                            "--rate", "max", "--curve-server", pub, "--curve-key",
+                            // a slow (sanitized) daemon may need long for the backlog
+                            "--rate", "max", "--timeout-ms", "60000", "--curve-server", pub,
+                            "--curve-key",
                             (keys->dir / "alice.key").string(), "-q"});
   EXPECT_EQ(replay.exit_code, 0) << replay.err;
   const Finished recorded = wait_child(record, 30s);
