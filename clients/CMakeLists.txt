@@ -1,13 +1,18 @@
 # clients: the markerfill command-line tool.
 find_package(CLI11 REQUIRED)
 find_package(cppzmq REQUIRED)
+find_package(Boost 1.74 REQUIRED)
 
 file(GLOB MARKERFILL_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 list(REMOVE_ITEM MARKERFILL_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
 add_library(markerfill_cli STATIC ${MARKERFILL_CLI_SOURCES})
 target_include_directories(markerfill_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(markerfill_cli PUBLIC markerfill::engine markerfill::formats
-                                            markerfill::protocol CLI11::CLI11 cppzmq)
+                                            markerfill::protocol CLI11::CLI11 cppzmq
+                                            Boost::headers Threads::Threads)
+# `markerfill view` serves the page and three.js from here unless --web-root says otherwise.
+target_compile_definitions(markerfill_cli PRIVATE
+                           MARKERFILL_WEB_ROOT="${CMAKE_CURRENT_SOURCE_DIR}/web")
 markerfill_configure_target(markerfill_cli)
 
 add_executable(markerfill src/main.cpp)

@@ -10,6 +10,7 @@
 #include "record_command.hpp"
 #include "replay_command.hpp"
 #include "tail_command.hpp"
+#include "view_command.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"markerfill: fill gaps in optical motion-capture marker data "
@@ -29,6 +30,8 @@ int main(int argc, char** argv) {
   CLI::App* record = markerfill::clients::add_record_command(app, record_args);
   markerfill::clients::TailArgs tail_args;
   CLI::App* tail = markerfill::clients::add_tail_command(app, tail_args);
+  markerfill::clients::ViewArgs view_args;
+  CLI::App* view = markerfill::clients::add_view_command(app, view_args);
 
   try {
     app.parse(argc, argv);
@@ -48,5 +51,6 @@ int main(int argc, char** argv) {
   if (replay->parsed()) return markerfill::clients::run_replay_command(replay_args);
   if (record->parsed()) return markerfill::clients::run_record_command(record_args);
   if (tail->parsed()) return markerfill::clients::run_tail_command(tail_args);
+  if (view->parsed()) return markerfill::clients::run_view_command(view_args);
   return 2;
 }

@@ -22,3 +22,20 @@ add_test(NAME clients_e2e_replay_record
                  ${MARKERFILL_TEST_DATA_DIR}/ktk_derrick_tennis-serve-nan.c3d
                  ${CMAKE_CURRENT_BINARY_DIR}/e2e_replay_record)
 set_tests_properties(clients_e2e_replay_record PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+
+# markerfill view: the binary message encoding, the HTTP / WebSocket server over loopback, and
+# the page in headless Chromium against a real daemon (skipped, exit 77, without Chromium,
+# node or puppeteer-core).
+foreach(name view_wire view_server)
+  markerfill_add_test(clients_${name}_test SOURCES ${name}_test.cpp LIBS markerfill_cli)
+endforeach()
+find_program(MARKERFILL_NODE node)
+if(MARKERFILL_NODE)
+  add_test(NAME clients_view_browser
+           COMMAND ${MARKERFILL_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/view_browser_test.mjs
+                   $<TARGET_FILE:markerfill> ${MARKERFILL_E2E_DAEMON}
+                   ${MARKERFILL_TEST_DATA_DIR}/ktk_derrick_tennis-serve.c3d
+                   ${PROJECT_SOURCE_DIR}/clients/web ${CMAKE_CURRENT_BINARY_DIR}/view_browser)
+  set_tests_properties(clients_view_browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 90
+                       LABELS browser)
+endif()

@@ -1,0 +1,566 @@
+// markerfill view: the page. Connects to /ws of the `markerfill view` process that served it and
+// draws what arrives. Message formats: clients/web/README.md (binary frames and trials, JSON text).
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+
+// Wire marker states (protocol/README.md §3) plus 7 = coasted (file view only).
+const STATE = { unset: 0, observed: 1, missing: 2, filled_live: 3, filled_smoothed: 4,
+                unfillable: 5, input_rejected: 6, coasted: 7 };
+const STATE_NAME = ['unset', 'observed', 'missing', 'filled (live)', 'filled (smoothed)',
+                    'unfillable', 'input rejected', 'coasted'];
+const FLAG = { has_sd: 1, smoothed: 2, has_predictors: 4, warming_up: 8, coasted: 16, has_states: 32 };
+const PREDICTOR = [[1, 'subspace'], [2, 'relational'], [4, 'spline'], [8, 'local']];
+
+const css = getComputedStyle(document.documentElement);
+const colour = (name) => new THREE.Color(css.getPropertyValue(name).trim());
+const COLOURS = {
+  observed: colour('--observed'), filled: colour('--filled'), coasted: colour('--coasted'),
+  rejected: colour('--rejected'), subspace: colour('--subspace'), relational: colour('--relational'),
+  spline: colour('--spline'), local: colour('--local'),
+};
+const MARKER_RADIUS_MM = 11;
+const MAX_TAGS = 16;
+
+const $ = (id) => document.getElementById(id);
+
+// ---------------------------------------------------------------- counters for tests and users
+const stats = {
+  mode: null, connected: false, ws_opens: 0, messages: 0, frames: 0, meta: 0, status: 0,
+  trial_frames: 0, stream: null, session_id: null, last_sequence: null, last_source_frame: null,
+  markers: 0, drawn: 0, observed: 0, filled: 0, coasted: 0, rejected: 0, missing: 0,
+  unfillable: 0, halos: 0, warming_up_frames: 0, coasted_frames: 0, frames_with_filled: 0,
+  sessions_seen: 0, renders: 0, filled_color: '#' + COLOURS.filled.getHexString(),
+  observed_color: '#' + COLOURS.observed.getHexString(),
+};
+window.markerfillStats = stats;
+
+// ---------------------------------------------------------------- scene
+const canvas = $('scene');
+const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+renderer.setPixelRatio(Math.min(window.devicePixelRatio, 2));
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(css.getPropertyValue('--bg').trim());
+scene.fog = new THREE.Fog(scene.background, 9000, 22000);
+const camera = new THREE.PerspectiveCamera(40, 1, 10, 60000);
+camera.up.set(0, 0, 1);
+camera.position.set(3500, -3500, 2200);
+const controls = new OrbitControls(camera, canvas);
+controls.enableDamping = true;
+controls.target.set(0, 0, 900);
+
+scene.add(new THREE.HemisphereLight(0xdfe8ff, 0x202530, 1.6));
+const sun = new THREE.DirectionalLight(0xffffff, 1.8);
+sun.position.set(2000, -3000, 5000);
+scene.add(sun);
+
+let floor = null;
+function buildFloor(upAxis, height) {
+  if (floor) scene.remove(floor);
+  floor = new THREE.Group();
+  const grid = new THREE.GridHelper(12000, 24, 0x3a4658, 0x222a36);
+  grid.material.transparent = true;
+  grid.material.opacity = 0.8;
+  floor.add(grid);
+  const disc = new THREE.Mesh(new THREE.CircleGeometry(6000, 64),
+                              new THREE.MeshBasicMaterial({ color: 0x121822, depthWrite: false }));
+  disc.rotation.x = -Math.PI / 2;
+  disc.position.y = -1;
+  floor.add(disc);
+  // GridHelper lies in the XZ plane (Y up); turn it for Z-up or X-up data.
+  if (upAxis === 2) floor.rotation.x = Math.PI / 2;
+  if (upAxis === 0) floor.rotation.z = -Math.PI / 2;
+  floor.position.setComponent(upAxis, height);
+  scene.add(floor);
+}
+buildFloor(2, 0);
+
+const markerGeometry = new THREE.SphereGeometry(1, 20, 14);
+const markerMaterial = new THREE.MeshStandardMaterial({ roughness: 0.35, metalness: 0.05 });
+const haloMaterial = new THREE.MeshBasicMaterial({ transparent: true, opacity: 0.22, depthWrite: false });
+let markers = null;  // THREE.InstancedMesh
+let halos = null;
+let capacity = 0;
+
+function ensureCapacity(n) {
+  if (n <= capacity && markers) return;
+  for (const mesh of [markers, halos]) if (mesh) { scene.remove(mesh); mesh.dispose(); }
+  capacity = Math.max(n, 1);
+  markers = new THREE.InstancedMesh(markerGeometry, markerMaterial, capacity);
+  halos = new THREE.InstancedMesh(markerGeometry, haloMaterial, capacity);
+  for (const mesh of [markers, halos]) {
+    mesh.instanceMatrix.setUsage(THREE.DynamicDrawUsage);
+    mesh.frustumCulled = false;
+    mesh.setColorAt(0, COLOURS.observed);
+    scene.add(mesh);
+  }
+  halos.renderOrder = 1;
+}
+
+function resize() {
+  const w = window.innerWidth, h = window.innerHeight;
+  renderer.setSize(w, h, false);
+  camera.aspect = w / h;
+  camera.updateProjectionMatrix();
+}
+window.addEventListener('resize', resize);
+resize();
+
+// ---------------------------------------------------------------- the frame being shown
+let labels = [];
+let labelKey = '';
+let current = null;  // { n, positions, states, sd, predictors, flags }
+let upAxis = 2;
+let fitted = false;
+const followTarget = new THREE.Vector3();
+
+function markerColour(state, predictor) {
+  if (state === STATE.observed) return COLOURS.observed;
+  if (state === STATE.input_rejected) return COLOURS.rejected;
+  if (state === STATE.coasted) return COLOURS.coasted;
+  if (predictor) {  // the strongest contributor, in the legend's order
+    for (const [bit, name] of PREDICTOR) if (predictor & bit) return COLOURS[name];
+  }
+  return COLOURS.filled;
+}
+
+function isFilled(state) {
+  return state === STATE.filled_live || state === STATE.filled_smoothed || state === STATE.coasted;
+}
+
+// Vertical axis: over a frame of a person the vertical extent is the largest.
+function chooseUpAxis(pos, n) {
+  const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
+  let count = 0;
+  for (let i = 0; i < n; i++) {
+    const x = pos[3 * i], y = pos[3 * i + 1], z = pos[3 * i + 2];
+    if (!Number.isFinite(x) || !Number.isFinite(y) || !Number.isFinite(z)) continue;
+    count++;
+    for (let a = 0; a < 3; a++) { lo[a] = Math.min(lo[a], pos[3 * i + a]); hi[a] = Math.max(hi[a], pos[3 * i + a]); }
+  }
+  if (count < 3) return null;
+  const ext = [0, 1, 2].map((a) => hi[a] - lo[a]);
+  const axis = ext.indexOf(Math.max(...ext));
+  return { axis, lo, hi };
+}
+
+function fitCamera(pos, n) {
+  const box = chooseUpAxis(pos, n);
+  if (!box) return;
+  upAxis = box.axis;
+  const up = new THREE.Vector3().setComponent(upAxis, 1);
+  camera.up.copy(up);
+  const centre = new THREE.Vector3((box.lo[0] + box.hi[0]) / 2, (box.lo[1] + box.hi[1]) / 2,
+                                   (box.lo[2] + box.hi[2]) / 2);
+  const size = Math.max(...[0, 1, 2].map((a) => box.hi[a] - box.lo[a]), 500);
+  const floorHeight = box.lo[upAxis] > -300 && box.lo[upAxis] < 400 ? 0 : box.lo[upAxis];
+  buildFloor(upAxis, floorHeight);
+  // A three-quarter view from the front-right, slightly above.
+  const h1 = (upAxis + 1) % 3, h2 = (upAxis + 2) % 3;
+  const offset = new THREE.Vector3();
+  offset.setComponent(h1, 1.55 * size);
+  offset.setComponent(h2, -1.75 * size);
+  offset.setComponent(upAxis, 0.55 * size);
+  controls.target.copy(centre);
+  followTarget.copy(centre);
+  camera.position.copy(centre).add(offset);
+  controls.update();
+  fitted = true;
+}
+
+const tmpMatrix = new THREE.Matrix4();
+const tmpColour = new THREE.Color();
+const zeroMatrix = new THREE.Matrix4().makeScale(0, 0, 0);
+
+function show(frame) {
+  const { n, positions, states, sd, predictors, flags } = frame;
+  ensureCapacity(n);
+  current = frame;
+  if (!fitted) fitCamera(positions, n);
+  let drawn = 0, observed = 0, filled = 0, coasted = 0, rejected = 0, missing = 0, unfillable = 0, haloCount = 0;
+  const centroid = new THREE.Vector3();
+  for (let i = 0; i < n; i++) {
+    const x = positions[3 * i], y = positions[3 * i + 1], z = positions[3 * i + 2];
+    const s = states ? states[i] : (Number.isFinite(x) ? STATE.observed : STATE.missing);
+    if (s === STATE.missing) missing++;
+    if (s === STATE.unfillable) unfillable++;
+    const finite = Number.isFinite(x) && Number.isFinite(y) && Number.isFinite(z);
+    if (!finite || s === STATE.missing || s === STATE.unfillable) {
+      markers.setMatrixAt(i, zeroMatrix);
+      halos.setMatrixAt(i, zeroMatrix);
+      continue;
+    }
+    drawn++;
+    centroid.x += x; centroid.y += y; centroid.z += z;
+    if (s === STATE.observed) observed++;
+    else if (s === STATE.input_rejected) rejected++;
+    else if (s === STATE.coasted) { coasted++; filled++; }
+    else if (isFilled(s)) filled++;
+    const c = markerColour(s, predictors ? predictors[i] : 0);
+    const r = s === STATE.observed ? MARKER_RADIUS_MM : MARKER_RADIUS_MM * 1.15;
+    tmpMatrix.makeScale(r, r, r).setPosition(x, y, z);
+    markers.setMatrixAt(i, tmpMatrix);
+    markers.setColorAt(i, c);
+    const sigma = sd ? sd[i] : NaN;
+    if (s !== STATE.observed && Number.isFinite(sigma) && sigma > 0) {
+      // The halo's surface lies 1σ beyond the marker's.
+      const hr = r + sigma;
+      tmpMatrix.makeScale(hr, hr, hr).setPosition(x, y, z);
+      halos.setMatrixAt(i, tmpMatrix);
+      halos.setColorAt(i, tmpColour.copy(c));
+      haloCount++;
+    } else {
+      halos.setMatrixAt(i, zeroMatrix);
+    }
+  }
+  for (let i = n; i < capacity; i++) { markers.setMatrixAt(i, zeroMatrix); halos.setMatrixAt(i, zeroMatrix); }
+  for (const mesh of [markers, halos]) {
+    mesh.count = capacity;
+    mesh.instanceMatrix.needsUpdate = true;
+    if (mesh.instanceColor) mesh.instanceColor.needsUpdate = true;
+    mesh.boundingSphere = null;
+  }
+  if (drawn > 0) {
+    centroid.divideScalar(drawn);
+    followTarget.copy(centroid);
+  }
+  Object.assign(stats, { markers: n, drawn, observed, filled, coasted, rejected, missing, unfillable, halos: haloCount });
+  if (filled > 0) stats.frames_with_filled++;
+  if (flags & FLAG.warming_up) stats.warming_up_frames++;
+  if (flags & FLAG.coasted) stats.coasted_frames++;
+  $('badge-warmup').hidden = !(flags & FLAG.warming_up);
+  $('badge-coasted').hidden = !(flags & FLAG.coasted);
+  $('legend-predictors').hidden = !predictors;
+  $('st-markers').textContent = `${observed} obs · ${filled} filled · ${missing + unfillable} none`;
+  updateTags();
+}
+
+// Labels next to the filled markers (hover shows any marker's).
+const tagPool = [];
+function updateTags() {
+  const host = $('labels');
+  let used = 0;
+  if (current) {
+    const { n, positions, states } = current;
+    const v = new THREE.Vector3();
+    for (let i = 0; i < n && used < MAX_TAGS; i++) {
+      const s = states ? states[i] : STATE.observed;
+      if (!isFilled(s) || !Number.isFinite(positions[3 * i])) continue;
+      v.set(positions[3 * i], positions[3 * i + 1], positions[3 * i + 2]).project(camera);
+      if (v.z > 1) continue;
+      let tag = tagPool[used];
+      if (!tag) { tag = document.createElement('div'); tag.className = 'tag'; host.appendChild(tag); tagPool.push(tag); }
+      tag.hidden = false;
+      tag.textContent = labels[i] || `M${i + 1}`;
+      tag.style.left = `${(v.x * 0.5 + 0.5) * window.innerWidth}px`;
+      tag.style.top = `${(-v.y * 0.5 + 0.5) * window.innerHeight}px`;
+      used++;
+    }
+  }
+  for (let i = used; i < tagPool.length; i++) tagPool[i].hidden = true;
+}
+
+// ---------------------------------------------------------------- hover
+const raycaster = new THREE.Raycaster();
+const pointer = new THREE.Vector2();
+let pointerEvent = null;
+canvas.addEventListener('pointermove', (e) => { pointerEvent = e; });
+canvas.addEventListener('pointerleave', () => { pointerEvent = null; $('tooltip').hidden = true; });
+
+function updateHover() {
+  const tip = $('tooltip');
+  if (!pointerEvent || !markers || !current) { tip.hidden = true; return; }
+  pointer.set((pointerEvent.clientX / window.innerWidth) * 2 - 1, -(pointerEvent.clientY / window.innerHeight) * 2 + 1);
+  raycaster.setFromCamera(pointer, camera);
+  const hit = raycaster.intersectObject(markers, false)[0];
+  if (!hit || hit.instanceId >= current.n) { tip.hidden = true; return; }
+  const i = hit.instanceId;
+  const info = describe(i);
+  let html = `<b>${escapeHtml(info.label)}</b><br>${info.state_name}`;
+  if (info.predictors.length) html += ` · ${info.predictors.join(' + ')}`;
+  if (Number.isFinite(info.sd_mm)) html += `<br>1σ ${info.sd_mm.toFixed(1)} mm`;
+  html += `<br><span class="dim">${info.position_mm.map((c) => c.toFixed(0)).join(', ')} mm</span>`;
+  tip.innerHTML = html;
+  tip.style.left = `${pointerEvent.clientX + 14}px`;
+  tip.style.top = `${pointerEvent.clientY + 10}px`;
+  tip.hidden = false;
+}
+
+function escapeHtml(s) {
+  return s.replace(/[&<>"]/g, (c) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;' }[c]));
+}
+
+// What the page shows for marker i of the current frame (used by the tooltip and by tests).
+function describe(i) {
+  const f = current;
+  if (!f || i < 0 || i >= f.n) return null;
+  const state = f.states ? f.states[i] : (Number.isFinite(f.positions[3 * i]) ? STATE.observed : STATE.missing);
+  const m = new THREE.Matrix4();
+  markers.getMatrixAt(i, m);
+  const visible = m.elements[0] !== 0;
+  const c = new THREE.Color();
+  if (markers.instanceColor) markers.getColorAt(i, c);
+  const h = new THREE.Matrix4();
+  halos.getMatrixAt(i, h);
+  const p = f.predictors ? f.predictors[i] : 0;
+  return {
+    label: labels[i] || `M${i + 1}`, state, state_name: STATE_NAME[state] || String(state),
+    visible, color: '#' + c.getHexString(), halo_radius_mm: h.elements[0],
+    sd_mm: f.sd ? f.sd[i] : NaN, predictors: PREDICTOR.filter(([bit]) => p & bit).map(([, n]) => n),
+    position_mm: [f.positions[3 * i], f.positions[3 * i + 1], f.positions[3 * i + 2]],
+  };
+}
+window.markerfillDebug = {
+  describe,
+  markers: () => (current ? Array.from({ length: current.n }, (_, i) => describe(i)) : []),
+  // Page pixel coordinates of a point in mm.
+  project: ([x, y, z]) => {
+    const v = new THREE.Vector3(x, y, z).project(camera);
+    return { x: (v.x * 0.5 + 0.5) * window.innerWidth, y: (-v.y * 0.5 + 0.5) * window.innerHeight };
+  },
+};
+
+// ---------------------------------------------------------------- decoding (README.md in this folder)
+function decodeFrame(buffer) {
+  const dv = new DataView(buffer);
+  const flags = dv.getUint8(1);
+  const n = dv.getUint32(4, true);
+  let off = 48;
+  const positions = new Float32Array(buffer, off, 3 * n); off += 12 * n;
+  const states = new Uint8Array(buffer, off, n); off += n;
+  off = (off + 3) & ~3;
+  let sd = null, predictors = null;
+  if (flags & FLAG.has_sd) { sd = new Float32Array(buffer, off, n); off += 4 * n; }
+  if (flags & FLAG.has_predictors) { predictors = new Uint8Array(buffer, off, n); off += n; }
+  return {
+    n, flags, positions, states, sd, predictors,
+    metadata_version: dv.getUint32(8, true), skipped: dv.getUint32(12, true),
+    sequence: dv.getFloat64(16, true), source_frame: dv.getFloat64(24, true),
+    latency_ms: dv.getFloat64(32, true), daemon_ms: dv.getFloat64(40, true),
+  };
+}
+
+function decodeTrial(buffer) {
+  const dv = new DataView(buffer);
+  const flags = dv.getUint8(1);
+  const n = dv.getUint32(4, true), frames = dv.getUint32(8, true);
+  const rate = dv.getFloat32(12, true), first = dv.getFloat64(16, true);
+  let off = 32;
+  const positions = new Float32Array(buffer, off, 3 * n * frames); off += 12 * n * frames;
+  let states = null, sd = null;
+  if (flags & FLAG.has_states) { states = new Uint8Array(buffer, off, n * frames); off += n * frames; }
+  off = (off + 3) & ~3;
+  if (flags & FLAG.has_sd) { sd = new Float32Array(buffer, off, n * frames); }
+  return { n, frames, rate, first, positions, states, sd };
+}
+
+// ---------------------------------------------------------------- live mode
+let hello = null;
+const metas = new Map();   // stream -> meta message
+const statuses = new Map();
+let viewerStatus = null;
+let displayTimes = [];
+let ended = false;
+
+function setLabels(names) {
+  const key = names.join('\u0000');
+  if (key !== labelKey) { labels = names.slice(); labelKey = key; fitted = false; }
+}
+
+function onFrame(f) {
+  stats.frames++;
+  stats.last_sequence = f.sequence;
+  stats.last_source_frame = f.source_frame;
+  const meta = stats.stream ? metas.get(stats.stream) : null;
+  if (meta && meta.marker_names.length === f.n) setLabels(meta.marker_names);
+  else if (labels.length !== f.n) setLabels(Array.from({ length: f.n }, (_, i) => `M${i + 1}`));
+  ended = false;
+  $('badge-ended').hidden = true;
+  show(f);
+  const now = performance.now();
+  displayTimes.push(now);
+  while (displayTimes.length && displayTimes[0] < now - 2000) displayTimes.shift();
+  $('frame-line').textContent = `frame ${f.source_frame} · seq ${f.sequence}`;
+  $('st-e2e').textContent = Number.isFinite(f.latency_ms) ? `${f.latency_ms.toFixed(1)} ms` : '–';
+  $('badge-topic').textContent = (f.flags & FLAG.smoothed) ? 'smoothed' : 'live';
+}
+
+function fmtNs(ns) {
+  if (!Number.isFinite(ns)) return '–';
+  return ns >= 1e6 ? `${(ns / 1e6).toFixed(2)} ms` : `${(ns / 1e3).toFixed(0)} µs`;
+}
+
+function refreshStatus() {
+  const stream = stats.stream;
+  const meta = stream ? metas.get(stream) : null;
+  const st = stream ? statuses.get(stream) : null;
+  const d = st ? st.details : null;
+  const rate = (d && d.rate_hz) || (meta && meta.rate_hz);
+  $('st-rate').textContent = rate ? `${Number(rate).toFixed(0)} Hz` : '–';
+  const span = displayTimes.length > 1 ? (displayTimes[displayTimes.length - 1] - displayTimes[0]) / 1000 : 0;
+  $('st-display').textContent = span > 0 ? `${((displayTimes.length - 1) / span).toFixed(0)} fps` : '–';
+  const lat = d && d.latency && d.latency.live;
+  $('st-p99').textContent = lat ? fmtNs(lat.p99_ns) : '–';
+  const model = d ? d.model : (meta ? meta.model : null);
+  if (model) {
+    const rank = model.rank !== undefined ? ` · rank ${model.rank}` : '';
+    $('st-model').textContent = `${model.state} v${model.version}${rank}`;
+  }
+  if (d) {
+    const dr = d.dropped || {};
+    const lost = (d.sequence && d.sequence.frames_lost) || 0;
+    const total = (dr.live || 0) + (dr.smoothed || 0) + (dr.other || 0);
+    $('st-losses').textContent = `${total} dropped · ${lost} lost`;
+  }
+  if (viewerStatus) {
+    $('st-viewer').textContent = `${viewerStatus.frames_dropped_slow_browser} browser · ` +
+      `${viewerStatus.frames_received - viewerStatus.frames_displayed} decimated`;
+  }
+}
+setInterval(refreshStatus, 250);
+
+function onText(msg) {
+  switch (msg.type) {
+    case 'hello':
+      hello = msg;
+      stats.mode = msg.mode;
+      $('timeline').hidden = msg.mode !== 'file';
+      if (msg.mode === 'file') {
+        $('source').textContent = msg.file;
+        setLabels(msg.marker_names);
+        $('st-rate').textContent = `${msg.rate_hz} Hz`;
+      } else {
+        $('source').textContent = `${msg.stream || 'any stream'} ← ${msg.endpoint}`;
+        $('badge-topic').textContent = msg.topic;
+      }
+      break;
+    case 'meta': {
+      stats.meta++;
+      const previous = metas.get(msg.stream);
+      if (!previous || previous.session_id !== msg.session_id) stats.sessions_seen++;
+      metas.set(msg.stream, msg);
+      if (!stats.stream || (hello && !hello.stream && metas.size === 1)) stats.stream = msg.stream;
+      if (msg.stream === stats.stream) {
+        stats.session_id = msg.session_id;
+        if (current && msg.marker_names.length === current.n) setLabels(msg.marker_names);
+        $('source').textContent = `${msg.stream} ← ${hello ? hello.endpoint : ''}`;
+      }
+      break;
+    }
+    case 'status':
+      stats.status++;
+      statuses.set(msg.stream, msg);
+      break;
+    case 'eos':
+      if (msg.stream === stats.stream) { ended = true; $('badge-ended').hidden = false; }
+      break;
+    case 'viewer':
+      viewerStatus = msg;
+      if (msg.stream) stats.stream = msg.stream;
+      break;
+  }
+}
+
+// ---------------------------------------------------------------- file mode
+let trial = null;
+let playing = false;
+let playhead = 0;  // fractional frame index
+let lastTick = 0;
+
+function showTrialFrame(t) {
+  const { n, positions, states, sd } = trial;
+  const f = {
+    n, flags: 0,
+    positions: positions.subarray(3 * n * t, 3 * n * (t + 1)),
+    states: states ? states.subarray(n * t, n * (t + 1)) : null,
+    sd: sd ? sd.subarray(n * t, n * (t + 1)) : null,
+    predictors: null,
+  };
+  if (f.states) {
+    let anyObserved = false, anyCoasted = false;
+    for (let i = 0; i < n; i++) { anyObserved ||= f.states[i] === STATE.observed; anyCoasted ||= f.states[i] === STATE.coasted; }
+    if (anyCoasted && !anyObserved) f.flags |= FLAG.coasted;
+  }
+  stats.trial_frames++;
+  stats.frames++;
+  show(f);
+  $('slider').value = String(t);
+  const time = trial.rate > 0 ? ` · ${(t / trial.rate).toFixed(2)} s` : '';
+  $('time-readout').textContent = `${t + 1} / ${trial.frames}`;
+  $('frame-line').textContent = `frame ${trial.first + t}${time}`;
+}
+
+function onTrial(buffer) {
+  trial = decodeTrial(buffer);
+  $('slider').max = String(Math.max(trial.frames - 1, 0));
+  $('badge-topic').textContent = trial.states ? 'filled file' : 'raw file';
+  playhead = 0;
+  // Start on the first frame that shows a filled marker, so a filled file opens on a fill.
+  if (trial.states) {
+    const total = trial.n * trial.frames;
+    for (let k = 0; k < total; k++) {
+      if (isFilled(trial.states[k])) { playhead = Math.floor(k / trial.n); break; }
+    }
+  }
+  showTrialFrame(playhead);
+}
+
+$('slider').addEventListener('input', (e) => { playhead = Number(e.target.value); showTrialFrame(playhead); });
+$('play').addEventListener('click', () => togglePlay());
+window.addEventListener('keydown', (e) => { if (e.code === 'Space' && trial) { e.preventDefault(); togglePlay(); } });
+function togglePlay() {
+  playing = !playing;
+  $('play').textContent = playing ? '❚❚' : '▶';
+  lastTick = performance.now();
+}
+
+function tickPlayback(now) {
+  if (!trial || !playing) return;
+  const dt = (now - lastTick) / 1000;
+  lastTick = now;
+  const speed = Number($('speed').value);
+  playhead += dt * (trial.rate > 0 ? trial.rate : 100) * speed;
+  if (playhead >= trial.frames) playhead = 0;
+  showTrialFrame(Math.floor(playhead));
+}
+
+// ---------------------------------------------------------------- socket
+function connect() {
+  const ws = new WebSocket(`${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/ws`);
+  ws.binaryType = 'arraybuffer';
+  $('conn').className = 'dot wait';
+  ws.onopen = () => { stats.connected = true; stats.ws_opens++; $('conn').className = 'dot on'; };
+  ws.onclose = () => {
+    stats.connected = false;
+    $('conn').className = 'dot';
+    setTimeout(connect, 1000);
+  };
+  ws.onmessage = (e) => {
+    stats.messages++;
+    if (typeof e.data === 'string') {
+      try { onText(JSON.parse(e.data)); } catch (err) { console.warn('bad text message', err); }
+      return;
+    }
+    const kind = new DataView(e.data).getUint8(0);
+    if (kind === 1) onFrame(decodeFrame(e.data));
+    else if (kind === 2) onTrial(e.data);
+  };
+}
+connect();
+
+// ---------------------------------------------------------------- render loop
+function animate(now) {
+  requestAnimationFrame(animate);
+  tickPlayback(now);
+  if (current && hello && hello.mode === 'live') {
+    // Follow the subject so a walking trial stays in view.
+    const delta = followTarget.clone().sub(controls.target).multiplyScalar(0.05);
+    controls.target.add(delta);
+    camera.position.add(delta);
+  }
+  controls.update();
+  renderer.render(scene, camera);
+  updateTags();
+  updateHover();
+  stats.renders++;
+}
+requestAnimationFrame(animate);
