@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
 #include <span>
 #include <utility>
 #include <vector>
@@ -26,9 +27,18 @@ using Clock = std::chrono::steady_clock;
 
 // Receive slice: bounds how late the newest frame is handed over when the stream pauses.
 constexpr int view_receive_slice_ms = 5;
+constexpr int view_receive_hwm = 2000;
 // Without --stream, another stream is followed once the current one sent nothing this long.
 constexpr auto stream_switch_after = std::chrono::seconds(1);
 constexpr auto viewer_status_period = std::chrono::milliseconds(500);
+// Metadata versions remembered per stream (the daemon bumps the version with every model).
+constexpr std::size_t remembered_versions = 256;
+
+// Whether the model was in use for each Metadata version of one stream's session.
+struct ModelReadiness {
+  std::uint64_t session_id = 0;
+  std::map<std::uint32_t, bool> ready_by_version;
+};
 
 nlohmann::json metadata_json(const protocol::MetadataMessage& meta) {
   return {{"type", "meta"},
@@ -60,10 +70,18 @@ int ViewSubscriber::run() {
                  e.what());
     return 2;
   }
+  // The daemon's per-subscriber queue is its send HWM plus our receive HWM; a deep receive
+  // queue (bounded: 2000 messages, about 4 s of a 240 Hz stream) absorbs the burst of smoothed
+  // warm-up frames the daemon publishes when its first model is ready, so a busy viewer does
+  // not make the daemon count drops.
+  socket.set(zmq::sockopt::rcvhwm, view_receive_hwm);
   if (options_.stream.empty()) {
     socket.set(zmq::sockopt::subscribe, "");
   } else {
-    socket.set(zmq::sockopt::subscribe, protocol::stream_subscription_prefix(options_.stream));
+    for (protocol::TopicKind kind : {options_.topic, protocol::TopicKind::meta,
+                                     protocol::TopicKind::status, protocol::TopicKind::eos}) {
+      socket.set(zmq::sockopt::subscribe, protocol::topic(options_.stream, kind));
+    }
     socket.set(zmq::sockopt::subscribe, std::string(protocol::daemon_status_topic));
   }
   const bool want_smoothed = options_.topic == protocol::TopicKind::smoothed;
@@ -88,6 +106,7 @@ int ViewSubscriber::run() {
   protocol::FrameMessage frame;
   std::string encoded;
   const std::vector<std::uint8_t> no_predictors;
+  std::map<std::string, ModelReadiness> readiness;
   while (true) {
     const ReceiveOutcome outcome =
         receive_published(socket, Clock::now() + std::chrono::milliseconds(view_receive_slice_ms),
@@ -125,6 +144,13 @@ int ViewSubscriber::run() {
         const protocol::DecodeResult<protocol::MetadataMessage> meta =
             protocol::decode_metadata(bytes);
         if (meta) {
+          ModelReadiness& r = readiness[meta->stream];
+          if (r.session_id != meta->session_id) r = {meta->session_id, {}};
+          r.ready_by_version[meta->metadata_version] =
+              meta->model_state == protocol::ModelState::ready;
+          if (r.ready_by_version.size() > remembered_versions) {
+            r.ready_by_version.erase(r.ready_by_version.begin());
+          }
           server_.publish_text("meta:" + meta->stream, metadata_json(*meta).dump());
         } else {
           ++decode_errors;
@@ -159,6 +185,11 @@ int ViewSubscriber::run() {
       if (protocol::decode_frame_into(pending, frame)) {
         ViewFrameExtras extras;
         extras.frames_skipped = skipped;
+        if (const auto r = readiness.find(frame.stream);
+            r != readiness.end() && r->second.session_id == frame.session_id) {
+          const auto v = r->second.ready_by_version.find(frame.metadata_version);
+          extras.warming_up = v != r->second.ready_by_version.end() && !v->second;
+        }
         extras.latency_ms = frame.capture_time_ns != 0
                                 ? static_cast<double>(pending_receive_ns - frame.capture_time_ns) / 1e6
                                 : std::numeric_limits<double>::quiet_NaN();

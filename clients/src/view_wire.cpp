@@ -70,6 +70,7 @@ void encode_view_frame(const protocol::FrameMessage& frame, const ViewFrameExtra
   const std::size_t n = frame.marker_count();
   const bool has_predictors = predictors.size() == n && n > 0;
   std::uint8_t flags = frame_condition_flags(frame);
+  if (extras.warming_up) flags |= view_flag_warming_up;
   if (frame.has_sd()) flags |= view_flag_has_sd;
   if (frame.smoothed) flags |= view_flag_smoothed;
   if (has_predictors) flags |= view_flag_has_predictors;

@@ -35,6 +35,7 @@ inline constexpr std::size_t view_trial_header_bytes = 32;
 struct ViewFrameExtras {
   std::uint32_t frames_skipped = 0;  // frames of this stream not sent since the previous one
   double latency_ms = 0.0;           // capture -> received by the viewer; NaN when unknown
+  bool warming_up = false;           // the frame's Metadata says the model is not ready yet
 };
 
 // Per-frame flags derived from the states (warming up, coasted).

@@ -20,7 +20,7 @@ if (!markerfilld || !fs.existsSync(markerfilld)) skip(`markerfilld not built ('$
 if (!fs.existsSync(chromiumPath)) skip(`no Chromium at ${chromiumPath} (apt-get install chromium)`);
 let puppeteer;
 try {
-  puppeteer = createRequire(path.join(webDir, 'package.json'))('puppeteer-core');
+  puppeteer = createRequire(path.resolve(webDir, 'package.json'))('puppeteer-core');
 } catch (e) {
   skip(`puppeteer-core not installed in ${webDir} (npm ci there): ${e.message}`);
 }
@@ -85,7 +85,10 @@ async function startDaemon(name, inputEp, outputEp) {
 let daemon = await startDaemon('daemon', 'tcp://127.0.0.1:*', 'tcp://127.0.0.1:*');
 console.log(`daemon input=${daemon.input} output=${daemon.output}`);
 
-const view = start('view', markerfill, ['view', '--from', daemon.output, '--http', '127.0.0.1:0']);
+// The live topic: its warm-up frames (model not ready) are published as they arrive, so the
+// page must flag them; smoothed warm-up frames only go out once the model exists.
+const view = start('view', markerfill, ['view', '--from', daemon.output, '--http', '127.0.0.1:0',
+                                        '--topic', 'live']);
 const url = (await waitFor('the viewer URL', () => {
   if (view.exitCode !== null) fail(`markerfill view exited ${view.exitCode}`);
   return readLog('view').match(/serving (http:\/\/\S+)/);
@@ -136,7 +139,7 @@ const drawn = await page.evaluate(() => window.markerfillDebug.markers());
 for (const label of ['Derrick:RELB', 'Derrick:RFIN', 'Derrick:LKNE']) {
   const m = drawn.find((d) => d.label === label);
   if (!m) await fail(`marker ${label} is not on the page`);
-  if (m.state !== 4) await fail(`${label} has state ${m.state}, expected 4 (filled_smoothed)`);
+  if (m.state !== 3) await fail(`${label} has state ${m.state}, expected 3 (filled_live)`);
   if (!m.visible) await fail(`${label} is filled but not drawn`);
   if (m.color !== first.filled_color) await fail(`${label} is drawn ${m.color}, not the filled colour ${first.filled_color}`);
   if (!(m.sd_mm > 0) || !(m.halo_radius_mm > 11)) await fail(`${label} has no 1σ halo (sd ${m.sd_mm}, halo ${m.halo_radius_mm})`);

@@ -136,13 +136,14 @@ TEST_F(ViewServerTest, ASlowBrowserSeesTheNewestFrameAndDropsTheRest) {
   const int published = 200;
   for (int i = 0; i < published; ++i) {
     std::string frame(1 << 20, static_cast<char>('a' + i % 26));
-    frame.replace(0, 8, std::to_string(100000 + i).substr(0, 8));
+    frame.replace(0, 6, std::to_string(100000 + i));  // 6 digits
     server_->publish_frame(std::move(frame));
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   ASSERT_TRUE(eventually([&] {
     const ViewServer::Stats s = server_->stats();
-    return s.frames_sent + s.frames_dropped >= published - 1;
+    // The rest: one write in flight (blocked) and one frame in the slot.
+    return s.frames_sent + s.frames_dropped >= published - 2;
   })) << server_->stats().frames_sent << " sent, " << server_->stats().frames_dropped << " dropped";
   EXPECT_GT(server_->stats().frames_dropped, published / 2);
   // Reading now delivers what was in flight, then the newest frame, nothing older after it.
@@ -150,7 +151,7 @@ TEST_F(ViewServerTest, ASlowBrowserSeesTheNewestFrameAndDropsTheRest) {
   bool binary = false;
   const long to_read = published - server_->stats().frames_dropped;
   for (long i = 0; i < to_read; ++i) last = read(ws, binary);
-  EXPECT_EQ(last.substr(0, 6), std::to_string(100000 + published - 1).substr(0, 6));
+  EXPECT_EQ(last.substr(0, 6), std::to_string(100000 + published - 1));
   EXPECT_EQ(last.size(), std::size_t{1} << 20);
 }
 

@@ -91,6 +91,9 @@ TEST(ViewWire, WarmingUpAndCoastedFlags) {
   std::string out;
   encode_view_frame(frame_of({S::filled_smoothed, S::unfillable}, true), {}, {}, out);
   EXPECT_EQ(at<std::uint8_t>(out, 1), view_flag_has_sd | view_flag_coasted);
+  // Complete frames during warm-up: only the Metadata (model not ready) tells.
+  encode_view_frame(frame_of({S::observed, S::observed}, false), {.warming_up = true}, {}, out);
+  EXPECT_EQ(at<std::uint8_t>(out, 1), view_flag_warming_up);
 }
 
 TEST(ViewWire, PredictorsOfTheWrongSizeAreLeftOut) {
