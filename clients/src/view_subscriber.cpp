@@ -27,7 +27,6 @@ using Clock = std::chrono::steady_clock;
 
 // Receive slice: bounds how late the newest frame is handed over when the stream pauses.
 constexpr int view_receive_slice_ms = 5;
-constexpr int view_receive_hwm = 2000;
 // Without --stream, another stream is followed once the current one sent nothing this long.
 constexpr auto stream_switch_after = std::chrono::seconds(1);
 constexpr auto viewer_status_period = std::chrono::milliseconds(500);
@@ -70,11 +69,6 @@ int ViewSubscriber::run() {
                  e.what());
     return 2;
   }
-  // The daemon's per-subscriber queue is its send HWM plus our receive HWM; a deep receive
-  // queue (bounded: 2000 messages, about 4 s of a 240 Hz stream) absorbs the burst of smoothed
-  // warm-up frames the daemon publishes when its first model is ready, so a busy viewer does
-  // not make the daemon count drops.
-  socket.set(zmq::sockopt::rcvhwm, view_receive_hwm);
   if (options_.stream.empty()) {
     socket.set(zmq::sockopt::subscribe, "");
   } else {

@@ -18,7 +18,7 @@ const COLOURS = {
   rejected: colour('--rejected'), subspace: colour('--subspace'), relational: colour('--relational'),
   spline: colour('--spline'), local: colour('--local'),
 };
-const MARKER_RADIUS_MM = 11;
+const MARKER_RADIUS_MM = 16;  // drawn size, a little larger than real markers to be seen
 const MAX_TAGS = 16;
 
 const $ = (id) => document.getElementById(id);
@@ -54,14 +54,14 @@ sun.position.set(2000, -3000, 5000);
 scene.add(sun);
 
 let floor = null;
-function buildFloor(upAxis, height) {
+function buildFloor(upAxis, height, centre = new THREE.Vector3()) {
   if (floor) scene.remove(floor);
   floor = new THREE.Group();
-  const grid = new THREE.GridHelper(12000, 24, 0x3a4658, 0x222a36);
+  const grid = new THREE.GridHelper(8000, 16, 0x3a4658, 0x2a3442);
   grid.material.transparent = true;
   grid.material.opacity = 0.8;
   floor.add(grid);
-  const disc = new THREE.Mesh(new THREE.CircleGeometry(6000, 64),
+  const disc = new THREE.Mesh(new THREE.CircleGeometry(4000, 64),
                               new THREE.MeshBasicMaterial({ color: 0x121822, depthWrite: false }));
   disc.rotation.x = -Math.PI / 2;
   disc.position.y = -1;
@@ -69,6 +69,8 @@ function buildFloor(upAxis, height) {
   // GridHelper lies in the XZ plane (Y up); turn it for Z-up or X-up data.
   if (upAxis === 2) floor.rotation.x = Math.PI / 2;
   if (upAxis === 0) floor.rotation.z = -Math.PI / 2;
+  // Under the subject, on whole metres so the grid does not slide with every refit of the view.
+  for (let a = 0; a < 3; a++) floor.position.setComponent(a, Math.round(centre.getComponent(a) / 1000) * 1000);
   floor.position.setComponent(upAxis, height);
   scene.add(floor);
 }
@@ -76,7 +78,7 @@ buildFloor(2, 0);
 
 const markerGeometry = new THREE.SphereGeometry(1, 20, 14);
 const markerMaterial = new THREE.MeshStandardMaterial({ roughness: 0.35, metalness: 0.05 });
-const haloMaterial = new THREE.MeshBasicMaterial({ transparent: true, opacity: 0.22, depthWrite: false });
+const haloMaterial = new THREE.MeshBasicMaterial({ transparent: true, opacity: 0.28, depthWrite: false, blending: THREE.AdditiveBlending });
 let markers = null;  // THREE.InstancedMesh
 let halos = null;
 let capacity = 0;
@@ -153,13 +155,13 @@ function fitCamera(pos, n) {
                                    (box.lo[2] + box.hi[2]) / 2);
   const size = Math.max(...[0, 1, 2].map((a) => box.hi[a] - box.lo[a]), 500);
   const floorHeight = box.lo[upAxis] > -300 && box.lo[upAxis] < 400 ? 0 : box.lo[upAxis];
-  buildFloor(upAxis, floorHeight);
+  buildFloor(upAxis, floorHeight, centre);
   // A three-quarter view from the front-right, slightly above.
   const h1 = (upAxis + 1) % 3, h2 = (upAxis + 2) % 3;
   const offset = new THREE.Vector3();
-  offset.setComponent(h1, 1.55 * size);
-  offset.setComponent(h2, -1.75 * size);
-  offset.setComponent(upAxis, 0.55 * size);
+  offset.setComponent(h1, 1.05 * size);
+  offset.setComponent(h2, -1.3 * size);
+  offset.setComponent(upAxis, 0.45 * size);
   controls.target.copy(centre);
   followTarget.copy(centre);
   camera.position.copy(centre).add(offset);
@@ -196,7 +198,7 @@ function show(frame) {
     else if (s === STATE.coasted) { coasted++; filled++; }
     else if (isFilled(s)) filled++;
     const c = markerColour(s, predictors ? predictors[i] : 0);
-    const r = s === STATE.observed ? MARKER_RADIUS_MM : MARKER_RADIUS_MM * 1.15;
+    const r = s === STATE.observed ? MARKER_RADIUS_MM : MARKER_RADIUS_MM * 1.3;
     tmpMatrix.makeScale(r, r, r).setPosition(x, y, z);
     markers.setMatrixAt(i, tmpMatrix);
     markers.setColorAt(i, c);
@@ -230,7 +232,7 @@ function show(frame) {
   $('badge-warmup').hidden = !(flags & FLAG.warming_up);
   $('badge-coasted').hidden = !(flags & FLAG.coasted);
   $('legend-predictors').hidden = !predictors;
-  $('st-markers').textContent = `${observed} obs · ${filled} filled · ${missing + unfillable} none`;
+  $('st-markers').textContent = `${observed} observed · ${filled} filled` + (missing + unfillable ? ` · ${missing + unfillable} none` : '');
   updateTags();
 }
 
@@ -304,7 +306,7 @@ function describe(i) {
   const p = f.predictors ? f.predictors[i] : 0;
   return {
     label: labels[i] || `M${i + 1}`, state, state_name: STATE_NAME[state] || String(state),
-    visible, color: '#' + c.getHexString(), halo_radius_mm: h.elements[0],
+    visible, color: '#' + c.getHexString(), radius_mm: m.elements[0], halo_radius_mm: h.elements[0],
     sd_mm: f.sd ? f.sd[i] : NaN, predictors: PREDICTOR.filter(([bit]) => p & bit).map(([, n]) => n),
     position_mm: [f.positions[3 * i], f.positions[3 * i + 1], f.positions[3 * i + 2]],
   };
@@ -412,8 +414,8 @@ function refreshStatus() {
     $('st-losses').textContent = `${total} dropped · ${lost} lost`;
   }
   if (viewerStatus) {
-    $('st-viewer').textContent = `${viewerStatus.frames_dropped_slow_browser} browser · ` +
-      `${viewerStatus.frames_received - viewerStatus.frames_displayed} decimated`;
+    $('st-viewer').textContent = `${viewerStatus.frames_received - viewerStatus.frames_displayed} decimated · ` +
+      `${viewerStatus.frames_dropped_slow_browser} slow`;
   }
 }
 setInterval(refreshStatus, 250);

@@ -2,7 +2,8 @@
 // Chromium (puppeteer-core from clients/web/node_modules) on the page, `markerfill replay` of a
 // complete recording with occluded markers. Checks that markers render, that an occluded marker
 // is drawn as filled (colour, halo, label), that the screenshot is not blank, and that the page
-// keeps going when the daemon is killed and restarted on the same port.
+// keeps going when the daemon is killed and restarted on the same port; then `markerfill view
+// FILE` on a CSV written by `markerfill fill`.
 //
 // Usage: node view_browser_test.mjs MARKERFILL MARKERFILLD INPUT WEB_DIR WORK_DIR [SCREENSHOT]
 // Exit 77 (ctest SKIP_RETURN_CODE) when the daemon, Chromium or puppeteer-core is missing.
@@ -46,7 +47,7 @@ async function cleanup() {
 }
 async function fail(message) {
   console.log(`FAIL: ${message}`);
-  for (const name of ['daemon', 'daemon2', 'view', 'replay', 'replay2']) {
+  for (const name of ['daemon', 'daemon2', 'view', 'replay', 'replay2', 'fill', 'fileview']) {
     const text = readLog(name);
     if (text) console.log(`--- ${name} log\n${text.split('\n').slice(-15).join('\n')}`);
   }
@@ -142,7 +143,9 @@ for (const label of ['Derrick:RELB', 'Derrick:RFIN', 'Derrick:LKNE']) {
   if (m.state !== 3) await fail(`${label} has state ${m.state}, expected 3 (filled_live)`);
   if (!m.visible) await fail(`${label} is filled but not drawn`);
   if (m.color !== first.filled_color) await fail(`${label} is drawn ${m.color}, not the filled colour ${first.filled_color}`);
-  if (!(m.sd_mm > 0) || !(m.halo_radius_mm > 11)) await fail(`${label} has no 1σ halo (sd ${m.sd_mm}, halo ${m.halo_radius_mm})`);
+  if (!(m.sd_mm > 0) || !(Math.abs(m.halo_radius_mm - (m.radius_mm + m.sd_mm)) < 1e-3 * m.halo_radius_mm)) {
+    await fail(`${label}: the halo (${m.halo_radius_mm} mm) is not 1σ (${m.sd_mm} mm) beyond the marker (${m.radius_mm} mm)`);
+  }
 }
 const observed = drawn.find((d) => d.label === 'Derrick:C7');
 if (!observed || observed.color !== first.observed_color) await fail('an observed marker is not drawn in the observed colour');
@@ -211,6 +214,39 @@ const after = await stats();
 console.log('after restart:', JSON.stringify(after));
 if (!after.connected || after.ws_opens !== 1) await fail(`the page lost its connection (ws_opens ${after.ws_opens})`);
 if (after.session_id === first.session_id) await fail('no new session id after the restart');
+if (pageErrors.length) await fail(`page errors: ${pageErrors.join(' | ')}`);
+
+// `markerfill view FILE` on a CSV written by `markerfill fill` (states and sd columns, metres):
+// the page opens on a filled frame and the slider moves through the trial.
+const gappy = path.join(path.dirname(input), 'ktk_derrick_tennis-serve-nan.c3d');
+const filledCsv = path.join(workDir, 'filled.csv');
+const fill = start('fill', markerfill, ['fill', gappy, filledCsv, '-q']);
+if ((await exited(fill)) !== 0) await fail('markerfill fill failed');
+const fileView = start('fileview', markerfill, ['view', filledCsv, '--units', 'm', '--http', '127.0.0.1:0']);
+const fileUrl = (await waitFor('the file viewer URL', () => {
+  if (fileView.exitCode !== null) fail(`markerfill view FILE exited ${fileView.exitCode}`);
+  return readLog('fileview').match(/serving (http:\/\/\S+)/);
+}, 10000))[1];
+await page.goto(fileUrl, { waitUntil: 'load' });
+const opened = await waitFor('the trial on the page', async () => {
+  const s = await stats();
+  return s.mode === 'file' && s.trial_frames > 0 ? s : null;
+}, 10000);
+if (opened.markers !== 39 || opened.filled < 1) await fail(`file view: ${opened.markers} markers, ${opened.filled} filled`);
+const filledMarker = (await page.evaluate(() => window.markerfillDebug.markers())).find((d) => d.state === 4);
+if (!filledMarker || filledMarker.color !== opened.filled_color || !(filledMarker.sd_mm > 0)) {
+  await fail(`file view: no filled marker drawn as filled with a 1σ (${JSON.stringify(filledMarker)})`);
+}
+// Positions in mm although the file is in metres: a person is more than 1000 mm tall.
+const heights = (await page.evaluate(() => window.markerfillDebug.markers())).map((d) => d.position_mm[2]).filter(Number.isFinite);
+if (Math.max(...heights) - Math.min(...heights) < 1000) await fail('file view: positions are not in mm');
+await page.evaluate(() => {
+  const slider = document.getElementById('slider');
+  slider.value = '0';
+  slider.dispatchEvent(new Event('input'));
+});
+const readout = await page.evaluate(() => document.getElementById('time-readout').textContent);
+if (readout !== '1 / 1092') await fail(`file view: the slider shows '${readout}'`);
 if (pageErrors.length) await fail(`page errors: ${pageErrors.join(' | ')}`);
 console.log('PASS');
 await cleanup();
