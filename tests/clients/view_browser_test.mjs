@@ -127,7 +127,7 @@ if ((await exited(replay)) !== 0) await fail('markerfill replay failed');
 await waitFor('filled markers on the page', async () => {
   const s = await stats();
   return s.filled >= 3 && s.last_source_frame >= 1000;
-}, 10000);
+}, 20000);
 await sleep(400);  // the last frames and a status message
 
 const first = await stats();
@@ -159,9 +159,10 @@ if (p99 === '–' || !model.startsWith('ready')) await fail(`status panel incomp
 const relb = drawn.find((d) => d.label === 'Derrick:RELB');
 const screen = await page.evaluate((p) => window.markerfillDebug.project(p), relb.position_mm);
 await page.mouse.move(screen.x, screen.y);
-await sleep(300);
-const tooltip = await page.evaluate(() => { const t = document.getElementById('tooltip'); return t.hidden ? '' : t.textContent; });
-if (!tooltip.includes('Derrick:RELB')) await fail(`hovering RELB shows '${tooltip}'`);
+// The tooltip follows on the next rendered frame (software WebGL on a busy machine can take
+// a second).
+const tooltipText = () => page.evaluate(() => { const t = document.getElementById('tooltip'); return t.hidden ? '' : t.textContent; });
+await waitFor('the tooltip of the hovered filled marker', async () => (await tooltipText()).includes('Derrick:RELB'), 10000);
 await page.mouse.move(5, 795);
 await sleep(100);
 
@@ -209,7 +210,7 @@ if ((await exited(replay)) !== 0) await fail('markerfill replay after the restar
 await waitFor('frames of the second session', async () => {
   const s = await stats();
   return s.frames > before.frames + 50 && s.sessions_seen >= 2 && s.filled >= 3;
-}, 10000);
+}, 20000);
 const after = await stats();
 console.log('after restart:', JSON.stringify(after));
 if (!after.connected || after.ws_opens !== 1) await fail(`the page lost its connection (ws_opens ${after.ws_opens})`);

@@ -1,18 +1,22 @@
-// Measurement harness (not a ctest): the daemon's live-path latency p99 with and without a
-// `markerfill view` (and a headless Chromium on its page) attached, on the same replay.
-// Alternates the two conditions PAIRS times with a fresh daemon each run (default settings) and
-// prints each run's p50 / p99 from the daemon's final status line, then the medians.
+// Measurement harness (not a ctest): the daemon's live-path latency with and without a viewer
+// attached, on the same replay. Conditions: `none` (no subscriber), `view` (`markerfill view`
+// subscribed, no browser), `browser` (`markerfill view` and a headless Chromium, software
+// WebGL, on its page). Runs every condition ROUNDS times in rotating order, a fresh daemon with
+// default settings each run, and prints each run's p50 / p99 from the daemon's final status
+// line, then the medians per condition.
 //
-// Usage: node view_latency.mjs MARKERFILL MARKERFILLD INPUT WEB_DIR [RATE_HZ=240] [PAIRS=3]
+// Usage: node view_latency.mjs MARKERFILL MARKERFILLD INPUT WEB_DIR [RATE_HZ=240] [ROUNDS=3]
+//        [CONDITIONS=none,view,browser]
 import { spawn } from 'node:child_process';
 import { createRequire } from 'node:module';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 
-const [markerfill, markerfilld, input, webDir, rateArg, pairsArg] = process.argv.slice(2);
+const [markerfill, markerfilld, input, webDir, rateArg, roundsArg, conditionsArg] = process.argv.slice(2);
 const rate = rateArg || '240';
-const pairs = Number(pairsArg || 3);
+const rounds = Number(roundsArg || 3);
+const conditions = (conditionsArg || 'none,view,browser').split(',');
 const puppeteer = createRequire(path.resolve(webDir, 'package.json'))('puppeteer-core');
 const work = fs.mkdtempSync(path.join(os.tmpdir(), 'markerfill-view-latency-'));
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
@@ -33,19 +37,21 @@ async function until(predicate, ms = 10000) {
   throw new Error('timed out');
 }
 
-async function run(withViewer, index) {
+async function run(condition, index) {
+  const withViewer = condition !== 'none';
   const daemon = start(`daemon${index}`, markerfilld, ['--input', 'tcp://127.0.0.1:*', '--output', 'tcp://127.0.0.1:*']);
   const [, inEp, outEp] = await until(() => daemon.read().match(/listening input=(\S+) output=(\S+)/));
   let view = null, browser = null, shown = 0;
   if (withViewer) {
     view = start(`view${index}`, markerfill, ['view', '--from', outEp, '--http', '127.0.0.1:0']);
-    const url = (await until(() => view.read().match(/serving (http:\/\/\S+)/)))[1];
+    await until(() => view.read().match(/serving (http:\/\/\S+)/));
+  }
+  if (condition === 'browser') {
     browser = await puppeteer.launch({ executablePath: '/usr/bin/chromium', headless: true,
       args: ['--no-sandbox', '--disable-dev-shm-usage', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'] });
     const page = await browser.newPage();
     await page.setViewport({ width: 1280, height: 800 });
-    await page.goto(url);
-    await until(() => true);
+    await page.goto(view.read().match(/serving (http:\/\/\S+)/)[1]);
     browser.page = page;
   }
   await sleep(500);
@@ -64,18 +70,19 @@ async function run(withViewer, index) {
   return { frames_in: Number(m[1]), p50_ns: Number(m[2]), p99_ns: Number(m[3]), frames_shown: shown };
 }
 
-const results = { without: [], with: [] };
-for (let i = 0; i < pairs; i++) {
-  for (const withViewer of (i % 2 ? [true, false] : [false, true])) {
-    const r = await run(withViewer, `${i}${withViewer ? 'v' : ''}`);
-    results[withViewer ? 'with' : 'without'].push(r);
-    console.log(`${withViewer ? 'with viewer   ' : 'without viewer'} ${JSON.stringify(r)}`);
+const results = Object.fromEntries(conditions.map((c) => [c, []]));
+for (let i = 0; i < rounds; i++) {
+  for (let k = 0; k < conditions.length; k++) {
+    const condition = conditions[(i + k) % conditions.length];
+    const r = await run(condition, `${i}${condition}`);
+    results[condition].push(r);
+    console.log(`${condition.padEnd(8)} ${JSON.stringify(r)}`);
   }
 }
 const median = (xs) => { const s = [...xs].sort((a, b) => a - b); const k = s.length >> 1; return s.length % 2 ? s[k] : (s[k - 1] + s[k]) / 2; };
-for (const key of ['without', 'with']) {
-  const rs = results[key];
-  console.log(`${key} viewer: median p50 ${(median(rs.map((r) => r.p50_ns)) / 1e3).toFixed(1)} µs, ` +
+for (const condition of conditions) {
+  const rs = results[condition];
+  console.log(`${condition.padEnd(8)} median p50 ${(median(rs.map((r) => r.p50_ns)) / 1e3).toFixed(1)} µs, ` +
               `median p99 ${(median(rs.map((r) => r.p99_ns)) / 1e3).toFixed(1)} µs over ${rs.length} runs`);
 }
 fs.rmSync(work, { recursive: true, force: true });
