@@ -39,7 +39,7 @@ CLI::App* add_view_command(CLI::App& app, ViewArgs& args) {
   view->add_option("--units", args.units, "Length unit of files that state none (CSV)");
   view->add_option("--max-rate", args.max_rate_hz, "Frames per second sent to the browser")
       ->capture_default_str()
-      ->check(CLI::Range(1.0, 240.0));
+      ->check(CLI::Range(1.0, 60.0));
   return view;
 }
 
@@ -100,6 +100,10 @@ int run_view_command(const ViewArgs& args) {
     if (!scale) {
       std::fprintf(stderr, "%s: %s\n", me, scale.error().message.c_str());
       return 1;
+    }
+    if (scale->assumed) {
+      std::fprintf(stderr, "%s: %s states no length unit; assuming %s (use --units)\n", me,
+                   args.input.c_str(), scale->units.c_str());
     }
     hello["mode"] = "file";
     hello["file"] = std::filesystem::path(args.input).filename().string();

@@ -14,7 +14,7 @@ struct ViewArgs {
   std::string http = "127.0.0.1:8080"; // address:port of the page (port 0 = ephemeral)
   std::string web_root;                // default: the source tree's clients/web
   std::string units;                   // length unit of files that state none (CSV); default mm
-  double max_rate_hz = 60.0;           // frames per second sent to the browser
+  double max_rate_hz = 60.0;           // frames per second sent to the browser, 1..60
 };
 
 CLI::App* add_view_command(CLI::App& app, ViewArgs& args);

@@ -29,7 +29,7 @@ const stats = {
   trial_frames: 0, stream: null, session_id: null, last_sequence: null, last_source_frame: null,
   markers: 0, drawn: 0, observed: 0, filled: 0, coasted: 0, rejected: 0, missing: 0,
   unfillable: 0, halos: 0, warming_up_frames: 0, coasted_frames: 0, frames_with_filled: 0,
-  sessions_seen: 0, renders: 0, filled_color: '#' + COLOURS.filled.getHexString(),
+  sessions_seen: 0, renders: 0, trail_segments: 0, filled_color: '#' + COLOURS.filled.getHexString(),
   observed_color: '#' + COLOURS.observed.getHexString(),
 };
 window.markerfillStats = stats;
@@ -96,6 +96,55 @@ function ensureCapacity(n) {
     scene.add(mesh);
   }
   halos.renderOrder = 1;
+}
+
+// Trails: where each currently filled marker was over the last TRAIL_S seconds, as long as it
+// was filled (its estimated path through the gap), from the frames shown.
+const TRAIL_S = 0.4;
+const TRAIL_FRAMES = 48;  // history entries kept at most
+const trailHistory = [];  // { positions, states } of the frames shown, oldest first
+let trails = null;
+let trailCapacity = 0;
+const backgroundColour = new THREE.Color(css.getPropertyValue('--bg').trim());
+
+function updateTrails() {
+  if (!current) return;
+  const n = current.n;
+  const need = n * TRAIL_FRAMES * 2;
+  if (!trails || trailCapacity < need) {
+    if (trails) { scene.remove(trails); trails.geometry.dispose(); }
+    trailCapacity = need;
+    const g = new THREE.BufferGeometry();
+    g.setAttribute('position', new THREE.BufferAttribute(new Float32Array(3 * need), 3).setUsage(THREE.DynamicDrawUsage));
+    g.setAttribute('color', new THREE.BufferAttribute(new Float32Array(3 * need), 3).setUsage(THREE.DynamicDrawUsage));
+    trails = new THREE.LineSegments(g, new THREE.LineBasicMaterial({ vertexColors: true }));
+    trails.frustumCulled = false;
+    scene.add(trails);
+  }
+  const pos = trails.geometry.attributes.position.array;
+  const col = trails.geometry.attributes.color.array;
+  const c = new THREE.Color();
+  let v = 0;
+  const h = trailHistory.length;
+  for (let i = 0; i < n; i++) {
+    if (!current.states || !isFilled(current.states[i])) continue;
+    const base = markerColour(current.states[i], current.predictors ? current.predictors[i] : 0);
+    for (let k = h - 1; k > 0; k--) {
+      const a = trailHistory[k], b = trailHistory[k - 1];
+      if (!b.states || !isFilled(b.states[i]) || a.positions.length !== 3 * n || b.positions.length !== 3 * n) break;
+      if (!Number.isFinite(a.positions[3 * i]) || !Number.isFinite(b.positions[3 * i])) break;
+      for (const [frame, age] of [[a, h - 1 - k], [b, h - k]]) {
+        c.copy(base).lerp(backgroundColour, Math.min(age / h, 1) * 0.85);
+        pos.set(frame.positions.subarray(3 * i, 3 * i + 3), 3 * v);
+        col[3 * v] = c.r; col[3 * v + 1] = c.g; col[3 * v + 2] = c.b;
+        v++;
+      }
+    }
+  }
+  trails.geometry.setDrawRange(0, v);
+  trails.geometry.attributes.position.needsUpdate = true;
+  trails.geometry.attributes.color.needsUpdate = true;
+  stats.trail_segments = v / 2;
 }
 
 function resize() {
@@ -232,6 +281,16 @@ function show(frame) {
   $('badge-warmup').hidden = !(flags & FLAG.warming_up);
   $('badge-coasted').hidden = !(flags & FLAG.coasted);
   $('legend-predictors').hidden = !predictors;
+  if (!frame.fromTrial) {
+    const rate = (stats.stream && metas.get(stats.stream) && metas.get(stats.stream).rate_hz) || 100;
+    trailHistory.push({ positions: Float32Array.from(positions), states: states ? Uint8Array.from(states) : null,
+                        source_frame: frame.source_frame });
+    while (trailHistory.length > TRAIL_FRAMES ||
+           (trailHistory.length && !(frame.source_frame - trailHistory[0].source_frame <= TRAIL_S * rate))) {
+      trailHistory.shift();
+    }
+  }
+  updateTrails();
   $('st-markers').textContent = `${observed} observed · ${filled} filled` + (missing + unfillable ? ` · ${missing + unfillable} none` : '');
   updateTags();
 }
@@ -265,7 +324,7 @@ function updateTags() {
 const raycaster = new THREE.Raycaster();
 const pointer = new THREE.Vector2();
 let pointerEvent = null;
-canvas.addEventListener('pointermove', (e) => { pointerEvent = e; });
+canvas.addEventListener('pointermove', (e) => { pointerEvent = e; updateHover(); });
 canvas.addEventListener('pointerleave', () => { pointerEvent = null; $('tooltip').hidden = true; });
 
 function updateHover() {
@@ -398,8 +457,9 @@ function refreshStatus() {
   const d = st ? st.details : null;
   const rate = (d && d.rate_hz) || (meta && meta.rate_hz);
   $('st-rate').textContent = rate ? `${Number(rate).toFixed(0)} Hz` : '–';
-  const span = displayTimes.length > 1 ? (displayTimes[displayTimes.length - 1] - displayTimes[0]) / 1000 : 0;
-  $('st-display').textContent = span > 0 ? `${((displayTimes.length - 1) / span).toFixed(0)} fps` : '–';
+  const now = performance.now();
+  while (displayTimes.length && displayTimes[0] < now - 2000) displayTimes.shift();
+  $('st-display').textContent = `${(displayTimes.length / 2).toFixed(0)} fps`;
   const lat = d && d.latency && d.latency.live;
   $('st-p99').textContent = lat ? fmtNs(lat.p99_ns) : '–';
   const model = d ? d.model : (meta ? meta.model : null);
@@ -476,7 +536,16 @@ function showTrialFrame(t) {
     states: states ? states.subarray(n * t, n * (t + 1)) : null,
     sd: sd ? sd.subarray(n * t, n * (t + 1)) : null,
     predictors: null,
+    fromTrial: true,
   };
+  // The trail: the trial's frames before t, at about the live display rate.
+  trailHistory.length = 0;
+  const span = Math.round(TRAIL_S * (trial.rate || 100));
+  const step = Math.max(1, Math.ceil(span / TRAIL_FRAMES));
+  for (let k = t; k >= 0 && k >= t - span; k -= step) {
+    trailHistory.unshift({ positions: positions.subarray(3 * n * k, 3 * n * (k + 1)),
+                           states: states ? states.subarray(n * k, n * (k + 1)) : null });
+  }
   if (f.states) {
     let anyObserved = false, anyCoasted = false;
     for (let i = 0; i < n; i++) { anyObserved ||= f.states[i] === STATE.observed; anyCoasted ||= f.states[i] === STATE.coasted; }

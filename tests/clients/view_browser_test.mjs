@@ -135,6 +135,7 @@ console.log('after replay 1:', JSON.stringify(first));
 if (first.markers !== 39) await fail(`expected 39 markers, the page has ${first.markers}`);
 if (first.drawn < 36) await fail(`only ${first.drawn} markers drawn`);
 if (first.warming_up_frames < 1) await fail('no frame was flagged as warming up');
+if (!(first.trail_segments > 0)) await fail('the filled markers have no trail');
 
 const drawn = await page.evaluate(() => window.markerfillDebug.markers());
 for (const label of ['Derrick:RELB', 'Derrick:RFIN', 'Derrick:LKNE']) {
