@@ -451,6 +451,10 @@ function fmtNs(ns) {
 }
 
 function refreshStatus() {
+  if (stats.mode === 'file') {
+    $('st-rate').textContent = trial && trial.rate > 0 ? `${trial.rate} Hz` : 'unknown';
+    return;
+  }
   const stream = stats.stream;
   const meta = stream ? metas.get(stream) : null;
   const st = stream ? statuses.get(stream) : null;
@@ -486,6 +490,7 @@ function onText(msg) {
       hello = msg;
       stats.mode = msg.mode;
       $('timeline').hidden = msg.mode !== 'file';
+      document.body.classList.toggle('file-mode', msg.mode === 'file');
       if (msg.mode === 'file') {
         $('source').textContent = msg.file;
         setLabels(msg.marker_names);
@@ -622,7 +627,7 @@ connect();
 function animate(now) {
   requestAnimationFrame(animate);
   tickPlayback(now);
-  if (current && hello && hello.mode === 'live') {
+  if (current) {
     // Follow the subject so a walking trial stays in view.
     const delta = followTarget.clone().sub(controls.target).multiplyScalar(0.05);
     controls.target.add(delta);
