@@ -1,0 +1,274 @@
+"""markerfill: fill gaps in optical motion-capture marker data, on numpy arrays.
+
+The same C++ code as the ``markerfill`` command line (``markerfill fill``, ``evaluate``) and the
+``markerfilld`` daemon, with numpy arrays in and out:
+
+    import markerfill
+    trial = markerfill.read("walk.c3d")          # positions: (frames, markers, 3) float64
+    result = markerfill.fill(trial)              # as `markerfill fill walk.c3d out.c3d`
+    result.positions, result.states, result.sd   # (T, N, 3), (T, N) uint8, (T, N)
+    markerfill.write("filled.c3d", trial.with_fill(result))
+
+Frame by frame (as ``markerfill fill --lag``): ``StreamingFiller``. Live streams of the daemon:
+``Subscriber`` and ``Producer`` (ZeroMQ, needs python3-zmq); the wire decoder is
+``markerfill.wire``.
+
+Errors raise ``markerfill.Error`` (a ValueError) with the command line's one-line message.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import os
+import warnings
+from typing import Iterable, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _core
+from ._core import Error, StreamFrame
+
+__all__ = [
+    "Error", "State", "Predictor", "Trial", "FillResult", "StreamFrame", "StreamingFiller",
+    "read", "write", "fill", "evaluate", "evaluation_methods", "Subscriber", "Producer",
+]
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+
+class State(enum.IntEnum):
+    """What the filler did with one marker sample (values of ``states`` arrays, as in files)."""
+
+    OBSERVED = 0    # measured; position passed through unchanged
+    FILLED = 1      # missing in the input, estimated by the model
+    COASTED = 2     # missing, and no marker was observed in the frame: model prediction
+    UNFILLABLE = 3  # the model has no information on this marker (position NaN)
+    MISSING = 4     # missing and not estimated (streaming: no model yet)
+
+
+class Predictor(enum.IntFlag):
+    """Bits of ``predictors`` arrays: which predictors contributed to a filled sample."""
+
+    NONE = 0
+    SUBSPACE = 1
+    RELATIONAL = 2
+    SPLINE = 4
+    LOCAL = 8
+
+
+@dataclasses.dataclass
+class Trial:
+    """A marker recording.
+
+    positions: (frames, markers, 3) float64 in ``units``; NaN = missing.
+    labels: one name per marker. rate: frames per second (0 = unknown).
+    units: length unit as the file names it ("mm", "m", ...; "" = unknown, mm assumed).
+    states / sd: (frames, markers) per-sample State and 1-sigma (in ``units``), or None.
+    The other fields carry file metadata so that ``write`` can store it back.
+    """
+
+    positions: np.ndarray
+    labels: List[str]
+    rate: float = 0.0
+    units: str = "mm"
+    states: Optional[np.ndarray] = None
+    sd: Optional[np.ndarray] = None
+    first_frame: int = 1
+    residuals: Optional[np.ndarray] = None
+    residual_step: float = 0.0
+    descriptions: List[str] = dataclasses.field(default_factory=list)
+    source_format: str = ""
+
+    @property
+    def frame_count(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def marker_count(self) -> int:
+        return int(self.positions.shape[1])
+
+    def marker(self, label: str) -> np.ndarray:
+        """(frames, 3) positions of the marker called ``label``."""
+        return self.positions[:, self.labels.index(label), :]
+
+    def with_fill(self, result: "FillResult") -> "Trial":
+        """A copy with the filled positions, states and sd of ``result`` (as `markerfill fill`
+        writes them)."""
+        return dataclasses.replace(self, positions=result.positions, states=result.states,
+                                   sd=result.sd)
+
+
+@dataclasses.dataclass
+class FillResult:
+    """What ``fill`` computed, in the unit of its input.
+
+    positions: (frames, markers, 3); NaN only where the state is UNFILLABLE (or MISSING).
+    states: (frames, markers) uint8, values of ``State``.
+    sd: (frames, markers) per-axis 1-sigma of filled samples, NaN elsewhere.
+    predictors: (frames, markers) uint8 ``Predictor`` bits, or None when not recorded.
+    report: rank, training_source, filled_samples, unfillable_samples, coasted_frames,
+    tolerance (as in the command line's summary line).
+    """
+
+    positions: np.ndarray
+    states: np.ndarray
+    sd: np.ndarray
+    predictors: Optional[np.ndarray]
+    report: dict
+
+
+def read(path: PathLike, units: Optional[str] = None) -> Trial:
+    """Reads a C3D, TRC or CSV file (format by extension) into a Trial.
+
+    Positions stay in the file's own unit (``trial.units``). ``units`` names the unit for files
+    that state none (CSV); it never converts. Raises markerfill.Error on a bad file.
+    """
+    fields = _core.read_trial(os.fspath(path), units or "")
+    return Trial(**fields)
+
+
+def write(path: PathLike, trial: Trial) -> None:
+    """Writes ``trial`` as C3D, TRC or CSV (by extension), states and sd included where the
+    format holds them. Raises markerfill.Error when the fields do not fit together or the file
+    cannot be written."""
+    _core.write_trial(os.fspath(path), list(trial.labels), float(trial.rate), trial.units,
+                      int(trial.first_frame), trial.positions, trial.states, trial.sd,
+                      trial.residuals, float(trial.residual_step), list(trial.descriptions),
+                      trial.source_format)
+
+
+def _positions_rate_units(data, rate, units) -> Tuple[np.ndarray, float, str]:
+    if isinstance(data, Trial):
+        return (data.positions, float(data.rate if rate is None else rate),
+                data.units if units is None else units)
+    return np.asarray(data), float(rate or 0.0), "mm" if units is None else units
+
+
+def fill(data: Union[Trial, np.ndarray], rate: Optional[float] = None, *,
+         units: Optional[str] = None, method: Optional[str] = None, lag: Optional[int] = None,
+         warmup: Optional[int] = None, tol: Optional[float] = None, rank: Optional[int] = None,
+         sigma_r: float = 1e-3, training: str = "auto", process_noise: str = "std",
+         model_estimate: bool = False, no_refit: bool = False) -> FillResult:
+    """Fills the gaps of a trial exactly as ``markerfill fill`` does.
+
+    data: a Trial, or a (frames, markers, 3) array (NaN = missing) in ``units`` (default mm).
+    rate: frames per second (default: the trial's; 0 = unknown, 120 Hz assumed by streaming).
+    Keyword arguments are the command line's flags:
+      method   -- the fill method (None: the command line's default)
+      lag      -- None: offline (model from the whole trial, full RTS smoother); a number of
+                  frames: the streaming computation of markerfilld with this fixed lag
+      warmup   -- with lag: frames before the model is learned (default 2 s of frames)
+      tol      -- rank rule tolerance in (0, 1) (default 0.0025); excludes rank
+      rank     -- fixed subspace rank
+      sigma_r  -- measurement noise variance, mm^2
+      training -- "auto", "complete" or "all": frames the PCA learns from
+      process_noise -- "std" or "var"
+      model_estimate -- output the model estimate for observed samples too
+      no_refit -- with lag: keep the warm-up model
+    Returns a FillResult in the input's unit. The GIL is released while filling.
+    Raises markerfill.Error with the command line's message for bad arguments.
+    """
+    positions, rate_hz, unit = _positions_rate_units(data, rate, units)
+    if not unit:
+        warnings.warn("the trial states no length unit; assuming mm (pass units=)",
+                      stacklevel=2)
+    out = _core.fill(positions, rate_hz, unit, lag, warmup, tol, rank, float(sigma_r), training,
+                     process_noise, bool(model_estimate), bool(no_refit), method or "")
+    return FillResult(**out)
+
+
+class StreamingFiller:
+    """The streaming computation of markerfilld (and ``markerfill fill --lag``), frame by frame.
+
+    Learns the model from the first ``warmup`` frames, then filters every frame (live output,
+    no delay) and smooths with a fixed lag of ``lag`` frames (smoothed output). Every pushed
+    frame yields exactly one live frame and, eventually, one smoothed frame, in order; the
+    smoothed frames of a whole trial equal ``fill(trial, lag=lag).``
+
+        filler = markerfill.StreamingFiller(len(labels), rate=100, lag=30)
+        for frame in capture():                  # (markers, 3) arrays, NaN = missing
+            live, smoothed = filler.push(frame)  # live: StreamFrame; smoothed: list of them
+        rest = filler.flush()
+
+    Positions are in ``units`` (default mm). Other keyword arguments as for ``fill``.
+    """
+
+    def __init__(self, markers: int, rate: float = 0.0, *, lag: int, units: str = "mm",
+                 method: Optional[str] = None, warmup: Optional[int] = None,
+                 tol: Optional[float] = None, rank: Optional[int] = None, sigma_r: float = 1e-3,
+                 training: str = "auto", process_noise: str = "std",
+                 model_estimate: bool = False, no_refit: bool = False):
+        self._filler = _core.StreamingFiller(int(markers), float(rate), units, int(lag), warmup,
+                                             tol, rank, float(sigma_r), training, process_noise,
+                                             bool(model_estimate), bool(no_refit), method or "")
+        self.markers = int(markers)
+        self.units = units
+
+    def push(self, frame: np.ndarray) -> Tuple[StreamFrame, List[StreamFrame]]:
+        """Pushes one (markers, 3) frame; returns its live StreamFrame and the smoothed frames
+        that became final (a burst when the first model is fitted)."""
+        return self._filler.push(frame)
+
+    def flush(self) -> List[StreamFrame]:
+        """End of stream: the remaining smoothed frames."""
+        return self._filler.flush()
+
+    @property
+    def frames_pushed(self) -> int:
+        return self._filler.frames_pushed
+
+    @property
+    def rank(self) -> Optional[int]:
+        """Rank of the current model, None before the first model."""
+        return self._filler.rank
+
+    @property
+    def refits(self) -> int:
+        return self._filler.refits
+
+    @property
+    def lag(self) -> int:
+        return self._filler.lag
+
+    @property
+    def warmup(self) -> int:
+        return self._filler.warmup
+
+
+def evaluation_methods() -> List[str]:
+    """Every method name ``evaluate`` accepts."""
+    return list(_core.evaluation_method_names())
+
+
+def evaluate(trials: Union[PathLike, Trial, Iterable[Union[PathLike, Trial]]], *,
+             gaps: str = "12,60,120,240", markers: str = "1,3,6,all", repeats: int = 50,
+             seed: int = 1, methods: str = "all", gaps_per_trial: int = 0,
+             units: Optional[str] = None) -> List[dict]:
+    """``markerfill evaluate``: hides simulated gaps in complete stretches of the trials, fills
+    them with every method and compares with the truth.
+
+    trials: file paths and/or Trials. gaps, markers, repeats, seed, methods, gaps_per_trial:
+    as the command line's flags (e.g. gaps="0.5s,1s", methods="ours,spline").
+    Returns one dict per (gap, markers, method) with gap, markers, method, gaps,
+    mean_gap_frames, mean_gap_s, samples, unfilled, mean_mm, rmse_mm, p95_mm, max_mm (None
+    without samples), within_1sd, within_2sd (per-axis coverage of the reported 1-sigma, None
+    without sd) and sd_samples: the fields of `markerfill evaluate --json`, one record per
+    method and condition. Notes the command line prints
+    (skipped files or conditions) are issued as warnings.
+    """
+    if isinstance(trials, (str, os.PathLike, Trial)):
+        trials = [trials]
+    inputs = []
+    for item in trials:
+        trial = item if isinstance(item, Trial) else read(item, units)
+        name = os.path.basename(os.fspath(item)) if not isinstance(item, Trial) else "trial"
+        inputs.append((name, trial.positions, float(trial.rate), trial.units))
+    records, notes = _core.evaluate(inputs, gaps, markers, int(repeats), int(seed), methods,
+                                    int(gaps_per_trial))
+    for note in notes:
+        warnings.warn(note, stacklevel=2)
+    return records
+
+
+from .live import Producer, Subscriber  # noqa: E402  (needs the names above)

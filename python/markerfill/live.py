@@ -1,0 +1,195 @@
+"""Live streams over ZeroMQ (python3-zmq): Subscriber reads what markerfilld publishes,
+Producer pushes frames from your own capture code to its input.
+
+Decoding is markerfill.wire (the same module as clients/python/markerfill_client.py);
+encoding is the C++ protocol library's, as `markerfill replay` sends it.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Iterable, Iterator, Optional, Sequence, Union
+
+import numpy as np
+
+from . import _core, wire
+from .wire import DecodeError, EndOfStream, Frame, MarkerState, Metadata, Status  # noqa: F401
+
+
+class Subscriber:
+    """Frames of one stream as markerfilld publishes them.
+
+        with markerfill.Subscriber("tcp://127.0.0.1:5556", "walk", kinds=("smoothed",)) as sub:
+            for frame in sub:                  # markerfill.wire.Frame
+                frame.positions_mm             # (markers, 3) float64, NaN = no estimate
+                frame.states, frame.sd_mm      # (markers,) uint8 MarkerState, float32 or None
+                sub.labels                     # marker names of the latest Metadata
+
+    kinds: topic kinds to yield: "live", "smoothed", "meta", "status", "eos" (and
+    "daemon_status"). Metadata is always subscribed to (for ``labels``); End of stream too
+    when ``until_eos`` (iteration then stops at the stream's end). Only Frames are yielded
+    unless ``messages=True`` (then every message of the requested kinds is).
+    timeout_ms: stop after this long without a message (None = wait for ever).
+    Undecodable messages are skipped (strict=True raises markerfill.wire.DecodeError).
+    """
+
+    def __init__(self, endpoint: str, stream: str, kinds: Iterable[str] = ("live",), *,
+                 until_eos: bool = True, timeout_ms: Optional[int] = None,
+                 messages: bool = False, strict: bool = False, context=None):
+        import zmq
+
+        self.endpoint = endpoint
+        self.stream = stream
+        self.kinds = tuple(kinds)
+        for kind in self.kinds:
+            wire.topic(stream, kind)  # raises ValueError for a bad stream or kind
+        self.until_eos = until_eos
+        self.timeout_ms = timeout_ms
+        self.messages = messages
+        self.strict = strict
+        self.metadata: Optional[Metadata] = None
+        self.end: Optional[EndOfStream] = None
+        self._zmq = zmq
+        self._context = context if context is not None else zmq.Context.instance()
+        self._socket = self._context.socket(zmq.SUB)
+        self._socket.setsockopt(zmq.LINGER, 0)
+        subscribed = set(self.kinds) | {"meta"} | ({"eos"} if until_eos else set())
+        for kind in sorted(subscribed):
+            self._socket.setsockopt(zmq.SUBSCRIBE, wire.topic(stream, kind).encode("ascii"))
+        self._socket.connect(endpoint)
+
+    @property
+    def labels(self) -> Optional[list]:
+        """Marker names of the latest Metadata (None before one arrived)."""
+        return None if self.metadata is None else list(self.metadata.marker_names)
+
+    def receive(self, timeout_ms: Optional[int] = None):
+        """The next decoded message of this stream (any subscribed kind), or None on timeout."""
+        while True:
+            if timeout_ms is not None and not self._socket.poll(timeout_ms, self._zmq.POLLIN):
+                return None
+            parts = self._socket.recv_multipart()
+            try:
+                if len(parts) != 2:
+                    raise DecodeError("bad_length", f"{len(parts)} message parts, expected 2")
+                topic_text = parts[0].decode("ascii", "replace")
+                message = wire.decode(parts[1])
+                parsed = wire.parse_topic(topic_text)
+                if parsed is None or parsed != (message.stream, wire.publish_kind(message)):
+                    raise DecodeError("bad_name", f"topic {topic_text!r} disagrees with payload")
+            except DecodeError:
+                if self.strict:
+                    raise
+                continue
+            if isinstance(message, Metadata):
+                self.metadata = message
+            elif isinstance(message, EndOfStream):
+                self.end = message
+            return message
+
+    def __iter__(self) -> Iterator[Union[Frame, Metadata, EndOfStream, Status]]:
+        while True:
+            message = self.receive(self.timeout_ms)
+            if message is None:
+                return
+            kind = wire.publish_kind(message)
+            if kind in self.kinds and (self.messages or isinstance(message, Frame)):
+                yield message
+            if isinstance(message, EndOfStream) and self.until_eos:
+                return
+
+    def close(self) -> None:
+        self._socket.close(linger=0)
+
+    def __enter__(self) -> "Subscriber":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class Producer:
+    """Pushes frames of one stream to markerfilld's input (a PUSH socket to its PULL endpoint),
+    as `markerfill replay` does: Metadata first, then one Frame per ``send``, EndOfStream on
+    ``close``.
+
+        with markerfill.Producer("tcp://127.0.0.1:5555", "walk", labels, rate=100) as out:
+            for frame in capture():     # (markers, 3) positions in ``units``, NaN = missing
+                out.send(frame)
+
+    A marker with any non-finite coordinate is sent as missing. Positions are converted from
+    ``units`` to the wire's millimetres. ``send`` blocks while the daemon's queue is full and
+    raises TimeoutError after ``timeout_ms`` without progress.
+    """
+
+    def __init__(self, endpoint: str, stream: str, labels: Sequence[str], rate: float, *,
+                 units: str = "mm", source: str = "markerfill python", timeout_ms: int = 5000,
+                 metadata_period_s: float = 1.0, context=None):
+        import zmq
+
+        if not wire.is_valid_stream_name(stream):
+            raise ValueError(f"invalid stream name {stream!r}")
+        self.stream = stream
+        self.labels = list(labels)
+        self.rate = float(rate)
+        self._mm_per_unit = _core.millimetres_per_unit(units)
+        self._metadata_version = 1
+        self._metadata = _core.encode_metadata(stream, self._metadata_version, self.labels,
+                                               self.rate, source)
+        self._metadata_period_s = metadata_period_s
+        self._next_metadata = 0.0
+        self.frames_sent = 0
+        self._last_source_frame = 0
+        self._closed = False
+        self._zmq = zmq
+        self._context = context if context is not None else zmq.Context.instance()
+        self._socket = self._context.socket(zmq.PUSH)
+        self._socket.setsockopt(zmq.SNDHWM, 1000)
+        self._socket.setsockopt(zmq.IMMEDIATE, 1)
+        self._socket.setsockopt(zmq.SNDTIMEO, int(timeout_ms))
+        self._socket.setsockopt(zmq.LINGER, int(timeout_ms))
+        self._socket.connect(endpoint)
+
+    def _send(self, data: bytes, what: str) -> None:
+        try:
+            self._socket.send(data)
+        except self._zmq.Again:
+            raise TimeoutError(f"the daemon accepted no {what}") from None
+
+    def send(self, positions: np.ndarray, source_frame: Optional[int] = None,
+             capture_time_ns: Optional[int] = None) -> None:
+        """Sends one (markers, 3) frame. source_frame defaults to 1, 2, 3, ...; capture time to
+        now (ns since the Unix epoch)."""
+        positions = np.asarray(positions, dtype=np.float64)
+        if positions.shape != (len(self.labels), 3):
+            raise ValueError(f"frame must be a ({len(self.labels)}, 3) array, "
+                             f"got shape {positions.shape}")
+        now = time.monotonic()
+        if now >= self._next_metadata:  # first, and periodically for late joiners
+            self._send(self._metadata, "metadata")
+            self._next_metadata = now + self._metadata_period_s
+        source = self.frames_sent + 1 if source_frame is None else int(source_frame)
+        stamp = time.time_ns() if capture_time_ns is None else int(capture_time_ns)
+        data = _core.encode_frame(self.stream, self.frames_sent, source, stamp,
+                                  self._metadata_version, positions * self._mm_per_unit)
+        self._send(data, "frame")
+        self.frames_sent += 1
+        self._last_source_frame = source
+
+    def close(self) -> None:
+        """Sends EndOfStream (once) and closes the socket."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.frames_sent:
+                self._send(_core.encode_end_of_stream(self.stream, self.frames_sent,
+                                                      self._last_source_frame), "end-of-stream")
+        finally:
+            self._socket.close()
+
+    def __enter__(self) -> "Producer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

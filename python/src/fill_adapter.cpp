@@ -1,0 +1,68 @@
+#include "fill_adapter.hpp"
+
+#include <optional>
+
+#include "markerfill/formats/trial.hpp"
+#include "trial_units.hpp"
+
+namespace markerfill::python {
+
+double millimetres_per_unit_or_throw(const std::string& units, const std::string& source) {
+  formats::Trial trial;
+  trial.units = units;
+  formats::Result<clients::UnitScale> scale = clients::unit_scale(trial, source);
+  if (!scale) throw Error(scale.error().message);
+  return scale->mm_per_unit;
+}
+
+engine::ModelOptions checked_model_options(const clients::FillArgs& args) {
+  // The checks CLI11 makes on the flags before run_fill_command sees them.
+  if (args.lag_frames && *args.lag_frames < 0) throw Error("--lag must be >= 0");
+  if (args.warmup_frames && *args.warmup_frames <= 0) throw Error("--warmup must be > 0");
+  if (args.rank && *args.rank <= 0) throw Error("--rank must be > 0");
+  if (args.rank && args.tol) throw Error("--tol excludes --rank");
+  if (!(args.sigma_r > 0.0)) throw Error("--sigma-r must be > 0");
+  if (args.training != "auto" && args.training != "complete" && args.training != "all") {
+    throw Error("--training must be auto, complete or all, not '" + args.training + "'");
+  }
+  if (args.process_noise != "std" && args.process_noise != "var") {
+    throw Error("--process-noise must be std or var, not '" + args.process_noise + "'");
+  }
+  engine::ModelOptions model;
+  if (const std::optional<std::string> problem = clients::model_options_from(args, model)) {
+    throw Error(*problem);
+  }
+  return model;
+}
+
+FillOutput fill(const engine::FrameMatrix& positions, double rate_hz, const std::string& units,
+                const clients::FillArgs& args) {
+  const engine::ModelOptions model = checked_model_options(args);
+  const double mm_per_unit = millimetres_per_unit_or_throw(units, "positions");
+  // As run_fill_command: scale to mm, fill, scale back.
+  const engine::FrameMatrix frames_mm = positions * mm_per_unit;
+  FillOutput out;
+  out.result = clients::run_fill(frames_mm, rate_hz, args, model, out.report, false);
+  out.result.positions /= mm_per_unit;
+  out.result.sd /= mm_per_unit;
+  return out;
+}
+
+engine::StreamingOptions streaming_options(double rate_hz, const clients::FillArgs& args) {
+  const engine::ModelOptions model = checked_model_options(args);
+  // The streaming branch of clients::run_fill, step for step.
+  engine::StreamingOptions options = engine::streaming_defaults(rate_hz, 0.0);
+  options.lag_frames = args.lag_frames.value_or(0);
+  if (args.no_refit) options.refit_interval_frames = 0;
+  options.warmup_frames =
+      args.warmup_frames ? *args.warmup_frames : clients::default_warmup_frames(rate_hz);
+  const Eigen::Index rank_cap = options.model.max_rank;
+  options.model = model;
+  if (options.model.max_rank == 0) options.model.max_rank = rank_cap;
+  engine::OutputOptions output;
+  output.keep_observed = !args.model_estimate;
+  options.output = output;
+  return options;
+}
+
+}  // namespace markerfill::python

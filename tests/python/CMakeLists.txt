@@ -1,0 +1,20 @@
+# The markerfill Python package's pytest suite (tests/python/*.py), against the package the
+# build assembled in <build>/python and the real markerfill / markerfilld binaries.
+if(NOT TARGET markerfill_python_core)
+  message(STATUS "tests/python: the Python package is not built; its tests are not added")
+  return()
+endif()
+if(TARGET markerfilld)
+  set(_python_daemon $<TARGET_FILE:markerfilld>)
+else()
+  set(_python_daemon "")
+endif()
+# -p no:cacheprovider: no .pytest_cache in the source tree. pytest exits 5 when it collects no
+# test, which ctest counts as a failure like any non-zero code; conftest.py also fails the run
+# when fewer tests pass than MARKERFILL_PYTEST_MIN_PASSED.
+add_test(NAME python_package
+         COMMAND ${MARKERFILL_PYTHON3} -B -m pytest -q -rs -p no:cacheprovider
+                 ${CMAKE_CURRENT_SOURCE_DIR})
+set_tests_properties(python_package PROPERTIES
+  ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;MARKERFILL_CLI=$<TARGET_FILE:markerfill>;MARKERFILL_DAEMON=${_python_daemon};MARKERFILL_TEST_DATA_DIR=${MARKERFILL_TEST_DATA_DIR};MARKERFILL_PYTEST_MIN_PASSED=25"
+  TIMEOUT 900)

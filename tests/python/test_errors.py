@@ -1,0 +1,60 @@
+"""Bad input raises markerfill.Error with the one-line message the CLI prints."""
+
+import numpy as np
+import pytest
+
+import markerfill
+
+PREFIX = "markerfill fill: "
+
+
+def cli_message(cli, *args):
+    done = cli("fill", *args)
+    assert done.returncode != 0
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith(PREFIX), done.stderr
+    return line[len(PREFIX):]
+
+
+def test_missing_file(cli, tmp_path):
+    missing = tmp_path / "nothing.c3d"
+    expected = cli_message(cli, missing, tmp_path / "out.csv", "-q")
+    with pytest.raises(markerfill.Error) as error:
+        markerfill.read(missing)
+    assert str(error.value) == expected
+    assert isinstance(error.value, ValueError)
+
+
+def test_unknown_extension(cli, tmp_path):
+    path = tmp_path / "data.xyz"
+    path.write_text("1,2,3\n")
+    expected = cli_message(cli, path, tmp_path / "out.csv", "-q")
+    with pytest.raises(markerfill.Error) as error:
+        markerfill.read(path)
+    assert str(error.value) == expected
+
+
+def test_bad_tolerance(cli, tmp_path, data_dir):
+    path = data_dir / "c3dorg-sample01_Eb015pr.c3d"
+    expected = cli_message(cli, path, tmp_path / "out.csv", "-q", "--tol", "2")
+    with pytest.raises(markerfill.Error) as error:
+        markerfill.fill(markerfill.read(path), tol=2.0)
+    assert str(error.value) == expected == "--tol must be in (0, 1)"
+
+
+def test_unknown_unit(cli, tmp_path, data_dir):
+    path = data_dir / "mogapfill_gait-raw.csv"
+    expected = cli_message(cli, path, tmp_path / "out.csv", "-q", "--units", "furlong")
+    with pytest.raises(markerfill.Error) as error:
+        markerfill.fill(markerfill.read(path, units="furlong"))
+    # The CLI names the file; the binding fills an array, which it calls "positions".
+    assert expected.endswith(str(error.value).split(": ", 1)[1])
+
+
+def test_bad_shape_and_options():
+    with pytest.raises(markerfill.Error, match=r"\(frames, markers, 3\)"):
+        markerfill.fill(np.zeros((10, 4)))
+    with pytest.raises(markerfill.Error, match="--rank"):
+        markerfill.fill(np.zeros((10, 2, 3)), rank=0)
+    with pytest.raises(markerfill.Error, match="--method"):
+        markerfill.fill(np.zeros((10, 2, 3)), method="magic")

@@ -1,0 +1,132 @@
+"""markerfill.Producer and markerfill.Subscriber over real loopback ZeroMQ sockets: against
+plain pyzmq peers, and end to end through markerfilld (when MARKERFILL_DAEMON is set)."""
+
+import os
+import re
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+import markerfill
+from markerfill import wire
+
+zmq = pytest.importorskip("zmq")  # python3-zmq is in scripts/install-deps; ctest requires it
+
+
+def bound(socket_type):
+    socket = zmq.Context.instance().socket(socket_type)
+    socket.setsockopt(zmq.LINGER, 0)
+    socket.bind("tcp://127.0.0.1:*")
+    return socket, socket.getsockopt_string(zmq.LAST_ENDPOINT)
+
+
+def receive(socket, timeout_ms=5000):
+    assert socket.poll(timeout_ms, zmq.POLLIN), "nothing arrived"
+    return socket.recv()
+
+
+def test_producer_sends_metadata_frames_and_end_of_stream():
+    pull, endpoint = bound(zmq.PULL)
+    labels = ["A", "B", "C"]
+    frames = np.arange(2 * 3 * 3, dtype=np.float64).reshape(2, 3, 3) / 100.0  # metres
+    frames[1, 2, 0] = np.nan
+    with markerfill.Producer(endpoint, "walk", labels, rate=100.0, units="m") as producer:
+        for t, frame in enumerate(frames):
+            producer.send(frame, source_frame=10 + t, capture_time_ns=1000 + t)
+    meta = wire.decode(receive(pull))
+    assert isinstance(meta, wire.Metadata)
+    assert meta.marker_names == labels and meta.rate_hz == 100.0 and meta.units == "mm"
+    for t in range(2):
+        frame = wire.decode(receive(pull))
+        assert isinstance(frame, wire.Frame) and not frame.smoothed
+        assert (frame.sequence, frame.source_frame, frame.capture_time_ns) == (t, 10 + t, 1000 + t)
+        expected = frames[t] * 1000.0
+        if t == 1:  # a marker with any NaN coordinate goes out missing, all NaN
+            expected[2, :] = np.nan
+        np.testing.assert_array_equal(frame.positions_mm, expected)
+        states = [wire.MarkerState.OBSERVED] * 3
+        if t == 1:
+            states[2] = wire.MarkerState.MISSING
+        assert list(frame.states) == states
+    end = wire.decode(receive(pull))
+    assert isinstance(end, wire.EndOfStream)
+    assert (end.frame_count, end.last_source_frame) == (2, 11)
+    pull.close()
+
+
+def test_producer_rejects_bad_input():
+    with pytest.raises(ValueError, match="stream name"):
+        markerfill.Producer("tcp://127.0.0.1:1", "bad/name", ["A"], rate=10.0)
+    with pytest.raises(markerfill.Error, match="unknown length unit"):
+        markerfill.Producer("tcp://127.0.0.1:1", "ok", ["A"], rate=10.0, units="furlong")
+
+
+def test_subscriber_yields_frames_with_labels_until_end_of_stream():
+    pub, endpoint = bound(zmq.PUB)
+    subscriber = markerfill.Subscriber(endpoint, "walk", kinds=("live",), timeout_ms=5000)
+    meta = markerfill._core.encode_metadata("walk", 1, ["A", "B"], 50.0, "test")
+    frame = markerfill._core.encode_frame("walk", 0, 1, 5, 1, np.array([[1.0, 2, 3], [4, 5, 6]]))
+    other = markerfill._core.encode_frame("walkfast", 0, 1, 5, 1, np.zeros((2, 3)))
+    end = markerfill._core.encode_end_of_stream("walk", 1, 1)
+    # Slow joiner: publish metadata until the subscription has reached the publisher.
+    deadline = time.monotonic() + 10
+    while subscriber.metadata is None and time.monotonic() < deadline:
+        pub.send_multipart([b"walk/meta", meta])
+        subscriber.receive(timeout_ms=50)
+    assert subscriber.labels == ["A", "B"]
+    pub.send_multipart([b"walkfast/live", other])  # another stream: not subscribed
+    pub.send_multipart([b"walk/smoothed", frame])  # topic disagrees with the payload: skipped
+    pub.send_multipart([b"walk/live", frame])
+    pub.send_multipart([b"walk/eos", end])
+    got = list(subscriber)
+    assert len(got) == 1 and isinstance(got[0], wire.Frame)
+    np.testing.assert_array_equal(got[0].positions_mm, [[1, 2, 3], [4, 5, 6]])
+    assert subscriber.end is not None and subscriber.end.frame_count == 1
+    subscriber.close()
+    pub.close()
+
+
+DAEMON = os.environ.get("MARKERFILL_DAEMON")
+
+
+@pytest.mark.skipif(not DAEMON or not os.path.exists(DAEMON), reason="MARKERFILL_DAEMON not set")
+def test_producer_to_daemon_to_subscriber_equals_fill_lag(tmp_path, data_dir):
+    lag, warmup = 10, 200
+    trial = markerfill.read(data_dir / "ktk_derrick_tennis-serve-nan.c3d")
+    log = open(tmp_path / "daemon.log", "w+")
+    daemon = subprocess.Popen([DAEMON, "--input", "tcp://127.0.0.1:*", "--output",
+                               "tcp://127.0.0.1:*", "--lag", str(lag), "--warmup", str(warmup),
+                               "--output-hwm", "0"], stdout=log, stderr=subprocess.STDOUT)
+    try:
+        endpoints = None
+        for _ in range(100):
+            log.seek(0)
+            found = re.search(r"listening input=(\S+) output=(\S+)", log.read())
+            if found:
+                endpoints = found.groups()
+                break
+            assert daemon.poll() is None, "markerfilld exited"
+            time.sleep(0.1)
+        assert endpoints, "markerfilld printed no endpoints"
+        subscriber = markerfill.Subscriber(endpoints[1], "py_e2e", kinds=("smoothed",),
+                                           timeout_ms=30000)
+        time.sleep(1.0)  # let the subscription reach the daemon (ZeroMQ slow joiner)
+        with markerfill.Producer(endpoints[0], "py_e2e", trial.labels, trial.rate,
+                                 units=trial.units) as producer:
+            for frame in trial.positions:
+                producer.send(frame)
+        received = {f.source_frame - 1: f for f in subscriber}
+        subscriber.close()
+    finally:
+        daemon.terminate()
+        daemon.wait(timeout=30)
+    assert sorted(received) == list(range(trial.frame_count))
+    expected = markerfill.fill(trial, lag=lag, warmup=warmup)
+    positions_mm = np.stack([received[t].positions_mm for t in range(trial.frame_count)])
+    np.testing.assert_allclose(positions_mm, expected.positions * 1000.0, rtol=0, atol=1e-6)
+    filled = np.stack([received[t].states for t in range(trial.frame_count)])
+    assert ((filled == wire.MarkerState.FILLED_SMOOTHED)
+            == np.isin(expected.states, [markerfill.State.FILLED, markerfill.State.COASTED])).all()
+    assert (filled == wire.MarkerState.FILLED_SMOOTHED).sum() > 0
