@@ -81,7 +81,9 @@ add_custom_target(markerfill_python ALL DEPENDS ${_copied} markerfill_python_cor
 if(NOT MARKERFILL_PYTHON_INSTALL_DIR)
   execute_process(COMMAND "${MARKERFILL_PYTHON3}" ${CMAKE_CURRENT_SOURCE_DIR}/site_dir.py
                           "${CMAKE_INSTALL_PREFIX}"
-                  OUTPUT_VARIABLE MARKERFILL_PYTHON_INSTALL_DIR OUTPUT_STRIP_TRAILING_WHITESPACE)
+                  OUTPUT_VARIABLE _markerfill_site_dir OUTPUT_STRIP_TRAILING_WHITESPACE)
+  set(MARKERFILL_PYTHON_INSTALL_DIR "${_markerfill_site_dir}" CACHE STRING
+      "Where cmake --install puts the markerfill package (relative: under the prefix)")
 endif()
 install(DIRECTORY ${MARKERFILL_PYTHON_PACKAGE_DIR} DESTINATION ${MARKERFILL_PYTHON_INSTALL_DIR}
         PATTERN "__pycache__" EXCLUDE)

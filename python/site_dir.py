@@ -1,6 +1,7 @@
 """Prints the directory under PREFIX where this interpreter finds installed packages.
 
-    python3 python/site_dir.py /usr/local   ->  /usr/local/lib/python3.11/dist-packages (Debian)
+    python3 python/site_dir.py /usr/local   ->  lib/python3.11/dist-packages (Debian), i.e.
+    /usr/local/lib/python3.11/dist-packages
 """
 import sys
 import sysconfig
@@ -15,4 +16,8 @@ if scheme == "posix_local":
         scheme, base = "posix_prefix", prefix
 else:
     base = prefix
-print(sysconfig.get_path("platlib", scheme, vars={"base": base, "platbase": base}))
+path = sysconfig.get_path("platlib", scheme, vars={"base": base, "platbase": base})
+# Relative to the prefix when under it, so `cmake --install --prefix DIR` moves it along.
+if path.startswith(prefix.rstrip("/") + "/"):
+    path = path[len(prefix.rstrip("/")) + 1:]
+print(path)

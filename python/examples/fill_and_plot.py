@@ -24,11 +24,12 @@ print(f"{trial.frame_count} frames, {trial.marker_count} markers, {trial.rate:g}
       f"({int(filled[:, m].sum())} filled, max 1-sigma {np.nanmax(result.sd[:, m]):.4f} {trial.units})")
 
 t = np.arange(trial.frame_count) / trial.rate
-z, sd = result.positions[:, m, 2], result.sd[:, m]
-plt.figure(figsize=(8, 3.5))
-plt.fill_between(t, z - sd, z + sd, color="tab:orange", alpha=0.35, label="filled ±1σ")
-plt.plot(t, np.where(filled[:, m], z, np.nan), color="tab:orange", label="filled")
-plt.plot(t, trial.positions[:, m, 2], color="tab:blue", label="measured")
-plt.xlabel("time (s)"); plt.ylabel(f"{trial.labels[m]} z ({trial.units})")
-plt.legend(); plt.tight_layout(); plt.savefig(png, dpi=120)
+fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True,
+                                  gridspec_kw={"height_ratios": [3, 1]})
+top.plot(t, result.positions[:, m, 2], color="tab:orange", label="filled")
+top.plot(t, trial.positions[:, m, 2], color="tab:blue", label="measured")
+top.set_ylabel(f"{trial.labels[m]} z ({trial.units})"); top.legend()
+bottom.plot(t, result.sd[:, m], color="tab:orange")
+bottom.set_ylabel(f"1σ ({trial.units})"); bottom.set_xlabel("time (s)")
+fig.tight_layout(); fig.savefig(png, dpi=120)
 print(f"wrote {png}")

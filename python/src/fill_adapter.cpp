@@ -15,6 +15,28 @@ double millimetres_per_unit_or_throw(const std::string& units, const std::string
   return scale->mm_per_unit;
 }
 
+clients::FillArgs make_fill_args(std::optional<long> lag, std::optional<long> warmup,
+                            std::optional<double> tol, std::optional<long> rank, double sigma_r,
+                            const std::string& training, const std::string& process_noise,
+                            bool model_estimate, bool no_refit, const std::string& method) {
+  // `markerfill fill` has one method in this build (the subspace fill); when FillArgs gains
+  // `method`, set args.method here and let model_options_from / run_fill check it.
+  if (!method.empty() && method != "subspace") {
+    throw Error("--method must be subspace, not '" + method + "'");
+  }
+  clients::FillArgs args;
+  args.lag_frames = lag;
+  args.warmup_frames = warmup;
+  args.tol = tol;
+  args.rank = rank;
+  args.sigma_r = sigma_r;
+  args.training = training;
+  args.process_noise = process_noise;
+  args.model_estimate = model_estimate;
+  args.no_refit = no_refit;
+  return args;
+}
+
 engine::ModelOptions checked_model_options(const clients::FillArgs& args) {
   // The checks CLI11 makes on the flags before run_fill_command sees them.
   if (args.lag_frames && *args.lag_frames < 0) throw Error("--lag must be >= 0");
@@ -35,7 +57,7 @@ engine::ModelOptions checked_model_options(const clients::FillArgs& args) {
   return model;
 }
 
-FillOutput fill(const engine::FrameMatrix& positions, double rate_hz, const std::string& units,
+FillOutput fill(const Eigen::Ref<const engine::FrameMatrix>& positions, double rate_hz, const std::string& units,
                 const clients::FillArgs& args) {
   const engine::ModelOptions model = checked_model_options(args);
   const double mm_per_unit = millimetres_per_unit_or_throw(units, "positions");

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
@@ -25,6 +26,13 @@ class Error : public std::runtime_error {
 // Error with the CLI's message for an unknown unit. `source` names the data in that message.
 double millimetres_per_unit_or_throw(const std::string& units, const std::string& source);
 
+// The FillArgs of the `markerfill fill` flags of the same names ("" = the default method).
+clients::FillArgs make_fill_args(std::optional<long> lag, std::optional<long> warmup,
+                                 std::optional<double> tol, std::optional<long> rank,
+                                 double sigma_r, const std::string& training,
+                                 const std::string& process_noise, bool model_estimate,
+                                 bool no_refit, const std::string& method);
+
 // Checks the flags as CLI11 and model_options_from do and returns the engine model options.
 engine::ModelOptions checked_model_options(const clients::FillArgs& args);
 
@@ -33,9 +41,9 @@ struct FillOutput {
   engine::FillReport report;
 };
 
-// `markerfill fill` on positions (frames × 3·markers) in `units`: scaled to mm, run_fill (the
+// `markerfill fill` on positions (frames × 3·markers) in `units` (read in place): scaled to mm, run_fill (the
 // offline fill, or the streaming computation when args.lag_frames is set), scaled back.
-FillOutput fill(const engine::FrameMatrix& positions, double rate_hz, const std::string& units,
+FillOutput fill(const Eigen::Ref<const engine::FrameMatrix>& positions, double rate_hz, const std::string& units,
                 const clients::FillArgs& args);
 
 // The StreamingOptions `markerfill fill --lag` (and markerfilld) use for a stream of this rate.

@@ -85,12 +85,16 @@ std::string shape_text(const py::array& a) {
   return text + (a.ndim() == 1 ? ",)" : ")");
 }
 
-// (frames, markers, 3) → frames × 3·markers (one copy: the engine owns its input).
-FrameMatrix frames_from(const DoubleArray& positions) {
+// (frames, markers, 3) → frames × 3·markers, copied (for Trial, which owns its positions).
+void check_positions_shape(const DoubleArray& positions) {
   if (positions.ndim() != 3 || positions.shape(2) != 3) {
     throw Error("positions must be a (frames, markers, 3) array, got shape " +
                 shape_text(positions));
   }
+}
+
+FrameMatrix frames_from(const DoubleArray& positions) {
+  check_positions_shape(positions);
   const Eigen::Index frames = positions.shape(0);
   const Eigen::Index coordinates = 3 * positions.shape(1);
   return Eigen::Map<const FrameMatrix>(positions.data(), frames, coordinates);
@@ -188,27 +192,6 @@ void write_trial(const std::string& path, const std::vector<std::string>& labels
 
 // --- fill ------------------------------------------------------------------------------------
 
-clients::FillArgs fill_args(std::optional<long> lag, std::optional<long> warmup,
-                            std::optional<double> tol, std::optional<long> rank, double sigma_r,
-                            const std::string& training, const std::string& process_noise,
-                            bool model_estimate, bool no_refit, const std::string& method) {
-  // Every method `markerfill fill` offers in this build (the default is its only one).
-  if (!method.empty() && method != "subspace") {
-    throw Error("--method must be subspace, not '" + method + "'");
-  }
-  clients::FillArgs args;
-  args.lag_frames = lag;
-  args.warmup_frames = warmup;
-  args.tol = tol;
-  args.rank = rank;
-  args.sigma_r = sigma_r;
-  args.training = training;
-  args.process_noise = process_noise;
-  args.model_estimate = model_estimate;
-  args.no_refit = no_refit;
-  return args;
-}
-
 py::dict report_dict(const engine::FillReport& report) {
   py::dict out;
   out["rank"] = report.model ? py::object(py::int_(report.model->rank())) : py::object(py::none());
@@ -226,9 +209,12 @@ py::dict fill_array(const DoubleArray& positions, double rate_hz, const std::str
               std::optional<long> rank, double sigma_r, const std::string& training,
               const std::string& process_noise, bool model_estimate, bool no_refit,
               const std::string& method) {
-  const clients::FillArgs args = fill_args(lag, warmup, tol, rank, sigma_r, training,
+  const clients::FillArgs args = make_fill_args(lag, warmup, tol, rank, sigma_r, training,
                                            process_noise, model_estimate, no_refit, method);
-  const FrameMatrix frames = frames_from(positions);
+  check_positions_shape(positions);
+  // Read in place: the only copy is the conversion to mm, as in `markerfill fill`.
+  const Eigen::Map<const FrameMatrix> frames(positions.data(), positions.shape(0),
+                                             3 * positions.shape(1));
   std::optional<FillOutput> out;
   {
     py::gil_scoped_release release;
@@ -268,7 +254,7 @@ class PyStreamingFiller {
                     const std::string& method)
       : markers_(markers) {
     if (markers <= 0) throw Error("markers must be > 0");
-    const clients::FillArgs args = fill_args(lag, warmup, tol, rank, sigma_r, training,
+    const clients::FillArgs args = make_fill_args(lag, warmup, tol, rank, sigma_r, training,
                                              process_noise, model_estimate, no_refit, method);
     mm_per_unit_ = millimetres_per_unit_or_throw(units, "positions");
     filler_ = std::make_unique<engine::StreamingFiller>(3 * markers,

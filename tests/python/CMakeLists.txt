@@ -18,3 +18,11 @@ add_test(NAME python_package
 set_tests_properties(python_package PROPERTIES
   ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;MARKERFILL_CLI=$<TARGET_FILE:markerfill>;MARKERFILL_DAEMON=${_python_daemon};MARKERFILL_TEST_DATA_DIR=${MARKERFILL_TEST_DATA_DIR};MARKERFILL_PYTEST_MIN_PASSED=25"
   TIMEOUT 900)
+
+# The installed package works outside the build tree.
+add_test(NAME python_install
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_test.sh ${CMAKE_BINARY_DIR}
+                 ${MARKERFILL_PYTHON3} ${MARKERFILL_PYTHON_INSTALL_DIR} ${CMAKE_INSTALL_PREFIX}
+                 ${MARKERFILL_TEST_DATA_DIR}/c3dorg-sample01_Eb015pr.c3d
+                 ${CMAKE_CURRENT_BINARY_DIR}/install_stage)
+set_tests_properties(python_install PROPERTIES TIMEOUT 300)
