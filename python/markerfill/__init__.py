@@ -88,6 +88,12 @@ class Trial:
     def marker_count(self) -> int:
         return int(self.positions.shape[1])
 
+    def __repr__(self) -> str:
+        rate = f"{self.rate:g} Hz" if self.rate else "rate unknown"
+        missing = int(np.isnan(self.positions).any(axis=2).sum())
+        return (f"<Trial {self.frame_count} frames x {self.marker_count} markers, {rate}, "
+                f"unit {self.units or '?'}, {missing} missing samples>")
+
     def marker(self, label: str) -> np.ndarray:
         """(frames, 3) positions of the marker called ``label``."""
         return self.positions[:, self.labels.index(label), :]
@@ -116,6 +122,12 @@ class FillResult:
     sd: np.ndarray
     predictors: Optional[np.ndarray]
     report: dict
+
+    def __repr__(self) -> str:
+        frames, markers = self.states.shape
+        return (f"<FillResult {frames} frames x {markers} markers, rank {self.report['rank']}, "
+                f"{self.report['filled_samples']} filled, "
+                f"{self.report['unfillable_samples']} unfillable>")
 
 
 def read(path: PathLike, units: Optional[str] = None) -> Trial:
