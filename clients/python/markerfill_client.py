@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Decoder and ZeroMQ subscriber for the markerfill wire protocol, version 1.
+"""Decoder and ZeroMQ subscriber for the markerfill wire protocol, version 2.
 
 The format is specified in protocol/README.md. This module mirrors the C++ decoder in
 protocol/: the same checks, in the same order, with the same error names (DecodeError.code).
@@ -22,7 +22,7 @@ from typing import Any, Iterable, Iterator, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 MAGIC = b"MKFL"
 FIXED_HEADER_BYTES = 13
 MAX_STREAM_NAME_BYTES = 64
@@ -38,6 +38,13 @@ DAEMON_STATUS_TOPIC = "$daemon/status"
 
 FRAME_FLAG_HAS_SD = 0x01
 FRAME_FLAG_SMOOTHED = 0x02
+
+# Per-marker predictor bits of a Frame (protocol/README.md §3).
+PREDICTOR_SUBSPACE = 0x01
+PREDICTOR_RELATIONAL = 0x02
+PREDICTOR_SPLINE = 0x04
+PREDICTOR_LOCAL = 0x08
+PREDICTOR_BITS_DEFINED = 0x0F
 
 _STREAM_CHARS = frozenset(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_.-")
 _MODEL_STATES = ("none", "collecting", "training", "ready", "failed")
@@ -105,6 +112,8 @@ class Frame:
     positions_mm: np.ndarray  # (markers, 3) float64; NaN = no estimate
     states: np.ndarray  # (markers,) uint8, values of MarkerState
     sd_mm: Optional[np.ndarray]  # (markers,) float32 1-sigma, or None without an sd block
+    predictors: np.ndarray = dataclasses.field(  # (markers,) uint8, PREDICTOR_* bits
+        default_factory=lambda: np.zeros(0, dtype=np.uint8))
 
     @property
     def marker_count(self) -> int:
@@ -162,12 +171,14 @@ def is_valid_stream_name(name: Union[str, bytes]) -> bool:
 
 
 def _frame_length(body_offset: int, markers: int, has_sd: bool) -> Tuple[int, int, int]:
-    """(states offset, sd offset, total length) of a Frame, offsets from the message start."""
+    """(states offset, sd offset, total length) of a Frame, offsets from the message start.
+
+    The predictor bytes follow the states directly (states offset + markers)."""
     states = body_offset + FRAME_FIXED_BODY_BYTES + 24 * markers
-    states_end = states + markers
+    predictors_end = states + 2 * markers
     if not has_sd:
-        return states, states_end, states_end
-    sd = (states_end + 3) // 4 * 4
+        return states, predictors_end, predictors_end
+    sd = (predictors_end + 3) // 4 * 4
     return states, sd, sd + 4 * markers
 
 
@@ -221,7 +232,11 @@ def _decode_frame(data: memoryview, header: Header) -> Frame:
     states = np.frombuffer(data, dtype=np.uint8, count=markers, offset=states_offset).copy()
     if markers and int(states.max()) > _MAX_MARKER_STATE:
         raise DecodeError("bad_state", str(int(states.max())))
-    if any(data[states_offset + markers:sd_offset]):
+    predictors = np.frombuffer(data, dtype=np.uint8, count=markers,
+                               offset=states_offset + markers).copy()
+    if markers and int(np.bitwise_or.reduce(predictors)) & ~PREDICTOR_BITS_DEFINED:
+        raise DecodeError("bad_predictor", hex(int(np.bitwise_or.reduce(predictors))))
+    if any(data[states_offset + 2 * markers:sd_offset]):
         raise DecodeError("bad_padding", "before the sd block")
     positions = np.frombuffer(data, dtype="<f8", count=3 * markers,
                               offset=b + FRAME_FIXED_BODY_BYTES)
@@ -230,7 +245,8 @@ def _decode_frame(data: memoryview, header: Header) -> Frame:
     if has_sd:
         sd = np.frombuffer(data, dtype="<f4", count=markers, offset=sd_offset).astype(np.float32)
     return Frame(header.stream, bool(header.flags & FRAME_FLAG_SMOOTHED), session_id, sequence,
-                 source_frame, capture, receive, publish, metadata_version, positions, states, sd)
+                 source_frame, capture, receive, publish, metadata_version, positions, states, sd,
+                 predictors)
 
 
 def _decode_end_of_stream(data: memoryview, header: Header) -> EndOfStream:
@@ -446,6 +462,9 @@ def subscribe(endpoint: str, stream: str, kinds: Iterable[str] = ("live",), *,
     ctx = context if context is not None else zmq.Context.instance()
     socket = ctx.socket(zmq.SUB)
     try:
+        # Queue a burst here rather than in the daemon, whose per-subscriber pipe is bounded
+        # (protocol/README.md §7, delivery policy).
+        socket.setsockopt(zmq.RCVHWM, 0)
         socket.connect(endpoint)
         for kind in kinds:
             socket.setsockopt(zmq.SUBSCRIBE, topic(stream, kind).encode("ascii"))

@@ -81,13 +81,16 @@ class ExampleFrameTest(unittest.TestCase):
         self.assertEqual(frame.sd_mm.dtype, np.float32)
         self.assertEqual(frame.sd_mm[1], np.float32(1.5))
         self.assertTrue(np.isnan(frame.sd_mm[0]) and np.isnan(frame.sd_mm[2]))
+        self.assertEqual(frame.predictors.tolist(),
+                         [0, mc.PREDICTOR_SUBSPACE | mc.PREDICTOR_RELATIONAL, 0])
         self.assertEqual(mc.publish_kind(frame), "live")
 
     def test_header(self):
         header = mc.peek_header(example_bytes())
         self.assertEqual(header.type, mc.MessageType.FRAME)
         self.assertEqual(header.flags, mc.FRAME_FLAG_HAS_SD)
-        self.assertEqual(header.total_length, 168)
+        self.assertEqual(header.total_length, 172)
+        self.assertEqual(header.version, 2)
         self.assertEqual(header.body_offset, 24)
 
     def test_every_truncation_is_rejected(self):
@@ -109,6 +112,17 @@ class ExampleFrameTest(unittest.TestCase):
         self.assertTrue(expected_error(bytes(mutated), "marker_count_mismatch")[0])
         mutated[7] = 0x04
         self.assertTrue(expected_error(bytes(mutated), "bad_flags")[0])
+
+    def test_predictor_bits_are_checked(self):
+        data = example_bytes()
+        for value in range(256):
+            mutated = bytearray(data)
+            mutated[157] = value
+            if value <= mc.PREDICTOR_BITS_DEFINED:
+                self.assertEqual(mc.decode(bytes(mutated)).predictors[2], value)
+            else:
+                ok, got = expected_error(bytes(mutated), "bad_predictor")
+                self.assertTrue(ok, f"predictor {value}: {got}")
 
     def test_oversize(self):
         data = example_bytes()
@@ -248,6 +262,7 @@ class CppFixtureTest(unittest.TestCase):
         self.assertEqual(frame.positions_mm.reshape(-1).view(np.uint64).tolist(),
                          fields["positions_bits"])
         self.assertEqual(frame.states.tolist(), fields["states"])
+        self.assertEqual(frame.predictors.tolist(), fields["predictors"])
         self.assertEqual(frame.sd_mm is not None, fields["has_sd"])
         if frame.sd_mm is not None:
             self.assertEqual(frame.sd_mm.view(np.uint32).tolist(), fields["sd_bits"])

@@ -11,8 +11,10 @@
 #include <zmq.hpp>
 
 #include "markerfill/formats/trial_io.hpp"
+#include "markerfill/protocol/dispatch.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/metadata.hpp"
+#include "markerfill/protocol/status.hpp"
 #include "markerfill/protocol/topic.hpp"
 #include "stream_support.hpp"
 
@@ -50,9 +52,12 @@ CLI::App* add_record_command(CLI::App& app, RecordArgs& args) {
   record->add_option("--frames", args.frames, "Stop after this many frames (default: at end-of-stream)")
       ->check(CLI::PositiveNumber);
   record->add_option("--timeout-ms", args.timeout_ms,
-                     "Fail when no message of the stream arrives for this long")
+                     "Fail when no frame of the topic arrives for this long (status and "
+                     "metadata do not count)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  record->add_flag("--allow-loss", args.allow_loss,
+                   "Exit 0 even when frames were lost on the way (default: exit 3)");
   record->add_flag("-q,--quiet", args.quiet, "No summary line");
   return record;
 }
@@ -61,8 +66,90 @@ namespace {
 
 struct Counters {
   long decode_errors = 0;
-  long frames_lost = 0;          // gaps in the daemon's sequence numbers
   long frames_other_markers = 0; // frames whose marker set differs from the recording's
+};
+
+// What record keeps of the messages of one stream and topic.
+class RecordHandler final : public protocol::MessageHandler {
+ public:
+  RecordHandler(const RecordArgs& args, protocol::TopicKind wanted)
+      : args_(args), smoothed_(wanted == protocol::TopicKind::smoothed) {}
+
+  void set_topic(const std::string& topic) { topic_ = &topic; }
+
+  bool wants(const protocol::MessageHeader& header) override {
+    if (!protocol::topic_matches(*topic_, header) || header.stream != args_.stream) {
+      ++counters.decode_errors;
+      return false;
+    }
+    return true;
+  }
+  void on_malformed(const protocol::MessageHeader* /*header*/, protocol::DecodeError) override {
+    ++counters.decode_errors;
+  }
+  void on_frame(const protocol::MessageHeader& /*header*/, protocol::FrameMessage& frame) override {
+    if (done_receiving()) return;  // only waiting for metadata now
+    if (frame.smoothed != smoothed_) return;
+    session = frame.session_id;
+    sequence.observe(frame.session_id, frame.sequence);
+    if (frame.capture_time_ns != 0) latency.record(unix_time_ns() - frame.capture_time_ns);
+    versions_seen.insert(frame.metadata_version);
+    frames.push_back(frame);
+  }
+  void on_metadata(const protocol::MessageHeader& /*header*/,
+                   protocol::MetadataMessage& decoded) override {
+    latest_metadata = decoded;
+    metadata[decoded.metadata_version] = std::move(decoded);
+  }
+  void on_end_of_stream(const protocol::MessageHeader& /*header*/,
+                        protocol::EndOfStreamMessage& /*eos*/) override {
+    ended = true;
+  }
+  // The daemon repeats where a stream ended in its status: the end of stream is known even
+  // when the EndOfStream message itself was lost, and so are lost frames at the very end.
+  void on_status(const protocol::MessageHeader& /*header*/,
+                 protocol::StatusMessage& status) override {
+    if (frames.empty() || status.session_id != session || done_receiving()) return;
+    const nlohmann::json* last = nullptr;
+    if (auto it = status.details.find("end_of_stream"); it != status.details.end() &&
+                                                        it->is_object()) {
+      if (auto l = it->find("last_sequence"); l != it->end() && l->is_number_unsigned()) {
+        last = &*l;
+      }
+    }
+    if (last == nullptr) return;
+    const auto last_sequence = last->get<std::uint64_t>();
+    if (last_sequence + 1 < sequence.next().value_or(0)) return;  // an earlier stream's end
+    sequence.missing_through(last_sequence);
+    ended = true;
+    ended_by_status = true;
+  }
+
+  [[nodiscard]] bool done_receiving() const {
+    return ended || (args_.frames && static_cast<long>(frames.size()) >= *args_.frames);
+  }
+  [[nodiscard]] bool have_all_metadata() const {
+    for (std::uint32_t version : versions_seen) {
+      if (metadata.find(version) == metadata.end()) return false;
+    }
+    return true;
+  }
+
+  std::map<std::uint32_t, protocol::MetadataMessage> metadata;  // by metadata_version
+  std::vector<protocol::FrameMessage> frames;
+  std::optional<protocol::MetadataMessage> latest_metadata;
+  std::set<std::uint32_t> versions_seen;  // metadata versions the kept frames refer to
+  Counters counters;
+  SequenceTracker sequence;
+  protocol::LatencyHistogram latency;  // capture → receipt here
+  std::optional<std::uint64_t> session;
+  bool ended = false;
+  bool ended_by_status = false;
+
+ private:
+  const RecordArgs& args_;
+  bool smoothed_;
+  const std::string* topic_ = nullptr;
 };
 
 // The trial of the kept frames, all following `metadata` (same marker names).
@@ -135,31 +222,17 @@ int run_record_command(const RecordArgs& args) {
 
   using Clock = std::chrono::steady_clock;
   const auto timeout = std::chrono::milliseconds(args.timeout_ms);
-  std::map<std::uint32_t, protocol::MetadataMessage> metadata;  // by metadata_version
-  std::vector<protocol::FrameMessage> frames;
-  std::optional<protocol::MetadataMessage> latest_metadata;
-  Counters counters;
-  std::optional<std::uint64_t> next_sequence;
-  std::optional<std::uint64_t> session;
-  bool ended = false;
+  RecordHandler handler(args, *wanted);
   bool timed_out = false;
   bool stopped = false;
   PublishedMessage message;
   protocol::FrameMessage frame;
+  // Only frames (and the end of the stream) are progress: the daemon's periodic status and
+  // metadata keep arriving from a stream that has stopped delivering.
+  Clock::time_point last_progress = Clock::now();
 
-  std::set<std::uint32_t> versions_seen;  // metadata versions the kept frames refer to
-  auto have_all_metadata = [&]() {
-    for (std::uint32_t version : versions_seen) {
-      if (metadata.find(version) == metadata.end()) return false;
-    }
-    return true;
-  };
-  auto done_receiving = [&]() {
-    return ended || (args.frames && static_cast<long>(frames.size()) >= *args.frames);
-  };
-
-  while (!(done_receiving() && have_all_metadata())) {
-    const ReceiveOutcome outcome = receive_published(socket, Clock::now() + timeout, message);
+  while (!(handler.done_receiving() && handler.have_all_metadata())) {
+    const ReceiveOutcome outcome = receive_published(socket, last_progress + timeout, message);
     if (outcome == ReceiveOutcome::timed_out) {
       timed_out = true;
       break;
@@ -169,57 +242,22 @@ int run_record_command(const RecordArgs& args) {
       break;
     }
     if (outcome == ReceiveOutcome::malformed) {
-      ++counters.decode_errors;
+      ++handler.counters.decode_errors;
       continue;
     }
-    const std::span<const std::byte> bytes(message.payload);
-    const protocol::DecodeResult<protocol::MessageHeader> header = protocol::peek_header(bytes);
-    if (!header || !protocol::topic_matches(message.topic, *header) ||
-        header->stream != args.stream) {
-      ++counters.decode_errors;
-      continue;
-    }
-    switch (header->type) {
-      case protocol::MessageType::frame: {
-        if (done_receiving()) break;  // only waiting for metadata now
-        if (!protocol::decode_frame_into(bytes, frame)) {
-          ++counters.decode_errors;
-          break;
-        }
-        if (frame.smoothed != (*wanted == protocol::TopicKind::smoothed)) break;
-        if (session != frame.session_id) next_sequence.reset();  // a new daemon run
-        session = frame.session_id;
-        if (next_sequence && frame.sequence > *next_sequence) {
-          counters.frames_lost += static_cast<long>(frame.sequence - *next_sequence);
-        }
-        next_sequence = frame.sequence + 1;
-        versions_seen.insert(frame.metadata_version);
-        frames.push_back(frame);
-        break;
-      }
-      case protocol::MessageType::metadata: {
-        protocol::DecodeResult<protocol::MetadataMessage> decoded =
-            protocol::decode_metadata(bytes);
-        if (!decoded) {
-          ++counters.decode_errors;
-          break;
-        }
-        latest_metadata = decoded.value();
-        metadata[decoded->metadata_version] = std::move(decoded).value();
-        break;
-      }
-      case protocol::MessageType::end_of_stream: {
-        if (!protocol::decode_end_of_stream(bytes)) {
-          ++counters.decode_errors;
-          break;
-        }
-        ended = true;
-        break;
-      }
-      default:
-        break;  // status: only keeps the timeout from firing
+    const std::size_t frames_before = handler.frames.size();
+    const bool ended_before = handler.ended;
+    handler.set_topic(message.topic);
+    protocol::dispatch(message.payload, handler, frame);
+    if (handler.frames.size() != frames_before || handler.ended != ended_before) {
+      last_progress = Clock::now();
     }
   }
+  std::vector<protocol::FrameMessage>& frames = handler.frames;
+  const std::map<std::uint32_t, protocol::MetadataMessage>& metadata = handler.metadata;
+  const std::optional<protocol::MetadataMessage>& latest_metadata = handler.latest_metadata;
+  Counters& counters = handler.counters;
+  const bool ended = handler.ended;
 
   if (frames.empty()) {
     if (timed_out) {
@@ -273,21 +311,31 @@ int run_record_command(const RecordArgs& args) {
     const protocol::MetadataMessage& model = latest_metadata ? *latest_metadata : *layout;
     std::fprintf(stderr,
                  "markerfill record: %zu frames of %s/%s to %s, %ld samples filled, model "
-                 "version %u (%s), %ld lost, %ld decode errors%s%s\n",
+                 "version %u (%s), %llu lost, %ld decode errors%s%s%s; latency capture to "
+                 "receipt %s\n",
                  kept.size(), args.stream.c_str(), args.topic.c_str(), args.output.c_str(), filled,
                  model.model_version, protocol::to_string(model.model_state),
-                 counters.frames_lost, counters.decode_errors,
+                 static_cast<unsigned long long>(handler.sequence.lost()), counters.decode_errors,
                  counters.frames_other_markers > 0
                      ? (", " + std::to_string(counters.frames_other_markers) +
                         " frames with another marker set dropped").c_str()
                      : "",
-                 ended ? ", end of stream" : (timed_out || stopped ? ", incomplete" : ""));
+                 ended ? ", end of stream" : (timed_out || stopped ? ", incomplete" : ""),
+                 handler.ended_by_status ? " (from the daemon status)" : "",
+                 describe_latency(handler.latency).c_str());
   }
   if (timed_out) {
-    std::fprintf(stderr, "%s: no message of stream '%s' for %ld ms before the end of stream; "
-                 "wrote the %zu frames received\n", me, args.stream.c_str(), args.timeout_ms,
-                 kept.size());
+    std::fprintf(stderr, "%s: no frame of %s/%s for %ld ms before the end of stream; "
+                 "wrote the %zu frames received\n", me, args.stream.c_str(), args.topic.c_str(),
+                 args.timeout_ms, kept.size());
     return 1;
+  }
+  if (handler.sequence.lost() > 0 && !args.allow_loss) {
+    std::fprintf(stderr, "%s: %llu frames of %s/%s were lost on the way (gaps in the daemon's "
+                 "sequence numbers); the file has the %zu received (--allow-loss accepts this)\n",
+                 me, static_cast<unsigned long long>(handler.sequence.lost()), args.stream.c_str(),
+                 args.topic.c_str(), kept.size());
+    return 3;
   }
   return 0;
 }

@@ -16,7 +16,8 @@ struct RecordArgs {
   std::string output;            // .c3d, .trc or .csv
   std::string topic = "live";    // live | smoothed
   std::optional<long> frames;    // stop after this many frames (default: at end-of-stream)
-  long timeout_ms = 10000;       // no message of the stream for this long is an error
+  long timeout_ms = 10000;       // no frame of the topic for this long is an error
+  bool allow_loss = false;       // lost frames (sequence gaps) do not change the exit code
   bool quiet = false;
 };
 
@@ -30,7 +31,10 @@ CLI::App* add_record_command(CLI::App& app, RecordArgs& args);
 
 // Subscribes to <stream>/ on the endpoint and writes the frames of one topic to a file, with
 // the stream's labels and rate from its Metadata, positions in mm, states and sd.
-// Exit codes: 0; 1 (timeout, unwritable file, marker set unusable); 2 (usage).
+// Frames lost on the way (gaps in the daemon's output sequence) are reported and, unless
+// allow_loss, make the exit code 3 (the file is still written). The summary line gives the
+// end-to-end latency (capture_time_ns → receipt here, wall clocks of one machine).
+// Exit codes: 0; 1 (timeout, unwritable file, marker set unusable); 2 (usage); 3 (frames lost).
 int run_record_command(const RecordArgs& args);
 
 }  // namespace markerfill::clients

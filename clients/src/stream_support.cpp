@@ -3,6 +3,7 @@
 #include <atomic>
 #include <cerrno>
 #include <csignal>
+#include <cstdio>
 
 namespace markerfill::clients {
 
@@ -82,6 +83,35 @@ ReceiveOutcome receive_published(zmq::socket_t& socket,
     }
   }
   return parts == 2 ? ReceiveOutcome::message : ReceiveOutcome::malformed;
+}
+
+std::uint64_t SequenceTracker::observe(std::uint64_t session_id, std::uint64_t sequence) {
+  if (session_ != session_id) next_.reset();
+  session_ = session_id;
+  std::uint64_t skipped = 0;
+  if (next_ && sequence > *next_) skipped = sequence - *next_;
+  lost_ += skipped;
+  next_ = sequence + 1;
+  return skipped;
+}
+
+std::uint64_t SequenceTracker::missing_through(std::uint64_t last_sequence) {
+  if (!next_ || last_sequence < *next_) return 0;
+  const std::uint64_t missing = last_sequence + 1 - *next_;
+  lost_ += missing;
+  next_ = last_sequence + 1;
+  return missing;
+}
+
+std::string describe_latency(const protocol::LatencyHistogram& latency) {
+  if (latency.count() == 0) return "no samples";
+  char text[160];
+  auto ms = [](std::int64_t ns) { return static_cast<double>(ns) / 1e6; };
+  std::snprintf(text, sizeof text, "p50 %.3f ms, p99 %.3f ms, p99.9 %.3f ms, max %.3f ms (%llu)",
+                ms(latency.quantile_ns(0.5)), ms(latency.quantile_ns(0.99)),
+                ms(latency.quantile_ns(0.999)), ms(latency.max_ns()),
+                static_cast<unsigned long long>(latency.count()));
+  return text;
 }
 
 }  // namespace markerfill::clients

@@ -10,6 +10,8 @@
 
 #include <zmq.hpp>
 
+#include "markerfill/protocol/latency_histogram.hpp"
+
 namespace markerfill::clients {
 
 // SIGINT / SIGTERM set a flag (without SA_RESTART, so blocking ZeroMQ calls return EINTR)
@@ -45,5 +47,28 @@ ReceiveOutcome receive_published(zmq::socket_t& socket,
 
 // Receive slice for ZMQ_RCVTIMEO on sockets used with receive_published.
 inline constexpr int receive_slice_ms = 100;
+
+// Frames lost on the way to one subscriber, from the daemon's output sequence numbers (one
+// counter per topic: live and smoothed frames of a stream each count 0, 1, 2, …). The first
+// frame seen starts the count (frames before a late join are not losses); a new session
+// (daemon restart) starts over.
+class SequenceTracker {
+ public:
+  // Returns the frames skipped before this one (0 when it is the expected next frame).
+  std::uint64_t observe(std::uint64_t session_id, std::uint64_t sequence);
+  // Frames up to and including `last_sequence` that never arrived (end of stream known from a
+  // status after its EndOfStream was lost); counted once.
+  std::uint64_t missing_through(std::uint64_t last_sequence);
+  [[nodiscard]] std::uint64_t lost() const { return lost_; }
+  [[nodiscard]] std::optional<std::uint64_t> next() const { return next_; }
+
+ private:
+  std::optional<std::uint64_t> session_;
+  std::optional<std::uint64_t> next_;
+  std::uint64_t lost_ = 0;
+};
+
+// "p50 0.412 ms, p99 0.930 ms, p99.9 1.204 ms, max 2.311 ms (n frames)" or "no samples".
+[[nodiscard]] std::string describe_latency(const protocol::LatencyHistogram& latency);
 
 }  // namespace markerfill::clients

@@ -2,10 +2,12 @@
 
 #include <array>
 #include <chrono>
+#include <map>
 #include <span>
 
 #include <zmq.hpp>
 
+#include "markerfill/protocol/dispatch.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/frame.hpp"
 #include "markerfill/protocol/metadata.hpp"
@@ -23,7 +25,8 @@ CLI::App* add_tail_command(CLI::App& app, TailArgs& args) {
   tail->add_option("--frames", args.frames, "Stop after this many frames")
       ->check(CLI::PositiveNumber);
   tail->add_option("--timeout-ms", args.timeout_ms,
-                   "Fail when nothing arrives for this long (default: wait forever)")
+                   "Fail when no frame arrives for this long (default: wait forever); status "
+                   "and metadata do not count")
       ->check(CLI::PositiveNumber);
   return tail;
 }
@@ -67,6 +70,81 @@ void print_frame(std::FILE* out, const std::string& topic, const protocol::Frame
   std::fputc('\n', out);
 }
 
+// Prints every message of the subscription, one line each.
+class TailPrinter final : public protocol::MessageHandler {
+ public:
+  explicit TailPrinter(std::FILE* out) : out_(out) {}
+
+  void set_message(const std::string& topic, std::size_t bytes) {
+    topic_raw_ = &topic;
+    topic_ = printable(topic);
+    bytes_ = bytes;
+  }
+
+  bool wants(const protocol::MessageHeader& header) override {
+    if (!protocol::topic_matches(*topic_raw_, header)) {
+      report("topic does not match the payload");
+      return false;
+    }
+    return true;
+  }
+  void on_malformed(const protocol::MessageHeader* /*header*/,
+                    protocol::DecodeError error) override {
+    report(protocol::to_string(error));
+  }
+  void on_frame(const protocol::MessageHeader& header, protocol::FrameMessage& frame) override {
+    const std::int64_t now_ns = unix_time_ns();
+    print_frame(out_, topic_, frame, now_ns);
+    ++frames_seen;
+    if (frame.capture_time_ns != 0) latency.record(now_ns - frame.capture_time_ns);
+    std::string key(header.stream);
+    key += frame.smoothed ? "/smoothed" : "/live";
+    sequences[key].observe(frame.session_id, frame.sequence);
+  }
+  void on_metadata(const protocol::MessageHeader& /*header*/,
+                   protocol::MetadataMessage& meta) override {
+    std::fprintf(out_, "%s v%u session=%llu markers=%zu rate=%gHz model=%s/v%u source=\"%s\"\n",
+                 topic_.c_str(), meta.metadata_version,
+                 static_cast<unsigned long long>(meta.session_id), meta.marker_names.size(),
+                 meta.rate_hz, protocol::to_string(meta.model_state), meta.model_version,
+                 printable(meta.source).c_str());
+  }
+  void on_status(const protocol::MessageHeader& /*header*/,
+                 protocol::StatusMessage& status) override {
+    std::fprintf(out_, "%s session=%llu time_ns=%lld \"%s\" %s\n", topic_.c_str(),
+                 static_cast<unsigned long long>(status.session_id),
+                 static_cast<long long>(status.time_ns), printable(status.message).c_str(),
+                 printable(status.details.dump(), 400).c_str());
+  }
+  void on_end_of_stream(const protocol::MessageHeader& /*header*/,
+                        protocol::EndOfStreamMessage& end) override {
+    std::fprintf(out_, "%s session=%llu frames=%llu last_frame=%lld\n", topic_.c_str(),
+                 static_cast<unsigned long long>(end.session_id),
+                 static_cast<unsigned long long>(end.frame_count),
+                 static_cast<long long>(end.last_source_frame));
+  }
+  void on_control(const protocol::MessageHeader& /*header*/,
+                  protocol::ControlMessage& /*control*/) override {
+    report("unexpected message type");
+  }
+
+  void report(const char* problem) {
+    ++decode_errors;
+    std::fprintf(out_, "! %s: %s (%zu bytes)\n", topic_.c_str(), problem, bytes_);
+  }
+
+  long frames_seen = 0;
+  long decode_errors = 0;
+  protocol::LatencyHistogram latency;              // capture → receipt here
+  std::map<std::string, SequenceTracker> sequences;  // by "<stream>/<topic>"
+
+ private:
+  std::FILE* out_;
+  const std::string* topic_raw_ = nullptr;
+  std::string topic_;
+  std::size_t bytes_ = 0;
+};
+
 }  // namespace
 
 int run_tail_command(const TailArgs& args, std::FILE* out) {
@@ -81,6 +159,8 @@ int run_tail_command(const TailArgs& args, std::FILE* out) {
   zmq::socket_t socket(context, zmq::socket_type::sub);
   socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
   socket.set(zmq::sockopt::linger, 0);
+  // A slow terminal must not turn into lost frames: queue here, not at the daemon.
+  socket.set(zmq::sockopt::rcvhwm, 0);
   try {
     socket.connect(args.endpoint);
   } catch (const zmq::error_t& e) {
@@ -91,89 +171,45 @@ int run_tail_command(const TailArgs& args, std::FILE* out) {
              args.stream.empty() ? std::string() : protocol::stream_subscription_prefix(args.stream));
 
   using Clock = std::chrono::steady_clock;
-  long frames_seen = 0;
   long messages = 0;
-  long decode_errors = 0;
   int exit_code = 0;
   PublishedMessage message;
   protocol::FrameMessage frame;
-  while (!args.frames || frames_seen < *args.frames) {
+  TailPrinter printer(out);
+  Clock::time_point last_frame = Clock::now();
+  while (!args.frames || printer.frames_seen < *args.frames) {
     std::optional<Clock::time_point> deadline;
-    if (args.timeout_ms) deadline = Clock::now() + std::chrono::milliseconds(*args.timeout_ms);
+    if (args.timeout_ms) deadline = last_frame + std::chrono::milliseconds(*args.timeout_ms);
     const ReceiveOutcome outcome = receive_published(socket, deadline, message);
     if (outcome == ReceiveOutcome::interrupted) break;
     if (outcome == ReceiveOutcome::timed_out) {
-      std::fprintf(stderr, "%s: nothing from %s for %ld ms\n", me, args.endpoint.c_str(),
+      std::fprintf(stderr, "%s: no frame from %s for %ld ms\n", me, args.endpoint.c_str(),
                    *args.timeout_ms);
       exit_code = 1;
       break;
     }
     ++messages;
     if (outcome == ReceiveOutcome::malformed) {
-      ++decode_errors;
+      ++printer.decode_errors;
       std::fprintf(out, "! message that is not [topic, payload]\n");
       std::fflush(out);
       continue;
     }
-    const std::string topic = printable(message.topic);
-    const std::span<const std::byte> bytes(message.payload);
-    auto report = [&](const char* problem) {
-      ++decode_errors;
-      std::fprintf(out, "! %s: %s (%zu bytes)\n", topic.c_str(), problem, bytes.size());
-    };
-    const protocol::DecodeResult<protocol::MessageHeader> header = protocol::peek_header(bytes);
-    if (!header) {
-      report(protocol::to_string(header.error()));
-    } else if (!protocol::topic_matches(message.topic, *header)) {
-      report("topic does not match the payload");
-    } else if (header->type == protocol::MessageType::frame) {
-      if (protocol::DecodeStatus status = protocol::decode_frame_into(bytes, frame); !status) {
-        report(protocol::to_string(status.error()));
-      } else {
-        print_frame(out, topic, frame, unix_time_ns());
-        ++frames_seen;
-      }
-    } else if (header->type == protocol::MessageType::metadata) {
-      const protocol::DecodeResult<protocol::MetadataMessage> meta = protocol::decode_metadata(bytes);
-      if (!meta) {
-        report(protocol::to_string(meta.error()));
-      } else {
-        std::fprintf(out, "%s v%u session=%llu markers=%zu rate=%gHz model=%s/v%u source=\"%s\"\n",
-                     topic.c_str(), meta->metadata_version,
-                     static_cast<unsigned long long>(meta->session_id), meta->marker_names.size(),
-                     meta->rate_hz, protocol::to_string(meta->model_state), meta->model_version,
-                     printable(meta->source).c_str());
-      }
-    } else if (header->type == protocol::MessageType::status) {
-      const protocol::DecodeResult<protocol::StatusMessage> status = protocol::decode_status(bytes);
-      if (!status) {
-        report(protocol::to_string(status.error()));
-      } else {
-        std::fprintf(out, "%s session=%llu time_ns=%lld \"%s\" %s\n", topic.c_str(),
-                     static_cast<unsigned long long>(status->session_id),
-                     static_cast<long long>(status->time_ns), printable(status->message).c_str(),
-                     printable(status->details.dump(), 400).c_str());
-      }
-    } else if (header->type == protocol::MessageType::end_of_stream) {
-      const protocol::DecodeResult<protocol::EndOfStreamMessage> end =
-          protocol::decode_end_of_stream(bytes);
-      if (!end) {
-        report(protocol::to_string(end.error()));
-      } else {
-        std::fprintf(out, "%s session=%llu frames=%llu last_frame=%lld\n", topic.c_str(),
-                     static_cast<unsigned long long>(end->session_id),
-                     static_cast<unsigned long long>(end->frame_count),
-                     static_cast<long long>(end->last_source_frame));
-      }
-    } else {
-      report("unexpected message type");
-    }
+    const long frames_before = printer.frames_seen;
+    printer.set_message(message.topic, message.payload.size());
+    protocol::dispatch(message.payload, printer, frame);
+    if (printer.frames_seen != frames_before) last_frame = Clock::now();
     std::fflush(out);
   }
-  if (decode_errors > 0) {
-    std::fprintf(stderr, "%s: %ld of %ld messages could not be decoded\n", me, decode_errors,
-                 messages);
+  if (printer.decode_errors > 0) {
+    std::fprintf(stderr, "%s: %ld of %ld messages could not be decoded\n", me,
+                 printer.decode_errors, messages);
   }
+  std::uint64_t lost = 0;
+  for (const auto& [key, tracker] : printer.sequences) lost += tracker.lost();
+  std::fprintf(stderr, "%s: %ld frames, %llu lost; latency capture to receipt %s\n", me,
+               printer.frames_seen, static_cast<unsigned long long>(lost),
+               describe_latency(printer.latency).c_str());
   return exit_code;
 }
 

@@ -32,6 +32,8 @@ const char* to_string(DecodeError error) {
       return "too_large";
     case DecodeError::unexpected_type:
       return "unexpected_type";
+    case DecodeError::bad_predictor:
+      return "bad_predictor";
   }
   return "unknown_error";
 }
@@ -44,6 +46,8 @@ const char* to_string(EncodeError error) {
       return "size_mismatch";
     case EncodeError::bad_state:
       return "bad_state";
+    case EncodeError::bad_predictor:
+      return "bad_predictor";
     case EncodeError::bad_field:
       return "bad_field";
     case EncodeError::too_large:

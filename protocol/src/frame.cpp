@@ -29,7 +29,9 @@ struct FrameLayout {
   std::uint64_t positions = 0;  // offsets from message start
   std::uint64_t states = 0;
   std::uint64_t states_end = 0;
-  std::uint64_t sd = 0;  // == states_end when there is no sd block
+  std::uint64_t predictors = 0;
+  std::uint64_t predictors_end = 0;
+  std::uint64_t sd = 0;  // == predictors_end when there is no sd block
   std::uint64_t total = 0;
 };
 
@@ -38,8 +40,10 @@ FrameLayout frame_layout(std::uint64_t body_offset, std::uint64_t marker_count, 
   layout.positions = body_offset + frame_fixed_body_bytes;
   layout.states = layout.positions + 3 * sizeof(double) * marker_count;
   layout.states_end = layout.states + marker_count;
-  layout.sd = has_sd ? align_up(layout.states_end, alignof(float)) : layout.states_end;
-  layout.total = has_sd ? layout.sd + sizeof(float) * marker_count : layout.states_end;
+  layout.predictors = layout.states_end;
+  layout.predictors_end = layout.predictors + marker_count;
+  layout.sd = has_sd ? align_up(layout.predictors_end, alignof(float)) : layout.predictors_end;
+  layout.total = has_sd ? layout.sd + sizeof(float) * marker_count : layout.predictors_end;
   return layout;
 }
 
@@ -51,6 +55,14 @@ bool same_bits(std::span<const double> a, std::span<const double> b) {
 bool same_bits(std::span<const float> a, std::span<const float> b) {
   return a.size() == b.size() &&
          (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0);
+}
+
+bool same_predictors(const FrameMessage& a, const FrameMessage& b) {
+  if (a.states.size() != b.states.size()) return false;
+  for (std::size_t k = 0; k < a.states.size(); ++k) {
+    if (a.predictor(k) != b.predictor(k)) return false;
+  }
+  return true;
 }
 
 }  // namespace
@@ -80,7 +92,8 @@ bool operator==(const FrameMessage& a, const FrameMessage& b) {
          a.sequence == b.sequence && a.source_frame == b.source_frame &&
          a.capture_time_ns == b.capture_time_ns && a.receive_time_ns == b.receive_time_ns &&
          a.publish_time_ns == b.publish_time_ns && a.metadata_version == b.metadata_version &&
-         a.states == b.states && same_bits(a.positions_mm, b.positions_mm) &&
+         a.states == b.states && same_predictors(a, b) &&
+         same_bits(a.positions_mm, b.positions_mm) &&
          same_bits(a.sd_mm, b.sd_mm);
 }
 
@@ -95,11 +108,18 @@ EncodeStatus encode(const FrameMessage& frame, std::vector<std::byte>& out,
   const std::size_t markers = frame.states.size();
   if (frame.positions_mm.size() != 3 * markers) return EncodeError::size_mismatch;
   if (frame.has_sd() && frame.sd_mm.size() != markers) return EncodeError::size_mismatch;
+  if (!frame.predictors.empty() && frame.predictors.size() != markers) {
+    return EncodeError::size_mismatch;
+  }
   if (markers > std::numeric_limits<std::uint32_t>::max()) return EncodeError::too_large;
   const bool state_out_of_range =
       std::any_of(frame.states.begin(), frame.states.end(),
                   [](MarkerState s) { return static_cast<std::uint8_t>(s) > max_marker_state; });
   if (state_out_of_range) return EncodeError::bad_state;
+  const bool predictor_out_of_range =
+      std::any_of(frame.predictors.begin(), frame.predictors.end(),
+                  [](std::uint8_t bits) { return (bits & ~predictor_bits_defined) != 0; });
+  if (predictor_out_of_range) return EncodeError::bad_predictor;
 
   const std::size_t body = body_offset_for(frame.stream.size());
   const FrameLayout layout = frame_layout(body, markers, frame.has_sd());
@@ -127,7 +147,14 @@ EncodeStatus encode(const FrameMessage& frame, std::vector<std::byte>& out,
   detail::store_float_array_le<double, std::uint64_t>(p + layout.positions,
                                                       frame.positions_mm.data(), 3 * markers);
   if (markers != 0) std::memcpy(p + layout.states, frame.states.data(), markers);
-  for (std::uint64_t i = layout.states_end; i < layout.sd; ++i) detail::store_u8(p + i, 0);
+  if (frame.predictors.empty()) {
+    for (std::uint64_t i = layout.predictors; i < layout.predictors_end; ++i) {
+      detail::store_u8(p + i, 0);
+    }
+  } else {
+    std::memcpy(p + layout.predictors, frame.predictors.data(), markers);
+  }
+  for (std::uint64_t i = layout.predictors_end; i < layout.sd; ++i) detail::store_u8(p + i, 0);
   if (frame.has_sd()) {
     detail::store_float_array_le<float, std::uint32_t>(p + layout.sd, frame.sd_mm.data(), markers);
   }
@@ -155,7 +182,10 @@ DecodeStatus decode_frame_into(std::span<const std::byte> bytes, FrameMessage& o
   for (std::uint64_t i = layout.states; i < layout.states_end; ++i) {
     if (detail::load_u8(p + i) > max_marker_state) return DecodeError::bad_state;
   }
-  for (std::uint64_t i = layout.states_end; i < layout.sd; ++i) {
+  for (std::uint64_t i = layout.predictors; i < layout.predictors_end; ++i) {
+    if ((detail::load_u8(p + i) & ~predictor_bits_defined) != 0) return DecodeError::bad_predictor;
+  }
+  for (std::uint64_t i = layout.predictors_end; i < layout.sd; ++i) {
     if (detail::load_u8(p + i) != 0) return DecodeError::bad_padding;
   }
 
@@ -175,6 +205,8 @@ DecodeStatus decode_frame_into(std::span<const std::byte> bytes, FrameMessage& o
                                                      3 * count);
   out.states.resize(count);
   if (count != 0) std::memcpy(out.states.data(), p + layout.states, count);
+  out.predictors.resize(count);
+  if (count != 0) std::memcpy(out.predictors.data(), p + layout.predictors, count);
   if (has_sd) {
     out.sd_mm.resize(count);
     detail::load_float_array_le<float, std::uint32_t>(p + layout.sd, out.sd_mm.data(), count);

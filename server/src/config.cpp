@@ -1,6 +1,7 @@
 #include "markerfill/server/config.hpp"
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -101,7 +102,7 @@ std::optional<std::string> validate(const Config& config) {
       config.max_message_bytes > protocol::default_max_message_bytes) {
     return "max_message_bytes must be in [64, 16777216]";
   }
-  if (config.output_hwm < 0) return "output_hwm must be >= 0";
+  if (config.output_hwm && *config.output_hwm < 0) return "output_hwm must be >= 0";
   if (config.input_hwm < 0) return "input_hwm must be >= 0";
   if (config.max_streams < 1 || config.max_streams > 1'000'000) {
     return "max_streams must be in [1, 1000000]";
@@ -158,9 +159,15 @@ std::optional<std::string> apply_json(const nlohmann::json& json, Config& config
       if (!(error = read_int(value, key, 0, std::numeric_limits<std::int64_t>::max(), i))) {
         config.max_message_bytes = static_cast<std::size_t>(i);
       }
-    } else if (key == "output_hwm" || key == "input_hwm") {
+    } else if (key == "output_hwm") {
+      if (value.is_null()) {
+        config.output_hwm.reset();
+      } else if (!(error = read_int(value, key, 0, std::numeric_limits<int>::max(), i))) {
+        config.output_hwm = static_cast<int>(i);
+      }
+    } else if (key == "input_hwm") {
       if (!(error = read_int(value, key, 0, std::numeric_limits<int>::max(), i))) {
-        (key == "output_hwm" ? config.output_hwm : config.input_hwm) = static_cast<int>(i);
+        config.input_hwm = static_cast<int>(i);
       }
     } else if (key == "max_streams") {
       error = read_int(value, key, 0, 1'000'000, config.max_streams);
@@ -206,6 +213,16 @@ engine::StreamingOptions stream_options(const Config& config, double rate_hz) {
   return options;
 }
 
+int output_hwm_messages(const Config& config) {
+  if (config.output_hwm) return *config.output_hwm;
+  const engine::StreamingOptions options = stream_options(config, config.max_rate_hz);
+  const double frames = static_cast<double>(options.warmup_frames + options.lag_frames) +
+                        config.max_rate_hz * 1.0;
+  constexpr double frame_topics = 2.0;  // live and smoothed on one subscriber's pipe
+  constexpr double most = 1 << 30;
+  return static_cast<int>(std::min(most, std::ceil(frame_topics * frames)));
+}
+
 CommandLine parse_command_line(int argc, const char* const* argv) {
   CommandLine result;
   CLI::App app{"markerfilld: live gap filling of motion-capture marker streams", "markerfilld"};
@@ -245,7 +262,8 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   app.add_option("--metadata-interval-ms", metadata_interval_ms, "Metadata republish period");
   app.add_option("--status-interval-ms", status_interval_ms, "Status publish period");
   app.add_option("--max-message-bytes", max_message_bytes, "Largest accepted input message");
-  app.add_option("--output-hwm", output_hwm, "Output high-water mark, messages (0 = none)");
+  app.add_option("--output-hwm", output_hwm, "Output high-water mark per subscriber, messages (0 = none; default: sized from "
+                 "max_rate_hz and the warm-up)");
   app.add_option("--input-hwm", input_hwm, "Input high-water mark, messages (0 = none)");
   app.add_option("--max-streams", max_streams, "Most streams served at once");
   app.add_option("--max-markers", max_markers, "Most markers per stream");

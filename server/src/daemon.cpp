@@ -77,6 +77,7 @@ std::span<const std::byte> bytes_of(const zmq::message_t& message) {
 
 constexpr std::chrono::milliseconds max_poll_wait{50};
 constexpr int max_messages_per_wakeup = 256;  // bounds the time between timer checks
+constexpr std::size_t max_sinks = 16;
 
 }  // namespace
 
@@ -84,13 +85,20 @@ Daemon::Daemon(Config config)
     : config_(std::move(config)),
       session_id_(make_session_id()),
       context_(1),
-      input_(context_, zmq::socket_type::pull),
-      output_(context_, zmq::socket_type::xpub) {
+      input_(context_, zmq::socket_type::pull) {
   spdlog::set_level(spdlog::level::from_str(config_.log_level));
+  auto xpub = std::make_unique<XpubSink>(context_, output_hwm_messages(config_));
+  xpub_ = xpub.get();
+  attach(std::move(xpub));
 }
 
 Daemon::~Daemon() {
   streams_.clear();  // waits for refits still running
+}
+
+void Daemon::attach(std::unique_ptr<OutputSink> sink) {
+  fanout_.attach(*sink);
+  sinks_.push_back(std::move(sink));
 }
 
 std::optional<std::string> Daemon::bind() {
@@ -100,10 +108,6 @@ std::optional<std::string> Daemon::bind() {
     input_.set(zmq::sockopt::maxmsgsize, static_cast<std::int64_t>(2 * config_.max_message_bytes));
     input_.set(zmq::sockopt::rcvhwm, config_.input_hwm);
     input_.set(zmq::sockopt::linger, 0);
-    output_.set(zmq::sockopt::sndhwm, config_.output_hwm);
-    output_.set(zmq::sockopt::xpub_nodrop, true);  // full pipes make send fail: counted drops
-    output_.set(zmq::sockopt::xpub_verbose, true); // every subscribe, for late-joiner metadata
-    output_.set(zmq::sockopt::linger, 300);        // final frames still leave; exit < 1 s
   } catch (const zmq::error_t& error) {
     return std::string("cannot configure sockets: ") + error.what();
   }
@@ -112,36 +116,8 @@ std::optional<std::string> Daemon::bind() {
   } catch (const zmq::error_t& error) {
     return "cannot bind input " + config_.input_endpoint + ": " + error.what();
   }
-  try {
-    output_.bind(config_.output_endpoint);
-  } catch (const zmq::error_t& error) {
-    return "cannot bind output " + config_.output_endpoint + ": " + error.what();
-  }
   input_endpoint_ = input_.get(zmq::sockopt::last_endpoint);
-  output_endpoint_ = output_.get(zmq::sockopt::last_endpoint);
-  return std::nullopt;
-}
-
-bool Daemon::publish(std::string_view topic, std::span<const std::byte> payload) {
-  try {
-    if (!output_.send(zmq::const_buffer(topic.data(), topic.size()),
-                      zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
-      ++counters_.dropped;
-      return false;
-    }
-    // The high-water mark counts whole messages, so the second part always fits.
-    if (!output_.send(zmq::const_buffer(payload.data(), payload.size()),
-                      zmq::send_flags::dontwait)) {
-      (void)output_.send(zmq::const_buffer(payload.data(), payload.size()),
-                         zmq::send_flags::none);
-    }
-  } catch (const zmq::error_t& error) {
-    ++counters_.dropped;
-    spdlog::error("publish on {} failed: {}", topic, error.what());
-    return false;
-  }
-  ++counters_.published;
-  return true;
+  return xpub_->bind(config_.output_endpoint);
 }
 
 StreamProcessor* Daemon::find_stream(std::string_view stream) {
@@ -154,7 +130,7 @@ void Daemon::count_malformed(protocol::DecodeError error, std::string_view strea
   counters_.malformed.add(reason);
   if (StreamProcessor* processor = find_stream(stream)) processor->on_malformed(error);
   std::uint64_t suppressed = 0;
-  if (log_limiter_.allow("malformed " + reason, wall_time_ns(), suppressed)) {
+  if (log_limiter_.allow("malformed " + reason, steady_time_ns(), suppressed)) {
     spdlog::warn("malformed input message: {}{}{} ({} more suppressed)", reason,
                  stream.empty() ? "" : " on stream ", stream, suppressed);
   }
@@ -163,116 +139,95 @@ void Daemon::count_malformed(protocol::DecodeError error, std::string_view strea
 void Daemon::count_rejected(const std::string& reason, std::string_view stream) {
   counters_.rejected.add(reason);
   std::uint64_t suppressed = 0;
-  if (log_limiter_.allow("rejected " + reason, wall_time_ns(), suppressed)) {
+  if (log_limiter_.allow("rejected " + reason, steady_time_ns(), suppressed)) {
     spdlog::warn("rejected input message: {} on stream '{}' ({} more suppressed)", reason, stream,
                  suppressed);
   }
 }
 
-void Daemon::handle_input(const zmq::message_t& message, std::int64_t receive_time_ns) {
+void Daemon::handle_input(const zmq::message_t& message) {
   ++counters_.messages_in;
-  const std::span<const std::byte> bytes = bytes_of(message);
+  received_ = Timestamp::now();
   protocol::DecodeOptions options;
   options.max_message_bytes = config_.max_message_bytes;
-  const protocol::DecodeResult<protocol::MessageHeader> header =
-      protocol::peek_header(bytes, options);
-  if (!header) {
-    count_malformed(header.error(), "");
-    return;
-  }
-  const std::string_view stream = header->stream;
-  switch (header->type) {
-    case protocol::MessageType::frame: {
-      StreamProcessor* processor = find_stream(stream);
-      if (processor == nullptr) {
-        count_rejected("unknown_stream", stream);
-        return;
-      }
-      const protocol::DecodeStatus status =
-          protocol::decode_frame_into(bytes, input_frame_, options);
-      if (!status) {
-        count_malformed(status.error(), stream);
-        return;
-      }
-      processor->on_frame(input_frame_, receive_time_ns);
-      return;
-    }
-    case protocol::MessageType::metadata: {
-      protocol::DecodeResult<protocol::MetadataMessage> metadata =
-          protocol::decode_metadata(bytes, options);
-      if (!metadata) {
-        count_malformed(metadata.error(), stream);
-        return;
-      }
-      if (static_cast<std::int64_t>(metadata->marker_names.size()) > config_.max_markers) {
-        count_rejected("too_many_markers", stream);
-        return;
-      }
-      if (metadata->rate_hz > config_.max_rate_hz) {
-        count_rejected("rate_too_high", stream);
-        return;
-      }
-      StreamProcessor* processor = find_stream(stream);
-      if (processor == nullptr) {
-        if (static_cast<std::int64_t>(streams_.size()) >= config_.max_streams) {
-          count_rejected("too_many_streams", stream);
-          return;
-        }
-        auto created = std::make_unique<StreamProcessor>(std::string(stream), session_id_, config_,
-                                                         *this, async_launcher());
-        processor = created.get();
-        streams_.emplace(std::string(stream), std::move(created));
-        spdlog::info("new stream {}: {} markers at {} Hz", stream,
-                     metadata->marker_names.size(), metadata->rate_hz);
-      }
-      processor->on_metadata(*metadata);
-      return;
-    }
-    case protocol::MessageType::end_of_stream: {
-      const protocol::DecodeResult<protocol::EndOfStreamMessage> eos =
-          protocol::decode_end_of_stream(bytes, options);
-      if (!eos) {
-        count_malformed(eos.error(), stream);
-        return;
-      }
-      StreamProcessor* processor = find_stream(stream);
-      if (processor == nullptr) {
-        count_rejected("unknown_stream", stream);
-        return;
-      }
-      processor->on_end_of_stream(*eos);
-      spdlog::info("end of stream {}: {}", stream, processor->status(wall_time_ns()).message);
-      return;
-    }
-    case protocol::MessageType::control:
-      handle_control(stream, message);
-      return;
-    case protocol::MessageType::status:
-      count_rejected("unexpected_status", stream);
-      return;
-  }
+  protocol::dispatch(bytes_of(message), *this, input_frame_, options);
 }
 
-void Daemon::handle_control(std::string_view stream, const zmq::message_t& message) {
-  protocol::DecodeOptions options;
-  options.max_message_bytes = config_.max_message_bytes;
-  const protocol::DecodeResult<protocol::ControlMessage> control =
-      protocol::decode_control(bytes_of(message), options);
-  if (!control) {
-    count_malformed(control.error(), stream);
+bool Daemon::wants(const protocol::MessageHeader& header) {
+  switch (header.type) {
+    case protocol::MessageType::frame:
+    case protocol::MessageType::end_of_stream:
+      if (find_stream(header.stream) == nullptr) {
+        count_rejected("unknown_stream", header.stream);
+        return false;
+      }
+      return true;
+    case protocol::MessageType::status:
+      count_rejected("unexpected_status", header.stream);
+      return false;
+    case protocol::MessageType::metadata:
+    case protocol::MessageType::control:
+      return true;
+  }
+  return false;
+}
+
+void Daemon::on_malformed(const protocol::MessageHeader* header, protocol::DecodeError error) {
+  count_malformed(error, header != nullptr ? header->stream : std::string_view());
+}
+
+void Daemon::on_frame(const protocol::MessageHeader& header, protocol::FrameMessage& frame) {
+  find_stream(header.stream)->on_frame(frame, received_);
+}
+
+void Daemon::on_metadata(const protocol::MessageHeader& header,
+                         protocol::MetadataMessage& metadata) {
+  const std::string_view stream = header.stream;
+  if (static_cast<std::int64_t>(metadata.marker_names.size()) > config_.max_markers) {
+    count_rejected("too_many_markers", stream);
     return;
   }
-  ++counters_.controls;
-  const std::int64_t now_ns = wall_time_ns();
-  if (stream.empty()) {
-    for (auto& [name, processor] : streams_) {
-      if (control->request == protocol::ControlRequest::metadata) {
-        processor->publish_metadata();
-      } else {
-        processor->publish_status(now_ns);
-      }
+  if (metadata.rate_hz > config_.max_rate_hz) {
+    count_rejected("rate_too_high", stream);
+    return;
+  }
+  StreamProcessor* processor = find_stream(stream);
+  if (processor == nullptr) {
+    if (static_cast<std::int64_t>(streams_.size()) >= config_.max_streams) {
+      count_rejected("too_many_streams", stream);
+      return;
     }
-    if (control->request == protocol::ControlRequest::status) publish_daemon_status(now_ns, "");
+    auto created = std::make_unique<StreamProcessor>(std::string(stream), session_id_, config_,
+                                                     fanout_, async_launcher());
+    processor = created.get();
+    streams_.emplace(std::string(stream), std::move(created));
+    spdlog::info("new stream {}: {} markers at {} Hz", stream, metadata.marker_names.size(),
+                 metadata.rate_hz);
+  }
+  processor->on_metadata(metadata);
+}
+
+void Daemon::on_end_of_stream(const protocol::MessageHeader& header,
+                              protocol::EndOfStreamMessage& eos) {
+  StreamProcessor* processor = find_stream(header.stream);
+  processor->on_end_of_stream(eos);
+  spdlog::info("end of stream {}: {}", header.stream, processor->status(wall_time_ns()).message);
+}
+
+void Daemon::on_control(const protocol::MessageHeader& header, protocol::ControlMessage& control) {
+  ++counters_.controls;
+  const std::string_view stream = header.stream;
+  const std::int64_t now_ns = wall_time_ns();
+  auto answer = [&](StreamProcessor& processor) {
+    if (control.request == protocol::ControlRequest::metadata) {
+      processor.publish_metadata();
+    } else {
+      processor.publish_status(now_ns);
+    }
+  };
+  if (stream.empty()) {
+    for (auto& [name, processor] : streams_) answer(*processor);
+    if (control.request == protocol::ControlRequest::status) publish_daemon_status(now_ns, "");
     return;
   }
   StreamProcessor* processor = find_stream(stream);
@@ -280,18 +235,10 @@ void Daemon::handle_control(std::string_view stream, const zmq::message_t& messa
     count_rejected("unknown_stream", stream);
     return;
   }
-  if (control->request == protocol::ControlRequest::metadata) {
-    processor->publish_metadata();
-  } else {
-    processor->publish_status(now_ns);
-  }
+  answer(*processor);
 }
 
-void Daemon::handle_subscription(const zmq::message_t& message) {
-  const auto* data = static_cast<const char*>(message.data());
-  if (message.size() < 1 || data[0] != 1) return;  // 0 = unsubscribe
-  ++counters_.subscriptions;
-  const std::string_view prefix(data + 1, message.size() - 1);
+void Daemon::handle_subscription(std::string_view prefix) {
   // A new subscriber gets the metadata it subscribed to right away, not at the next period.
   for (auto& [name, processor] : streams_) {
     if (processor->has_metadata() &&
@@ -311,43 +258,45 @@ void Daemon::publish_daemon_status(std::int64_t now_ns, std::string_view message
   status.message = std::string(message);
   nlohmann::json names = nlohmann::json::array();
   for (const auto& [name, processor] : streams_) names.push_back(name);
+  nlohmann::json outputs = nlohmann::json::array();
+  for (const auto& sink : sinks_) outputs.push_back(sink->status());
   status.details = {
-      {"uptime_ns", now_ns - started_ns_},
+      {"uptime_ns", steady_time_ns() - started_steady_ns_},
       {"input_endpoint", input_endpoint_},
-      {"output_endpoint", output_endpoint_},
+      {"output_endpoint", xpub_->endpoint()},
       {"streams", names},
       {"messages_in", counters_.messages_in},
       {"controls", counters_.controls},
-      {"subscriptions", counters_.subscriptions},
-      {"published", counters_.published},
-      {"dropped", counters_.dropped},
+      {"subscriptions", xpub_->counters().subscriptions},
+      {"published", xpub_->counters().published},
+      {"outputs", outputs},
       {"malformed", counters_.malformed.to_json()},
       {"rejected", counters_.rejected.to_json()},
   };
   if (protocol::encode(status, buffer_).ok()) {
-    (void)publish(protocol::daemon_status_topic, buffer_);
+    (void)fanout_.publish(protocol::daemon_status_topic, buffer_);
   }
 }
 
 void Daemon::log_status() const {
-  spdlog::info("status: {} streams, {} messages in, {} malformed, {} rejected, {} published, {} "
-               "dropped",
+  spdlog::info("status: {} streams, {} messages in, {} malformed, {} rejected, {} published",
                streams_.size(), counters_.messages_in, counters_.malformed.total(),
-               counters_.rejected.total(), counters_.published, counters_.dropped);
+               counters_.rejected.total(), xpub_->counters().published);
   for (const auto& [name, processor] : streams_) {
     const StreamCounters& c = processor->counters();
-    spdlog::info("stream {}: {}; malformed {}, rejected frames {} samples {}, dropped {}, live "
-                 "latency p50 {} ns p99 {} ns",
+    const protocol::LatencyHistogram& live = processor->live_latency();
+    spdlog::info("stream {}: {}; malformed {}, rejected frames {} samples {}, not published {}, "
+                 "live latency p50 {} ns p99 {} ns p99.9 {} ns max {} ns",
                  name, processor->status(wall_time_ns()).message, c.malformed.total(),
                  c.rejected_frames.total(), c.rejected_samples.total(),
-                 c.live_dropped + c.smoothed_dropped + c.other_dropped,
-                 processor->live_latency().quantile_ns(0.5),
-                 processor->live_latency().quantile_ns(0.99));
+                 c.live_dropped + c.smoothed_dropped + c.other_dropped, live.quantile_ns(0.5),
+                 live.quantile_ns(0.99), live.quantile_ns(0.999), live.max_ns());
   }
 }
 
 int Daemon::run() {
   started_ns_ = wall_time_ns();
+  started_steady_ns_ = steady_time_ns();
   boost::asio::io_context io;
   auto work = boost::asio::make_work_guard(io);
   std::optional<boost::asio::signal_set> signals;
@@ -374,15 +323,28 @@ int Daemon::run() {
   const std::int64_t tick_ms = std::clamp<std::int64_t>(config_.idle_timeout_ms / 4, 1, 100);
   timers.push_back(
       std::make_unique<PeriodicTimer>(io, std::chrono::milliseconds(tick_ms), [this] {
-        const std::int64_t now_ns = wall_time_ns();
+        const std::int64_t now_ns = steady_time_ns();
         for (auto& [name, processor] : streams_) processor->on_tick(now_ns);
       }));
   for (auto& timer : timers) timer->start();
 
-  spdlog::info("listening input={} output={} session={}", input_endpoint_, output_endpoint_,
-               session_id_);
+  spdlog::info("listening input={} output={} session={} output_hwm={}", input_endpoint_,
+               xpub_->endpoint(), session_id_, xpub_->high_water_mark());
   publish_daemon_status(started_ns_, "started");
 
+  const OutputSink::SubscribeHandler subscribed = [this](std::string_view prefix) {
+    handle_subscription(prefix);
+  };
+  // Item 0 is the input; then one per sink that has a socket.
+  std::vector<zmq_pollitem_t> items;
+  std::vector<OutputSink*> polled;
+  items.push_back({input_.handle(), 0, ZMQ_POLLIN, 0});
+  for (const auto& sink : sinks_) {
+    if (zmq::socket_t* socket = sink->poll_socket(); socket != nullptr && polled.size() < max_sinks) {
+      items.push_back({socket->handle(), 0, ZMQ_POLLIN, 0});
+      polled.push_back(sink.get());
+    }
+  }
   zmq::message_t message;
   while (!stop_requested_.load()) {
     io.poll();
@@ -394,20 +356,15 @@ int Daemon::run() {
           timer->expiry() - now + std::chrono::microseconds(999));
       wait = std::clamp(until, std::chrono::milliseconds(0), wait);
     }
-    zmq_pollitem_t items[] = {{input_.handle(), 0, ZMQ_POLLIN, 0},
-                              {output_.handle(), 0, ZMQ_POLLIN, 0}};
     try {
-      zmq::poll(items, 2, wait);
-      if ((items[1].revents & ZMQ_POLLIN) != 0) {
-        for (int i = 0; i < max_messages_per_wakeup; ++i) {
-          if (!output_.recv(message, zmq::recv_flags::dontwait)) break;
-          handle_subscription(message);
-        }
+      zmq::poll(items.data(), items.size(), wait);
+      for (std::size_t i = 0; i < polled.size(); ++i) {
+        if ((items[i + 1].revents & ZMQ_POLLIN) != 0) polled[i]->on_readable(subscribed);
       }
       if ((items[0].revents & ZMQ_POLLIN) != 0) {
         for (int i = 0; i < max_messages_per_wakeup && !stop_requested_.load(); ++i) {
           if (!input_.recv(message, zmq::recv_flags::dontwait)) break;
-          handle_input(message, wall_time_ns());
+          handle_input(message);
         }
       }
     } catch (const zmq::error_t& error) {
@@ -430,7 +387,7 @@ void Daemon::shutdown() {
   log_status();
   spdlog::info("stopped");
   input_.close();
-  output_.close();  // lingers up to 300 ms for subscribers to take the last frames
+  for (auto& sink : sinks_) sink->close();  // the XPUB lingers ≤ 300 ms for the last frames
   context_.close();
 }
 

@@ -7,7 +7,7 @@
 #include "markerfill/protocol/input_frame.hpp"
 #include "markerfill/protocol/topic.hpp"
 #include "markerfill/server/clock.hpp"
-#include "markerfill/server/length_units.hpp"
+#include "markerfill/server/filler_introspection.hpp"
 
 namespace markerfill::server {
 namespace {
@@ -31,6 +31,24 @@ MarkerState wire_state(engine::SampleState state, bool smoothed) {
 }
 
 constexpr double nan = std::numeric_limits<double>::quiet_NaN();
+
+// The wire's predictor bits of marker k: the engine's (protocol and engine share the values),
+// or subspace for a filled sample of an engine that records none; 0 for samples not estimated.
+std::uint8_t wire_predictors(const engine::StreamFrame& out, std::size_t k) {
+  const engine::SampleState state = out.states[k];
+  const bool estimated =
+      state == engine::SampleState::filled || state == engine::SampleState::coasted;
+  if (!estimated) return 0;
+  if (k < out.predictors.size() && out.predictors[k] != 0) {
+    return static_cast<std::uint8_t>(out.predictors[k] & protocol::predictor_bits_defined);
+  }
+  return protocol::predictor_subspace;
+}
+
+static_assert(protocol::predictor_subspace == engine::predictor_subspace &&
+              protocol::predictor_relational == engine::predictor_relational &&
+              protocol::predictor_spline == engine::predictor_spline &&
+              protocol::predictor_local == engine::predictor_local);
 
 }  // namespace
 
@@ -61,6 +79,8 @@ void StreamProcessor::start_epoch() {
       coordinates, stream_options(config_, metadata_->rate_hz), launcher_);
   epoch_open_ = true;
   next_sequence_.reset();
+  ended_frame_count_.reset();
+  ended_last_sequence_.reset();
 }
 
 void StreamProcessor::on_metadata(const protocol::MetadataMessage& metadata) {
@@ -74,10 +94,8 @@ void StreamProcessor::on_metadata(const protocol::MetadataMessage& metadata) {
     epoch_open_ = false;
     ++counters_.marker_set_changes;
   }
+  // The wire carries millimetres only (the decoder enforces units == "mm"), the engine's unit.
   metadata_ = metadata;
-  // Protocol v1 carries millimetres only (the decoder enforces units == "mm"); a later
-  // version naming other units only changes this factor.
-  mm_per_unit_ = millimetres_per_unit(protocol::wire_length_unit).value_or(1.0);
   if (!epoch_open_) {
     start_epoch();
     publish_metadata();
@@ -104,9 +122,9 @@ bool StreamProcessor::check_sequence(std::uint64_t sequence) {
   return true;
 }
 
-void StreamProcessor::on_frame(protocol::FrameMessage& frame, std::int64_t receive_time_ns) {
+void StreamProcessor::on_frame(protocol::FrameMessage& frame, Timestamp received) {
   ++counters_.frames_in;
-  last_frame_ns_ = receive_time_ns;
+  last_frame_steady_ns_ = received.steady_ns;
   if (!metadata_) {
     reject_frame("no_metadata");
     return;
@@ -128,7 +146,7 @@ void StreamProcessor::on_frame(protocol::FrameMessage& frame, std::int64_t recei
       const double v = frame.positions_mm[3 * k + c];
       if (std::isfinite(v)) {
         ++finite;
-        absurd = absurd || std::abs(v) * mm_per_unit_ > config_.max_abs_position_mm;
+        absurd = absurd || std::abs(v) > config_.max_abs_position_mm;
       }
     }
     if (finite == 1 || finite == 2) {
@@ -149,7 +167,7 @@ void StreamProcessor::on_frame(protocol::FrameMessage& frame, std::int64_t recei
 
   input_mm_.resize(static_cast<Eigen::Index>(3 * N));
   for (std::size_t i = 0; i < 3 * N; ++i) {
-    input_mm_(static_cast<Eigen::Index>(i)) = frame.positions_mm[i] * mm_per_unit_;
+    input_mm_(static_cast<Eigen::Index>(i)) = frame.positions_mm[i];
   }
   for (std::uint32_t k : rejected_scratch_) input_mm_.segment(3 * k, 3).setConstant(nan);
 
@@ -158,7 +176,8 @@ void StreamProcessor::on_frame(protocol::FrameMessage& frame, std::int64_t recei
   info.sequence = output_sequence_++;
   info.source_frame = frame.source_frame;
   info.capture_time_ns = frame.capture_time_ns;
-  info.receive_time_ns = receive_time_ns;
+  info.receive_time_ns = received.wall_ns;
+  info.receive_steady_ns = received.steady_ns;
   info.rejected_markers = rejected_scratch_;
 
   smoothed_.clear();
@@ -212,12 +231,14 @@ void StreamProcessor::publish_frame(const engine::StreamFrame& out, const FrameI
   f.positions_mm.resize(3 * N);
   f.states.resize(N);
   f.sd_mm.resize(N);
+  f.predictors.resize(N);
   for (std::size_t i = 0; i < 3 * N; ++i) {
-    f.positions_mm[i] = out.positions(static_cast<Eigen::Index>(i)) / mm_per_unit_;
+    f.positions_mm[i] = out.positions(static_cast<Eigen::Index>(i));
   }
   for (std::size_t k = 0; k < N; ++k) {
     f.states[k] = wire_state(out.states[k], smoothed);
-    f.sd_mm[k] = static_cast<float>(out.sd(static_cast<Eigen::Index>(k)) / mm_per_unit_);
+    f.sd_mm[k] = static_cast<float>(out.sd(static_cast<Eigen::Index>(k)));
+    f.predictors[k] = wire_predictors(out, k);
   }
   for (std::uint32_t k : info.rejected_markers) f.states[k] = MarkerState::input_rejected;
   if (N == 0) f.sd_mm.clear();  // an empty sd block is spelled by clearing has_sd
@@ -229,7 +250,7 @@ void StreamProcessor::publish_frame(const engine::StreamFrame& out, const FrameI
     return;
   }
   const bool sent = send(kind);
-  const std::int64_t latency_ns = f.publish_time_ns - info.receive_time_ns;
+  const std::int64_t latency_ns = steady_time_ns() - info.receive_steady_ns;
   if (smoothed) {
     ++(sent ? counters_.smoothed_out : counters_.smoothed_dropped);
     if (sent) smoothed_latency_.record(latency_ns);
@@ -250,9 +271,9 @@ void StreamProcessor::flush() {
   publish_smoothed(smoothed_);
 }
 
-void StreamProcessor::on_tick(std::int64_t now_ns) {
+void StreamProcessor::on_tick(std::int64_t now_steady_ns) {
   if (!filler_ || pending_.empty()) return;
-  if (now_ns - last_frame_ns_ < config_.idle_timeout_ms * 1'000'000) return;
+  if (now_steady_ns - last_frame_steady_ns_ < config_.idle_timeout_ms * 1'000'000) return;
   ++counters_.idle_flushes;
   flush();
 }
@@ -260,6 +281,12 @@ void StreamProcessor::on_tick(std::int64_t now_ns) {
 void StreamProcessor::on_end_of_stream(const protocol::EndOfStreamMessage& eos) {
   ++counters_.end_of_streams;
   flush();
+  ended_frame_count_ = eos.frame_count;
+  if (output_sequence_ > 0) {
+    ended_last_sequence_ = output_sequence_ - 1;
+  } else {
+    ended_last_sequence_.reset();
+  }
   protocol::EndOfStreamMessage out = eos;
   out.stream = stream_;
   out.session_id = session_id_;
@@ -325,7 +352,13 @@ nlohmann::json StreamProcessor::details() const {
       {"metadata_version", std::max(published_version_, epoch_base_)},
       {"pending_smoothed", pending_.size()},
       {"latency", {{"live", live_latency_.to_json()}, {"smoothed", smoothed_latency_.to_json()}}},
+      {"next_sequence", output_sequence_},
   };
+  if (ended_frame_count_) {
+    nlohmann::json ended = {{"frame_count", *ended_frame_count_}, {"last_sequence", nullptr}};
+    if (ended_last_sequence_) ended["last_sequence"] = *ended_last_sequence_;
+    details["end_of_stream"] = ended;
+  }
   if (metadata_) {
     details["marker_count"] = metadata_->marker_names.size();
     details["rate_hz"] = metadata_->rate_hz;
@@ -333,6 +366,10 @@ nlohmann::json StreamProcessor::details() const {
   if (filler_) {
     details["lag_frames"] = filler_->options().lag_frames;
     details["warmup_frames"] = filler_->options().warmup_frames;
+    // null until the engine reports late swaps (then 0 = the frame-count schedule was kept).
+    const std::optional<std::int64_t> late = late_swaps_of(*filler_);
+    details["late_swaps"] = late ? nlohmann::json(*late) : nlohmann::json();
+    details["model"]["schedule"] = model_schedule_of(*filler_, 32);
   }
   return details;
 }

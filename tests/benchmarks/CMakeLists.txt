@@ -23,3 +23,18 @@ markerfill_configure_target(markerfill_bench_offline)
 add_executable(markerfill_bench_streaming_accuracy streaming_accuracy.cpp)
 target_link_libraries(markerfill_bench_streaming_accuracy PRIVATE markerfill::engine markerfill::formats)
 markerfill_configure_target(markerfill_bench_streaming_accuracy)
+
+# markerfilld end to end over loopback TCP (in-process Daemon): throughput, loss, latency.
+add_library(markerfill_bench_daemon_harness STATIC daemon_harness.cpp)
+target_include_directories(markerfill_bench_daemon_harness PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(markerfill_bench_daemon_harness PUBLIC markerfill::server markerfill_bench_data)
+markerfill_configure_target(markerfill_bench_daemon_harness)
+
+add_executable(markerfill_bench_daemon daemon_bench.cpp)
+target_link_libraries(markerfill_bench_daemon PRIVATE markerfill_bench_daemon_harness)
+markerfill_configure_target(markerfill_bench_daemon)
+
+# Soak: >= 10^6 frames through the daemon, resident memory at intervals.
+add_executable(markerfill_bench_daemon_soak daemon_soak.cpp)
+target_link_libraries(markerfill_bench_daemon_soak PRIVATE markerfill_bench_daemon_harness)
+markerfill_configure_target(markerfill_bench_daemon_soak)

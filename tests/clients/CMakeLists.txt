@@ -22,3 +22,10 @@ add_test(NAME clients_e2e_replay_record
                  ${MARKERFILL_TEST_DATA_DIR}/ktk_derrick_tennis-serve-nan.c3d
                  ${CMAKE_CURRENT_BINARY_DIR}/e2e_replay_record)
 set_tests_properties(clients_e2e_replay_record PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+
+# Delivery with default daemon settings: a 1 000 Hz, 50-marker replay reaches a live and a
+# smoothed recorder without a lost frame (warm-up burst included).
+add_test(NAME clients_e2e_delivery
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_delivery.sh $<TARGET_FILE:markerfill>
+                 ${MARKERFILL_E2E_DAEMON} ${CMAKE_CURRENT_BINARY_DIR}/e2e_delivery)
+set_tests_properties(clients_e2e_delivery PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)

@@ -33,12 +33,12 @@ fail() {
   exit 1
 }
 
-# Ephemeral loopback ports; the daemon's first log line says which it bound. An unbounded
-# output high-water mark so that a max-rate replay loses nothing on the way to the recorder.
+# Ephemeral loopback ports; the daemon's first log line says which it bound. Default delivery
+# settings: a max-rate replay must lose nothing on the way to a recorder that keeps up.
 # Refits are on (the default) in both the daemon and `fill --lag`: they run on a worker thread
 # in the daemon but swap in at the same frame, so the outputs must still agree.
 "$markerfilld" --input 'tcp://127.0.0.1:*' --output 'tcp://127.0.0.1:*' --lag "$lag" \
-  --warmup "$warmup" --output-hwm 0 >"$work/daemon.log" 2>&1 &
+  --warmup "$warmup" >"$work/daemon.log" 2>&1 &
 daemon_pid=$!
 input_ep=""
 output_ep=""

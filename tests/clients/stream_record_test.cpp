@@ -6,6 +6,10 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <zmq.hpp>
 
 #include "markerfill/formats/trial_io.hpp"
@@ -232,6 +236,120 @@ TEST(StreamRecord, FramesOptionStopsAfterN) {
     expect_recording(args.output, std::vector<protocol::FrameMessage>(all.begin(), all.begin() + n),
                      metadata);
   }
+}
+
+// Frames 0..11 with `skip` left out, then an end of stream (or, with eos_by_status, only
+// the status the daemon publishes after it, as if the EndOfStream message had been dropped).
+struct LossRun {
+  int code = -1;
+  std::vector<std::string> stderr_lines;
+};
+
+LossRun record_with_gaps(const std::vector<std::uint64_t>& skip, bool allow_loss,
+                         bool eos_by_status, std::uint64_t last_sequence = 11) {
+  testing::TempDir dir;
+  FakeDaemon daemon;
+  RecordArgs args;
+  args.endpoint = daemon.endpoint;
+  args.stream = "gap";
+  args.output = dir.file("gap.csv").string();
+  args.allow_loss = allow_loss;
+  args.timeout_ms = 1000;
+  LossRun run;
+  std::thread recorder(
+      [&] { run.stderr_lines = testing::stderr_lines_of([&] { run.code = run_record_command(args); }); });
+  EXPECT_TRUE(testing::wait_for_subscription(daemon.xpub, "gap/"));
+  testing::publish(daemon.xpub, metadata_for("gap", 2));
+  std::mt19937 rng(3);
+  for (std::uint64_t s = 0; s < 12; ++s) {
+    protocol::FrameMessage frame = output_frame("gap", s, 2, false, rng);
+    if (std::find(skip.begin(), skip.end(), s) == skip.end()) testing::publish(daemon.xpub, frame);
+  }
+  if (eos_by_status) {
+    protocol::StatusMessage status;
+    status.stream = "gap";
+    status.session_id = 99;
+    status.time_ns = 1;
+    status.details = {{"end_of_stream", {{"frame_count", 12}, {"last_sequence", last_sequence}}}};
+    testing::publish(daemon.xpub, status);
+  } else {
+    protocol::EndOfStreamMessage end;
+    end.stream = "gap";
+    end.session_id = 99;
+    end.frame_count = 12;
+    testing::publish(daemon.xpub, end);
+  }
+  recorder.join();
+  return run;
+}
+
+bool any_line_has(const std::vector<std::string>& lines, const std::string& text) {
+  return std::any_of(lines.begin(), lines.end(),
+                     [&](const std::string& l) { return l.find(text) != std::string::npos; });
+}
+
+TEST(StreamRecord, LostFramesAreReportedAndExitThreeUnlessAllowed) {
+  const LossRun clean = record_with_gaps({}, false, false);
+  EXPECT_EQ(clean.code, 0);
+  EXPECT_TRUE(any_line_has(clean.stderr_lines, "12 frames of gap/live"));
+  EXPECT_TRUE(any_line_has(clean.stderr_lines, "0 lost"));
+  EXPECT_TRUE(any_line_has(clean.stderr_lines, "latency capture to receipt p50"));
+
+  const LossRun lossy = record_with_gaps({3, 4, 8}, false, false);
+  EXPECT_EQ(lossy.code, 3);
+  EXPECT_TRUE(any_line_has(lossy.stderr_lines, "3 lost"));
+  EXPECT_TRUE(any_line_has(lossy.stderr_lines, "3 frames of gap/live were lost"));
+
+  const LossRun allowed = record_with_gaps({3, 4, 8}, true, false);
+  EXPECT_EQ(allowed.code, 0);
+  EXPECT_TRUE(any_line_has(allowed.stderr_lines, "3 lost"));
+}
+
+TEST(StreamRecord, EndOfStreamLostOnTheWayIsLearntFromTheStatusWithTheTailLoss) {
+  // The last two frames and the EndOfStream never arrive; the status names sequence 11 last.
+  const LossRun run = record_with_gaps({10, 11}, false, true);
+  EXPECT_EQ(run.code, 3);
+  EXPECT_TRUE(any_line_has(run.stderr_lines, "10 frames of gap/live"));
+  EXPECT_TRUE(any_line_has(run.stderr_lines, "2 lost"));
+  EXPECT_TRUE(any_line_has(run.stderr_lines, "end of stream (from the daemon status)"));
+  // A status naming an end before the frames received is an earlier stream's: ignored, so
+  // record keeps waiting (here: until its timeout, exit 1).
+  EXPECT_EQ(record_with_gaps({}, false, true, 4).code, 1);
+}
+
+TEST(StreamRecord, StatusAndMetadataDoNotResetTheFrameTimeout) {
+  testing::TempDir dir;
+  FakeDaemon daemon;
+  RecordArgs args;
+  args.endpoint = daemon.endpoint;
+  args.stream = "stall";
+  args.output = dir.file("stall.csv").string();
+  args.timeout_ms = 400;
+  args.quiet = true;
+  int code = -1;
+  std::atomic<bool> done{false};
+  std::thread recorder([&] {
+    code = run_record_command(args);
+    done = true;
+  });
+  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "stall/"));
+  testing::publish(daemon.xpub, metadata_for("stall", 2));
+  std::mt19937 rng(1);
+  testing::publish(daemon.xpub, output_frame("stall", 0, 2, false, rng));
+  // Status every 50 ms for up to 3 s: the old behaviour (any message resets the timeout)
+  // would keep record waiting the whole time.
+  const auto start = std::chrono::steady_clock::now();
+  protocol::StatusMessage status;
+  status.stream = "stall";
+  status.time_ns = 1;
+  while (!done && std::chrono::steady_clock::now() - start < std::chrono::seconds(3)) {
+    testing::publish(daemon.xpub, status);
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  const bool stopped_in_time = done.load();
+  recorder.join();
+  EXPECT_TRUE(stopped_in_time);
+  EXPECT_EQ(code, 1);
 }
 
 TEST(StreamRecord, SilenceIsExitOneWithOneLine) {

@@ -115,7 +115,9 @@ TEST(StreamTail, TimeoutIsExitOne) {
       testing::stderr_lines_of([&] { code = run_tail_command(args, out); });
   std::fclose(out);
   EXPECT_EQ(code, 1);
-  EXPECT_EQ(lines.size(), 1u);
+  ASSERT_EQ(lines.size(), 2u);
+  EXPECT_NE(lines[0].find("no frame"), std::string::npos) << lines[0];
+  EXPECT_NE(lines[1].find("0 frames, 0 lost"), std::string::npos) << lines[1];
 }
 
 }  // namespace

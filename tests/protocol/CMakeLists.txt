@@ -10,6 +10,7 @@ markerfill_add_test(protocol_tests
     topic_test.cpp
     hostile_input_test.cpp
     golden_example_test.cpp
+    latency_histogram_test.cpp
   LIBS markerfill::protocol)
 target_compile_definitions(protocol_tests PRIVATE
   MARKERFILL_PROTOCOL_README="${_markerfill_repo}/protocol/README.md"

@@ -12,17 +12,17 @@ namespace markerfill::protocol {
 namespace {
 
 TEST(FrameLayout, SizesMatchTheDocumentedFormula) {
-  // Header 13 + "walk" (4) = 17, padded to 24; body 56 fixed; 24 bytes of xyz and one state byte
-  // per marker; sd block 4-aligned, 4 bytes per marker.
+  // Header 13 + "walk" (4) = 17, padded to 24; body 56 fixed; 24 bytes of xyz, one state byte
+  // and one predictor byte per marker; sd block 4-aligned, 4 bytes per marker.
   EXPECT_EQ(encoded_frame_bytes(4, 0, false), 24u + 56u);
-  EXPECT_EQ(encoded_frame_bytes(4, 3, false), 24u + 56u + 72u + 3u);
-  EXPECT_EQ(encoded_frame_bytes(4, 3, true), 24u + 56u + 72u + 3u + 1u + 12u);
-  EXPECT_EQ(encoded_frame_bytes(4, 4, true), 24u + 56u + 96u + 4u + 16u);
-  EXPECT_EQ(encoded_frame_bytes(3, 1, false), 16u + 56u + 25u);   // 13 + 3 = 16: no padding
-  EXPECT_EQ(encoded_frame_bytes(64, 1, false), 80u + 56u + 25u);  // 13 + 64 = 77 -> 80
+  EXPECT_EQ(encoded_frame_bytes(4, 3, false), 24u + 56u + 72u + 3u + 3u);
+  EXPECT_EQ(encoded_frame_bytes(4, 3, true), 24u + 56u + 72u + 3u + 3u + 2u + 12u);
+  EXPECT_EQ(encoded_frame_bytes(4, 4, true), 24u + 56u + 96u + 4u + 4u + 16u);
+  EXPECT_EQ(encoded_frame_bytes(3, 1, false), 16u + 56u + 26u);   // 13 + 3 = 16: no padding
+  EXPECT_EQ(encoded_frame_bytes(64, 1, false), 80u + 56u + 26u);  // 13 + 64 = 77 -> 80
   // The largest marker count the u32 field can hold does not overflow the computation.
   const std::uint64_t max_markers = std::numeric_limits<std::uint32_t>::max();
-  EXPECT_EQ(encoded_frame_bytes(4, max_markers, true), 24u + 56u + 29u * max_markers + 1u);
+  EXPECT_EQ(encoded_frame_bytes(4, max_markers, true), 24u + 56u + 30u * max_markers + 2u);
 }
 
 TEST(FrameCodec, RoundTripsRandomFramesBitExactly) {

@@ -60,9 +60,9 @@ TEST(GoldenExample, ReadmeHexMatchesTheEncoder) {
 TEST(GoldenExample, HandCheckedFieldsDecode) {
   // Values worked out by hand in the README, independently of the encoder.
   const std::vector<std::byte> bytes = test::encode_or_die(test::example_frame());
-  ASSERT_EQ(bytes.size(), 168u);
+  ASSERT_EQ(bytes.size(), 172u);
   const auto byte = [&](std::size_t i) { return std::to_integer<int>(bytes[i]); };
-  EXPECT_EQ(byte(8), 168);    // total length 0x000000A8
+  EXPECT_EQ(byte(8), 172);    // total length 0x000000AC
   EXPECT_EQ(byte(12), 4);     // "walk"
   EXPECT_EQ(byte(24), 0xEF);  // session id 0x0123456789ABCDEF, little-endian
   EXPECT_EQ(byte(31), 0x01);
@@ -77,18 +77,24 @@ TEST(GoldenExample, HandCheckedFieldsDecode) {
   // Quiet NaN 0x7FF8000000000000 for the unfillable marker.
   EXPECT_EQ(byte(134), 0xF8);
   EXPECT_EQ(byte(135), 0x7F);
-  // States at 152..154, padding 155, sd 156..167: 1.5f = 0x3FC00000.
+  EXPECT_EQ(byte(4), 2);  // protocol version 2
+  // States at 152..154, predictors 155..157, padding 158..159, sd 160..171: 1.5f = 0x3FC00000.
   EXPECT_EQ(byte(152), 1);
   EXPECT_EQ(byte(153), 3);
   EXPECT_EQ(byte(154), 5);
   EXPECT_EQ(byte(155), 0);
-  EXPECT_EQ(byte(162), 0xC0);
-  EXPECT_EQ(byte(163), 0x3F);
+  EXPECT_EQ(byte(156), 3);  // subspace | relational
+  EXPECT_EQ(byte(157), 0);
+  EXPECT_EQ(byte(158), 0);
+  EXPECT_EQ(byte(159), 0);
+  EXPECT_EQ(byte(166), 0xC0);
+  EXPECT_EQ(byte(167), 0x3F);
 
   FrameMessage frame;
   ASSERT_TRUE(decode_frame_into(bytes, frame).ok());
   EXPECT_EQ(frame.positions_mm[4], -240.0);
   EXPECT_EQ(frame.sd_mm[1], 1.5f);
+  EXPECT_EQ(frame.predictors, (std::vector<std::uint8_t>{0, 3, 0}));
   EXPECT_TRUE(std::isnan(frame.sd_mm[0]) && std::isnan(frame.sd_mm[2]));
   EXPECT_EQ(frame.receive_time_ns - frame.capture_time_ns, 250'000);
 }

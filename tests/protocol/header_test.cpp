@@ -89,10 +89,10 @@ TEST(ErrorNames, AreDistinctAndStable) {
   EXPECT_STREQ(to_string(DecodeError::marker_count_mismatch), "marker_count_mismatch");
   EXPECT_STREQ(to_string(EncodeError::size_mismatch), "size_mismatch");
   std::set<std::string> names;
-  for (int e = 0; e <= static_cast<int>(DecodeError::unexpected_type); ++e) {
+  for (int e = 0; e <= static_cast<int>(DecodeError::bad_predictor); ++e) {
     names.insert(to_string(static_cast<DecodeError>(e)));
   }
-  EXPECT_EQ(names.size(), static_cast<std::size_t>(DecodeError::unexpected_type) + 1);
+  EXPECT_EQ(names.size(), static_cast<std::size_t>(DecodeError::bad_predictor) + 1);
   EXPECT_EQ(names.count("unknown_error"), 0u);
 }
 

@@ -237,11 +237,31 @@ TEST(HostileInput, BadStateBytesAndNonzeroPadding) {
     bytes[states_offset + static_cast<std::size_t>(v % 3)] = static_cast<std::byte>(v);
     ASSERT_EQ(decode_error(bytes), DecodeError::bad_state) << v;
   }
-  for (std::size_t i : {17u, 18u, 23u, 155u}) {  // after the name, and between states and sd
+  for (std::size_t i : {17u, 18u, 23u, 158u, 159u}) {  // after the name, before the sd block
     std::vector<std::byte> bytes = valid;
     bytes[i] = std::byte{1};
     EXPECT_EQ(decode_error(bytes), DecodeError::bad_padding) << i;
   }
+}
+
+TEST(HostileInput, PredictorBytesWithUndefinedBitsAreBadPredictor) {
+  const std::vector<std::byte> valid = test::encode_or_die(test::example_frame());
+  constexpr std::size_t predictors_offset = 24 + 56 + 72 + 3;
+  for (int v = 0; v < 256; ++v) {
+    std::vector<std::byte> bytes = valid;
+    bytes[predictors_offset + static_cast<std::size_t>(v % 3)] = static_cast<std::byte>(v);
+    if (v <= predictor_bits_defined) {
+      EXPECT_TRUE(decode_everywhere(bytes).ok()) << v;
+    } else {
+      ASSERT_EQ(decode_error(bytes), DecodeError::bad_predictor) << v;
+    }
+  }
+  FrameMessage frame = test::example_frame();
+  std::vector<std::byte> out;
+  frame.predictors[1] = 0x10;
+  EXPECT_EQ(encode(frame, out).error(), EncodeError::bad_predictor);
+  frame.predictors.resize(2);
+  EXPECT_EQ(encode(frame, out).error(), EncodeError::size_mismatch);
 }
 
 TEST(HostileInput, OversizeIsRejectedBeforeAnythingElse) {

@@ -24,6 +24,8 @@ nlohmann::json frame_fields(const mp::FrameMessage& frame) {
   for (float v : frame.sd_mm) sd_bits.push_back(std::bit_cast<std::uint32_t>(v));
   nlohmann::json states = nlohmann::json::array();
   for (mp::MarkerState s : frame.states) states.push_back(static_cast<int>(s));
+  nlohmann::json predictors = nlohmann::json::array();
+  for (std::size_t k = 0; k < frame.marker_count(); ++k) predictors.push_back(frame.predictor(k));
   return {{"stream", frame.stream},
           {"smoothed", frame.smoothed},
           {"session_id", frame.session_id},
@@ -37,6 +39,7 @@ nlohmann::json frame_fields(const mp::FrameMessage& frame) {
           {"has_sd", frame.has_sd()},
           {"positions_bits", positions_bits},
           {"states", states},
+          {"predictors", predictors},
           {"sd_bits", sd_bits}};
 }
 
@@ -156,7 +159,7 @@ int main(int argc, char** argv) {
   bytes[0] = std::byte{'X'};
   ok = ok && writer.add_invalid("bad_magic", bytes);
   bytes = example;
-  bytes[4] = std::byte{2};
+  bytes[4] = std::byte{1};  // version 1 frames had no predictor bytes
   ok = ok && writer.add_invalid("bad_version", bytes);
   bytes = example;
   bytes[6] = std::byte{9};
@@ -171,7 +174,10 @@ int main(int argc, char** argv) {
   bytes[153] = std::byte{7};
   ok = ok && writer.add_invalid("bad_state", bytes);
   bytes = example;
-  bytes[155] = std::byte{1};
+  bytes[156] = std::byte{0x10};
+  ok = ok && writer.add_invalid("bad_predictor", bytes);
+  bytes = example;
+  bytes[158] = std::byte{1};
   ok = ok && writer.add_invalid("bad_padding", bytes);
   bytes = example;
   bytes[14] = std::byte{'/'};

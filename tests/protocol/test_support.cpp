@@ -93,6 +93,7 @@ FrameMessage example_frame() {
   frame.metadata_version = 1;
   frame.positions_mm = {100.0, -250.5, 1200.0, 102.25, -240.0, 1190.5, nan, nan, nan};
   frame.states = {MarkerState::observed, MarkerState::filled_live, MarkerState::unfillable};
+  frame.predictors = {0, predictor_subspace | predictor_relational, 0};
   frame.sd_mm = {nan_f, 1.5f, nan_f};
   return frame;
 }
@@ -140,6 +141,11 @@ FrameMessage random_frame(Rng& rng, std::size_t marker_count, bool with_sd) {
   frame.states.resize(marker_count);
   for (MarkerState& s : frame.states) {
     s = static_cast<MarkerState>(uniform_size(rng, 0, max_marker_state));
+  }
+  // Half the frames spell all-zero predictors as an empty vector; decoding fills them in.
+  frame.predictors.resize(uniform_size(rng, 0, 1) == 1 ? marker_count : 0);
+  for (std::uint8_t& p : frame.predictors) {
+    p = static_cast<std::uint8_t>(uniform_size(rng, 0, predictor_bits_defined));
   }
   if (with_sd && marker_count > 0) {
     frame.sd_mm.resize(marker_count);

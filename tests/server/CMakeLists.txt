@@ -5,7 +5,6 @@ cmake_path(SET _markerfill_repo NORMALIZE "${CMAKE_CURRENT_SOURCE_DIR}/../..")
 markerfill_add_test(server_tests
   SOURCES
     test_support.cpp
-    latency_stats_test.cpp
     config_test.cpp
     stream_processor_test.cpp
     daemon_end_to_end_test.cpp

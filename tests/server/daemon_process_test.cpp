@@ -124,27 +124,50 @@ std::string write_temp(const std::string& name, const std::string& text) {
   return path.string();
 }
 
+struct Endpoints {
+  std::string input;
+  std::string output;
+  std::string first_line;
+};
+
+// "... listening input=<endpoint> output=<endpoint> session=..." (no std::regex: GCC 12
+// -Wmaybe-uninitialized false positive inside <regex> under the sanitizers).
+Endpoints read_endpoints(const Child& child) {
+  Endpoints out;
+  out.first_line = read_line(child.err_fd, 10s);
+  auto field = [&out](const std::string& key) {
+    const std::size_t at = out.first_line.find(key);
+    if (at == std::string::npos) return std::string();
+    const std::size_t start = at + key.size();
+    return out.first_line.substr(start, out.first_line.find(' ', start) - start);
+  };
+  out.input = field("listening input=");
+  out.output = field(" output=");
+  return out;
+}
+
+// Resident set of a process, bytes (VmRSS of /proc/<pid>/status); 0 when unreadable.
+std::int64_t resident_bytes(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6)) * 1024;
+  }
+  return 0;
+}
+
 TEST(DaemonProcess, SigtermMidStreamPublishesEverySmoothedFrameAndExitsZeroWithinOneSecond) {
   const std::optional<Recording> recording = load_recording("ktk_derrick_tennis-serve-nan.c3d", 300);
   ASSERT_TRUE(recording);
   Child child = spawn({"--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*",
-                       "--output-hwm", "0", "--status-interval-ms", "60000"});
+                       "--status-interval-ms", "60000"});
   ASSERT_GT(child.pid, 0);
-  const std::string first = read_line(child.err_fd, 10s);
-  // "... listening input=<endpoint> output=<endpoint> session=..." (no std::regex: GCC 12
-  // -Wmaybe-uninitialized false positive inside <regex> under the sanitizers).
-  auto field = [&first](const std::string& key) {
-    const std::size_t at = first.find(key);
-    if (at == std::string::npos) return std::string();
-    const std::size_t start = at + key.size();
-    return first.substr(start, first.find(' ', start) - start);
-  };
-  const std::string input = field("listening input=");
-  const std::string output = field(" output=");
-  if (input.empty() || output.empty()) {
+  const Endpoints endpoints = read_endpoints(child);
+  if (endpoints.input.empty() || endpoints.output.empty()) {
     wait_exit(child.pid, 10ms, nullptr);
-    FAIL() << "first log line: " << first;
+    FAIL() << "first log line: " << endpoints.first_line;
   }
+  const std::string& input = endpoints.input;
+  const std::string& output = endpoints.output;
 
   zmq::context_t context;
   Subscriber subscriber(context, output, {"term/"});
@@ -186,6 +209,87 @@ TEST(DaemonProcess, SigtermMidStreamPublishesEverySmoothedFrameAndExitsZeroWithi
   for (std::uint64_t t = 0; t < T; ++t) EXPECT_EQ(smoothed[t], t);
   EXPECT_NE(log.find("stopped"), std::string::npos) << log;
   close(child.out_fd);
+  close(child.err_fd);
+}
+
+TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
+  const std::optional<Recording> recording = load_recording("ktk_derrick_tennis-serve-nan.c3d");
+  ASSERT_TRUE(recording);
+  // A small explicit high-water mark so the bound is a few MB: a stalled subscriber's pipe
+  // holds at most 2 000 messages (~2 MB of 39-marker frames). No periodic status: nobody
+  // reads the daemon's log pipe during the test.
+  Child child = spawn({"--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*",
+                       "--output-hwm", "2000", "--status-interval-ms", "60000"});
+  ASSERT_GT(child.pid, 0);
+  close(child.out_fd);
+  zmq::context_t context;
+  const Endpoints endpoints = read_endpoints(child);
+  if (endpoints.input.empty() || endpoints.output.empty()) {
+    wait_exit(child.pid, 10ms, nullptr);
+    FAIL() << "first log line: " << endpoints.first_line;
+  }
+  Subscriber healthy(context, endpoints.output, {"stall/"});
+  ASSERT_TRUE(healthy.wait_until_connected(5s));
+  // The stalled subscriber: tiny receive buffers and it never reads after connecting.
+  zmq::socket_t stalled(context, zmq::socket_type::sub);
+  stalled.set(zmq::sockopt::linger, 0);
+  stalled.set(zmq::sockopt::rcvhwm, 10);
+  stalled.set(zmq::sockopt::rcvbuf, 4096);
+  stalled.set(zmq::sockopt::subscribe, "stall/");
+  stalled.set(zmq::sockopt::subscribe, std::string(protocol::daemon_status_topic));
+  stalled.connect(endpoints.output);
+  zmq::message_t ignored;
+  stalled.set(zmq::sockopt::rcvtimeo, 5000);
+  ASSERT_TRUE(stalled.recv(ignored));  // connected: the daemon answered its subscription
+
+  Producer producer(context, endpoints.input);
+  producer.send_metadata("stall", *recording);
+  const auto rows = static_cast<std::uint64_t>(recording->frames_mm.rows());
+  constexpr std::uint64_t passes = 12;  // ~13 000 frames, ~26 000 frame messages per subscriber
+  std::uint64_t live = 0;
+  std::uint64_t smoothed = 0;
+  std::uint64_t gaps = 0;
+  std::int64_t rss_after_first_pass = 0;
+  auto take = [&](const Received& r) {
+    if (const auto* f = std::get_if<protocol::FrameMessage>(&r.message)) {
+      std::uint64_t& next = f->smoothed ? smoothed : live;
+      if (f->sequence != next) ++gaps;
+      next = f->sequence + 1;
+    }
+  };
+  for (std::uint64_t pass = 0; pass < passes; ++pass) {
+    for (std::uint64_t t = 0; t < rows; ++t) {
+      producer.send_frame("stall", *recording, static_cast<std::ptrdiff_t>(t), pass * rows + t);
+    }
+    // The healthy subscriber keeps up: it drains what has arrived before the next pass.
+    while (live < (pass + 1) * rows) {
+      std::optional<Received> r = healthy.receive(5s);
+      if (!r) break;
+      take(*r);
+    }
+    if (pass == 0) rss_after_first_pass = resident_bytes(child.pid);
+  }
+  const std::uint64_t total = passes * rows;
+  producer.send_end("stall", total, 0);
+  bool eos = false;
+  while (!eos) {
+    std::optional<Received> r = healthy.receive(5s);
+    if (!r) break;
+    take(*r);
+    eos = std::holds_alternative<protocol::EndOfStreamMessage>(r->message);
+  }
+  const std::int64_t rss_end = resident_bytes(child.pid);
+  EXPECT_TRUE(eos);
+  EXPECT_EQ(live, total);
+  EXPECT_EQ(smoothed, total);
+  EXPECT_EQ(gaps, 0U);
+  // What the stalled subscriber did not take would be ~26 000 messages of ~1.1 KB (~28 MB)
+  // with an unbounded pipe; bounded, the daemon grows by well under that.
+  ASSERT_GT(rss_after_first_pass, 0);
+  EXPECT_LT(rss_end - rss_after_first_pass, std::int64_t{12} << 20)
+      << "RSS " << rss_after_first_pass << " -> " << rss_end;
+  kill(child.pid, SIGTERM);
+  EXPECT_EQ(wait_exit(child.pid, 3000ms, nullptr), 0);
   close(child.err_fd);
 }
 

@@ -72,7 +72,7 @@ TEST(StreamProcessor, EveryInputFrameGivesOneLiveAndOneSmoothedFrameInOrder) {
     processor.on_metadata(metadata_for(markers, 100.0));
     for (std::int64_t t = 0; t < frames; ++t) {
       protocol::FrameMessage f = synthetic_frame(markers, t, rng, 0.1);
-      processor.on_frame(f, 1000 + t);
+      processor.on_frame(f, Timestamp{1000 + t, 1000 + t});
     }
     processor.on_end_of_stream(protocol::EndOfStreamMessage{"s", 0, 7, 9});
 
@@ -80,6 +80,7 @@ TEST(StreamProcessor, EveryInputFrameGivesOneLiveAndOneSmoothedFrameInOrder) {
     std::uint64_t next_smoothed = 0;
     std::uint32_t newest_metadata = 0;
     bool saw_eos = false;
+    long filled_samples = 0;
     for (const auto& [topic, message] : publisher.messages) {
       if (const auto* m = std::get_if<protocol::MetadataMessage>(&message)) {
         EXPECT_EQ(topic, "s/meta");
@@ -93,6 +94,15 @@ TEST(StreamProcessor, EveryInputFrameGivesOneLiveAndOneSmoothedFrameInOrder) {
         EXPECT_EQ(f->sequence, f->smoothed ? next_smoothed++ : next_live++);
         EXPECT_EQ(topic, f->smoothed ? "s/smoothed" : "s/live");
         EXPECT_LE(f->receive_time_ns, f->publish_time_ns);
+        for (std::size_t k = 0; k < f->marker_count(); ++k) {
+          const protocol::MarkerState state = f->states[k];
+          const bool estimated = state == protocol::MarkerState::filled_live ||
+                                 state == protocol::MarkerState::filled_smoothed;
+          // Estimates name at least one predictor; nothing else names any.
+          EXPECT_EQ(f->predictor(k) != 0, estimated) << "marker " << k;
+          EXPECT_EQ(f->predictor(k) & ~protocol::predictor_bits_defined, 0);
+          filled_samples += estimated ? 1 : 0;
+        }
         if (f->smoothed) {
           EXPECT_LE(next_smoothed, next_live);
         }
@@ -108,6 +118,16 @@ TEST(StreamProcessor, EveryInputFrameGivesOneLiveAndOneSmoothedFrameInOrder) {
     EXPECT_EQ(next_smoothed, static_cast<std::uint64_t>(frames)) << "seed " << seed;
     ASSERT_TRUE(std::holds_alternative<protocol::StatusMessage>(publisher.messages.back().second));
     EXPECT_EQ(processor.counters().live_out, static_cast<std::uint64_t>(frames));
+    if (frames > *config.warmup_frames + 5) EXPECT_GT(filled_samples, 0) << "seed " << seed;
+    // The status repeats where the stream ended, for subscribers that lost the EndOfStream.
+    const nlohmann::json ended =
+        std::get<protocol::StatusMessage>(publisher.messages.back().second)
+            .details["end_of_stream"];
+    EXPECT_EQ(ended["frame_count"], 7);
+    EXPECT_EQ(ended["last_sequence"], frames - 1);
+    protocol::FrameMessage next = synthetic_frame(markers, 0, rng, 0.0);
+    processor.on_frame(next, Timestamp{1, 1});
+    EXPECT_FALSE(processor.status(0).details.contains("end_of_stream"));
   }
 }
 
@@ -117,7 +137,7 @@ TEST(StreamProcessor, FramesWithoutMetadataAreRejectedAndCounted) {
   StreamProcessor processor("s", 1, config, publisher);
   std::mt19937_64 rng(3);
   protocol::FrameMessage f = synthetic_frame(4, 0, rng, 0.0);
-  processor.on_frame(f, 1);
+  processor.on_frame(f, Timestamp{1, 1});
   EXPECT_EQ(processor.counters().rejected_frames.get("no_metadata"), 1U);
   EXPECT_TRUE(publisher.messages.empty());
 }
@@ -133,7 +153,7 @@ TEST(StreamProcessor, PublisherDropsAreCountedNotFatal) {
   std::mt19937_64 rng(5);
   for (std::int64_t t = 0; t < 30; ++t) {
     protocol::FrameMessage f = synthetic_frame(4, t, rng, 0.05);
-    processor.on_frame(f, t);
+    processor.on_frame(f, Timestamp{t, t});
   }
   processor.flush();
   EXPECT_EQ(processor.counters().live_dropped, 30U);
@@ -151,7 +171,7 @@ TEST(StreamProcessor, SourceRestartIsCountedAndAccepted) {
   std::mt19937_64 rng(9);
   for (std::int64_t t : {0, 1, 2, 3, 0, 1, 1, 5}) {
     protocol::FrameMessage f = synthetic_frame(3, t, rng, 0.0);
-    processor.on_frame(f, 1);
+    processor.on_frame(f, Timestamp{1, 1});
   }
   const StreamCounters& c = processor.counters();
   EXPECT_EQ(c.source_restarts, 1U);

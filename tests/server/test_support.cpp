@@ -37,7 +37,6 @@ Config loopback_config() {
   Config config;
   config.input_endpoint = "tcp://127.0.0.1:*";
   config.output_endpoint = "tcp://127.0.0.1:*";
-  config.output_hwm = 0;  // the tests check every frame: no drops
   config.handle_signals = false;
   config.log_level = "warn";
   return config;

@@ -23,6 +23,7 @@ enum class DecodeError : std::uint8_t {
   bad_field,              // JSON body parses but a field is missing, mistyped or out of range
   too_large,              // buffer or declared length exceeds DecodeOptions::max_message_bytes
   unexpected_type,        // a valid message, but not of the type the caller asked for
+  bad_predictor,          // a per-marker predictor byte has bits outside predictor_bits_defined
 };
 
 const char* to_string(DecodeError error);
@@ -32,6 +33,7 @@ enum class EncodeError : std::uint8_t {
   bad_name,       // stream name empty (where required), longer than 64, or bad charset
   size_mismatch,  // positions / states / sd lengths disagree with each other
   bad_state,      // a state value outside MarkerState
+  bad_predictor,  // a predictor byte with bits outside predictor_bits_defined
   bad_field,      // a metadata/status/control field is out of range or not valid UTF-8
   too_large,      // the encoded message would exceed EncodeOptions::max_message_bytes
 };

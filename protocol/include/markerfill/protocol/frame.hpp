@@ -24,6 +24,15 @@ enum class MarkerState : std::uint8_t {
 
 inline constexpr std::uint8_t max_marker_state = 6;
 
+// Per-marker predictor bits of an output frame: which predictors produced a filled sample
+// (the values of engine::PredictorBits). 0 for observed, missing and unfillable samples and in
+// producer input. Bits outside predictor_bits_defined are invalid (bad_predictor).
+inline constexpr std::uint8_t predictor_subspace = 0x01;
+inline constexpr std::uint8_t predictor_relational = 0x02;
+inline constexpr std::uint8_t predictor_spline = 0x04;
+inline constexpr std::uint8_t predictor_local = 0x08;
+inline constexpr std::uint8_t predictor_bits_defined = 0x0f;
+
 const char* to_string(MarkerState state);
 
 // Bytes from the body start to the first position.
@@ -43,12 +52,18 @@ struct FrameMessage {
 
   std::vector<double> positions_mm;  // x, y, z per marker in wire order; NaN = no estimate
   std::vector<MarkerState> states;   // one per marker; defines the marker count
+  // Empty (all zero on the wire) or one predictor bit set per marker; decoders always fill it.
+  std::vector<std::uint8_t> predictors;
   std::vector<float> sd_mm;          // empty (no sd block) or per-axis 1σ per marker; NaN = none
 
   [[nodiscard]] std::size_t marker_count() const { return states.size(); }
   [[nodiscard]] bool has_sd() const { return !sd_mm.empty(); }
+  [[nodiscard]] std::uint8_t predictor(std::size_t marker) const {
+    return predictors.empty() ? std::uint8_t{0} : predictors[marker];
+  }
 
-  // Bitwise on floating-point fields, so NaN == NaN with the same payload.
+  // Bitwise on floating-point fields, so NaN == NaN with the same payload; empty predictors
+  // equal all-zero ones (the same bytes on the wire).
   friend bool operator==(const FrameMessage& a, const FrameMessage& b);
 };
 

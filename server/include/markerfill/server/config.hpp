@@ -29,7 +29,10 @@ struct Config {
   std::int64_t metadata_interval_ms = 1000;   // periodic <stream>/meta republication
   std::int64_t status_interval_ms = 1000;     // periodic <stream>/status and $daemon/status
   std::size_t max_message_bytes = std::size_t{4} << 20;  // input cap (decoder and ZMQ_MAXMSGSIZE)
-  int output_hwm = 100;   // ZMQ_SNDHWM of the XPUB socket, messages per subscriber; 0 = none
+  // ZMQ_SNDHWM of the XPUB socket, messages per subscriber pipe; 0 = none (unbounded memory
+  // for a stalled subscriber). Absent: output_hwm_messages() sizes it from max_rate_hz and the
+  // warm-up, so a subscriber that keeps up loses nothing (README "Delivery").
+  std::optional<int> output_hwm;
   int input_hwm = 10000;  // ZMQ_RCVHWM of the PULL socket
   std::int64_t max_streams = 256;  // metadata for more streams is rejected (too_many_streams)
   // Bounds on what one stream's metadata may ask for (memory: the refit statistics hold a
@@ -55,6 +58,11 @@ struct Config {
 // The streaming settings of a stream of the given rate under this configuration. Both the
 // daemon and the tests that check it build their StreamingFiller from this.
 [[nodiscard]] engine::StreamingOptions stream_options(const Config& config, double rate_hz);
+
+// The XPUB high-water mark in effect: output_hwm when set, else room for both frame topics of a
+// stream at max_rate_hz over its warm-up (the smoothed frames held during warm-up may leave in
+// one burst when the first model arrives), its lag and one more second of scheduling slack.
+[[nodiscard]] int output_hwm_messages(const Config& config);
 
 // The result of parsing markerfilld's command line.
 struct CommandLine {

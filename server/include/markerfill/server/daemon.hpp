@@ -12,41 +12,49 @@
 
 #include <zmq.hpp>
 
+#include "markerfill/protocol/dispatch.hpp"
 #include "markerfill/protocol/frame.hpp"
+#include "markerfill/server/clock.hpp"
 #include "markerfill/server/config.hpp"
 #include "markerfill/server/counter_map.hpp"
 #include "markerfill/server/log_limiter.hpp"
+#include "markerfill/server/output_sink.hpp"
 #include "markerfill/server/publisher.hpp"
 #include "markerfill/server/stream_processor.hpp"
+#include "markerfill/server/xpub_sink.hpp"
 
 namespace markerfill::server {
 
 struct DaemonCounters {
   std::uint64_t messages_in = 0;
   std::uint64_t controls = 0;
-  std::uint64_t subscriptions = 0;      // subscribe messages seen on the XPUB socket
-  std::uint64_t published = 0;          // [topic, payload] messages sent
-  std::uint64_t dropped = 0;            // not sent: output high-water mark
   CounterMap malformed;                 // every undecodable input message, by DecodeError
   CounterMap rejected;                  // decodable but not acceptable, by reason
 };
 
-// markerfilld: a PULL input socket and an XPUB output socket, one StreamProcessor per stream,
-// asio signals and timers; everything on the thread that calls run().
-class Daemon final : public Publisher {
+// markerfilld: a PULL input socket, one StreamProcessor per stream, output sinks (the XPUB
+// topics by default; more may be attached), asio signals and timers; everything on the
+// thread that calls run(). Model refits run on worker threads (the RefitLauncher).
+class Daemon final : private protocol::MessageHandler {
  public:
   explicit Daemon(Config config);
   ~Daemon() override;
   Daemon(const Daemon&) = delete;
   Daemon& operator=(const Daemon&) = delete;
 
-  // Binds both endpoints (tcp://127.0.0.1:* picks a free port); an error line on failure.
+  // Binds the input and the XPUB output (tcp://127.0.0.1:* picks a free port); an error line
+  // on failure.
   [[nodiscard]] std::optional<std::string> bind();
+  // Adds another output before run(): it gets every published message and is polled when it
+  // has a socket. Its status appears under "outputs" of $daemon/status.
+  void attach(std::unique_ptr<OutputSink> sink);
   // The endpoints actually bound (ZMQ_LAST_ENDPOINT), valid after bind().
   [[nodiscard]] const std::string& input_endpoint() const { return input_endpoint_; }
-  [[nodiscard]] const std::string& output_endpoint() const { return output_endpoint_; }
+  [[nodiscard]] const std::string& output_endpoint() const { return xpub_->endpoint(); }
   [[nodiscard]] std::uint64_t session_id() const { return session_id_; }
   [[nodiscard]] const DaemonCounters& counters() const { return counters_; }
+  [[nodiscard]] const XpubSink& xpub() const { return *xpub_; }
+  [[nodiscard]] zmq::context_t& context() { return context_; }
   [[nodiscard]] const std::map<std::string, std::unique_ptr<StreamProcessor>, std::less<>>& streams()
       const {
     return streams_;
@@ -58,12 +66,20 @@ class Daemon final : public Publisher {
   // Thread-safe; run() returns within one poll period (≤ 50 ms) plus the final flush.
   void request_stop() { stop_requested_.store(true); }
 
-  bool publish(std::string_view topic, std::span<const std::byte> payload) override;
-
  private:
-  void handle_input(const zmq::message_t& message, std::int64_t receive_time_ns);
-  void handle_subscription(const zmq::message_t& message);
-  void handle_control(std::string_view stream, const zmq::message_t& message);
+  // protocol::MessageHandler, for input messages.
+  bool wants(const protocol::MessageHeader& header) override;
+  void on_frame(const protocol::MessageHeader& header, protocol::FrameMessage& frame) override;
+  void on_metadata(const protocol::MessageHeader& header,
+                   protocol::MetadataMessage& metadata) override;
+  void on_end_of_stream(const protocol::MessageHeader& header,
+                        protocol::EndOfStreamMessage& eos) override;
+  void on_control(const protocol::MessageHeader& header,
+                  protocol::ControlMessage& control) override;
+  void on_malformed(const protocol::MessageHeader* header, protocol::DecodeError error) override;
+
+  void handle_input(const zmq::message_t& message);
+  void handle_subscription(std::string_view prefix);
   void count_malformed(protocol::DecodeError error, std::string_view stream);
   void count_rejected(const std::string& reason, std::string_view stream);
   StreamProcessor* find_stream(std::string_view stream);
@@ -75,11 +91,14 @@ class Daemon final : public Publisher {
   std::uint64_t session_id_;
   zmq::context_t context_;
   zmq::socket_t input_;
-  zmq::socket_t output_;
   std::string input_endpoint_;
-  std::string output_endpoint_;
+  XpubSink* xpub_ = nullptr;  // owned by sinks_
+  std::vector<std::unique_ptr<OutputSink>> sinks_;
+  FanoutPublisher fanout_;
   std::atomic<bool> stop_requested_{false};
   std::int64_t started_ns_ = 0;
+  std::int64_t started_steady_ns_ = 0;
+  Timestamp received_;  // of the input message being dispatched
 
   std::map<std::string, std::unique_ptr<StreamProcessor>, std::less<>> streams_;
   protocol::FrameMessage input_frame_;

@@ -20,7 +20,8 @@
 #include "markerfill/protocol/topic.hpp"
 #include "markerfill/server/config.hpp"
 #include "markerfill/server/counter_map.hpp"
-#include "markerfill/server/latency_stats.hpp"
+#include "markerfill/protocol/latency_histogram.hpp"
+#include "markerfill/server/clock.hpp"
 #include "markerfill/server/publisher.hpp"
 
 namespace markerfill::server {
@@ -30,7 +31,7 @@ struct StreamCounters {
   std::uint64_t frames_accepted = 0;  // pushed into the filler
   std::uint64_t live_out = 0;         // published on <stream>/live
   std::uint64_t smoothed_out = 0;     // published on <stream>/smoothed
-  std::uint64_t live_dropped = 0;     // not published: output high-water mark
+  std::uint64_t live_dropped = 0;     // not published: encoding failed or the publisher refused
   std::uint64_t smoothed_dropped = 0;
   std::uint64_t other_dropped = 0;    // meta / status / eos not published
   std::uint64_t metadata_in = 0;
@@ -47,8 +48,7 @@ struct StreamCounters {
   CounterMap rejected_samples;  // marker samples turned input_rejected, by reason
 };
 
-// One stream: its StreamingFiller (one model per marker set), counters, the unit conversion,
-// and the mapping of filler output to published Frame / Metadata / EndOfStream / Status
+// One stream: its StreamingFiller (one model per marker set), counters, and the mapping of filler output to published Frame / Metadata / EndOfStream / Status
 // messages. Not thread-safe: the daemon's socket thread owns it; only model refits run
 // elsewhere (through the RefitLauncher).
 class StreamProcessor {
@@ -61,12 +61,13 @@ class StreamProcessor {
   void on_metadata(const protocol::MetadataMessage& metadata);
   // A decoded producer frame (normalised in place); publishes one live frame and every
   // smoothed frame that became final.
-  void on_frame(protocol::FrameMessage& frame, std::int64_t receive_time_ns);
+  void on_frame(protocol::FrameMessage& frame, Timestamp received);
   // Flushes the window, publishes the last smoothed frames, then the EndOfStream and a status.
   void on_end_of_stream(const protocol::EndOfStreamMessage& eos);
   void on_malformed(protocol::DecodeError error);
-  // Publishes the pending smoothed frames when no frame arrived for idle_timeout_ms.
-  void on_tick(std::int64_t now_ns);
+  // Publishes the pending smoothed frames when no frame arrived for idle_timeout_ms
+  // (`now_steady_ns` from steady_time_ns()).
+  void on_tick(std::int64_t now_steady_ns);
   // Publishes every pending smoothed frame (smoothed with the data there is).
   void flush();
 
@@ -81,8 +82,11 @@ class StreamProcessor {
   [[nodiscard]] std::optional<protocol::MetadataMessage> output_metadata() const;
   [[nodiscard]] protocol::StatusMessage status(std::int64_t now_ns) const;
   [[nodiscard]] nlohmann::json details() const;
-  [[nodiscard]] const LatencyStats& live_latency() const { return live_latency_; }
-  [[nodiscard]] const LatencyStats& smoothed_latency() const { return smoothed_latency_; }
+  // Receive → publish on the socket thread, steady clock.
+  [[nodiscard]] const protocol::LatencyHistogram& live_latency() const { return live_latency_; }
+  [[nodiscard]] const protocol::LatencyHistogram& smoothed_latency() const {
+    return smoothed_latency_;
+  }
 
  private:
   // What the publisher needs of an input frame until its smoothed output is out.
@@ -91,7 +95,8 @@ class StreamProcessor {
     std::uint64_t sequence = 0;  // our output sequence
     std::int64_t source_frame = 0;
     std::int64_t capture_time_ns = 0;
-    std::int64_t receive_time_ns = 0;
+    std::int64_t receive_time_ns = 0;      // wall clock, for the wire
+    std::int64_t receive_steady_ns = 0;    // steady clock, for the latency
     std::vector<std::uint32_t> rejected_markers;
   };
 
@@ -112,7 +117,6 @@ class StreamProcessor {
   engine::RefitLauncher launcher_;
 
   std::optional<protocol::MetadataMessage> metadata_;  // the producer's latest
-  double mm_per_unit_ = 1.0;  // stream length unit → engine millimetres
   std::unique_ptr<engine::StreamingFiller> filler_;
   // Output metadata_version = epoch_base_ + model version (0 while warming up), so every
   // model and every marker set has its own metadata version.
@@ -125,8 +129,13 @@ class StreamProcessor {
 
   std::optional<std::uint64_t> next_sequence_;  // expected producer sequence
   std::uint64_t output_sequence_ = 0;
+  // Set by an end of stream until the next epoch: its frame count and the output sequence of
+  // its last frame, repeated in every status so a subscriber that lost the EndOfStream
+  // message still learns where the stream ended.
+  std::optional<std::uint64_t> ended_frame_count_;
+  std::optional<std::uint64_t> ended_last_sequence_;
   std::deque<FrameInfo> pending_;  // accepted frames whose smoothed output is not out yet
-  std::int64_t last_frame_ns_ = 0;
+  std::int64_t last_frame_steady_ns_ = 0;
 
   engine::Vector input_mm_;
   std::vector<engine::StreamFrame> smoothed_;
@@ -135,8 +144,8 @@ class StreamProcessor {
   std::vector<std::uint32_t> rejected_scratch_;
 
   StreamCounters counters_;
-  LatencyStats live_latency_;
-  LatencyStats smoothed_latency_;
+  protocol::LatencyHistogram live_latency_;
+  protocol::LatencyHistogram smoothed_latency_;
 };
 
 }  // namespace markerfill::server

@@ -1,0 +1,52 @@
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "markerfill/engine/types.hpp"
+#include "markerfill/protocol/latency_histogram.hpp"
+#include "markerfill/server/config.hpp"
+
+namespace markerfill::bench {
+
+// One run of an in-process markerfilld (default Config, loopback TCP on ephemeral ports): a
+// producer thread PUSHes `frames` frames of `frames_mm` (looped over its rows), paced at
+// `send_rate_hz` (0 = as fast as the daemon accepts), announced at `stream_rate_hz` (which sets
+// warm-up, lag and refit schedule); a subscriber thread on <stream>/ takes every live and
+// smoothed frame until the end of stream.
+struct DaemonRunSpec {
+  engine::FrameMatrix frames_mm;  // NaN = missing
+  std::int64_t frames = 0;
+  double stream_rate_hz = 0.0;
+  double send_rate_hz = 0.0;
+  server::Config config;  // endpoints / signals / log level are overridden for loopback
+  // Called by the producer thread every `progress_every` frames (0 = never) with the count.
+  std::function<void(std::int64_t)> progress;
+  std::int64_t progress_every = 0;
+};
+
+struct DaemonRunResult {
+  bool ok = false;
+  std::string problem;
+  double seconds = 0.0;            // first frame sent → end of stream received
+  std::int64_t sent = 0;
+  std::uint64_t live_received = 0;
+  std::uint64_t smoothed_received = 0;
+  std::uint64_t live_lost = 0;      // gaps in the subscriber's sequence numbers + missing tail
+  std::uint64_t smoothed_lost = 0;
+  protocol::LatencyHistogram daemon_live;  // receive → publish, as the daemon measured it
+  protocol::LatencyHistogram subscriber_live;  // capture → subscriber receipt (wall clocks)
+  std::int64_t refits = 0;
+  std::int64_t model_version = 0;
+};
+
+DaemonRunResult run_daemon(const DaemonRunSpec& spec);
+
+// Resident set of this process in bytes (VmRSS), 0 when unknown.
+std::int64_t resident_bytes();
+
+// Deterministic gaps: about `fraction` of the samples set to NaN, in runs of 10..60 frames.
+void punch_gaps(engine::FrameMatrix& frames_mm, double fraction, unsigned seed);
+
+}  // namespace markerfill::bench

@@ -1,0 +1,70 @@
+// Soak: one long stream through an in-process markerfilld (default settings, refits on) over
+// loopback TCP, 50 markers of real recordings side by side with 2 % of the samples in gaps,
+// as fast as the daemon accepts. Prints the process's resident set (daemon, producer and
+// subscriber together) every tenth of the run, and the growth from the end of warm-up (the
+// first tenth) to the end. Target: < 5 %.
+//
+// Usage: markerfill_bench_daemon_soak [--quick] [--frames N]   (full: 1 000 000 frames)
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "bench_data.hpp"
+#include "daemon_harness.hpp"
+
+int main(int argc, char** argv) {
+  std::int64_t frames = 1'000'000;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--quick") == 0) {
+      frames = 30'000;
+    } else if (std::strcmp(argv[i], "--frames") == 0 && i + 1 < argc) {
+      frames = std::atoll(argv[++i]);
+    } else {
+      std::fprintf(stderr, "usage: %s [--quick] [--frames N]\n", argv[0]);
+      return 2;
+    }
+  }
+  std::string source;
+  const auto recordings = markerfill::bench::load_complete_recordings(source);
+  if (recordings.empty() || frames < 10) {
+    std::fprintf(stderr, "no recordings found (or --frames < 10)\n");
+    return 1;
+  }
+  markerfill::bench::DaemonRunSpec spec;
+  std::string description;
+  spec.frames_mm = markerfill::bench::side_by_side(recordings, 50,
+                                                   std::min<std::int64_t>(frames, 20000),
+                                                   description);
+  markerfill::bench::punch_gaps(spec.frames_mm, 0.02, 11);
+  spec.frames = frames;
+  spec.stream_rate_hz = 1000.0;
+  spec.send_rate_hz = 0.0;
+  spec.progress_every = frames / 10;
+  std::vector<std::int64_t> rss;
+  spec.progress = [&](std::int64_t sent) {
+    const std::int64_t now = markerfill::bench::resident_bytes();
+    rss.push_back(now);
+    std::printf("  %9lld frames sent: RSS %.1f MiB\n", static_cast<long long>(sent),
+                static_cast<double>(now) / (1024.0 * 1024.0));
+    std::fflush(stdout);
+  };
+  std::printf("markerfill_bench_daemon_soak: %lld frames, 50 markers, 1000 Hz stream at max "
+              "rate, refits on; data from %s\n", static_cast<long long>(frames), source.c_str());
+  const markerfill::bench::DaemonRunResult r = markerfill::bench::run_daemon(spec);
+  const double growth =
+      rss.size() >= 2 && rss.front() > 0
+          ? 100.0 * static_cast<double>(rss.back() - rss.front()) / static_cast<double>(rss.front())
+          : 0.0;
+  std::printf("soak: %lld frames in %.1f s (%.0f frames/s), lost live %llu smoothed %llu, %lld "
+              "refits; RSS after warm-up %.1f MiB, at the end %.1f MiB: growth %.2f %%%s%s\n",
+              static_cast<long long>(r.sent), r.seconds,
+              r.seconds > 0 ? static_cast<double>(r.sent) / r.seconds : 0.0,
+              static_cast<unsigned long long>(r.live_lost),
+              static_cast<unsigned long long>(r.smoothed_lost), static_cast<long long>(r.refits),
+              rss.empty() ? 0.0 : static_cast<double>(rss.front()) / (1024.0 * 1024.0),
+              rss.empty() ? 0.0 : static_cast<double>(rss.back()) / (1024.0 * 1024.0), growth,
+              r.ok ? "" : "; FAILED: ", r.problem.c_str());
+  return r.ok && r.live_lost + r.smoothed_lost == 0 ? 0 : 1;
+}
