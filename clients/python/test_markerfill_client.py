@@ -39,7 +39,7 @@ def example_bytes():
 def json_message(type_byte, stream, body):
     """A message built field by field, independently of the module under test."""
     name = stream.encode("ascii")
-    header = bytearray(b"MKFL" + struct.pack("<HBBIB", 1, type_byte, 0, 0, len(name)) + name)
+    header = bytearray(b"MKFL" + struct.pack("<HBBIB", 2, type_byte, 0, 0, len(name)) + name)
     while len(header) % 8:
         header.append(0)
     data = header + body.encode("utf-8") if isinstance(body, str) else header + body

@@ -155,7 +155,7 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
   metadata.rate_hz = spec.stream_rate_hz;
   for (Eigen::Index m = 0; m < markers; ++m) metadata.marker_names.push_back("M" + std::to_string(m));
   (void)protocol::encode(metadata, bytes);
-  push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
+  (void)push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
 
   protocol::FrameMessage frame;
   frame.stream = stream_name;
@@ -178,7 +178,7 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
     frame.source_frame = t;
     frame.capture_time_ns = server::wall_time_ns();
     (void)protocol::encode(frame, bytes);
-    push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
+    (void)push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
     ++result.sent;
     if (spec.progress && spec.progress_every > 0 && (t + 1) % spec.progress_every == 0) {
       spec.progress(t + 1);
@@ -188,7 +188,7 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
   eos.stream = stream_name;
   eos.frame_count = static_cast<std::uint64_t>(spec.frames);
   (void)protocol::encode(eos, bytes);
-  push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
+  (void)push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
   subscriber.join();
   result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
   daemon.request_stop();

@@ -68,7 +68,7 @@ TEST(FrameCodec, HeaderFieldsAndFlagsAreWhereTheSpecSays) {
   frame.smoothed = false;
   ASSERT_TRUE(encode(frame, bytes).ok());
   EXPECT_EQ(std::to_integer<int>(bytes[7]), 0x00);
-  EXPECT_EQ(bytes.size(), 155u);
+  EXPECT_EQ(bytes.size(), 158u);  // 24 + 56 + 72 + 3 states + 3 predictors
 }
 
 TEST(FrameCodec, ReusedBuffersDoNotReallocateOnceWarm) {
@@ -136,9 +136,9 @@ TEST(FrameCodec, EncoderRejectsInconsistentFrames) {
 
   frame = test::example_frame();
   EncodeOptions small;
-  small.max_message_bytes = 167;  // the example is 168 bytes
+  small.max_message_bytes = 171;  // the example is 172 bytes
   EXPECT_EQ(encode(frame, bytes, small), EncodeStatus(EncodeError::too_large));
-  small.max_message_bytes = 168;
+  small.max_message_bytes = 172;
   EXPECT_TRUE(encode(frame, bytes, small).ok());
 }
 

@@ -64,7 +64,7 @@ TEST(PeekHeader, ReadsTypeStreamAndLengthOfEveryMessageType) {
     const DecodeResult<MessageHeader> header = peek_header(bytes);
     ASSERT_TRUE(header.ok()) << to_string(header.error());
     EXPECT_EQ(header->type, c.type);
-    EXPECT_EQ(header->version, 1);
+    EXPECT_EQ(header->version, protocol_version);
     EXPECT_EQ(header->stream, c.stream);
     EXPECT_EQ(header->total_length, bytes.size());
     EXPECT_EQ(header->body_offset, body_offset_for(c.stream.size()));

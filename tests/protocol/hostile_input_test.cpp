@@ -136,8 +136,8 @@ TEST(HostileInput, RandomGarbageOfManyLengthsIsRejected) {
         bytes[1] = std::byte{'K'};
         bytes[2] = std::byte{'F'};
         bytes[3] = std::byte{'L'};
-        bytes[4] = std::byte{1};
-        bytes[5] = std::byte{0};
+        bytes[4] = std::byte{protocol_version & 0xFF};
+        bytes[5] = std::byte{protocol_version >> 8};
         bytes[6] = static_cast<std::byte>(1 + rng() % 5);
         bytes[7] = static_cast<std::byte>(rng() % 4);
         test::patch_u32(bytes, 8, static_cast<std::uint32_t>(length));
@@ -177,7 +177,7 @@ TEST(HostileInput, WrongMagicOrVersionOrType) {
       ASSERT_EQ(decode_error(bytes), DecodeError::bad_magic) << i << " " << v;
     }
   }
-  for (std::uint32_t version : {0u, 2u, 3u, 0x100u, 0x0101u, 0xFFFFu}) {
+  for (std::uint32_t version : {0u, 1u, 3u, 0x100u, 0x0201u, 0xFFFFu}) {
     std::vector<std::byte> bytes = valid;
     bytes[4] = static_cast<std::byte>(version & 0xFF);
     bytes[5] = static_cast<std::byte>(version >> 8);
@@ -222,6 +222,7 @@ TEST(HostileInput, SdFlagWithoutMarkersIsBadFlags) {
   FrameMessage frame = test::example_frame();
   frame.positions_mm.clear();
   frame.states.clear();
+  frame.predictors.clear();
   frame.sd_mm.clear();
   std::vector<std::byte> bytes = test::encode_or_die(frame);
   ASSERT_TRUE(decode_everywhere(bytes).ok());

@@ -24,7 +24,8 @@ TEST(LatencyHistogram, EmptyReportsZero) {
 
 TEST(LatencyHistogram, BucketsTileTheRangeWithoutGapsOrOverlap) {
   // Every bucket starts where the previous one ends, and bucket_of maps both edges right.
-  for (std::size_t b = 1; b < LatencyHistogram::bucket_count; ++b) {
+  // (Bucket 0 is never used: durations below 1 ns count as 1 ns.)
+  for (std::size_t b = 2; b < LatencyHistogram::bucket_count; ++b) {
     const std::int64_t lower = LatencyHistogram::bucket_lower_ns(b);
     ASSERT_EQ(lower, LatencyHistogram::bucket_lower_ns(b - 1) +
                          LatencyHistogram::bucket_width_ns(b - 1))

@@ -277,7 +277,7 @@ std::vector<std::byte> raw_message(std::uint8_t type, std::uint8_t flags, std::s
       bytes.push_back(static_cast<std::byte>((value >> (8 * i)) & 0xFF));
   };
   for (char c : std::string_view("MKFL")) bytes.push_back(static_cast<std::byte>(c));
-  put(1, 2);
+  put(protocol_version, 2);
   put(type, 1);
   put(flags, 1);
   put(0, 4);  // total length, patched below

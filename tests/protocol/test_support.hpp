@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "markerfill/protocol/codec.hpp"
+#include "markerfill/protocol/version.hpp"
 
 namespace markerfill::protocol {
 

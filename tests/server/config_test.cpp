@@ -18,6 +18,24 @@ TEST(ServerConfig, DefaultsAreValid) {
   EXPECT_FALSE(line.exit_code) << line.message;
 }
 
+TEST(ServerConfig, OutputHighWaterMarkHoldsTheWarmupBurstAtTheMaximumRate) {
+  Config config;
+  // 2 topics × (2 s warm-up + 0.25 s lag + 1 s) at 2 000 Hz = 2 × 6 500 messages.
+  EXPECT_EQ(output_hwm_messages(config), 13000);
+  config.max_rate_hz = 240.0;
+  EXPECT_EQ(output_hwm_messages(config), 2 * (480 + 60 + 240));
+  config.warmup_frames = 1000;
+  EXPECT_EQ(output_hwm_messages(config), 2 * (1000 + 60 + 240));
+  config.output_hwm = 0;
+  EXPECT_EQ(output_hwm_messages(config), 0);
+  config.output_hwm = 77;
+  EXPECT_EQ(output_hwm_messages(config), 77);
+  Config from_json;
+  ASSERT_FALSE(apply_json(nlohmann::json{{"output_hwm", 5}}, from_json));
+  ASSERT_FALSE(apply_json(nlohmann::json{{"output_hwm", nullptr}}, from_json));
+  EXPECT_FALSE(from_json.output_hwm.has_value());
+}
+
 TEST(ServerConfig, FlagsOverrideDefaults) {
   const CommandLine line =
       parse({"--input", "tcp://127.0.0.1:7000", "--output", "tcp://127.0.0.1:7001", "--lag", "12",

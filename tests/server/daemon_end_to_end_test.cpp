@@ -301,3 +301,67 @@ TEST(DaemonEndToEnd, ChangedMarkerSetStartsANewModelAndMetadataVersion) {
 
 }  // namespace
 }  // namespace markerfill::server::test
+
+namespace markerfill::server::test {
+namespace {
+
+using namespace std::chrono_literals;
+
+// An output sink without a socket: it sees every message the daemon publishes.
+class CountingSink final : public OutputSink {
+ public:
+  bool publish(std::string_view topic, std::span<const std::byte> payload) override {
+    ++(*counts)[std::string(topic)];
+    protocol::FrameMessage frame;
+    if (topic.ends_with("/smoothed") && protocol::decode_frame_into(payload, frame).ok()) {
+      smoothed_sequences->push_back(frame.sequence);
+    }
+    return true;
+  }
+  [[nodiscard]] const std::string& endpoint() const override { return name_; }
+  [[nodiscard]] nlohmann::json status() const override { return {{"kind", "counting"}}; }
+
+  std::shared_ptr<std::map<std::string, int>> counts = std::make_shared<std::map<std::string, int>>();
+  std::shared_ptr<std::vector<std::uint64_t>> smoothed_sequences =
+      std::make_shared<std::vector<std::uint64_t>>();
+
+ private:
+  std::string name_ = "counting";
+};
+
+TEST(DaemonEndToEnd, AnAttachedOutputSinkGetsWhatTheXpubGets) {
+  const std::optional<Recording> recording = load_recording("ktk_derrick_tennis-serve-nan.c3d", 300);
+  ASSERT_TRUE(recording);
+  Daemon daemon(loopback_config());
+  auto sink = std::make_unique<CountingSink>();
+  const auto counts = sink->counts;
+  const auto smoothed = sink->smoothed_sequences;
+  daemon.attach(std::move(sink));
+  ASSERT_FALSE(daemon.bind());
+  std::thread runner([&] { daemon.run(); });
+  zmq::context_t context;
+  Subscriber subscriber(context, daemon.output_endpoint(), {"sink/"});
+  ASSERT_TRUE(subscriber.wait_until_connected(5s));
+  Producer producer(context, daemon.input_endpoint());
+  producer.send_metadata("sink", *recording);
+  const auto T = static_cast<std::ptrdiff_t>(recording->frames_mm.rows());
+  for (std::ptrdiff_t t = 0; t < T; ++t) {
+    producer.send_frame("sink", *recording, t, static_cast<std::uint64_t>(t));
+  }
+  producer.send_end("sink", static_cast<std::uint64_t>(T), 0);
+  const Collected got = collect_until_eos(subscriber, "sink", 5s, 30s);
+  daemon.request_stop();
+  runner.join();
+  ASSERT_TRUE(got.eos);
+  EXPECT_EQ((*counts)["sink/live"], T);
+  EXPECT_EQ((*counts)["sink/smoothed"], T);
+  EXPECT_EQ((*counts)["sink/eos"], 1);
+  EXPECT_GE((*counts)["sink/meta"], 1);
+  EXPECT_GE((*counts)["$daemon/status"], 1);
+  ASSERT_EQ(smoothed->size(), static_cast<std::size_t>(T));
+  for (std::ptrdiff_t t = 0; t < T; ++t) EXPECT_EQ((*smoothed)[static_cast<std::size_t>(t)], t);
+  EXPECT_EQ(got.smoothed.size(), static_cast<std::size_t>(T));
+}
+
+}  // namespace
+}  // namespace markerfill::server::test

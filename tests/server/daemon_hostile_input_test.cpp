@@ -67,10 +67,11 @@ TEST(DaemonHostileInput, BadMessagesAreCountedAndValidFramesStillFilled) {
                                                valid_bytes.begin() + static_cast<long>(cut)));
   }
   std::vector<std::byte> wrong_version = valid_bytes;
-  wrong_version[4] = std::byte{2};
+  wrong_version[4] = std::byte{1};  // the previous protocol version
   producer.send_bytes(wrong_version);
   std::vector<std::byte> bad_state = valid_bytes;
-  bad_state[bad_state.size() - 1] = std::byte{9};  // last byte = last marker state (no sd)
+  // The last marker state: before the N predictor bytes that end a frame without sd.
+  bad_state[bad_state.size() - 1 - valid.marker_count()] = std::byte{9};
   producer.send_bytes(bad_state);
   std::vector<std::byte> oversized(config.max_message_bytes + 100, std::byte{0});
   std::copy(valid_bytes.begin(), valid_bytes.begin() + 13, oversized.begin());

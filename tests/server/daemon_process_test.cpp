@@ -240,7 +240,7 @@ TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
   stalled.connect(endpoints.output);
   zmq::message_t ignored;
   stalled.set(zmq::sockopt::rcvtimeo, 5000);
-  ASSERT_TRUE(stalled.recv(ignored));  // connected: the daemon answered its subscription
+  ASSERT_TRUE(stalled.recv(ignored).has_value());  // connected: the daemon answered its subscription
 
   Producer producer(context, endpoints.input);
   producer.send_metadata("stall", *recording);

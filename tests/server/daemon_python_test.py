@@ -37,7 +37,8 @@ def header(msg_type: int, stream: str, body_len: int, flags: int = 0) -> bytes:
     name = stream.encode("ascii")
     body_offset = (13 + len(name) + 7) // 8 * 8
     total = body_offset + body_len
-    head = b"MKFL" + struct.pack("<HBBIB", 1, msg_type, flags, total, len(name)) + name
+    head = (b"MKFL" + struct.pack("<HBBIB", mc.PROTOCOL_VERSION, msg_type, flags, total, len(name))
+            + name)
     return head + b"\0" * (body_offset - len(head))
 
 
@@ -51,7 +52,7 @@ def encode_metadata(names) -> bytes:
 def encode_frame(sequence: int, positions: np.ndarray) -> bytes:
     n = positions.shape[0]
     body = struct.pack("<QQqqqqII", 0, sequence, sequence, 0, 0, 0, 1, n)
-    body += positions.astype("<f8").tobytes() + bytes(n)  # states all unset
+    body += positions.astype("<f8").tobytes() + bytes(2 * n)  # states unset, no predictors
     return header(1, STREAM, len(body)) + body
 
 
@@ -75,7 +76,7 @@ class DaemonWithPythonClient(unittest.TestCase):
     def setUp(self):
         self.daemon = subprocess.Popen(
             [MARKERFILLD, "--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*",
-             "--lag", str(LAG), "--warmup", str(WARMUP), "--output-hwm", "0",
+             "--lag", str(LAG), "--warmup", str(WARMUP),
              "--status-interval-ms", "60000"],
             stderr=subprocess.PIPE, text=True)
         first = self.daemon.stderr.readline()
@@ -142,12 +143,15 @@ class DaemonWithPythonClient(unittest.TestCase):
                 observed = np.isfinite(truth[f.sequence]).all(axis=1)
                 np.testing.assert_array_equal(f.positions_mm[observed], truth[f.sequence][observed])
                 self.assertTrue((f.states[observed] == mc.MarkerState.OBSERVED).all())
+                self.assertTrue((f.predictors[observed] == 0).all())
                 if f.sequence >= WARMUP:
                     # After warm-up every gap is filled, close to the (rigid) truth.
                     gaps = ~observed
                     self.assertTrue((f.states[gaps] == filled_state).all(), f.states)
                     self.assertTrue(np.isfinite(f.positions_mm[gaps]).all())
                     self.assertTrue(np.isfinite(f.sd_mm[gaps]).all())
+                    # Every estimate names its predictors (protocol version 2).
+                    self.assertTrue((f.predictors[gaps] != 0).all(), f.predictors)
         # Smoothed gap estimates of a rigid body in a 3-D subspace are good to a few mm.
         t = 130
         full = synthetic(0)  # any frame: marker 2's offset from marker 0 is fixed

@@ -118,7 +118,9 @@ TEST(StreamProcessor, EveryInputFrameGivesOneLiveAndOneSmoothedFrameInOrder) {
     EXPECT_EQ(next_smoothed, static_cast<std::uint64_t>(frames)) << "seed " << seed;
     ASSERT_TRUE(std::holds_alternative<protocol::StatusMessage>(publisher.messages.back().second));
     EXPECT_EQ(processor.counters().live_out, static_cast<std::uint64_t>(frames));
-    if (frames > *config.warmup_frames + 5) EXPECT_GT(filled_samples, 0) << "seed " << seed;
+    if (frames > *config.warmup_frames + 5) {
+      EXPECT_GT(filled_samples, 0) << "seed " << seed;
+    }
     // The status repeats where the stream ended, for subscribers that lost the EndOfStream.
     const nlohmann::json ended =
         std::get<protocol::StatusMessage>(publisher.messages.back().second)
