@@ -51,6 +51,11 @@ ReceiveOutcome receive_published(zmq::socket_t& socket,
   zmq::message_t part;
   while (true) {
     if (interrupted()) return ReceiveOutcome::interrupted;
+    // Checked before every receive, not only after an empty slice: a steady trickle of
+    // messages must not hold the deadline off.
+    if (deadline && std::chrono::steady_clock::now() >= *deadline) {
+      return ReceiveOutcome::timed_out;
+    }
     zmq::recv_result_t received;
     try {
       received = socket.recv(part, zmq::recv_flags::none);

@@ -40,7 +40,8 @@ enum class ReceiveOutcome {
 };
 
 // Waits for the next message on a SUB socket whose ZMQ_RCVTIMEO is short (the wait is sliced
-// by it so interrupts are noticed). No deadline waits until a message or an interrupt.
+// by it so interrupts are noticed). Past the deadline it returns timed_out even when messages
+// keep arriving. No deadline waits until a message or an interrupt.
 ReceiveOutcome receive_published(zmq::socket_t& socket,
                                  std::optional<std::chrono::steady_clock::time_point> deadline,
                                  PublishedMessage& out);

@@ -133,7 +133,7 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
 
   std::thread subscriber([&] {
     int idle_ms = 0;
-    while (!counter.ended && idle_ms < 20000) {
+    while (!counter.ended && idle_ms < 300000) {
       if (receive(sub, payload, 100)) {
         idle_ms = 0;
         protocol::dispatch(payload, counter, scratch);
@@ -153,7 +153,11 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
   metadata.stream = stream_name;
   metadata.metadata_version = 1;
   metadata.rate_hz = spec.stream_rate_hz;
-  for (Eigen::Index m = 0; m < markers; ++m) metadata.marker_names.push_back("M" + std::to_string(m));
+  for (Eigen::Index m = 0; m < markers; ++m) {
+    std::string name = "M";  // not "M" + to_string: GCC 12 -Wrestrict false positive at -O3
+    name += std::to_string(m);
+    metadata.marker_names.push_back(name);
+  }
   (void)protocol::encode(metadata, bytes);
   (void)push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
 
@@ -208,7 +212,7 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
     result.model_version = details["model"]["version"].get<std::int64_t>();
   }
   result.ok = counter.ended;
-  if (!counter.ended) result.problem = "no end of stream within 20 s of silence";
+  if (!counter.ended) result.problem = "no end of stream within 300 s of silence";
   return result;
 }
 

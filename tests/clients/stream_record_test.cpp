@@ -346,9 +346,9 @@ TEST(StreamRecord, StatusAndMetadataDoNotResetTheFrameTimeout) {
     testing::publish(daemon.xpub, status);
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
-  const bool stopped_in_time = done.load();
+  const auto took = std::chrono::steady_clock::now() - start;
   recorder.join();
-  EXPECT_TRUE(stopped_in_time);
+  EXPECT_LT(took, std::chrono::milliseconds(2000));
   EXPECT_EQ(code, 1);
 }
 

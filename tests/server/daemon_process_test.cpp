@@ -217,9 +217,10 @@ TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
   ASSERT_TRUE(recording);
   // A small explicit high-water mark so the bound is a few MB: a stalled subscriber's pipe
   // holds at most 2 000 messages (~2 MB of 39-marker frames). No periodic status: nobody
-  // reads the daemon's log pipe during the test.
+  // reads the daemon's log pipe during the test. No refits: delivery is what is tested, and
+  // refits at max rate would make the run long.
   Child child = spawn({"--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*",
-                       "--output-hwm", "2000", "--status-interval-ms", "60000"});
+                       "--output-hwm", "2000", "--status-interval-ms", "60000", "--no-refit"});
   ASSERT_GT(child.pid, 0);
   close(child.out_fd);
   zmq::context_t context;
