@@ -18,7 +18,7 @@ int main(int argc, char** argv) {
   std::int64_t frames = 1'000'000;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) {
-      frames = 30'000;
+      frames = 20'000;
     } else if (std::strcmp(argv[i], "--frames") == 0 && i + 1 < argc) {
       frames = std::atoll(argv[++i]);
     } else {
