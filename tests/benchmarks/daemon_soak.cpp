@@ -1,10 +1,12 @@
 // Soak: one long stream through an in-process markerfilld (default settings, refits on) over
 // loopback TCP, 50 markers of real recordings side by side with 2 % of the samples in gaps,
-// as fast as the daemon accepts. Prints the process's resident set (daemon, producer and
-// subscriber together) every tenth of the run, and the growth from the end of warm-up (the
-// first tenth) to the end. Target: < 5 %.
+// paced at --rate (default 1 000 Hz, the stream's rate; 0 = as fast as the daemon accepts,
+// which fills the input queues and measures them too). Prints the process's resident set
+// (daemon, producer and subscriber together) every tenth of the run, and the growth from the
+// end of warm-up (the first tenth) to the end. Target: < 5 %.
 //
-// Usage: markerfill_bench_daemon_soak [--quick] [--frames N]   (full: 1 000 000 frames)
+// Usage: markerfill_bench_daemon_soak [--quick] [--frames N] [--rate HZ]
+//   full: 1 000 000 frames (about 17 min at 1 000 Hz); --quick: 10 000 frames
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -16,13 +18,16 @@
 
 int main(int argc, char** argv) {
   std::int64_t frames = 1'000'000;
+  double rate_hz = 1000.0;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) {
-      frames = 20'000;
+      frames = 10'000;
     } else if (std::strcmp(argv[i], "--frames") == 0 && i + 1 < argc) {
       frames = std::atoll(argv[++i]);
+    } else if (std::strcmp(argv[i], "--rate") == 0 && i + 1 < argc) {
+      rate_hz = std::atof(argv[++i]);
     } else {
-      std::fprintf(stderr, "usage: %s [--quick] [--frames N]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--quick] [--frames N] [--rate HZ]\n", argv[0]);
       return 2;
     }
   }
@@ -40,7 +45,7 @@ int main(int argc, char** argv) {
   markerfill::bench::punch_gaps(spec.frames_mm, 0.02, 11);
   spec.frames = frames;
   spec.stream_rate_hz = 1000.0;
-  spec.send_rate_hz = 0.0;
+  spec.send_rate_hz = rate_hz;
   spec.progress_every = frames / 10;
   std::vector<std::int64_t> rss;
   spec.progress = [&](std::int64_t sent) {
@@ -50,8 +55,10 @@ int main(int argc, char** argv) {
                 static_cast<double>(now) / (1024.0 * 1024.0));
     std::fflush(stdout);
   };
-  std::printf("markerfill_bench_daemon_soak: %lld frames, 50 markers, 1000 Hz stream at max "
-              "rate, refits on; data from %s\n", static_cast<long long>(frames), source.c_str());
+  std::printf("markerfill_bench_daemon_soak: %lld frames, 50 markers, 1000 Hz stream sent at "
+              "%s, refits on; data from %s\n", static_cast<long long>(frames),
+              rate_hz > 0 ? (std::to_string(static_cast<long>(rate_hz)) + " Hz").c_str() : "max",
+              source.c_str());
   const markerfill::bench::DaemonRunResult r = markerfill::bench::run_daemon(spec);
   const double growth =
       rss.size() >= 2 && rss.front() > 0
