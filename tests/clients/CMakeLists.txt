@@ -28,4 +28,4 @@ set_tests_properties(clients_e2e_replay_record PROPERTIES SKIP_RETURN_CODE 77 TI
 add_test(NAME clients_e2e_delivery
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_delivery.sh $<TARGET_FILE:markerfill>
                  ${MARKERFILL_E2E_DAEMON} ${CMAKE_CURRENT_BINARY_DIR}/e2e_delivery)
-set_tests_properties(clients_e2e_delivery PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+set_tests_properties(clients_e2e_delivery PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)

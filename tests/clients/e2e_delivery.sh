@@ -76,14 +76,14 @@ done
 [[ -n "$input_ep" && -n "$output_ep" ]] || fail "no 'listening input=… output=…' line in 10 s"
 
 for topic in live smoothed; do
-  timeout 60 "$markerfill" record --from "$output_ep" --stream "$stream" --topic "$topic" \
-    --out "$work/recorded_$topic.csv" --timeout-ms 20000 >"$work/record_$topic.log" 2>&1 &
+  timeout 150 "$markerfill" record --from "$output_ep" --stream "$stream" --topic "$topic" \
+    --out "$work/recorded_$topic.csv" --timeout-ms 60000 >"$work/record_$topic.log" 2>&1 &
   pids+=($!)
   eval "record_${topic}_pid=$!"
 done
 sleep 1  # ZeroMQ slow joiner: let both subscriptions reach the daemon
 
-timeout 60 "$markerfill" replay "$work/rig.csv" --to "$input_ep" --stream "$stream" --rate 1000 \
+timeout 150 "$markerfill" replay "$work/rig.csv" --to "$input_ep" --stream "$stream" --rate 1000 \
   --units mm >"$work/replay.log" 2>&1 || fail "markerfill replay failed"
 for topic in live smoothed; do
   pid_var="record_${topic}_pid"

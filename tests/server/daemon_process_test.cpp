@@ -287,8 +287,13 @@ TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
   // What the stalled subscriber did not take would be ~26 000 messages of ~1.1 KB (~28 MB)
   // with an unbounded pipe; bounded, the daemon grows by well under that.
   ASSERT_GT(rss_after_first_pass, 0);
+#if !defined(__SANITIZE_ADDRESS__)
+  // (AddressSanitizer's quarantine keeps freed memory resident: no bound to check there.)
   EXPECT_LT(rss_end - rss_after_first_pass, std::int64_t{12} << 20)
       << "RSS " << rss_after_first_pass << " -> " << rss_end;
+#else
+  (void)rss_end;
+#endif
   kill(child.pid, SIGTERM);
   EXPECT_EQ(wait_exit(child.pid, 3000ms, nullptr), 0);
   close(child.err_fd);
