@@ -3,10 +3,12 @@
 // paced at --rate (default 1 000 Hz, the stream's rate; 0 = as fast as the daemon accepts,
 // which fills the input queues and measures them too). Prints the process's resident set
 // (daemon, producer and subscriber together) every tenth of the run, and the growth from the
-// end of warm-up (the first tenth) to the end. Target: < 5 %.
+// end of warm-up (the first sample after three warm-ups and a tenth of the run) to the end.
+// Target: < 5 %.
 //
 // Usage: markerfill_bench_daemon_soak [--quick] [--frames N] [--rate HZ]
 //   full: 1 000 000 frames (about 17 min at 1 000 Hz); --quick: 10 000 frames
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -60,17 +62,29 @@ int main(int argc, char** argv) {
               rate_hz > 0 ? (std::to_string(static_cast<long>(rate_hz)) + " Hz").c_str() : "max",
               source.c_str());
   const markerfill::bench::DaemonRunResult r = markerfill::bench::run_daemon(spec);
+  // Warm-up ends with the first model (2 s of frames, then the fit and the held frames' filter
+  // run): the baseline is the first sample at or after three warm-ups and a tenth of the run.
+  const std::int64_t warmup_frames = static_cast<std::int64_t>(2.0 * spec.stream_rate_hz);
+  const std::int64_t settled = std::max(3 * warmup_frames, frames / 10);
+  std::size_t base = 0;
+  while (base + 1 < rss.size() &&
+         static_cast<std::int64_t>(base + 1) * spec.progress_every < settled) {
+    ++base;
+  }
+  const std::int64_t base_rss = rss.empty() ? 0 : rss[base];
   const double growth =
-      rss.size() >= 2 && rss.front() > 0
-          ? 100.0 * static_cast<double>(rss.back() - rss.front()) / static_cast<double>(rss.front())
+      rss.size() >= 2 && base_rss > 0
+          ? 100.0 * static_cast<double>(rss.back() - base_rss) / static_cast<double>(base_rss)
           : 0.0;
   std::printf("soak: %lld frames in %.1f s (%.0f frames/s), lost live %llu smoothed %llu, %lld "
-              "refits; RSS after warm-up %.1f MiB, at the end %.1f MiB: growth %.2f %%%s%s\n",
+              "refits; RSS after warm-up (%lld frames) %.1f MiB, at the end %.1f MiB: growth "
+              "%.2f %%%s%s\n",
               static_cast<long long>(r.sent), r.seconds,
               r.seconds > 0 ? static_cast<double>(r.sent) / r.seconds : 0.0,
               static_cast<unsigned long long>(r.live_lost),
               static_cast<unsigned long long>(r.smoothed_lost), static_cast<long long>(r.refits),
-              rss.empty() ? 0.0 : static_cast<double>(rss.front()) / (1024.0 * 1024.0),
+              static_cast<long long>(static_cast<std::int64_t>(base + 1) * spec.progress_every),
+              static_cast<double>(base_rss) / (1024.0 * 1024.0),
               rss.empty() ? 0.0 : static_cast<double>(rss.back()) / (1024.0 * 1024.0), growth,
               r.ok ? "" : "; FAILED: ", r.problem.c_str());
   return r.ok && r.live_lost + r.smoothed_lost == 0 ? 0 : 1;
