@@ -4,7 +4,7 @@
 // throughput, frames lost per topic, the daemon's live-path latency (receive → publish,
 // steady clock) and the subscriber's end-to-end latency (capture → receipt, wall clock).
 //
-// Usage: markerfill_bench_daemon [--quick] [--seconds S]
+// Usage: markerfill_bench_daemon [--quick] [--seconds S] [--no-refit]
 //   full: paced 240 Hz × 200 markers and 1 000 Hz × 50 markers for S = 60 s each, then the
 //   maximum rate at 50 and 200 markers; --quick: 3 s paced, short max-rate runs (CI).
 #include <cstdio>
@@ -42,14 +42,17 @@ void print_latency(const char* label, const markerfill::protocol::LatencyHistogr
 int main(int argc, char** argv) {
   double paced_seconds = 60.0;
   double max_seconds = 20.0;
+  bool refit = true;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) {
       paced_seconds = 3.0;
       max_seconds = 4.0;
+    } else if (std::strcmp(argv[i], "--no-refit") == 0) {
+      refit = false;
     } else if (std::strcmp(argv[i], "--seconds") == 0 && i + 1 < argc) {
       paced_seconds = std::atof(argv[++i]);
     } else {
-      std::fprintf(stderr, "usage: %s [--quick] [--seconds S]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--quick] [--seconds S] [--no-refit]\n", argv[0]);
       return 2;
     }
   }
@@ -66,8 +69,8 @@ int main(int argc, char** argv) {
       {"max rate, 50 markers (1000 Hz stream)", 50, 1000.0, 0.0, max_seconds},
       {"max rate, 200 markers (240 Hz stream)", 200, 240.0, 0.0, max_seconds},
   };
-  std::printf("markerfill_bench_daemon: in-process markerfilld, default settings (refits on), "
-              "loopback TCP; data from %s\n", source.c_str());
+  std::printf("markerfill_bench_daemon: in-process markerfilld, default settings%s, loopback "
+              "TCP; data from %s\n", refit ? " (refits on)" : " but --no-refit", source.c_str());
   int failures = 0;
   for (const Scenario& s : scenarios) {
     DaemonRunSpec spec;
@@ -78,6 +81,7 @@ int main(int argc, char** argv) {
     markerfill::bench::punch_gaps(spec.frames_mm, 0.02, 7);
     spec.stream_rate_hz = s.stream_rate_hz;
     spec.send_rate_hz = s.send_rate_hz;
+    spec.config.refit = refit;
     const DaemonRunResult r = markerfill::bench::run_daemon(spec);
     std::printf("%s: %lld frames in %.2f s = %.0f frames/s; lost live %llu smoothed %llu; "
                 "received live %llu smoothed %llu; model v%lld, %lld refits%s%s\n",
