@@ -39,3 +39,9 @@ if(MARKERFILL_NODE)
   set_tests_properties(clients_view_browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 90
                        LABELS browser)
 endif()
+# Delivery with default daemon settings: a 1 000 Hz, 50-marker replay reaches a live and a
+# smoothed recorder without a lost frame (warm-up burst included).
+add_test(NAME clients_e2e_delivery
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_delivery.sh $<TARGET_FILE:markerfill>
+                 ${MARKERFILL_E2E_DAEMON} ${CMAKE_CURRENT_BINARY_DIR}/e2e_delivery)
+set_tests_properties(clients_e2e_delivery PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)

@@ -136,8 +136,8 @@ TEST(HostileInput, RandomGarbageOfManyLengthsIsRejected) {
         bytes[1] = std::byte{'K'};
         bytes[2] = std::byte{'F'};
         bytes[3] = std::byte{'L'};
-        bytes[4] = std::byte{1};
-        bytes[5] = std::byte{0};
+        bytes[4] = std::byte{protocol_version & 0xFF};
+        bytes[5] = std::byte{protocol_version >> 8};
         bytes[6] = static_cast<std::byte>(1 + rng() % 5);
         bytes[7] = static_cast<std::byte>(rng() % 4);
         test::patch_u32(bytes, 8, static_cast<std::uint32_t>(length));
@@ -177,7 +177,7 @@ TEST(HostileInput, WrongMagicOrVersionOrType) {
       ASSERT_EQ(decode_error(bytes), DecodeError::bad_magic) << i << " " << v;
     }
   }
-  for (std::uint32_t version : {0u, 2u, 3u, 0x100u, 0x0101u, 0xFFFFu}) {
+  for (std::uint32_t version : {0u, 1u, 3u, 0x100u, 0x0201u, 0xFFFFu}) {
     std::vector<std::byte> bytes = valid;
     bytes[4] = static_cast<std::byte>(version & 0xFF);
     bytes[5] = static_cast<std::byte>(version >> 8);
@@ -222,6 +222,7 @@ TEST(HostileInput, SdFlagWithoutMarkersIsBadFlags) {
   FrameMessage frame = test::example_frame();
   frame.positions_mm.clear();
   frame.states.clear();
+  frame.predictors.clear();
   frame.sd_mm.clear();
   std::vector<std::byte> bytes = test::encode_or_die(frame);
   ASSERT_TRUE(decode_everywhere(bytes).ok());
@@ -237,11 +238,31 @@ TEST(HostileInput, BadStateBytesAndNonzeroPadding) {
     bytes[states_offset + static_cast<std::size_t>(v % 3)] = static_cast<std::byte>(v);
     ASSERT_EQ(decode_error(bytes), DecodeError::bad_state) << v;
   }
-  for (std::size_t i : {17u, 18u, 23u, 155u}) {  // after the name, and between states and sd
+  for (std::size_t i : {17u, 18u, 23u, 158u, 159u}) {  // after the name, before the sd block
     std::vector<std::byte> bytes = valid;
     bytes[i] = std::byte{1};
     EXPECT_EQ(decode_error(bytes), DecodeError::bad_padding) << i;
   }
+}
+
+TEST(HostileInput, PredictorBytesWithUndefinedBitsAreBadPredictor) {
+  const std::vector<std::byte> valid = test::encode_or_die(test::example_frame());
+  constexpr std::size_t predictors_offset = 24 + 56 + 72 + 3;
+  for (int v = 0; v < 256; ++v) {
+    std::vector<std::byte> bytes = valid;
+    bytes[predictors_offset + static_cast<std::size_t>(v % 3)] = static_cast<std::byte>(v);
+    if (v <= predictor_bits_defined) {
+      EXPECT_TRUE(decode_everywhere(bytes).ok()) << v;
+    } else {
+      ASSERT_EQ(decode_error(bytes), DecodeError::bad_predictor) << v;
+    }
+  }
+  FrameMessage frame = test::example_frame();
+  std::vector<std::byte> out;
+  frame.predictors[1] = 0x10;
+  EXPECT_EQ(encode(frame, out).error(), EncodeError::bad_predictor);
+  frame.predictors.resize(2);
+  EXPECT_EQ(encode(frame, out).error(), EncodeError::size_mismatch);
 }
 
 TEST(HostileInput, OversizeIsRejectedBeforeAnythingElse) {
