@@ -99,7 +99,6 @@ int ViewSubscriber::run() {
   PublishedMessage message;
   protocol::FrameMessage frame;
   std::string encoded;
-  const std::vector<std::uint8_t> no_predictors;
   std::map<std::string, ModelReadiness> readiness;
   while (true) {
     const ReceiveOutcome outcome =
@@ -187,7 +186,7 @@ int ViewSubscriber::run() {
         extras.latency_ms = frame.capture_time_ns != 0
                                 ? static_cast<double>(pending_receive_ns - frame.capture_time_ns) / 1e6
                                 : std::numeric_limits<double>::quiet_NaN();
-        encode_view_frame(frame, extras, no_predictors, encoded);
+        encode_view_frame(frame, extras, frame.predictors, encoded);
         server_.publish_frame(encoded);
         ++frames_displayed;
       } else {
