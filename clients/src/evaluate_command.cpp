@@ -231,6 +231,9 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
       continue;
     }
 
+    std::vector<std::vector<ErrorAccumulator>> trial_accumulators(
+        condition_count, std::vector<ErrorAccumulator>(methods.size()));
+    std::vector<std::int64_t> trial_gaps(condition_count, 0);
     for (long r = 0; r < config.repeats; ++r) {
       GapRng rng(derive_seed(config.seed, f, static_cast<std::uint64_t>(r)));
       const std::vector<PunchedTrial> punched =
@@ -250,6 +253,7 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
           for (const SimulatedGap& gap : copy.gaps) {
             const std::size_t c = request_condition[gap.condition];
             ErrorAccumulator& acc = accumulators[c][m];
+            ErrorAccumulator& trial_acc = trial_accumulators[c][m];
             for (Eigen::Index t = gap.start_frame; t < gap.start_frame + gap.length_frames; ++t) {
               for (Eigen::Index marker : gap.markers) {
                 const Eigen::Vector3d truth = trial.frames_mm.block<1, 3>(t, 3 * marker).transpose();
@@ -257,6 +261,7 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
                 const double sd = with_sd ? output.sd(t, marker)
                                           : std::numeric_limits<double>::quiet_NaN();
                 acc.add(truth, estimate, sd);
+                trial_acc.add(truth, estimate, sd);
               }
             }
           }
@@ -264,12 +269,27 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
         for (const SimulatedGap& gap : copy.gaps) {
           const std::size_t c = request_condition[gap.condition];
           ++report.conditions[c].gaps;
+          ++trial_gaps[c];
           gap_frames_sum[c] += static_cast<double>(gap.length_frames);
           gap_seconds_sum[c] += static_cast<double>(gap.length_frames) / rate_hz;
         }
       }
       ++progress_done;
       if (config.show_progress) progress.update(progress_done);
+    }
+    for (std::size_t c = 0; c < condition_count; ++c) {
+      if (trial_gaps[c] == 0) continue;
+      TrialConditionResult row{trial.name, report.conditions[c].gap_label,
+                               report.conditions[c].markers_label, trial_gaps[c], {}};
+      for (std::size_t m = 0; m < methods.size(); ++m) {
+        ErrorSummary summary = trial_accumulators[c][m].summary();
+        if (!report.method_has_sd[m]) {
+          summary.coverage_1sd = -1.0;
+          summary.coverage_2sd = -1.0;
+        }
+        row.methods.push_back(summary);
+      }
+      report.per_trial.push_back(std::move(row));
     }
     report.trials.push_back(info);
   }
@@ -318,6 +338,46 @@ std::string markdown_report(const EvaluationReport& report, bool with_timing) {
       md << " " << (s.samples > 0 ? format_number(s.mean_mm, 2) : std::string("-")) << " |";
     }
     md << "\n";
+  }
+  if (report.trials.size() > 1 && !report.per_trial.empty()) {
+    md << "\n## Mean error per trial (mm)\n\n| file | gap | markers | gaps |";
+    for (const std::string& name : report.methods) md << " " << name << " |";
+    md << "\n|---|---|---|---:|";
+    for (std::size_t m = 0; m < report.methods.size(); ++m) md << "---:|";
+    md << "\n";
+    for (const TrialConditionResult& r : report.per_trial) {
+      md << "| " << r.trial << " | " << r.gap_label << " | " << r.markers_label << " | " << r.gaps
+         << " |";
+      for (const ErrorSummary& s : r.methods) {
+        md << " " << (s.samples > 0 ? format_number(s.mean_mm, 2) : std::string("-")) << " |";
+      }
+      md << "\n";
+    }
+    bool any_sd = false;
+    for (bool has : report.method_has_sd) any_sd = any_sd || has;
+    if (any_sd) {
+      md << "\n## Coverage per trial (% of hidden coordinates within 1 sd / 2 sd)\n\n"
+            "| file | gap | markers |";
+      for (std::size_t m = 0; m < report.methods.size(); ++m) {
+        if (report.method_has_sd[m]) md << " " << report.methods[m] << " |";
+      }
+      md << "\n|---|---|---|";
+      for (bool has : report.method_has_sd) md << (has ? "---:|" : "");
+      md << "\n";
+      for (const TrialConditionResult& r : report.per_trial) {
+        md << "| " << r.trial << " | " << r.gap_label << " | " << r.markers_label << " |";
+        for (std::size_t m = 0; m < r.methods.size(); ++m) {
+          if (!report.method_has_sd[m]) continue;
+          const ErrorSummary& s = r.methods[m];
+          md << " "
+             << (s.coverage_1sd < 0.0 ? std::string("-")
+                                      : format_number(100.0 * s.coverage_1sd, 0) + " / " +
+                                            format_number(100.0 * s.coverage_2sd, 0))
+             << " |";
+        }
+        md << "\n";
+      }
+    }
   }
   md << "\n## All metrics\n\n"
         "| gap | gap (s) | markers | method | samples | unfilled | mean (mm) | RMSE (mm) | "
@@ -392,7 +452,23 @@ std::string json_report(const EvaluationReport& report, bool with_timing) {
     }
     js << "\n    }}";
   }
-  js << "\n  ]";
+  js << "\n  ],\n  \"per_trial\": [";
+  for (std::size_t i = 0; i < report.per_trial.size(); ++i) {
+    const TrialConditionResult& r = report.per_trial[i];
+    js << (i ? "," : "") << "\n    {\"file\": " << json_string(r.trial)
+       << ", \"gap\": " << json_string(r.gap_label) << ", \"markers\": "
+       << json_string(r.markers_label) << ", \"gaps\": " << r.gaps << ", \"results\": {";
+    for (std::size_t m = 0; m < report.methods.size(); ++m) {
+      const ErrorSummary& s = r.methods[m];
+      js << (m ? ", " : "") << json_string(report.methods[m]) << ": {\"samples\": " << s.samples
+         << ", \"mean_mm\": " << (s.samples > 0 ? json_number(s.mean_mm) : "null")
+         << ", \"within_1sd\": " << (s.coverage_1sd < 0.0 ? "null" : json_number(s.coverage_1sd))
+         << ", \"within_2sd\": " << (s.coverage_2sd < 0.0 ? "null" : json_number(s.coverage_2sd))
+         << "}";
+    }
+    js << "}}";
+  }
+  js << (report.per_trial.empty() ? "" : "\n  ") << "]";
   if (with_timing) {
     js << ",\n  \"timing\": {";
     for (std::size_t m = 0; m < report.methods.size(); ++m) {

@@ -79,6 +79,15 @@ struct ConditionResult {
   std::vector<ErrorSummary> methods;  // in EvaluationReport::methods order
 };
 
+// One condition on one trial (the per-trial table).
+struct TrialConditionResult {
+  std::string trial;
+  std::string gap_label;
+  std::string markers_label;
+  std::int64_t gaps = 0;
+  std::vector<ErrorSummary> methods;  // in EvaluationReport::methods order
+};
+
 struct MethodTiming {
   std::int64_t fills = 0;             // punched trials filled
   double seconds = 0.0;               // total wall time of those fills
@@ -97,6 +106,7 @@ struct EvaluationReport {
   std::vector<std::string> methods;
   std::vector<bool> method_has_sd;
   std::vector<ConditionResult> conditions;  // gap-major, then marker spec
+  std::vector<TrialConditionResult> per_trial;  // trial-major, then as `conditions`
   std::vector<MethodTiming> timing;         // per method
   std::vector<TrialInfo> trials;
   std::vector<std::string> notes;           // skipped files / conditions, assumptions

@@ -1,7 +1,7 @@
 #include "evaluate_methods.hpp"
 
 #include "fill_command.hpp"
-#include "markerfill/engine/baselines/cubic_spline.hpp"
+#include "markerfill/engine/cubic_spline.hpp"
 #include "markerfill/engine/baselines/cv_kalman.hpp"
 #include "markerfill/engine/baselines/linear.hpp"
 #include "markerfill/engine/baselines/msvd.hpp"
@@ -27,7 +27,8 @@ MethodOutput from_fill(engine::FillResult result) {
 
 const std::vector<std::string>& evaluation_method_names() {
   static const std::vector<std::string> names = {
-      "linear", "spline", "msvd", "cv-kalman", "published", "ours",
+      "linear", "spline", "msvd", "cv-kalman", "published", "subspace", "relational", "fused",
+      "ours",
       "stream-0", "stream-0.1", "stream-0.25", "stream-0.5"};
   return names;
 }
@@ -48,7 +49,7 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
     };
   } else if (name == "spline") {
     method.run = [](const engine::FrameMatrix& frames, double) {
-      return MethodOutput{engine::baselines::fill_cubic_spline(frames), {}};
+      return MethodOutput{engine::fill_cubic_spline(frames), {}};
     };
   } else if (name == "msvd") {
     method.run = [](const engine::FrameMatrix& frames, double) {
@@ -67,10 +68,29 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
       // differences, rank rule tol 0.0025, R = 1e-3·I mm².
       return from_fill(engine::fill_offline(frames, engine::FillOptions::published()));
     };
-  } else if (name == "ours") {
+  } else if (name == "subspace") {
     method.has_sd = true;
     method.run = [](const engine::FrameMatrix& frames, double) {
-      return from_fill(engine::fill_offline(frames, engine::FillOptions{}));
+      return from_fill(engine::fill_offline(frames, engine::FillOptions::subspace()));
+    };
+  } else if (name == "relational" || name == "fused") {
+    method.has_sd = true;
+    const engine::FillMethod fill_method =
+        name == "relational" ? engine::FillMethod::relational : engine::FillMethod::fused;
+    method.run = [fill_method](const engine::FrameMatrix& frames, double) {
+      engine::FillOptions options;
+      options.method = fill_method;
+      return from_fill(engine::fill_offline(frames, options));
+    };
+  } else if (name == "ours") {
+    // Exactly `markerfill fill` with default settings (offline).
+    method.has_sd = true;
+    method.run = [](const engine::FrameMatrix& frames, double rate_hz) {
+      const FillArgs args;
+      engine::ModelOptions model;
+      model_options_from(args, model);
+      engine::FillReport report;
+      return from_fill(run_fill(frames, rate_hz, args, model, report, false));
     };
   } else if (const std::optional<double> lag_s = streaming_lag_s(name)) {
     method.has_sd = true;

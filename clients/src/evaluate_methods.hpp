@@ -23,8 +23,9 @@ struct EvaluationMethod {
 };
 
 // Every method name `--methods` accepts, in report order:
-// linear, spline, msvd, cv-kalman, published, ours, stream-0, stream-0.1, stream-0.25,
-// stream-0.5.
+// linear, spline, msvd, cv-kalman, published, subspace (the single-predictor subspace fill with
+// our refinements), relational, fused, ours (= `markerfill fill` defaults), stream-0,
+// stream-0.1, stream-0.25, stream-0.5.
 const std::vector<std::string>& evaluation_method_names();
 
 // The method of that name, or std::nullopt for an unknown name.

@@ -15,6 +15,13 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
       "fill", "Fill gaps in a C3D/TRC/CSV recording (formats by file extension).");
   fill->add_option("input", args.input, "Input recording (.c3d, .trc, .csv)")->required();
   fill->add_option("output", args.output, "Output recording (.c3d, .trc, .csv)")->required();
+  fill->add_option("--method", args.method,
+                   "Offline gap predictor: fused (per gap the best of subspace smoother, "
+                   "relational fill, spline or their mix, by leave-out error), relational "
+                   "(rigid-neighbour fill, the smoother where it cannot serve), or subspace "
+                   "(the smoother with its refinements alone)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"subspace", "relational", "fused"}));
   fill->add_option("--lag", args.lag_frames,
                    "Streaming computation with this fixed lag in frames (as markerfilld); "
                    "without it: offline, model from the whole trial, full RTS smoother")
@@ -117,6 +124,8 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
     engine::FillOptions options;
     options.model = model;
     options.output = output;
+    if (args.method == "subspace") options.method = engine::FillMethod::subspace;
+    if (args.method == "relational") options.method = engine::FillMethod::relational;
     if (args.rank || args.tol) options.tolerance_candidates.clear();
     return engine::fill_offline(frames_mm, options, &report);
   }
@@ -165,6 +174,7 @@ int run_fill_command(const FillArgs& args) {
   trial.positions = result.positions / scale->mm_per_unit;
   trial.sd = result.sd / scale->mm_per_unit;
   trial.states = std::move(result.states);
+  trial.predictors = std::move(result.predictors);
   formats::Result<void> written = formats::write_trial(args.output, trial);
   if (!written) {
     std::fprintf(stderr, "markerfill fill: %s\n", written.error().message.c_str());
@@ -174,7 +184,8 @@ int run_fill_command(const FillArgs& args) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!args.quiet) {
     const std::string mode =
-        args.lag_frames ? "lag " + std::to_string(*args.lag_frames) + " frames" : "offline";
+        args.lag_frames ? "lag " + std::to_string(*args.lag_frames) + " frames"
+                        : "offline " + args.method;
     const std::string model_text =
         report.model ? "rank " + std::to_string(report.model->rank()) + " (" +
                            report.model->training_source + ")"

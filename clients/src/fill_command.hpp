@@ -14,6 +14,7 @@ namespace markerfill::clients {
 struct FillArgs {
   std::string input;
   std::string output;
+  std::string method = "fused";        // offline: subspace | relational | fused
   std::optional<long> lag_frames;      // set: the streaming computation
   std::optional<long> warmup_frames;   // default: 2 s of frames (240 when the rate is unknown)
   std::optional<double> tol;

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <random>
 
-#include "markerfill/engine/baselines/cubic_spline.hpp"
+#include "markerfill/engine/cubic_spline.hpp"
 
 namespace markerfill::engine {
 namespace {
@@ -73,7 +73,7 @@ double spline_error(const FrameMatrix& frames, Eigen::Index marker, Eigen::Index
     hidden.emplace_back(s, s + gap);
   }
   if (hidden.empty()) return std::nan("");
-  const FrameMatrix filled = baselines::fill_cubic_spline(punched);
+  const FrameMatrix filled = fill_cubic_spline(punched);
   double sq = 0;
   double n = 0;
   for (const auto& [a, b] : hidden) {
@@ -174,7 +174,7 @@ void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
   const Eigen::Index T = frames.rows();
   const Eigen::Index N = frames.cols() / 3;
   FrameMatrix spline;
-  if (options.spline_blend) spline = baselines::fill_cubic_spline(frames);
+  if (options.spline_blend) spline = fill_cubic_spline(frames);
   for (Eigen::Index k = 0; k < N; ++k) {
     Eigen::Index t = 0;
     while (t < T) {

@@ -1,9 +1,13 @@
 #include "markerfill/engine/offline_filler.hpp"
 
 #include <cmath>
+#include <thread>
 
 #include "markerfill/engine/kalman_filter.hpp"
+#include "markerfill/engine/relational_predictor.hpp"
 #include "markerfill/engine/rts_smoother.hpp"
+#include "markerfill/engine/spline_predictor.hpp"
+#include "markerfill/engine/subspace_predictor.hpp"
 
 namespace markerfill::engine {
 
@@ -33,8 +37,110 @@ FillOptions FillOptions::published() {
   o.model.sigma_r = 1e-3;
   o.refine = false;
   o.tolerance_candidates.clear();
+  o.method = FillMethod::subspace;
   return o;
 }
+
+FillOptions FillOptions::subspace() {
+  FillOptions o;
+  o.method = FillMethod::subspace;
+  return o;
+}
+
+namespace {
+
+// Marks every filled / coasted sample as coming from the subspace smoother.
+void mark_subspace(FillResult& result) {
+  result.predictors.assign(result.states.size(), predictor_none);
+  for (std::size_t i = 0; i < result.states.size(); ++i) {
+    const SampleState s = result.states[i];
+    if (s == SampleState::filled || s == SampleState::coasted) result.predictors[i] = predictor_subspace;
+  }
+}
+
+// Predictor set in fusion order: subspace, relational, spline (null where the method leaves it
+// out; the subspace is always built on the trial itself, it is the fallback).
+PredictorSet make_predictors(const FrameMatrix& frames, const std::shared_ptr<const SubspaceModel>& model,
+                             const Vector& model_error, const FillOptions& options, bool with_subspace) {
+  PredictorSet set;
+  RefineOptions refinement = options.refinement;
+  refinement.spline_blend = false;  // the spline is a predictor of its own
+  if (with_subspace) {
+    set.push_back(std::make_unique<SubspacePredictor>(frames, model, model_error, refinement,
+                                                      options.output, options.refine));
+  } else {
+    set.push_back(nullptr);
+  }
+  set.push_back(std::make_unique<RelationalPredictor>(frames, options.relational));
+  if (options.method == FillMethod::fused) {
+    set.push_back(std::make_unique<SplinePredictor>(frames, options.refinement.max_spline_gap_frames));
+  }
+  return set;
+}
+
+FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const SubspaceModel>& model,
+                      const ModelOptions& model_options, const Vector& model_error,
+                      const FillOptions& options, FillReport* report) {
+  const Eigen::Index T = frames.rows();
+  const Eigen::Index N = frames.cols() / 3;
+  std::vector<Gap> gaps;
+  for (const Gap& g : find_gaps(frames)) {
+    if (g.interior(T)) gaps.push_back(g);
+  }
+  const LeaveOutPlan plan = plan_leave_out(frames, gaps, options.fusion);
+  const bool pseudo_subspace = options.method == FillMethod::fused;
+  PredictorSet pseudo_set;
+  // The leave-out copy's predictors (one more smoother pass) run beside the trial's own.
+  std::thread worker([&]() {
+    // The trial's model has learned the pseudo-gap frames (they are complete there), which made
+    // its leave-out error optimistic: the copy gets a model of its own, with the same settings.
+    std::shared_ptr<const SubspaceModel> pseudo_model = model;
+    if (pseudo_subspace) {
+      ModelOptions fixed = model_options;
+      fixed.rank = model->rank();
+      if (std::optional<SubspaceModel> m = fit_subspace(plan.frames, fixed)) {
+        pseudo_model = std::make_shared<const SubspaceModel>(std::move(*m));
+      }
+    }
+    pseudo_set = make_predictors(plan.frames, pseudo_model, model_error, options, pseudo_subspace);
+  });
+  PredictorSet set = make_predictors(frames, model, model_error, options, true);
+  worker.join();
+
+  const auto& subspace = static_cast<const SubspacePredictor&>(*set.front());
+  FillResult result = subspace.result();
+  mark_subspace(result);
+  FillReport local = subspace.report();
+  // Relational-only: the subspace is the fallback, not a candidate.
+  if (!pseudo_subspace) set.front().reset();
+  for (std::size_t g = 0; g < gaps.size(); ++g) {
+    const Gap& gap = gaps[g];
+    const std::optional<FusedGap> fused =
+        fuse_gap(gap, plan.pseudo[g], frames, set, pseudo_set, options.fusion);
+    if (!fused) continue;
+    ++local.fused_gaps;
+    for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
+      const Eigen::Index u = gap.start_frame + i;
+      const std::size_t at = static_cast<std::size_t>(u * N + gap.marker);
+      result.positions.row(u).segment<3>(3 * gap.marker) = fused->positions.row(i);
+      result.sd(u, gap.marker) = fused->sd(i);
+      result.predictors[at] = fused->predictors;
+      if (result.states[at] != SampleState::filled && result.states[at] != SampleState::coasted) {
+        result.states[at] = SampleState::filled;
+      }
+    }
+  }
+  local.filled_samples = 0;
+  local.unfillable_samples = 0;
+  for (SampleState s : result.states) {
+    local.filled_samples += s == SampleState::filled || s == SampleState::coasted;
+    local.unfillable_samples += s == SampleState::unfillable;
+  }
+  if (report != nullptr) *report = std::move(local);
+  return result;
+}
+
+}  // namespace
 
 FillResult fill_with_model(const FrameMatrix& frames, std::shared_ptr<const SubspaceModel> model,
                            const OutputOptions& options, FillReport* report,
@@ -108,16 +214,24 @@ FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, F
     return result;
   }
   std::shared_ptr<const SubspaceModel> shared = std::make_shared<const SubspaceModel>(std::move(*model));
-  if (!options.refine) {
+  if (!options.refine && options.method == FillMethod::subspace) {
     FillResult result = fill_with_model(frames, shared, options.output, report);
+    mark_subspace(result);
+    if (report != nullptr) report->tolerance = model_options.tol;
+    return result;
+  }
+  const Vector model_error = options.refine ? held_out_marker_error(frames, model_options, block)
+                                            : Vector::Constant(frames.cols() / 3, std::nan(""));
+  if (options.method != FillMethod::subspace) {
+    FillResult result = fill_fused(frames, shared, model_options, model_error, options, report);
     if (report != nullptr) report->tolerance = model_options.tol;
     return result;
   }
   FrameMatrix estimate;
   FillResult result = fill_with_model(frames, shared, options.output, report, &estimate);
-  const Vector model_error = held_out_marker_error(frames, model_options, block);
   refine_gaps(frames, estimate, model_error, result.states, options.refinement, result.positions,
               &result.sd);
+  mark_subspace(result);
   if (report != nullptr) report->tolerance = model_options.tol;
   return result;
 }

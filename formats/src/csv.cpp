@@ -40,6 +40,7 @@ struct Layout {
   std::vector<std::array<std::size_t, 3>> xyz;  // per marker
   std::vector<std::size_t> state;               // per marker, or empty
   std::vector<std::size_t> sd;                  // per marker, or empty
+  std::vector<std::size_t> predictor;           // per marker, or empty
 };
 
 bool looks_numeric(std::string_view field) {
@@ -108,6 +109,7 @@ Result<Layout> header_layout(const std::vector<std::string_view>& fields,
   }
   std::vector<std::pair<std::string, std::size_t>> state_columns;
   std::vector<std::pair<std::string, std::size_t>> sd_columns;
+  std::vector<std::pair<std::string, std::size_t>> predictor_columns;
   while (i < titles.size()) {
     const std::string& title = titles[i];
     if (detail::iends_with(title, "_x")) {
@@ -128,16 +130,23 @@ Result<Layout> header_layout(const std::vector<std::string_view>& fields,
       state_columns.emplace_back(title.substr(0, title.size() - 6), i++);
     } else if (detail::iends_with(title, "_sd")) {
       sd_columns.emplace_back(title.substr(0, title.size() - 3), i++);
+    } else if (detail::iends_with(title, "_predictor")) {
+      predictor_columns.emplace_back(title.substr(0, title.size() - 10), i++);
     } else {
       return io_error(name, at_line(1) + "unexpected column " + std::to_string(i + 1) + " " +
                                 detail::quote_field(title) +
-                                " (expected frame, time, <label>_x/_y/_z, _state or _sd)");
+                                " (expected frame, time, <label>_x/_y/_z, _state, _sd or _predictor)");
     }
   }
   if (Result<void> r = assign_extra_columns(state_columns, labels, "_state", layout.state, name); !r) {
     return r.error();
   }
   if (Result<void> r = assign_extra_columns(sd_columns, labels, "_sd", layout.sd, name); !r) {
+    return r.error();
+  }
+  if (Result<void> r = assign_extra_columns(predictor_columns, labels, "_predictor",
+                                            layout.predictor, name);
+      !r) {
     return r.error();
   }
   return layout;
@@ -212,6 +221,7 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   const std::size_t markers = trial.labels.size();
   const bool with_states = !layout.state.empty();
   const bool with_sd = !layout.sd.empty();
+  const bool with_predictors = !layout.predictor.empty();
 
   // Each row has column_count - 1 commas and a line break, which bounds the rows to reserve.
   const std::size_t row_estimate = std::min(detail::count_lines(text),
@@ -220,6 +230,7 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   values.reserve(row_estimate * 3 * markers);
   std::vector<double> sd_values;
   std::vector<SampleState> states;
+  std::vector<std::uint8_t> predictors;
   std::vector<double> times;
   std::int64_t first_frame = 1;
   std::size_t rows = 0;
@@ -290,6 +301,17 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
         }
         sd_values.push_back(sd);
       }
+      if (with_predictors) {
+        const std::string_view text_predictor = detail::trim(fields[layout.predictor[m]]);
+        const std::optional<std::uint8_t> bits = engine::parse_predictor_names(text_predictor);
+        if (!bits) {
+          return io_error(name, at_line(line_number) + "field " +
+                                    std::to_string(layout.predictor[m] + 1) +
+                                    " is not a predictor name: " +
+                                    detail::quote_field(text_predictor));
+        }
+        predictors.push_back(*bits);
+      }
     }
     ++rows;
   }
@@ -300,6 +322,9 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   std::copy(values.begin(), values.end(), trial.positions.data());
   if (with_states) {
     trial.states = std::move(states);
+  }
+  if (with_predictors) {
+    trial.predictors = std::move(predictors);
   }
   if (with_sd) {
     trial.sd.resize(frames, columns);
@@ -368,6 +393,7 @@ Result<std::string> encode_csv_unchecked(const Trial& trial, std::string_view na
   const bool with_time = trial.rate_hz > 0.0;
   const bool with_states = !trial.states.empty();
   const bool with_sd = trial.sd.size() != 0;
+  const bool with_predictors = !trial.predictors.empty();
 
   std::string out;
   out.reserve(static_cast<std::size_t>(frames * (markers * (3 * 12 + 20) + 24)) + 256);
@@ -383,6 +409,11 @@ Result<std::string> encode_csv_unchecked(const Trial& trial, std::string_view na
   if (with_sd) {
     for (const std::string& label : trial.labels) {
       out += ',' + label + "_sd";
+    }
+  }
+  if (with_predictors) {
+    for (const std::string& label : trial.labels) {
+      out += ',' + label + "_predictor";
     }
   }
   out += '\n';
@@ -410,6 +441,12 @@ Result<std::string> encode_csv_unchecked(const Trial& trial, std::string_view na
       for (std::ptrdiff_t m = 0; m < markers; ++m) {
         out += ',';
         detail::append_double(out, trial.sd(f, m));
+      }
+    }
+    if (with_predictors) {
+      for (std::ptrdiff_t m = 0; m < markers; ++m) {
+        out += ',';
+        out += engine::predictor_names(trial.predictors[static_cast<std::size_t>(f * markers + m)]);
       }
     }
     out += '\n';

@@ -38,6 +38,11 @@ std::optional<std::string> shape_problem(const Trial& trial) {
     return "states hold " + std::to_string(trial.states.size()) + " entries, expected frames x markers = " +
            std::to_string(frames * markers);
   }
+  if (!trial.predictors.empty() &&
+      trial.predictors.size() != static_cast<std::size_t>(frames * markers)) {
+    return "predictors hold " + std::to_string(trial.predictors.size()) +
+           " entries, expected frames x markers = " + std::to_string(frames * markers);
+  }
   if (trial.sd.size() != 0 && (trial.sd.rows() != frames || trial.sd.cols() != markers)) {
     return "sd is " + std::to_string(trial.sd.rows()) + " x " + std::to_string(trial.sd.cols()) +
            ", expected " + std::to_string(frames) + " x " + std::to_string(markers);

@@ -1,5 +1,5 @@
 # Tests for clients/.
-foreach(name gap_simulation evaluate_metrics evaluate)
+foreach(name gap_simulation evaluate_metrics evaluate fill_command)
   markerfill_add_test(clients_${name}_test SOURCES ${name}_test.cpp LIBS markerfill_cli)
 endforeach()
 

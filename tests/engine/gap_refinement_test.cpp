@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "markerfill/engine/baselines/cubic_spline.hpp"
+#include "markerfill/engine/cubic_spline.hpp"
 #include "synthetic.hpp"
 
 namespace markerfill::engine {
@@ -63,7 +63,7 @@ TEST(GapRefinement, ShortGapsFollowTheSplineWhenTheModelIsPoor) {
   Vector model_error = Vector::Ones(4);
   model_error(2) = 1e6;
   refine_gaps(y, estimate, model_error, states_for(y), options, positions);
-  const FrameMatrix spline = baselines::fill_cubic_spline(y);
+  const FrameMatrix spline = fill_cubic_spline(y);
   for (Eigen::Index t = 150; t < 158; ++t) {
     EXPECT_LT((positions.row(t).segment(6, 3) - spline.row(t).segment(6, 3)).norm(), 1e-3);
   }

@@ -1,7 +1,9 @@
 #pragma once
 
+#include <Eigen/Geometry>
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include "markerfill/engine/types.hpp"
 
@@ -48,6 +50,40 @@ inline void punch_gap(FrameMatrix& y, Eigen::Index marker, Eigen::Index start, E
   for (Eigen::Index t = start; t < start + length && t < y.rows(); ++t) {
     y.row(t).segment(3 * marker, 3).setConstant(std::nan(""));
   }
+}
+
+// A rigid cluster of `cluster` markers (offsets up to ~150 mm) moving with a smooth rigid
+// motion, plus `free` markers moving independently (random walks).
+inline FrameMatrix rigid_cluster(Eigen::Index frames, Eigen::Index cluster, Eigen::Index free,
+                          unsigned seed, bool translation_only = false) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::vector<Eigen::Vector3d> body(static_cast<std::size_t>(cluster));
+  for (Eigen::Vector3d& p : body) p = 80.0 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+  const Eigen::Vector3d axis = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+  const Eigen::Vector3d axis2 = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+  FrameMatrix y(frames, 3 * (cluster + free));
+  std::vector<Eigen::Vector3d> walkers(static_cast<std::size_t>(free));
+  for (Eigen::Vector3d& w : walkers) w = 300.0 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+  for (Eigen::Index t = 0; t < frames; ++t) {
+    const double s = static_cast<double>(t);
+    Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+    if (!translation_only) {
+      R = (Eigen::AngleAxisd(0.9 * std::sin(0.013 * s), axis) *
+           Eigen::AngleAxisd(0.5 * std::cos(0.021 * s), axis2))
+              .toRotationMatrix();
+    }
+    const Eigen::Vector3d c(400.0 * std::sin(0.007 * s), 200.0 * std::cos(0.011 * s), 3.0 * s);
+    for (Eigen::Index k = 0; k < cluster; ++k) {
+      y.row(t).segment<3>(3 * k) = (R * body[static_cast<std::size_t>(k)] + c).transpose();
+    }
+    for (Eigen::Index k = 0; k < free; ++k) {
+      Eigen::Vector3d& w = walkers[static_cast<std::size_t>(k)];
+      w += 5.0 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+      y.row(t).segment<3>(3 * (cluster + k)) = w.transpose();
+    }
+  }
+  return y;
 }
 
 }  // namespace markerfill::engine::testing

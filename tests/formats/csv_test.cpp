@@ -178,6 +178,36 @@ TEST(CsvWriter, WritesColumnsInOrderWithStatesAndSdLast) {
             "4,0.25,NaN,NaN,NaN,-4.5,5,6,unfillable,coasted,NaN,1.25\n");
 }
 
+// The predictor column names what filled each sample; it reads back to the same bits, and
+// files without it (written before it existed) still read, with no predictors.
+TEST(CsvWriter, WritesAndReadsThePredictorColumn) {
+  Trial trial;
+  trial.labels = {"A", "B"};
+  trial.positions = engine::FrameMatrix::Constant(3, 6, 1.5);
+  trial.states = {SampleState::observed, SampleState::filled, SampleState::filled,
+                  SampleState::filled, SampleState::filled, SampleState::observed};
+  trial.predictors = {engine::predictor_none, engine::predictor_subspace,
+                      engine::predictor_relational,
+                      engine::predictor_subspace | engine::predictor_relational,
+                      engine::predictor_spline, engine::predictor_none};
+  Result<std::string> text = encode_csv(trial, "p.csv");
+  ASSERT_TRUE(text.ok()) << text.error().message;
+  EXPECT_EQ(text.value(),
+            "frame,A_x,A_y,A_z,B_x,B_y,B_z,A_state,B_state,A_predictor,B_predictor\n"
+            "1,1.5,1.5,1.5,1.5,1.5,1.5,observed,filled,,subspace\n"
+            "2,1.5,1.5,1.5,1.5,1.5,1.5,filled,filled,relational,subspace+relational\n"
+            "3,1.5,1.5,1.5,1.5,1.5,1.5,filled,observed,spline,\n");
+  Result<Trial> back = parse(text.value());
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->predictors, trial.predictors);
+  EXPECT_EQ(back->states, trial.states);
+
+  Result<Trial> old = parse("frame,A_x,A_y,A_z,A_state\n1,1,2,3,observed\n");
+  ASSERT_TRUE(old.ok()) << old.error().message;
+  EXPECT_TRUE(old->predictors.empty());
+  EXPECT_FALSE(parse("frame,A_x,A_y,A_z,A_predictor\n1,1,2,3,kalman\n").ok());
+}
+
 TEST(CsvWriter, OmitsTimeWhenTheRateIsUnknown) {
   Trial trial;
   trial.labels = {"A"};

@@ -2,7 +2,6 @@
 markerfill_add_test(markerfill_engine_baselines_tests
   SOURCES
     linear_test.cpp
-    cubic_spline_test.cpp
     msvd_test.cpp
     cv_kalman_test.cpp
   LIBS markerfill::engine)

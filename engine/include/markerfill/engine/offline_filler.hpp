@@ -3,13 +3,23 @@
 #include <memory>
 
 #include "markerfill/engine/frame_estimate.hpp"
+#include "markerfill/engine/gap_fusion.hpp"
 #include "markerfill/engine/gap_refinement.hpp"
+#include "markerfill/engine/relational_predictor.hpp"
 #include "markerfill/engine/subspace_model.hpp"
 #include "markerfill/engine/types.hpp"
 
 namespace markerfill::engine {
 
+// Which predictors fill the interior gaps of an offline fill.
+enum class FillMethod : std::uint8_t {
+  subspace,    // the subspace smoother (+ refinements when `refine`), its own 1σ
+  relational,  // bidirectional relational fill where it serves, else the subspace smoother
+  fused,       // per gap, the best of subspace / relational / spline / their inverse-variance mix
+};
+
 struct FillOptions {
+  FillMethod method = FillMethod::fused;
   ModelOptions model;
   OutputOptions output;
   // Our offline defaults (see gap_refinement.hpp); `published()` turns them off.
@@ -18,10 +28,17 @@ struct FillOptions {
   // Choose the rank tolerance among these by held-out leave-one-marker-out error (empty, or a
   // fixed model.rank: use model.tol / model.rank as given).
   std::vector<double> tolerance_candidates{0.0025, 0.005, 0.01, 0.02, 0.04};
+  // relational / fused: the predictors' settings and the leave-out fusion. For these methods
+  // the 1σ of an interior gap is its measured leave-out error (gap_fusion.hpp); gaps at the
+  // trial's edges and gaps with no room for a leave-out simulation keep the subspace estimate.
+  RelationalOptions relational;
+  FusionOptions fusion;
 
   // The published method with its published defaults (Burke & Lasenby 2016): PCA of the
   // complete frames, rank rule tol 0.0025, Q from the std of frame differences, σ_R = 1e-3.
   static FillOptions published();
+  // The single-predictor subspace fill with our refinements (the default before fusion).
+  static FillOptions subspace();
 };
 
 struct FillReport {
@@ -31,10 +48,13 @@ struct FillReport {
   std::int64_t unfillable_samples = 0;
   std::int64_t steady_state_steps = 0;  // filter steps that reused converged covariances
   double tolerance = 0.0;               // rank tolerance used (after selection)
+  std::int64_t fused_gaps = 0;          // interior gaps filled by fusion (relational / fused)
 };
 
 // Offline gap filling of a whole trial (the published method, generalised): model from the
 // trial, forward Kalman filter, RTS smoother, map back; observed coordinates kept as measured.
+// With FillMethod::relational / fused the interior gaps are then re-filled by fusion. Fills
+// FillResult::predictors. Uses a second thread for the leave-out simulation.
 FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options,
                         FillReport* report = nullptr);
 

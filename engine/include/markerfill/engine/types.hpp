@@ -4,6 +4,9 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
 #include <vector>
 
 namespace markerfill::engine {
@@ -34,6 +37,12 @@ enum PredictorBits : std::uint8_t {
   predictor_spline = 1 << 2,     // cubic spline of the marker's own samples
   predictor_local = 1 << 3,      // streaming fallback: moved with the observed centroid
 };
+
+// Names of the predictors in `bits` joined by '+' in bit order ("subspace", "relational",
+// "spline", "local"; e.g. "subspace+relational"); "" for predictor_none.
+std::string predictor_names(std::uint8_t bits);
+// Inverse of predictor_names (any order, case-insensitive); std::nullopt for an unknown name.
+std::optional<std::uint8_t> parse_predictor_names(std::string_view text);
 
 // A filled trial: positions for every sample the filler could estimate, a state per marker
 // sample, and a 1-sigma uncertainty for every filled / coasted sample (NaN elsewhere).

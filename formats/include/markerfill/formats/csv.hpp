@@ -13,8 +13,9 @@ namespace markerfill::formats {
 // Comma separated marker data, in one of two layouts:
 //  - with a header row: optional leading `frame` and `time` columns, then per marker the
 //    columns `<label>_x,<label>_y,<label>_z`, optionally followed by `<label>_state` (a name
-//    from engine::to_string) and `<label>_sd` columns, which are read into Trial::states and
-//    Trial::sd;
+//    from engine::to_string), `<label>_sd` and `<label>_predictor` (engine::predictor_names:
+//    e.g. "subspace+relational", empty for none) columns, which are read into Trial::states,
+//    Trial::sd and Trial::predictors;
 //  - without a header (the MoGapFill layout): 3·N numeric columns, markers named M1..MN.
 // A coordinate that is empty or NaN (any case) makes the sample missing. CSV carries no units
 // (ReadOptions::fallback_units applies). The rate is taken from a uniform `time` column when
@@ -26,7 +27,8 @@ Result<Trial> parse_csv(std::string_view text, std::string_view source_name,
                         const ReadOptions& options = {});
 
 // Writes the header layout: `frame`, `time` (only when rate_hz > 0, as i / rate_hz), the
-// coordinate columns, then `_state` and `_sd` columns when the trial has states / sd. Missing
+// coordinate columns, then `_state`, `_sd` and `_predictor` columns when the trial has states /
+// sd / predictors. Missing
 // values are written as NaN; numbers use the shortest text that reads back exactly. Labels
 // must be non-empty and free of commas, quotes, line breaks and edge white space.
 Result<void> write_csv(const std::filesystem::path& path, const Trial& trial);

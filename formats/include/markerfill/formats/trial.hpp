@@ -20,6 +20,7 @@ struct Trial {
   // Optional, written by writers that support them; empty when absent.
   std::vector<engine::SampleState> states;  // frames × markers, frame-major
   engine::FrameMatrix sd;                   // frames × markers, 1σ in `units`; NaN = none
+  std::vector<std::uint8_t> predictors;     // frames × markers, engine::PredictorBits
 
   // Metadata for display and for writing back; empty / 0 when the source has none.
   std::string source_format;  // how the file stored the data, e.g. "C3D Intel float, POINT:SCALE -0.1"

@@ -1,4 +1,4 @@
-#include "markerfill/engine/baselines/cubic_spline.hpp"
+#include "markerfill/engine/cubic_spline.hpp"
 
 #include <gtest/gtest.h>
 
@@ -9,9 +9,10 @@
 #include <random>
 #include <vector>
 
-#include "baseline_test_support.hpp"
+#include "baselines/baseline_test_support.hpp"
 
-namespace markerfill::engine::baselines {
+namespace markerfill::engine {
+namespace testing = baselines::testing;
 namespace {
 
 using testing::kNaN;
@@ -249,4 +250,4 @@ TEST(FillCubicSpline, NeverObservedStaysNaNAndEdgesHeld) {
 }
 
 }  // namespace
-}  // namespace markerfill::engine::baselines
+}  // namespace markerfill::engine

@@ -1,11 +1,11 @@
-#include "markerfill/engine/baselines/cubic_spline.hpp"
+#include "markerfill/engine/cubic_spline.hpp"
 
 #include <cstddef>
+#include <limits>
 #include <vector>
 
-#include "marker_samples.hpp"
 
-namespace markerfill::engine::baselines {
+namespace markerfill::engine {
 namespace {
 
 // Second derivatives M_i of the interpolating spline at knots x (ascending, distinct) with values
@@ -82,12 +82,19 @@ std::vector<double> spline_second_derivatives(const std::vector<double>& x,
 }  // namespace
 
 FrameMatrix fill_cubic_spline(const FrameMatrix& frames) {
-  FrameMatrix result = detail::observed_only(frames);
+  FrameMatrix result = frames;
   const std::ptrdiff_t frame_count = frames.rows();
   const std::ptrdiff_t marker_count = frames.cols() / 3;
 
   for (std::ptrdiff_t marker = 0; marker < marker_count; ++marker) {
-    const std::vector<std::ptrdiff_t> knots = detail::observed_frames(frames, marker);
+    std::vector<std::ptrdiff_t> knots;
+    for (std::ptrdiff_t frame = 0; frame < frame_count; ++frame) {
+      if (marker_observed(frames, frame, marker)) {
+        knots.push_back(frame);
+      } else {
+        result.block<1, 3>(frame, 3 * marker).setConstant(std::numeric_limits<double>::quiet_NaN());
+      }
+    }
     if (knots.empty()) continue;
     const std::ptrdiff_t first = knots.front();
     const std::ptrdiff_t last = knots.back();
@@ -130,4 +137,4 @@ FrameMatrix fill_cubic_spline(const FrameMatrix& frames) {
   return result;
 }
 
-}  // namespace markerfill::engine::baselines
+}  // namespace markerfill::engine

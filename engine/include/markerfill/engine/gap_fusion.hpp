@@ -1,0 +1,57 @@
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include "markerfill/engine/gap_predictor.hpp"
+
+namespace markerfill::engine {
+
+struct FusionOptions {
+  // Leave-out simulations per gap: stretches of the same length, nearest first, alternating
+  // after / before the gap, spaced max(2, length / 4) frames apart.
+  int pseudo_gaps_per_gap = 4;
+  int max_placement_steps = 12;  // placements tried on each side
+  // Multiplies the measured error to give the reported 1σ.
+  double sd_scale = 1.0;
+  // Shape the 1σ over the gap like a Brownian bridge pinned at the observed ends,
+  // sd(a) = rms·sqrt(6·a·(1 − a)) at a = (i + 1) / (length + 1) (the RMS over the gap is kept);
+  // false: the same 1σ on every gap frame.
+  bool bridge_shape = true;
+  // Predictors weighted at least this much in an inverse-variance mix are named in its bits.
+  double min_named_weight = 0.05;
+};
+
+// Leave-out simulation plan for a set of gaps. A gap's pseudo gaps hide, over the same number
+// of frames, every marker missing throughout that gap (so a two-marker gap is simulated as a
+// two-marker gap) where all of them are observed, with an observed frame on each side; pseudo
+// gaps of one marker never touch each other.
+struct LeaveOutPlan {
+  FrameMatrix frames;                    // the trial with every pseudo gap hidden as well
+  std::vector<std::vector<Gap>> pseudo;  // per gap given (same order): same marker, same length
+};
+
+LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& gaps,
+                            const FusionOptions& options);
+
+struct FusedGap {
+  GapPositions positions;   // length × 3
+  Vector sd;                // length: per-axis 1σ from the measured error
+  std::uint8_t predictors = predictor_none;  // PredictorBits of what contributed
+  double measured_rms = 0.0;  // per-axis RMS error of the chosen combination on the pseudo gaps
+};
+
+// Fuses the predictions of `predictors` (built on the trial; null entries are skipped) for
+// `gap`, by the errors the same predictors (`pseudo_predictors`, same order, built on the plan's
+// frames) make on the gap's pseudo gaps, measured against `truth` (the trial). Candidates are
+// each single predictor and the inverse-variance mix (weights 1 / measured MSE) of all that
+// serve the gap; the one with the lowest measured error wins (a single predictor on ties). The
+// reported 1σ is sd_scale × that measured per-axis RMS error (shaped over the gap, see
+// FusionOptions::bridge_shape). std::nullopt when no predictor
+// serves the gap or none has a pseudo gap to be measured on.
+std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
+                                 const FrameMatrix& truth, const PredictorSet& predictors,
+                                 const PredictorSet& pseudo_predictors,
+                                 const FusionOptions& options);
+
+}  // namespace markerfill::engine

@@ -1,0 +1,188 @@
+#include "markerfill/engine/gap_fusion.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <utility>
+
+namespace markerfill::engine {
+
+LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& gaps,
+                            const FusionOptions& options) {
+  const Eigen::Index T = frames.rows();
+  const Eigen::Index N = frames.cols() / 3;
+  LeaveOutPlan plan;
+  plan.frames = frames;
+  plan.pseudo.resize(gaps.size());
+  std::vector<std::uint8_t> hidden(static_cast<std::size_t>(T * N), 0);
+  const auto free_observed = [&](Eigen::Index u, Eigen::Index k) {
+    return hidden[static_cast<std::size_t>(u * N + k)] == 0 && marker_observed(frames, u, k);
+  };
+  // Gaps over the same frames share their pseudo gaps (one simulation per interval).
+  std::map<std::pair<Eigen::Index, Eigen::Index>, std::vector<std::pair<Eigen::Index, Eigen::Index>>>
+      placed;  // (start, length) → pseudo intervals (start, length)
+  for (std::size_t g = 0; g < gaps.size(); ++g) {
+    const Gap& gap = gaps[g];
+    const Eigen::Index L = gap.length_frames;
+    if (!gap.interior(T) || L <= 0) continue;
+    const std::pair<Eigen::Index, Eigen::Index> key{gap.start_frame, L};
+    auto found = placed.find(key);
+    if (found == placed.end()) {
+      std::vector<Eigen::Index> together;  // markers missing throughout the gap
+      for (Eigen::Index k = 0; k < N; ++k) {
+        bool missing = true;
+        for (Eigen::Index u = gap.start_frame; u < gap.end_frame() && missing; ++u) {
+          missing = !marker_observed(frames, u, k);
+        }
+        if (missing) together.push_back(k);
+      }
+      std::vector<std::pair<Eigen::Index, Eigen::Index>> intervals;
+      const Eigen::Index spacing = std::max<Eigen::Index>(2, L / 4);
+      for (int step = 0; step < options.max_placement_steps &&
+                         static_cast<int>(intervals.size()) < options.pseudo_gaps_per_gap;
+           ++step) {
+        for (int side = 0; side < 2 && static_cast<int>(intervals.size()) < options.pseudo_gaps_per_gap;
+             ++side) {
+          const Eigen::Index offset = step * (L + spacing);
+          const Eigen::Index p = side == 0 ? gap.end_frame() + spacing + offset
+                                           : gap.start_frame - spacing - L - offset;
+          if (p < 1 || p + L >= T) continue;
+          bool ok = true;
+          for (Eigen::Index k : together) {
+            for (Eigen::Index u = p - 1; u <= p + L && ok; ++u) ok = free_observed(u, k);
+            if (!ok) break;
+          }
+          if (!ok) continue;
+          for (Eigen::Index k : together) {
+            for (Eigen::Index u = p; u < p + L; ++u) {
+              hidden[static_cast<std::size_t>(u * N + k)] = 1;
+              plan.frames.row(u).segment<3>(3 * k).setConstant(std::nan(""));
+            }
+          }
+          intervals.emplace_back(p, L);
+        }
+      }
+      found = placed.emplace(key, std::move(intervals)).first;
+    }
+    for (const auto& [p, length] : found->second) {
+      plan.pseudo[g].push_back(Gap{gap.marker, p, length});
+    }
+  }
+  return plan;
+}
+
+std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
+                                 const FrameMatrix& truth, const PredictorSet& predictors,
+                                 const PredictorSet& pseudo_predictors,
+                                 const FusionOptions& options) {
+  const std::size_t P = predictors.size();
+  std::vector<std::optional<GapPrediction>> real(P);
+  std::vector<std::size_t> serving;
+  for (std::size_t i = 0; i < P; ++i) {
+    if (predictors[i] == nullptr || i >= pseudo_predictors.size() || pseudo_predictors[i] == nullptr) {
+      continue;
+    }
+    real[i] = predictors[i]->predict(gap);
+    if (real[i]) serving.push_back(i);
+  }
+  if (serving.empty() || pseudo.empty()) return std::nullopt;
+
+  // Predictions on every pseudo gap, by predictor.
+  const std::size_t Q = pseudo.size();
+  std::vector<std::vector<std::optional<GapPrediction>>> simulated(P);
+  std::vector<std::size_t> served_count(P, 0);
+  for (std::size_t i : serving) {
+    simulated[i].resize(Q);
+    for (std::size_t q = 0; q < Q; ++q) {
+      simulated[i][q] = pseudo_predictors[i]->predict(pseudo[q]);
+      served_count[i] += simulated[i][q].has_value();
+    }
+  }
+  // Keep the pseudo gaps every remaining predictor served; drop the least-served predictor
+  // until at least one such pseudo gap is left.
+  std::vector<std::size_t> usable;
+  while (!serving.empty()) {
+    usable.clear();
+    for (std::size_t q = 0; q < Q; ++q) {
+      bool all = true;
+      for (std::size_t i : serving) all = all && simulated[i][q].has_value();
+      if (all) usable.push_back(q);
+    }
+    if (!usable.empty()) break;
+    const auto worst = std::min_element(serving.begin(), serving.end(), [&](std::size_t a, std::size_t b) {
+      return served_count[a] < served_count[b];
+    });
+    serving.erase(worst);
+  }
+  if (serving.empty()) return std::nullopt;
+
+  const auto truth_block = [&](const Gap& q) {
+    return truth.block(q.start_frame, 3 * q.marker, q.length_frames, 3);
+  };
+  double coordinates = 0.0;
+  for (std::size_t q : usable) coordinates += 3.0 * static_cast<double>(pseudo[q].length_frames);
+  std::vector<double> mse(P, 0.0);
+  for (std::size_t i : serving) {
+    double sse = 0.0;
+    for (std::size_t q : usable) {
+      sse += (simulated[i][q]->positions - truth_block(pseudo[q])).squaredNorm();
+    }
+    mse[i] = sse / coordinates;
+  }
+
+  std::size_t best = serving.front();
+  for (std::size_t i : serving) {
+    if (mse[i] < mse[best]) best = i;
+  }
+  FusedGap out;
+  double chosen_mse = mse[best];
+  out.positions = real[best]->positions;
+  out.predictors = predictors[best]->bit();
+  if (serving.size() > 1) {
+    // Inverse-variance mix; a predictor with (near) zero measured error takes all the weight.
+    constexpr double tiny = 1e-18;
+    std::vector<double> weight(P, 0.0);
+    double total = 0.0;
+    for (std::size_t i : serving) {
+      weight[i] = 1.0 / std::max(mse[i], tiny);
+      total += weight[i];
+    }
+    for (std::size_t i : serving) weight[i] /= total;
+    double sse = 0.0;
+    for (std::size_t q : usable) {
+      GapPositions mix = GapPositions::Zero(pseudo[q].length_frames, 3);
+      for (std::size_t i : serving) mix += weight[i] * simulated[i][q]->positions;
+      sse += (mix - truth_block(pseudo[q])).squaredNorm();
+    }
+    const double mix_mse = sse / coordinates;
+    if (mix_mse < chosen_mse) {
+      chosen_mse = mix_mse;
+      out.positions.setZero(gap.length_frames, 3);
+      out.predictors = predictor_none;
+      for (std::size_t i : serving) {
+        out.positions += weight[i] * real[i]->positions;
+        if (weight[i] >= options.min_named_weight) {
+          out.predictors = static_cast<std::uint8_t>(out.predictors | predictors[i]->bit());
+        }
+      }
+    }
+  }
+  out.measured_rms = std::sqrt(chosen_mse);
+  out.sd = Vector::Constant(gap.length_frames, options.sd_scale * out.measured_rms);
+  if (options.bridge_shape) {
+    const double L = static_cast<double>(gap.length_frames);
+    // Normalised so that the mean of the variance over the frames equals rms².
+    double mean_shape = 0.0;
+    for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
+      const double a = static_cast<double>(i + 1) / (L + 1.0);
+      mean_shape += a * (1.0 - a) / L;
+    }
+    for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
+      const double a = static_cast<double>(i + 1) / (L + 1.0);
+      out.sd(i) *= std::sqrt(a * (1.0 - a) / mean_shape);
+    }
+  }
+  return out;
+}
+
+}  // namespace markerfill::engine

@@ -1,0 +1,138 @@
+#include "markerfill/engine/gap_fusion.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "markerfill/engine/offline_filler.hpp"
+#include "synthetic.hpp"
+
+namespace markerfill::engine {
+namespace {
+
+// Predicts the truth plus a fixed offset (0 = perfect), for any gap.
+class OffsetPredictor final : public GapPredictor {
+ public:
+  OffsetPredictor(const FrameMatrix& truth, double offset, PredictorBits bit)
+      : truth_(truth), offset_(offset), bit_(bit) {}
+  [[nodiscard]] PredictorBits bit() const override { return bit_; }
+  [[nodiscard]] std::optional<GapPrediction> predict(const Gap& gap) const override {
+    GapPrediction p;
+    p.positions = truth_.block(gap.start_frame, 3 * gap.marker, gap.length_frames, 3);
+    p.positions.array() += offset_;
+    p.variance = Vector::Constant(gap.length_frames, 1.0);
+    return p;
+  }
+
+ private:
+  const FrameMatrix& truth_;
+  double offset_;
+  PredictorBits bit_;
+};
+
+PredictorSet perfect_and_poor(const FrameMatrix& truth, double poor_offset, bool perfect_first) {
+  PredictorSet set;
+  std::unique_ptr<GapPredictor> perfect =
+      std::make_unique<OffsetPredictor>(truth, 0.0, predictor_relational);
+  std::unique_ptr<GapPredictor> poor =
+      std::make_unique<OffsetPredictor>(truth, poor_offset, predictor_subspace);
+  if (perfect_first) {
+    set.push_back(std::move(perfect));
+    set.push_back(std::move(poor));
+  } else {
+    set.push_back(std::move(poor));
+    set.push_back(std::move(perfect));
+  }
+  return set;
+}
+
+// Law: fusing a perfect and a poor predictor returns the perfect one, with its bit and a zero
+// measured error, whatever the order and however poor the other.
+TEST(GapFusion, PerfectAndPoorGivesThePerfectOne) {
+  for (unsigned seed = 1; seed <= 6; ++seed) {
+    const FrameMatrix truth = testing::low_rank_motion(600, 6, 3, 0.5, seed);
+    FrameMatrix y = truth;
+    const Gap gap{static_cast<Eigen::Index>(seed % 6), 200 + 20 * seed, 10 + 15 * seed};
+    testing::punch_gap(y, gap.marker, gap.start_frame, gap.length_frames);
+    const LeaveOutPlan plan = plan_leave_out(y, {gap}, FusionOptions{});
+    ASSERT_FALSE(plan.pseudo[0].empty());
+    for (bool perfect_first : {true, false}) {
+      const double poor = 0.1 * seed * seed;
+      const PredictorSet real = perfect_and_poor(truth, poor, perfect_first);
+      const PredictorSet pseudo = perfect_and_poor(truth, poor, perfect_first);
+      const std::optional<FusedGap> fused = fuse_gap(gap, plan.pseudo[0], y, real, pseudo, FusionOptions{});
+      ASSERT_TRUE(fused.has_value());
+      EXPECT_EQ(fused->predictors, predictor_relational);
+      EXPECT_EQ(fused->positions, truth.block(gap.start_frame, 3 * gap.marker, gap.length_frames, 3));
+      EXPECT_LT(fused->measured_rms, 1e-9);
+    }
+  }
+}
+
+// Two equally biased predictors with opposite offsets: the mix cancels the bias, so fusion
+// mixes them and names both.
+TEST(GapFusion, MixesPredictorsWhoseErrorsCancel) {
+  const FrameMatrix truth = testing::low_rank_motion(500, 4, 2, 0.0, 5);
+  FrameMatrix y = truth;
+  const Gap gap{2, 200, 30};
+  testing::punch_gap(y, 2, 200, 30);
+  const LeaveOutPlan plan = plan_leave_out(y, {gap}, FusionOptions{});
+  const auto make = [&]() {
+    PredictorSet set;
+    set.push_back(std::make_unique<OffsetPredictor>(truth, 4.0, predictor_subspace));
+    set.push_back(std::make_unique<OffsetPredictor>(truth, -4.0, predictor_relational));
+    return set;
+  };
+  const std::optional<FusedGap> fused = fuse_gap(gap, plan.pseudo[0], y, make(), make(), FusionOptions{});
+  ASSERT_TRUE(fused.has_value());
+  EXPECT_EQ(fused->predictors, predictor_subspace | predictor_relational);
+  EXPECT_LT((fused->positions - truth.block(200, 6, 30, 3)).cwiseAbs().maxCoeff(), 1e-9);
+}
+
+// The plan hides, for each gap, stretches of the same marker set and length where they were
+// observed, with observed frames around them, never overlapping for one marker.
+TEST(GapFusion, LeaveOutPlanHidesObservedStretchesOfTheSameShape) {
+  const FrameMatrix truth = testing::low_rank_motion(800, 5, 3, 0.0, 2);
+  FrameMatrix y = truth;
+  std::vector<Gap> gaps = {{0, 100, 40}, {1, 100, 40}, {3, 400, 25}, {3, 600, 60}};
+  for (const Gap& g : gaps) testing::punch_gap(y, g.marker, g.start_frame, g.length_frames);
+  const LeaveOutPlan plan = plan_leave_out(y, gaps, FusionOptions{});
+  std::vector<std::vector<int>> use(800, std::vector<int>(5, 0));
+  for (std::size_t g = 0; g < gaps.size(); ++g) {
+    EXPECT_EQ(plan.pseudo[g].size(), 4U) << g;
+    for (const Gap& q : plan.pseudo[g]) {
+      EXPECT_EQ(q.marker, gaps[g].marker);
+      EXPECT_EQ(q.length_frames, gaps[g].length_frames);
+      EXPECT_TRUE(marker_observed(plan.frames, q.start_frame - 1, q.marker));
+      EXPECT_TRUE(marker_observed(plan.frames, q.end_frame(), q.marker));
+      for (Eigen::Index u = q.start_frame; u < q.end_frame(); ++u) {
+        EXPECT_TRUE(marker_observed(y, u, q.marker));
+        EXPECT_FALSE(marker_observed(plan.frames, u, q.marker));
+        // The two-marker gap is simulated as a two-marker gap.
+        if (g < 2) EXPECT_FALSE(marker_observed(plan.frames, u, 1 - q.marker));
+        ++use[static_cast<std::size_t>(u)][static_cast<std::size_t>(q.marker)];
+      }
+    }
+  }
+  // Markers 0 and 1 share one simulation per interval; marker 3's pseudo gaps are disjoint.
+  for (const auto& row : use) {
+    for (int k : {0, 1, 3}) EXPECT_LE(row[static_cast<std::size_t>(k)], 1);
+  }
+}
+
+// The fused fill of a rigid-cluster trial: the relational fill is exact there, fusion finds it.
+TEST(GapFusion, FusedFillOfARigidTrialIsExactAndNamesTheRelationalFill) {
+  const FrameMatrix truth = testing::rigid_cluster(900, 6, 3, 9);  // markers 0–5 rigid
+  FrameMatrix y = truth;
+  testing::punch_gap(y, 5, 400, 90);
+  FillReport report;
+  const FillResult r = fill_offline(y, FillOptions{}, &report);
+  EXPECT_EQ(report.fused_gaps, 1);
+  EXPECT_LT((r.positions.block(400, 15, 90, 3) - truth.block(400, 15, 90, 3)).cwiseAbs().maxCoeff(), 1e-6);
+  ASSERT_EQ(r.predictors.size(), r.states.size());
+  EXPECT_EQ(r.predictors[static_cast<std::size_t>(450 * 9 + 5)] & predictor_relational, predictor_relational);
+  EXPECT_EQ(r.predictors[static_cast<std::size_t>(450 * 9 + 4)], predictor_none);  // observed
+}
+
+}  // namespace
+}  // namespace markerfill::engine
