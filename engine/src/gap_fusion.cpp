@@ -15,57 +15,94 @@ LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& g
   plan.frames = frames;
   plan.pseudo.resize(gaps.size());
   std::vector<std::uint8_t> hidden(static_cast<std::size_t>(T * N), 0);
+  std::vector<std::uint8_t> touched(static_cast<std::size_t>(T), 0);  // frames with a pseudo gap
+  Eigen::Index touched_count = 0;
+  const Eigen::Index budget = static_cast<Eigen::Index>(options.max_hidden_fraction * static_cast<double>(T));
   const auto free_observed = [&](Eigen::Index u, Eigen::Index k) {
     return hidden[static_cast<std::size_t>(u * N + k)] == 0 && marker_observed(frames, u, k);
   };
+
   // Gaps over the same frames share their pseudo gaps (one simulation per interval).
-  std::map<std::pair<Eigen::Index, Eigen::Index>, std::vector<std::pair<Eigen::Index, Eigen::Index>>>
-      placed;  // (start, length) → pseudo intervals (start, length)
+  struct Group {
+    Eigen::Index start = 0;
+    Eigen::Index length = 0;
+    std::vector<Eigen::Index> together;  // markers missing throughout the interval
+    std::vector<std::size_t> members;    // indices into `gaps`
+    int next_step = 0;                   // placement cursor: step·2 + side
+    bool exhausted = false;
+    std::vector<std::pair<Eigen::Index, Eigen::Index>> intervals;
+  };
+  std::vector<Group> groups;
+  std::map<std::pair<Eigen::Index, Eigen::Index>, std::size_t> group_of;
   for (std::size_t g = 0; g < gaps.size(); ++g) {
     const Gap& gap = gaps[g];
-    const Eigen::Index L = gap.length_frames;
-    if (!gap.interior(T) || L <= 0) continue;
-    const std::pair<Eigen::Index, Eigen::Index> key{gap.start_frame, L};
-    auto found = placed.find(key);
-    if (found == placed.end()) {
-      std::vector<Eigen::Index> together;  // markers missing throughout the gap
+    if (!gap.interior(T) || gap.length_frames <= 0) continue;
+    const std::pair<Eigen::Index, Eigen::Index> key{gap.start_frame, gap.length_frames};
+    auto found = group_of.find(key);
+    if (found == group_of.end()) {
+      Group group;
+      group.start = gap.start_frame;
+      group.length = gap.length_frames;
       for (Eigen::Index k = 0; k < N; ++k) {
         bool missing = true;
         for (Eigen::Index u = gap.start_frame; u < gap.end_frame() && missing; ++u) {
           missing = !marker_observed(frames, u, k);
         }
-        if (missing) together.push_back(k);
+        if (missing) group.together.push_back(k);
       }
-      std::vector<std::pair<Eigen::Index, Eigen::Index>> intervals;
-      const Eigen::Index spacing = std::max<Eigen::Index>(2, L / 4);
-      for (int step = 0; step < options.max_placement_steps &&
-                         static_cast<int>(intervals.size()) < options.pseudo_gaps_per_gap;
-           ++step) {
-        for (int side = 0; side < 2 && static_cast<int>(intervals.size()) < options.pseudo_gaps_per_gap;
-             ++side) {
-          const Eigen::Index offset = step * (L + spacing);
-          const Eigen::Index p = side == 0 ? gap.end_frame() + spacing + offset
-                                           : gap.start_frame - spacing - L - offset;
-          if (p < 1 || p + L >= T) continue;
-          bool ok = true;
-          for (Eigen::Index k : together) {
-            for (Eigen::Index u = p - 1; u <= p + L && ok; ++u) ok = free_observed(u, k);
-            if (!ok) break;
-          }
-          if (!ok) continue;
-          for (Eigen::Index k : together) {
-            for (Eigen::Index u = p; u < p + L; ++u) {
-              hidden[static_cast<std::size_t>(u * N + k)] = 1;
-              plan.frames.row(u).segment<3>(3 * k).setConstant(std::nan(""));
-            }
-          }
-          intervals.emplace_back(p, L);
-        }
-      }
-      found = placed.emplace(key, std::move(intervals)).first;
+      found = group_of.emplace(key, groups.size()).first;
+      groups.push_back(std::move(group));
     }
-    for (const auto& [p, length] : found->second) {
-      plan.pseudo[g].push_back(Gap{gap.marker, p, length});
+    groups[found->second].members.push_back(g);
+  }
+
+  // Round robin: every gap gets its nearest pseudo gap before any gets a second, so that the
+  // budget of hidden frames (which the copy's own model cannot learn from) is shared fairly.
+  for (int round = 0; round < options.pseudo_gaps_per_gap; ++round) {
+    for (Group& group : groups) {
+      if (group.exhausted || static_cast<int>(group.intervals.size()) > round) continue;
+      const Eigen::Index L = group.length;
+      const Eigen::Index spacing = std::max<Eigen::Index>(2, L / 4);
+      bool placed = false;
+      while (!placed && group.next_step < 2 * options.max_placement_steps) {
+        const int step = group.next_step / 2;
+        const int side = group.next_step % 2;
+        ++group.next_step;
+        const Eigen::Index offset = step * (L + spacing);
+        const Eigen::Index p = side == 0 ? group.start + L + spacing + offset
+                                         : group.start - spacing - L - offset;
+        if (p < 1 || p + L >= T) continue;
+        bool ok = true;
+        for (Eigen::Index k : group.together) {
+          for (Eigen::Index u = p - 1; u <= p + L && ok; ++u) ok = free_observed(u, k);
+          if (!ok) break;
+        }
+        if (!ok) continue;
+        Eigen::Index extra = 0;
+        for (Eigen::Index u = p; u < p + L; ++u) extra += touched[static_cast<std::size_t>(u)] == 0;
+        if (touched_count + extra > budget) {
+          group.exhausted = true;
+          break;
+        }
+        touched_count += extra;
+        for (Eigen::Index u = p; u < p + L; ++u) {
+          touched[static_cast<std::size_t>(u)] = 1;
+          for (Eigen::Index k : group.together) {
+            hidden[static_cast<std::size_t>(u * N + k)] = 1;
+            plan.frames.row(u).segment<3>(3 * k).setConstant(std::nan(""));
+          }
+        }
+        group.intervals.emplace_back(p, L);
+        placed = true;
+      }
+      if (!placed) group.exhausted = true;
+    }
+  }
+  for (const Group& group : groups) {
+    for (std::size_t g : group.members) {
+      for (const auto& [p, length] : group.intervals) {
+        plan.pseudo[g].push_back(Gap{gaps[g].marker, p, length});
+      }
     }
   }
   return plan;
@@ -155,7 +192,7 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
       sse += (mix - truth_block(pseudo[q])).squaredNorm();
     }
     const double mix_mse = sse / coordinates;
-    if (mix_mse < chosen_mse) {
+    if (!(chosen_mse < options.clear_win_ratio * mix_mse)) {
       chosen_mse = mix_mse;
       out.positions.setZero(gap.length_frames, 3);
       out.predictors = predictor_none;

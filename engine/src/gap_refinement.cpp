@@ -3,7 +3,9 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
+#include <thread>
 
 #include "markerfill/engine/cubic_spline.hpp"
 
@@ -145,13 +147,25 @@ Vector held_out_marker_error(const FrameMatrix& frames, const ModelOptions& opti
 }
 
 double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
-                        const std::vector<double>& candidates, Eigen::Index block_frames) {
+                        const std::vector<double>& candidates, Eigen::Index block_frames,
+                        Vector* best_error) {
+  // Candidates are independent: the second half runs on a second thread.
+  std::vector<Vector> errors(candidates.size());
+  const auto evaluate = [&](std::size_t from, std::size_t to) {
+    for (std::size_t i = from; i < to; ++i) {
+      ModelOptions o = options;
+      o.tol = candidates[i];
+      errors[i] = held_out_marker_error(frames, o, block_frames);
+    }
+  };
+  const std::size_t half = candidates.size() / 2;
+  std::thread worker(evaluate, half, candidates.size());
+  evaluate(0, half);
+  worker.join();
   double best_tol = options.tol;
   double best = std::numeric_limits<double>::infinity();
-  for (double tol : candidates) {
-    ModelOptions o = options;
-    o.tol = tol;
-    const Vector e = held_out_marker_error(frames, o, block_frames);
+  for (std::size_t i = 0; i < candidates.size(); ++i) {
+    const Vector& e = errors[i];
     double sum = 0;
     int n = 0;
     for (Eigen::Index k = 0; k < e.size(); ++k) {
@@ -162,7 +176,8 @@ double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
     }
     if (n > 0 && sum / n < best) {
       best = sum / n;
-      best_tol = tol;
+      best_tol = candidates[i];
+      if (best_error != nullptr) *best_error = e;
     }
   }
   return best_tol;

@@ -201,8 +201,10 @@ FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, F
   ModelOptions model_options = options.model;
   // Validation blocks of ~1/20 of the trial (at least 10 frames) keep train and test apart in time.
   const Eigen::Index block = std::max<Eigen::Index>(10, frames.rows() / 20);
+  Vector selected_error;
   if (!options.tolerance_candidates.empty() && !model_options.rank) {
-    model_options.tol = select_tolerance(frames, model_options, options.tolerance_candidates, block);
+    model_options.tol = select_tolerance(frames, model_options, options.tolerance_candidates, block,
+                                         &selected_error);
   }
   std::optional<SubspaceModel> model = fit_subspace(frames, model_options);
   if (!model) {
@@ -220,8 +222,12 @@ FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, F
     if (report != nullptr) report->tolerance = model_options.tol;
     return result;
   }
-  const Vector model_error = options.refine ? held_out_marker_error(frames, model_options, block)
-                                            : Vector::Constant(frames.cols() / 3, std::nan(""));
+  Vector model_error = Vector::Constant(frames.cols() / 3, std::nan(""));
+  if (options.refine) {
+    model_error = selected_error.size() == frames.cols() / 3
+                      ? selected_error
+                      : held_out_marker_error(frames, model_options, block);
+  }
   if (options.method != FillMethod::subspace) {
     FillResult result = fill_fused(frames, shared, model_options, model_error, options, report);
     if (report != nullptr) report->tolerance = model_options.tol;

@@ -61,6 +61,19 @@ bool RelationalPredictor::one_side(const Gap& gap, Eigen::Index reference, int s
     candidates.push_back(Neighbour{j, m2 / static_cast<double>(n - 1)});
   }
   if (candidates.empty()) return false;
+  // A neighbour that drops out mid-gap makes the fitted motion jump: when enough neighbours are
+  // observed over the whole gap, only they are used.
+  std::vector<Neighbour> complete;
+  for (const Neighbour& c : candidates) {
+    bool all = true;
+    for (Eigen::Index u = gap.start_frame; u < gap.end_frame() && all; ++u) {
+      all = marker_observed(frames_, u, c.marker);
+    }
+    if (all) complete.push_back(c);
+  }
+  if (static_cast<int>(complete.size()) >= std::min(3, static_cast<int>(candidates.size()))) {
+    candidates = std::move(complete);
+  }
   const std::size_t keep = std::min(candidates.size(), static_cast<std::size_t>(std::max(1, options_.max_neighbours)));
   std::partial_sort(candidates.begin(), candidates.begin() + static_cast<std::ptrdiff_t>(keep),
                     candidates.end(), [](const Neighbour& a, const Neighbour& b) {
@@ -97,7 +110,7 @@ bool RelationalPredictor::one_side(const Gap& gap, Eigen::Index reference, int s
 
 std::optional<GapPrediction> RelationalPredictor::predict(const Gap& gap) const {
   const Eigen::Index L = gap.length_frames;
-  if (L <= 0) return std::nullopt;
+  if (L <= 0 || gap.start_frame < 0 || gap.end_frame() > frames_.rows()) return std::nullopt;
   const bool use_forward = options_.direction != RelationalDirection::backward;
   const bool use_backward = options_.direction != RelationalDirection::forward;
   GapPositions forward;

@@ -12,7 +12,10 @@ SplinePredictor::SplinePredictor(const FrameMatrix& frames, Eigen::Index max_gap
 }
 
 std::optional<GapPrediction> SplinePredictor::predict(const Gap& gap) const {
-  if (gap.length_frames > max_gap_frames_ || !gap.interior(spline_.rows())) return std::nullopt;
+  if (gap.length_frames <= 0 || gap.length_frames > max_gap_frames_ || gap.start_frame < 0 ||
+      !gap.interior(spline_.rows())) {
+    return std::nullopt;
+  }
   GapPrediction out;
   out.positions = spline_.block(gap.start_frame, 3 * gap.marker, gap.length_frames, 3);
   if (!out.positions.allFinite()) return std::nullopt;

@@ -18,6 +18,9 @@ SubspacePredictor::SubspacePredictor(const FrameMatrix& frames,
 
 std::optional<GapPrediction> SubspacePredictor::predict(const Gap& gap) const {
   const Eigen::Index N = result_.marker_count();
+  if (gap.length_frames <= 0 || gap.start_frame < 0 || gap.end_frame() > result_.frame_count()) {
+    return std::nullopt;
+  }
   GapPrediction out;
   out.positions.resize(gap.length_frames, 3);
   out.variance.resize(gap.length_frames);

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -207,6 +208,43 @@ TEST(EvaluateCommand, WritesReportsAndJson) {
   args.inputs = {(dir / "missing.c3d").string()};
   EXPECT_EQ(run_evaluate_command(args), 1);
   std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace markerfill::clients
+
+namespace markerfill::clients {
+namespace {
+
+// Accuracy and calibration of the default offline fill (fused) on the bundled real trials,
+// pooled over them: no worse than the published method at 1 s, than the spline at 0.1 s, and
+// the reported sd covers the hidden coordinates near the Gaussian 68 % / 95 %. Margins leave
+// room for the few simulated gaps (measured values in docs/accuracy-fusion.md).
+TEST(Evaluate, FusedIsAccurateAndCalibratedOnBundledTrials) {
+  const std::vector<EvaluationTrial> trials = {
+      load(tennis), load(data_dir / "btk_optitrack_mocap36.c3d"),
+      load(data_dir / "btk_sprint-motion.trc")};
+  const EvaluationConfig config = config_for("0.1s,1s", "1", "spline,published,fused,ours", 2, 1);
+  const EvaluationReport report = run_evaluation(trials, config);
+  const ErrorSummary& spline_short = result_of(report, "0.1s", "1", "spline");
+  const ErrorSummary& fused_short = result_of(report, "0.1s", "1", "fused");
+  const ErrorSummary& published = result_of(report, "1s", "1", "published");
+  const ErrorSummary& fused = result_of(report, "1s", "1", "fused");
+  const ErrorSummary& ours = result_of(report, "1s", "1", "ours");
+  std::printf("0.1 s: spline %.2f fused %.2f mm (%.0f / %.0f %%); 1 s: published %.2f fused %.2f mm "
+              "(%.0f / %.0f %%)\n",
+              spline_short.mean_mm, fused_short.mean_mm, 100 * fused_short.coverage_1sd,
+              100 * fused_short.coverage_2sd, published.mean_mm, fused.mean_mm,
+              100 * fused.coverage_1sd, 100 * fused.coverage_2sd);
+  ASSERT_GT(fused.samples, 0);
+  EXPECT_EQ(ours.mean_mm, fused.mean_mm);  // `ours` is the default fill
+  EXPECT_LE(fused_short.mean_mm, 1.15 * spline_short.mean_mm);
+  EXPECT_LE(fused.mean_mm, 1.1 * published.mean_mm);
+  for (const ErrorSummary* s : {&fused_short, &fused}) {
+    EXPECT_GT(s->coverage_1sd, 0.55);
+    EXPECT_LT(s->coverage_1sd, 0.90);
+    EXPECT_GT(s->coverage_2sd, 0.75);
+  }
 }
 
 }  // namespace

@@ -96,7 +96,9 @@ TEST(GapFusion, LeaveOutPlanHidesObservedStretchesOfTheSameShape) {
   FrameMatrix y = truth;
   std::vector<Gap> gaps = {{0, 100, 40}, {1, 100, 40}, {3, 400, 25}, {3, 600, 60}};
   for (const Gap& g : gaps) testing::punch_gap(y, g.marker, g.start_frame, g.length_frames);
-  const LeaveOutPlan plan = plan_leave_out(y, gaps, FusionOptions{});
+  FusionOptions options;
+  options.max_hidden_fraction = 1.0;
+  const LeaveOutPlan plan = plan_leave_out(y, gaps, options);
   std::vector<std::vector<int>> use(800, std::vector<int>(5, 0));
   for (std::size_t g = 0; g < gaps.size(); ++g) {
     EXPECT_EQ(plan.pseudo[g].size(), 4U) << g;
@@ -109,7 +111,9 @@ TEST(GapFusion, LeaveOutPlanHidesObservedStretchesOfTheSameShape) {
         EXPECT_TRUE(marker_observed(y, u, q.marker));
         EXPECT_FALSE(marker_observed(plan.frames, u, q.marker));
         // The two-marker gap is simulated as a two-marker gap.
-        if (g < 2) EXPECT_FALSE(marker_observed(plan.frames, u, 1 - q.marker));
+        if (g < 2) {
+          EXPECT_FALSE(marker_observed(plan.frames, u, 1 - q.marker));
+        }
         ++use[static_cast<std::size_t>(u)][static_cast<std::size_t>(q.marker)];
       }
     }
@@ -117,6 +121,36 @@ TEST(GapFusion, LeaveOutPlanHidesObservedStretchesOfTheSameShape) {
   // Markers 0 and 1 share one simulation per interval; marker 3's pseudo gaps are disjoint.
   for (const auto& row : use) {
     for (int k : {0, 1, 3}) EXPECT_LE(row[static_cast<std::size_t>(k)], 1);
+  }
+}
+
+// The pseudo gaps never cover more than max_hidden_fraction of the frames, and every gap gets
+// its first pseudo gap before any gets a second (so none is left out while the budget lasts).
+TEST(GapFusion, LeaveOutPlanKeepsItsBudgetAndSharesIt) {
+  const FrameMatrix truth = testing::low_rank_motion(1000, 6, 3, 0.0, 4);
+  FrameMatrix y = truth;
+  std::vector<Gap> gaps;
+  for (Eigen::Index k = 0; k < 6; ++k) gaps.push_back(Gap{k, 100 + 140 * k, 50});
+  for (const Gap& g : gaps) testing::punch_gap(y, g.marker, g.start_frame, g.length_frames);
+  for (double fraction : {0.3, 0.5}) {
+    FusionOptions options;
+    options.max_hidden_fraction = fraction;
+    const LeaveOutPlan plan = plan_leave_out(y, gaps, options);
+    std::vector<std::uint8_t> touched(1000, 0);
+    std::size_t fewest = 99;
+    std::size_t most = 0;
+    for (const std::vector<Gap>& pseudo : plan.pseudo) {
+      fewest = std::min(fewest, pseudo.size());
+      most = std::max(most, pseudo.size());
+      for (const Gap& q : pseudo) {
+        for (Eigen::Index u = q.start_frame; u < q.end_frame(); ++u) touched[static_cast<std::size_t>(u)] = 1;
+      }
+    }
+    Eigen::Index count = 0;
+    for (std::uint8_t t : touched) count += t;
+    EXPECT_LE(count, static_cast<Eigen::Index>(fraction * 1000));
+    EXPECT_GE(fewest, 1U);  // every gap got its nearest pseudo gap first
+    EXPECT_LE(most, 4U);
   }
 }
 

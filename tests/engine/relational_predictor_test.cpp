@@ -15,7 +15,7 @@ TEST(RelationalPredictor, RecoversARigidClusterExactly) {
   for (unsigned seed = 1; seed <= 8; ++seed) {
     const FrameMatrix truth = testing::rigid_cluster(400, 5, 4, seed);
     FrameMatrix y = truth;
-    const Gap gap{static_cast<Eigen::Index>(seed % 5), 40 + 30 * seed, 10 + 25 * seed};
+    const Gap gap{static_cast<Eigen::Index>(seed % 5), 30 + 25 * seed, 10 + 18 * seed};
     testing::punch_gap(y, gap.marker, gap.start_frame, gap.length_frames);
     for (RelationalDirection direction : {RelationalDirection::forward, RelationalDirection::backward,
                                           RelationalDirection::bidirectional}) {

@@ -12,12 +12,20 @@ struct FusionOptions {
   // after / before the gap, spaced max(2, length / 4) frames apart.
   int pseudo_gaps_per_gap = 4;
   int max_placement_steps = 12;  // placements tried on each side
-  // Multiplies the measured error to give the reported 1σ.
-  double sd_scale = 1.0;
+  // At most this fraction of the frames holds a pseudo gap: the copy's subspace model learns
+  // from the frames left complete, so hiding more would make it (and its measured error) worse
+  // than the trial's own model. Placed round robin, nearest first, across the gaps.
+  double max_hidden_fraction = 0.3;
+  // Multiplies the measured error to give the reported 1σ (a few pseudo gaps slightly
+  // underestimate the error of the real gap; see docs/accuracy-fusion.md).
+  double sd_scale = 1.1;
   // Shape the 1σ over the gap like a Brownian bridge pinned at the observed ends,
   // sd(a) = rms·sqrt(6·a·(1 − a)) at a = (i + 1) / (length + 1) (the RMS over the gap is kept);
   // false: the same 1σ on every gap frame.
   bool bridge_shape = true;
+  // The best single predictor is used alone only when its measured MSE is below this fraction
+  // of the inverse-variance mix's; otherwise the mix (a hedge against a lucky leave-out).
+  double clear_win_ratio = 0.7;
   // Predictors weighted at least this much in an inverse-variance mix are named in its bits.
   double min_named_weight = 0.05;
 };
@@ -45,7 +53,8 @@ struct FusedGap {
 // `gap`, by the errors the same predictors (`pseudo_predictors`, same order, built on the plan's
 // frames) make on the gap's pseudo gaps, measured against `truth` (the trial). Candidates are
 // each single predictor and the inverse-variance mix (weights 1 / measured MSE) of all that
-// serve the gap; the one with the lowest measured error wins (a single predictor on ties). The
+// serve the gap; the best single one is used when it clearly wins (clear_win_ratio), else the
+// mix. The
 // reported 1σ is sd_scale × that measured per-axis RMS error (shaped over the gap, see
 // FusionOptions::bridge_shape). std::nullopt when no predictor
 // serves the gap or none has a pseudo gap to be measured on.

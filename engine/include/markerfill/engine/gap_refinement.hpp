@@ -41,9 +41,12 @@ Vector leave_one_out_marker_error(const SubspaceModel& model, const FrameMatrix&
 Vector held_out_marker_error(const FrameMatrix& frames, const ModelOptions& options,
                              Eigen::Index block_frames);
 
-// Chooses the rank tolerance among `candidates` with the lowest mean held-out error.
+// Chooses the rank tolerance among `candidates` with the lowest mean held-out error (two
+// threads). When `best_error` is given it receives held_out_marker_error for the choice (left
+// untouched when no candidate has a finite error).
 double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
-                        const std::vector<double>& candidates, Eigen::Index block_frames);
+                        const std::vector<double>& candidates, Eigen::Index block_frames,
+                        Vector* best_error = nullptr);
 
 // Refines the filled samples of `positions` (observed samples untouched). `model_estimate`
 // holds the model's estimate for every active marker at every frame (also where observed).
