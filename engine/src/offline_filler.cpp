@@ -216,18 +216,15 @@ FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, F
     return result;
   }
   std::shared_ptr<const SubspaceModel> shared = std::make_shared<const SubspaceModel>(std::move(*model));
-  if (!options.refine && options.method == FillMethod::subspace) {
+  if (!options.refine) {
     FillResult result = fill_with_model(frames, shared, options.output, report);
     mark_subspace(result);
     if (report != nullptr) report->tolerance = model_options.tol;
     return result;
   }
-  Vector model_error = Vector::Constant(frames.cols() / 3, std::nan(""));
-  if (options.refine) {
-    model_error = selected_error.size() == frames.cols() / 3
-                      ? selected_error
-                      : held_out_marker_error(frames, model_options, block);
-  }
+  const Vector model_error = selected_error.size() == frames.cols() / 3
+                                 ? selected_error
+                                 : held_out_marker_error(frames, model_options, block);
   if (options.method != FillMethod::subspace) {
     FillResult result = fill_fused(frames, shared, model_options, model_error, options, report);
     if (report != nullptr) report->tolerance = model_options.tol;

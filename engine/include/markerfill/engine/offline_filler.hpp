@@ -22,7 +22,8 @@ struct FillOptions {
   FillMethod method = FillMethod::fused;
   ModelOptions model;
   OutputOptions output;
-  // Our offline defaults (see gap_refinement.hpp); `published()` turns them off.
+  // Our offline defaults (see gap_refinement.hpp); `published()` turns them off. false: the
+  // smoother alone, whatever `method` says (no refinement, no fusion).
   bool refine = true;
   RefineOptions refinement;
   // Choose the rank tolerance among these by held-out leave-one-marker-out error (empty, or a
