@@ -19,12 +19,12 @@ clients::FillArgs make_fill_args(std::optional<long> lag, std::optional<long> wa
                             std::optional<double> tol, std::optional<long> rank, double sigma_r,
                             const std::string& training, const std::string& process_noise,
                             bool model_estimate, bool no_refit, const std::string& method) {
-  // `markerfill fill` has one method in this build (the subspace fill); when FillArgs gains
-  // `method`, set args.method here and let model_options_from / run_fill check it.
-  if (!method.empty() && method != "subspace") {
-    throw Error("--method must be subspace, not '" + method + "'");
+  // The check CLI11 makes on `markerfill fill --method`.
+  if (!method.empty() && method != "subspace" && method != "relational" && method != "fused") {
+    throw Error("--method must be subspace, relational or fused, not '" + method + "'");
   }
   clients::FillArgs args;
+  if (!method.empty()) args.method = method;
   args.lag_frames = lag;
   args.warmup_frames = warmup;
   args.tol = tol;
