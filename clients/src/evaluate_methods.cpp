@@ -6,7 +6,7 @@
 #include "markerfill/engine/baselines/linear.hpp"
 #include "markerfill/engine/baselines/msvd.hpp"
 #include "markerfill/engine/offline_filler.hpp"
-#include "markerfill/engine/streaming_filler.hpp"
+#include "markerfill/engine/streaming_fill.hpp"
 
 namespace markerfill::clients {
 
@@ -76,9 +76,10 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
     method.has_sd = true;
     const double lag = *lag_s;
     method.run = [lag](const engine::FrameMatrix& frames, double rate_hz) {
-      engine::FillReport report;
-      return from_fill(
-          fill_streaming(frames, engine::streaming_defaults(rate_hz, lag), report, false));
+      engine::StreamSettings settings;  // markerfilld's defaults at this lag
+      settings.rate_hz = rate_hz;
+      settings.lag_s = lag;
+      return from_fill(engine::fill_streaming(frames, engine::stream_settings(settings)));
     };
   } else {
     return std::nullopt;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/formats/trial_io.hpp"
 #include "progress.hpp"
 #include "trial_units.hpp"
@@ -63,51 +64,6 @@ std::optional<std::string> model_options_from(const FillArgs& args, engine::Mode
   return std::nullopt;
 }
 
-long default_warmup_frames(double rate_hz) {
-  return rate_hz > 0.0 ? std::max(1L, std::lround(2.0 * rate_hz)) : 240L;
-}
-
-engine::FillResult fill_streaming(const engine::FrameMatrix& frames_mm,
-                                  const engine::StreamingOptions& options,
-                                  engine::FillReport& report, bool show_progress) {
-  const Eigen::Index T = frames_mm.rows();
-  const Eigen::Index N = frames_mm.cols() / 3;
-  engine::StreamingFiller filler(frames_mm.cols(), options);
-  engine::FillResult result;
-  result.positions.resize(T, 3 * N);
-  result.states.resize(static_cast<std::size_t>(T * N));
-  result.sd.resize(T, N);
-  std::vector<engine::StreamFrame> smoothed;
-  Eigen::Index written = 0;
-  auto drain = [&]() {
-    for (engine::StreamFrame& f : smoothed) {
-      result.positions.row(f.index) = f.positions.transpose();
-      result.sd.row(f.index) = f.sd.transpose();
-      std::copy(f.states.begin(), f.states.end(),
-                result.states.begin() + static_cast<std::ptrdiff_t>(f.index * N));
-      ++written;
-    }
-    smoothed.clear();
-  };
-  Progress progress("fill", T);
-  for (Eigen::Index t = 0; t < T; ++t) {
-    filler.push(frames_mm.row(t).transpose(), smoothed);
-    drain();
-    if (show_progress) progress.update(t + 1);
-  }
-  filler.flush(smoothed);
-  drain();
-  progress.finish();
-  report = engine::FillReport{};
-  report.model = filler.model();
-  for (engine::SampleState s : result.states) {
-    report.filled_samples += s == engine::SampleState::filled || s == engine::SampleState::coasted;
-    report.unfillable_samples +=
-        s == engine::SampleState::unfillable || s == engine::SampleState::missing;
-  }
-  return result;
-}
-
 engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz,
                             const FillArgs& args, const engine::ModelOptions& model,
                             engine::FillReport& report, bool show_progress) {
@@ -121,15 +77,23 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
     return engine::fill_offline(frames_mm, options, &report);
   }
   // Exactly markerfilld's settings for a stream of this rate (refits included).
-  engine::StreamingOptions options = engine::streaming_defaults(rate_hz, 0.0);
-  options.lag_frames = *args.lag_frames;
-  if (args.no_refit) options.refit_interval_frames = 0;
-  options.warmup_frames = args.warmup_frames ? *args.warmup_frames : default_warmup_frames(rate_hz);
-  const Eigen::Index rank_cap = options.model.max_rank;  // as markerfilld (server/src/config.cpp)
-  options.model = model;
-  if (options.model.max_rank == 0) options.model.max_rank = rank_cap;
-  options.output = output;
-  return fill_streaming(frames_mm, options, report, show_progress);
+  engine::StreamSettings settings;
+  settings.rate_hz = rate_hz;
+  settings.lag_frames = *args.lag_frames;
+  if (args.warmup_frames) settings.warmup_frames = *args.warmup_frames;
+  settings.refit = !args.no_refit;
+  settings.model = model;
+  settings.model_rank_given = args.tol.has_value() || args.rank.has_value();
+  settings.output = output;
+  Progress progress("fill", frames_mm.rows());
+  engine::StreamProgress on_progress;
+  if (show_progress) {
+    on_progress = [&progress](Eigen::Index done, Eigen::Index) { progress.update(done); };
+  }
+  engine::FillResult result =
+      engine::fill_streaming(frames_mm, engine::stream_settings(settings), &report, on_progress);
+  progress.finish();
+  return result;
 }
 
 int run_fill_command(const FillArgs& args) {

@@ -38,14 +38,6 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
                             const FillArgs& args, const engine::ModelOptions& model,
                             engine::FillReport& report, bool show_progress);
 
-// The streaming computation of markerfilld over a whole trial, collected into a FillResult.
-engine::FillResult fill_streaming(const engine::FrameMatrix& frames_mm,
-                                  const engine::StreamingOptions& options,
-                                  engine::FillReport& report, bool show_progress);
-
-// Default warm-up: 2 s of frames, or 240 frames when the rate is unknown.
-long default_warmup_frames(double rate_hz);
-
 int run_fill_command(const FillArgs& args);
 
 }  // namespace markerfill::clients

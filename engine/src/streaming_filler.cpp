@@ -1,143 +1,349 @@
 #include "markerfill/engine/streaming_filler.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <limits>
 
 namespace markerfill::engine {
+namespace {
 
-StreamingOptions streaming_defaults(double rate_hz, double lag_s) {
-  const double rate = rate_hz > 0.0 ? rate_hz : 120.0;
-  StreamingOptions options;
-  options.warmup_frames = std::max<Eigen::Index>(1, std::lround(2.0 * rate));
-  options.lag_frames = std::max<Eigen::Index>(0, std::lround(lag_s * rate));
-  options.refit_interval_frames = std::max<Eigen::Index>(1, std::lround(0.25 * rate));
-  options.refit_delay_frames = std::max<Eigen::Index>(0, std::lround(0.1 * rate));
-  options.model.max_rank = 100;
-  return options;
+constexpr double nan = std::numeric_limits<double>::quiet_NaN();
+constexpr double infinity = std::numeric_limits<double>::infinity();
+
+bool seen(const Vector& frame, Eigen::Index k) {
+  return std::isfinite(frame(3 * k)) && std::isfinite(frame(3 * k + 1)) &&
+         std::isfinite(frame(3 * k + 2));
 }
+
+}  // namespace
 
 StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions options,
                                  RefitLauncher launcher)
     : coordinate_count_(coordinate_count),
+      marker_count_(coordinate_count / 3),
       options_(std::move(options)),
-      smoother_(options_.lag_frames),
       launcher_(std::move(launcher)),
-      stats_(options_.refit_interval_frames > 0 ? coordinate_count : 0) {
+      relational_(coordinate_count / 3, options_.relational) {
   if (options_.warmup_frames < 1) options_.warmup_frames = 1;
+  options_.catch_up_steps = std::max<Eigen::Index>(0, options_.catch_up_steps);
   if (options_.scale_refit_with_size && coordinate_count > 150) {
     const double ratio = static_cast<double>(coordinate_count) / 150.0;
     const double factor = ratio * ratio * ratio;
-    options_.refit_interval_frames = static_cast<Eigen::Index>(
-        std::lround(static_cast<double>(options_.refit_interval_frames) * factor));
-    options_.refit_delay_frames = static_cast<Eigen::Index>(
-        std::lround(static_cast<double>(options_.refit_delay_frames) * factor));
+    auto scale = [factor](Eigen::Index& frames) {
+      frames = static_cast<Eigen::Index>(std::lround(static_cast<double>(frames) * factor));
+    };
+    scale(options_.refit_interval_frames);
+    scale(options_.refit_delay_frames);
+    scale(options_.first_fit_delay_frames);
   }
+  if (options_.refit_interval_frames > 0) stats_ = std::make_shared<TrainingStats>(coordinate_count);
   if (!launcher_) {
     launcher_ = [](std::function<std::optional<SubspaceModel>()> fit) {
       return std::async(std::launch::deferred, std::move(fit));
     };
   }
+  next_first_fit_at_ = options_.warmup_frames - 1;
 }
 
-void StreamingFiller::schedule_refit(std::int64_t index) {
-  // Copying the statistics is O(D²); the fit (an eigen-decomposition, O(D³)) runs wherever the
-  // launcher puts it.
-  std::shared_ptr<const TrainingStats> snapshot = std::make_shared<const TrainingStats>(stats_);
-  ModelOptions options = options_.model;
-  refit_ = launcher_([snapshot, options]() { return fit_subspace(*snapshot, options); });
-  swap_at_ = index + options_.refit_delay_frames;
+StreamingFiller::~StreamingFiller() = default;
+
+std::int64_t StreamingFiller::next_snapshot_frame() const {
+  constexpr std::int64_t never = std::numeric_limits<std::int64_t>::max();
+  if (!options_.forced_schedule.empty()) {
+    return forced_next_ < options_.forced_schedule.size()
+               ? options_.forced_schedule[forced_next_].snapshot_frame
+               : never;
+  }
+  if (!active_) return next_first_fit_at_;
+  return options_.refit_interval_frames > 0 ? next_refit_at_ : never;
 }
 
-void StreamingFiller::install_model(SubspaceModel model) {
-  model.version = ++model_versions_;
-  model_ = std::make_shared<const SubspaceModel>(std::move(model));
-  filter_.emplace(model_);
-  // Re-filter the frames still in the smoothing window with the new model, so the window
-  // holds steps of one model only.
-  smoother_.clear();
-  for (Pending& p : pending_) {
-    p.mask = observation_mask(*model_, p.frame);
-    FilterStep step = filter_->step(p.frame, p.mask);
-    p.coasted = step.coasted;
-    smoother_.push(std::move(step));
+void StreamingFiller::launch(std::int64_t index, bool first) {
+  auto job = std::make_shared<RefitJob>();
+  job->first = first;
+  job->new_frames = std::move(unlearned_);
+  unlearned_.clear();
+  job->stats = stats_;
+  job->window.reserve(pending_.size());
+  for (const Pending& p : pending_) job->window.push_back(p.frame);
+  job->window_first_index = pending_.empty() ? index + 1 : pending_.front().index;
+  job->snapshot_index = index;
+  job->model_options = options_.model;
+  job->tolerance_candidates = options_.tolerance_candidates;
+  refit_ = launcher_([job]() -> std::optional<SubspaceModel> {
+    if (run_refit(*job)) return SubspaceModel{};
+    return std::nullopt;
+  });
+  job_ = std::move(job);
+  job_late_ = false;
+  swap_not_before_ = 0;
+  if (!options_.forced_schedule.empty()) {
+    swap_not_before_ = options_.forced_schedule[forced_next_].first_frame;
+    ++forced_next_;
+    take_at_ = index + 1;
+  } else {
+    const Eigen::Index delay = first ? options_.first_fit_delay_frames : options_.refit_delay_frames;
+    take_at_ = index + std::max<Eigen::Index>(1, delay);
+  }
+  if (first) {
+    next_first_fit_at_ = index + options_.warmup_frames;
+  } else {
+    next_refit_at_ = index + options_.refit_interval_frames;
   }
 }
 
-StreamFrame StreamingFiller::pass_through_frame(std::int64_t index, const Vector& frame,
-                                                bool warming_up) const {
-  const Eigen::Index N = coordinate_count_ / 3;
+void StreamingFiller::take_result(bool wait) {
+  if (!wait && options_.never_block &&
+      refit_.wait_for(std::chrono::seconds(0)) == std::future_status::timeout) {
+    if (!job_late_) ++late_swaps_;
+    job_late_ = true;
+    return;
+  }
+  const bool fitted = refit_.get().has_value();
+  if (fitted && job_->track) {
+    shadow_ = std::move(job_->track);
+    shadow_snapshot_ = job_->snapshot_index;
+  } else {
+    backlog_.clear();
+  }
+  job_.reset();
+}
+
+void StreamingFiller::advance_shadow(std::int64_t, bool all) {
+  Eigen::Index steps = all ? std::numeric_limits<Eigen::Index>::max() : options_.catch_up_steps;
+  while (steps-- > 0 && !backlog_.empty()) {
+    shadow_->step(*backlog_.front().second);
+    backlog_.pop_front();
+  }
+}
+
+void StreamingFiller::swap_in(std::int64_t index) {
+  const std::int64_t first_pending = pending_.empty() ? index : pending_.front().index;
+  while (shadow_->first_index < first_pending && !shadow_->masks.empty()) shadow_->pop();
+  shadow_->model->version = ++model_versions_;
+  active_ = std::move(shadow_);
+  shadow_.reset();
+  model_ = active_->model;
+  schedule_.push_back(ModelSpan{model_versions_, index, shadow_snapshot_});
+  if (!stats_) unlearned_.clear();  // no refits: nothing more to learn
+}
+
+StreamFrame StreamingFiller::unfilled_frame(std::int64_t index, const Vector& frame) const {
+  const Eigen::Index N = marker_count_;
   StreamFrame out;
   out.index = index;
   out.positions = frame;
   out.states.assign(static_cast<std::size_t>(N), SampleState::observed);
-  out.sd = Vector::Constant(N, std::nan(""));
-  out.warming_up = warming_up;
+  out.sd = Vector::Constant(N, nan);
+  out.warming_up = true;
   for (Eigen::Index k = 0; k < N; ++k) {
-    const bool seen = std::isfinite(frame(3 * k)) && std::isfinite(frame(3 * k + 1)) &&
-                      std::isfinite(frame(3 * k + 2));
-    if (!seen) {
-      out.positions.segment(3 * k, 3).setConstant(std::nan(""));
+    if (!seen(frame, k)) {
+      out.positions.segment(3 * k, 3).setConstant(nan);
       out.states[static_cast<std::size_t>(k)] = SampleState::missing;
     }
   }
   return out;
 }
 
+void StreamingFiller::fuse(const Vector& frame, const Vector& relational,
+                           const std::vector<double>& relational_var, bool trust_subspace,
+                           StreamFrame& out) const {
+  const Eigen::Index N = marker_count_;
+  out.predictors.assign(static_cast<std::size_t>(N), predictor_none);
+  const double subspace_var = active_ ? active_->error_variance : infinity;
+  for (Eigen::Index k = 0; k < N; ++k) {
+    const auto ks = static_cast<std::size_t>(k);
+    const SampleState state = out.states[ks];
+    const bool subspace = state == SampleState::filled || state == SampleState::coasted;
+    if (seen(frame, k)) {
+      if (subspace) out.predictors[ks] = predictor_subspace;  // model estimate of an observed one
+      continue;
+    }
+    const bool has_relational = std::isfinite(relational(3 * k));
+    if (subspace && (!has_relational || (!options_.fuse_relational && trust_subspace))) {
+      out.predictors[ks] = predictor_subspace;
+      if (options_.fuse_relational) {
+        const double v = std::max(subspace_var, out.sd(k) * out.sd(k));
+        out.sd(k) = std::sqrt(v);
+      }
+      continue;
+    }
+    if (!has_relational) continue;
+    const Eigen::Vector3d r = relational.segment<3>(3 * k);
+    const double vr = relational_var[ks];
+    if (subspace && trust_subspace) {
+      const double vs = std::max(subspace_var, out.sd(k) * out.sd(k));
+      const double ws = 1.0 / vs;
+      const double wr = 1.0 / vr;
+      const Eigen::Vector3d s = out.positions.segment<3>(3 * k);
+      out.positions.segment<3>(3 * k) = (ws * s + wr * r) / (ws + wr);
+      out.sd(k) = std::sqrt(1.0 / (ws + wr));
+      out.predictors[ks] = predictor_subspace | predictor_relational;
+    } else {
+      out.positions.segment<3>(3 * k) = r;
+      out.sd(k) = std::sqrt(vr);
+      out.predictors[ks] = predictor_relational;
+    }
+    out.states[ks] = SampleState::filled;
+  }
+}
+
 StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
                                   std::vector<StreamFrame>& smoothed) {
   const std::int64_t index = pushed_++;
-  const Vector y = frame;
-  if (options_.refit_interval_frames > 0) {
-    if (refit_.valid() && index >= swap_at_) {
-      std::optional<SubspaceModel> fitted = refit_.get();
-      if (fitted && model_) install_model(std::move(*fitted));
-    }
-    stats_.add(y);
-    if (model_ && !refit_.valid() && index >= next_refit_at_) {
-      schedule_refit(index);
-      next_refit_at_ = index + options_.refit_interval_frames;
+  const Eigen::Index N = marker_count_;
+  const SharedFrame shared = std::make_shared<const Vector>(frame);
+  const Vector& y = *shared;
+
+  // Model changes land before this frame is used.
+  if (job_ && index >= take_at_) take_result(false);
+  if (shadow_) {
+    advance_shadow(index, false);
+    if (backlog_.empty() && index >= swap_not_before_) swap_in(index);
+  }
+  if (job_ || shadow_) backlog_.emplace_back(index, shared);
+  if (stats_ || !active_) unlearned_.push_back(shared);
+
+  relational_.observe(shared);
+  Pending pending;
+  pending.index = index;
+  pending.frame = shared;
+  pending.age.assign(static_cast<std::size_t>(N), 0);
+  pending.forward = Vector::Constant(coordinate_count_, nan);
+  std::vector<double> relational_var(static_cast<std::size_t>(N), infinity);
+  for (Eigen::Index k = 0; k < N; ++k) {
+    if (seen(y, k)) continue;
+    Eigen::Vector3d p;
+    std::int64_t age = 0;
+    if (relational_.predict(k, y, p, age)) {
+      pending.forward.segment<3>(3 * k) = p;
+      pending.age[static_cast<std::size_t>(k)] = static_cast<std::int32_t>(std::min<std::int64_t>(age, 1 << 30));
+      relational_var[static_cast<std::size_t>(k)] = relational_.error_variance(age);
+    } else {
+      pending.age[static_cast<std::size_t>(k)] = -1;
     }
   }
-  if (!model_) {
-    if (warmup_.empty()) warmup_first_index_ = index;
-    warmup_.push_back(y);
-    StreamFrame live = pass_through_frame(index, y, true);
-    if (static_cast<Eigen::Index>(warmup_.size()) >= options_.warmup_frames) start_model(smoothed);
-    return live;
-  }
+
   StreamFrame live;
-  filter_frame(index, y, &live, smoothed);
+  if (active_) {
+    const SubspaceModel& model = *active_->model;
+    const FilterStep& step = active_->step(y);
+    const std::vector<std::uint8_t>& mask = active_->masks.back();
+    const std::vector<std::uint8_t> need = markers_to_estimate(model, mask, options_.output);
+    bool any_missing = false;
+    for (std::size_t k = 0; k < mask.size(); ++k) any_missing = any_missing || (need[k] != 0 && mask[k] == 0);
+    // ρ is tracked on every 8th frame and on every frame with a gap (O(D·d) each).
+    if (options_.residual_test_threshold > 0.0 && !step.coasted && (any_missing || index % 8 == 0)) {
+      const double ratio = residual_ratio(y, mask, step.x_post);
+      pending.local_fill = residual_test_failed(ratio) && any_missing;
+      if (pending.local_fill) ++local_fill_frames_;
+    }
+    Vector variance = Vector::Zero(coordinate_count_);
+    const Matrix U = estimate_directions(model, need);
+    if (U.cols() > 0) {
+      const Matrix PU = step.matrices->P_post * U;
+      variance = (U.array() * PU.array()).colwise().sum().transpose();
+    }
+    live.index = index;
+    live.positions.resize(coordinate_count_);
+    live.states.resize(static_cast<std::size_t>(N));
+    live.sd.resize(N);
+    live.model_version = model.version;
+    write_estimate(model, y, mask, need, step.x_post, variance, step.coasted, options_.output,
+                   live.positions, live.states.data(), live.sd);
+    live.local_fill = pending.local_fill;
+  } else {
+    live = unfilled_frame(index, y);
+  }
+  fuse(y, pending.forward, relational_var, active_ && !pending.local_fill, live);
+
+  pending_.push_back(std::move(pending));
+  while (static_cast<Eigen::Index>(pending_.size()) > options_.lag_frames) emit_oldest(smoothed);
+  if (!job_ && !shadow_ && index >= next_snapshot_frame()) launch(index, !active_);
   return live;
 }
 
-void StreamingFiller::start_model(std::vector<StreamFrame>& smoothed) {
-  const Eigen::Index T = static_cast<Eigen::Index>(warmup_.size());
-  FrameMatrix frames(T, coordinate_count_);
-  for (Eigen::Index t = 0; t < T; ++t) frames.row(t) = warmup_[static_cast<std::size_t>(t)].transpose();
-  std::optional<SubspaceModel> fitted = fit_subspace(frames, options_.model);
-  if (!fitted) {
-    // Nothing to learn from yet: these frames leave unfilled; try again after another window.
-    for (Eigen::Index t = 0; t < T; ++t) {
-      smoothed.push_back(
-          pass_through_frame(warmup_first_index_ + t, warmup_[static_cast<std::size_t>(t)], true));
+void StreamingFiller::emit_oldest(std::vector<StreamFrame>& smoothed) {
+  const Pending& p = pending_.front();
+  const Eigen::Index N = marker_count_;
+  const Vector& y = *p.frame;
+  const bool subspace = active_ && active_->first_index == p.index && !active_->masks.empty();
+  StreamFrame out;
+  if (subspace) {
+    const SubspaceModel& model = *active_->model;
+    const std::vector<std::uint8_t>& mask = active_->masks.front();
+    const std::vector<std::uint8_t> need = markers_to_estimate(model, mask, options_.output);
+    bool any = false;
+    for (std::uint8_t n : need) any = any || n != 0;
+    out.index = p.index;
+    out.positions.resize(coordinate_count_);
+    out.states.resize(static_cast<std::size_t>(N));
+    out.sd.resize(N);
+    out.model_version = model.version;
+    Vector x;
+    Vector variance;
+    if (any) {
+      x = active_->smoother.oldest_state();
+      variance = active_->smoother.oldest_variance(estimate_directions(model, need));
     }
-    warmup_.clear();
-    return;
+    write_estimate(model, y, mask, need, x, variance, active_->coasted.front() != 0,
+                   options_.output, out.positions, out.states.data(), out.sd);
+    out.local_fill = p.local_fill;
+  } else {
+    out = unfilled_frame(p.index, y);
   }
-  fitted->version = ++model_versions_;
-  model_ = std::make_shared<const SubspaceModel>(std::move(*fitted));
-  filter_.emplace(model_);
-  next_refit_at_ = pushed_ + options_.refit_interval_frames;
-  std::vector<Vector> held = std::move(warmup_);
-  warmup_.clear();
-  for (Eigen::Index t = 0; t < T; ++t) {
-    filter_frame(warmup_first_index_ + t, held[static_cast<std::size_t>(t)], nullptr, smoothed);
+
+  // Relational: the forward fill, fused with the backward one from the frame where the gap
+  // closes when that frame is in the window.
+  Vector relational = p.forward;
+  std::vector<double> relational_var(static_cast<std::size_t>(N), infinity);
+  for (Eigen::Index k = 0; k < N; ++k) {
+    const std::int32_t age = p.age[static_cast<std::size_t>(k)];
+    if (age == 0) continue;
+    double forward_var = age > 0 ? relational_.error_variance(age) : infinity;
+    if (relational_.last_seen_index(k) > p.index) {
+      for (std::size_t q = 1; q < pending_.size(); ++q) {
+        const Vector& later = *pending_[q].frame;
+        if (!seen(later, k)) continue;
+        Eigen::Vector3d back;
+        if (relational_.transfer(k, later, y, back)) {
+          const double backward_var = relational_.error_variance(pending_[q].index - p.index);
+          if (std::isfinite(forward_var)) {
+            const double wf = 1.0 / forward_var;
+            const double wb = 1.0 / backward_var;
+            const Eigen::Vector3d f = relational.segment<3>(3 * k);
+            relational.segment<3>(3 * k) = (wf * f + wb * back) / (wf + wb);
+            forward_var = 1.0 / (wf + wb);
+          } else {
+            relational.segment<3>(3 * k) = back;
+            forward_var = backward_var;
+          }
+        }
+        break;
+      }
+    }
+    relational_var[static_cast<std::size_t>(k)] = forward_var;
   }
+  fuse(y, relational, relational_var, subspace && !p.local_fill, out);
+  smoothed.push_back(std::move(out));
+  if (subspace) active_->pop();
+  pending_.pop_front();
+}
+
+void StreamingFiller::flush(std::vector<StreamFrame>& smoothed) {
+  // Only a first model is waited for (it fills the whole window); a later refit is dropped.
+  if (job_ && !active_) take_result(true);
+  if (shadow_ && !active_) {
+    advance_shadow(pushed_, true);
+    swap_in(pushed_);
+  }
+  while (!pending_.empty()) emit_oldest(smoothed);
 }
 
 double StreamingFiller::residual_ratio(const Vector& frame, const std::vector<std::uint8_t>& mask,
                                        const Vector& x) const {
-  const SubspaceModel& model = *model_;
+  const SubspaceModel& model = *active_->model;
   double sum = 0.0;
   int count = 0;
   for (std::size_t k = 0; k < mask.size(); ++k) {
@@ -173,133 +379,6 @@ bool StreamingFiller::residual_test_failed(double ratio) {
     }
   }
   return failed;
-}
-
-Vector StreamingFiller::local_prediction(const Vector& frame,
-                                         const std::vector<std::uint8_t>& mask) const {
-  Vector out = last_output_;
-  Eigen::Vector3d now = Eigen::Vector3d::Zero();
-  Eigen::Vector3d before = Eigen::Vector3d::Zero();
-  int n = 0;
-  for (std::size_t k = 0; k < mask.size(); ++k) {
-    const Eigen::Index r = 3 * static_cast<Eigen::Index>(k);
-    if (mask[k] == 0 || !last_output_.segment(r, 3).allFinite()) continue;
-    now += frame.segment(r, 3);
-    before += last_output_.segment(r, 3);
-    ++n;
-  }
-  const Eigen::Vector3d shift = n > 0 ? Eigen::Vector3d((now - before) / n) : Eigen::Vector3d::Zero();
-  for (std::size_t k = 0; k < mask.size(); ++k) {
-    const Eigen::Index r = 3 * static_cast<Eigen::Index>(k);
-    out.segment(r, 3) = mask[k] != 0 ? Eigen::Vector3d(frame.segment(r, 3))
-                                     : Eigen::Vector3d(last_output_.segment(r, 3) + shift);
-  }
-  return out;
-}
-
-void StreamingFiller::filter_frame(std::int64_t index, const Vector& frame, StreamFrame* live,
-                                   std::vector<StreamFrame>& smoothed) {
-  const SubspaceModel& model = *model_;
-  const Eigen::Index N = model.marker_count();
-  std::vector<std::uint8_t> mask = observation_mask(model, frame);
-  FilterStep step = filter_->step(frame, mask);
-  const std::vector<std::uint8_t> need = markers_to_estimate(model, mask, options_.output);
-  bool any_missing = false;
-  for (std::size_t k = 0; k < mask.size(); ++k) any_missing = any_missing || (need[k] != 0 && mask[k] == 0);
-  // The residual test needs a previous output to predict from, and only matters when
-  // something is missing.
-  // ρ is tracked on every 8th frame and on every frame with a gap (O(D·d) each).
-  bool local = false;
-  if (options_.residual_test_threshold > 0.0 && !step.coasted && (any_missing || index % 8 == 0)) {
-    const double ratio = residual_ratio(frame, mask, step.x_post);
-    local = residual_test_failed(ratio) && any_missing && last_output_.size() == frame.size();
-  }
-  Vector local_positions;
-  if (local) {
-    local_positions = local_prediction(frame, mask);
-    ++local_fill_frames_;
-  }
-
-  {
-    StreamFrame scratch;
-    StreamFrame* out = live != nullptr ? live : &scratch;
-    // Warm-up catch-up frames (no live output) only need positions, for the local predictor.
-    Vector variance = Vector::Zero(3 * N);
-    if (live != nullptr) {
-      const Matrix U = estimate_directions(model, need);
-      if (U.cols() > 0) {
-        const Matrix PU = step.matrices->P_post * U;
-        variance = (U.array() * PU.array()).colwise().sum().transpose();
-      }
-    }
-    out->index = index;
-    out->positions.resize(3 * N);
-    out->states.resize(static_cast<std::size_t>(N));
-    out->sd.resize(N);
-    out->model_version = model.version;
-    write_estimate(model, frame, mask, need, step.x_post, variance, step.coasted, options_.output,
-                   out->positions, out->states.data(), out->sd);
-    if (local) {
-      for (Eigen::Index k = 0; k < N; ++k) {
-        if (mask[static_cast<std::size_t>(k)] == 0 && need[static_cast<std::size_t>(k)] != 0) {
-          out->positions.segment(3 * k, 3) = local_positions.segment(3 * k, 3);
-        }
-      }
-      out->local_fill = true;
-    }
-    last_output_ = out->positions;
-  }
-
-  Pending pending;
-  pending.index = index;
-  pending.frame = frame;
-  pending.mask = std::move(mask);
-  pending.coasted = step.coasted;
-  pending.local_fill = local;
-  if (local) pending.local_positions = std::move(local_positions);
-  pending_.push_back(std::move(pending));
-  smoother_.push(std::move(step));
-  if (smoother_.ready()) emit_oldest(smoothed);
-}
-
-void StreamingFiller::emit_oldest(std::vector<StreamFrame>& smoothed) {
-  const SubspaceModel& model = *model_;
-  const Eigen::Index N = model.marker_count();
-  const Pending& p = pending_.front();
-  const std::vector<std::uint8_t> need = markers_to_estimate(model, p.mask, options_.output);
-  bool any = false;
-  for (std::uint8_t n : need) any = any || n != 0;
-
-  StreamFrame out;
-  out.index = p.index;
-  out.positions.resize(3 * N);
-  out.states.resize(static_cast<std::size_t>(N));
-  out.sd.resize(N);
-  out.model_version = model.version;
-  Vector x;
-  Vector variance;
-  if (any) {
-    x = smoother_.oldest_state();
-    variance = smoother_.oldest_variance(estimate_directions(model, need));
-  }
-  write_estimate(model, p.frame, p.mask, need, x, variance, p.coasted, options_.output,
-                 out.positions, out.states.data(), out.sd);
-  if (p.local_fill) {
-    for (Eigen::Index k = 0; k < N; ++k) {
-      if (p.mask[static_cast<std::size_t>(k)] == 0 && need[static_cast<std::size_t>(k)] != 0) {
-        out.positions.segment(3 * k, 3) = p.local_positions.segment(3 * k, 3);
-      }
-    }
-    out.local_fill = true;
-  }
-  smoothed.push_back(std::move(out));
-  smoother_.pop();
-  pending_.pop_front();
-}
-
-void StreamingFiller::flush(std::vector<StreamFrame>& smoothed) {
-  if (!model_ && !warmup_.empty()) start_model(smoothed);
-  while (!smoother_.empty()) emit_oldest(smoothed);
 }
 
 }  // namespace markerfill::engine

@@ -6,6 +6,7 @@
 #include <limits>
 #include <sstream>
 
+#include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/protocol/header.hpp"
 
 namespace markerfill::server {
@@ -193,17 +194,15 @@ std::optional<std::string> load_config_file(const std::string& path, Config& con
 }
 
 engine::StreamingOptions stream_options(const Config& config, double rate_hz) {
-  engine::StreamingOptions options = engine::streaming_defaults(rate_hz, config.lag_s);
-  if (config.lag_frames) options.lag_frames = *config.lag_frames;
-  if (config.warmup_frames) options.warmup_frames = *config.warmup_frames;
-  if (!config.refit) {
-    options.refit_interval_frames = 0;
-    options.refit_delay_frames = 0;
-  }
-  const Eigen::Index rank_cap = options.model.max_rank;  // streaming default unless configured
-  options.model = config.model;
-  if (options.model.max_rank == 0) options.model.max_rank = rank_cap;
-  return options;
+  engine::StreamSettings settings;
+  settings.rate_hz = rate_hz;
+  settings.lag_s = config.lag_s;
+  settings.lag_frames = config.lag_frames;
+  settings.warmup_frames = config.warmup_frames;
+  settings.refit = config.refit;
+  settings.model = config.model;
+  settings.model_rank_given = config.model.rank.has_value() || config.model.tol != engine::ModelOptions{}.tol;
+  return engine::stream_settings(settings);
 }
 
 CommandLine parse_command_line(int argc, const char* const* argv) {

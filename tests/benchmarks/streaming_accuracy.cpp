@@ -1,9 +1,16 @@
-// Streaming accuracy harness (issue: "the model must keep learning"): on gaps that start once
-// the model has seen at least 10 s of the session, compares the smoothed stream (the daemon's
-// settings, lag 0.25 s) with the offline smoother (`markerfill fill`) and with offline linear
-// interpolation of the same gaps. Prints one line per file and gap length.
+// Streaming accuracy harness (issue 7, streaming targets). Two sets of gaps, 2 markers hidden
+// over the same interval, 8 seeded gaps per length:
+//   early: starting 2.5 s into the session — the smoothed stream vs offline linear
+//          interpolation of the same gaps (target: stream <= linear);
+//   late:  starting >= 20 s into the session — the smoothed stream vs offline `markerfill
+//          fill` (target: stream <= 1.3 x offline).
+// The stream is markerfilld's computation with default settings (engine::stream_settings,
+// lag 0.25 s), run over the frames up to the gap end + lag (it is causal, so the smoothed
+// output of those frames is what the whole session gives). Also prints the per-axis coverage
+// of the stream's 1σ and 2σ on the hidden samples.
 //
-// Usage: markerfill_bench_streaming_accuracy [--repeats N] [--gaps 0.25,1] FILE...
+// Usage: markerfill_bench_streaming_accuracy [--repeats N] [--gaps 0.5,1] FILE...
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -13,60 +20,80 @@
 
 #include "markerfill/engine/baselines/linear.hpp"
 #include "markerfill/engine/offline_filler.hpp"
-#include "markerfill/engine/streaming_filler.hpp"
+#include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/formats/trial_io.hpp"
 
 namespace {
 
-using markerfill::engine::FrameMatrix;
+namespace engine = markerfill::engine;
+using engine::FrameMatrix;
 
 struct Errors {
-  double stream = 0, offline = 0, linear = 0;
+  double stream = 0, reference = 0;
   long samples = 0;
+  long axes = 0, within_1sd = 0, within_2sd = 0;
 };
 
-Errors run_file(const FrameMatrix& truth, double rate, double gap_s, int repeats) {
-  namespace engine = markerfill::engine;
+enum class Phase { early, late };
+
+Errors run_file(const FrameMatrix& truth, double rate, double gap_s, int repeats, Phase phase) {
   const Eigen::Index T = truth.rows();
   const Eigen::Index N = truth.cols() / 3;
   const Eigen::Index gap = std::lround(gap_s * rate);
-  const Eigen::Index lag = std::lround(0.25 * rate);
-  const Eigen::Index earliest = std::lround(10.0 * rate);
+  const engine::StreamingOptions options = [&] {
+    engine::StreamSettings settings;
+    settings.rate_hz = rate;
+    return engine::stream_settings(settings);
+  }();
+  const Eigen::Index lag = options.lag_frames;
+  const Eigen::Index early_start = std::lround(2.5 * rate);
+  const Eigen::Index late_earliest = std::lround(20.0 * rate);
   Errors e;
+  const Eigen::Index earliest = phase == Phase::early ? early_start : late_earliest;
   if (T < earliest + gap + lag + 2) return e;
   std::mt19937 rng(1);
   for (int rep = 0; rep < repeats; ++rep) {
     FrameMatrix y = truth;
     std::vector<std::pair<Eigen::Index, Eigen::Index>> hidden;
     std::uniform_int_distribution<Eigen::Index> pick_marker(0, N - 1);
-    std::uniform_int_distribution<Eigen::Index> pick_start(earliest, T - gap - lag - 2);
-    const Eigen::Index start = pick_start(rng);
-    for (int h = 0; h < 2; ++h) {  // two markers over the same interval
+    std::uniform_int_distribution<Eigen::Index> pick_start(late_earliest, T - gap - lag - 2);
+    const Eigen::Index start = phase == Phase::early ? early_start : pick_start(rng);
+    std::vector<Eigen::Index> chosen;
+    for (int attempt = 0; attempt < 50 && chosen.size() < 2; ++attempt) {
       const Eigen::Index m = pick_marker(rng);
-      bool observed = true;
-      for (Eigen::Index t = start - 1; t <= start + gap; ++t) {
-        observed = observed && engine::marker_observed(y, t, m);
+      bool observed = std::find(chosen.begin(), chosen.end(), m) == chosen.end();
+      for (Eigen::Index t = start - 1; t <= start + gap && observed; ++t) {
+        observed = engine::marker_observed(y, t, m);
       }
-      if (!observed) continue;
+      if (observed) chosen.push_back(m);
+    }
+    for (Eigen::Index m : chosen) {
       for (Eigen::Index t = start; t < start + gap; ++t) {
         y.row(t).segment(3 * m, 3).setConstant(std::nan(""));
         hidden.emplace_back(t, m);
       }
     }
-    engine::StreamingFiller filler(y.cols(), engine::streaming_defaults(rate, 0.25));
-    std::vector<engine::StreamFrame> smoothed;
-    for (Eigen::Index t = 0; t < T; ++t) filler.push(y.row(t).transpose(), smoothed);
-    filler.flush(smoothed);
-    FrameMatrix stream(T, y.cols());
-    for (const engine::StreamFrame& f : smoothed) stream.row(f.index) = f.positions.transpose();
-    const FrameMatrix offline = engine::fill_offline(y, engine::FillOptions{}).positions;
-    const FrameMatrix linear = engine::baselines::fill_linear(y);
+    const Eigen::Index cut = std::min(T, start + gap + lag + 2);
+    const FrameMatrix prefix = y.topRows(cut);
+    const engine::FillResult stream = engine::fill_streaming(prefix, options);
+    const FrameMatrix reference = phase == Phase::early
+                                      ? engine::baselines::fill_linear(y)
+                                      : engine::fill_offline(y, engine::FillOptions{}).positions;
     for (const auto& [t, m] : hidden) {
       const Eigen::RowVector3d ref = truth.row(t).segment(3 * m, 3);
-      e.stream += (stream.row(t).segment(3 * m, 3) - ref).norm();
-      e.offline += (offline.row(t).segment(3 * m, 3) - ref).norm();
-      e.linear += (linear.row(t).segment(3 * m, 3) - ref).norm();
+      const Eigen::RowVector3d got = stream.positions.row(t).segment(3 * m, 3);
+      e.stream += (got - ref).norm();
+      e.reference += (reference.row(t).segment(3 * m, 3) - ref).norm();
       ++e.samples;
+      const double sd = stream.sd(t, m);
+      if (std::isfinite(sd)) {
+        for (int a = 0; a < 3; ++a) {
+          const double err = std::abs(got(a) - ref(a));
+          ++e.axes;
+          e.within_1sd += err <= sd;
+          e.within_2sd += err <= 2.0 * sd;
+        }
+      }
     }
   }
   return e;
@@ -76,7 +103,7 @@ Errors run_file(const FrameMatrix& truth, double rate, double gap_s, int repeats
 
 int main(int argc, char** argv) {
   int repeats = 8;
-  std::vector<double> gaps{0.25, 1.0};
+  std::vector<double> gaps{0.5, 1.0};
   std::vector<std::string> files;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -95,11 +122,11 @@ int main(int argc, char** argv) {
     }
   }
   if (files.empty()) {
-    std::fprintf(stderr, "usage: %s [--repeats N] [--gaps 0.25,1] FILE...\n", argv[0]);
+    std::fprintf(stderr, "usage: %s [--repeats N] [--gaps 0.5,1] FILE...\n", argv[0]);
     return 2;
   }
-  std::printf("%-44s %6s %9s %9s %9s %8s %8s\n", "file", "gap_s", "stream", "offline", "linear",
-              "str/off", "str/lin");
+  std::printf("%-42s %-5s %5s %8s %8s %-8s %6s %6s %6s\n", "file", "phase", "gap_s", "stream",
+              "ref", "ref", "ratio", "cov1", "cov2");
   for (const std::string& path : files) {
     markerfill::formats::Result<markerfill::formats::Trial> read = markerfill::formats::read_trial(path);
     if (!read) {
@@ -109,16 +136,23 @@ int main(int argc, char** argv) {
     const markerfill::formats::Trial& trial = read.value();
     const double mm = markerfill::formats::millimetres_per_unit(trial.units).value_or(1.0);
     const FrameMatrix truth = trial.positions * mm;
-    for (double g : gaps) {
-      const Errors e = run_file(truth, trial.rate_hz, g, repeats);
-      const std::string name = path.substr(path.find_last_of('/') + 1);
-      if (e.samples == 0) {
-        std::printf("%-44s %6.2f   skipped (trial shorter than 10 s + gap)\n", name.c_str(), g);
-        continue;
+    const std::string name = path.substr(path.find_last_of('/') + 1);
+    for (const Phase phase : {Phase::early, Phase::late}) {
+      const char* phase_name = phase == Phase::early ? "early" : "late";
+      const char* reference = phase == Phase::early ? "linear" : "offline";
+      for (double g : gaps) {
+        const Errors e = run_file(truth, trial.rate_hz, g, repeats, phase);
+        if (e.samples == 0) {
+          std::printf("%-42s %-5s %5.2f   skipped (trial too short)\n", name.c_str(), phase_name, g);
+          continue;
+        }
+        const double n = static_cast<double>(e.samples);
+        const double axes = static_cast<double>(std::max<long>(e.axes, 1));
+        std::printf("%-42s %-5s %5.2f %8.2f %8.2f %-8s %6.2f %6.1f %6.1f\n", name.c_str(),
+                    phase_name, g, e.stream / n, e.reference / n, reference,
+                    e.stream / e.reference, 100.0 * static_cast<double>(e.within_1sd) / axes,
+                    100.0 * static_cast<double>(e.within_2sd) / axes);
       }
-      const double n = static_cast<double>(e.samples);
-      std::printf("%-44s %6.2f %9.2f %9.2f %9.2f %8.2f %8.2f\n", name.c_str(), g, e.stream / n,
-                  e.offline / n, e.linear / n, e.stream / e.offline, e.stream / e.linear);
     }
   }
   return 0;

@@ -5,3 +5,5 @@ foreach(name training_stats subspace_model kalman_filter rts_smoother fixed_lag_
              offline_filler streaming_filler gap_refinement rigid_transform)
   markerfill_add_test(engine_${name}_test SOURCES ${name}_test.cpp LIBS markerfill::engine)
 endforeach()
+markerfill_add_test(engine_causal_relational_test SOURCES causal_relational_test.cpp LIBS markerfill::engine)
+markerfill_add_test(engine_streaming_schedule_test SOURCES streaming_schedule_test.cpp LIBS markerfill::engine)

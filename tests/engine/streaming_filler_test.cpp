@@ -35,6 +35,8 @@ TEST(StreamingFiller, WholeTrialWarmupAndLongLagEqualsOffline) {
     StreamingOptions options;
     options.warmup_frames = y.rows();
     options.lag_frames = y.rows();
+    options.tolerance_candidates.clear();
+    options.fuse_relational = false;  // the published smoother alone
     const std::vector<StreamFrame> smoothed = run(y, options);
     FillOptions fill_options;
     fill_options.model = options.model;
@@ -73,14 +75,19 @@ TEST(StreamingFiller, EveryFrameOnceInOrderAndLagZeroEqualsLive) {
     const std::size_t ts = static_cast<std::size_t>(t);
     EXPECT_EQ(smoothed[ts].index, t);
     EXPECT_EQ(live[ts].index, t);
-    EXPECT_EQ(live[ts].warming_up, t < 40);
-    if (t >= 40) {
-      EXPECT_TRUE(smoothed[ts].positions.isApprox(live[ts].positions)) << t;
+    EXPECT_EQ(live[ts].warming_up, live[ts].model_version == 0);
+    for (Eigen::Index i = 0; i < y.cols(); ++i) {
+      const double a = smoothed[ts].positions(i);
+      const double b = live[ts].positions(i);
+      EXPECT_TRUE((std::isnan(a) && std::isnan(b)) || a == b) << t;
     }
   }
-  // Warm-up frames are still filled on the smoothed output.
+  EXPECT_TRUE(live[39].warming_up);
+  EXPECT_FALSE(live.back().warming_up);
+  // Warm-up frames are filled (relational fill, no model yet) on both topics.
   EXPECT_EQ(smoothed[25].states[1], SampleState::filled);
-  EXPECT_EQ(live[25].states[1], SampleState::missing);
+  EXPECT_EQ(live[25].states[1], SampleState::filled);
+  EXPECT_EQ(live[25].predictors[1], predictor_relational);
 }
 
 TEST(StreamingFiller, LagDelaysSmoothedOutput) {
@@ -93,14 +100,10 @@ TEST(StreamingFiller, LagDelaysSmoothedOutput) {
   for (Eigen::Index t = 0; t < y.rows(); ++t) {
     const std::size_t before = smoothed.size();
     filler.push(y.row(t).transpose(), smoothed);
-    if (t < 29) {
-      EXPECT_EQ(smoothed.size(), 0U);
-    }
-    if (t == 29) {
-      EXPECT_EQ(smoothed.size(), 30U - 12U);
-    }
-    if (t > 29) {
-      EXPECT_EQ(smoothed.size(), before + 1);
+    // No burst at the end of the warm-up: one smoothed frame per push after the first lag.
+    EXPECT_EQ(smoothed.size(), t < 12 ? 0U : before + 1) << t;
+    if (t >= 12) {
+      EXPECT_EQ(smoothed.back().index, t - 12);
     }
   }
   filler.flush(smoothed);

@@ -20,6 +20,7 @@ class FixedLagSmoother {
   [[nodiscard]] Eigen::Index size() const { return static_cast<Eigen::Index>(steps_.size()); }
   [[nodiscard]] Eigen::Index lag_frames() const { return lag_; }
   [[nodiscard]] const FilterStep& oldest() const { return steps_.front(); }
+  [[nodiscard]] const FilterStep& newest() const { return steps_.back(); }
 
   // x̂ of the oldest held step given every step pushed since.
   [[nodiscard]] Vector oldest_state() const;

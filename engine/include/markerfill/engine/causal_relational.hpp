@@ -1,0 +1,88 @@
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "markerfill/engine/types.hpp"
+
+namespace markerfill::engine {
+
+struct RelationalOptions {
+  int neighbours = 4;  // markers in the rigid fit (≥ 3: rotation and translation)
+  // The pairwise distance statistics are updated every stats_stride frames, with exponential
+  // forgetting (weight `forgetting` per update, 1/n while fewer updates than 1/forgetting).
+  Eigen::Index stats_stride = 4;
+  double forgetting = 0.01;
+  // Pseudo-gaps measure the prediction error at ages 1, 2, 4, … up to this many frames.
+  Eigen::Index max_error_age = 256;
+  double prior_error_variance = 25.0;  // per-axis mm², before any pseudo-gap was measured
+};
+
+// Causal relational predictor (rigid-neighbour fill): a missing marker is carried from its last
+// observed position by the rigid motion (weighted Kabsch, fit_rigid) of the markers that kept
+// the most constant distance to it recently, observed both then and now; translation only with
+// one or two such markers. It reads only the frames given to observe() so far.
+//
+// The error of its predictions is measured on the data: on every frame one observed marker is
+// predicted from a frame `age` frames back as if it had been missing since (a pseudo-gap), and
+// the per-axis squared error is averaged per age bucket.
+//
+// Cost per frame: O(N) for the pseudo-gap, O(N²/stats_stride) for the distance statistics,
+// and O(N) per marker predicted (neighbour choice; the rigid fit is O(neighbours)).
+class CausalRelational {
+ public:
+  using FramePtr = std::shared_ptr<const Vector>;
+
+  explicit CausalRelational(Eigen::Index marker_count, RelationalOptions options = {});
+
+  // Takes the next frame (index = frames observed so far).
+  void observe(const FramePtr& frame);
+
+  // Marker k in frame `to`, carried from its (observed) position in frame `from` by the
+  // neighbours observed in both. False when no neighbour is.
+  bool transfer(Eigen::Index k, const Vector& from, const Vector& to, Eigen::Vector3d& out) const;
+
+  // Marker k in frame `now` (the frame observed last) from its last observation before it;
+  // `age_frames` = how many frames back that was. False when it was never observed or no neighbour is.
+  bool predict(Eigen::Index k, const Vector& now, Eigen::Vector3d& out,
+               std::int64_t& age_frames) const;
+
+  // Measured per-axis error variance (mm²) of a prediction made age_frames after the last
+  // observation.
+  [[nodiscard]] double error_variance(std::int64_t age_frames) const;
+
+  [[nodiscard]] std::int64_t frames_observed() const { return frames_; }
+  // Index of the last frame where marker k was observed (-1: never).
+  [[nodiscard]] std::int64_t last_seen_index(Eigen::Index k) const {
+    return last_seen_index_[static_cast<std::size_t>(k)];
+  }
+  // The most recent frames (up to max_error_age), oldest first.
+  [[nodiscard]] std::vector<FramePtr> recent_frames() const;
+
+ private:
+  [[nodiscard]] std::size_t pair(Eigen::Index i, Eigen::Index j) const {
+    return static_cast<std::size_t>(i * marker_count_ + j);
+  }
+  void update_distance_statistics(const Vector& frame);
+  void measure_pseudo_gap(const Vector& frame);
+
+  Eigen::Index marker_count_;
+  RelationalOptions options_;
+  std::int64_t frames_ = 0;
+  // N × N, symmetric: exponentially weighted mean and variance of the distance (mm, mm²) and
+  // the number of updates.
+  std::vector<double> distance_mean_;
+  std::vector<double> distance_variance_;
+  std::vector<std::uint32_t> distance_updates_;
+  std::vector<FramePtr> last_seen_;
+  std::vector<std::int64_t> last_seen_index_;
+  std::vector<FramePtr> history_;  // ring of the last max_error_age frames
+  std::vector<std::int64_t> ages_;  // pseudo-gap ages, ascending
+  std::vector<double> age_error_;   // per-axis mean squared error per age bucket
+  std::vector<std::uint32_t> age_samples_;
+  std::size_t next_bucket_ = 0;
+  Eigen::Index next_marker_ = 0;
+};
+
+}  // namespace markerfill::engine

@@ -1,0 +1,59 @@
+#pragma once
+
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "markerfill/engine/fixed_lag_smoother.hpp"
+#include "markerfill/engine/frame_estimate.hpp"
+#include "markerfill/engine/kalman_filter.hpp"
+#include "markerfill/engine/subspace_model.hpp"
+#include "markerfill/engine/training_stats.hpp"
+
+namespace markerfill::engine {
+
+using SharedFrame = std::shared_ptr<const Vector>;
+
+// A model and the filter running on it, with the steps of the frames still in the smoothing
+// window (steps, masks and coasted flags aligned, the oldest first at first_index).
+struct ModelTrack {
+  std::shared_ptr<SubspaceModel> model;  // const once the track serves
+  std::optional<SubspaceKalmanFilter> filter;
+  FixedLagSmoother smoother{0};
+  std::deque<std::vector<std::uint8_t>> masks;
+  std::deque<std::uint8_t> coasted;
+  std::int64_t first_index = 0;
+  // Measured per-axis error variance (mm²) of the subspace estimate of a hidden marker.
+  double error_variance = 0.0;
+  double tolerance = 0.0;  // rank tolerance of the model (0 when the rank was fixed)
+
+  // Filters the next frame onto the end of the window; returns its step.
+  const FilterStep& step(const Vector& frame);
+  void pop();                      // drops the oldest step
+};
+
+// One model fit, run by the RefitLauncher (on another thread in markerfilld). The inputs are
+// immutable frames and statistics nobody else touches while the job runs; the result is read
+// by the filler only after the launcher's future is ready.
+struct RefitJob {
+  bool first = false;                  // the first model: fitted from `new_frames` (EM)
+  std::vector<SharedFrame> new_frames; // frames not in `stats` yet, in order (held out first)
+  std::shared_ptr<TrainingStats> stats;  // null when refits are off
+  std::vector<SharedFrame> window;     // frames to filter with the new model, in order
+  std::int64_t window_first_index = 0;
+  std::int64_t snapshot_index = 0;     // last frame the job knows
+  ModelOptions model_options;
+  std::vector<double> tolerance_candidates;
+
+  std::optional<ModelTrack> track;     // set when a model was fitted
+};
+
+// Fits the job's model: a held-out fit (before the newest frames) chooses the rank tolerance
+// among the candidates by the leave-one-marker-out error on those frames, and measures that
+// error; the final model learns from every frame; the window is filtered with it.
+// Returns whether a model was fitted.
+bool run_refit(RefitJob& job);
+
+}  // namespace markerfill::engine

@@ -1,0 +1,184 @@
+#include "markerfill/engine/causal_relational.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+
+#include "markerfill/engine/rigid_transform.hpp"
+
+namespace markerfill::engine {
+namespace {
+
+bool seen(const Vector& frame, Eigen::Index k) {
+  return std::isfinite(frame(3 * k)) && std::isfinite(frame(3 * k + 1)) &&
+         std::isfinite(frame(3 * k + 2));
+}
+
+constexpr int max_neighbours = 8;
+
+}  // namespace
+
+CausalRelational::CausalRelational(Eigen::Index marker_count, RelationalOptions options)
+    : marker_count_(marker_count),
+      options_(options),
+      distance_mean_(static_cast<std::size_t>(marker_count * marker_count), 0.0),
+      distance_variance_(static_cast<std::size_t>(marker_count * marker_count), 0.0),
+      distance_updates_(static_cast<std::size_t>(marker_count * marker_count), 0),
+      last_seen_(static_cast<std::size_t>(marker_count)),
+      last_seen_index_(static_cast<std::size_t>(marker_count), -1) {
+  options_.neighbours = std::clamp(options_.neighbours, 1, max_neighbours);
+  options_.stats_stride = std::max<Eigen::Index>(1, options_.stats_stride);
+  options_.max_error_age = std::max<Eigen::Index>(1, options_.max_error_age);
+  for (std::int64_t a = 1; a <= options_.max_error_age; a *= 2) ages_.push_back(a);
+  age_error_.assign(ages_.size(), 0.0);
+  age_samples_.assign(ages_.size(), 0);
+  history_.resize(static_cast<std::size_t>(options_.max_error_age + 1));
+}
+
+void CausalRelational::observe(const FramePtr& frame) {
+  const Vector& y = *frame;
+  measure_pseudo_gap(y);
+  if (frames_ % options_.stats_stride == 0) update_distance_statistics(y);
+  for (Eigen::Index k = 0; k < marker_count_; ++k) {
+    if (!seen(y, k)) continue;
+    last_seen_[static_cast<std::size_t>(k)] = frame;
+    last_seen_index_[static_cast<std::size_t>(k)] = frames_;
+  }
+  history_[static_cast<std::size_t>(frames_ % static_cast<std::int64_t>(history_.size()))] = frame;
+  ++frames_;
+}
+
+void CausalRelational::update_distance_statistics(const Vector& frame) {
+  for (Eigen::Index i = 0; i < marker_count_; ++i) {
+    if (!seen(frame, i)) continue;
+    const Eigen::Vector3d pi = frame.segment<3>(3 * i);
+    for (Eigen::Index j = i + 1; j < marker_count_; ++j) {
+      if (!seen(frame, j)) continue;
+      const double d = (frame.segment<3>(3 * j) - pi).norm();
+      const std::size_t ij = pair(i, j);
+      const std::uint32_t n = ++distance_updates_[ij];
+      const double alpha = std::max(options_.forgetting, 1.0 / static_cast<double>(n));
+      const double delta = d - distance_mean_[ij];
+      distance_mean_[ij] += alpha * delta;
+      distance_variance_[ij] = (1.0 - alpha) * (distance_variance_[ij] + alpha * delta * delta);
+      const std::size_t ji = pair(j, i);
+      distance_updates_[ji] = n;
+      distance_mean_[ji] = distance_mean_[ij];
+      distance_variance_[ji] = distance_variance_[ij];
+    }
+  }
+}
+
+bool CausalRelational::transfer(Eigen::Index k, const Vector& from, const Vector& to,
+                                Eigen::Vector3d& out) const {
+  // The best `neighbours` markers by score = distance variance + (1 % of the distance)²: the
+  // most rigidly attached first, closer ones among equally rigid.
+  std::array<Eigen::Index, max_neighbours> best{};
+  std::array<double, max_neighbours> score{};
+  int count = 0;
+  const int wanted = options_.neighbours;
+  for (Eigen::Index j = 0; j < marker_count_; ++j) {
+    if (j == k || !seen(from, j) || !seen(to, j)) continue;
+    const std::size_t kj = pair(k, j);
+    double s = std::numeric_limits<double>::max() / 4;
+    if (distance_updates_[kj] > 0) {
+      const double m = distance_mean_[kj];
+      s = distance_variance_[kj] + 1e-4 * m * m;
+    }
+    if (count == wanted && s >= score[static_cast<std::size_t>(count - 1)]) continue;
+    int at = count < wanted ? count++ : count - 1;
+    while (at > 0 && score[static_cast<std::size_t>(at - 1)] > s) {
+      score[static_cast<std::size_t>(at)] = score[static_cast<std::size_t>(at - 1)];
+      best[static_cast<std::size_t>(at)] = best[static_cast<std::size_t>(at - 1)];
+      --at;
+    }
+    score[static_cast<std::size_t>(at)] = s;
+    best[static_cast<std::size_t>(at)] = j;
+  }
+  if (count == 0) return false;
+  Eigen::Matrix3Xd a(3, count);
+  Eigen::Matrix3Xd b(3, count);
+  Eigen::VectorXd w(count);
+  for (int i = 0; i < count; ++i) {
+    const Eigen::Index j = best[static_cast<std::size_t>(i)];
+    a.col(i) = from.segment<3>(3 * j);
+    b.col(i) = to.segment<3>(3 * j);
+    // Weights: inverse distance variance, floored at 1 mm² (measurement noise) plus the
+    // distance prior of the score.
+    w(i) = 1.0 / (std::min(score[static_cast<std::size_t>(i)], 1e12) + 1.0);
+  }
+  const RigidTransform motion = fit_rigid(a, b, w);
+  out = motion.apply(from.segment<3>(3 * k));
+  return true;
+}
+
+bool CausalRelational::predict(Eigen::Index k, const Vector& now, Eigen::Vector3d& out,
+                               std::int64_t& age_frames) const {
+  const FramePtr& last = last_seen_[static_cast<std::size_t>(k)];
+  if (!last) return false;
+  // `now` is the frame observed last.
+  age_frames =
+      std::max<std::int64_t>(1, frames_ - 1 - last_seen_index_[static_cast<std::size_t>(k)]);
+  return transfer(k, *last, now, out);
+}
+
+void CausalRelational::measure_pseudo_gap(const Vector& frame) {
+  const std::size_t bucket = next_bucket_;
+  next_bucket_ = (next_bucket_ + 1) % ages_.size();
+  const std::int64_t age = ages_[bucket];
+  if (frames_ < age) return;
+  const FramePtr& past =
+      history_[static_cast<std::size_t>((frames_ - age) % static_cast<std::int64_t>(history_.size()))];
+  if (!past) return;
+  for (Eigen::Index tries = 0; tries < marker_count_; ++tries) {
+    const Eigen::Index k = next_marker_;
+    next_marker_ = (next_marker_ + 1) % marker_count_;
+    if (!seen(frame, k) || !seen(*past, k)) continue;
+    Eigen::Vector3d predicted;
+    if (!transfer(k, *past, frame, predicted)) return;
+    const double e2 = (predicted - frame.segment<3>(3 * k)).squaredNorm() / 3.0;
+    const std::uint32_t n = ++age_samples_[bucket];
+    const double alpha = std::max(0.02, 1.0 / static_cast<double>(n));
+    age_error_[bucket] += alpha * (e2 - age_error_[bucket]);
+    return;
+  }
+}
+
+double CausalRelational::error_variance(std::int64_t age_frames) const {
+  const double age = static_cast<double>(std::max<std::int64_t>(1, age_frames));
+  // Buckets with samples, interpolated linearly in log(age); beyond the last measured age the
+  // variance grows with the square of the age (a drift at constant speed).
+  int below = -1;
+  int above = -1;
+  for (std::size_t b = 0; b < ages_.size(); ++b) {
+    if (age_samples_[b] == 0) continue;
+    if (static_cast<double>(ages_[b]) <= age) below = static_cast<int>(b);
+    if (static_cast<double>(ages_[b]) >= age && above < 0) above = static_cast<int>(b);
+  }
+  const double floor = 1e-2;
+  if (below < 0 && above < 0) return options_.prior_error_variance;
+  if (below < 0) return std::max(floor, age_error_[static_cast<std::size_t>(above)]);
+  if (above < 0) {
+    const double a = static_cast<double>(ages_[static_cast<std::size_t>(below)]);
+    return std::max(floor, age_error_[static_cast<std::size_t>(below)] * (age / a) * (age / a));
+  }
+  if (below == above) return std::max(floor, age_error_[static_cast<std::size_t>(below)]);
+  const double a0 = std::log(static_cast<double>(ages_[static_cast<std::size_t>(below)]));
+  const double a1 = std::log(static_cast<double>(ages_[static_cast<std::size_t>(above)]));
+  const double f = (std::log(age) - a0) / (a1 - a0);
+  return std::max(floor, (1.0 - f) * age_error_[static_cast<std::size_t>(below)] +
+                             f * age_error_[static_cast<std::size_t>(above)]);
+}
+
+std::vector<CausalRelational::FramePtr> CausalRelational::recent_frames() const {
+  std::vector<FramePtr> out;
+  const auto size = static_cast<std::int64_t>(history_.size());
+  for (std::int64_t t = std::max<std::int64_t>(0, frames_ - size); t < frames_; ++t) {
+    const FramePtr& f = history_[static_cast<std::size_t>(t % size)];
+    if (f) out.push_back(f);
+  }
+  return out;
+}
+
+}  // namespace markerfill::engine

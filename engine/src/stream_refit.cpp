@@ -1,0 +1,171 @@
+#include "markerfill/engine/stream_refit.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Cholesky>
+
+namespace markerfill::engine {
+namespace {
+
+bool seen(const Vector& frame, Eigen::Index k) {
+  return std::isfinite(frame(3 * k)) && std::isfinite(frame(3 * k + 1)) &&
+         std::isfinite(frame(3 * k + 2));
+}
+
+FrameMatrix stack(const std::vector<SharedFrame>& frames, std::size_t begin, std::size_t end) {
+  const Eigen::Index D = frames.empty() ? 0 : frames.front()->size();
+  FrameMatrix out(static_cast<Eigen::Index>(end - begin), D);
+  for (std::size_t t = begin; t < end; ++t) {
+    out.row(static_cast<Eigen::Index>(t - begin)) = frames[t]->transpose();
+  }
+  return out;
+}
+
+// Per-axis mean squared error of each hidden marker predicted from the others by the MAP
+// projection (as project_observed) with the first `rank` components of `model`, on frames
+// sampled from `frames`: one sum per candidate rank. O(samples·(D·d² + d³)).
+std::vector<double> held_out_error(const SubspaceModel& model, const std::vector<Eigen::Index>& ranks,
+                                   const std::vector<SharedFrame>& frames) {
+  const Eigen::Index N = model.marker_count();
+  const Eigen::Index d_max = model.rank();
+  std::vector<double> sum(ranks.size(), 0.0);
+  long count = 0;
+  constexpr std::size_t max_frames = 32;
+  constexpr int markers_per_frame = 4;
+  const std::size_t stride = std::max<std::size_t>(1, frames.size() / max_frames);
+  // Mean residual variance of a model truncated to rank r: the dropped components' variance
+  // moves into the residual (unit-norm basis columns).
+  const double D = static_cast<double>(model.coordinate_count());
+  Eigen::Index next_marker = 0;
+  for (std::size_t f = 0; f < frames.size(); f += stride) {
+    const Vector& y = *frames[f];
+    Matrix gram = Matrix::Zero(d_max, d_max);
+    Vector rhs = Vector::Zero(d_max);
+    std::vector<Eigen::Index> observed;
+    for (Eigen::Index k = 0; k < N; ++k) {
+      if (model.active_markers[static_cast<std::size_t>(k)] == 0 || !seen(y, k)) continue;
+      observed.push_back(k);
+      const Eigen::Ref<const Matrix> rows = model.basis.middleRows(3 * k, 3);
+      gram.noalias() += rows.transpose() * rows;
+      rhs.noalias() += rows.transpose() * (y.segment(3 * k, 3) - model.mean.segment(3 * k, 3));
+    }
+    if (observed.size() < 2) continue;
+    for (int h = 0; h < markers_per_frame; ++h) {
+      const Eigen::Index k = observed[static_cast<std::size_t>(next_marker++ % static_cast<Eigen::Index>(observed.size()))];
+      const Eigen::Ref<const Matrix> rows = model.basis.middleRows(3 * k, 3);
+      const Eigen::Vector3d centred = y.segment(3 * k, 3) - model.mean.segment(3 * k, 3);
+      for (std::size_t c = 0; c < ranks.size(); ++c) {
+        const Eigen::Index r = ranks[c];
+        const Matrix rows_r = rows.leftCols(r);
+        Matrix g = gram.topLeftCorner(r, r);
+        g.noalias() -= rows_r.transpose() * rows_r;
+        Vector b = rhs.head(r);
+        b.noalias() -= rows_r.transpose() * centred;
+        double dropped = 0.0;
+        for (Eigen::Index j = r; j < d_max; ++j) dropped += model.component_variance(j);
+        const double noise =
+            std::max(model.sigma_r, model.residual_variance.mean() + dropped / D);
+        g.diagonal() += noise * model.component_variance.head(r).cwiseInverse();
+        const Vector x = g.ldlt().solve(b);
+        const Eigen::Vector3d e = rows_r * x - centred;
+        sum[c] += e.squaredNorm() / 3.0;
+      }
+      ++count;
+    }
+  }
+  if (count == 0) return {};
+  for (double& s : sum) s /= static_cast<double>(count);
+  return sum;
+}
+
+std::optional<SubspaceModel> fit(const RefitJob& job, const std::vector<SharedFrame>& frames,
+                                 std::size_t end, const ModelOptions& options) {
+  if (job.first || !job.stats) {
+    if (end == 0) return std::nullopt;
+    return fit_subspace(stack(frames, 0, end), options);
+  }
+  return fit_subspace(*job.stats, options);
+}
+
+}  // namespace
+
+const FilterStep& ModelTrack::step(const Vector& frame) {
+  std::vector<std::uint8_t> mask = observation_mask(*model, frame);
+  FilterStep s = filter->step(frame, mask);
+  coasted.push_back(s.coasted ? 1 : 0);
+  masks.push_back(std::move(mask));
+  smoother.push(std::move(s));
+  return smoother.newest();
+}
+
+void ModelTrack::pop() {
+  smoother.pop();
+  masks.pop_front();
+  coasted.pop_front();
+  ++first_index;
+}
+
+bool run_refit(RefitJob& job) {
+  // Held-out split: the first model holds out the last quarter of the warm-up, a refit the
+  // frames since the previous snapshot (never seen by any model yet).
+  const std::size_t n = job.new_frames.size();
+  const std::size_t held_from = job.first ? n - n / 4 : 0;
+  const bool choose = !job.tolerance_candidates.empty() && !job.model_options.rank;
+  ModelOptions options = job.model_options;
+  std::vector<double> candidates = job.tolerance_candidates;
+  std::sort(candidates.begin(), candidates.end());
+  if (choose) options.tol = candidates.front();  // the largest rank; smaller ones truncate it
+
+  double error_variance = std::numeric_limits<double>::quiet_NaN();
+  double chosen_tol = job.model_options.rank ? 0.0 : job.model_options.tol;
+  const std::vector<SharedFrame> held(job.new_frames.begin() + static_cast<std::ptrdiff_t>(held_from),
+                                      job.new_frames.end());
+  if (!held.empty()) {
+    const std::optional<SubspaceModel> trial = fit(job, job.new_frames, held_from, options);
+    if (trial) {
+      std::vector<Eigen::Index> ranks;
+      std::vector<double> tols;
+      if (choose) {
+        for (double tol : candidates) {
+          Eigen::Index d = rank_for_tolerance(trial->singular_values, tol);
+          if (options.max_rank > 0) d = std::min(d, options.max_rank);
+          ranks.push_back(std::clamp<Eigen::Index>(d, 1, trial->rank()));
+          tols.push_back(tol);
+        }
+      } else {
+        ranks.push_back(trial->rank());
+        tols.push_back(chosen_tol);
+      }
+      const std::vector<double> errors = held_out_error(*trial, ranks, held);
+      if (!errors.empty()) {
+        const std::size_t best = static_cast<std::size_t>(
+            std::min_element(errors.begin(), errors.end()) - errors.begin());
+        error_variance = errors[best];
+        chosen_tol = tols[best];
+      }
+    }
+  }
+  if (job.stats) {
+    for (const SharedFrame& f : job.new_frames) job.stats->add(*f);
+  }
+  if (choose) options.tol = chosen_tol;
+  std::optional<SubspaceModel> model = fit(job, job.new_frames, n, options);
+  if (!model) return false;
+
+  ModelTrack track;
+  track.model = std::make_shared<SubspaceModel>(std::move(*model));
+  track.filter.emplace(track.model);
+  track.first_index = job.window_first_index;
+  track.tolerance = chosen_tol;
+  // Without a measurement: the training residual (what the basis cannot explain).
+  track.error_variance = std::isfinite(error_variance)
+                             ? error_variance
+                             : std::max(track.model->sigma_r, track.model->residual_variance.mean());
+  for (const SharedFrame& f : job.window) track.step(*f);
+  job.track = std::move(track);
+  return true;
+}
+
+}  // namespace markerfill::engine
