@@ -33,6 +33,10 @@ CausalRelational::CausalRelational(Eigen::Index marker_count, RelationalOptions 
   for (std::int64_t a = 1; a <= options_.max_error_age; a *= 2) ages_.push_back(a);
   age_error_.assign(ages_.size(), 0.0);
   age_samples_.assign(ages_.size(), 0);
+  marker_error_.assign(static_cast<std::size_t>(marker_count) * ages_.size(), 0.0);
+  marker_samples_.assign(static_cast<std::size_t>(marker_count) * ages_.size(), 0);
+  hold_error_.assign(static_cast<std::size_t>(marker_count) * ages_.size(), 0.0);
+  hold_samples_.assign(static_cast<std::size_t>(marker_count) * ages_.size(), 0);
   history_.resize(static_cast<std::size_t>(options_.max_error_age + 1));
 }
 
@@ -131,44 +135,139 @@ void CausalRelational::measure_pseudo_gap(const Vector& frame) {
   const FramePtr& past =
       history_[static_cast<std::size_t>((frames_ - age) % static_cast<std::int64_t>(history_.size()))];
   if (!past) return;
-  for (Eigen::Index tries = 0; tries < marker_count_; ++tries) {
+  for (Eigen::Index k = 0; options_.hold && k < marker_count_; ++k) {
+    if (!seen(frame, k) || !seen(*past, k)) continue;
+    const std::size_t at = static_cast<std::size_t>(k) * ages_.size() + bucket;
+    const double e2 = (frame.segment<3>(3 * k) - past->segment<3>(3 * k)).squaredNorm() / 3.0;
+    const std::uint32_t n = ++hold_samples_[at];
+    hold_error_[at] += std::max(0.05, 1.0 / static_cast<double>(n)) * (e2 - hold_error_[at]);
+  }
+  int measured = 0;
+  for (Eigen::Index tries = 0; tries < marker_count_ && measured < options_.pseudo_gaps_per_frame;
+       ++tries) {
     const Eigen::Index k = next_marker_;
     next_marker_ = (next_marker_ + 1) % marker_count_;
     if (!seen(frame, k) || !seen(*past, k)) continue;
     Eigen::Vector3d predicted;
     if (!transfer(k, *past, frame, predicted)) return;
+    ++measured;
     const double e2 = (predicted - frame.segment<3>(3 * k)).squaredNorm() / 3.0;
     const std::uint32_t n = ++age_samples_[bucket];
-    const double alpha = std::max(0.02, 1.0 / static_cast<double>(n));
-    age_error_[bucket] += alpha * (e2 - age_error_[bucket]);
-    return;
+    age_error_[bucket] += std::max(0.02, 1.0 / static_cast<double>(n)) * (e2 - age_error_[bucket]);
+    const std::size_t at = static_cast<std::size_t>(k) * ages_.size() + bucket;
+    const std::uint32_t nk = ++marker_samples_[at];
+    marker_error_[at] += std::max(0.05, 1.0 / static_cast<double>(nk)) * (e2 - marker_error_[at]);
   }
 }
 
-double CausalRelational::error_variance(std::int64_t age_frames) const {
+namespace {
+
+// Per-axis error variance at `age` from per-bucket means (buckets with samples), linear in
+// log(age) between buckets; beyond the last measured age it grows with the square of the age
+// (a drift at constant speed).
+double interpolate(const std::vector<std::int64_t>& ages, const double* error,
+                   const std::uint32_t* samples, std::int64_t age_frames, double prior) {
   const double age = static_cast<double>(std::max<std::int64_t>(1, age_frames));
-  // Buckets with samples, interpolated linearly in log(age); beyond the last measured age the
-  // variance grows with the square of the age (a drift at constant speed).
   int below = -1;
   int above = -1;
-  for (std::size_t b = 0; b < ages_.size(); ++b) {
-    if (age_samples_[b] == 0) continue;
-    if (static_cast<double>(ages_[b]) <= age) below = static_cast<int>(b);
-    if (static_cast<double>(ages_[b]) >= age && above < 0) above = static_cast<int>(b);
+  for (std::size_t b = 0; b < ages.size(); ++b) {
+    if (samples[b] == 0) continue;
+    if (static_cast<double>(ages[b]) <= age) below = static_cast<int>(b);
+    if (static_cast<double>(ages[b]) >= age && above < 0) above = static_cast<int>(b);
   }
-  const double floor = 1e-2;
-  if (below < 0 && above < 0) return options_.prior_error_variance;
-  if (below < 0) return std::max(floor, age_error_[static_cast<std::size_t>(above)]);
+  constexpr double floor = 1e-2;  // mm²: rounding and measurement level
+  if (below < 0 && above < 0) return prior;
+  if (below < 0) return std::max(floor, error[above]);
   if (above < 0) {
-    const double a = static_cast<double>(ages_[static_cast<std::size_t>(below)]);
-    return std::max(floor, age_error_[static_cast<std::size_t>(below)] * (age / a) * (age / a));
+    const double a = static_cast<double>(ages[static_cast<std::size_t>(below)]);
+    return std::max(floor, error[below] * (age / a) * (age / a));
   }
-  if (below == above) return std::max(floor, age_error_[static_cast<std::size_t>(below)]);
-  const double a0 = std::log(static_cast<double>(ages_[static_cast<std::size_t>(below)]));
-  const double a1 = std::log(static_cast<double>(ages_[static_cast<std::size_t>(above)]));
+  if (below == above) return std::max(floor, error[below]);
+  const double a0 = std::log(static_cast<double>(ages[static_cast<std::size_t>(below)]));
+  const double a1 = std::log(static_cast<double>(ages[static_cast<std::size_t>(above)]));
   const double f = (std::log(age) - a0) / (a1 - a0);
-  return std::max(floor, (1.0 - f) * age_error_[static_cast<std::size_t>(below)] +
-                             f * age_error_[static_cast<std::size_t>(above)]);
+  return std::max(floor, (1.0 - f) * error[below] + f * error[above]);
+}
+
+}  // namespace
+
+double CausalRelational::error_variance(std::int64_t age_frames) const {
+  return interpolate(ages_, age_error_.data(), age_samples_.data(), age_frames,
+                     options_.prior_error_variance);
+}
+
+double CausalRelational::error_variance(Eigen::Index k, std::int64_t age_frames) const {
+  // Per bucket: (n_k·v_k + 3·v_pooled) / (n_k + 3).
+  constexpr double prior_samples = 3.0;
+  const std::size_t B = ages_.size();
+  const std::size_t at = static_cast<std::size_t>(k) * B;
+  std::vector<double> shrunk(B);
+  std::vector<std::uint32_t> samples(B);
+  for (std::size_t b = 0; b < B; ++b) {
+    const double nk = static_cast<double>(marker_samples_[at + b]);
+    if (age_samples_[b] == 0) {
+      shrunk[b] = marker_error_[at + b];
+      samples[b] = marker_samples_[at + b];
+      continue;
+    }
+    shrunk[b] = (nk * marker_error_[at + b] + prior_samples * age_error_[b]) / (nk + prior_samples);
+    samples[b] = age_samples_[b] + marker_samples_[at + b];
+  }
+  return interpolate(ages_, shrunk.data(), samples.data(), age_frames, options_.prior_error_variance);
+}
+
+double CausalRelational::hold_error_variance(Eigen::Index k, std::int64_t age_frames) const {
+  const std::size_t at = static_cast<std::size_t>(k) * ages_.size();
+  return interpolate(ages_, hold_error_.data() + at, hold_samples_.data() + at, age_frames,
+                     std::numeric_limits<double>::infinity());
+}
+
+bool CausalRelational::estimate(Eigen::Index k, const Vector& from, const Vector& to,
+                                std::int64_t age_frames, Eigen::Vector3d& out, double& variance,
+                                std::uint8_t& predictors) const {
+  const Eigen::Vector3d held = from.segment<3>(3 * k);
+  const double hold_var = options_.hold ? hold_error_variance(k, age_frames)
+                                        : std::numeric_limits<double>::infinity();
+  Eigen::Vector3d moved;
+  if (!transfer(k, from, to, moved)) {
+    if (!options_.hold) return false;
+    out = held;
+    variance = std::isfinite(hold_var) ? hold_var : options_.prior_error_variance * 100.0;
+    predictors = predictor_local;
+    return true;
+  }
+  const double moved_var = error_variance(k, age_frames);
+  if (!std::isfinite(hold_var)) {
+    out = moved;
+    variance = moved_var;
+    predictors = predictor_relational;
+    return true;
+  }
+  // The winner alone when it is clearly better (100× smaller variance), else inverse-variance
+  // weights.
+  if (moved_var * 100.0 < hold_var || hold_var * 100.0 < moved_var) {
+    const bool moved_wins = moved_var < hold_var;
+    out = moved_wins ? moved : held;
+    variance = moved_wins ? moved_var : hold_var;
+    predictors = moved_wins ? predictor_relational : predictor_local;
+    return true;
+  }
+  const double wm = 1.0 / moved_var;
+  const double wh = 1.0 / hold_var;
+  out = (wm * moved + wh * held) / (wm + wh);
+  variance = 1.0 / (wm + wh);
+  predictors = predictor_relational | predictor_local;
+  return true;
+}
+
+bool CausalRelational::estimate_forward(Eigen::Index k, const Vector& now, Eigen::Vector3d& out,
+                                        double& variance, std::uint8_t& predictors,
+                                        std::int64_t& age_frames) const {
+  const FramePtr& last = last_seen_[static_cast<std::size_t>(k)];
+  if (!last) return false;
+  age_frames =
+      std::max<std::int64_t>(1, frames_ - 1 - last_seen_index_[static_cast<std::size_t>(k)]);
+  return estimate(k, *last, now, age_frames, out, variance, predictors);
 }
 
 std::vector<CausalRelational::FramePtr> CausalRelational::recent_frames() const {

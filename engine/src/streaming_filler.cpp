@@ -86,11 +86,9 @@ void StreamingFiller::launch(std::int64_t index, bool first) {
     const Eigen::Index delay = first ? options_.first_fit_delay_frames : options_.refit_delay_frames;
     take_at_ = index + std::max<Eigen::Index>(1, delay);
   }
-  if (first) {
-    next_first_fit_at_ = index + options_.warmup_frames;
-  } else {
-    next_refit_at_ = index + options_.refit_interval_frames;
-  }
+  // A failed first fit is retried one warm-up later; refits follow every interval.
+  if (first) next_first_fit_at_ = index + options_.warmup_frames;
+  next_refit_at_ = index + options_.refit_interval_frames;
 }
 
 void StreamingFiller::take_result(bool wait) {
@@ -147,8 +145,9 @@ StreamFrame StreamingFiller::unfilled_frame(std::int64_t index, const Vector& fr
 }
 
 void StreamingFiller::fuse(const Vector& frame, const Vector& relational,
-                           const std::vector<double>& relational_var, bool trust_subspace,
-                           StreamFrame& out) const {
+                           const std::vector<double>& relational_var,
+                           const std::vector<std::uint8_t>& relational_predictors,
+                           bool trust_subspace, StreamFrame& out) const {
   const Eigen::Index N = marker_count_;
   out.predictors.assign(static_cast<std::size_t>(N), predictor_none);
   const double subspace_var = active_ ? active_->error_variance : infinity;
@@ -172,18 +171,26 @@ void StreamingFiller::fuse(const Vector& frame, const Vector& relational,
     if (!has_relational) continue;
     const Eigen::Vector3d r = relational.segment<3>(3 * k);
     const double vr = relational_var[ks];
-    if (subspace && trust_subspace) {
-      const double vs = std::max(subspace_var, out.sd(k) * out.sd(k));
+    const double vs = subspace && trust_subspace ? std::max(subspace_var, out.sd(k) * out.sd(k))
+                                                 : infinity;
+    // The winner alone when it is clearly better (100× smaller variance), else
+    // inverse-variance weights.
+    if (vs * 100.0 < vr) {
+      out.sd(k) = std::sqrt(vs);
+      out.predictors[ks] = predictor_subspace;
+    } else if (vr * 100.0 < vs) {
+      out.positions.segment<3>(3 * k) = r;
+      out.sd(k) = std::sqrt(vr);
+      out.predictors[ks] = relational_predictors[ks];
+    } else {
       const double ws = 1.0 / vs;
       const double wr = 1.0 / vr;
       const Eigen::Vector3d s = out.positions.segment<3>(3 * k);
       out.positions.segment<3>(3 * k) = (ws * s + wr * r) / (ws + wr);
-      out.sd(k) = std::sqrt(1.0 / (ws + wr));
-      out.predictors[ks] = predictor_subspace | predictor_relational;
-    } else {
-      out.positions.segment<3>(3 * k) = r;
-      out.sd(k) = std::sqrt(vr);
-      out.predictors[ks] = predictor_relational;
+      // The two errors are correlated (both follow the same neighbours' motion), so the
+      // fused variance claims no gain over the better one.
+      out.sd(k) = std::sqrt(std::min(vs, vr));
+      out.predictors[ks] = predictor_subspace | relational_predictors[ks];
     }
     out.states[ks] = SampleState::filled;
   }
@@ -211,17 +218,19 @@ StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
   pending.frame = shared;
   pending.age.assign(static_cast<std::size_t>(N), 0);
   pending.forward = Vector::Constant(coordinate_count_, nan);
-  std::vector<double> relational_var(static_cast<std::size_t>(N), infinity);
+  pending.forward_var.assign(static_cast<std::size_t>(N), infinity);
+  pending.forward_predictors.assign(static_cast<std::size_t>(N), predictor_none);
   for (Eigen::Index k = 0; k < N; ++k) {
     if (seen(y, k)) continue;
+    const auto ks = static_cast<std::size_t>(k);
     Eigen::Vector3d p;
     std::int64_t age = 0;
-    if (relational_.predict(k, y, p, age)) {
+    if (relational_.estimate_forward(k, y, p, pending.forward_var[ks],
+                                     pending.forward_predictors[ks], age)) {
       pending.forward.segment<3>(3 * k) = p;
-      pending.age[static_cast<std::size_t>(k)] = static_cast<std::int32_t>(std::min<std::int64_t>(age, 1 << 30));
-      relational_var[static_cast<std::size_t>(k)] = relational_.error_variance(age);
+      pending.age[ks] = static_cast<std::int32_t>(std::min<std::int64_t>(age, 1 << 30));
     } else {
-      pending.age[static_cast<std::size_t>(k)] = -1;
+      pending.age[ks] = -1;
     }
   }
 
@@ -256,7 +265,8 @@ StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
   } else {
     live = unfilled_frame(index, y);
   }
-  fuse(y, pending.forward, relational_var, active_ && !pending.local_fill, live);
+  fuse(y, pending.forward, pending.forward_var, pending.forward_predictors,
+       active_ && !pending.local_fill, live);
 
   pending_.push_back(std::move(pending));
   while (static_cast<Eigen::Index>(pending_.size()) > options_.lag_frames) emit_oldest(smoothed);
@@ -294,45 +304,48 @@ void StreamingFiller::emit_oldest(std::vector<StreamFrame>& smoothed) {
     out = unfilled_frame(p.index, y);
   }
 
-  // Relational: the forward fill, fused with the backward one from the frame where the gap
+  // Causal fills: the forward one, fused with the backward one from the frame where the gap
   // closes when that frame is in the window.
   Vector relational = p.forward;
-  std::vector<double> relational_var(static_cast<std::size_t>(N), infinity);
+  std::vector<double> relational_var = p.forward_var;
+  std::vector<std::uint8_t> relational_predictors = p.forward_predictors;
   for (Eigen::Index k = 0; k < N; ++k) {
-    const std::int32_t age = p.age[static_cast<std::size_t>(k)];
-    if (age == 0) continue;
-    double forward_var = age > 0 ? relational_.error_variance(age) : infinity;
-    if (relational_.last_seen_index(k) > p.index) {
-      for (std::size_t q = 1; q < pending_.size(); ++q) {
-        const Vector& later = *pending_[q].frame;
-        if (!seen(later, k)) continue;
-        Eigen::Vector3d back;
-        if (relational_.transfer(k, later, y, back)) {
-          const double backward_var = relational_.error_variance(pending_[q].index - p.index);
-          if (std::isfinite(forward_var)) {
-            const double wf = 1.0 / forward_var;
-            const double wb = 1.0 / backward_var;
-            const Eigen::Vector3d f = relational.segment<3>(3 * k);
-            relational.segment<3>(3 * k) = (wf * f + wb * back) / (wf + wb);
-            forward_var = 1.0 / (wf + wb);
-          } else {
-            relational.segment<3>(3 * k) = back;
-            forward_var = backward_var;
-          }
+    const auto ks = static_cast<std::size_t>(k);
+    if (p.age[ks] == 0 || relational_.last_seen_index(k) <= p.index) continue;
+    for (std::size_t q = 1; q < pending_.size(); ++q) {
+      const Vector& later = *pending_[q].frame;
+      if (!seen(later, k)) continue;
+      Eigen::Vector3d back;
+      double back_var = infinity;
+      std::uint8_t back_predictors = predictor_none;
+      if (relational_.estimate(k, later, y, pending_[q].index - p.index, back, back_var,
+                               back_predictors)) {
+        const double forward_var = relational_var[ks];
+        if (!std::isfinite(forward_var) || back_var * 100.0 < forward_var) {
+          relational.segment<3>(3 * k) = back;
+          relational_var[ks] = back_var;
+          relational_predictors[ks] = back_predictors;
+        } else if (forward_var * 100.0 >= back_var) {
+          const double wf = 1.0 / forward_var;
+          const double wb = 1.0 / back_var;
+          const Eigen::Vector3d f = relational.segment<3>(3 * k);
+          relational.segment<3>(3 * k) = (wf * f + wb * back) / (wf + wb);
+          relational_var[ks] = 1.0 / (wf + wb);
+          relational_predictors[ks] |= back_predictors;
         }
-        break;
       }
+      break;
     }
-    relational_var[static_cast<std::size_t>(k)] = forward_var;
   }
-  fuse(y, relational, relational_var, subspace && !p.local_fill, out);
+  fuse(y, relational, relational_var, relational_predictors, subspace && !p.local_fill, out);
   smoothed.push_back(std::move(out));
   if (subspace) active_->pop();
   pending_.pop_front();
 }
 
 void StreamingFiller::flush(std::vector<StreamFrame>& smoothed) {
-  // Only a first model is waited for (it fills the whole window); a later refit is dropped.
+  // Only a first model is waited for (it fills the whole window); a refit in progress stays
+  // pending and swaps in later if more frames come.
   if (job_ && !active_) take_result(true);
   if (shadow_ && !active_) {
     advance_shadow(pushed_, true);

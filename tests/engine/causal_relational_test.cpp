@@ -42,17 +42,38 @@ FrameMatrix rigid_cluster(Eigen::Index frames, Eigen::Index markers, Eigen::Inde
   return y;
 }
 
-// Law: a marker of a rigid cluster moved rigidly is recovered exactly while missing, from
-// the first frames on (no model), live and smoothed.
-TEST(CausalRelational, RigidClusterMovedRigidlyIsRecoveredExactly) {
+// Law: a marker of a rigid cluster moved rigidly is recovered exactly by the relational
+// transfer, with independently moving markers present (the distance statistics must pick
+// the cluster as neighbours).
+TEST(CausalRelational, RigidClusterMovedRigidlyIsRecoveredExactlyByThePredictor) {
   for (unsigned seed = 1; seed <= 5; ++seed) {
     const FrameMatrix truth = rigid_cluster(200, 5, 3, seed);
-    FrameMatrix y = truth;
     const Eigen::Index hidden = seed % 5;
+    CausalRelational relational(8);
+    for (Eigen::Index t = 0; t < truth.rows(); ++t) {
+      Vector frame = truth.row(t).transpose();
+      if (t >= 40) frame.segment(3 * hidden, 3).setConstant(std::nan(""));
+      relational.observe(std::make_shared<const Vector>(frame));
+      if (t < 40) continue;
+      Eigen::Vector3d p;
+      std::int64_t age = 0;
+      ASSERT_TRUE(relational.predict(hidden, frame, p, age));
+      EXPECT_EQ(age, t - 39);
+      for (int a = 0; a < 3; ++a) EXPECT_NEAR(p(a), truth(t, 3 * hidden + a), 1e-6) << t;
+    }
+  }
+}
+
+// Law: the same through the stream, from the first frames on (no model), live and smoothed:
+// the measured errors make the relational fill the clear winner over the held position.
+TEST(CausalRelational, RigidClusterMovedRigidlyIsRecoveredExactlyByTheStream) {
+  for (unsigned seed = 1; seed <= 5; ++seed) {
+    const FrameMatrix truth = rigid_cluster(200, 6, 0, seed);
+    FrameMatrix y = truth;
+    const Eigen::Index hidden = seed % 6;
     testing::punch_gap(y, hidden, 20, 60);
-    testing::punch_gap(y, 6, 30, 100);  // a loose marker missing too
     StreamingOptions options = streaming_defaults(120.0, 0.25);
-    options.warmup_frames = 1000;  // no model: the relational fill alone
+    options.warmup_frames = 1000;  // no model: the causal fills alone
     StreamingFiller filler(y.cols(), options);
     std::vector<StreamFrame> smoothed;
     std::vector<StreamFrame> live;
@@ -63,7 +84,7 @@ TEST(CausalRelational, RigidClusterMovedRigidlyIsRecoveredExactly) {
       for (const std::vector<StreamFrame>* topic : {&live, &smoothed}) {
         const StreamFrame& f = (*topic)[static_cast<std::size_t>(t)];
         ASSERT_EQ(f.states[static_cast<std::size_t>(hidden)], SampleState::filled) << t;
-        EXPECT_EQ(f.predictors[static_cast<std::size_t>(hidden)], predictor_relational);
+        EXPECT_EQ(f.predictors[static_cast<std::size_t>(hidden)], predictor_relational) << t;
         for (int a = 0; a < 3; ++a) {
           EXPECT_NEAR(f.positions(3 * hidden + a), truth(t, 3 * hidden + a), 1e-6) << "seed " << seed << " t " << t;
         }

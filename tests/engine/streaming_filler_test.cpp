@@ -87,7 +87,7 @@ TEST(StreamingFiller, EveryFrameOnceInOrderAndLagZeroEqualsLive) {
   // Warm-up frames are filled (relational fill, no model yet) on both topics.
   EXPECT_EQ(smoothed[25].states[1], SampleState::filled);
   EXPECT_EQ(live[25].states[1], SampleState::filled);
-  EXPECT_EQ(live[25].predictors[1], predictor_relational);
+  EXPECT_NE(live[25].predictors[1] & predictor_relational, 0);
 }
 
 TEST(StreamingFiller, LagDelaysSmoothedOutput) {

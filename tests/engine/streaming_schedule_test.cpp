@@ -198,7 +198,7 @@ TEST(StreamingSchedule, WarmupFramesAreFilledAndSmoothedFramesFlowWithoutBurst) 
     if (t >= 21 && t < 60) {  // marker 1 missing during the warm-up
       EXPECT_TRUE(live.warming_up);
       EXPECT_EQ(live.states[1], SampleState::filled) << t;
-      EXPECT_EQ(live.predictors[1], predictor_relational);
+      EXPECT_NE(live.predictors[1] & predictor_relational, 0) << t;
       EXPECT_TRUE(std::isfinite(live.sd(1)));
     }
   }

@@ -10,6 +10,11 @@ namespace markerfill::engine {
 
 struct RelationalOptions {
   int neighbours = 4;  // markers in the rigid fit (≥ 3: rotation and translation)
+  int pseudo_gaps_per_frame = 2;
+  // Also fuse the marker's own held position (measured per marker). Off: on the shared trials
+  // it helped a subject standing still (camargo, 2.80 -> 2.43 mm) but misled once the motion
+  // started (tennis serve, 5.7 -> 15.0 mm at 0.5 s gaps 2.5 s into the session).
+  bool hold = false;
   // The pairwise distance statistics are updated every stats_stride frames, with exponential
   // forgetting (weight `forgetting` per update, 1/n while fewer updates than 1/forgetting).
   Eigen::Index stats_stride = 4;
@@ -28,7 +33,10 @@ struct RelationalOptions {
 // predicted from a frame `age` frames back as if it had been missing since (a pseudo-gap), and
 // the per-axis squared error is averaged per age bucket.
 //
-// Cost per frame: O(N) for the pseudo-gap, O(N²/stats_stride) for the distance statistics,
+// The marker's own held position is a second causal predictor (right for markers standing
+// still), its error measured per marker from its own displacement over each age bucket.
+//
+// Cost per frame: O(N) for the pseudo-gaps, O(N²/stats_stride) for the distance statistics,
 // and O(N) per marker predicted (neighbour choice; the rigid fit is O(neighbours)).
 class CausalRelational {
  public:
@@ -47,10 +55,26 @@ class CausalRelational {
   // `age_frames` = how many frames back that was. False when it was never observed or no neighbour is.
   bool predict(Eigen::Index k, const Vector& now, Eigen::Vector3d& out,
                std::int64_t& age_frames) const;
+  // As estimate() from the marker's last observation; false when it was never observed.
+  bool estimate_forward(Eigen::Index k, const Vector& now, Eigen::Vector3d& out, double& variance,
+                        std::uint8_t& predictors, std::int64_t& age_frames) const;
 
   // Measured per-axis error variance (mm²) of a prediction made age_frames after the last
   // observation.
   [[nodiscard]] double error_variance(std::int64_t age_frames) const;
+  // The same for marker k: its own pseudo-gaps, shrunk towards the pooled value while few.
+  [[nodiscard]] double error_variance(Eigen::Index k, std::int64_t age_frames) const;
+
+  // Measured per-axis error variance (mm²) of holding marker k at a position age_frames old
+  // (the marker's own displacement over that age; small for a marker standing still).
+  [[nodiscard]] double hold_error_variance(Eigen::Index k, std::int64_t age_frames) const;
+
+  // Marker k in `to` from its observed position in `from`, age_frames apart: the rigid-motion
+  // transfer and the held position, fused by their measured error variances. `variance` is
+  // the fused per-axis error variance, `predictors` the PredictorBits used
+  // (predictor_relational, predictor_local for the held position). False when neither exists.
+  bool estimate(Eigen::Index k, const Vector& from, const Vector& to, std::int64_t age_frames,
+                Eigen::Vector3d& out, double& variance, std::uint8_t& predictors) const;
 
   [[nodiscard]] std::int64_t frames_observed() const { return frames_; }
   // Index of the last frame where marker k was observed (-1: never).
@@ -81,6 +105,10 @@ class CausalRelational {
   std::vector<std::int64_t> ages_;  // pseudo-gap ages, ascending
   std::vector<double> age_error_;   // per-axis mean squared error per age bucket
   std::vector<std::uint32_t> age_samples_;
+  std::vector<double> marker_error_;           // N × buckets
+  std::vector<std::uint32_t> marker_samples_;  // N × buckets
+  std::vector<double> hold_error_;           // N × buckets, per-axis mean squared displacement
+  std::vector<std::uint32_t> hold_samples_;  // N × buckets
   std::size_t next_bucket_ = 0;
   Eigen::Index next_marker_ = 0;
 };

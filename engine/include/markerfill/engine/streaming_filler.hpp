@@ -153,7 +153,9 @@ class StreamingFiller {
   struct Pending {
     std::int64_t index = 0;
     SharedFrame frame;
-    Vector forward;                  // D: relational forward fill of missing markers (NaN: none)
+    Vector forward;                  // D: causal forward fill of missing markers (NaN: none)
+    std::vector<double> forward_var; // N: its per-axis error variance
+    std::vector<std::uint8_t> forward_predictors;  // N: PredictorBits of the forward fill
     std::vector<std::int32_t> age;   // N: frames since the marker's last observation (0: seen)
     bool local_fill = false;
   };
@@ -164,7 +166,8 @@ class StreamingFiller {
   void swap_in(std::int64_t index);
   void emit_oldest(std::vector<StreamFrame>& smoothed);
   void fuse(const Vector& frame, const Vector& relational, const std::vector<double>& relational_var,
-            bool trust_subspace, StreamFrame& out) const;
+            const std::vector<std::uint8_t>& relational_predictors, bool trust_subspace,
+            StreamFrame& out) const;
   StreamFrame unfilled_frame(std::int64_t index, const Vector& frame) const;
   [[nodiscard]] std::int64_t next_snapshot_frame() const;
   double residual_ratio(const Vector& frame, const std::vector<std::uint8_t>& mask,
