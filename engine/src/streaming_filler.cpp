@@ -35,7 +35,10 @@ StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions
     };
     scale(options_.refit_interval_frames);
     scale(options_.refit_delay_frames);
-    scale(options_.first_fit_delay_frames);
+    // The first fit happens once: its delay grows only linearly, so large marker sets are not
+    // left to the relational fill for seconds.
+    options_.first_fit_delay_frames = static_cast<Eigen::Index>(
+        std::lround(static_cast<double>(options_.first_fit_delay_frames) * ratio));
   }
   if (options_.refit_interval_frames > 0) stats_ = std::make_shared<TrainingStats>(coordinate_count);
   if (!launcher_) {

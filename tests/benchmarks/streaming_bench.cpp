@@ -71,18 +71,21 @@ void BM_StreamingPush(benchmark::State& state) {
   if (!refit) options.refit_interval_frames = 0;
   StreamingFiller filler(frames.cols(), options);
   std::vector<StreamFrame> smoothed;
-  // Prime past the warm-up and the smoother window so every timed push is a steady step.
+  // Prime past the warm-up, the first model's arrival and the smoother window so every timed
+  // push is a steady step.
   Eigen::Index t = 0;
-  for (; t < options.warmup_frames + lag + 1; ++t) {
+  Eigen::Index after_model = 0;
+  for (; t < stream_frames && after_model <= lag; ++t) {
     filler.push(frames.row(t).transpose(), smoothed);
     smoothed.clear();
+    if (filler.model()) ++after_model;
   }
   for (auto _ : state) {
     StreamFrame live = filler.push(frames.row(t).transpose(), smoothed);
     benchmark::DoNotOptimize(live.positions.data());
     benchmark::DoNotOptimize(smoothed.data());
     smoothed.clear();
-    if (++t == stream_frames) t = options.warmup_frames;
+    if (++t == stream_frames) t = options.warmup_frames + options.first_fit_delay_frames;
   }
   state.counters["frames/s"] =
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
