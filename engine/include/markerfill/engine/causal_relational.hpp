@@ -12,8 +12,8 @@ struct RelationalOptions {
   int neighbours = 4;  // markers in the rigid fit (≥ 3: rotation and translation)
   int pseudo_gaps_per_frame = 2;
   // Also fuse the marker's own held position (measured per marker). Off: on the shared trials
-  // it helped a subject standing still (camargo, 2.80 -> 2.43 mm) but misled once the motion
-  // started (tennis serve, 5.7 -> 15.0 mm at 0.5 s gaps 2.5 s into the session).
+  // it did not help a subject standing still and misled once the motion started (figures in
+  // docs/streaming.md).
   bool hold = false;
   // The pairwise distance statistics are updated every stats_stride frames, with exponential
   // forgetting (weight `forgetting` per update, 1/n while fewer updates than 1/forgetting).
