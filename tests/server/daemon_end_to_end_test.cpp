@@ -73,14 +73,15 @@ TEST(DaemonEndToEnd, TennisServeMatchesStreamingFillerWithDefaultSettings) {
   expect_model_versions(got, got.live, reference.live);
   expect_model_versions(got, got.smoothed, reference.smoothed);
 
-  // Warm-up frames went out live as pass-through, and on the smoothed topic from the smoother
-  // with the first model (the comparison above checked their values).
+  // Warm-up frames went out before any model (version 0) on both topics, missing markers
+  // filled by the relational fill (the comparison above checked their values); this recording
+  // has no gap in its warm-up.
   for (std::ptrdiff_t t = 0; t < options.warmup_frames; ++t) {
     for (protocol::MarkerState s : got.live[static_cast<std::size_t>(t)].states) {
       EXPECT_TRUE(s == protocol::MarkerState::observed || s == protocol::MarkerState::missing);
     }
   }
-  EXPECT_EQ(reference.smoothed.front().model_version, 1U);
+  EXPECT_EQ(reference.smoothed.front().model_version, 0U);
   std::size_t filled = 0;
   for (const protocol::FrameMessage& f : got.smoothed) {
     for (protocol::MarkerState s : f.states) filled += s == protocol::MarkerState::filled_smoothed;
