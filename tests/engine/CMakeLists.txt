@@ -6,3 +6,5 @@ foreach(name training_stats subspace_model kalman_filter rts_smoother fixed_lag_
              relational_predictor gap_fusion)
   markerfill_add_test(engine_${name}_test SOURCES ${name}_test.cpp LIBS markerfill::engine)
 endforeach()
+markerfill_add_test(engine_causal_relational_test SOURCES causal_relational_test.cpp LIBS markerfill::engine)
+markerfill_add_test(engine_streaming_schedule_test SOURCES streaming_schedule_test.cpp LIBS markerfill::engine)
