@@ -71,6 +71,20 @@ std::optional<std::string> model_options_from(const FillArgs& args, engine::Mode
   return std::nullopt;
 }
 
+engine::StreamSettings stream_settings_from(const FillArgs& args, double rate_hz,
+                                            const engine::ModelOptions& model) {
+  // Exactly markerfilld's settings for a stream of this rate (refits included).
+  engine::StreamSettings settings;
+  settings.rate_hz = rate_hz;
+  settings.lag_frames = args.lag_frames.value_or(0);
+  if (args.warmup_frames) settings.warmup_frames = *args.warmup_frames;
+  settings.refit = !args.no_refit;
+  settings.model = model;
+  settings.model_rank_given = args.tol.has_value() || args.rank.has_value();
+  settings.output.keep_observed = !args.model_estimate;
+  return settings;
+}
+
 engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz,
                             const FillArgs& args, const engine::ModelOptions& model,
                             engine::FillReport& report, bool show_progress) {
@@ -85,15 +99,7 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
     if (args.rank || args.tol) options.tolerance_candidates.clear();
     return engine::fill_offline(frames_mm, options, &report);
   }
-  // Exactly markerfilld's settings for a stream of this rate (refits included).
-  engine::StreamSettings settings;
-  settings.rate_hz = rate_hz;
-  settings.lag_frames = *args.lag_frames;
-  if (args.warmup_frames) settings.warmup_frames = *args.warmup_frames;
-  settings.refit = !args.no_refit;
-  settings.model = model;
-  settings.model_rank_given = args.tol.has_value() || args.rank.has_value();
-  settings.output = output;
+  const engine::StreamSettings settings = stream_settings_from(args, rate_hz, model);
   Progress progress("fill", frames_mm.rows());
   engine::StreamProgress on_progress;
   if (show_progress) {

@@ -6,6 +6,7 @@
 #include <CLI/CLI.hpp>
 
 #include "markerfill/engine/offline_filler.hpp"
+#include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/engine/streaming_filler.hpp"
 #include "markerfill/formats/trial.hpp"
 
@@ -35,6 +36,10 @@ std::optional<std::string> model_options_from(const FillArgs& args, engine::Mode
 
 // Runs the filler on a trial already in millimetres: offline, or the streaming computation when
 // args.lag_frames is set. Returns the filled result (positions in mm).
+// The streaming settings of `fill --lag` (= markerfilld's for the stream), from the flags.
+engine::StreamSettings stream_settings_from(const FillArgs& args, double rate_hz,
+                                            const engine::ModelOptions& model);
+
 engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz,
                             const FillArgs& args, const engine::ModelOptions& model,
                             engine::FillReport& report, bool show_progress);

@@ -19,7 +19,7 @@ constexpr int max_neighbours = 8;
 
 }  // namespace
 
-CausalRelational::CausalRelational(Eigen::Index marker_count, RelationalOptions options)
+CausalRelational::CausalRelational(Eigen::Index marker_count, CausalRelationalOptions options)
     : marker_count_(marker_count),
       options_(options),
       distance_mean_(static_cast<std::size_t>(marker_count * marker_count), 0.0),

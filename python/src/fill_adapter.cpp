@@ -72,19 +72,7 @@ FillOutput fill(const Eigen::Ref<const engine::FrameMatrix>& positions, double r
 
 engine::StreamingOptions streaming_options(double rate_hz, const clients::FillArgs& args) {
   const engine::ModelOptions model = checked_model_options(args);
-  // The streaming branch of clients::run_fill, step for step.
-  engine::StreamingOptions options = engine::streaming_defaults(rate_hz, 0.0);
-  options.lag_frames = args.lag_frames.value_or(0);
-  if (args.no_refit) options.refit_interval_frames = 0;
-  options.warmup_frames =
-      args.warmup_frames ? *args.warmup_frames : clients::default_warmup_frames(rate_hz);
-  const Eigen::Index rank_cap = options.model.max_rank;
-  options.model = model;
-  if (options.model.max_rank == 0) options.model.max_rank = rank_cap;
-  engine::OutputOptions output;
-  output.keep_observed = !args.model_estimate;
-  options.output = output;
-  return options;
+  return engine::stream_settings(clients::stream_settings_from(args, rate_hz, model));
 }
 
 }  // namespace markerfill::python

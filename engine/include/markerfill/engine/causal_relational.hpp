@@ -8,7 +8,7 @@
 
 namespace markerfill::engine {
 
-struct RelationalOptions {
+struct CausalRelationalOptions {
   int neighbours = 4;  // markers in the rigid fit (≥ 3: rotation and translation)
   int pseudo_gaps_per_frame = 2;
   // Also fuse the marker's own held position (measured per marker). Off: on the shared trials
@@ -42,7 +42,7 @@ class CausalRelational {
  public:
   using FramePtr = std::shared_ptr<const Vector>;
 
-  explicit CausalRelational(Eigen::Index marker_count, RelationalOptions options = {});
+  explicit CausalRelational(Eigen::Index marker_count, CausalRelationalOptions options = {});
 
   // Takes the next frame (index = frames observed so far).
   void observe(const FramePtr& frame);
@@ -92,7 +92,7 @@ class CausalRelational {
   void measure_pseudo_gap(const Vector& frame);
 
   Eigen::Index marker_count_;
-  RelationalOptions options_;
+  CausalRelationalOptions options_;
   std::int64_t frames_ = 0;
   // N × N, symmetric: exponentially weighted mean and variance of the distance (mm, mm²) and
   // the number of updates.

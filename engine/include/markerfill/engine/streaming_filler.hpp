@@ -69,7 +69,7 @@ struct StreamingOptions {
   // Reproduce a recorded model schedule (model_schedule() of another run): snapshots are taken
   // and models swapped in exactly at these frames instead of the frame-count schedule.
   std::vector<ModelSpan> forced_schedule;
-  RelationalOptions relational;
+  CausalRelationalOptions relational;
   // false: once a model exists the subspace alone fills what it can (the published
   // streaming method); the relational fill serves only where the subspace has no estimate.
   bool fuse_relational = true;
