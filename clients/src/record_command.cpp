@@ -166,6 +166,7 @@ formats::Trial build_trial(const std::vector<protocol::FrameMessage>& frames,
   trial.positions.resize(rows, 3 * markers);
   trial.sd.setConstant(rows, markers, nan);
   trial.states.resize(static_cast<std::size_t>(rows * markers));
+  trial.predictors.assign(static_cast<std::size_t>(rows * markers), 0);
   for (std::ptrdiff_t f = 0; f < rows; ++f) {
     const protocol::FrameMessage& frame = frames[static_cast<std::size_t>(f)];
     for (std::ptrdiff_t m = 0; m < markers; ++m) {
@@ -179,6 +180,7 @@ formats::Trial build_trial(const std::vector<protocol::FrameMessage>& frames,
       trial.states[static_cast<std::size_t>(f * markers + m)] =
           sample_state_from_wire(frame.states[i], finite);
       if (frame.has_sd()) trial.sd(f, m) = static_cast<double>(frame.sd_mm[i]);
+      trial.predictors[static_cast<std::size_t>(f * markers + m)] = frame.predictor(i);
     }
   }
   return trial;

@@ -107,6 +107,9 @@ for r, (a, b) in enumerate(zip(rec, ref)):
             if x != y:
                 sys.exit(f"row {r} {name}: recorded {x}, fill says {y}")
             filled += x == "filled"
+        elif name.endswith("_predictor"):
+            if x != y:
+                sys.exit(f"row {r} {name}: recorded predictor {x!r}, fill says {y!r}")
         else:
             fx, fy = float(x), float(y) * scale
             if math.isnan(fx) or math.isnan(fy):
