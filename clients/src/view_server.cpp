@@ -283,6 +283,8 @@ void ViewServer::accept_next() {
 void ViewServer::publish_frame(std::string bytes) {
   auto frame = std::make_shared<const std::string>(std::move(bytes));
   std::lock_guard lock(mutex_);
+  // A frame the I/O thread has not handed to the sessions yet is replaced: it is dropped too.
+  if (pending_frame_) ++frames_dropped_;
   pending_frame_ = std::move(frame);
   if (!flush_posted_) {
     flush_posted_ = true;
