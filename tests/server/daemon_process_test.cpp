@@ -216,11 +216,13 @@ TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
   const std::optional<Recording> recording = load_recording("ktk_derrick_tennis-serve-nan.c3d");
   ASSERT_TRUE(recording);
   // A small explicit high-water mark so the bound is a few MB: a stalled subscriber's pipe
-  // holds at most 2 000 messages (~2 MB of 39-marker frames). No periodic status: nobody
+  // holds at most 5 000 messages (~5.5 MB of 39-marker frames). It must hold one pass of both
+  // topics (2 × 1 092 messages) with room to spare, or the healthy subscriber, which drains
+  // between passes, loses frames on a loaded machine (seen with 2 000 in CI). No periodic status: nobody
   // reads the daemon's log pipe during the test. No refits: delivery is what is tested, and
   // refits at max rate would make the run long.
   Child child = spawn({"--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*",
-                       "--output-hwm", "2000", "--status-interval-ms", "60000", "--no-refit"});
+                       "--output-hwm", "5000", "--status-interval-ms", "60000", "--no-refit"});
   ASSERT_GT(child.pid, 0);
   close(child.out_fd);
   zmq::context_t context;
