@@ -6,6 +6,7 @@
 #include <CLI/CLI.hpp>
 
 #include "markerfill/engine/offline_filler.hpp"
+#include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/engine/streaming_filler.hpp"
 #include "markerfill/formats/trial.hpp"
 
@@ -14,6 +15,7 @@ namespace markerfill::clients {
 struct FillArgs {
   std::string input;
   std::string output;
+  std::string method = "fused";        // offline: subspace | relational | fused
   std::optional<long> lag_frames;      // set: the streaming computation
   std::optional<long> warmup_frames;   // default: 2 s of frames (240 when the rate is unknown)
   std::optional<double> tol;
@@ -35,17 +37,13 @@ std::optional<std::string> model_options_from(const FillArgs& args, engine::Mode
 
 // Runs the filler on a trial already in millimetres: offline, or the streaming computation when
 // args.lag_frames is set. Returns the filled result (positions in mm).
+// The streaming settings of `fill --lag` (= markerfilld's for the stream), from the flags.
+engine::StreamSettings stream_settings_from(const FillArgs& args, double rate_hz,
+                                            const engine::ModelOptions& model);
+
 engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz,
                             const FillArgs& args, const engine::ModelOptions& model,
                             engine::FillReport& report, bool show_progress);
-
-// The streaming computation of markerfilld over a whole trial, collected into a FillResult.
-engine::FillResult fill_streaming(const engine::FrameMatrix& frames_mm,
-                                  const engine::StreamingOptions& options,
-                                  engine::FillReport& report, bool show_progress);
-
-// Default warm-up: 2 s of frames, or 240 frames when the rate is unknown.
-long default_warmup_frames(double rate_hz);
 
 int run_fill_command(const FillArgs& args);
 

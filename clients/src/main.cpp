@@ -14,6 +14,7 @@
 #include "record_command.hpp"
 #include "replay_command.hpp"
 #include "tail_command.hpp"
+#include "view_command.hpp"
 
 namespace {
 
@@ -37,6 +38,8 @@ int run(int argc, char** argv) {
   CLI::App* tail = markerfill::clients::add_tail_command(app, tail_args);
   markerfill::clients::KeygenArgs keygen_args;
   CLI::App* keygen = markerfill::clients::add_keygen_command(app, keygen_args);
+  markerfill::clients::ViewArgs view_args;
+  CLI::App* view = markerfill::clients::add_view_command(app, view_args);
 
   try {
     app.parse(argc, argv);
@@ -57,6 +60,7 @@ int run(int argc, char** argv) {
   if (record->parsed()) return markerfill::clients::run_record_command(record_args);
   if (tail->parsed()) return markerfill::clients::run_tail_command(tail_args);
   if (keygen->parsed()) return markerfill::clients::run_keygen_command(keygen_args);
+  if (view->parsed()) return markerfill::clients::run_view_command(view_args);
   return 2;
 }
 

@@ -8,6 +8,7 @@
 #include <sstream>
 #include <variant>
 
+#include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/protocol/header.hpp"
 #include "markerfill/server/endpoint.hpp"
 
@@ -117,7 +118,7 @@ std::optional<std::string> validate(const Config& config) {
       config.max_message_bytes > protocol::default_max_message_bytes) {
     return "max_message_bytes must be in [64, 16777216]";
   }
-  if (config.output_hwm < 0) return "output_hwm must be >= 0";
+  if (config.output_hwm && *config.output_hwm < 0) return "output_hwm must be >= 0";
   if (config.input_hwm < 0) return "input_hwm must be >= 0";
   if (config.max_streams < 1 || config.max_streams > 1'000'000) {
     return "max_streams must be in [1, 1000000]";
@@ -184,9 +185,15 @@ std::optional<std::string> apply_json(const nlohmann::json& json, Config& config
       if (!(error = read_int(value, key, 0, std::numeric_limits<std::int64_t>::max(), i))) {
         config.max_message_bytes = static_cast<std::size_t>(i);
       }
-    } else if (key == "output_hwm" || key == "input_hwm") {
+    } else if (key == "output_hwm") {
+      if (value.is_null()) {
+        config.output_hwm.reset();
+      } else if (!(error = read_int(value, key, 0, std::numeric_limits<int>::max(), i))) {
+        config.output_hwm = static_cast<int>(i);
+      }
+    } else if (key == "input_hwm") {
       if (!(error = read_int(value, key, 0, std::numeric_limits<int>::max(), i))) {
-        (key == "output_hwm" ? config.output_hwm : config.input_hwm) = static_cast<int>(i);
+        config.input_hwm = static_cast<int>(i);
       }
     } else if (key == "max_streams") {
       error = read_int(value, key, 0, 1'000'000, config.max_streams);
@@ -262,17 +269,25 @@ std::optional<std::string> load_config_file(const std::string& path, Config& con
 }
 
 engine::StreamingOptions stream_options(const Config& config, double rate_hz) {
-  engine::StreamingOptions options = engine::streaming_defaults(rate_hz, config.lag_s);
-  if (config.lag_frames) options.lag_frames = *config.lag_frames;
-  if (config.warmup_frames) options.warmup_frames = *config.warmup_frames;
-  if (!config.refit) {
-    options.refit_interval_frames = 0;
-    options.refit_delay_frames = 0;
-  }
-  const Eigen::Index rank_cap = options.model.max_rank;  // streaming default unless configured
-  options.model = config.model;
-  if (options.model.max_rank == 0) options.model.max_rank = rank_cap;
-  return options;
+  engine::StreamSettings settings;
+  settings.rate_hz = rate_hz;
+  settings.lag_s = config.lag_s;
+  settings.lag_frames = config.lag_frames;
+  settings.warmup_frames = config.warmup_frames;
+  settings.refit = config.refit;
+  settings.model = config.model;
+  settings.model_rank_given = config.model.rank.has_value() || config.model.tol != engine::ModelOptions{}.tol;
+  return engine::stream_settings(settings);
+}
+
+int output_hwm_messages(const Config& config) {
+  if (config.output_hwm) return *config.output_hwm;
+  const engine::StreamingOptions options = stream_options(config, config.max_rate_hz);
+  const double frames = static_cast<double>(options.warmup_frames + options.lag_frames) +
+                        config.max_rate_hz * 1.0;
+  constexpr double frame_topics = 2.0;  // live and smoothed on one subscriber's pipe
+  constexpr double most = 1 << 30;
+  return static_cast<int>(std::min(most, std::ceil(frame_topics * frames)));
 }
 
 CommandLine parse_command_line(int argc, const char* const* argv) {
@@ -322,7 +337,8 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   app.add_option("--metadata-interval-ms", metadata_interval_ms, "Metadata republish period");
   app.add_option("--status-interval-ms", status_interval_ms, "Status publish period");
   app.add_option("--max-message-bytes", max_message_bytes, "Largest accepted input message");
-  app.add_option("--output-hwm", output_hwm, "Output high-water mark, messages (0 = none)");
+  app.add_option("--output-hwm", output_hwm, "Output high-water mark per subscriber, messages (0 = none; default: sized from "
+                 "max_rate_hz and the warm-up)");
   app.add_option("--input-hwm", input_hwm, "Input high-water mark, messages (0 = none)");
   app.add_option("--max-streams", max_streams, "Most streams served at once");
   app.add_option("--max-markers", max_markers, "Most markers per stream");

@@ -531,6 +531,14 @@ TEST(Faults, SlotsAreFreedAtEndOfStreamAndWhenIdle) {
     eos.stream = name;
     send(session.push, eos);
   }
+  // An ended stream takes new frames only after new metadata; it is listed as ended meanwhile.
+  send(session.push, frame("s4", 3, 10, 10.0));
+  const std::optional<nlohmann::json> after_end =
+      daemon_status(session.push, session.sub, session.controls_sent);
+  ASSERT_TRUE(after_end);
+  EXPECT_EQ(count(after_end, "rejected", "stream_ended"), 1U) << after_end->dump();
+  EXPECT_EQ((*after_end)["streams"].size(), 0U) << after_end->dump();
+  EXPECT_FALSE((*after_end)["ended_streams"].empty()) << after_end->dump();
   // Two streams left open (no end): released after 300 ms idle.
   send(session.push, metadata("open1", 3));
   send(session.push, metadata("open2", 3));

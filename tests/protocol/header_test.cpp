@@ -64,7 +64,7 @@ TEST(PeekHeader, ReadsTypeStreamAndLengthOfEveryMessageType) {
     const DecodeResult<MessageHeader> header = peek_header(bytes);
     ASSERT_TRUE(header.ok()) << to_string(header.error());
     EXPECT_EQ(header->type, c.type);
-    EXPECT_EQ(header->version, 1);
+    EXPECT_EQ(header->version, protocol_version);
     EXPECT_EQ(header->stream, c.stream);
     EXPECT_EQ(header->total_length, bytes.size());
     EXPECT_EQ(header->body_offset, body_offset_for(c.stream.size()));
@@ -89,10 +89,10 @@ TEST(ErrorNames, AreDistinctAndStable) {
   EXPECT_STREQ(to_string(DecodeError::marker_count_mismatch), "marker_count_mismatch");
   EXPECT_STREQ(to_string(EncodeError::size_mismatch), "size_mismatch");
   std::set<std::string> names;
-  for (int e = 0; e <= static_cast<int>(DecodeError::unexpected_type); ++e) {
+  for (int e = 0; e <= static_cast<int>(DecodeError::bad_predictor); ++e) {
     names.insert(to_string(static_cast<DecodeError>(e)));
   }
-  EXPECT_EQ(names.size(), static_cast<std::size_t>(DecodeError::unexpected_type) + 1);
+  EXPECT_EQ(names.size(), static_cast<std::size_t>(DecodeError::bad_predictor) + 1);
   EXPECT_EQ(names.count("unknown_error"), 0u);
 }
 

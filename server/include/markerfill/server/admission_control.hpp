@@ -41,6 +41,7 @@ class AdmissionControl {
                                                           std::int64_t now_ns);
   // Frames and end-of-stream: only the owner of a known stream may send them.
   [[nodiscard]] bool may_feed(std::string_view stream, const std::string& owner) const;
+  [[nodiscard]] bool admitted(std::string_view stream) const { return streams_.contains(stream); }
   // Input for the stream arrived now (it is not idle).
   void touch(std::string_view stream, std::int64_t now_ns);
   // Frees the stream's slot, its peer count and its memory reservation.
