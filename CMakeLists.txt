@@ -21,6 +21,7 @@ include(MarkerfillTarget)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
 
+add_subdirectory(common)
 add_subdirectory(engine)
 add_subdirectory(formats)
 add_subdirectory(protocol)

@@ -6,5 +6,5 @@ add_library(markerfill_protocol STATIC ${MARKERFILL_PROTOCOL_SOURCES})
 add_library(markerfill::protocol ALIAS markerfill_protocol)
 target_include_directories(markerfill_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # Public: StatusMessage and ControlMessage carry nlohmann::json members.
-target_link_libraries(markerfill_protocol PUBLIC nlohmann_json::nlohmann_json)
+target_link_libraries(markerfill_protocol PUBLIC markerfill::common nlohmann_json::nlohmann_json)
 markerfill_configure_target(markerfill_protocol)

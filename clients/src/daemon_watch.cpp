@@ -27,8 +27,8 @@ DaemonWatch::DaemonWatch(zmq::context_t& context, const std::string& endpoint,
     zmq::socket_t socket(context, zmq::socket_type::sub);
     socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
     socket.set(zmq::sockopt::linger, 0);
-    if (std::optional<std::string> error = apply_curve_client(socket, curve)) {
-      setup_error_ = *error;
+    if (const auto error = apply_curve_client(socket, curve); !error) {
+      setup_error_ = error.error().message;
       return;
     }
     socket.connect(endpoint);

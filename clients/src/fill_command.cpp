@@ -142,9 +142,8 @@ int run_fill_command(const FillArgs& args) {
     trial.units = scale->units;
   }
 
-  if (const std::optional<std::string> too_large =
-          check_fill_size(trial.frame_count(), trial.marker_count(), args.max_memory_gib)) {
-    std::fprintf(stderr, "markerfill fill: %s: %s\n", args.input.c_str(), too_large->c_str());
+  if (const auto too_large = check_fill_size(trial.frame_count(), trial.marker_count(), args.max_memory_gib); !too_large) {
+    std::fprintf(stderr, "markerfill fill: %s: %s\n", args.input.c_str(), too_large.error().message.c_str());
     return 1;
   }
   if (trial.marker_count() > slow_fit_markers && !args.quiet) {

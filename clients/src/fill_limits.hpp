@@ -4,6 +4,8 @@
 #include <optional>
 #include <string>
 
+#include "markerfill/common/expected.hpp"
+
 namespace markerfill::clients {
 
 // `markerfill fill` refuses inputs whose estimated peak memory exceeds a cap (default 4 GiB,
@@ -17,7 +19,7 @@ inline constexpr std::int64_t slow_fit_markers = 300;
 [[nodiscard]] double estimate_fill_bytes(std::int64_t frames, std::int64_t markers);
 
 // One line explaining the refusal, or std::nullopt when the input fits under the cap.
-[[nodiscard]] std::optional<std::string> check_fill_size(std::int64_t frames,
+[[nodiscard]] Expected<void, Error> check_fill_size(std::int64_t frames,
                                                          std::int64_t markers,
                                                          double max_memory_gib);
 

@@ -1,7 +1,6 @@
 #include "keygen_command.hpp"
 
 #include <cstdio>
-#include <variant>
 
 #include "markerfill/server/curve_keys.hpp"
 
@@ -19,17 +18,17 @@ CLI::App* add_keygen_command(CLI::App& app, KeygenArgs& args) {
 }
 
 int run_keygen_command(const KeygenArgs& args) {
-  const auto pair = server::generate_key_pair();
-  if (const auto* error = std::get_if<server::KeyError>(&pair)) {
-    std::fprintf(stderr, "markerfill keygen: %s\n", error->message.c_str());
+  const Expected<server::CurveKeyPair, Error> pair = server::generate_key_pair();
+  if (!pair) {
+    std::fprintf(stderr, "markerfill keygen: %s\n", pair.error().message.c_str());
     return 1;
   }
-  if (const std::optional<std::string> error =
-          server::write_key_pair(args.name, std::get<server::CurveKeyPair>(pair), args.force)) {
-    std::fprintf(stderr, "markerfill keygen: %s\n", error->c_str());
+  if (const Expected<void, Error> written = server::write_key_pair(args.name, *pair, args.force);
+      !written) {
+    std::fprintf(stderr, "markerfill keygen: %s\n", written.error().message.c_str());
     return 1;
   }
-  std::printf("%s\n", std::get<server::CurveKeyPair>(pair).public_z85.c_str());
+  std::printf("%s\n", pair->public_z85.c_str());
   return 0;
 }
 

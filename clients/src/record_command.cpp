@@ -215,8 +215,8 @@ int run_record_command(const RecordArgs& args) {
   socket.set(zmq::sockopt::linger, 0);
   // The daemon may publish faster than we write; do not drop on a slow disk.
   socket.set(zmq::sockopt::rcvhwm, 0);
-  if (const std::optional<std::string> error = apply_curve_client(socket, args.curve)) {
-    std::fprintf(stderr, "%s: %s\n", me, error->c_str());
+  if (const auto error = apply_curve_client(socket, args.curve); !error) {
+    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
     return 2;
   }
   try {

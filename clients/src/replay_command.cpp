@@ -205,8 +205,8 @@ int run_replay_command(const ReplayArgs& args) {
   socket.set(zmq::sockopt::sndtimeo, timeout_ms);
   // Give queued frames and the EndOfStream time to leave after close.
   socket.set(zmq::sockopt::linger, timeout_ms);
-  if (const std::optional<std::string> error = apply_curve_client(socket, args.curve)) {
-    std::fprintf(stderr, "%s: %s\n", me, error->c_str());
+  if (const auto error = apply_curve_client(socket, args.curve); !error) {
+    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
     return 2;
   }
   try {

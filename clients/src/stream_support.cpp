@@ -100,28 +100,28 @@ void add_curve_options(CLI::App& command, CurveClientArgs& args) {
                      "CURVE: our secret key file (NAME.key from markerfill keygen)");
 }
 
-std::optional<std::string> apply_curve_client(zmq::socket_t& socket, const CurveClientArgs& args) {
-  if (args.server_public_file.empty() && args.secret_key_file.empty()) return std::nullopt;
+Expected<void, Error> apply_curve_client(zmq::socket_t& socket, const CurveClientArgs& args) {
+  if (args.server_public_file.empty() && args.secret_key_file.empty()) return {};
   if (args.server_public_file.empty() || args.secret_key_file.empty()) {
-    return "--curve-server and --curve-key go together";
+    return Error{"--curve-server and --curve-key go together"};
   }
-  if (!server::curve_available()) return "this libzmq was built without CURVE";
+  if (!server::curve_available()) return Error{"this libzmq was built without CURVE"};
   const auto server_key = server::read_key_file(args.server_public_file);
-  if (const auto* error = std::get_if<server::KeyError>(&server_key)) return error->message;
+  if (!server_key) return server_key.error();
   const auto secret = server::read_key_file(args.secret_key_file);
-  if (const auto* error = std::get_if<server::KeyError>(&secret)) return error->message;
-  const auto public_key = server::public_key_of(std::get<std::string>(secret));
-  if (const auto* error = std::get_if<server::KeyError>(&public_key)) {
-    return args.secret_key_file + ": " + error->message;
+  if (!secret) return secret.error();
+  const auto public_key = server::public_key_of(*secret);
+  if (!public_key) {
+    return Error{args.secret_key_file + ": " + public_key.error().message};
   }
   try {
-    socket.set(zmq::sockopt::curve_serverkey, std::get<std::string>(server_key));
-    socket.set(zmq::sockopt::curve_publickey, std::get<std::string>(public_key));
-    socket.set(zmq::sockopt::curve_secretkey, std::get<std::string>(secret));
+    socket.set(zmq::sockopt::curve_serverkey, *server_key);
+    socket.set(zmq::sockopt::curve_publickey, *public_key);
+    socket.set(zmq::sockopt::curve_secretkey, *secret);
   } catch (const zmq::error_t& e) {
-    return std::string("cannot set CURVE keys: ") + e.what();
+    return Error{std::string("cannot set CURVE keys: ") + e.what()};
   }
-  return std::nullopt;
+  return {};
 }
 
 std::uint64_t SequenceTracker::observe(std::uint64_t session_id, std::uint64_t sequence) {

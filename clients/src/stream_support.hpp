@@ -12,6 +12,7 @@
 #include <zmq.hpp>
 
 #include "markerfill/protocol/latency_histogram.hpp"
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::clients {
 
@@ -61,7 +62,7 @@ void add_curve_options(CLI::App& command, CurveClientArgs& args);
 
 // Makes `socket` a CURVE client when args are set (before connect); an error line if the key
 // files are unusable or only one of the two was given.
-[[nodiscard]] std::optional<std::string> apply_curve_client(zmq::socket_t& socket,
+[[nodiscard]] Expected<void, Error> apply_curve_client(zmq::socket_t& socket,
                                                             const CurveClientArgs& args);
 
 // Frames lost on the way to one subscriber, from the daemon's output sequence numbers (one

@@ -160,8 +160,8 @@ int run_tail_command(const TailArgs& args, std::FILE* out) {
   zmq::socket_t socket(context, zmq::socket_type::sub);
   socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
   socket.set(zmq::sockopt::linger, 0);
-  if (const std::optional<std::string> error = apply_curve_client(socket, args.curve)) {
-    std::fprintf(stderr, "%s: %s\n", me, error->c_str());
+  if (const auto error = apply_curve_client(socket, args.curve); !error) {
+    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
     return 2;
   }
   // A slow terminal must not turn into lost frames: queue here, not at the daemon.

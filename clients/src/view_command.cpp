@@ -121,9 +121,8 @@ int run_view_command(const ViewArgs& args) {
   server.publish_text("hello", hello.dump());
 
   install_interrupt_handlers();
-  if (std::optional<std::string> error =
-          server.start(address, static_cast<std::uint16_t>(port))) {
-    std::fprintf(stderr, "%s: %s\n", me, error->c_str());
+  if (const auto error = server.start(address, static_cast<std::uint16_t>(port)); !error) {
+    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
     return 1;
   }
   std::printf("%s: serving http://%s:%u/ (%s)\n", me, address.c_str(),

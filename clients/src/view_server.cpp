@@ -251,22 +251,22 @@ ViewServer::ViewServer(std::filesystem::path web_root)
 
 ViewServer::~ViewServer() { stop(); }
 
-std::optional<std::string> ViewServer::start(const std::string& address, std::uint16_t port) {
+Expected<void, Error> ViewServer::start(const std::string& address, std::uint16_t port) {
   beast::error_code error;
   const asio::ip::address ip = asio::ip::make_address(address, error);
-  if (error) return "'" + address + "' is not an IP address";
+  if (error) return Error{"'" + address + "' is not an IP address"};
   const tcp::endpoint endpoint(ip, port);
   acceptor_.open(endpoint.protocol(), error);
   if (!error) acceptor_.set_option(asio::socket_base::reuse_address(true), error);
   if (!error) acceptor_.bind(endpoint, error);
   if (!error) acceptor_.listen(asio::socket_base::max_listen_connections, error);
   if (error) {
-    return "cannot listen on " + address + ":" + std::to_string(port) + ": " + error.message();
+    return Error{"cannot listen on " + address + ":" + std::to_string(port) + ": " + error.message()};
   }
   port_ = acceptor_.local_endpoint().port();
   accept_next();
   thread_ = std::thread([this] { io_.run(); });
-  return std::nullopt;
+  return {};
 }
 
 void ViewServer::accept_next() {

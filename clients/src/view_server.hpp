@@ -13,6 +13,7 @@
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::clients {
 
@@ -43,7 +44,7 @@ class ViewServer {
 
   // Binds address:port (port 0 = ephemeral) and starts the I/O thread; a one-line reason on
   // failure.
-  [[nodiscard]] std::optional<std::string> start(const std::string& address, std::uint16_t port);
+  [[nodiscard]] Expected<void, Error> start(const std::string& address, std::uint16_t port);
   [[nodiscard]] std::uint16_t port() const { return port_; }
 
   // Thread-safe; called by the subscriber.

@@ -62,8 +62,8 @@ int ViewSubscriber::run() {
   zmq::socket_t socket(context, zmq::socket_type::sub);
   socket.set(zmq::sockopt::rcvtimeo, view_receive_slice_ms);
   socket.set(zmq::sockopt::linger, 0);
-  if (const std::optional<std::string> error = apply_curve_client(socket, options_.curve)) {
-    std::fprintf(stderr, "%s: %s\n", me, error->c_str());
+  if (const auto error = apply_curve_client(socket, options_.curve); !error) {
+    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
     return 2;
   }
   try {

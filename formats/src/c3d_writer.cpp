@@ -139,8 +139,8 @@ double choose_residual_step(const Trial& trial, double max_residual) {
 
 Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial,
                                                        std::string_view name) {
-  if (const std::optional<std::string> problem = shape_problem(trial)) {
-    return io_error(name, "cannot write C3D: " + *problem);
+  if (const Expected<void, Error> shape = check_shape(trial); !shape) {
+    return io_error(name, "cannot write C3D: " + shape.error().message);
   }
   const std::size_t markers = trial.labels.size();
   const auto frames = static_cast<std::uint64_t>(trial.positions.rows());

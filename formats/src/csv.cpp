@@ -372,8 +372,8 @@ Result<Trial> read_csv(const std::filesystem::path& path, const ReadOptions& opt
 namespace {
 
 Result<std::string> encode_csv_unchecked(const Trial& trial, std::string_view name) {
-  if (const std::optional<std::string> problem = shape_problem(trial)) {
-    return io_error(name, "cannot write CSV: " + *problem);
+  if (const Expected<void, Error> shape = check_shape(trial); !shape) {
+    return io_error(name, "cannot write CSV: " + shape.error().message);
   }
   if (!std::isfinite(trial.rate_hz) || trial.rate_hz < 0.0) {
     return io_error(name, "cannot write CSV: invalid rate");

@@ -262,8 +262,8 @@ bool has_separator(std::string_view text) {
 // `file_name` goes into the PathFileType line, `source` into error messages.
 Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view file_name,
                                          std::string_view source) {
-  if (const std::optional<std::string> problem = shape_problem(trial)) {
-    return io_error(source, "cannot write TRC: " + *problem);
+  if (const Expected<void, Error> shape = check_shape(trial); !shape) {
+    return io_error(source, "cannot write TRC: " + shape.error().message);
   }
   if (trial.units.empty()) {
     return io_error(source, "cannot write TRC: the trial has no length unit (TRC needs one)");

@@ -179,8 +179,8 @@ void write_trial(const std::string& path, const std::vector<std::string>& labels
   trial.residual_step = residual_step;
   trial.descriptions = descriptions;
   trial.source_format = source_format;
-  if (const std::optional<std::string> problem = formats::shape_problem(trial)) {
-    throw Error(path + ": " + *problem);
+  if (const Expected<void, markerfill::Error> shape = formats::check_shape(trial); !shape) {
+    throw Error(path + ": " + shape.error().message);
   }
   std::optional<formats::Result<void>> written;
   {

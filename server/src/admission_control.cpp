@@ -32,25 +32,25 @@ std::int64_t AdmissionControl::estimate_stream_bytes(const Config& config, std::
   return static_cast<std::int64_t>(std::min(bytes, cap));
 }
 
-std::optional<std::string> AdmissionControl::admit_metadata(std::string_view stream,
+Expected<void, Error> AdmissionControl::admit_metadata(std::string_view stream,
                                                             const std::string& owner,
                                                             std::size_t markers, double rate_hz,
                                                             std::size_t message_bytes,
                                                             std::int64_t now_ns) {
   const auto known = streams_.find(stream);
-  if (known != streams_.end() && known->second.owner != owner) return "not_stream_owner";
+  if (known != streams_.end() && known->second.owner != owner) return Error{"not_stream_owner"};
   if (message_bytes > static_cast<std::size_t>(config_.max_metadata_bytes)) {
-    return "metadata_too_large";
+    return Error{"metadata_too_large"};
   }
   if (known == streams_.end()) {
     const auto count = streams_per_owner_.find(owner);
     if (count != streams_per_owner_.end() && count->second >= config_.max_streams_per_peer) {
-      return "too_many_streams_per_peer";
+      return Error{"too_many_streams_per_peer"};
     }
   }
   const std::int64_t estimate = estimate_stream_bytes(config_, markers, rate_hz);
   const std::int64_t previous = known == streams_.end() ? 0 : known->second.reserved_bytes;
-  if (reserved_bytes_ - previous + estimate > budget_bytes_) return "memory_budget";
+  if (reserved_bytes_ - previous + estimate > budget_bytes_) return Error{"memory_budget"};
 
   reserved_bytes_ += estimate - previous;
   if (known == streams_.end()) {
@@ -60,7 +60,7 @@ std::optional<std::string> AdmissionControl::admit_metadata(std::string_view str
     known->second.reserved_bytes = estimate;
     known->second.last_input_ns = now_ns;
   }
-  return std::nullopt;
+  return {};
 }
 
 bool AdmissionControl::may_feed(std::string_view stream, const std::string& owner) const {

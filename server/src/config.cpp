@@ -72,84 +72,84 @@ constexpr std::int64_t max_interval_ms = 24LL * 3600 * 1000;
 
 }  // namespace
 
-std::optional<std::string> validate(const Config& config) {
-  if (config.input_endpoint.empty()) return "input endpoint is empty";
-  if (config.output_endpoint.empty()) return "output endpoint is empty";
+Expected<void, Error> validate(const Config& config) {
+  if (config.input_endpoint.empty()) return Error{"input endpoint is empty"};
+  if (config.output_endpoint.empty()) return Error{"output endpoint is empty"};
   const bool curve = !config.curve_key_file.empty() || !config.curve_allow_file.empty();
   if (curve && (config.curve_key_file.empty() || config.curve_allow_file.empty())) {
-    return "curve_key_file and curve_allow_file go together";
+    return Error{"curve_key_file and curve_allow_file go together"};
   }
   for (const std::string* text : {&config.input_endpoint, &config.output_endpoint}) {
-    const std::variant<Endpoint, std::string> parsed = parse_endpoint(*text);
-    if (const std::string* error = std::get_if<std::string>(&parsed)) return *error;
-    if (!curve && !config.insecure && !is_local_only(std::get<Endpoint>(parsed))) {
-      return "endpoint " + *text +
+    const Expected<Endpoint, Error> parsed = parse_endpoint(*text);
+    if (!parsed) return parsed.error();
+    if (!curve && !config.insecure && !is_local_only(*parsed)) {
+      return Error{"endpoint " + *text +
              " is reachable from other machines: enable CURVE (--curve-key, --curve-allow) or "
-             "pass --insecure";
+             "pass --insecure"};
     }
   }
   if (config.input_endpoint == config.output_endpoint &&
       config.input_endpoint.find('*') == std::string::npos) {
-    return "input and output endpoints are the same";
+    return Error{"input and output endpoints are the same"};
   }
   if (config.lag_frames && (*config.lag_frames < 0 || *config.lag_frames > max_frames)) {
-    return "lag_frames must be in [0, 1000000]";
+    return Error{"lag_frames must be in [0, 1000000]"};
   }
   if (config.warmup_frames && (*config.warmup_frames < 1 || *config.warmup_frames > max_frames)) {
-    return "warmup_frames must be in [1, 1000000]";
+    return Error{"warmup_frames must be in [1, 1000000]"};
   }
-  if (!(config.lag_s >= 0.0 && config.lag_s <= 60.0)) return "lag_s must be in [0, 60]";
-  if (!(config.model.tol > 0.0 && config.model.tol < 1.0)) return "model.tol must be in (0, 1)";
+  if (!(config.lag_s >= 0.0 && config.lag_s <= 60.0)) return Error{"lag_s must be in [0, 60]"};
+  if (!(config.model.tol > 0.0 && config.model.tol < 1.0)) return Error{"model.tol must be in (0, 1)"};
   if (!(config.model.sigma_r > 0.0 && std::isfinite(config.model.sigma_r))) {
-    return "model.sigma_r must be finite and > 0";
+    return Error{"model.sigma_r must be finite and > 0"};
   }
   if (config.idle_timeout_ms < 1 || config.idle_timeout_ms > max_interval_ms) {
-    return "idle_timeout_ms must be in [1, 86400000]";
+    return Error{"idle_timeout_ms must be in [1, 86400000]"};
   }
   if (config.metadata_interval_ms < 1 || config.metadata_interval_ms > max_interval_ms) {
-    return "metadata_interval_ms must be in [1, 86400000]";
+    return Error{"metadata_interval_ms must be in [1, 86400000]"};
   }
   if (config.status_interval_ms < 1 || config.status_interval_ms > max_interval_ms) {
-    return "status_interval_ms must be in [1, 86400000]";
+    return Error{"status_interval_ms must be in [1, 86400000]"};
   }
   constexpr std::size_t min_message = 64;
   // The decoder's hard ceiling; ZMQ_MAXMSGSIZE is set to twice the cap (see Daemon::bind).
   if (config.max_message_bytes < min_message ||
       config.max_message_bytes > protocol::default_max_message_bytes) {
-    return "max_message_bytes must be in [64, 16777216]";
+    return Error{"max_message_bytes must be in [64, 16777216]"};
   }
-  if (config.output_hwm && *config.output_hwm < 0) return "output_hwm must be >= 0";
-  if (config.input_hwm < 0) return "input_hwm must be >= 0";
+  if (config.output_hwm && *config.output_hwm < 0) return Error{"output_hwm must be >= 0"};
+  if (config.input_hwm < 0) return Error{"input_hwm must be >= 0"};
   if (config.max_streams < 1 || config.max_streams > 1'000'000) {
-    return "max_streams must be in [1, 1000000]";
+    return Error{"max_streams must be in [1, 1000000]"};
   }
   if (config.max_markers < 1 || config.max_markers > 100'000) {
-    return "max_markers must be in [1, 100000]";
+    return Error{"max_markers must be in [1, 100000]"};
   }
   if (!(config.max_rate_hz > 0.0 && config.max_rate_hz <= 1e6)) {
-    return "max_rate_hz must be in (0, 1000000]";
+    return Error{"max_rate_hz must be in (0, 1000000]"};
   }
-  if (!(config.max_abs_position_mm > 0.0)) return "max_abs_position_mm must be > 0";
+  if (!(config.max_abs_position_mm > 0.0)) return Error{"max_abs_position_mm must be > 0"};
   if (!(config.max_marker_speed_m_s >= 0.0 && std::isfinite(config.max_marker_speed_m_s))) {
-    return "max_marker_speed_m_s must be finite and >= 0 (0 = off)";
+    return Error{"max_marker_speed_m_s must be finite and >= 0 (0 = off)"};
   }
   // Above max_message_bytes it changes nothing: the decoder refuses those messages first.
-  if (config.max_metadata_bytes < 256) return "max_metadata_bytes must be >= 256";
-  if (config.max_streams_per_peer < 1) return "max_streams_per_peer must be >= 1";
-  if (config.memory_budget_bytes < 0) return "memory_budget_bytes must be >= 0 (0 = auto)";
+  if (config.max_metadata_bytes < 256) return Error{"max_metadata_bytes must be >= 256"};
+  if (config.max_streams_per_peer < 1) return Error{"max_streams_per_peer must be >= 1"};
+  if (config.memory_budget_bytes < 0) return Error{"memory_budget_bytes must be >= 0 (0 = auto)"};
   if (config.stream_release_ms < 1 || config.stream_release_ms > max_interval_ms) {
-    return "stream_release_ms must be in [1, 86400000]";
+    return Error{"stream_release_ms must be in [1, 86400000]"};
   }
   static const char* const levels[] = {"trace", "debug", "info", "warn",
                                        "error", "critical", "off"};
   bool level_ok = false;
   for (const char* level : levels) level_ok = level_ok || config.log_level == level;
-  if (!level_ok) return "log_level must be one of trace, debug, info, warn, error, critical, off";
-  return std::nullopt;
+  if (!level_ok) return Error{"log_level must be one of trace, debug, info, warn, error, critical, off"};
+  return {};
 }
 
-std::optional<std::string> apply_json(const nlohmann::json& json, Config& config) {
-  if (!json.is_object()) return "config: expected a JSON object";
+Expected<void, Error> apply_json(const nlohmann::json& json, Config& config) {
+  if (!json.is_object()) return Error{"config: expected a JSON object"};
   for (const auto& [key, value] : json.items()) {
     std::optional<std::string> error;
     std::int64_t i = 0;
@@ -230,14 +230,14 @@ std::optional<std::string> apply_json(const nlohmann::json& json, Config& config
     } else {
       error = "unknown key " + key;
     }
-    if (error) return error;
+    if (error) return Error{*error};
   }
-  return std::nullopt;
+  return {};
 }
 
-std::optional<std::string> load_config_file(const std::string& path, Config& config) {
+Expected<void, Error> load_config_file(const std::string& path, Config& config) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) return "cannot read config file " + path;
+  if (!in) return Error{"cannot read config file " + path};
   std::ostringstream text;
   text << in.rdbuf();
   // Keys seen so far in each open object; a repeated key would silently override the first.
@@ -262,10 +262,10 @@ std::optional<std::string> load_config_file(const std::string& path, Config& con
   };
   const Json json = Json::parse(text.str(), check_keys, /*allow_exceptions=*/false,
                                 /*ignore_comments=*/false);
-  if (json.is_discarded()) return path + ": not valid JSON";
-  if (duplicate) return path + ": duplicate key " + *duplicate;
-  if (std::optional<std::string> error = apply_json(json, config)) return path + ": " + *error;
-  return std::nullopt;
+  if (json.is_discarded()) return Error{path + ": not valid JSON"};
+  if (duplicate) return Error{path + ": duplicate key " + *duplicate};
+  if (const auto error = apply_json(json, config); !error) return Error{path + ": " + error.error().message};
+  return {};
 }
 
 engine::StreamingOptions stream_options(const Config& config, double rate_hz) {
@@ -374,9 +374,9 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
 
   Config& config = result.config;
   if (config_path) {
-    if (std::optional<std::string> error = load_config_file(*config_path, config)) {
+    if (const auto error = load_config_file(*config_path, config); !error) {
       result.exit_code = 2;
-      result.message = "markerfilld: " + *error;
+      result.message = "markerfilld: " + error.error().message;
       return result;
     }
   }
@@ -418,9 +418,9 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   if (curve_allow_file) config.curve_allow_file = *curve_allow_file;
   if (insecure) config.insecure = true;
 
-  if (std::optional<std::string> error = validate(config)) {
+  if (const auto error = validate(config); !error) {
     result.exit_code = 2;
-    result.message = "markerfilld: invalid configuration: " + *error;
+    result.message = "markerfilld: invalid configuration: " + error.error().message;
     return result;
   }
   if (result.check_config) {

@@ -21,20 +21,20 @@ std::string trim(const std::string& line) {
   return line.substr(begin, end - begin + 1);
 }
 
-std::optional<std::string> write_file(const std::string& path, const std::string& text,
+Expected<void, Error> write_file(const std::string& path, const std::string& text,
                                       mode_t mode, bool overwrite) {
   const int flags = O_WRONLY | O_CREAT | (overwrite ? O_TRUNC : O_EXCL);
   const int fd = ::open(path.c_str(), flags, mode);
-  if (fd < 0) return "cannot create " + path + ": " + std::strerror(errno);
+  if (fd < 0) return Error{"cannot create " + path + ": " + std::strerror(errno)};
   // An existing file keeps its mode under O_TRUNC; a secret must not stay world-readable.
   if (::fchmod(fd, mode) != 0 || ::write(fd, text.data(), text.size()) !=
                                      static_cast<ssize_t>(text.size())) {
     const std::string error = std::strerror(errno);
     ::close(fd);
-    return "cannot write " + path + ": " + error;
+    return Error{"cannot write " + path + ": " + error};
   }
-  if (::close(fd) != 0) return "cannot write " + path + ": " + std::strerror(errno);
-  return std::nullopt;
+  if (::close(fd) != 0) return Error{"cannot write " + path + ": " + std::strerror(errno)};
+  return {};
 }
 
 }  // namespace
@@ -47,28 +47,28 @@ bool is_z85_key(const std::string& text) {
   return zmq_z85_decode(bytes, text.c_str()) != nullptr;
 }
 
-std::variant<CurveKeyPair, KeyError> generate_key_pair() {
-  if (!curve_available()) return KeyError{"this libzmq was built without CURVE"};
+Expected<CurveKeyPair, Error> generate_key_pair() {
+  if (!curve_available()) return Error{"this libzmq was built without CURVE"};
   char public_z85[z85_key_chars + 1] = {};
   char secret_z85[z85_key_chars + 1] = {};
   if (zmq_curve_keypair(public_z85, secret_z85) != 0) {
-    return KeyError{std::string("zmq_curve_keypair failed: ") + zmq_strerror(zmq_errno())};
+    return Error{std::string("zmq_curve_keypair failed: ") + zmq_strerror(zmq_errno())};
   }
   return CurveKeyPair{public_z85, secret_z85};
 }
 
-std::variant<std::string, KeyError> public_key_of(const std::string& secret_z85) {
-  if (!is_z85_key(secret_z85)) return KeyError{"not a Z85 CURVE key"};
+Expected<std::string, Error> public_key_of(const std::string& secret_z85) {
+  if (!is_z85_key(secret_z85)) return Error{"not a Z85 CURVE key"};
   char public_z85[z85_key_chars + 1] = {};
   if (zmq_curve_public(public_z85, secret_z85.c_str()) != 0) {
-    return KeyError{std::string("zmq_curve_public failed: ") + zmq_strerror(zmq_errno())};
+    return Error{std::string("zmq_curve_public failed: ") + zmq_strerror(zmq_errno())};
   }
   return std::string(public_z85);
 }
 
-std::variant<std::vector<std::string>, KeyError> read_key_list(const std::string& path) {
+Expected<std::vector<std::string>, Error> read_key_list(const std::string& path) {
   std::ifstream in(path);
-  if (!in) return KeyError{"cannot read key file " + path};
+  if (!in) return Error{"cannot read key file " + path};
   std::vector<std::string> keys;
   std::string line;
   int number = 0;
@@ -77,32 +77,30 @@ std::variant<std::vector<std::string>, KeyError> read_key_list(const std::string
     const std::string text = trim(line);
     if (text.empty() || text.front() == '#') continue;
     if (!is_z85_key(text)) {
-      return KeyError{path + ":" + std::to_string(number) + ": not a 40-character Z85 CURVE key"};
+      return Error{path + ":" + std::to_string(number) + ": not a 40-character Z85 CURVE key"};
     }
     keys.push_back(text);
   }
-  if (keys.empty()) return KeyError{path + ": no key"};
+  if (keys.empty()) return Error{path + ": no key"};
   return keys;
 }
 
-std::variant<std::string, KeyError> read_key_file(const std::string& path) {
-  std::variant<std::vector<std::string>, KeyError> keys = read_key_list(path);
-  if (KeyError* error = std::get_if<KeyError>(&keys)) return *error;
-  const std::vector<std::string>& list = std::get<std::vector<std::string>>(keys);
-  if (list.size() != 1) return KeyError{path + ": expected exactly one key"};
+Expected<std::string, Error> read_key_file(const std::string& path) {
+  Expected<std::vector<std::string>, Error> keys = read_key_list(path);
+  if (!keys) return keys.error();
+  const std::vector<std::string>& list = *keys;
+  if (list.size() != 1) return Error{path + ": expected exactly one key"};
   return list.front();
 }
 
-std::optional<std::string> write_key_pair(const std::string& name, const CurveKeyPair& keys,
+Expected<void, Error> write_key_pair(const std::string& name, const CurveKeyPair& keys,
                                           bool overwrite) {
   const std::string secret_path = name + ".key";
   const std::string public_path = name + ".pub";
-  if (auto error = write_file(secret_path,
-                              "# markerfill CURVE secret key (Z85); keep it private\n" +
-                                  keys.secret_z85 + "\n",
-                              0600, overwrite)) {
-    return error;
-  }
+  Expected<void, Error> written = write_file(
+      secret_path, "# markerfill CURVE secret key (Z85); keep it private\n" + keys.secret_z85 + "\n",
+      0600, overwrite);
+  if (!written) return written;
   return write_file(public_path, "# markerfill CURVE public key (Z85)\n" + keys.public_z85 + "\n",
                     0644, overwrite);
 }

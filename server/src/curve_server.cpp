@@ -43,18 +43,18 @@ void CurveServer::stop() {
   if (thread_.joinable()) thread_.join();
 }
 
-std::optional<std::string> CurveServer::configure(const Config& config, zmq::context_t& context,
+Expected<void, Error> CurveServer::configure(const Config& config, zmq::context_t& context,
                                                   zmq::socket_t& input, zmq::socket_t& output) {
-  if (config.curve_key_file.empty()) return std::nullopt;
-  if (!curve_available()) return "CURVE requested but this libzmq was built without it";
-  const std::variant<std::string, KeyError> secret = read_key_file(config.curve_key_file);
-  if (const KeyError* error = std::get_if<KeyError>(&secret)) return error->message;
-  const std::variant<std::vector<std::string>, KeyError> allowed =
+  if (config.curve_key_file.empty()) return {};
+  if (!curve_available()) return Error{"CURVE requested but this libzmq was built without it"};
+  const Expected<std::string, Error> secret = read_key_file(config.curve_key_file);
+  if (!secret) return secret.error();
+  const Expected<std::vector<std::string>, Error> allowed =
       read_key_list(config.curve_allow_file);
-  if (const KeyError* error = std::get_if<KeyError>(&allowed)) return error->message;
-  for (const std::string& key : std::get<std::vector<std::string>>(allowed)) {
+  if (!allowed) return allowed.error();
+  for (const std::string& key : *allowed) {
     std::array<std::uint8_t, 32> binary{};
-    if (zmq_z85_decode(binary.data(), key.c_str()) == nullptr) return "bad key " + key;
+    if (zmq_z85_decode(binary.data(), key.c_str()) == nullptr) return Error{"bad key " + key};
     allowed_keys_.emplace(reinterpret_cast<const char*>(binary.data()), binary.size());
   }
   try {
@@ -63,13 +63,13 @@ std::optional<std::string> CurveServer::configure(const Config& config, zmq::con
     handler.bind(zap_endpoint);
     for (zmq::socket_t* socket : {&input, &output}) {
       socket->set(zmq::sockopt::curve_server, true);
-      socket->set(zmq::sockopt::curve_secretkey, std::get<std::string>(secret));
+      socket->set(zmq::sockopt::curve_secretkey, *secret);
       socket->set(zmq::sockopt::zap_domain, "markerfilld");
     }
     if (zmq_socket_monitor(input.handle(), input_monitor_endpoint, handshake_failure_events) != 0 ||
         zmq_socket_monitor(output.handle(), output_monitor_endpoint, handshake_failure_events) !=
             0) {
-      return std::string("cannot monitor sockets: ") + zmq_strerror(zmq_errno());
+      return Error{std::string("cannot monitor sockets: ") + zmq_strerror(zmq_errno())};
     }
     zmq::socket_t input_monitor(context, zmq::socket_type::pair);
     zmq::socket_t output_monitor(context, zmq::socket_type::pair);
@@ -81,10 +81,10 @@ std::optional<std::string> CurveServer::configure(const Config& config, zmq::con
     thread_ = std::thread(&CurveServer::serve, this, std::move(handler), std::move(input_monitor),
                           std::move(output_monitor));
   } catch (const zmq::error_t& error) {
-    return std::string("cannot set up CURVE: ") + error.what();
+    return Error{std::string("cannot set up CURVE: ") + error.what()};
   }
   spdlog::info("CURVE on: {} authorised client keys", allowed_keys_.size());
-  return std::nullopt;
+  return {};
 }
 
 void CurveServer::serve(zmq::socket_t handler, zmq::socket_t input_monitor,

@@ -102,7 +102,7 @@ void Daemon::attach(std::unique_ptr<OutputSink> sink) {
   sinks_.push_back(std::move(sink));
 }
 
-std::optional<std::string> Daemon::bind() {
+Expected<void, Error> Daemon::bind() {
   try {
     // The decoder counts messages above max_message_bytes as too_large; ZeroMQ itself drops
     // (and disconnects) anything above twice that, so nothing larger is ever buffered.
@@ -110,15 +110,16 @@ std::optional<std::string> Daemon::bind() {
     input_.set(zmq::sockopt::rcvhwm, config_.input_hwm);
     input_.set(zmq::sockopt::linger, 0);
   } catch (const zmq::error_t& error) {
-    return std::string("cannot configure sockets: ") + error.what();
+    return Error{std::string("cannot configure sockets: ") + error.what()};
   }
-  if (std::optional<std::string> error = curve_.configure(config_, context_, input_, *xpub_->poll_socket())) {
-    return error;
+  if (Expected<void, Error> curve = curve_.configure(config_, context_, input_, *xpub_->poll_socket());
+      !curve) {
+    return curve;
   }
   try {
     input_.bind(config_.input_endpoint);
   } catch (const zmq::error_t& error) {
-    return "cannot bind input " + config_.input_endpoint + ": " + error.what();
+    return Error{"cannot bind input " + config_.input_endpoint + ": " + error.what()};
   }
   input_endpoint_ = input_.get(zmq::sockopt::last_endpoint);
   return xpub_->bind(config_.output_endpoint);
@@ -218,10 +219,10 @@ void Daemon::on_metadata(const protocol::MessageHeader& header,
     reject_stream("too_many_streams");
     return;
   }
-  if (std::optional<std::string> reason = admission_.admit_metadata(
+  if (const auto reason = admission_.admit_metadata(
           stream, message_owner(*current_message_), metadata.marker_names.size(),
-          metadata.rate_hz, current_message_->size(), received_.steady_ns)) {
-    reject_stream(*reason);
+          metadata.rate_hz, current_message_->size(), received_.steady_ns); !reason) {
+    reject_stream(reason.error().message);
     return;
   }
   if (const auto ended = ended_streams_.find(stream); ended != ended_streams_.end()) {
@@ -489,8 +490,8 @@ int daemon_main(int argc, const char* const* argv) {
   spdlog::set_default_logger(logger);
 
   Daemon daemon(command_line.config);
-  if (const std::optional<std::string> error = daemon.bind()) {
-    std::fprintf(stderr, "markerfilld: %s\n", error->c_str());
+  if (const auto error = daemon.bind(); !error) {
+    std::fprintf(stderr, "markerfilld: %s\n", error.error().message.c_str());
     return 1;
   }
   return daemon.run();

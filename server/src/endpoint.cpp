@@ -4,36 +4,36 @@
 
 namespace markerfill::server {
 
-std::variant<Endpoint, std::string> parse_endpoint(const std::string& text) {
+Expected<Endpoint, Error> parse_endpoint(const std::string& text) {
   const std::size_t separator = text.find("://");
   if (separator == std::string::npos) {
-    return "endpoint '" + text + "': expected tcp://HOST:PORT, ipc://PATH or inproc://NAME";
+    return Error{"endpoint '" + text + "': expected tcp://HOST:PORT, ipc://PATH or inproc://NAME"};
   }
   Endpoint endpoint;
   endpoint.scheme = text.substr(0, separator);
   const std::string rest = text.substr(separator + 3);
   if (endpoint.scheme == "ipc" || endpoint.scheme == "inproc") {
-    if (rest.empty()) return "endpoint '" + text + "': empty " + endpoint.scheme + " name";
+    if (rest.empty()) return Error{"endpoint '" + text + "': empty " + endpoint.scheme + " name"};
     endpoint.host = rest;
     return endpoint;
   }
   if (endpoint.scheme != "tcp") {
-    return "endpoint '" + text + "': unsupported scheme '" + endpoint.scheme +
-           "' (tcp, ipc or inproc)";
+    return Error{"endpoint '" + text + "': unsupported scheme '" + endpoint.scheme +
+           "' (tcp, ipc or inproc)"};
   }
   const std::size_t colon = rest.rfind(':');
-  if (colon == std::string::npos) return "endpoint '" + text + "': missing :PORT";
+  if (colon == std::string::npos) return Error{"endpoint '" + text + "': missing :PORT"};
   endpoint.host = rest.substr(0, colon);
   const std::string port = rest.substr(colon + 1);
-  if (endpoint.host.empty()) return "endpoint '" + text + "': missing host";
+  if (endpoint.host.empty()) return Error{"endpoint '" + text + "': missing host"};
   if (endpoint.host.front() == '[' && endpoint.host.back() != ']') {
-    return "endpoint '" + text + "': unterminated [IPv6] host";
+    return Error{"endpoint '" + text + "': unterminated [IPv6] host"};
   }
   for (char c : endpoint.host) {
     const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
                     c == '.' || c == '-' || c == '_' || c == ':' || c == '[' || c == ']' ||
                     c == '*' || c == ';' || c == '%';
-    if (!ok) return "endpoint '" + text + "': bad character in host";
+    if (!ok) return Error{"endpoint '" + text + "': bad character in host"};
   }
   if (port == "*") return endpoint;
   int value = 0;
@@ -41,7 +41,7 @@ std::variant<Endpoint, std::string> parse_endpoint(const std::string& text) {
   const std::from_chars_result parsed = std::from_chars(port.data(), end, value);
   if (port.empty() || parsed.ec != std::errc{} || parsed.ptr != end || value < 1 ||
       value > 65535) {
-    return "endpoint '" + text + "': port must be 1..65535 or *, not '" + port + "'";
+    return Error{"endpoint '" + text + "': port must be 1..65535 or *, not '" + port + "'"};
   }
   endpoint.port = value;
   return endpoint;

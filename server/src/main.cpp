@@ -17,8 +17,8 @@ int check_config(int argc, char** argv) {
   config.handle_signals = false;
   config.log_level = "off";
   markerfill::server::Daemon daemon(config);
-  if (const std::optional<std::string> error = daemon.bind()) {
-    std::fprintf(stderr, "markerfilld: invalid configuration: %s\n", error->c_str());
+  if (const auto error = daemon.bind(); !error) {
+    std::fprintf(stderr, "markerfilld: invalid configuration: %s\n", error.error().message.c_str());
     return 2;
   }
   std::printf("%s\n", line.message.c_str());

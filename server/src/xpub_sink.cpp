@@ -12,7 +12,7 @@ constexpr int max_subscriptions_per_wakeup = 256;  // bounds the time between ti
 XpubSink::XpubSink(zmq::context_t& context, int high_water_mark)
     : socket_(context, zmq::socket_type::xpub), high_water_mark_(high_water_mark) {}
 
-std::optional<std::string> XpubSink::bind(const std::string& endpoint) {
+Expected<void, Error> XpubSink::bind(const std::string& endpoint) {
   try {
     socket_.set(zmq::sockopt::sndhwm, high_water_mark_);
     // Drop mode (no ZMQ_XPUB_NODROP): a full pipe drops for that subscriber only, and a send
@@ -20,15 +20,15 @@ std::optional<std::string> XpubSink::bind(const std::string& endpoint) {
     socket_.set(zmq::sockopt::xpub_verbose, true);  // every subscribe, for late-joiner metadata
     socket_.set(zmq::sockopt::linger, 300);         // final frames still leave; exit < 1 s
   } catch (const zmq::error_t& error) {
-    return std::string("cannot configure the output socket: ") + error.what();
+    return Error{std::string("cannot configure the output socket: ") + error.what()};
   }
   try {
     socket_.bind(endpoint);
   } catch (const zmq::error_t& error) {
-    return "cannot bind output " + endpoint + ": " + error.what();
+    return Error{"cannot bind output " + endpoint + ": " + error.what()};
   }
   endpoint_ = socket_.get(zmq::sockopt::last_endpoint);
-  return std::nullopt;
+  return {};
 }
 
 bool XpubSink::publish(std::string_view topic, std::span<const std::byte> payload) {

@@ -104,8 +104,8 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
   config.handle_signals = false;
   config.log_level = "warn";
   server::Daemon daemon(config);
-  if (std::optional<std::string> error = daemon.bind()) {
-    result.problem = *error;
+  if (const auto error = daemon.bind(); !error) {
+    result.problem = error.error().message;
     return result;
   }
   std::thread daemon_thread([&] { daemon.run(); });

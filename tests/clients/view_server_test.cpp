@@ -39,7 +39,7 @@ class ViewServerTest : public ::testing::Test {
     write("node_modules/puppeteer-core/package.json", "{}");
     write("sub/secret.txt", "no");
     server_ = std::make_unique<ViewServer>(root_);
-    ASSERT_FALSE(server_->start("127.0.0.1", 0).has_value());
+    ASSERT_TRUE(server_->start("127.0.0.1", 0));
     ASSERT_NE(server_->port(), 0);
   }
   void TearDown() override {
@@ -157,10 +157,11 @@ TEST_F(ViewServerTest, ASlowBrowserSeesTheNewestFrameAndDropsTheRest) {
 
 TEST_F(ViewServerTest, ReportsAPortInUse) {
   ViewServer second(root_);
-  const std::optional<std::string> error = second.start("127.0.0.1", server_->port());
-  ASSERT_TRUE(error.has_value());
-  EXPECT_NE(error->find("cannot listen"), std::string::npos) << *error;
-  EXPECT_TRUE(ViewServer(root_).start("not-an-ip", 0).has_value());
+  const Expected<void, Error> started = second.start("127.0.0.1", server_->port());
+  ASSERT_FALSE(started);
+  EXPECT_NE(started.error().message.find("cannot listen"), std::string::npos)
+      << started.error().message;
+  EXPECT_FALSE(ViewServer(root_).start("not-an-ip", 0));
 }
 
 }  // namespace

@@ -147,7 +147,10 @@ inline ::testing::AssertionResult matrices_match(const engine::FrameMatrix& a,
 
 // A readable trial never has inconsistent shapes.
 inline void expect_consistent(const Trial& trial) {
-  EXPECT_FALSE(shape_problem(trial).has_value()) << shape_problem(trial).value_or("");
+  {
+    const Expected<void, Error> shape = check_shape(trial);
+    EXPECT_TRUE(shape) << (shape ? std::string() : shape.error().message);
+  }
   EXPECT_EQ(trial.positions.cols(), 3 * trial.marker_count());
 }
 

@@ -26,38 +26,38 @@ TEST(MillimetresPerUnit, KnowsTheUsualSpellings) {
 
 TEST(ShapeProblem, AcceptsAConsistentTrial) {
   Trial trial = two_markers(4);
-  EXPECT_FALSE(shape_problem(trial).has_value());
+  EXPECT_TRUE(check_shape(trial));
   trial.states.assign(8, engine::SampleState::observed);
   trial.sd = engine::FrameMatrix::Zero(4, 2);
   trial.residuals = engine::FrameMatrix::Zero(4, 2);
   trial.descriptions = {"a", "b"};
-  EXPECT_FALSE(shape_problem(trial).has_value());
-  EXPECT_FALSE(shape_problem(Trial{}).has_value());
+  EXPECT_TRUE(check_shape(trial));
+  EXPECT_TRUE(check_shape(Trial{}));
 }
 
 TEST(ShapeProblem, NamesEachMismatch) {
   Trial columns = two_markers(3);
   columns.labels.push_back("C");
-  EXPECT_TRUE(shape_problem(columns).has_value());
+  EXPECT_FALSE(check_shape(columns));
 
   Trial states = two_markers(3);
   states.states.assign(5, engine::SampleState::filled);
-  ASSERT_TRUE(shape_problem(states).has_value());
-  EXPECT_NE(shape_problem(states)->find("states"), std::string::npos);
+  ASSERT_FALSE(check_shape(states));
+  EXPECT_NE(check_shape(states).error().message.find("states"), std::string::npos);
 
   Trial sd = two_markers(3);
   sd.sd = engine::FrameMatrix::Zero(3, 3);
-  ASSERT_TRUE(shape_problem(sd).has_value());
-  EXPECT_NE(shape_problem(sd)->find("sd"), std::string::npos);
+  ASSERT_FALSE(check_shape(sd));
+  EXPECT_NE(check_shape(sd).error().message.find("sd"), std::string::npos);
 
   Trial residuals = two_markers(3);
   residuals.residuals = engine::FrameMatrix::Zero(2, 2);
-  ASSERT_TRUE(shape_problem(residuals).has_value());
-  EXPECT_NE(shape_problem(residuals)->find("residuals"), std::string::npos);
+  ASSERT_FALSE(check_shape(residuals));
+  EXPECT_NE(check_shape(residuals).error().message.find("residuals"), std::string::npos);
 
   Trial descriptions = two_markers(3);
   descriptions.descriptions = {"only one"};
-  EXPECT_TRUE(shape_problem(descriptions).has_value());
+  EXPECT_FALSE(check_shape(descriptions));
 }
 
 TEST(MissingSampleCount, CountsSamplesWithAnyNonFiniteCoordinate) {

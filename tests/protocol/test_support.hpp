@@ -24,7 +24,7 @@ inline void PrintTo(EncodeError error, std::ostream* os) {
   *os << to_string(error);
 }
 template <typename E>
-void PrintTo(const Status<E>& status, std::ostream* os) {
+void PrintTo(const Expected<void, E>& status, std::ostream* os) {
   *os << (status.ok() ? "ok" : to_string(status.error()));
 }
 

@@ -13,7 +13,7 @@ CommandLine parse(std::vector<const char*> args) {
 }
 
 TEST(ServerConfig, DefaultsAreValid) {
-  EXPECT_FALSE(validate(Config{}));
+  EXPECT_TRUE(validate(Config{}));
   const CommandLine line = parse({});
   EXPECT_FALSE(line.exit_code) << line.message;
 }
@@ -31,8 +31,8 @@ TEST(ServerConfig, OutputHighWaterMarkHoldsTheWarmupBurstAtTheMaximumRate) {
   config.output_hwm = 77;
   EXPECT_EQ(output_hwm_messages(config), 77);
   Config from_json;
-  ASSERT_FALSE(apply_json(nlohmann::json{{"output_hwm", 5}}, from_json));
-  ASSERT_FALSE(apply_json(nlohmann::json{{"output_hwm", nullptr}}, from_json));
+  ASSERT_TRUE(apply_json(nlohmann::json{{"output_hwm", 5}}, from_json));
+  ASSERT_TRUE(apply_json(nlohmann::json{{"output_hwm", nullptr}}, from_json));
   EXPECT_FALSE(from_json.output_hwm.has_value());
 }
 
@@ -57,16 +57,16 @@ TEST(ServerConfig, JsonKeysApplyAndUnknownOnesFail) {
   Config config;
   const nlohmann::json json = {{"lag_frames", 20}, {"warmup_frames", nullptr},
                                {"model", {{"tol", 0.01}, {"rank", 8}}}, {"output_hwm", 3}};
-  ASSERT_FALSE(apply_json(json, config));
+  ASSERT_TRUE(apply_json(json, config));
   EXPECT_EQ(config.lag_frames, 20);
   EXPECT_FALSE(config.warmup_frames);
   EXPECT_EQ(config.model.rank, 8);
   EXPECT_DOUBLE_EQ(config.model.tol, 0.01);
-  EXPECT_TRUE(apply_json({{"lag_frame", 1}}, config));
-  EXPECT_TRUE(apply_json({{"lag_frames", "ten"}}, config));
-  EXPECT_TRUE(apply_json({{"lag_frames", 2.5}}, config));
-  EXPECT_TRUE(apply_json({{"model", {{"bogus", 1}}}}, config));
-  EXPECT_TRUE(apply_json(nlohmann::json::array(), config));
+  EXPECT_FALSE(apply_json({{"lag_frame", 1}}, config));
+  EXPECT_FALSE(apply_json({{"lag_frames", "ten"}}, config));
+  EXPECT_FALSE(apply_json({{"lag_frames", 2.5}}, config));
+  EXPECT_FALSE(apply_json({{"model", {{"bogus", 1}}}}, config));
+  EXPECT_FALSE(apply_json(nlohmann::json::array(), config));
 }
 
 TEST(ServerConfig, InvalidValuesAreRejectedWithExitCode2) {

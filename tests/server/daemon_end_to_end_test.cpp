@@ -338,7 +338,7 @@ TEST(DaemonEndToEnd, AnAttachedOutputSinkGetsWhatTheXpubGets) {
   const auto counts = sink->counts;
   const auto smoothed = sink->smoothed_sequences;
   daemon.attach(std::move(sink));
-  ASSERT_FALSE(daemon.bind());
+  ASSERT_TRUE(daemon.bind());
   std::thread runner([&] { daemon.run(); });
   zmq::context_t context;
   Subscriber subscriber(context, daemon.output_endpoint(), {"sink/"});

@@ -224,23 +224,28 @@ TEST(InputPlausibility, RejectsNothingOnTheBundledRecordingsAtTheDefaultSpeed) {
 
 // ---- AdmissionControl ------------------------------------------------------------------
 
+// The rejection reason, or "" when admitted.
+std::string rejection(const Expected<void, Error>& admitted) {
+  return admitted ? std::string() : admitted.error().message;
+}
+
 TEST(AdmissionControl, OwnersPeersBudgetAndRelease) {
   Config config;
   config.max_streams_per_peer = 2;
   config.memory_budget_bytes = AdmissionControl::estimate_stream_bytes(config, 100, 100.0) * 3;
   AdmissionControl admission(config);
-  EXPECT_FALSE(admission.admit_metadata("a", "alice", 100, 100.0, 500, 0));
-  EXPECT_EQ(admission.admit_metadata("a", "mallory", 100, 100.0, 500, 0), "not_stream_owner");
+  EXPECT_TRUE(admission.admit_metadata("a", "alice", 100, 100.0, 500, 0));
+  EXPECT_EQ(rejection(admission.admit_metadata("a", "mallory", 100, 100.0, 500, 0)), "not_stream_owner");
   EXPECT_FALSE(admission.may_feed("a", "mallory"));
   EXPECT_TRUE(admission.may_feed("a", "alice"));
-  EXPECT_FALSE(admission.admit_metadata("b", "alice", 100, 100.0, 500, 0));
-  EXPECT_EQ(admission.admit_metadata("c", "alice", 100, 100.0, 500, 0),
+  EXPECT_TRUE(admission.admit_metadata("b", "alice", 100, 100.0, 500, 0));
+  EXPECT_EQ(rejection(admission.admit_metadata("c", "alice", 100, 100.0, 500, 0)),
             "too_many_streams_per_peer");
-  EXPECT_FALSE(admission.admit_metadata("c", "bob", 100, 100.0, 500, 0));
-  EXPECT_EQ(admission.admit_metadata("d", "bob", 100, 100.0, 500, 0), "memory_budget");
-  EXPECT_EQ(admission.admit_metadata("d", "bob", 10, 100.0, 1'000'000, 0), "metadata_too_large");
+  EXPECT_TRUE(admission.admit_metadata("c", "bob", 100, 100.0, 500, 0));
+  EXPECT_EQ(rejection(admission.admit_metadata("d", "bob", 100, 100.0, 500, 0)), "memory_budget");
+  EXPECT_EQ(rejection(admission.admit_metadata("d", "bob", 10, 100.0, 1'000'000, 0)), "metadata_too_large");
   admission.release("a");
-  EXPECT_FALSE(admission.admit_metadata("d", "bob", 100, 100.0, 500, 0));
+  EXPECT_TRUE(admission.admit_metadata("d", "bob", 100, 100.0, 500, 0));
   EXPECT_EQ(admission.reserved_bytes(),
             3 * AdmissionControl::estimate_stream_bytes(config, 100, 100.0));
   // Idle release.
@@ -265,33 +270,33 @@ TEST(AdmissionControl, EstimateIsQuadraticInMarkers) {
 TEST(Endpoint, ParsesAndRejects) {
   for (const char* good : {"tcp://127.0.0.1:5555", "tcp://127.0.0.1:*", "tcp://localhost:1",
                            "tcp://[::1]:65535", "ipc:///tmp/x", "inproc://a"}) {
-    EXPECT_TRUE(std::holds_alternative<Endpoint>(parse_endpoint(good))) << good;
+    EXPECT_TRUE(parse_endpoint(good).ok()) << good;
   }
   for (const char* bad : {"foo://bar", "tcp://127.0.0.1:99999", "tcp://127.0.0.1:0",
                           "tcp://127.0.0.1", "tcp://:5555", "tcp://127.0.0.1:55x", "ipc://",
                           "127.0.0.1:5555", "tcp://a b:1"}) {
-    EXPECT_TRUE(std::holds_alternative<std::string>(parse_endpoint(bad))) << bad;
+    EXPECT_TRUE(!parse_endpoint(bad).ok()) << bad;
   }
-  EXPECT_TRUE(is_local_only(std::get<Endpoint>(parse_endpoint("tcp://127.0.0.1:1"))));
-  EXPECT_FALSE(is_local_only(std::get<Endpoint>(parse_endpoint("tcp://0.0.0.0:1"))));
-  EXPECT_FALSE(is_local_only(std::get<Endpoint>(parse_endpoint("tcp://*:1"))));
-  EXPECT_FALSE(is_local_only(std::get<Endpoint>(parse_endpoint("tcp://127.0.0.1.evil.com:1"))));
+  EXPECT_TRUE(is_local_only(parse_endpoint("tcp://127.0.0.1:1").value()));
+  EXPECT_FALSE(is_local_only(parse_endpoint("tcp://0.0.0.0:1").value()));
+  EXPECT_FALSE(is_local_only(parse_endpoint("tcp://*:1").value()));
+  EXPECT_FALSE(is_local_only(parse_endpoint("tcp://127.0.0.1.evil.com:1").value()));
 }
 
 TEST(ConfigChecks, NonLoopbackNeedsCurveOrInsecure) {
   Config config;
   config.input_endpoint = "tcp://0.0.0.0:5555";
-  ASSERT_TRUE(validate(config));
-  EXPECT_NE(validate(config)->find("--insecure"), std::string::npos);
+  ASSERT_FALSE(validate(config));
+  EXPECT_NE(validate(config).error().message.find("--insecure"), std::string::npos);
   config.insecure = true;
-  EXPECT_FALSE(validate(config));
+  EXPECT_TRUE(validate(config));
   config.insecure = false;
   config.curve_key_file = "server.key";
-  EXPECT_TRUE(validate(config));  // the allow list is missing
+  EXPECT_FALSE(validate(config));  // the allow list is missing
   config.curve_allow_file = "clients.pub";
-  EXPECT_FALSE(validate(config));
-  config.output_endpoint = "tcp://127.0.0.1:99999";
   EXPECT_TRUE(validate(config));
+  config.output_endpoint = "tcp://127.0.0.1:99999";
+  EXPECT_FALSE(validate(config));
 }
 
 TEST(ConfigChecks, DuplicateJsonKeysAreRejected) {
@@ -302,16 +307,17 @@ TEST(ConfigChecks, DuplicateJsonKeysAreRejected) {
     out << R"({"lag_s": 0.1, "model": {"tol": 0.01, "tol": 0.02}})";
   }
   Config config;
-  const std::optional<std::string> error = load_config_file(path.string(), config);
-  ASSERT_TRUE(error);
-  EXPECT_NE(error->find("duplicate key tol"), std::string::npos) << *error;
+  const Expected<void, Error> loaded = load_config_file(path.string(), config);
+  ASSERT_FALSE(loaded);
+  EXPECT_NE(loaded.error().message.find("duplicate key tol"), std::string::npos)
+      << loaded.error().message;
   {
     std::ofstream out(path);
     out << R"({"lag_s": 0.1, "model": {"tol": 0.01}, "x": {"tol": 1}})";
   }
-  const std::optional<std::string> other = load_config_file(path.string(), config);
-  ASSERT_TRUE(other);  // unknown key x, not a duplicate: the same key in two objects is fine
-  EXPECT_EQ(other->find("duplicate"), std::string::npos);
+  const Expected<void, Error> other = load_config_file(path.string(), config);
+  ASSERT_FALSE(other);  // unknown key x, not a duplicate: the same key in two objects is fine
+  EXPECT_EQ(other.error().message.find("duplicate"), std::string::npos);
   std::filesystem::remove(path);
 }
 
@@ -324,26 +330,26 @@ TEST(CurveKeys, KeygenWritesAPrivateSecretAndItsPublicKey) {
   std::filesystem::create_directories(dir);
   const std::string name = (dir / "k").string();
   const auto pair = generate_key_pair();
-  ASSERT_TRUE(std::holds_alternative<CurveKeyPair>(pair));
-  const CurveKeyPair& keys = std::get<CurveKeyPair>(pair);
-  ASSERT_FALSE(write_key_pair(name, keys, false));
-  EXPECT_TRUE(write_key_pair(name, keys, false));  // exists: refused without overwrite
+  ASSERT_TRUE(pair);
+  const CurveKeyPair& keys = *pair;
+  ASSERT_TRUE(write_key_pair(name, keys, false));
+  EXPECT_FALSE(write_key_pair(name, keys, false));  // exists: refused without overwrite
   struct stat info = {};
   ASSERT_EQ(::stat((name + ".key").c_str(), &info), 0);
   EXPECT_EQ(info.st_mode & 0777, 0600U);
   const auto secret = read_key_file(name + ".key");
   const auto pub = read_key_file(name + ".pub");
-  ASSERT_TRUE(std::holds_alternative<std::string>(secret));
-  ASSERT_TRUE(std::holds_alternative<std::string>(pub));
-  EXPECT_EQ(std::get<std::string>(pub), keys.public_z85);
-  const auto derived = public_key_of(std::get<std::string>(secret));
-  ASSERT_TRUE(std::holds_alternative<std::string>(derived));
-  EXPECT_EQ(std::get<std::string>(derived), keys.public_z85);
+  ASSERT_TRUE(secret);
+  ASSERT_TRUE(pub);
+  EXPECT_EQ(*pub, keys.public_z85);
+  const auto derived = public_key_of(*secret);
+  ASSERT_TRUE(derived);
+  EXPECT_EQ(*derived, keys.public_z85);
   {
     std::ofstream bad(dir / "bad.pub");
     bad << "not a key\n";
   }
-  EXPECT_TRUE(std::holds_alternative<KeyError>(read_key_list((dir / "bad.pub").string())));
+  EXPECT_FALSE(read_key_list((dir / "bad.pub").string()));
   std::filesystem::remove_all(dir);
 }
 

@@ -43,8 +43,8 @@ Config loopback_config() {
 }
 
 DaemonThread::DaemonThread(Config config) : daemon_(std::move(config)) {
-  if (const std::optional<std::string> error = daemon_.bind()) {
-    ADD_FAILURE() << "bind: " << *error;
+  if (const auto error = daemon_.bind(); !error) {
+    ADD_FAILURE() << "bind: " << error.error().message;
     return;
   }
   ok_ = true;

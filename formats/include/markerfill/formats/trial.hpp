@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "markerfill/engine/types.hpp"
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::formats {
 
@@ -42,9 +43,9 @@ struct Trial {
 // std::nullopt when the unit is empty or unknown.
 std::optional<double> millimetres_per_unit(const std::string& units);
 
-// Why the fields of `trial` do not fit together (positions columns vs labels, states / sd /
-// residuals / descriptions sizes), or std::nullopt when they do. Writers refuse such trials.
-std::optional<std::string> shape_problem(const Trial& trial);
+// Success when the fields of `trial` fit together, else why not (positions columns vs labels,
+// states / sd / residuals / descriptions sizes). Writers refuse such trials.
+Expected<void, Error> check_shape(const Trial& trial);
 
 // Number of marker samples that are missing (any coordinate non-finite).
 std::ptrdiff_t missing_sample_count(const Trial& trial);

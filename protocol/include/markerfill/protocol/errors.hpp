@@ -1,9 +1,8 @@
 #pragma once
 
 #include <cstdint>
-#include <optional>
-#include <utility>
-#include <variant>
+
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::protocol {
 
@@ -40,50 +39,10 @@ enum class EncodeError : std::uint8_t {
 
 const char* to_string(EncodeError error);
 
-// Success, or one typed error.
-template <typename E>
-class [[nodiscard]] Status {
- public:
-  Status() = default;
-  Status(E error) : error_(error) {}  // NOLINT(google-explicit-constructor): `return E::x;`
-
-  [[nodiscard]] bool ok() const { return !error_.has_value(); }
-  explicit operator bool() const { return ok(); }
-  // Precondition: !ok().
-  [[nodiscard]] E error() const { return *error_; }
-
-  friend bool operator==(const Status&, const Status&) = default;
-
- private:
-  std::optional<E> error_;
-};
-
-using DecodeStatus = Status<DecodeError>;
-using EncodeStatus = Status<EncodeError>;
-
-// A decoded value, or the DecodeError that prevented decoding it.
+// Codec results: markerfill::Expected (common/expected.hpp) with the typed errors above.
+using DecodeStatus = Expected<void, DecodeError>;
+using EncodeStatus = Expected<void, EncodeError>;
 template <typename T>
-class [[nodiscard]] DecodeResult {
- public:
-  DecodeResult(T value) : storage_(std::move(value)) {}  // NOLINT(google-explicit-constructor)
-  DecodeResult(DecodeError error) : storage_(error) {}   // NOLINT(google-explicit-constructor)
-
-  [[nodiscard]] bool ok() const { return std::holds_alternative<T>(storage_); }
-  explicit operator bool() const { return ok(); }
-
-  // Preconditions: ok() for value(), !ok() for error().
-  [[nodiscard]] const T& value() const& { return std::get<T>(storage_); }
-  [[nodiscard]] T& value() & { return std::get<T>(storage_); }
-  [[nodiscard]] T&& value() && { return std::get<T>(std::move(storage_)); }
-  [[nodiscard]] DecodeError error() const { return std::get<DecodeError>(storage_); }
-
-  [[nodiscard]] const T& operator*() const& { return value(); }
-  [[nodiscard]] T& operator*() & { return value(); }
-  [[nodiscard]] const T* operator->() const { return &value(); }
-  [[nodiscard]] T* operator->() { return &value(); }
-
- private:
-  std::variant<T, DecodeError> storage_;
-};
+using DecodeResult = Expected<T, DecodeError>;
 
 }  // namespace markerfill::protocol

@@ -12,6 +12,7 @@
 
 #include "markerfill/server/config.hpp"
 #include "markerfill/server/publisher.hpp"
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::server {
 
@@ -34,7 +35,7 @@ class AdmissionControl {
   // stream's estimate is then reserved; a known stream's previous estimate is replaced), else
   // the rejection reason: not_stream_owner, metadata_too_large, too_many_streams_per_peer,
   // memory_budget.
-  [[nodiscard]] std::optional<std::string> admit_metadata(std::string_view stream,
+  [[nodiscard]] Expected<void, Error> admit_metadata(std::string_view stream,
                                                           const std::string& owner,
                                                           std::size_t markers, double rate_hz,
                                                           std::size_t message_bytes,

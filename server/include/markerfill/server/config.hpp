@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "markerfill/engine/streaming_filler.hpp"
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::server {
 
@@ -64,13 +65,13 @@ struct Config {
 };
 
 // One line saying what is wrong, or std::nullopt when the configuration is usable.
-[[nodiscard]] std::optional<std::string> validate(const Config& config);
+[[nodiscard]] Expected<void, Error> validate(const Config& config);
 
 // Applies the keys of a JSON object onto `config`; unknown keys and wrong types are errors.
-[[nodiscard]] std::optional<std::string> apply_json(const nlohmann::json& json, Config& config);
+[[nodiscard]] Expected<void, Error> apply_json(const nlohmann::json& json, Config& config);
 
 // Reads a JSON config file onto `config`.
-[[nodiscard]] std::optional<std::string> load_config_file(const std::string& path, Config& config);
+[[nodiscard]] Expected<void, Error> load_config_file(const std::string& path, Config& config);
 
 // The streaming settings of a stream of the given rate under this configuration. Both the
 // daemon and the tests that check it build their StreamingFiller from this.

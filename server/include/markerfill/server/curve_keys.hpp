@@ -1,9 +1,9 @@
 #pragma once
 
-#include <optional>
 #include <string>
-#include <variant>
 #include <vector>
+
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::server {
 
@@ -14,29 +14,24 @@ namespace markerfill::server {
 // True when libzmq was built with CURVE (libsodium), i.e. zmq_has("curve").
 [[nodiscard]] bool curve_available();
 
-// What went wrong with a key or key file, one line.
-struct KeyError {
-  std::string message;
-};
-
 struct CurveKeyPair {
   std::string public_z85;
   std::string secret_z85;
 };
 
 // A fresh key pair, or what is wrong.
-[[nodiscard]] std::variant<CurveKeyPair, KeyError> generate_key_pair();
+[[nodiscard]] Expected<CurveKeyPair, Error> generate_key_pair();
 // The public key of a secret key (both Z85), or what is wrong.
-[[nodiscard]] std::variant<std::string, KeyError> public_key_of(const std::string& secret_z85);
+[[nodiscard]] Expected<std::string, Error> public_key_of(const std::string& secret_z85);
 
 // The single Z85 key in a key file, or what is wrong naming the file.
-[[nodiscard]] std::variant<std::string, KeyError> read_key_file(const std::string& path);
+[[nodiscard]] Expected<std::string, Error> read_key_file(const std::string& path);
 // Every Z85 key in an allow-list file (at least one), or what is wrong naming the file.
-[[nodiscard]] std::variant<std::vector<std::string>, KeyError> read_key_list(
+[[nodiscard]] Expected<std::vector<std::string>, Error> read_key_list(
     const std::string& path);
 
 // Writes NAME.key (0600, created exclusively unless `overwrite`) and NAME.pub (0644).
-[[nodiscard]] std::optional<std::string> write_key_pair(const std::string& name,
+[[nodiscard]] Expected<void, Error> write_key_pair(const std::string& name,
                                                         const CurveKeyPair& keys, bool overwrite);
 
 [[nodiscard]] bool is_z85_key(const std::string& text);

@@ -11,6 +11,7 @@
 #include <zmq.hpp>
 
 #include "markerfill/server/config.hpp"
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::server {
 
@@ -29,7 +30,7 @@ class CurveServer {
 
   // Without curve_key_file: does nothing. Else reads the keys, starts the ZAP handler and makes
   // both sockets CURVE servers; call before binding them. An error line on failure.
-  [[nodiscard]] std::optional<std::string> configure(const Config& config,
+  [[nodiscard]] Expected<void, Error> configure(const Config& config,
                                                      zmq::context_t& context,
                                                      zmq::socket_t& input,
                                                      zmq::socket_t& output);

@@ -24,6 +24,7 @@
 #include "markerfill/server/publisher.hpp"
 #include "markerfill/server/stream_processor.hpp"
 #include "markerfill/server/xpub_sink.hpp"
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::server {
 
@@ -46,7 +47,7 @@ class Daemon final : private protocol::MessageHandler {
 
   // Binds the input and the XPUB output (tcp://127.0.0.1:* picks a free port); an error line
   // on failure.
-  [[nodiscard]] std::optional<std::string> bind();
+  [[nodiscard]] Expected<void, Error> bind();
   // Adds another output before run(): it gets every published message and is polled when it
   // has a socket. Its status appears under "outputs" of $daemon/status.
   void attach(std::unique_ptr<OutputSink> sink);

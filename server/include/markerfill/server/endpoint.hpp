@@ -2,7 +2,8 @@
 
 #include <optional>
 #include <string>
-#include <variant>
+
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::server {
 
@@ -15,7 +16,7 @@ struct Endpoint {
 };
 
 // The parsed endpoint, or one line saying what is wrong with it.
-[[nodiscard]] std::variant<Endpoint, std::string> parse_endpoint(const std::string& text);
+[[nodiscard]] Expected<Endpoint, Error> parse_endpoint(const std::string& text);
 
 // True for endpoints that only this machine can reach: ipc, inproc, and tcp on 127.0.0.0/8,
 // ::1 or localhost.

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "markerfill/server/output_sink.hpp"
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::server {
 
@@ -25,7 +26,7 @@ class XpubSink final : public OutputSink {
   XpubSink(zmq::context_t& context, int high_water_mark);
 
   // Binds (tcp://127.0.0.1:* picks a free port); an error line on failure.
-  [[nodiscard]] std::optional<std::string> bind(const std::string& endpoint);
+  [[nodiscard]] Expected<void, Error> bind(const std::string& endpoint);
 
   bool publish(std::string_view topic, std::span<const std::byte> payload) override;
   [[nodiscard]] zmq::socket_t* poll_socket() override { return &socket_; }
