@@ -60,14 +60,17 @@ void mark_subspace(FillResult& result) {
 
 // Predictor set in fusion order: subspace, relational, spline (null where the method leaves it
 // out; the subspace is always built on the trial itself, it is the fallback).
+// The smoother runs only near `wanted` (every gap when empty; see SubspacePredictor).
 PredictorSet make_predictors(const FrameMatrix& frames, const std::shared_ptr<const SubspaceModel>& model,
-                             const Vector& model_error, const FillOptions& options, bool with_subspace) {
+                             const Vector& model_error, const FillOptions& options, bool with_subspace,
+                             const std::vector<Gap>& wanted) {
   PredictorSet set;
   RefineOptions refinement = options.refinement;
   refinement.spline_blend = false;  // the spline is a predictor of its own
   if (with_subspace) {
     set.push_back(std::make_unique<SubspacePredictor>(frames, model, model_error, refinement,
-                                                      options.output, options.refine));
+                                                      options.output, options.refine, true, wanted,
+                                                      options.fusion.smoothing_margin_frames));
   } else {
     set.push_back(nullptr);
   }
@@ -102,9 +105,12 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
         pseudo_model = std::make_shared<const SubspaceModel>(std::move(*m));
       }
     }
-    pseudo_set = make_predictors(plan.frames, pseudo_model, model_error, options, pseudo_subspace);
+    std::vector<Gap> pseudo_gaps;
+    for (const std::vector<Gap>& p : plan.pseudo) pseudo_gaps.insert(pseudo_gaps.end(), p.begin(), p.end());
+    pseudo_set = make_predictors(plan.frames, pseudo_model, model_error, options, pseudo_subspace,
+                                 pseudo_gaps);
   });
-  PredictorSet set = make_predictors(frames, model, model_error, options, true);
+  PredictorSet set = make_predictors(frames, model, model_error, options, true, {});
   worker.join();
 
   const auto& subspace = static_cast<const SubspacePredictor&>(*set.front());

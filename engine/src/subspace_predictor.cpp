@@ -1,18 +1,86 @@
 #include "markerfill/engine/subspace_predictor.hpp"
 
+#include <algorithm>
+
 namespace markerfill::engine {
+namespace {
+
+FillResult smooth(const FrameMatrix& frames, std::shared_ptr<const SubspaceModel> model,
+                  const Vector& model_error, const RefineOptions& refinement,
+                  const OutputOptions& output, bool refine, FillReport& report) {
+  if (!refine) return fill_with_model(frames, std::move(model), output, &report);
+  FrameMatrix estimate;
+  FillResult result = fill_with_model(frames, std::move(model), output, &report, &estimate);
+  refine_gaps(frames, estimate, model_error, result.states, refinement, result.positions, &result.sd);
+  return result;
+}
+
+}  // namespace
+
+std::vector<std::pair<Eigen::Index, Eigen::Index>> smoothing_windows(
+    const FrameMatrix& frames, const SubspaceModel& model, const std::vector<Gap>& wanted,
+    Eigen::Index margin_frames) {
+  const Eigen::Index T = frames.rows();
+  const Eigen::Index N = frames.cols() / 3;
+  std::vector<std::uint8_t> complete(static_cast<std::size_t>(T), 1);
+  for (Eigen::Index t = 0; t < T; ++t) {
+    for (Eigen::Index k = 0; k < N; ++k) {
+      if (model.active_markers[static_cast<std::size_t>(k)] != 0 && !marker_observed(frames, t, k)) {
+        complete[static_cast<std::size_t>(t)] = 0;
+        break;
+      }
+    }
+  }
+  std::vector<std::pair<Eigen::Index, Eigen::Index>> windows;
+  for (const Gap& gap : wanted) {
+    if (gap.length_frames <= 0 || model.active_markers[static_cast<std::size_t>(gap.marker)] == 0) continue;
+    Eigen::Index lo = std::max<Eigen::Index>(0, gap.start_frame);
+    for (Eigen::Index seen = 0; lo > 0 && seen < margin_frames;) seen += complete[static_cast<std::size_t>(--lo)];
+    Eigen::Index hi = std::min(T, gap.end_frame());
+    for (Eigen::Index seen = 0; hi < T && seen < margin_frames; ++hi) seen += complete[static_cast<std::size_t>(hi)];
+    windows.emplace_back(lo, hi);
+  }
+  std::sort(windows.begin(), windows.end());
+  std::vector<std::pair<Eigen::Index, Eigen::Index>> merged;
+  for (const auto& w : windows) {
+    if (!merged.empty() && w.first <= merged.back().second) {
+      merged.back().second = std::max(merged.back().second, w.second);
+    } else {
+      merged.push_back(w);
+    }
+  }
+  return merged;
+}
 
 SubspacePredictor::SubspacePredictor(const FrameMatrix& frames,
                                      std::shared_ptr<const SubspaceModel> model,
                                      const Vector& model_error, const RefineOptions& refinement,
-                                     const OutputOptions& output, bool refine) {
-  if (!refine) {
-    result_ = fill_with_model(frames, std::move(model), output, &report_);
-  } else {
-    FrameMatrix estimate;
-    result_ = fill_with_model(frames, std::move(model), output, &report_, &estimate);
-    refine_gaps(frames, estimate, model_error, result_.states, refinement, result_.positions,
-                &result_.sd);
+                                     const OutputOptions& output, bool refine, bool windowed,
+                                     const std::vector<Gap>& wanted, Eigen::Index margin_frames) {
+  if (!windowed || !output.keep_observed) {
+    result_ = smooth(frames, std::move(model), model_error, refinement, output, refine, report_);
+    return;
+  }
+  const Eigen::Index N = frames.cols() / 3;
+  const std::vector<std::pair<Eigen::Index, Eigen::Index>> windows =
+      smoothing_windows(frames, *model, wanted.empty() ? find_gaps(frames) : wanted, margin_frames);
+  result_ = pass_through(frames);
+  report_ = FillReport{};
+  report_.model = model;
+  for (const auto& [first, last] : windows) {
+    const FrameMatrix part = frames.middleRows(first, last - first);
+    FillReport part_report;
+    const FillResult filled = smooth(part, model, model_error, refinement, output, refine, part_report);
+    result_.positions.middleRows(first, last - first) = filled.positions;
+    result_.sd.middleRows(first, last - first) = filled.sd;
+    std::copy(filled.states.begin(), filled.states.end(),
+              result_.states.begin() + static_cast<std::ptrdiff_t>(first * N));
+    report_.coasted_frames += part_report.coasted_frames;
+    report_.steady_state_steps += part_report.steady_state_steps;
+  }
+  for (SampleState s : result_.states) {
+    report_.filled_samples += s == SampleState::filled || s == SampleState::coasted;
+    report_.unfillable_samples += s == SampleState::unfillable;
   }
 }
 

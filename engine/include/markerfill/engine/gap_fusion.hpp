@@ -28,6 +28,9 @@ struct FusionOptions {
   double clear_win_ratio = 0.7;
   // Predictors weighted at least this much in an inverse-variance mix are named in its bits.
   double min_named_weight = 0.05;
+  // The subspace smoother runs only over windows around the gaps (and, on the leave-out copy,
+  // the pseudo gaps) reaching this many complete frames beyond them (SubspacePredictor).
+  Eigen::Index smoothing_margin_frames = 8;
 };
 
 // Leave-out simulation plan for a set of gaps. A gap's pseudo gaps hide, over the same number

@@ -1,6 +1,8 @@
 #pragma once
 
 #include <memory>
+#include <utility>
+#include <vector>
 
 #include "markerfill/engine/frame_estimate.hpp"
 #include "markerfill/engine/gap_predictor.hpp"
@@ -10,15 +12,31 @@
 
 namespace markerfill::engine {
 
-// The subspace Kalman smoother as a gap predictor: at construction, one forward filter + RTS
-// pass over the whole trial with `model`, then refine_gaps with `refinement` (pass
-// spline_blend = false when the spline is fused as a predictor of its own). Serves the gaps whose
-// samples are all filled or coasted.
+// Frame windows [first, second) of `frames` that hold every gap in `wanted` of a marker the
+// model knows, each widened on both sides until it holds `margin_frames` frames in which every
+// active marker is observed (or reaches the trial's edge); overlapping or touching windows are
+// merged. A window therefore never cuts a gap of an active marker.
+std::vector<std::pair<Eigen::Index, Eigen::Index>> smoothing_windows(
+    const FrameMatrix& frames, const SubspaceModel& model, const std::vector<Gap>& wanted,
+    Eigen::Index margin_frames);
+
+// The subspace Kalman smoother as a gap predictor: at construction, forward filter + RTS with
+// `model`, then refine_gaps with `refinement` (pass spline_blend = false when the spline is
+// fused as a predictor of its own). Serves the gaps whose samples are all filled or coasted.
+//
+// With `windowed`, the smoother runs only over smoothing_windows(frames, model, wanted,
+// margin_frames) (every gap when `wanted` is empty), each window from the filter's initial
+// prior. A frame with every active marker observed pins the state to within σ_R of the data
+// (the random walk's Q is orders of magnitude larger), so what the full pass carries into a
+// window through `margin_frames` such frames is below rounding; outside the windows the result
+// is the data (states observed / unfillable, sd NaN). Needs output.keep_observed (else the
+// whole trial is smoothed).
 class SubspacePredictor final : public GapPredictor {
  public:
   SubspacePredictor(const FrameMatrix& frames, std::shared_ptr<const SubspaceModel> model,
                     const Vector& model_error, const RefineOptions& refinement,
-                    const OutputOptions& output, bool refine = true);
+                    const OutputOptions& output, bool refine = true, bool windowed = false,
+                    const std::vector<Gap>& wanted = {}, Eigen::Index margin_frames = 8);
 
   [[nodiscard]] PredictorBits bit() const override { return predictor_subspace; }
   [[nodiscard]] std::optional<GapPrediction> predict(const Gap& gap) const override;
