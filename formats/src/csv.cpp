@@ -8,6 +8,7 @@
 #include <map>
 #include <new>
 #include <optional>
+#include <thread>
 #include <vector>
 
 #include "file_io.hpp"
@@ -371,53 +372,14 @@ Result<Trial> read_csv(const std::filesystem::path& path, const ReadOptions& opt
 
 namespace {
 
-Result<std::string> encode_csv_unchecked(const Trial& trial, std::string_view name) {
-  if (const std::optional<std::string> problem = shape_problem(trial)) {
-    return io_error(name, "cannot write CSV: " + *problem);
-  }
-  if (!std::isfinite(trial.rate_hz) || trial.rate_hz < 0.0) {
-    return io_error(name, "cannot write CSV: invalid rate");
-  }
-  for (const std::string& label : trial.labels) {
-    if (label.empty() || label.find_first_of(",\"\r\n") != std::string::npos ||
-        detail::trim(label) != label) {
-      return io_error(name, "cannot write CSV: label " + detail::quote_field(label) +
-                                " is empty, padded, or contains a comma, quote or line break");
-    }
-  }
-  const std::ptrdiff_t frames = trial.positions.rows();
+// Appends rows [first, last) of `trial` (columns as in the header of encode_csv_unchecked).
+void encode_rows(const Trial& trial, std::ptrdiff_t first, std::ptrdiff_t last, std::string& out) {
   const std::ptrdiff_t markers = trial.marker_count();
-  if (trial.first_frame > std::numeric_limits<std::int64_t>::max() - frames) {
-    return io_error(name, "cannot write CSV: frame numbers overflow");
-  }
   const bool with_time = trial.rate_hz > 0.0;
   const bool with_states = !trial.states.empty();
   const bool with_sd = trial.sd.size() != 0;
   const bool with_predictors = !trial.predictors.empty();
-
-  std::string out;
-  out.reserve(static_cast<std::size_t>(frames * (markers * (3 * 12 + 20) + 24)) + 256);
-  out += with_time ? "frame,time" : "frame";
-  for (const std::string& label : trial.labels) {
-    out += ',' + label + "_x," + label + "_y," + label + "_z";
-  }
-  if (with_states) {
-    for (const std::string& label : trial.labels) {
-      out += ',' + label + "_state";
-    }
-  }
-  if (with_sd) {
-    for (const std::string& label : trial.labels) {
-      out += ',' + label + "_sd";
-    }
-  }
-  if (with_predictors) {
-    for (const std::string& label : trial.labels) {
-      out += ',' + label + "_predictor";
-    }
-  }
-  out += '\n';
-  for (std::ptrdiff_t f = 0; f < frames; ++f) {
+  for (std::ptrdiff_t f = first; f < last; ++f) {
     detail::append_integer(out, trial.first_frame + f);
     if (with_time) {
       out += ',';
@@ -451,14 +413,101 @@ Result<std::string> encode_csv_unchecked(const Trial& trial, std::string_view na
     }
     out += '\n';
   }
-  return out;
+}
+
+// The text in one or two pieces to be concatenated (two for long trials, encoded in parallel).
+Result<std::vector<std::string>> encode_csv_unchecked(const Trial& trial, std::string_view name) {
+  if (const std::optional<std::string> problem = shape_problem(trial)) {
+    return io_error(name, "cannot write CSV: " + *problem);
+  }
+  if (!std::isfinite(trial.rate_hz) || trial.rate_hz < 0.0) {
+    return io_error(name, "cannot write CSV: invalid rate");
+  }
+  for (const std::string& label : trial.labels) {
+    if (label.empty() || label.find_first_of(",\"\r\n") != std::string::npos ||
+        detail::trim(label) != label) {
+      return io_error(name, "cannot write CSV: label " + detail::quote_field(label) +
+                                " is empty, padded, or contains a comma, quote or line break");
+    }
+  }
+  const std::ptrdiff_t frames = trial.positions.rows();
+  const std::ptrdiff_t markers = trial.marker_count();
+  if (trial.first_frame > std::numeric_limits<std::int64_t>::max() - frames) {
+    return io_error(name, "cannot write CSV: frame numbers overflow");
+  }
+  const bool with_time = trial.rate_hz > 0.0;
+  const bool with_states = !trial.states.empty();
+  const bool with_sd = trial.sd.size() != 0;
+  const bool with_predictors = !trial.predictors.empty();
+
+  std::string out;
+  // An upper bound (to_chars needs at most 24 characters for a double, state and predictor
+  // names are shorter than 40), so the buffer is never copied while growing; pages reserved
+  // but not written are never touched.
+  std::size_t header_bytes = 16;
+  for (const std::string& label : trial.labels) header_bytes += 6 * (label.size() + 12);
+  const std::size_t row_bytes = static_cast<std::size_t>(markers) * (3 * 25 + 12 + 25 + 40) + 48;
+  out.reserve(static_cast<std::size_t>(frames) * row_bytes + header_bytes);
+  out += with_time ? "frame,time" : "frame";
+  for (const std::string& label : trial.labels) {
+    out += ',' + label + "_x," + label + "_y," + label + "_z";
+  }
+  if (with_states) {
+    for (const std::string& label : trial.labels) {
+      out += ',' + label + "_state";
+    }
+  }
+  if (with_sd) {
+    for (const std::string& label : trial.labels) {
+      out += ',' + label + "_sd";
+    }
+  }
+  if (with_predictors) {
+    for (const std::string& label : trial.labels) {
+      out += ',' + label + "_predictor";
+    }
+  }
+  out += '\n';
+  // Rows are encoded in two halves, the second on another thread, for long trials.
+  constexpr std::ptrdiff_t kParallelFrames = 2000;
+  if (frames < kParallelFrames) {
+    encode_rows(trial, 0, frames, out);
+    return std::vector<std::string>{std::move(out)};
+  }
+  const std::ptrdiff_t half = frames / 2;
+  std::string second;
+  second.reserve(static_cast<std::size_t>(frames - half) * row_bytes);
+  std::exception_ptr failure;
+  std::thread worker([&]() {
+    try {
+      encode_rows(trial, half, frames, second);
+    } catch (...) {
+      failure = std::current_exception();
+    }
+  });
+  try {
+    encode_rows(trial, 0, half, out);
+  } catch (...) {
+    worker.join();
+    throw;
+  }
+  worker.join();
+  if (failure) std::rethrow_exception(failure);
+  std::vector<std::string> parts;
+  parts.push_back(std::move(out));
+  parts.push_back(std::move(second));
+  return parts;
 }
 
 }  // namespace
 
 Result<std::string> encode_csv(const Trial& trial, std::string_view source_name) {
   try {
-    return encode_csv_unchecked(trial, source_name);
+    Result<std::vector<std::string>> parts = encode_csv_unchecked(trial, source_name);
+    if (!parts) return parts.error();
+    std::string text = std::move(parts.value().front());
+    for (std::size_t i = 1; i < parts.value().size(); ++i) text += parts.value()[i];
+    return text;
   } catch (const std::bad_alloc&) {
     return io_error(source_name, "out of memory while encoding CSV");
   } catch (const std::exception& e) {
@@ -467,11 +516,21 @@ Result<std::string> encode_csv(const Trial& trial, std::string_view source_name)
 }
 
 Result<void> write_csv(const std::filesystem::path& path, const Trial& trial) {
-  Result<std::string> text = encode_csv(trial, path.string());
-  if (!text) {
-    return text.error();
+  const auto encode = [&]() -> Result<std::vector<std::string>> {
+    try {
+      return encode_csv_unchecked(trial, path.string());
+    } catch (const std::bad_alloc&) {
+      return io_error(path.string(), "out of memory while encoding CSV");
+    } catch (const std::exception& e) {
+      return io_error(path.string(), std::string("unexpected error: ") + e.what());
+    }
+  };
+  const Result<std::vector<std::string>> parts = encode();
+  if (!parts) {
+    return parts.error();
   }
-  return detail::write_file(path, text.value());
+  const std::vector<std::string_view> views(parts.value().begin(), parts.value().end());
+  return detail::write_file(path, views);
 }
 
 }  // namespace markerfill::formats

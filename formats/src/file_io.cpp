@@ -40,6 +40,19 @@ Result<void> read_into(const std::filesystem::path& path, Buffer& out) {
     if (!ec) {
       out.reserve(static_cast<std::size_t>(size));
     }
+    if (!ec) {
+      // One read into place for a regular file; whatever follows (a file still growing) in
+      // chunks below.
+      out.resize(static_cast<std::size_t>(size));
+      const std::size_t got = std::fread(out.data(), 1, out.size(), file.get());
+      out.resize(got);
+      if (got < static_cast<std::size_t>(size)) {
+        if (std::ferror(file.get()) != 0) {
+          return io_error(name, "read error: " + errno_text(errno));
+        }
+        return {};
+      }
+    }
     char chunk[1 << 16];
     while (true) {
       const std::size_t got = std::fread(chunk, 1, sizeof chunk, file.get());
@@ -83,6 +96,10 @@ Result<std::string> read_file_text(const std::filesystem::path& path) {
 }
 
 Result<void> write_file(const std::filesystem::path& path, std::string_view bytes) {
+  return write_file(path, std::vector<std::string_view>{bytes});
+}
+
+Result<void> write_file(const std::filesystem::path& path, const std::vector<std::string_view>& pieces) {
   const std::string name = path.string();
   const std::string partial = name + ".partial";
   {
@@ -91,11 +108,14 @@ Result<void> write_file(const std::filesystem::path& path, std::string_view byte
     if (!file) {
       return io_error(name, "cannot open " + partial + " for writing: " + errno_text(errno));
     }
-    const std::size_t written = std::fwrite(bytes.data(), 1, bytes.size(), file.get());
+    bool complete = true;
+    for (std::string_view bytes : pieces) {
+      complete = complete && std::fwrite(bytes.data(), 1, bytes.size(), file.get()) == bytes.size();
+    }
     const int write_errno = errno;
     const bool flushed = std::fflush(file.get()) == 0;
     const int close_result = std::fclose(file.release());
-    if (written != bytes.size() || !flushed || close_result != 0) {
+    if (!complete || !flushed || close_result != 0) {
       std::remove(partial.c_str());
       return io_error(name, "write failed: " + errno_text(write_errno != 0 ? write_errno : errno));
     }

@@ -21,5 +21,7 @@ Result<std::string> read_file_text(const std::filesystem::path& path);
 // Writes to "<path>.partial" and renames it over `path`, so a failed write never leaves a
 // half-written file under the requested name.
 Result<void> write_file(const std::filesystem::path& path, std::string_view bytes);
+// The same with the bytes given in pieces, written one after the other.
+Result<void> write_file(const std::filesystem::path& path, const std::vector<std::string_view>& pieces);
 
 }  // namespace markerfill::formats::detail
