@@ -71,7 +71,9 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
   } else if (name == "subspace") {
     method.has_sd = true;
     method.run = [](const engine::FrameMatrix& frames, double) {
-      return from_fill(engine::fill_offline(frames, engine::FillOptions::subspace()));
+      engine::FillOptions options = engine::FillOptions::subspace();
+      options.run_tasks = thread_task_runner();
+      return from_fill(engine::fill_offline(frames, options));
     };
   } else if (name == "relational" || name == "fused") {
     method.has_sd = true;
@@ -80,6 +82,7 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
     method.run = [fill_method](const engine::FrameMatrix& frames, double) {
       engine::FillOptions options;
       options.method = fill_method;
+      options.run_tasks = thread_task_runner();
       return from_fill(engine::fill_offline(frames, options));
     };
   } else if (name == "ours") {

@@ -3,6 +3,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <functional>
+#include <thread>
+#include <vector>
 
 #include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/formats/trial_io.hpp"
@@ -58,6 +61,17 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
   return fill;
 }
 
+engine::TaskRunner thread_task_runner() {
+  return [](const std::vector<std::function<void()>>& tasks) {
+    if (tasks.empty()) return;
+    std::vector<std::thread> threads;
+    threads.reserve(tasks.size() - 1);
+    for (std::size_t i = 1; i < tasks.size(); ++i) threads.emplace_back(tasks[i]);
+    tasks.front()();
+    for (std::thread& thread : threads) thread.join();
+  };
+}
+
 std::optional<std::string> model_options_from(const FillArgs& args, engine::ModelOptions& model) {
   if (args.tol) {
     if (!(*args.tol > 0.0 && *args.tol < 1.0)) return "--tol must be in (0, 1)";
@@ -97,6 +111,7 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
     if (args.method == "subspace") options.method = engine::FillMethod::subspace;
     if (args.method == "relational") options.method = engine::FillMethod::relational;
     if (args.rank || args.tol) options.tolerance_candidates.clear();
+    options.run_tasks = thread_task_runner();
     return engine::fill_offline(frames_mm, options, &report);
   }
   const engine::StreamSettings settings = stream_settings_from(args, rate_hz, model);

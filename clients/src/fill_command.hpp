@@ -31,6 +31,9 @@ struct FillArgs {
 
 CLI::App* add_fill_command(CLI::App& app, FillArgs& args);
 
+// Runs the engine's independent tasks on one std::thread each (the first on the caller's).
+engine::TaskRunner thread_task_runner();
+
 // Engine options from the command line (shared with `evaluate`). Errors are one line.
 std::optional<std::string> model_options_from(const FillArgs& args, engine::ModelOptions& model);
 

@@ -1,11 +1,12 @@
 #include "markerfill/engine/gap_refinement.hpp"
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <random>
-#include <thread>
+#include <iterator>
 
 #include "markerfill/engine/cubic_spline.hpp"
 
@@ -89,6 +90,36 @@ double spline_error(const FrameMatrix& frames, Eigen::Index marker, Eigen::Index
 
 }  // namespace
 
+Eigen::Index rank_for_options(const Vector& singular_values, const ModelOptions& options) {
+  Eigen::Index d = options.rank ? *options.rank : rank_for_tolerance(singular_values, options.tol);
+  if (options.max_rank > 0) d = std::min(d, options.max_rank);
+  return std::clamp<Eigen::Index>(d, 1, std::max<Eigen::Index>(singular_values.size(), 1));
+}
+
+SubspaceModel truncate_rank(const SubspaceModel& model, Eigen::Index rank) {
+  const Eigen::Index full = model.rank();
+  const Eigen::Index d = std::clamp<Eigen::Index>(rank, 1, full);
+  if (d == full) return model;
+  SubspaceModel out = model;
+  out.basis = model.basis.leftCols(d);
+  out.component_variance = model.component_variance.head(d);
+  // Variance of the dropped components returns to the residual.
+  for (Eigen::Index i = 0; i < model.basis.rows(); ++i) {
+    out.residual_variance(i) += (model.basis.row(i).tail(full - d).array().square() *
+                                 model.component_variance.tail(full - d).transpose().array())
+                                    .sum();
+  }
+  // Q = Cᵀ diag(q) C restricted to the kept columns is Q's leading block; only the floor that
+  // keeps it positive definite depends on the rank (1e-9 of the largest diagonal, as the fit).
+  const double old_floor = 1e-9 * std::max(1.0, model.Q.diagonal().maxCoeff() / (1.0 + 1e-9));
+  Matrix Q = model.Q.topLeftCorner(d, d);
+  Q.diagonal().array() -= old_floor;
+  const double floor = 1e-9 * std::max(1.0, Q.diagonal().maxCoeff());
+  Q.diagonal().array() += floor;
+  out.Q = Q;
+  return out;
+}
+
 Vector leave_one_out_marker_error(const SubspaceModel& model, const FrameMatrix& frames,
                                   const std::vector<Eigen::Index>& frame_rows) {
   const Eigen::Index N = model.marker_count();
@@ -107,65 +138,102 @@ Vector leave_one_out_marker_error(const SubspaceModel& model, const FrameMatrix&
     centred.col(f) = y;
   }
   const Matrix projected = model.basis.transpose() * centred;  // d × F
+  // Marker k from the others: x = G_k⁻¹ (Cᵀy − C_kᵀy_k) with G_k = G − C_kᵀC_k (G = the ridge
+  // gram above), predicted C_k x. By the Woodbury identity C_k G_k⁻¹ = (I − M_k)⁻¹ B_k with
+  // B_k = C_k G⁻¹ and M_k = B_k C_kᵀ (3 × 3), so
+  //   C_k x = (I − M_k)⁻¹ (B_k Cᵀy − M_k y_k):
+  // one d × d factorisation for all markers instead of one per marker.
+  const Eigen::LDLT<Matrix> solver(gram);
+  const Matrix gram_inverse = solver.solve(Matrix::Identity(gram.rows(), gram.cols()));
   for (Eigen::Index k = 0; k < N; ++k) {
     if (model.active_markers[static_cast<std::size_t>(k)] == 0) continue;
     const Matrix Ck = model.basis.middleRows(3 * k, 3);
-    const Matrix G = gram - Ck.transpose() * Ck;
-    const Eigen::LDLT<Matrix> solver(G);
-    const Matrix rhs = projected - Ck.transpose() * centred.middleRows(3 * k, 3);
-    const Matrix x = solver.solve(rhs);
-    const Matrix predicted = Ck * x;  // 3 × F, centred
+    const Matrix Bk = Ck * gram_inverse;                        // 3 × d
+    const Eigen::Matrix3d Mk = Bk * Ck.transpose();
+    const Eigen::Matrix3d IMk = Eigen::Matrix3d::Identity() - Mk;
+    Matrix rhs = Bk * projected;                                // 3 × F
+    rhs.noalias() -= Mk * centred.middleRows(3 * k, 3);
+    const Matrix predicted = IMk.partialPivLu().solve(rhs);    // 3 × F, centred
     error(k) = std::sqrt((predicted - centred.middleRows(3 * k, 3)).squaredNorm() / static_cast<double>(F));
   }
   return error;
 }
 
-Vector held_out_marker_error(const FrameMatrix& frames, const ModelOptions& options,
-                             Eigen::Index block_frames) {
+namespace {
+
+// Alternate blocks of `block` frames: even blocks train, odd blocks test.
+FrameMatrix training_blocks(const FrameMatrix& frames, Eigen::Index block) {
   const Eigen::Index T = frames.rows();
-  const Eigen::Index block = std::max<Eigen::Index>(1, block_frames);
-  std::vector<Eigen::Index> train;
-  std::vector<Eigen::Index> test;
-  for (Eigen::Index t = 0; t < T; ++t) ((t / block) % 2 == 0 ? train : test).push_back(t);
-  if (train.size() < 4 || test.empty()) return Vector::Constant(frames.cols() / 3, std::nan(""));
-  FrameMatrix train_frames(static_cast<Eigen::Index>(train.size()), frames.cols());
-  for (std::size_t i = 0; i < train.size(); ++i) train_frames.row(static_cast<Eigen::Index>(i)) = frames.row(train[i]);
-  const std::optional<SubspaceModel> model = fit_subspace(train_frames, options);
-  if (!model) return Vector::Constant(frames.cols() / 3, std::nan(""));
+  Eigen::Index count = 0;
+  for (Eigen::Index t = 0; t < T; ++t) count += (t / block) % 2 == 0;
+  FrameMatrix train(count, frames.cols());
+  Eigen::Index r = 0;
+  for (Eigen::Index t = 0; t < T; ++t) {
+    if ((t / block) % 2 == 0) train.row(r++) = frames.row(t);
+  }
+  return train;
+}
+
+// Complete test-block frames of `model`, at most ~400, evenly spread.
+std::vector<Eigen::Index> evaluation_rows(const FrameMatrix& frames, const SubspaceModel& model,
+                                          Eigen::Index block) {
   std::vector<Eigen::Index> rows;
-  for (Eigen::Index t : complete_rows(frames, model->active_markers)) {
+  for (Eigen::Index t : complete_rows(frames, model.active_markers)) {
     if ((t / block) % 2 == 1) rows.push_back(t);
   }
-  // At most ~400 evaluation frames, evenly spread.
   if (rows.size() > 400) {
     std::vector<Eigen::Index> thinned;
     const double step = static_cast<double>(rows.size()) / 400.0;
     for (int i = 0; i < 400; ++i) thinned.push_back(rows[static_cast<std::size_t>(i * step)]);
     rows = std::move(thinned);
   }
-  return leave_one_out_marker_error(*model, frames, rows);
+  return rows;
+}
+
+bool enough_blocks(Eigen::Index T, Eigen::Index block) {
+  Eigen::Index train = 0;
+  Eigen::Index test = 0;
+  for (Eigen::Index t = 0; t < T; ++t) ((t / block) % 2 == 0 ? train : test) += 1;
+  return train >= 4 && test > 0;
+}
+
+}  // namespace
+
+Vector held_out_marker_error(const FrameMatrix& frames, const ModelOptions& options,
+                             Eigen::Index block_frames) {
+  const Eigen::Index block = std::max<Eigen::Index>(1, block_frames);
+  if (!enough_blocks(frames.rows(), block)) return Vector::Constant(frames.cols() / 3, std::nan(""));
+  const std::optional<SubspaceModel> model = fit_subspace(training_blocks(frames, block), options);
+  if (!model) return Vector::Constant(frames.cols() / 3, std::nan(""));
+  return leave_one_out_marker_error(*model, frames, evaluation_rows(frames, *model, block));
 }
 
 double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
                         const std::vector<double>& candidates, Eigen::Index block_frames,
                         Vector* best_error) {
-  // Candidates are independent: the second half runs on a second thread.
-  std::vector<Vector> errors(candidates.size());
-  const auto evaluate = [&](std::size_t from, std::size_t to) {
-    for (std::size_t i = from; i < to; ++i) {
-      ModelOptions o = options;
-      o.tol = candidates[i];
-      errors[i] = held_out_marker_error(frames, o, block_frames);
-    }
-  };
-  const std::size_t half = candidates.size() / 2;
-  std::thread worker(evaluate, half, candidates.size());
-  evaluate(0, half);
-  worker.join();
+  const Eigen::Index block = std::max<Eigen::Index>(1, block_frames);
+  if (candidates.empty() || !enough_blocks(frames.rows(), block)) return options.tol;
+  // One fit at the smallest tolerance (the largest rank); every candidate's model is its
+  // leading components (truncate_rank), exactly the fit at that tolerance.
+  ModelOptions widest = options;
+  widest.tol = *std::min_element(candidates.begin(), candidates.end());
+  widest.rank.reset();
+  const std::optional<SubspaceModel> full = fit_subspace(training_blocks(frames, block), widest);
+  if (!full) return options.tol;
+  const std::vector<Eigen::Index> rows = evaluation_rows(frames, *full, block);
   double best_tol = options.tol;
   double best = std::numeric_limits<double>::infinity();
-  for (std::size_t i = 0; i < candidates.size(); ++i) {
-    const Vector& e = errors[i];
+  std::vector<std::pair<Eigen::Index, Vector>> done;  // by rank: candidates may share one
+  for (double tol : candidates) {
+    ModelOptions o = widest;
+    o.tol = tol;
+    const Eigen::Index d = rank_for_options(full->singular_values, o);
+    auto found = std::find_if(done.begin(), done.end(), [d](const auto& e) { return e.first == d; });
+    if (found == done.end()) {
+      done.emplace_back(d, leave_one_out_marker_error(truncate_rank(*full, d), frames, rows));
+      found = std::prev(done.end());
+    }
+    const Vector& e = found->second;
     double sum = 0;
     int n = 0;
     for (Eigen::Index k = 0; k < e.size(); ++k) {
@@ -176,7 +244,7 @@ double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
     }
     if (n > 0 && sum / n < best) {
       best = sum / n;
-      best_tol = candidates[i];
+      best_tol = tol;
       if (best_error != nullptr) *best_error = e;
     }
   }

@@ -1,7 +1,7 @@
 #include "markerfill/engine/offline_filler.hpp"
 
+#include <algorithm>
 #include <cmath>
-#include <thread>
 
 #include "markerfill/engine/kalman_filter.hpp"
 #include "markerfill/engine/relational_predictor.hpp"
@@ -81,37 +81,55 @@ PredictorSet make_predictors(const FrameMatrix& frames, const std::shared_ptr<co
   return set;
 }
 
-FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const SubspaceModel>& model,
-                      const ModelOptions& model_options, const Vector& model_error,
-                      const FillOptions& options, FillReport* report) {
-  const Eigen::Index T = frames.rows();
-  const Eigen::Index N = frames.cols() / 3;
+// Interior gaps and their leave-out plan (computed beside the tolerance selection).
+struct FusionInputs {
   std::vector<Gap> gaps;
+  LeaveOutPlan plan;
+  // The leave-out copy's own model, fitted at the trial's widest rank; truncated to the trial
+  // model's rank before use. The trial's model has learned the pseudo-gap frames (they are
+  // complete there), which made its leave-out error optimistic (1σ coverage 12–40 %).
+  std::optional<SubspaceModel> pseudo_model;
+};
+
+FusionInputs prepare_fusion(const FrameMatrix& frames, const SubspaceModel& widest,
+                            const FillOptions& options) {
+  FusionInputs in;
+  const Eigen::Index T = frames.rows();
   for (const Gap& g : find_gaps(frames)) {
-    if (g.interior(T)) gaps.push_back(g);
+    if (g.interior(T)) in.gaps.push_back(g);
   }
-  const LeaveOutPlan plan = plan_leave_out(frames, gaps, options.fusion);
+  in.plan = plan_leave_out(frames, in.gaps, options.fusion);
+  if (options.method == FillMethod::fused) {
+    ModelOptions fixed = options.model;
+    fixed.rank = widest.rank();
+    in.pseudo_model = fit_subspace(in.plan.frames, fixed);
+  }
+  return in;
+}
+
+FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const SubspaceModel>& model,
+                      const Vector& model_error, const FusionInputs& in,
+                      const FillOptions& options, FillReport* report) {
+  const Eigen::Index N = frames.cols() / 3;
+  const std::vector<Gap>& gaps = in.gaps;
+  const LeaveOutPlan& plan = in.plan;
   const bool pseudo_subspace = options.method == FillMethod::fused;
   PredictorSet pseudo_set;
-  // The leave-out copy's predictors (one more smoother pass) run beside the trial's own.
-  std::thread worker([&]() {
-    // The trial's model has learned the pseudo-gap frames (they are complete there), which made
-    // its leave-out error optimistic: the copy gets a model of its own, with the same settings.
-    std::shared_ptr<const SubspaceModel> pseudo_model = model;
-    if (pseudo_subspace) {
-      ModelOptions fixed = model_options;
-      fixed.rank = model->rank();
-      if (std::optional<SubspaceModel> m = fit_subspace(plan.frames, fixed)) {
-        pseudo_model = std::make_shared<const SubspaceModel>(std::move(*m));
-      }
-    }
-    std::vector<Gap> pseudo_gaps;
-    for (const std::vector<Gap>& p : plan.pseudo) pseudo_gaps.insert(pseudo_gaps.end(), p.begin(), p.end());
-    pseudo_set = make_predictors(plan.frames, pseudo_model, model_error, options, pseudo_subspace,
-                                 pseudo_gaps);
+  PredictorSet set;
+  // The trial's predictors and the leave-out copy's are independent tasks.
+  run_tasks(options.run_tasks, {
+      [&]() { set = make_predictors(frames, model, model_error, options, true, {}); },
+      [&]() {
+        std::shared_ptr<const SubspaceModel> pseudo_model = model;
+        if (pseudo_subspace && in.pseudo_model) {
+          pseudo_model = std::make_shared<const SubspaceModel>(truncate_rank(*in.pseudo_model, model->rank()));
+        }
+        std::vector<Gap> pseudo_gaps;
+        for (const std::vector<Gap>& p : plan.pseudo) pseudo_gaps.insert(pseudo_gaps.end(), p.begin(), p.end());
+        pseudo_set = make_predictors(plan.frames, pseudo_model, model_error, options,
+                                     pseudo_subspace, pseudo_gaps);
+      },
   });
-  PredictorSet set = make_predictors(frames, model, model_error, options, true, {});
-  worker.join();
 
   const auto& subspace = static_cast<const SubspacePredictor&>(*set.front());
   FillResult result = subspace.result();
@@ -207,12 +225,35 @@ FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, F
   ModelOptions model_options = options.model;
   // Validation blocks of ~1/20 of the trial (at least 10 frames) keep train and test apart in time.
   const Eigen::Index block = std::max<Eigen::Index>(10, frames.rows() / 20);
-  Vector selected_error;
-  if (!options.tolerance_candidates.empty() && !model_options.rank) {
-    model_options.tol = select_tolerance(frames, model_options, options.tolerance_candidates, block,
-                                         &selected_error);
+  const bool select = !options.tolerance_candidates.empty() && !model_options.rank;
+  const bool fused = options.refine && options.method != FillMethod::subspace;
+  // With a selection, the trial's model is fitted once at the smallest candidate tolerance
+  // (beside the selection) and truncated to the chosen one (truncate_rank).
+  ModelOptions widest_options = model_options;
+  if (select) {
+    widest_options.tol = std::min(model_options.tol, *std::min_element(options.tolerance_candidates.begin(),
+                                                                       options.tolerance_candidates.end()));
   }
-  std::optional<SubspaceModel> model = fit_subspace(frames, model_options);
+  Vector selected_error;
+  std::optional<SubspaceModel> widest;
+  std::optional<FusionInputs> fusion;
+  run_tasks(options.run_tasks, {
+      [&]() {
+        if (select) {
+          model_options.tol = select_tolerance(frames, model_options, options.tolerance_candidates,
+                                               block, &selected_error);
+        }
+      },
+      [&]() {
+        widest = fit_subspace(frames, widest_options);
+        if (widest && fused) fusion = prepare_fusion(frames, *widest, options);
+      },
+  });
+  std::optional<SubspaceModel> model;
+  if (widest) {
+    model = select ? truncate_rank(*widest, rank_for_options(widest->singular_values, model_options))
+                   : std::move(*widest);
+  }
   if (!model) {
     FillResult result = pass_through(frames);
     if (report != nullptr) {
@@ -231,8 +272,8 @@ FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, F
   const Vector model_error = selected_error.size() == frames.cols() / 3
                                  ? selected_error
                                  : held_out_marker_error(frames, model_options, block);
-  if (options.method != FillMethod::subspace) {
-    FillResult result = fill_fused(frames, shared, model_options, model_error, options, report);
+  if (fused) {
+    FillResult result = fill_fused(frames, shared, model_error, *fusion, options, report);
     if (report != nullptr) report->tolerance = model_options.tol;
     return result;
   }

@@ -30,6 +30,16 @@ struct RefineOptions {
   unsigned seed = 1;                   // for the simulated spline gaps (deterministic)
 };
 
+// The rank fit_subspace gives for `options` from the singular values of its training data
+// (fixed rank or the tolerance rule, max_rank cap, at least 1).
+Eigen::Index rank_for_options(const Vector& singular_values, const ModelOptions& options);
+
+// The model restricted to its first `rank` components: what fit_subspace returns on the same
+// data with that rank (up to rounding), since the components are the eigenvectors of one
+// covariance. The variance of the dropped components goes back to the residual; Q keeps its
+// leading block.
+SubspaceModel truncate_rank(const SubspaceModel& model, Eigen::Index rank);
+
 // Per-marker RMS 3-D error of reconstructing each marker from all the others with `model`,
 // over (at most max_frames of) the frames in which every active marker is observed.
 // NaN for inactive markers or when there is no such frame.
@@ -41,9 +51,9 @@ Vector leave_one_out_marker_error(const SubspaceModel& model, const FrameMatrix&
 Vector held_out_marker_error(const FrameMatrix& frames, const ModelOptions& options,
                              Eigen::Index block_frames);
 
-// Chooses the rank tolerance among `candidates` with the lowest mean held-out error (two
-// threads). When `best_error` is given it receives held_out_marker_error for the choice (left
-// untouched when no candidate has a finite error).
+// Chooses the rank tolerance among `candidates` with the lowest mean held-out error (one fit at
+// the smallest tolerance, truncated for the others). When `best_error` is given it receives
+// held_out_marker_error for the choice (left untouched when no candidate has a finite error).
 double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
                         const std::vector<double>& candidates, Eigen::Index block_frames,
                         Vector* best_error = nullptr);

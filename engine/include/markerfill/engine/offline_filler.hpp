@@ -7,6 +7,7 @@
 #include "markerfill/engine/gap_refinement.hpp"
 #include "markerfill/engine/relational_predictor.hpp"
 #include "markerfill/engine/subspace_model.hpp"
+#include "markerfill/engine/task_runner.hpp"
 #include "markerfill/engine/types.hpp"
 
 namespace markerfill::engine {
@@ -34,6 +35,9 @@ struct FillOptions {
   // trial's edges and gaps with no room for a leave-out simulation keep the subspace estimate.
   RelationalOptions relational;
   FusionOptions fusion;
+  // Runs the fill's independent parts (tolerance selection beside the model fit, the trial's
+  // predictors beside the leave-out copy's); empty: one after the other on the calling thread.
+  TaskRunner run_tasks;
 
   // The published method with its published defaults (Burke & Lasenby 2016): PCA of the
   // complete frames, rank rule tol 0.0025, Q from the std of frame differences, σ_R = 1e-3.
@@ -55,7 +59,7 @@ struct FillReport {
 // Offline gap filling of a whole trial (the published method, generalised): model from the
 // trial, forward Kalman filter, RTS smoother, map back; observed coordinates kept as measured.
 // With FillMethod::relational / fused the interior gaps are then re-filled by fusion. Fills
-// FillResult::predictors. Uses a second thread for the leave-out simulation.
+// FillResult::predictors. Independent parts run through options.run_tasks.
 FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options,
                         FillReport* report = nullptr);
 
