@@ -153,12 +153,21 @@ int run_fill_command(const FillArgs& args) {
     trial.units = scale->units;
   }
 
-  const engine::FrameMatrix frames_mm = trial.positions * scale->mm_per_unit;
+  // Millimetre input is filled in place of a scaled copy (a trial-sized buffer less to touch).
+  const bool in_mm = scale->mm_per_unit == 1.0;
+  engine::FrameMatrix scaled;
+  if (!in_mm) scaled = trial.positions * scale->mm_per_unit;
   engine::FillReport report;
-  engine::FillResult result = run_fill(frames_mm, trial.rate_hz, args, model, report, !args.quiet);
+  engine::FillResult result =
+      run_fill(in_mm ? trial.positions : scaled, trial.rate_hz, args, model, report, !args.quiet);
 
-  trial.positions = result.positions / scale->mm_per_unit;
-  trial.sd = result.sd / scale->mm_per_unit;
+  if (in_mm) {
+    trial.positions = std::move(result.positions);
+    trial.sd = std::move(result.sd);
+  } else {
+    trial.positions = result.positions / scale->mm_per_unit;
+    trial.sd = result.sd / scale->mm_per_unit;
+  }
   trial.states = std::move(result.states);
   trial.predictors = std::move(result.predictors);
   std::fprintf(stderr,"filled %.3f\n",std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());

@@ -132,7 +132,7 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
   });
 
   const auto& subspace = static_cast<const SubspacePredictor&>(*set.front());
-  FillResult result = subspace.result();
+  FillResult result = subspace.result(frames);
   mark_subspace(result);
   FillReport local = subspace.report();
   // Relational-only: the subspace is the fallback, not a candidate.

@@ -56,48 +56,83 @@ SubspacePredictor::SubspacePredictor(const FrameMatrix& frames,
                                      std::shared_ptr<const SubspaceModel> model,
                                      const Vector& model_error, const RefineOptions& refinement,
                                      const OutputOptions& output, bool refine, bool windowed,
-                                     const std::vector<Gap>& wanted, Eigen::Index margin_frames) {
+                                     const std::vector<Gap>& wanted, Eigen::Index margin_frames)
+    : frame_count_(frames.rows()) {
   if (!windowed || !output.keep_observed) {
-    result_ = smooth(frames, std::move(model), model_error, refinement, output, refine, report_);
+    windows_.push_back(Window{0, smooth(frames, std::move(model), model_error, refinement, output,
+                                        refine, report_)});
     return;
   }
-  const Eigen::Index N = frames.cols() / 3;
   const std::vector<std::pair<Eigen::Index, Eigen::Index>> windows =
       smoothing_windows(frames, *model, wanted.empty() ? find_gaps(frames) : wanted, margin_frames);
-  result_ = pass_through(frames);
   report_ = FillReport{};
   report_.model = model;
   for (const auto& [first, last] : windows) {
     const FrameMatrix part = frames.middleRows(first, last - first);
     FillReport part_report;
-    const FillResult filled = smooth(part, model, model_error, refinement, output, refine, part_report);
-    result_.positions.middleRows(first, last - first) = filled.positions;
-    result_.sd.middleRows(first, last - first) = filled.sd;
-    std::copy(filled.states.begin(), filled.states.end(),
-              result_.states.begin() + static_cast<std::ptrdiff_t>(first * N));
+    windows_.push_back(
+        Window{first, smooth(part, model, model_error, refinement, output, refine, part_report)});
     report_.coasted_frames += part_report.coasted_frames;
     report_.steady_state_steps += part_report.steady_state_steps;
+    for (SampleState s : windows_.back().result.states) {
+      report_.filled_samples += s == SampleState::filled || s == SampleState::coasted;
+    }
   }
-  for (SampleState s : result_.states) {
-    report_.filled_samples += s == SampleState::filled || s == SampleState::coasted;
-    report_.unfillable_samples += s == SampleState::unfillable;
+  // Outside the windows only markers the model does not know can be missing.
+  for (Eigen::Index t = 0, w = 0; t < frames.rows(); ++t) {
+    while (w < static_cast<Eigen::Index>(windows.size()) && windows[static_cast<std::size_t>(w)].second <= t) ++w;
+    const bool inside = w < static_cast<Eigen::Index>(windows.size()) && windows[static_cast<std::size_t>(w)].first <= t;
+    for (Eigen::Index k = 0; k < frames.cols() / 3; ++k) {
+      if (inside) {
+        const Window& win = windows_[static_cast<std::size_t>(w)];
+        report_.unfillable_samples +=
+            win.result.states[static_cast<std::size_t>((t - win.first_frame) * (frames.cols() / 3) + k)] ==
+            SampleState::unfillable;
+      } else {
+        report_.unfillable_samples += !marker_observed(frames, t, k);
+      }
+    }
   }
 }
 
+FillResult SubspacePredictor::result(const FrameMatrix& frames) const {
+  if (windows_.size() == 1 && windows_.front().first_frame == 0 &&
+      windows_.front().result.frame_count() == frames.rows()) {
+    return windows_.front().result;
+  }
+  const Eigen::Index N = frames.cols() / 3;
+  FillResult out = pass_through(frames);
+  for (const Window& w : windows_) {
+    const Eigen::Index rows = w.result.frame_count();
+    out.positions.middleRows(w.first_frame, rows) = w.result.positions;
+    out.sd.middleRows(w.first_frame, rows) = w.result.sd;
+    std::copy(w.result.states.begin(), w.result.states.end(),
+              out.states.begin() + static_cast<std::ptrdiff_t>(w.first_frame * N));
+  }
+  return out;
+}
+
 std::optional<GapPrediction> SubspacePredictor::predict(const Gap& gap) const {
-  const Eigen::Index N = result_.marker_count();
-  if (gap.length_frames <= 0 || gap.start_frame < 0 || gap.end_frame() > result_.frame_count()) {
+  if (gap.length_frames <= 0 || gap.start_frame < 0 || gap.end_frame() > frame_count_) {
     return std::nullopt;
   }
+  // The window holding the gap (windows never cut a gap of a modelled marker).
+  auto it = std::upper_bound(windows_.begin(), windows_.end(), gap.start_frame,
+                             [](Eigen::Index t, const Window& w) { return t < w.first_frame; });
+  if (it == windows_.begin()) return std::nullopt;
+  const Window& w = *std::prev(it);
+  const FillResult& r = w.result;
+  if (gap.end_frame() > w.first_frame + r.frame_count()) return std::nullopt;
+  const Eigen::Index N = r.marker_count();
   GapPrediction out;
   out.positions.resize(gap.length_frames, 3);
   out.variance.resize(gap.length_frames);
   for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
-    const Eigen::Index u = gap.start_frame + i;
-    const SampleState s = result_.states[static_cast<std::size_t>(u * N + gap.marker)];
+    const Eigen::Index u = gap.start_frame + i - w.first_frame;
+    const SampleState s = r.states[static_cast<std::size_t>(u * N + gap.marker)];
     if (s != SampleState::filled && s != SampleState::coasted) return std::nullopt;
-    out.positions.row(i) = result_.positions.row(u).segment<3>(3 * gap.marker);
-    const double sd = result_.sd(u, gap.marker);
+    out.positions.row(i) = r.positions.row(u).segment<3>(3 * gap.marker);
+    const double sd = r.sd(u, gap.marker);
     out.variance(i) = sd * sd;
   }
   return out;

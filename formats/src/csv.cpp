@@ -176,6 +176,115 @@ double rate_from_times(const std::vector<double>& times) {
   return std::abs(snapped - rate) <= 1e-9 * rate ? snapped : rate;
 }
 
+// Rows of one piece of a CSV body, in order, or the first error in it.
+struct RowBlock {
+  std::vector<double> values;  // rows × 3·markers
+  std::vector<double> sd_values;
+  std::vector<SampleState> states;
+  std::vector<std::uint8_t> predictors;
+  std::vector<double> times;
+  std::int64_t first_frame = 1;
+  std::size_t rows = 0;
+  std::optional<IoError> error;
+};
+
+void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& layout,
+                std::size_t markers, std::string_view name, RowBlock& out) {
+  detail::LineReader lines(piece, lines_before);
+  const bool with_states = !layout.state.empty();
+  const bool with_sd = !layout.sd.empty();
+  const bool with_predictors = !layout.predictor.empty();
+  // Each row has column_count - 1 commas and a line break, which bounds the rows to reserve.
+  const std::size_t row_estimate = std::min(detail::count_lines(piece),
+                                            piece.size() / std::max<std::size_t>(1, layout.column_count) + 1);
+  out.values.reserve(row_estimate * 3 * markers);
+  const auto fail = [&](std::string_view where, std::string message) {
+    out.error = io_error(where, std::move(message));
+  };
+  std::string_view line;
+  std::vector<std::string_view> fields;
+  while (lines.next(line)) {
+    if (detail::is_blank(line)) {
+      continue;
+    }
+    const std::size_t line_number = lines.line_number();
+    detail::split(line, ',', fields);
+    while (fields.size() > layout.column_count && detail::is_blank(fields.back())) {
+      fields.pop_back();
+    }
+    if (fields.size() != layout.column_count) {
+      return fail(name, at_line(line_number) + "expected " +
+                                std::to_string(layout.column_count) + " fields, found " +
+                                std::to_string(fields.size()));
+    }
+    if (layout.frame_column != kNone) {
+      const std::optional<std::int64_t> frame = detail::parse_integer(fields[layout.frame_column]);
+      if (!frame) {
+        return fail(name, at_line(line_number) + "frame is not an integer: " +
+                                  detail::quote_field(fields[layout.frame_column]));
+      }
+      if (out.rows == 0) {
+        out.first_frame = *frame;
+      }
+    }
+    if (layout.time_column != kNone) {
+      const std::optional<double> time = detail::parse_double(fields[layout.time_column]);
+      if (!time) {
+        return fail(name, at_line(line_number) + "time is not a number: " +
+                                  detail::quote_field(fields[layout.time_column]));
+      }
+      out.times.push_back(*time);
+    }
+    for (std::size_t m = 0; m < markers; ++m) {
+      double xyz[3];
+      bool missing = false;
+      for (std::size_t axis = 0; axis < 3; ++axis) {
+        const std::size_t column = layout.xyz[m][axis];
+        const CoordinateField kind = detail::parse_coordinate(fields[column], xyz[axis]);
+        if (kind == CoordinateField::invalid) {
+          return fail(name, at_line(line_number) + "field " + std::to_string(column + 1) +
+                                    " is not a number: " + detail::quote_field(fields[column]));
+        }
+        missing = missing || !std::isfinite(xyz[axis]);
+      }
+      for (double v : xyz) {
+        out.values.push_back(missing ? std::numeric_limits<double>::quiet_NaN() : v);
+      }
+      if (with_states) {
+        const std::string_view text_state = detail::trim(fields[layout.state[m]]);
+        const std::optional<SampleState> state = parse_state(text_state);
+        if (!state) {
+          return fail(name, at_line(line_number) + "field " +
+                                    std::to_string(layout.state[m] + 1) +
+                                    " is not a sample state: " + detail::quote_field(text_state));
+        }
+        out.states.push_back(*state);
+      }
+      if (with_sd) {
+        double sd = 0.0;
+        if (detail::parse_coordinate(fields[layout.sd[m]], sd) == CoordinateField::invalid) {
+          return fail(name, at_line(line_number) + "field " +
+                                    std::to_string(layout.sd[m] + 1) + " is not a number: " +
+                                    detail::quote_field(fields[layout.sd[m]]));
+        }
+        out.sd_values.push_back(sd);
+      }
+      if (with_predictors) {
+        const std::string_view text_predictor = detail::trim(fields[layout.predictor[m]]);
+        const std::optional<std::uint8_t> bits = engine::parse_predictor_names(text_predictor);
+        if (!bits) {
+          return fail(name, at_line(line_number) + "field " +
+                                    std::to_string(layout.predictor[m] + 1) +
+                                    " is not a predictor name: " +
+                                    detail::quote_field(text_predictor));
+        }
+        out.predictors.push_back(*bits);
+      }
+    }
+    ++out.rows;
+  }
+}
+
 Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
                                   const ReadOptions& options) {
   if (text.size() >= 3 && text.substr(0, 3) == "\xEF\xBB\xBF") {
@@ -184,7 +293,10 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   detail::LineReader lines(text);
   std::string_view line;
   bool have_line = false;
-  while (lines.next(line)) {
+  std::size_t line_start = 0;
+  while (true) {
+    line_start = lines.position();
+    if (!lines.next(line)) break;
     if (!detail::is_blank(line)) {
       have_line = true;
       break;
@@ -224,103 +336,53 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   const bool with_sd = !layout.sd.empty();
   const bool with_predictors = !layout.predictor.empty();
 
-  // Each row has column_count - 1 commas and a line break, which bounds the rows to reserve.
-  const std::size_t row_estimate = std::min(detail::count_lines(text),
-                                            text.size() / std::max<std::size_t>(1, layout.column_count) + 1);
-  std::vector<double> values;
-  values.reserve(row_estimate * 3 * markers);
-  std::vector<double> sd_values;
-  std::vector<SampleState> states;
-  std::vector<std::uint8_t> predictors;
-  std::vector<double> times;
-  std::int64_t first_frame = 1;
-  std::size_t rows = 0;
-  while (first_row_pending || lines.next(line)) {
-    first_row_pending = false;
-    if (detail::is_blank(line)) {
-      continue;
-    }
-    const std::size_t line_number = lines.line_number();
-    detail::split(line, ',', fields);
-    while (fields.size() > layout.column_count && detail::is_blank(fields.back())) {
-      fields.pop_back();
-    }
-    if (fields.size() != layout.column_count) {
-      return io_error(name, at_line(line_number) + "expected " +
-                                std::to_string(layout.column_count) + " fields, found " +
-                                std::to_string(fields.size()));
-    }
-    if (layout.frame_column != kNone) {
-      const std::optional<std::int64_t> frame = detail::parse_integer(fields[layout.frame_column]);
-      if (!frame) {
-        return io_error(name, at_line(line_number) + "frame is not an integer: " +
-                                  detail::quote_field(fields[layout.frame_column]));
-      }
-      if (rows == 0) {
-        first_frame = *frame;
-      }
-    }
-    if (layout.time_column != kNone) {
-      const std::optional<double> time = detail::parse_double(fields[layout.time_column]);
-      if (!time) {
-        return io_error(name, at_line(line_number) + "time is not a number: " +
-                                  detail::quote_field(fields[layout.time_column]));
-      }
-      times.push_back(*time);
-    }
-    for (std::size_t m = 0; m < markers; ++m) {
-      double xyz[3];
-      bool missing = false;
-      for (std::size_t axis = 0; axis < 3; ++axis) {
-        const std::size_t column = layout.xyz[m][axis];
-        const CoordinateField kind = detail::parse_coordinate(fields[column], xyz[axis]);
-        if (kind == CoordinateField::invalid) {
-          return io_error(name, at_line(line_number) + "field " + std::to_string(column + 1) +
-                                    " is not a number: " + detail::quote_field(fields[column]));
-        }
-        missing = missing || !std::isfinite(xyz[axis]);
-      }
-      for (double v : xyz) {
-        values.push_back(missing ? std::numeric_limits<double>::quiet_NaN() : v);
-      }
-      if (with_states) {
-        const std::string_view text_state = detail::trim(fields[layout.state[m]]);
-        const std::optional<SampleState> state = parse_state(text_state);
-        if (!state) {
-          return io_error(name, at_line(line_number) + "field " +
-                                    std::to_string(layout.state[m] + 1) +
-                                    " is not a sample state: " + detail::quote_field(text_state));
-        }
-        states.push_back(*state);
-      }
-      if (with_sd) {
-        double sd = 0.0;
-        if (detail::parse_coordinate(fields[layout.sd[m]], sd) == CoordinateField::invalid) {
-          return io_error(name, at_line(line_number) + "field " +
-                                    std::to_string(layout.sd[m] + 1) + " is not a number: " +
-                                    detail::quote_field(fields[layout.sd[m]]));
-        }
-        sd_values.push_back(sd);
-      }
-      if (with_predictors) {
-        const std::string_view text_predictor = detail::trim(fields[layout.predictor[m]]);
-        const std::optional<std::uint8_t> bits = engine::parse_predictor_names(text_predictor);
-        if (!bits) {
-          return io_error(name, at_line(line_number) + "field " +
-                                    std::to_string(layout.predictor[m] + 1) +
-                                    " is not a predictor name: " +
-                                    detail::quote_field(text_predictor));
-        }
-        predictors.push_back(*bits);
-      }
-    }
-    ++rows;
+  // The data rows (from the first line after the header, or the first line without one),
+  // parsed in two pieces split at a line break, the second on another thread, when long.
+  const std::size_t body_begin = first_row_pending ? line_start : lines.position();
+  const std::size_t lines_before_body = lines.line_number() - (first_row_pending ? 1 : 0);
+  const std::string_view body = text.substr(body_begin);
+  constexpr std::size_t kParallelBytes = std::size_t{1} << 20;
+  std::size_t cut = body.size();
+  if (body.size() >= kParallelBytes) {
+    const std::size_t newline = body.find('\n', body.size() / 2);
+    if (newline != std::string_view::npos) cut = newline + 1;
   }
+  RowBlock first;
+  RowBlock second;
+  const auto parse_piece = [&](std::string_view piece, std::size_t lines_before, RowBlock& out) {
+    try {
+      parse_rows(piece, lines_before, layout, markers, name, out);
+    } catch (const std::bad_alloc&) {
+      out.error = io_error(name, "out of memory while reading the CSV data");
+    }
+  };
+  if (cut < body.size()) {
+    const std::string_view head = body.substr(0, cut);
+    std::thread worker(parse_piece, body.substr(cut), lines_before_body + detail::count_lines(head),
+                       std::ref(second));
+    parse_piece(head, lines_before_body, first);
+    worker.join();
+  } else {
+    parse_piece(body, lines_before_body, first);
+  }
+  if (first.error) return *first.error;
+  if (second.error) return *second.error;
+  const std::size_t rows = first.rows + second.rows;
+  const std::int64_t first_frame = first.rows > 0 ? first.first_frame : second.first_frame;
+  std::vector<double> times = std::move(first.times);
+  times.insert(times.end(), second.times.begin(), second.times.end());
+  const auto append = [](auto& into, const auto& from) { into.insert(into.end(), from.begin(), from.end()); };
+  std::vector<SampleState> states = std::move(first.states);
+  append(states, second.states);
+  std::vector<std::uint8_t> predictors = std::move(first.predictors);
+  append(predictors, second.predictors);
 
   const auto frames = static_cast<std::ptrdiff_t>(rows);
   const auto columns = static_cast<std::ptrdiff_t>(markers);
   trial.positions.resize(frames, 3 * columns);
-  std::copy(values.begin(), values.end(), trial.positions.data());
+  std::copy(first.values.begin(), first.values.end(), trial.positions.data());
+  std::copy(second.values.begin(), second.values.end(),
+            trial.positions.data() + static_cast<std::ptrdiff_t>(first.values.size()));
   if (with_states) {
     trial.states = std::move(states);
   }
@@ -329,7 +391,9 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   }
   if (with_sd) {
     trial.sd.resize(frames, columns);
-    std::copy(sd_values.begin(), sd_values.end(), trial.sd.data());
+    std::copy(first.sd_values.begin(), first.sd_values.end(), trial.sd.data());
+    std::copy(second.sd_values.begin(), second.sd_values.end(),
+              trial.sd.data() + static_cast<std::ptrdiff_t>(first.sd_values.size()));
   }
   trial.first_frame = first_frame;
   trial.rate_hz = rate_from_times(times);

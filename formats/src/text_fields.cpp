@@ -7,7 +7,8 @@
 
 namespace markerfill::formats::detail {
 
-LineReader::LineReader(std::string_view text) : text_(text) {}
+LineReader::LineReader(std::string_view text, std::size_t lines_before)
+    : text_(text), line_number_(lines_before) {}
 
 bool LineReader::next(std::string_view& line) {
   if (pos_ >= text_.size()) {

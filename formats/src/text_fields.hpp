@@ -15,11 +15,14 @@ namespace markerfill::formats::detail {
 // line never contains them. Line numbers are 1-based.
 class LineReader {
  public:
-  explicit LineReader(std::string_view text);
+  // `lines_before`: line number of the line before the text's first (for a piece of a file).
+  explicit LineReader(std::string_view text, std::size_t lines_before = 0);
 
   // False at the end of the text (a final line break does not start another line).
   bool next(std::string_view& line);
   [[nodiscard]] std::size_t line_number() const { return line_number_; }
+  // Offset in the text of the next line.
+  [[nodiscard]] std::size_t position() const { return pos_; }
 
  private:
   std::string_view text_;

@@ -41,13 +41,18 @@ class SubspacePredictor final : public GapPredictor {
   [[nodiscard]] PredictorBits bit() const override { return predictor_subspace; }
   [[nodiscard]] std::optional<GapPrediction> predict(const Gap& gap) const override;
 
-  // The whole-trial result (positions, states, sd) the predictions are read from.
-  [[nodiscard]] const FillResult& result() const { return result_; }
-  [[nodiscard]] FillResult& result() { return result_; }
+  // The whole-trial result (positions, states, sd) the predictions are read from; `frames` is
+  // the trial given at construction (outside the windows the result is the data).
+  [[nodiscard]] FillResult result(const FrameMatrix& frames) const;
   [[nodiscard]] const FillReport& report() const { return report_; }
 
  private:
-  FillResult result_;
+  struct Window {
+    Eigen::Index first_frame = 0;
+    FillResult result;  // the window's rows
+  };
+  std::vector<Window> windows_;  // ascending, disjoint
+  Eigen::Index frame_count_ = 0;
   FillReport report_;
 };
 
