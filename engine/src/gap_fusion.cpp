@@ -158,11 +158,14 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   };
   double coordinates = 0.0;
   for (std::size_t q : usable) coordinates += 3.0 * static_cast<double>(pseudo[q].length_frames);
+  // Squared error per usable pseudo gap, by predictor (and of the mix below).
+  std::vector<std::vector<double>> sse_of(P);
   std::vector<double> mse(P, 0.0);
   for (std::size_t i : serving) {
     double sse = 0.0;
     for (std::size_t q : usable) {
-      sse += (simulated[i][q]->positions - truth_block(pseudo[q])).squaredNorm();
+      sse_of[i].push_back((simulated[i][q]->positions - truth_block(pseudo[q])).squaredNorm());
+      sse += sse_of[i].back();
     }
     mse[i] = sse / coordinates;
   }
@@ -173,6 +176,8 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   }
   FusedGap out;
   double chosen_mse = mse[best];
+  const std::vector<double>* chosen_sse = &sse_of[best];
+  std::vector<double> mix_sse;
   out.positions = real[best]->positions;
   out.predictors = predictors[best]->bit();
   if (serving.size() > 1) {
@@ -189,11 +194,13 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     for (std::size_t q : usable) {
       GapPositions mix = GapPositions::Zero(pseudo[q].length_frames, 3);
       for (std::size_t i : serving) mix += weight[i] * simulated[i][q]->positions;
-      sse += (mix - truth_block(pseudo[q])).squaredNorm();
+      mix_sse.push_back((mix - truth_block(pseudo[q])).squaredNorm());
+      sse += mix_sse.back();
     }
     const double mix_mse = sse / coordinates;
     if (!(chosen_mse < options.clear_win_ratio * mix_mse)) {
       chosen_mse = mix_mse;
+      chosen_sse = &mix_sse;
       out.positions.setZero(gap.length_frames, 3);
       out.predictors = predictor_none;
       for (std::size_t i : serving) {
@@ -204,8 +211,16 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
       }
     }
   }
+  // The worst pseudo gap's per-axis MSE: the leave-out errors of one gap vary several-fold
+  // with the placement, and the real gap is one more draw.
+  double worst_mse = 0.0;
+  for (std::size_t j = 0; j < usable.size(); ++j) {
+    worst_mse = std::max(worst_mse, (*chosen_sse)[j] / (3.0 * static_cast<double>(pseudo[usable[j]].length_frames)));
+  }
   out.measured_rms = std::sqrt(chosen_mse);
-  out.sd = Vector::Constant(gap.length_frames, options.sd_scale * out.measured_rms);
+  const double w = options.worst_weight;
+  const double sd_mse = (1.0 - w) * chosen_mse + w * worst_mse;
+  out.sd = Vector::Constant(gap.length_frames, options.sd_scale * std::sqrt(sd_mse));
   if (options.bridge_shape) {
     const double L = static_cast<double>(gap.length_frames);
     // Normalised so that the mean of the variance over the frames equals rms².

@@ -137,12 +137,22 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
   FillReport local = subspace.report();
   // Relational-only: the subspace is the fallback, not a candidate.
   if (!pseudo_subspace) set.front().reset();
+  std::vector<double> sd_ratios;  // measured error / the subspace's own 1σ, per fused gap
+  std::vector<std::uint8_t> measured(gaps.size(), 0);
   for (std::size_t g = 0; g < gaps.size(); ++g) {
     const Gap& gap = gaps[g];
     const std::optional<FusedGap> fused =
         fuse_gap(gap, plan.pseudo[g], frames, set, pseudo_set, options.fusion);
     if (!fused) continue;
     ++local.fused_gaps;
+    measured[g] = 1;
+    double own = 0.0;
+    for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
+      const double v = result.sd(gap.start_frame + i, gap.marker);
+      own += std::isfinite(v) ? v * v : 0.0;
+    }
+    own = std::sqrt(own / static_cast<double>(gap.length_frames));
+    if (own > 0.0 && fused->measured_rms > 0.0) sd_ratios.push_back(fused->measured_rms / own);
     for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
       const Eigen::Index u = gap.start_frame + i;
       const std::size_t at = static_cast<std::size_t>(u * N + gap.marker);
@@ -151,6 +161,27 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
       result.predictors[at] = fused->predictors;
       if (result.states[at] != SampleState::filled && result.states[at] != SampleState::coasted) {
         result.states[at] = SampleState::filled;
+      }
+    }
+  }
+  if (options.fusion.calibrate_unmeasured && !sd_ratios.empty()) {
+    std::nth_element(sd_ratios.begin(), sd_ratios.begin() + static_cast<std::ptrdiff_t>(sd_ratios.size() / 2),
+                     sd_ratios.end());
+    const double ratio = options.fusion.sd_scale * sd_ratios[sd_ratios.size() / 2];
+    // Every filled sample outside the measured gaps (edge gaps and unmeasured interior ones).
+    std::vector<std::uint8_t> in_measured(result.states.size(), 0);
+    for (std::size_t g = 0; g < gaps.size(); ++g) {
+      if (measured[g] == 0) continue;
+      for (Eigen::Index i = 0; i < gaps[g].length_frames; ++i) {
+        in_measured[static_cast<std::size_t>((gaps[g].start_frame + i) * N + gaps[g].marker)] = 1;
+      }
+    }
+    for (std::size_t at = 0; at < result.states.size(); ++at) {
+      const SampleState st = result.states[at];
+      if (in_measured[at] == 0 && (st == SampleState::filled || st == SampleState::coasted)) {
+        const Eigen::Index t = static_cast<Eigen::Index>(at) / N;
+        const Eigen::Index k = static_cast<Eigen::Index>(at) % N;
+        result.sd(t, k) *= ratio;
       }
     }
   }

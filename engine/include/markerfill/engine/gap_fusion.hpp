@@ -19,6 +19,13 @@ struct FusionOptions {
   // Multiplies the measured error to give the reported 1σ (a few pseudo gaps slightly
   // underestimate the error of the real gap; see docs/accuracy-fusion.md).
   double sd_scale = 1.1;
+  // The variance behind the 1σ: (1 − w)·(pooled MSE over the pseudo gaps) + w·(the worst
+  // pseudo gap's MSE).
+  double worst_weight = 0.0;
+  // Gaps with no leave-out evidence (trial edges, no room for a pseudo gap) keep the subspace
+  // estimate; their 1σ is multiplied by the trial's median ratio of measured error to the
+  // subspace 1σ over the gaps that were measured (when there is one).
+  bool calibrate_unmeasured = true;
   // Shape the 1σ over the gap like a Brownian bridge pinned at the observed ends,
   // sd(a) = rms·sqrt(6·a·(1 − a)) at a = (i + 1) / (length + 1) (the RMS over the gap is kept);
   // false: the same 1σ on every gap frame.

@@ -27,10 +27,12 @@ std::vector<std::pair<Eigen::Index, Eigen::Index>> smoothing_windows(
 // With `windowed`, the smoother runs only over smoothing_windows(frames, model, wanted,
 // margin_frames) (every gap when `wanted` is empty), each window from the filter's initial
 // prior. A frame with every active marker observed pins the state to within σ_R of the data
-// (the random walk's Q is orders of magnitude larger), so what the full pass carries into a
-// window through `margin_frames` such frames is below rounding; outside the windows the result
-// is the data (states observed / unfillable, sd NaN). Needs output.keep_observed (else the
-// whole trial is smoothed).
+// wherever the random walk's Q is much larger than σ_R, so what the full pass carries into a
+// window through `margin_frames` such frames is negligible (only components that barely move
+// keep a longer memory; with 8 frames the fill is within 1e-6 mm of the full pass on the
+// synthetic tests and 2e-11 mm on the speed trial of docs/accuracy-fusion.md, 3 frames gave
+// 1e-3 mm). Outside the windows the result is the data (states observed / unfillable, sd NaN).
+// Needs output.keep_observed (else the whole trial is smoothed).
 class SubspacePredictor final : public GapPredictor {
  public:
   SubspacePredictor(const FrameMatrix& frames, std::shared_ptr<const SubspaceModel> model,
