@@ -3,6 +3,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 #include <functional>
 #include <thread>
 #include <vector>
@@ -128,6 +131,13 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
 
 int run_fill_command(const FillArgs& args) {
   const auto start = std::chrono::steady_clock::now();
+#ifdef __GLIBC__
+  // Trial-sized buffers (text, frames, results) come and go several times per fill: keep freed
+  // ones in the heap for reuse instead of returning them to the system, whose fresh pages cost
+  // a fault each (a large share of the fill's time on the development VM).
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+#endif
   engine::ModelOptions model;
   if (const std::optional<std::string> problem = model_options_from(args, model)) {
     std::fprintf(stderr, "markerfill fill: %s\n", problem->c_str());

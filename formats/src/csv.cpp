@@ -427,11 +427,11 @@ Result<Trial> parse_csv(std::string_view text, std::string_view source_name,
 }
 
 Result<Trial> read_csv(const std::filesystem::path& path, const ReadOptions& options) {
-  Result<std::string> text = detail::read_file_text(path);
+  Result<detail::FileText> text = detail::map_file_text(path);
   if (!text) {
     return text.error();
   }
-  return parse_csv(text.value(), path.string(), options);
+  return parse_csv(text.value().view(), path.string(), options);
 }
 
 namespace {

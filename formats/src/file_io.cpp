@@ -6,6 +6,12 @@
 #include <memory>
 #include <new>
 #include <system_error>
+#include <utility>
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 namespace markerfill::formats::detail {
 
@@ -93,6 +99,51 @@ Result<std::string> read_file_text(const std::filesystem::path& path) {
     return status.error();
   }
   return text;
+}
+
+FileText::FileText(const void* mapped, std::size_t size)
+    : mapped_(mapped), mapped_size_(size), view_(static_cast<const char*>(mapped), size) {}
+
+FileText::FileText(FileText&& other) noexcept
+    : owned_(std::move(other.owned_)),
+      mapped_(std::exchange(other.mapped_, nullptr)),
+      mapped_size_(std::exchange(other.mapped_size_, 0)) {
+  view_ = mapped_ != nullptr ? std::string_view(static_cast<const char*>(mapped_), mapped_size_)
+                             : std::string_view(owned_);
+  other.view_ = {};
+}
+
+FileText& FileText::operator=(FileText&& other) noexcept {
+  if (this != &other) {
+    this->~FileText();
+    new (this) FileText(std::move(other));
+  }
+  return *this;
+}
+
+FileText::~FileText() {
+  if (mapped_ != nullptr) munmap(const_cast<void*>(mapped_), mapped_size_);
+  mapped_ = nullptr;
+}
+
+Result<FileText> map_file_text(const std::filesystem::path& path) {
+  const std::string name = path.string();
+  const int fd = ::open(name.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd >= 0) {
+    struct stat info {};
+    if (::fstat(fd, &info) == 0 && S_ISREG(info.st_mode) && info.st_size > 0 &&
+        static_cast<std::uintmax_t>(info.st_size) <= kMaxFileBytes) {
+      const auto size = static_cast<std::size_t>(info.st_size);
+      void* mapped = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
+      ::close(fd);
+      if (mapped != MAP_FAILED) return FileText(mapped, size);
+    } else {
+      ::close(fd);
+    }
+  }
+  Result<std::string> text = read_file_text(path);
+  if (!text) return text.error();
+  return FileText(std::move(text).value());
 }
 
 Result<void> write_file(const std::filesystem::path& path, std::string_view bytes) {
