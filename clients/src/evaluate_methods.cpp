@@ -1,5 +1,4 @@
 #include "evaluate_methods.hpp"
-#include <cstdlib>
 
 #include "fill_command.hpp"
 #include "markerfill/engine/cubic_spline.hpp"
@@ -84,10 +83,6 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
       engine::FillOptions options;
       options.method = fill_method;
       options.run_tasks = thread_task_runner();
-      if (const char* w = std::getenv("MF_TUNE_W")) options.fusion.worst_weight = std::atof(w);
-      if (const char* sc = std::getenv("MF_TUNE_S")) options.fusion.sd_scale = std::atof(sc);
-      if (const char* c = std::getenv("MF_TUNE_C")) options.fusion.calibrate_unmeasured = std::atoi(c) != 0;
-      if (const char* b = std::getenv("MF_TUNE_B")) options.fusion.bridge_shape = std::atoi(b) != 0;
       return from_fill(engine::fill_offline(frames, options));
     };
   } else if (name == "ours") {

@@ -28,6 +28,7 @@ LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& g
     Eigen::Index length = 0;
     std::vector<Eigen::Index> together;  // markers missing throughout the interval
     std::vector<std::size_t> members;    // indices into `gaps`
+    Eigen::Index trial_length = 0;       // pseudo-gap length being placed
     int next_step = 0;                   // placement cursor: step·2 + side
     bool exhausted = false;
     std::vector<std::pair<Eigen::Index, Eigen::Index>> intervals;
@@ -43,6 +44,7 @@ LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& g
       Group group;
       group.start = gap.start_frame;
       group.length = gap.length_frames;
+      group.trial_length = gap.length_frames;
       for (Eigen::Index k = 0; k < N; ++k) {
         bool missing = true;
         for (Eigen::Index u = gap.start_frame; u < gap.end_frame() && missing; ++u) {
@@ -61,39 +63,51 @@ LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& g
   for (int round = 0; round < options.pseudo_gaps_per_gap; ++round) {
     for (Group& group : groups) {
       if (group.exhausted || static_cast<int>(group.intervals.size()) > round) continue;
-      const Eigen::Index L = group.length;
-      const Eigen::Index spacing = std::max<Eigen::Index>(2, L / 4);
       bool placed = false;
-      while (!placed && group.next_step < 2 * options.max_placement_steps) {
-        const int step = group.next_step / 2;
-        const int side = group.next_step % 2;
-        ++group.next_step;
-        const Eigen::Index offset = step * (L + spacing);
-        const Eigen::Index p = side == 0 ? group.start + L + spacing + offset
-                                         : group.start - spacing - L - offset;
-        if (p < 1 || p + L >= T) continue;
-        bool ok = true;
-        for (Eigen::Index k : group.together) {
-          for (Eigen::Index u = p - 1; u <= p + L && ok; ++u) ok = free_observed(u, k);
-          if (!ok) break;
+      while (!placed) {
+        const Eigen::Index L = group.trial_length;
+        const Eigen::Index spacing = std::max<Eigen::Index>(2, L / 4);
+        while (!placed && group.next_step < 2 * options.max_placement_steps) {
+          const int step = group.next_step / 2;
+          const int side = group.next_step % 2;
+          ++group.next_step;
+          const Eigen::Index offset = step * (L + spacing);
+          const Eigen::Index p = side == 0 ? group.start + group.length + spacing + offset
+                                           : group.start - spacing - L - offset;
+          if (p < 1 || p + L >= T) continue;
+          bool ok = true;
+          for (Eigen::Index k : group.together) {
+            for (Eigen::Index u = p - 1; u <= p + L && ok; ++u) ok = free_observed(u, k);
+            if (!ok) break;
+          }
+          if (!ok) continue;
+          Eigen::Index extra = 0;
+          for (Eigen::Index u = p; u < p + L; ++u) extra += touched[static_cast<std::size_t>(u)] == 0;
+          if (touched_count + extra > budget) {
+            group.exhausted = true;
+            break;
+          }
+          touched_count += extra;
+          for (Eigen::Index u = p; u < p + L; ++u) {
+            touched[static_cast<std::size_t>(u)] = 1;
+            for (Eigen::Index k : group.together) {
+              hidden[static_cast<std::size_t>(u * N + k)] = 1;
+              plan.frames.row(u).segment<3>(3 * k).setConstant(std::nan(""));
+            }
+          }
+          group.intervals.emplace_back(p, L);
+          placed = true;
         }
-        if (!ok) continue;
-        Eigen::Index extra = 0;
-        for (Eigen::Index u = p; u < p + L; ++u) extra += touched[static_cast<std::size_t>(u)] == 0;
-        if (touched_count + extra > budget) {
-          group.exhausted = true;
+        // No room at this length for the first pseudo gap: try half the length (fuse_gap scales
+        // the error up to the gap's length), down to min_pseudo_fraction of it.
+        if (placed || group.exhausted || !group.intervals.empty() ||
+            group.trial_length / 2 < std::max<Eigen::Index>(
+                                          2, static_cast<Eigen::Index>(std::ceil(
+                                                 options.min_pseudo_fraction * static_cast<double>(group.length))))) {
           break;
         }
-        touched_count += extra;
-        for (Eigen::Index u = p; u < p + L; ++u) {
-          touched[static_cast<std::size_t>(u)] = 1;
-          for (Eigen::Index k : group.together) {
-            hidden[static_cast<std::size_t>(u * N + k)] = 1;
-            plan.frames.row(u).segment<3>(3 * k).setConstant(std::nan(""));
-          }
-        }
-        group.intervals.emplace_back(p, L);
-        placed = true;
+        group.trial_length /= 2;
+        group.next_step = 0;
       }
       if (!placed) group.exhausted = true;
     }
@@ -156,6 +170,12 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   const auto truth_block = [&](const Gap& q) {
     return truth.block(q.start_frame, 3 * q.marker, q.length_frames, 3);
   };
+  // A pseudo gap shorter than the gap (no room for a full-length one) stands for the gap with
+  // its squared error scaled by length / its length (errors grow away from the observed ends,
+  // like a Brownian bridge, whose mean variance over the gap is proportional to its length).
+  const auto length_scale = [&](const Gap& q) {
+    return std::max(1.0, static_cast<double>(gap.length_frames) / static_cast<double>(q.length_frames));
+  };
   double coordinates = 0.0;
   for (std::size_t q : usable) coordinates += 3.0 * static_cast<double>(pseudo[q].length_frames);
   // Squared error per usable pseudo gap, by predictor (and of the mix below).
@@ -164,7 +184,8 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   for (std::size_t i : serving) {
     double sse = 0.0;
     for (std::size_t q : usable) {
-      sse_of[i].push_back((simulated[i][q]->positions - truth_block(pseudo[q])).squaredNorm());
+      sse_of[i].push_back(length_scale(pseudo[q]) *
+                          (simulated[i][q]->positions - truth_block(pseudo[q])).squaredNorm());
       sse += sse_of[i].back();
     }
     mse[i] = sse / coordinates;
@@ -176,7 +197,6 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   }
   FusedGap out;
   double chosen_mse = mse[best];
-  const std::vector<double>* chosen_sse = &sse_of[best];
   std::vector<double> mix_sse;
   out.positions = real[best]->positions;
   out.predictors = predictors[best]->bit();
@@ -194,13 +214,12 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     for (std::size_t q : usable) {
       GapPositions mix = GapPositions::Zero(pseudo[q].length_frames, 3);
       for (std::size_t i : serving) mix += weight[i] * simulated[i][q]->positions;
-      mix_sse.push_back((mix - truth_block(pseudo[q])).squaredNorm());
+      mix_sse.push_back(length_scale(pseudo[q]) * (mix - truth_block(pseudo[q])).squaredNorm());
       sse += mix_sse.back();
     }
     const double mix_mse = sse / coordinates;
     if (!(chosen_mse < options.clear_win_ratio * mix_mse)) {
       chosen_mse = mix_mse;
-      chosen_sse = &mix_sse;
       out.positions.setZero(gap.length_frames, 3);
       out.predictors = predictor_none;
       for (std::size_t i : serving) {
@@ -211,16 +230,8 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
       }
     }
   }
-  // The worst pseudo gap's per-axis MSE: the leave-out errors of one gap vary several-fold
-  // with the placement, and the real gap is one more draw.
-  double worst_mse = 0.0;
-  for (std::size_t j = 0; j < usable.size(); ++j) {
-    worst_mse = std::max(worst_mse, (*chosen_sse)[j] / (3.0 * static_cast<double>(pseudo[usable[j]].length_frames)));
-  }
   out.measured_rms = std::sqrt(chosen_mse);
-  const double w = options.worst_weight;
-  const double sd_mse = (1.0 - w) * chosen_mse + w * worst_mse;
-  out.sd = Vector::Constant(gap.length_frames, options.sd_scale * std::sqrt(sd_mse));
+  out.sd = Vector::Constant(gap.length_frames, options.sd_scale * out.measured_rms);
   if (options.bridge_shape) {
     const double L = static_cast<double>(gap.length_frames);
     // Normalised so that the mean of the variance over the frames equals rms².

@@ -154,6 +154,31 @@ TEST(GapFusion, LeaveOutPlanKeepsItsBudgetAndSharesIt) {
   }
 }
 
+// A gap with no room for a pseudo gap of its length gets shorter ones (half, then a quarter),
+// never below min_pseudo_fraction of it; with min_pseudo_fraction 1 it gets none.
+TEST(GapFusion, LeaveOutPlanFallsBackToShorterPseudoGaps) {
+  for (Eigen::Index length : {120, 150, 170}) {
+    const FrameMatrix truth = testing::low_rank_motion(400, 4, 2, 0.0, 6);
+    FrameMatrix y = truth;
+    const Gap gap{1, 140, length};  // 140 frames before it, 400 - 140 - length after
+    testing::punch_gap(y, 1, gap.start_frame, gap.length_frames);
+    FusionOptions options;
+    options.max_hidden_fraction = 1.0;
+    const LeaveOutPlan plan = plan_leave_out(y, {gap}, options);
+    const Eigen::Index room = std::max<Eigen::Index>(gap.start_frame, 400 - gap.end_frame());
+    ASSERT_FALSE(plan.pseudo[0].empty()) << length;
+    for (const Gap& q : plan.pseudo[0]) {
+      EXPECT_LE(q.length_frames, length);
+      EXPECT_GE(4 * q.length_frames, length);
+      EXPECT_EQ(q.length_frames == length, length + std::max<Eigen::Index>(2, length / 4) < room) << length;
+      for (Eigen::Index u = q.start_frame; u < q.end_frame(); ++u) EXPECT_TRUE(marker_observed(y, u, 1));
+    }
+    options.min_pseudo_fraction = 1.0;
+    const LeaveOutPlan strict = plan_leave_out(y, {gap}, options);
+    for (const Gap& q : strict.pseudo[0]) EXPECT_EQ(q.length_frames, length);
+  }
+}
+
 // The fused fill of a rigid-cluster trial: the relational fill is exact there, fusion finds it.
 TEST(GapFusion, FusedFillOfARigidTrialIsExactAndNamesTheRelationalFill) {
   const FrameMatrix truth = testing::rigid_cluster(900, 6, 3, 9);  // markers 0–5 rigid

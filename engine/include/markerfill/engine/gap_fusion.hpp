@@ -12,6 +12,9 @@ struct FusionOptions {
   // after / before the gap, spaced max(2, length / 4) frames apart.
   int pseudo_gaps_per_gap = 4;
   int max_placement_steps = 12;  // placements tried on each side
+  // With no room for a pseudo gap of the gap's length, pseudo gaps of half the length (then a
+  // quarter, ...) down to this fraction of it are tried; their error is scaled to the length.
+  double min_pseudo_fraction = 0.25;
   // At most this fraction of the frames holds a pseudo gap: the copy's subspace model learns
   // from the frames left complete, so hiding more would make it (and its measured error) worse
   // than the trial's own model. Placed round robin, nearest first, across the gaps.
@@ -19,9 +22,6 @@ struct FusionOptions {
   // Multiplies the measured error to give the reported 1σ (a few pseudo gaps slightly
   // underestimate the error of the real gap; see docs/accuracy-fusion.md).
   double sd_scale = 1.1;
-  // The variance behind the 1σ: (1 − w)·(pooled MSE over the pseudo gaps) + w·(the worst
-  // pseudo gap's MSE).
-  double worst_weight = 0.0;
   // Gaps with no leave-out evidence (trial edges, no room for a pseudo gap) keep the subspace
   // estimate; their 1σ is multiplied by the trial's median ratio of measured error to the
   // subspace 1σ over the gaps that were measured (when there is one).
@@ -46,7 +46,8 @@ struct FusionOptions {
 // gaps of one marker never touch each other.
 struct LeaveOutPlan {
   FrameMatrix frames;                    // the trial with every pseudo gap hidden as well
-  std::vector<std::vector<Gap>> pseudo;  // per gap given (same order): same marker, same length
+  // Per gap given (same order): same marker, same length (or shorter, see min_pseudo_fraction).
+  std::vector<std::vector<Gap>> pseudo;
 };
 
 LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& gaps,
