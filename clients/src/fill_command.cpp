@@ -151,7 +151,6 @@ int run_fill_command(const FillArgs& args) {
     return 1;
   }
   formats::Trial trial = std::move(read).value();
-  std::fprintf(stderr,"read %.3f\n",std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   formats::Result<UnitScale> scale = unit_scale(trial, args.input);
   if (!scale) {
     std::fprintf(stderr, "markerfill fill: %s\n", scale.error().message.c_str());
@@ -180,9 +179,7 @@ int run_fill_command(const FillArgs& args) {
   }
   trial.states = std::move(result.states);
   trial.predictors = std::move(result.predictors);
-  std::fprintf(stderr,"filled %.3f\n",std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   formats::Result<void> written = formats::write_trial(args.output, trial);
-  std::fprintf(stderr,"written %.3f\n",std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   if (!written) {
     std::fprintf(stderr, "markerfill fill: %s\n", written.error().message.c_str());
     return 1;

@@ -137,6 +137,17 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     if (real[i]) serving.push_back(i);
   }
   if (serving.empty() || pseudo.empty()) return std::nullopt;
+  // Shortened pseudo gaps measure the smoother's error level (nearly independent of the
+  // length) but not which predictor wins: a relational fill's error grows much faster than a
+  // Brownian bridge's (measured: on qualisys 1 s gaps, half-length evidence picked it at 2.3× the
+  // smoother's error). With them, the smoother is the only candidate.
+  const bool shortened = std::any_of(pseudo.begin(), pseudo.end(), [&](const Gap& q) {
+    return q.length_frames < gap.length_frames;
+  });
+  if (shortened) {
+    std::erase_if(serving, [&](std::size_t i) { return predictors[i]->bit() != predictor_subspace; });
+    if (serving.empty()) return std::nullopt;
+  }
 
   // Predictions on every pseudo gap, by predictor.
   const std::size_t Q = pseudo.size();

@@ -13,7 +13,8 @@ struct FusionOptions {
   int pseudo_gaps_per_gap = 4;
   int max_placement_steps = 12;  // placements tried on each side
   // With no room for a pseudo gap of the gap's length, pseudo gaps of half the length (then a
-  // quarter, ...) down to this fraction of it are tried; their error is scaled to the length.
+  // quarter, ...) down to this fraction of it are tried; their error is scaled to the length,
+  // and they measure only the subspace smoother (its 1σ), see fuse_gap.
   double min_pseudo_fraction = 0.25;
   // At most this fraction of the frames holds a pseudo gap: the copy's subspace model learns
   // from the frames left complete, so hiding more would make it (and its measured error) worse
