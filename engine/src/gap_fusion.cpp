@@ -242,6 +242,7 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     }
   }
   out.measured_rms = std::sqrt(chosen_mse);
+  out.shortened = shortened;
   out.sd = Vector::Constant(gap.length_frames, options.sd_scale * out.measured_rms);
   if (options.bridge_shape) {
     const double L = static_cast<double>(gap.length_frames);

@@ -157,7 +157,10 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
       const Eigen::Index u = gap.start_frame + i;
       const std::size_t at = static_cast<std::size_t>(u * N + gap.marker);
       result.positions.row(u).segment<3>(3 * gap.marker) = fused->positions.row(i);
-      result.sd(u, gap.marker) = fused->sd(i);
+      // Evidence from shortened pseudo gaps only ever widens the smoother's own 1σ.
+      const double own_sd = result.sd(u, gap.marker);
+      result.sd(u, gap.marker) =
+          fused->shortened && std::isfinite(own_sd) ? std::max(own_sd, fused->sd(i)) : fused->sd(i);
       result.predictors[at] = fused->predictors;
       if (result.states[at] != SampleState::filled && result.states[at] != SampleState::coasted) {
         result.states[at] = SampleState::filled;
@@ -167,7 +170,8 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
   if (options.fusion.calibrate_unmeasured && !sd_ratios.empty()) {
     std::nth_element(sd_ratios.begin(), sd_ratios.begin() + static_cast<std::ptrdiff_t>(sd_ratios.size() / 2),
                      sd_ratios.end());
-    const double ratio = options.fusion.sd_scale * sd_ratios[sd_ratios.size() / 2];
+    // Only ever widened: the smoother's 1σ already holds half its held-out error.
+    const double ratio = std::max(1.0, options.fusion.sd_scale * sd_ratios[sd_ratios.size() / 2]);
     // Every filled sample outside the measured gaps (edge gaps and unmeasured interior ones).
     std::vector<std::uint8_t> in_measured(result.states.size(), 0);
     for (std::size_t g = 0; g < gaps.size(); ++g) {

@@ -249,3 +249,44 @@ TEST(Evaluate, FusedIsAccurateAndCalibratedOnBundledTrials) {
 
 }  // namespace
 }  // namespace markerfill::clients
+
+namespace markerfill::clients {
+namespace {
+
+// Long gaps (0.5 / 1 / 2 s) pooled over the bundled real trials, sample-weighted as the
+// evaluate report: the default fill beats the published method and the smoother alone by a
+// margin (measured 0.88 × and 0.93 ×, docs/accuracy-fusion.md; the 0.6 × is not yet
+// reached). Its 2σ coverage (measured 63 %, the target 95 % is not reached: the sprint's 0.5 s
+// gaps err far beyond their leave-out evidence) must not fall further.
+TEST(Evaluate, FusedBeatsThePublishedMethodOnLongGapsOfBundledTrials) {
+  const std::vector<EvaluationTrial> trials = {
+      load(tennis), load(data_dir / "btk_optitrack_mocap36.c3d"),
+      load(data_dir / "btk_sprint-motion.trc")};
+  const EvaluationConfig config = config_for("0.5s,1s,2s", "1", "published,subspace,ours", 2, 1);
+  const EvaluationReport report = run_evaluation(trials, config);
+  double samples = 0.0;
+  double published = 0.0;
+  double subspace = 0.0;
+  double ours = 0.0;
+  double within_2sd = 0.0;
+  for (const std::string gap : {"0.5s", "1s", "2s"}) {
+    const ErrorSummary& p = result_of(report, gap, "1", "published");
+    const ErrorSummary& s = result_of(report, gap, "1", "subspace");
+    const ErrorSummary& o = result_of(report, gap, "1", "ours");
+    ASSERT_GT(o.samples, 0) << gap;
+    const double n = static_cast<double>(o.samples);
+    samples += n;
+    published += n * p.mean_mm;
+    subspace += n * s.mean_mm;
+    ours += n * o.mean_mm;
+    within_2sd += n * o.coverage_2sd;
+  }
+  std::printf("gaps >= 0.5 s pooled: published %.2f subspace %.2f ours %.2f mm, ours 2 sd %.0f %%\n",
+              published / samples, subspace / samples, ours / samples, 100 * within_2sd / samples);
+  EXPECT_LE(ours, 0.95 * published);
+  EXPECT_LE(ours, 0.97 * subspace);
+  EXPECT_GE(within_2sd / samples, 0.55);
+}
+
+}  // namespace
+}  // namespace markerfill::clients

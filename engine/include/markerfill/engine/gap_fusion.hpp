@@ -59,6 +59,7 @@ struct FusedGap {
   Vector sd;                // length: per-axis 1σ from the measured error
   std::uint8_t predictors = predictor_none;  // PredictorBits of what contributed
   double measured_rms = 0.0;  // per-axis RMS error of the chosen combination on the pseudo gaps
+  bool shortened = false;     // measured on pseudo gaps shorter than the gap
 };
 
 // Fuses the predictions of `predictors` (built on the trial; null entries are skipped) for
