@@ -11,7 +11,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <limits>
+#include <functional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "bench_data.hpp"
@@ -71,19 +73,27 @@ int main(int argc, char** argv) {
     }
   }
 
+  // Default settings, with the engine's independent tasks on threads as the CLI runs them.
+  markerfill::engine::FillOptions options;
+  options.run_tasks = [](const std::vector<std::function<void()>>& tasks) {
+    std::vector<std::thread> threads;
+    for (std::size_t i = 1; i < tasks.size(); ++i) threads.emplace_back(tasks[i]);
+    if (!tasks.empty()) tasks.front()();
+    for (std::thread& thread : threads) thread.join();
+  };
   const double rss_before = peak_rss_mib();
   std::vector<double> seconds;
   markerfill::engine::FillReport report;
   for (int r = 0; r < runs; ++r) {
     const auto start = std::chrono::steady_clock::now();
     const markerfill::engine::FillResult result =
-        markerfill::engine::fill_offline(frames, markerfill::engine::FillOptions{}, &report);
+        markerfill::engine::fill_offline(frames, options, &report);
     seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
     if (result.frame_count() != T) return 1;
   }
   const double rss_after = peak_rss_mib();
   const double wall = median(seconds);
-  std::printf("offline fill (fill_offline, default FillOptions)\n");
+  std::printf("offline fill (fill_offline, default FillOptions, tasks on 2 threads)\n");
   std::printf("  data            %s/%s looped to %lld frames, %lld markers, %.0f Hz\n",
               source.c_str(), recording.name.c_str(), static_cast<long long>(T),
               static_cast<long long>(N), rate_hz);
