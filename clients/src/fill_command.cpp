@@ -3,6 +3,12 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
+#include <functional>
+#include <thread>
+#include <vector>
 
 #include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/formats/trial_io.hpp"
@@ -63,6 +69,17 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
   return fill;
 }
 
+engine::TaskRunner thread_task_runner() {
+  return [](const std::vector<std::function<void()>>& tasks) {
+    if (tasks.empty()) return;
+    std::vector<std::thread> threads;
+    threads.reserve(tasks.size() - 1);
+    for (std::size_t i = 1; i < tasks.size(); ++i) threads.emplace_back(tasks[i]);
+    tasks.front()();
+    for (std::thread& thread : threads) thread.join();
+  };
+}
+
 std::optional<std::string> model_options_from(const FillArgs& args, engine::ModelOptions& model) {
   if (args.tol) {
     if (!(*args.tol > 0.0 && *args.tol < 1.0)) return "--tol must be in (0, 1)";
@@ -102,6 +119,7 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
     if (args.method == "subspace") options.method = engine::FillMethod::subspace;
     if (args.method == "relational") options.method = engine::FillMethod::relational;
     if (args.rank || args.tol) options.tolerance_candidates.clear();
+    options.run_tasks = thread_task_runner();
     return engine::fill_offline(frames_mm, options, &report);
   }
   const engine::StreamSettings settings = stream_settings_from(args, rate_hz, model);
@@ -118,6 +136,13 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
 
 int run_fill_command(const FillArgs& args) {
   const auto start = std::chrono::steady_clock::now();
+#ifdef __GLIBC__
+  // Trial-sized buffers (text, frames, results) come and go several times per fill: keep freed
+  // ones in the heap for reuse instead of returning them to the system, whose fresh pages cost
+  // a fault each (a large share of the fill's time on the development VM).
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+#endif
   engine::ModelOptions model;
   if (const std::optional<std::string> problem = model_options_from(args, model)) {
     std::fprintf(stderr, "markerfill fill: %s\n", problem->c_str());
@@ -152,12 +177,21 @@ int run_fill_command(const FillArgs& args) {
                  "minutes\n",
                  static_cast<long long>(trial.marker_count()));
   }
-  const engine::FrameMatrix frames_mm = trial.positions * scale->mm_per_unit;
+  // Millimetre input is filled in place of a scaled copy (a trial-sized buffer less to touch).
+  const bool in_mm = scale->mm_per_unit == 1.0;
+  engine::FrameMatrix scaled;
+  if (!in_mm) scaled = trial.positions * scale->mm_per_unit;
   engine::FillReport report;
-  engine::FillResult result = run_fill(frames_mm, trial.rate_hz, args, model, report, !args.quiet);
+  engine::FillResult result =
+      run_fill(in_mm ? trial.positions : scaled, trial.rate_hz, args, model, report, !args.quiet);
 
-  trial.positions = result.positions / scale->mm_per_unit;
-  trial.sd = result.sd / scale->mm_per_unit;
+  if (in_mm) {
+    trial.positions = std::move(result.positions);
+    trial.sd = std::move(result.sd);
+  } else {
+    trial.positions = result.positions / scale->mm_per_unit;
+    trial.sd = result.sd / scale->mm_per_unit;
+  }
   trial.states = std::move(result.states);
   trial.predictors = std::move(result.predictors);
   formats::Result<void> written = formats::write_trial(args.output, trial);

@@ -6,6 +6,12 @@
 #include <memory>
 #include <new>
 #include <system_error>
+#include <utility>
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 namespace markerfill::formats::detail {
 
@@ -39,6 +45,19 @@ Result<void> read_into(const std::filesystem::path& path, Buffer& out) {
     out.clear();
     if (!ec) {
       out.reserve(static_cast<std::size_t>(size));
+    }
+    if (!ec) {
+      // One read into place for a regular file; whatever follows (a file still growing) in
+      // chunks below.
+      out.resize(static_cast<std::size_t>(size));
+      const std::size_t got = std::fread(out.data(), 1, out.size(), file.get());
+      out.resize(got);
+      if (got < static_cast<std::size_t>(size)) {
+        if (std::ferror(file.get()) != 0) {
+          return io_error(name, "read error: " + errno_text(errno));
+        }
+        return {};
+      }
     }
     char chunk[1 << 16];
     while (true) {
@@ -82,7 +101,56 @@ Result<std::string> read_file_text(const std::filesystem::path& path) {
   return text;
 }
 
+FileText::FileText(const void* mapped, std::size_t size)
+    : mapped_(mapped), mapped_size_(size), view_(static_cast<const char*>(mapped), size) {}
+
+FileText::FileText(FileText&& other) noexcept
+    : owned_(std::move(other.owned_)),
+      mapped_(std::exchange(other.mapped_, nullptr)),
+      mapped_size_(std::exchange(other.mapped_size_, 0)) {
+  view_ = mapped_ != nullptr ? std::string_view(static_cast<const char*>(mapped_), mapped_size_)
+                             : std::string_view(owned_);
+  other.view_ = {};
+}
+
+FileText& FileText::operator=(FileText&& other) noexcept {
+  if (this != &other) {
+    this->~FileText();
+    new (this) FileText(std::move(other));
+  }
+  return *this;
+}
+
+FileText::~FileText() {
+  if (mapped_ != nullptr) munmap(const_cast<void*>(mapped_), mapped_size_);
+  mapped_ = nullptr;
+}
+
+Result<FileText> map_file_text(const std::filesystem::path& path) {
+  const std::string name = path.string();
+  const int fd = ::open(name.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd >= 0) {
+    struct stat info {};
+    if (::fstat(fd, &info) == 0 && S_ISREG(info.st_mode) && info.st_size > 0 &&
+        static_cast<std::uintmax_t>(info.st_size) <= kMaxFileBytes) {
+      const auto size = static_cast<std::size_t>(info.st_size);
+      void* mapped = ::mmap(nullptr, size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
+      ::close(fd);
+      if (mapped != MAP_FAILED) return FileText(mapped, size);
+    } else {
+      ::close(fd);
+    }
+  }
+  Result<std::string> text = read_file_text(path);
+  if (!text) return text.error();
+  return FileText(std::move(text).value());
+}
+
 Result<void> write_file(const std::filesystem::path& path, std::string_view bytes) {
+  return write_file(path, std::vector<std::string_view>{bytes});
+}
+
+Result<void> write_file(const std::filesystem::path& path, const std::vector<std::string_view>& pieces) {
   const std::string name = path.string();
   const std::string partial = name + ".partial";
   {
@@ -91,11 +159,14 @@ Result<void> write_file(const std::filesystem::path& path, std::string_view byte
     if (!file) {
       return io_error(name, "cannot open " + partial + " for writing: " + errno_text(errno));
     }
-    const std::size_t written = std::fwrite(bytes.data(), 1, bytes.size(), file.get());
+    bool complete = true;
+    for (std::string_view bytes : pieces) {
+      complete = complete && std::fwrite(bytes.data(), 1, bytes.size(), file.get()) == bytes.size();
+    }
     const int write_errno = errno;
     const bool flushed = std::fflush(file.get()) == 0;
     const int close_result = std::fclose(file.release());
-    if (written != bytes.size() || !flushed || close_result != 0) {
+    if (!complete || !flushed || close_result != 0) {
       std::remove(partial.c_str());
       return io_error(name, "write failed: " + errno_text(write_errno != 0 ? write_errno : errno));
     }

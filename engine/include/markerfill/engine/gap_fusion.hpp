@@ -12,6 +12,10 @@ struct FusionOptions {
   // after / before the gap, spaced max(2, length / 4) frames apart.
   int pseudo_gaps_per_gap = 4;
   int max_placement_steps = 12;  // placements tried on each side
+  // With no room for a pseudo gap of the gap's length, pseudo gaps of half the length (then a
+  // quarter, ...) down to this fraction of it are tried; their error is scaled to the length,
+  // and they measure only the subspace smoother (its 1σ), see fuse_gap.
+  double min_pseudo_fraction = 0.25;
   // At most this fraction of the frames holds a pseudo gap: the copy's subspace model learns
   // from the frames left complete, so hiding more would make it (and its measured error) worse
   // than the trial's own model. Placed round robin, nearest first, across the gaps.
@@ -19,6 +23,10 @@ struct FusionOptions {
   // Multiplies the measured error to give the reported 1σ (a few pseudo gaps slightly
   // underestimate the error of the real gap; see docs/accuracy-fusion.md).
   double sd_scale = 1.1;
+  // Gaps with no leave-out evidence (trial edges, no room for a pseudo gap) keep the subspace
+  // estimate; their 1σ is multiplied by the trial's median ratio of measured error to the
+  // subspace 1σ over the gaps that were measured (when there is one).
+  bool calibrate_unmeasured = true;
   // Shape the 1σ over the gap like a Brownian bridge pinned at the observed ends,
   // sd(a) = rms·sqrt(6·a·(1 − a)) at a = (i + 1) / (length + 1) (the RMS over the gap is kept);
   // false: the same 1σ on every gap frame.
@@ -28,6 +36,9 @@ struct FusionOptions {
   double clear_win_ratio = 0.7;
   // Predictors weighted at least this much in an inverse-variance mix are named in its bits.
   double min_named_weight = 0.05;
+  // The subspace smoother runs only over windows around the gaps (and, on the leave-out copy,
+  // the pseudo gaps) reaching this many complete frames beyond them (SubspacePredictor).
+  Eigen::Index smoothing_margin_frames = 8;
 };
 
 // Leave-out simulation plan for a set of gaps. A gap's pseudo gaps hide, over the same number
@@ -36,7 +47,8 @@ struct FusionOptions {
 // gaps of one marker never touch each other.
 struct LeaveOutPlan {
   FrameMatrix frames;                    // the trial with every pseudo gap hidden as well
-  std::vector<std::vector<Gap>> pseudo;  // per gap given (same order): same marker, same length
+  // Per gap given (same order): same marker, same length (or shorter, see min_pseudo_fraction).
+  std::vector<std::vector<Gap>> pseudo;
 };
 
 LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& gaps,
@@ -47,6 +59,7 @@ struct FusedGap {
   Vector sd;                // length: per-axis 1σ from the measured error
   std::uint8_t predictors = predictor_none;  // PredictorBits of what contributed
   double measured_rms = 0.0;  // per-axis RMS error of the chosen combination on the pseudo gaps
+  bool shortened = false;     // measured on pseudo gaps shorter than the gap
 };
 
 // Fuses the predictions of `predictors` (built on the trial; null entries are skipped) for
