@@ -37,7 +37,38 @@ CausalRelational::CausalRelational(Eigen::Index marker_count, CausalRelationalOp
   marker_samples_.assign(static_cast<std::size_t>(marker_count) * ages_.size(), 0);
   hold_error_.assign(static_cast<std::size_t>(marker_count) * ages_.size(), 0.0);
   hold_samples_.assign(static_cast<std::size_t>(marker_count) * ages_.size(), 0);
-  history_.resize(static_cast<std::size_t>(options_.max_error_age + 1));
+  options_.anchor_frames = std::max(1, options_.anchor_frames);
+  options_.lookahead_frames = std::max<Eigen::Index>(0, options_.lookahead_frames);
+  history_.resize(static_cast<std::size_t>(
+      std::max(options_.max_error_age, options_.lookahead_frames) + 2 * options_.anchor_frames + 1));
+  anchor_.assign(static_cast<std::size_t>(marker_count), Eigen::Vector3d::Zero());
+  anchor_index_.assign(static_cast<std::size_t>(marker_count), -1);
+}
+
+const CausalRelational::FramePtr& CausalRelational::frame_at(std::int64_t index) const {
+  static const FramePtr none;
+  const auto size = static_cast<std::int64_t>(history_.size());
+  if (index < 0 || index >= frames_ || index < frames_ - size) return none;
+  return history_[static_cast<std::size_t>(index % size)];
+}
+
+Eigen::Vector3d CausalRelational::anchor(Eigen::Index k, std::int64_t index, int direction) const {
+  const FramePtr& ref = frame_at(index);
+  const Eigen::Vector3d own = ref->segment<3>(3 * k);
+  if (options_.anchor_frames <= 1) return own;
+  Eigen::Vector3d sum = own;
+  int count = 1;
+  for (std::int64_t step = 1; count < options_.anchor_frames && step <= 2 * options_.anchor_frames;
+       ++step) {
+    const FramePtr& other = frame_at(index + direction * step);
+    if (!other) break;
+    if (!seen(*other, k)) continue;
+    Eigen::Vector3d p;
+    if (!transfer(k, *other, *ref, p)) continue;
+    sum += p;
+    ++count;
+  }
+  return sum / static_cast<double>(count);
 }
 
 void CausalRelational::observe(const FramePtr& frame) {
@@ -51,6 +82,14 @@ void CausalRelational::observe(const FramePtr& frame) {
   }
   history_[static_cast<std::size_t>(frames_ % static_cast<std::int64_t>(history_.size()))] = frame;
   ++frames_;
+  for (Eigen::Index k = 0; k < marker_count_; ++k) {
+    const auto ks = static_cast<std::size_t>(k);
+    const std::int64_t last = last_seen_index_[ks];
+    if (last < 0 || last == frames_ - 1 || anchor_index_[ks] == last) continue;
+    // The gap of marker k began with this frame.
+    anchor_[ks] = frame_at(last) ? anchor(k, last, -1) : last_seen_[ks]->segment<3>(3 * k);
+    anchor_index_[ks] = last;
+  }
 }
 
 void CausalRelational::update_distance_statistics(const Vector& frame) {
@@ -76,6 +115,12 @@ void CausalRelational::update_distance_statistics(const Vector& frame) {
 
 bool CausalRelational::transfer(Eigen::Index k, const Vector& from, const Vector& to,
                                 Eigen::Vector3d& out) const {
+  return transfer_point(k, from, from.segment<3>(3 * k), to, out);
+}
+
+bool CausalRelational::transfer_point(Eigen::Index k, const Vector& from,
+                                      const Eigen::Vector3d& point, const Vector& to,
+                                      Eigen::Vector3d& out) const {
   // The best `neighbours` markers by score = distance variance + (1 % of the distance)²: the
   // most rigidly attached first, closer ones among equally rigid.
   std::array<Eigen::Index, max_neighbours> best{};
@@ -113,7 +158,7 @@ bool CausalRelational::transfer(Eigen::Index k, const Vector& from, const Vector
     w(i) = 1.0 / (std::min(score[static_cast<std::size_t>(i)], 1e12) + 1.0);
   }
   const RigidTransform motion = fit_rigid(a, b, w);
-  out = motion.apply(from.segment<3>(3 * k));
+  out = motion.apply(point);
   return true;
 }
 
@@ -149,7 +194,8 @@ void CausalRelational::measure_pseudo_gap(const Vector& frame) {
     next_marker_ = (next_marker_ + 1) % marker_count_;
     if (!seen(frame, k) || !seen(*past, k)) continue;
     Eigen::Vector3d predicted;
-    if (!transfer(k, *past, frame, predicted)) return;
+    const Eigen::Vector3d reference = anchor(k, frames_ - age, -1);
+    if (!transfer_point(k, *past, reference, frame, predicted)) return;
     ++measured;
     const double e2 = (predicted - frame.segment<3>(3 * k)).squaredNorm() / 3.0;
     const std::uint32_t n = ++age_samples_[bucket];
@@ -225,11 +271,17 @@ double CausalRelational::hold_error_variance(Eigen::Index k, std::int64_t age_fr
 bool CausalRelational::estimate(Eigen::Index k, const Vector& from, const Vector& to,
                                 std::int64_t age_frames, Eigen::Vector3d& out, double& variance,
                                 std::uint8_t& predictors) const {
-  const Eigen::Vector3d held = from.segment<3>(3 * k);
+  return estimate(k, from, from.segment<3>(3 * k), to, age_frames, out, variance, predictors);
+}
+
+bool CausalRelational::estimate(Eigen::Index k, const Vector& from, const Eigen::Vector3d& reference,
+                                const Vector& to, std::int64_t age_frames, Eigen::Vector3d& out,
+                                double& variance, std::uint8_t& predictors) const {
+  const Eigen::Vector3d& held = reference;
   const double hold_var = options_.hold ? hold_error_variance(k, age_frames)
                                         : std::numeric_limits<double>::infinity();
   Eigen::Vector3d moved;
-  if (!transfer(k, from, to, moved)) {
+  if (!transfer_point(k, from, reference, to, moved)) {
     if (!options_.hold) return false;
     out = held;
     variance = std::isfinite(hold_var) ? hold_var : options_.prior_error_variance * 100.0;
@@ -265,9 +317,25 @@ bool CausalRelational::estimate_forward(Eigen::Index k, const Vector& now, Eigen
                                         std::int64_t& age_frames) const {
   const FramePtr& last = last_seen_[static_cast<std::size_t>(k)];
   if (!last) return false;
-  age_frames =
-      std::max<std::int64_t>(1, frames_ - 1 - last_seen_index_[static_cast<std::size_t>(k)]);
-  return estimate(k, *last, now, age_frames, out, variance, predictors);
+  const auto ks = static_cast<std::size_t>(k);
+  age_frames = std::max<std::int64_t>(1, frames_ - 1 - last_seen_index_[ks]);
+  const Eigen::Vector3d reference =
+      anchor_index_[ks] == last_seen_index_[ks] ? anchor_[ks] : last->segment<3>(3 * k);
+  return estimate(k, *last, reference, now, age_frames, out, variance, predictors);
+}
+
+bool CausalRelational::estimate_backward(Eigen::Index k, std::int64_t index, Eigen::Vector3d& out,
+                                         double& variance, std::uint8_t& predictors,
+                                         std::int64_t& age_frames) const {
+  const FramePtr& now = frame_at(index);
+  if (!now || last_seen_index(k) <= index) return false;
+  for (std::int64_t e = index + 1; e < frames_; ++e) {
+    const FramePtr& later = frame_at(e);
+    if (!later || !seen(*later, k)) continue;
+    age_frames = e - index;
+    return estimate(k, *later, anchor(k, e, +1), *now, age_frames, out, variance, predictors);
+  }
+  return false;
 }
 
 std::vector<CausalRelational::FramePtr> CausalRelational::recent_frames() const {
@@ -278,6 +346,18 @@ std::vector<CausalRelational::FramePtr> CausalRelational::recent_frames() const 
     if (f) out.push_back(f);
   }
   return out;
+}
+
+void blend_bidirectional(const Eigen::Vector3d& forward, double forward_variance,
+                         std::int64_t forward_age, const Eigen::Vector3d& backward,
+                         double backward_variance, std::int64_t backward_age,
+                         Eigen::Vector3d& out, double& variance) {
+  const double a = static_cast<double>(std::max<std::int64_t>(1, forward_age));
+  const double b = static_cast<double>(std::max<std::int64_t>(1, backward_age));
+  const double w = a / (a + b);
+  out = (1.0 - w) * forward + w * backward;
+  // The two errors are treated as uncorrelated.
+  variance = (1.0 - w) * (1.0 - w) * forward_variance + w * w * backward_variance;
 }
 
 }  // namespace markerfill::engine

@@ -24,7 +24,14 @@ StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions
       marker_count_(coordinate_count / 3),
       options_(std::move(options)),
       launcher_(std::move(launcher)),
-      relational_(coordinate_count / 3, options_.relational) {
+      relational_(coordinate_count / 3, [this] {
+        CausalRelationalOptions relational = options_.relational;
+        relational.lookahead_frames = std::max(relational.lookahead_frames, options_.lag_frames);
+        return relational;
+      }()),
+      gap_close_evidence_(std::make_shared<GapCloseEvidence>()),
+      live_fusion_(coordinate_count / 3, options_.fuse_relational, gap_close_evidence_, true),
+      smoothed_fusion_(coordinate_count / 3, options_.fuse_relational, gap_close_evidence_, false) {
   if (options_.warmup_frames < 1) options_.warmup_frames = 1;
   options_.catch_up_steps = std::max<Eigen::Index>(0, options_.catch_up_steps);
   if (options_.scale_refit_with_size && coordinate_count > 150) {
@@ -147,56 +154,13 @@ StreamFrame StreamingFiller::unfilled_frame(std::int64_t index, const Vector& fr
   return out;
 }
 
-void StreamingFiller::fuse(const Vector& frame, const Vector& relational,
+void StreamingFiller::fuse(StreamFusion& fusion, const Vector& frame, const Vector& relational,
                            const std::vector<double>& relational_var,
                            const std::vector<std::uint8_t>& relational_predictors,
                            bool trust_subspace, StreamFrame& out) const {
-  const Eigen::Index N = marker_count_;
-  out.predictors.assign(static_cast<std::size_t>(N), predictor_none);
-  const double subspace_var = active_ ? active_->error_variance : infinity;
-  for (Eigen::Index k = 0; k < N; ++k) {
-    const auto ks = static_cast<std::size_t>(k);
-    const SampleState state = out.states[ks];
-    const bool subspace = state == SampleState::filled || state == SampleState::coasted;
-    if (seen(frame, k)) {
-      if (subspace) out.predictors[ks] = predictor_subspace;  // model estimate of an observed one
-      continue;
-    }
-    const bool has_relational = std::isfinite(relational(3 * k));
-    if (subspace && (!has_relational || (!options_.fuse_relational && trust_subspace))) {
-      out.predictors[ks] = predictor_subspace;
-      if (options_.fuse_relational) {
-        const double v = std::max(subspace_var, out.sd(k) * out.sd(k));
-        out.sd(k) = std::sqrt(v);
-      }
-      continue;
-    }
-    if (!has_relational) continue;
-    const Eigen::Vector3d r = relational.segment<3>(3 * k);
-    const double vr = relational_var[ks];
-    const double vs = subspace && trust_subspace ? std::max(subspace_var, out.sd(k) * out.sd(k))
-                                                 : infinity;
-    // The winner alone when it is clearly better (100× smaller variance), else
-    // inverse-variance weights.
-    if (vs * 100.0 < vr) {
-      out.sd(k) = std::sqrt(vs);
-      out.predictors[ks] = predictor_subspace;
-    } else if (vr * 100.0 < vs) {
-      out.positions.segment<3>(3 * k) = r;
-      out.sd(k) = std::sqrt(vr);
-      out.predictors[ks] = relational_predictors[ks];
-    } else {
-      const double ws = 1.0 / vs;
-      const double wr = 1.0 / vr;
-      const Eigen::Vector3d s = out.positions.segment<3>(3 * k);
-      out.positions.segment<3>(3 * k) = (ws * s + wr * r) / (ws + wr);
-      // The two errors are correlated (both follow the same neighbours' motion), so the
-      // fused variance claims no gain over the better one.
-      out.sd(k) = std::sqrt(std::min(vs, vr));
-      out.predictors[ks] = predictor_subspace | relational_predictors[ks];
-    }
-    out.states[ks] = SampleState::filled;
-  }
+  fusion.fuse(frame, relational, relational_var, relational_predictors,
+              active_ ? active_->error_variance : infinity, trust_subspace, out.positions, out.sd,
+              out.states, out.predictors);
 }
 
 StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
@@ -268,7 +232,7 @@ StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
   } else {
     live = unfilled_frame(index, y);
   }
-  fuse(y, pending.forward, pending.forward_var, pending.forward_predictors,
+  fuse(live_fusion_, y, pending.forward, pending.forward_var, pending.forward_predictors,
        active_ && !pending.local_fill, live);
 
   pending_.push_back(std::move(pending));
@@ -307,40 +271,31 @@ void StreamingFiller::emit_oldest(std::vector<StreamFrame>& smoothed) {
     out = unfilled_frame(p.index, y);
   }
 
-  // Causal fills: the forward one, fused with the backward one from the frame where the gap
-  // closes when that frame is in the window.
+  // Causal fills: the forward one, cross-faded with the backward one from the frame where the
+  // gap closes when that frame is in the window.
   Vector relational = p.forward;
   std::vector<double> relational_var = p.forward_var;
   std::vector<std::uint8_t> relational_predictors = p.forward_predictors;
   for (Eigen::Index k = 0; k < N; ++k) {
     const auto ks = static_cast<std::size_t>(k);
-    if (p.age[ks] == 0 || relational_.last_seen_index(k) <= p.index) continue;
-    for (std::size_t q = 1; q < pending_.size(); ++q) {
-      const Vector& later = *pending_[q].frame;
-      if (!seen(later, k)) continue;
-      Eigen::Vector3d back;
-      double back_var = infinity;
-      std::uint8_t back_predictors = predictor_none;
-      if (relational_.estimate(k, later, y, pending_[q].index - p.index, back, back_var,
-                               back_predictors)) {
-        const double forward_var = relational_var[ks];
-        if (!std::isfinite(forward_var) || back_var * 100.0 < forward_var) {
-          relational.segment<3>(3 * k) = back;
-          relational_var[ks] = back_var;
-          relational_predictors[ks] = back_predictors;
-        } else if (forward_var * 100.0 >= back_var) {
-          const double wf = 1.0 / forward_var;
-          const double wb = 1.0 / back_var;
-          const Eigen::Vector3d f = relational.segment<3>(3 * k);
-          relational.segment<3>(3 * k) = (wf * f + wb * back) / (wf + wb);
-          relational_var[ks] = 1.0 / (wf + wb);
-          relational_predictors[ks] |= back_predictors;
-        }
-      }
-      break;
+    if (p.age[ks] == 0) continue;
+    Eigen::Vector3d back;
+    double back_var = infinity;
+    std::uint8_t back_predictors = predictor_none;
+    std::int64_t back_age = 0;
+    if (!relational_.estimate_backward(k, p.index, back, back_var, back_predictors, back_age)) continue;
+    Eigen::Vector3d both = back;
+    double both_var = back_var;
+    if (p.age[ks] > 0 && std::isfinite(relational_var[ks])) {
+      blend_bidirectional(relational.segment<3>(3 * k), relational_var[ks], p.age[ks], back,
+                          back_var, back_age, both, both_var);
+      back_predictors |= relational_predictors[ks];
     }
+    relational.segment<3>(3 * k) = both;
+    relational_var[ks] = both_var;
+    relational_predictors[ks] = back_predictors;
   }
-  fuse(y, relational, relational_var, relational_predictors, subspace && !p.local_fill, out);
+  fuse(smoothed_fusion_, y, relational, relational_var, relational_predictors, subspace && !p.local_fill, out);
   smoothed.push_back(std::move(out));
   if (subspace) active_->pop();
   pending_.pop_front();

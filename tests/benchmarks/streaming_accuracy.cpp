@@ -9,7 +9,12 @@
 // output of those frames is what the whole session gives). Also prints the per-axis coverage
 // of the stream's 1σ and 2σ on the hidden samples.
 //
-// Usage: markerfill_bench_streaming_accuracy [--repeats N] [--gaps 0.5,1] FILE...
+// Usage: markerfill_bench_streaming_accuracy [--repeats N] [--gaps 0.5,1] [--phase early|late]
+//          [--variant default|relational|subspace] [--detail] FILE...
+// --variant relational: no model (the causal relational fill alone); subspace: the subspace
+// alone where it has an estimate (StreamingOptions::fuse_relational = false). --detail splits
+// the error into samples published before the frame where the gap closes entered the lag window
+// (blind) and after (ahead), and by predictor.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -32,7 +37,15 @@ struct Errors {
   double stream = 0, reference = 0;
   long samples = 0;
   long axes = 0, within_1sd = 0, within_2sd = 0;
+  // --detail: split by whether the frame where the gap closes is inside the lag window when
+  // the sample is published (ahead) or not (blind), and by predictor bits.
+  double blind = 0, ahead = 0, blind_ref = 0, ahead_ref = 0;
+  long blind_n = 0, ahead_n = 0;
+  double by_pred[16] = {};
+  long by_pred_n[16] = {};
 };
+
+int g_variant = 0;  // 0 default, 1 relational only, 2 subspace only (published streaming)
 
 enum class Phase { early, late };
 
@@ -43,7 +56,10 @@ Errors run_file(const FrameMatrix& truth, double rate, double gap_s, int repeats
   const engine::StreamingOptions options = [&] {
     engine::StreamSettings settings;
     settings.rate_hz = rate;
-    return engine::stream_settings(settings);
+    engine::StreamingOptions o = engine::stream_settings(settings);
+    if (g_variant == 1) o.warmup_frames = 1 << 30;
+    if (g_variant == 2) o.fuse_relational = false;
+    return o;
   }();
   const Eigen::Index lag = options.lag_frames;
   const Eigen::Index early_start = std::lround(2.5 * rate);
@@ -82,8 +98,20 @@ Errors run_file(const FrameMatrix& truth, double rate, double gap_s, int repeats
     for (const auto& [t, m] : hidden) {
       const Eigen::RowVector3d ref = truth.row(t).segment(3 * m, 3);
       const Eigen::RowVector3d got = stream.positions.row(t).segment(3 * m, 3);
-      e.stream += (got - ref).norm();
-      e.reference += (reference.row(t).segment(3 * m, 3) - ref).norm();
+      const double es = (got - ref).norm();
+      const double er = (reference.row(t).segment(3 * m, 3) - ref).norm();
+      e.stream += es;
+      e.reference += er;
+      if (t + lag >= start + gap) {
+        e.ahead += es; e.ahead_ref += er; ++e.ahead_n;
+      } else {
+        e.blind += es; e.blind_ref += er; ++e.blind_n;
+      }
+      if (!stream.predictors.empty()) {
+        const unsigned bits = stream.predictors[static_cast<std::size_t>(t * N + m)] & 15u;
+        e.by_pred[bits] += es;
+        ++e.by_pred_n[bits];
+      }
       ++e.samples;
       const double sd = stream.sd(t, m);
       if (std::isfinite(sd)) {
@@ -103,11 +131,20 @@ Errors run_file(const FrameMatrix& truth, double rate, double gap_s, int repeats
 
 int main(int argc, char** argv) {
   int repeats = 8;
+  bool detail = false;
+  std::string only_phase;
   std::vector<double> gaps{0.5, 1.0};
   std::vector<std::string> files;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--repeats" && i + 1 < argc) {
+    if (a == "--phase" && i + 1 < argc) {
+      only_phase = argv[++i];
+    } else if (a == "--detail") {
+      detail = true;
+    } else if (a == "--variant" && i + 1 < argc) {
+      const std::string v = argv[++i];
+      g_variant = v == "relational" ? 1 : v == "subspace" ? 2 : 0;
+    } else if (a == "--repeats" && i + 1 < argc) {
       repeats = std::atoi(argv[++i]);
     } else if (a == "--gaps" && i + 1 < argc) {
       gaps.clear();
@@ -140,6 +177,7 @@ int main(int argc, char** argv) {
     for (const Phase phase : {Phase::early, Phase::late}) {
       const char* phase_name = phase == Phase::early ? "early" : "late";
       const char* reference = phase == Phase::early ? "linear" : "offline";
+      if (!only_phase.empty() && only_phase != phase_name) continue;
       for (double g : gaps) {
         const Errors e = run_file(truth, trial.rate_hz, g, repeats, phase);
         if (e.samples == 0) {
@@ -152,6 +190,19 @@ int main(int argc, char** argv) {
                     phase_name, g, e.stream / n, e.reference / n, reference,
                     e.stream / e.reference, 100.0 * static_cast<double>(e.within_1sd) / axes,
                     100.0 * static_cast<double>(e.within_2sd) / axes);
+        if (detail) {
+          std::printf("    blind %ld: %.2f vs %.2f   ahead %ld: %.2f vs %.2f  |", e.blind_n,
+                      e.blind / std::max(1.0, static_cast<double>(e.blind_n)),
+                      e.blind_ref / std::max(1.0, static_cast<double>(e.blind_n)), e.ahead_n,
+                      e.ahead / std::max(1.0, static_cast<double>(e.ahead_n)),
+                      e.ahead_ref / std::max(1.0, static_cast<double>(e.ahead_n)));
+          for (int b = 0; b < 16; ++b) {
+            if (e.by_pred_n[b] == 0) continue;
+            std::printf(" %s:%ld %.2f", engine::predictor_names(static_cast<std::uint8_t>(b)).c_str(),
+                        e.by_pred_n[b], e.by_pred[b] / static_cast<double>(e.by_pred_n[b]));
+          }
+          std::printf("\n");
+        }
       }
     }
   }

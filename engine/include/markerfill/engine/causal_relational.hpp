@@ -22,6 +22,15 @@ struct CausalRelationalOptions {
   // Pseudo-gaps measure the prediction error at ages 1, 2, 4, … up to this many frames.
   Eigen::Index max_error_age = 256;
   double prior_error_variance = 25.0;  // per-axis mm², before any pseudo-gap was measured
+  // The marker's reference position at a gap end is the mean of its positions in up to this
+  // many sightings next to that end (within 2× as many frames), each carried to the end frame
+  // by the neighbours' rigid motion: it averages out the marker noise and the neighbours' in the
+  // reference frame (1: the end frame alone, the default: 8 made the early-session gaps of the
+  // streaming accuracy harness worse, docs/streaming.md).
+  int anchor_frames = 1;
+  // Frames after a sample that the caller may ask about (the smoothing lag): kept in the
+  // history for the backward fill.
+  Eigen::Index lookahead_frames = 0;
 };
 
 // Causal relational predictor (rigid-neighbour fill): a missing marker is carried from its last
@@ -50,6 +59,21 @@ class CausalRelational {
   // Marker k in frame `to`, carried from its (observed) position in frame `from` by the
   // neighbours observed in both. False when no neighbour is.
   bool transfer(Eigen::Index k, const Vector& from, const Vector& to, Eigen::Vector3d& out) const;
+  // The same for a point given in the coordinates of `from` (the marker's reference position).
+  bool transfer_point(Eigen::Index k, const Vector& from, const Eigen::Vector3d& point,
+                      const Vector& to, Eigen::Vector3d& out) const;
+  // Reference position of marker k in frame `index` (where it is observed; still in the
+  // history): the mean of its sightings next to it, direction -1 = earlier frames, +1 = later
+  // ones (only frames observed so far), each carried to `index` (anchor_frames).
+  [[nodiscard]] Eigen::Vector3d anchor(Eigen::Index k, std::int64_t index, int direction) const;
+  // Frame `index` if it is still in the history (null otherwise).
+  [[nodiscard]] const FramePtr& frame_at(std::int64_t index) const;
+
+  // Backward fill for the smoothed topic: marker k in frame `index` (missing there) from the
+  // first frame after it, among those observed so far, where it is seen. False when there is
+  // none in the history or no neighbour. `age_frames` = frames between the two.
+  bool estimate_backward(Eigen::Index k, std::int64_t index, Eigen::Vector3d& out,
+                         double& variance, std::uint8_t& predictors, std::int64_t& age_frames) const;
 
   // Marker k in frame `now` (the frame observed last) from its last observation before it;
   // `age_frames` = how many frames back that was. False when it was never observed or no neighbour is.
@@ -75,6 +99,10 @@ class CausalRelational {
   // (predictor_relational, predictor_local for the held position). False when neither exists.
   bool estimate(Eigen::Index k, const Vector& from, const Vector& to, std::int64_t age_frames,
                 Eigen::Vector3d& out, double& variance, std::uint8_t& predictors) const;
+  // The same from a reference position of k given in the coordinates of `from` (anchor()).
+  bool estimate(Eigen::Index k, const Vector& from, const Eigen::Vector3d& reference,
+                const Vector& to, std::int64_t age_frames, Eigen::Vector3d& out,
+                double& variance, std::uint8_t& predictors) const;
 
   [[nodiscard]] std::int64_t frames_observed() const { return frames_; }
   // Index of the last frame where marker k was observed (-1: never).
@@ -101,7 +129,11 @@ class CausalRelational {
   std::vector<std::uint32_t> distance_updates_;
   std::vector<FramePtr> last_seen_;
   std::vector<std::int64_t> last_seen_index_;
-  std::vector<FramePtr> history_;  // ring of the last max_error_age frames
+  std::vector<FramePtr> history_;  // ring of the last max_error_age (+ lookahead) frames
+  // Per marker: reference position at its last sighting (anchor(k, last_seen, -1)), computed
+  // when its gap begins; anchor_index_ = the sighting it belongs to.
+  std::vector<Eigen::Vector3d> anchor_;
+  std::vector<std::int64_t> anchor_index_;
   std::vector<std::int64_t> ages_;  // pseudo-gap ages, ascending
   std::vector<double> age_error_;   // per-axis mean squared error per age bucket
   std::vector<std::uint32_t> age_samples_;
@@ -112,5 +144,14 @@ class CausalRelational {
   std::size_t next_bucket_ = 0;
   Eigen::Index next_marker_ = 0;
 };
+
+// A sample inside a gap, forward_age frames after the marker's last sighting and backward_age
+// frames before its next: the forward and backward fills cross-faded linearly over the gap
+// (weight of the backward fill = forward_age / (forward_age + backward_age)), so the estimate
+// meets the observations at both ends. `variance` is the cross-faded per-axis error variance.
+void blend_bidirectional(const Eigen::Vector3d& forward, double forward_variance,
+                         std::int64_t forward_age, const Eigen::Vector3d& backward,
+                         double backward_variance, std::int64_t backward_age,
+                         Eigen::Vector3d& out, double& variance);
 
 }  // namespace markerfill::engine

@@ -12,6 +12,7 @@
 #include "markerfill/engine/frame_estimate.hpp"
 #include "markerfill/engine/causal_relational.hpp"
 #include "markerfill/engine/kalman_filter.hpp"
+#include "markerfill/engine/stream_fusion.hpp"
 #include "markerfill/engine/stream_refit.hpp"
 #include "markerfill/engine/subspace_model.hpp"
 #include "markerfill/engine/training_stats.hpp"
@@ -165,7 +166,8 @@ class StreamingFiller {
   void advance_shadow(std::int64_t index, bool all);
   void swap_in(std::int64_t index);
   void emit_oldest(std::vector<StreamFrame>& smoothed);
-  void fuse(const Vector& frame, const Vector& relational, const std::vector<double>& relational_var,
+  void fuse(StreamFusion& fusion, const Vector& frame, const Vector& relational,
+            const std::vector<double>& relational_var,
             const std::vector<std::uint8_t>& relational_predictors, bool trust_subspace,
             StreamFrame& out) const;
   StreamFrame unfilled_frame(std::int64_t index, const Vector& frame) const;
@@ -188,6 +190,9 @@ class StreamingFiller {
   std::deque<std::pair<std::int64_t, SharedFrame>> backlog_;  // frames the new model has not seen
   std::deque<Pending> pending_;          // frames not yet on the smoothed output
   CausalRelational relational_;
+  std::shared_ptr<GapCloseEvidence> gap_close_evidence_;
+  StreamFusion live_fusion_;      // per topic: subspace / relational fusion with its evidence
+  StreamFusion smoothed_fusion_;
 
   std::shared_ptr<TrainingStats> stats_;   // touched only by the running job
   std::vector<SharedFrame> unlearned_;     // frames since the last snapshot
