@@ -8,3 +8,6 @@ foreach(name training_stats subspace_model kalman_filter rts_smoother fixed_lag_
 endforeach()
 markerfill_add_test(engine_causal_relational_test SOURCES causal_relational_test.cpp LIBS markerfill::engine)
 markerfill_add_test(engine_streaming_schedule_test SOURCES streaming_schedule_test.cpp LIBS markerfill::engine)
+# Streaming accuracy targets on the bundled recordings (reads C3D through formats/).
+markerfill_add_test(engine_streaming_accuracy_test SOURCES streaming_accuracy_test.cpp
+                    LIBS markerfill::engine markerfill::formats)

@@ -94,7 +94,9 @@ TEST(CausalRelational, RigidClusterMovedRigidlyIsRecoveredExactlyByTheStream) {
 }
 
 // Law: causal — the live output for frames before t0 does not change when the input is cut
-// at t0, nor the smoothed output for frames before t0 - lag.
+// at t0, nor the smoothed output for frames before t0 - lag. Cuts inside the gaps, with the
+// frame where the gap closes just beyond the cut, check that the backward fill reads only
+// frames within the lag.
 TEST(CausalRelational, StreamNeverReadsAFutureFrame) {
   FrameMatrix y = testing::low_rank_motion(400, 8, 3, 1.0, 4);
   testing::punch_gap(y, 1, 150, 80);
@@ -110,7 +112,8 @@ TEST(CausalRelational, StreamNeverReadsAFutureFrame) {
   };
   std::vector<StreamFrame> full_live, full_smoothed;
   run(y.rows(), full_live, full_smoothed);
-  for (const Eigen::Index cut : {Eigen::Index{30}, Eigen::Index{160}, Eigen::Index{263}}) {
+  for (const Eigen::Index cut : {Eigen::Index{30}, Eigen::Index{38}, Eigen::Index{160},
+                                 Eigen::Index{229}, Eigen::Index{263}, Eigen::Index{309}}) {
     std::vector<StreamFrame> live, smoothed;
     run(cut, live, smoothed);
     ASSERT_EQ(static_cast<Eigen::Index>(live.size()), cut);
