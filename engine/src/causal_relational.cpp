@@ -198,6 +198,7 @@ void CausalRelational::measure_pseudo_gap(const Vector& frame) {
     if (!transfer_point(k, *past, reference, frame, predicted)) return;
     ++measured;
     const double e2 = (predicted - frame.segment<3>(3 * k)).squaredNorm() / 3.0;
+    record_standardized(predicted - frame.segment<3>(3 * k), raw_error_variance(k, age));
     const std::uint32_t n = ++age_samples_[bucket];
     age_error_[bucket] += std::max(0.02, 1.0 / static_cast<double>(n)) * (e2 - age_error_[bucket]);
     const std::size_t at = static_cast<std::size_t>(k) * ages_.size() + bucket;
@@ -242,7 +243,37 @@ double CausalRelational::error_variance(std::int64_t age_frames) const {
                      options_.prior_error_variance);
 }
 
+void CausalRelational::record_standardized(const Eigen::Vector3d& error, double variance) {
+  if (!(variance > 0.0) || !std::isfinite(variance)) return;
+  constexpr std::size_t capacity = 768;
+  for (int a = 0; a < 3; ++a) {
+    const double z = std::abs(error(a)) / std::sqrt(variance);
+    if (standardized_.size() < capacity) {
+      standardized_.push_back(z);
+    } else {
+      standardized_[standardized_next_] = z;
+      standardized_next_ = (standardized_next_ + 1) % capacity;
+    }
+  }
+  if (++standardized_updates_ % 64 != 0 || standardized_.size() < 96) return;
+  // σ' = c·σ with c the geometric mean of the scale that puts 68.3 % of |z| within 1 and the
+  // one that puts 95.4 % within 2.
+  std::vector<double> z = standardized_;
+  const auto quantile = [&z](double q) {
+    const auto at = static_cast<std::ptrdiff_t>(q * static_cast<double>(z.size() - 1));
+    std::nth_element(z.begin(), z.begin() + at, z.end());
+    return z[static_cast<std::size_t>(at)];
+  };
+  const double c1 = quantile(0.6827);
+  const double c2 = quantile(0.9545) / 2.0;
+  calibration_ = std::clamp(c1 * c2, 0.05, 20.0);
+}
+
 double CausalRelational::error_variance(Eigen::Index k, std::int64_t age_frames) const {
+  return calibration_ * raw_error_variance(k, age_frames);
+}
+
+double CausalRelational::raw_error_variance(Eigen::Index k, std::int64_t age_frames) const {
   // Per bucket: (n_k·v_k + 3·v_pooled) / (n_k + 3).
   constexpr double prior_samples = 3.0;
   const std::size_t B = ages_.size();

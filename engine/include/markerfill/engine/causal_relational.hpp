@@ -118,6 +118,9 @@ class CausalRelational {
   }
   void update_distance_statistics(const Vector& frame);
   void measure_pseudo_gap(const Vector& frame);
+  // Per-marker measured variance before the calibration factor.
+  [[nodiscard]] double raw_error_variance(Eigen::Index k, std::int64_t age_frames) const;
+  void record_standardized(const Eigen::Vector3d& error, double variance);
 
   Eigen::Index marker_count_;
   CausalRelationalOptions options_;
@@ -141,6 +144,13 @@ class CausalRelational {
   std::vector<std::uint32_t> marker_samples_;  // N × buckets
   std::vector<double> hold_error_;           // N × buckets, per-axis mean squared displacement
   std::vector<std::uint32_t> hold_samples_;  // N × buckets
+  // Calibration of the per-marker variance: per-axis |error| / σ of recent pseudo-gaps (ring),
+  // and the variance factor c² chosen from their quantiles (heavy tails make the mean squared
+  // error cover more than 68 % within 1σ).
+  std::vector<double> standardized_;
+  std::size_t standardized_next_ = 0;
+  std::uint64_t standardized_updates_ = 0;
+  double calibration_ = 1.0;
   std::size_t next_bucket_ = 0;
   Eigen::Index next_marker_ = 0;
 };
