@@ -40,7 +40,14 @@ struct CausalRelationalOptions {
 //
 // The error of its predictions is measured on the data: on every frame one observed marker is
 // predicted from a frame `age` frames back as if it had been missing since (a pseudo-gap), and
-// the per-axis squared error is averaged per age bucket.
+// the per-axis squared error is averaged per age bucket. The reported variance is that mean
+// times a calibration factor from the quantiles of the recent standardized pseudo-gap errors,
+// so that about 68 % fall within 1σ and 95 % within 2σ (the mean squared error alone covered
+// 80–95 % within 1σ on some trials and 43–60 % on others).
+//
+// For the smoothed topic, estimate_backward() fills a sample from the next sighting of the
+// marker when it is in the frames observed so far (at most lookahead_frames ahead), and
+// blend_bidirectional() cross-fades the two.
 //
 // The marker's own held position is a second causal predictor (right for markers standing
 // still), its error measured per marker from its own displacement over each age bucket.

@@ -112,7 +112,9 @@ struct StreamFrame {
 // inverse-variance fusion of the two, each variance measured on the data (pseudo-gaps for the
 // relational fill by age, held-out frames for the subspace); the reported sd is the fused one.
 // On the smoothed topic the relational fill also uses the frame where the gap closes when that
-// is inside the window (forward and backward fills fused).
+// is inside the window (forward and backward fills cross-faded). The subspace's variance in the
+// fusion is also measured on the stream (StreamFusion: its disagreement with the relational
+// fill and its error at the gaps that closed).
 //
 // Model changes: fits run through the RefitLauncher; a new model comes with the window it
 // filtered at its snapshot and then catches up on the newer frames a few steps per push, so the
