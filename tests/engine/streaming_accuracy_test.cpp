@@ -100,7 +100,8 @@ Outcome simulate(const Trial& trial, double gap_s, int repeats, bool late) {
   return out;
 }
 
-// Measured here: tennis 0.10 / 0.08 x linear at 0.5 / 1 s, btk_optitrack 0.25 / 0.22 x.
+// Measured (harness, docs/streaming.md): tennis 0.10 / 0.08 x linear at 0.5 / 1 s,
+// btk_optitrack 0.26 / 0.23 x.
 TEST(StreamingAccuracy, EarlyGapsNoWorseThanOfflineLinearInterpolation) {
   for (const char* name : {"ktk_derrick_tennis-serve.c3d", "btk_optitrack_mocap36.c3d"}) {
     const Trial trial = read(name);
@@ -115,7 +116,7 @@ TEST(StreamingAccuracy, EarlyGapsNoWorseThanOfflineLinearInterpolation) {
   }
 }
 
-// Measured here: 0.77 / 1.06 x the offline fill at 0.5 / 1 s; 2σ coverage 97 / 94 %.
+// Measured (harness): 0.74 / 1.01 x the offline fill at 0.5 / 1 s; 2σ coverage 97 / 95 %.
 TEST(StreamingAccuracy, LateGapsWithinOnePointThreeTimesOffline) {
   const Trial trial = read("ktk_derrick_tennis-serve.c3d");
   ASSERT_GT(trial.truth.rows(), 0);
