@@ -73,6 +73,10 @@ void StreamingFiller::launch(std::int64_t index, bool first) {
   job->window_first_index = pending_.empty() ? index + 1 : pending_.front().index;
   job->snapshot_index = index;
   job->model_options = options_.model;
+  if (first) {
+    job->model_options.em_iterations =
+        std::min(job->model_options.em_iterations, options_.first_fit_em_iterations);
+  }
   job->tolerance_candidates = options_.tolerance_candidates;
   refit_ = launcher_([job]() -> std::optional<SubspaceModel> {
     if (run_refit(*job)) return SubspaceModel{};

@@ -1,7 +1,10 @@
 #include "markerfill/engine/subspace_model.hpp"
 
+#include "markerfill/engine/symmetric_eigen.hpp"
+
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
 
@@ -32,10 +35,10 @@ SubspaceModel build_model(const Vector& mean, const Matrix& covariance,
   for (Eigen::Index i = 0; i < A; ++i) {
     for (Eigen::Index j = 0; j < A; ++j) cov_active(i, j) = covariance(rows[i], rows[j]);
   }
-  const Eigen::SelfAdjointEigenSolver<Matrix> eig(cov_active);
-  // Descending order; tiny negative eigenvalues from pairwise estimates are clipped.
-  const Vector lambda = eig.eigenvalues().reverse().cwiseMax(0.0);
-  const Matrix vectors = eig.eigenvectors().rowwise().reverse();
+  // Descending order; tiny negative eigenvalues from pairwise estimates are clipped. The rank
+  // rule needs every eigenvalue, the model only the first d vectors.
+  const SymmetricEigen eig(cov_active);
+  const Vector lambda = eig.values().cwiseMax(0.0);
 
   SubspaceModel model;
   model.singular_values = (lambda * static_cast<double>(std::max<std::int64_t>(training_frames, 1)))
@@ -43,6 +46,7 @@ SubspaceModel build_model(const Vector& mean, const Matrix& covariance,
   Eigen::Index d = options.rank ? *options.rank : rank_for_tolerance(model.singular_values, options.tol);
   if (options.max_rank > 0) d = std::min(d, options.max_rank);
   d = std::clamp<Eigen::Index>(d, 1, std::max<Eigen::Index>(A, 1));
+  const Matrix vectors = eig.leading_vectors(d);
 
   model.mean = Vector::Zero(D);
   model.basis = Matrix::Zero(D, d);
@@ -106,6 +110,102 @@ bool use_complete_frames(std::int64_t complete, std::int64_t total, const ModelO
                  options.min_complete_fraction * static_cast<double>(total);
   }
   return false;
+}
+
+
+// EM passes for large marker sets (A > SymmetricEigen::small_matrix active coordinates). Each
+// pass fills the missing coordinates from the current model, then updates the basis by one
+// block power step on the filled data with a Rayleigh–Ritz rotation, keeping the starting
+// model's rank: O(T·A·d) per pass instead of an A × A eigen-decomposition. The projection
+// uses the orthonormal basis: Σ over observed markers of BₖᵀBₖ = I − Σ over missing ones, so a
+// frame costs O(A·d + missing·d² + d³). The model is built from the converged fill with the
+// rank rule, as after the full passes.
+SubspaceModel em_low_rank(Matrix filled, const std::vector<std::pair<Eigen::Index, Eigen::Index>>& missing,
+                          const std::vector<Eigen::Index>& rows,
+                          const std::vector<std::uint8_t>& active, const Vector& spread,
+                          const SubspaceModel& start, const ModelOptions& options) {
+  const Eigen::Index T = filled.rows();
+  const Eigen::Index A = filled.cols();
+  const Eigen::Index D = static_cast<Eigen::Index>(active.size()) * 3;
+  const Eigen::Index d = start.rank();
+  Matrix basis(A, d);
+  Vector mean(A);
+  for (Eigen::Index i = 0; i < A; ++i) {
+    basis.row(i) = start.basis.row(rows[i]);
+    mean(i) = start.mean(rows[i]);
+  }
+  Vector component_variance = start.component_variance;
+  double noise = std::max(start.sigma_r, start.residual_variance.mean());
+
+  // Frames with missing markers: (frame, first entry in `missing`, entry count).
+  struct Gap {
+    Eigen::Index frame;
+    std::size_t begin;
+    std::size_t end;
+  };
+  std::vector<Gap> gaps;
+  for (std::size_t m = 0; m < missing.size(); ++m) {
+    if (gaps.empty() || gaps.back().frame != missing[m].first) gaps.push_back({missing[m].first, m, m});
+    gaps.back().end = m + 1;
+  }
+  const auto G = static_cast<Eigen::Index>(gaps.size());
+  Matrix centred_observed(G, A);
+  Vector previous_values = Vector::Zero(static_cast<Eigen::Index>(missing.size()));
+  Vector values(static_cast<Eigen::Index>(missing.size()));
+  Matrix centred;
+  for (int iteration = 0; iteration < options.em_iterations; ++iteration) {
+    for (Eigen::Index g = 0; g < G; ++g) {
+      const Gap& gap = gaps[static_cast<std::size_t>(g)];
+      centred_observed.row(g) = filled.row(gap.frame) - mean.transpose();
+      for (std::size_t m = gap.begin; m < gap.end; ++m) centred_observed(g, missing[m].second) = 0.0;
+    }
+    const Matrix rhs = centred_observed * basis;  // G × d
+    for (Eigen::Index g = 0; g < G; ++g) {
+      const Gap& gap = gaps[static_cast<std::size_t>(g)];
+      Matrix gram = Matrix::Identity(d, d);
+      for (std::size_t m = gap.begin; m < gap.end; m += 3) {  // a marker's 3 columns are adjacent
+        const Eigen::Ref<const Matrix> b = basis.middleRows(missing[m].second, 3);
+        gram.noalias() -= b.transpose() * b;
+      }
+      gram.diagonal() += noise * component_variance.cwiseInverse();
+      const Vector x = gram.ldlt().solve(rhs.row(g).transpose());
+      for (std::size_t m = gap.begin; m < gap.end; ++m) {
+        const Eigen::Index i = missing[m].second;
+        filled(gap.frame, i) = mean(i) + basis.row(i).dot(x);
+        values(static_cast<Eigen::Index>(m)) = filled(gap.frame, i);
+      }
+    }
+    const double change = (values - previous_values).norm() / std::max(1e-12, values.norm());
+    previous_values = values;
+    const Eigen::RowVectorXd mu = filled.colwise().mean();
+    centred = filled.rowwise() - mu;
+    if (change < options.em_tolerance || iteration + 1 == options.em_iterations) break;
+
+    // Block power step and Rayleigh–Ritz on the covariance centredᵀ·centred / T.
+    const Matrix power = centred.transpose() * (centred * basis);
+    const Eigen::HouseholderQR<Matrix> qr(power);
+    basis = qr.householderQ() * Matrix::Identity(A, d);
+    const Matrix projected = centred * basis;
+    Matrix small = projected.transpose() * projected / static_cast<double>(T);
+    small = 0.5 * (small + small.transpose());
+    const Eigen::SelfAdjointEigenSolver<Matrix> ritz(small);
+    basis = basis * ritz.eigenvectors().rowwise().reverse();
+    component_variance = ritz.eigenvalues().reverse().cwiseMax(1e-12);
+    mean = mu.transpose();
+    const Vector column_variance = centred.colwise().squaredNorm().transpose() / static_cast<double>(T);
+    const Vector explained = basis.array().square().matrix() * component_variance;
+    noise = std::max(options.sigma_r, (column_variance - explained).cwiseMax(0.0).sum() /
+                                          static_cast<double>(D));
+  }
+  const Matrix cov_active = (centred.transpose() * centred) / static_cast<double>(T);
+  Matrix cov = Matrix::Zero(D, D);
+  Vector full_mean = Vector::Zero(D);
+  const Eigen::RowVectorXd mu = filled.colwise().mean();
+  for (Eigen::Index i = 0; i < A; ++i) {
+    full_mean(rows[i]) = mu(i);
+    for (Eigen::Index j = 0; j < A; ++j) cov(rows[i], rows[j]) = cov_active(i, j);
+  }
+  return build_model(full_mean, cov, active, spread, T, options, "EM");
 }
 
 }  // namespace
@@ -254,6 +354,9 @@ std::optional<SubspaceModel> fit_subspace(const FrameMatrix& frames, const Model
         filled(t, i) = std::nan("");
       }
     }
+  }
+  if (A > SymmetricEigen::small_matrix) {
+    return em_low_rank(std::move(filled), missing, rows, active, spread, *model, options);
   }
   Vector previous_values = Vector::Zero(static_cast<Eigen::Index>(missing.size()));
   for (int iteration = 0; iteration < options.em_iterations; ++iteration) {

@@ -38,3 +38,8 @@ markerfill_configure_target(markerfill_bench_daemon)
 add_executable(markerfill_bench_daemon_soak daemon_soak.cpp)
 target_link_libraries(markerfill_bench_daemon_soak PRIVATE markerfill_bench_daemon_harness)
 markerfill_configure_target(markerfill_bench_daemon_soak)
+
+# Model fits: the streaming first fit and a refit, wall time per fit.
+add_executable(markerfill_bench_fit fit_bench.cpp)
+target_link_libraries(markerfill_bench_fit PRIVATE markerfill_bench_data benchmark::benchmark)
+markerfill_configure_target(markerfill_bench_fit)

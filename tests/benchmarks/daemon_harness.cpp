@@ -77,25 +77,6 @@ std::int64_t resident_bytes() {
   return 0;
 }
 
-void punch_gaps(engine::FrameMatrix& frames_mm, double fraction, unsigned seed) {
-  std::mt19937 rng(seed);
-  const Eigen::Index rows = frames_mm.rows();
-  const Eigen::Index markers = frames_mm.cols() / 3;
-  if (rows == 0 || markers == 0) return;
-  std::uniform_int_distribution<Eigen::Index> marker(0, markers - 1);
-  std::uniform_int_distribution<Eigen::Index> start(0, rows - 1);
-  std::uniform_int_distribution<Eigen::Index> length(10, 60);
-  const auto target = static_cast<double>(rows * markers) * fraction;
-  double punched = 0;
-  while (punched < target) {
-    const Eigen::Index m = marker(rng);
-    const Eigen::Index s = start(rng);
-    const Eigen::Index n = std::min(length(rng), rows - s);
-    frames_mm.block(s, 3 * m, n, 3).setConstant(std::numeric_limits<double>::quiet_NaN());
-    punched += static_cast<double>(n);
-  }
-}
-
 DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
   DaemonRunResult result;
   server::Config config = spec.config;

@@ -4,6 +4,7 @@
 #include <functional>
 #include <string>
 
+#include "bench_data.hpp"
 #include "markerfill/engine/types.hpp"
 #include "markerfill/protocol/latency_histogram.hpp"
 #include "markerfill/server/config.hpp"
@@ -45,8 +46,5 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec);
 
 // Resident set of this process in bytes (VmRSS), 0 when unknown.
 std::int64_t resident_bytes();
-
-// Deterministic gaps: about `fraction` of the samples set to NaN, in runs of 10..60 frames.
-void punch_gaps(engine::FrameMatrix& frames_mm, double fraction, unsigned seed);
 
 }  // namespace markerfill::bench

@@ -56,6 +56,11 @@ struct StreamingOptions {
   // markerfilld) from the warm-up frames; its result is taken this many frames after the end
   // of the warm-up.
   Eigen::Index first_fit_delay_frames = 12;
+  // EM passes of the first fit when the warm-up has too few complete frames (at most
+  // model.em_iterations). EM on a warm-up of a few hundred frames converges slowly (200
+  // markers, 2 % gaps: the fill still moves 0.4 mm RMS per pass after 30 passes); most of its
+  // gain is in the first passes, and the refits replace the model from the pairwise moments.
+  int first_fit_em_iterations = 5;
   // A new model first filters the frames that arrived after its snapshot, at most this many
   // per pushed frame besides the new one (so a swap never costs more than a few filter steps);
   // it serves from the first frame after it has caught up.
