@@ -3,6 +3,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
 
 #include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/formats/trial_io.hpp"
@@ -50,6 +53,10 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
       ->check(CLI::IsMember({"std", "var"}));
   fill->add_flag("--no-refit", args.no_refit,
                  "With --lag: never refit the warm-up model (as markerfilld --no-refit)");
+  fill->add_option("--model-schedule", args.model_schedule,
+                   "With --lag: snapshot and swap models at the frames of this schedule (JSON "
+                   "from markerfill record --schedule-out) instead of the frame-count schedule, "
+                   "reproducing a daemon run that postponed swaps");
   fill->add_flag("--model-estimate", args.model_estimate,
                  "Write the model estimate for observed samples too (default: keep measured)");
   fill->add_option("--units", args.units,
@@ -85,6 +92,26 @@ engine::StreamSettings stream_settings_from(const FillArgs& args, double rate_hz
   return settings;
 }
 
+std::optional<std::vector<engine::ModelSpan>> read_model_schedule(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return std::nullopt;
+  const nlohmann::json json = nlohmann::json::parse(in, nullptr, false);
+  if (json.is_discarded()) return std::nullopt;
+  const nlohmann::json& spans = json.is_object() && json.contains("schedule") ? json["schedule"] : json;
+  if (!spans.is_array()) return std::nullopt;
+  std::vector<engine::ModelSpan> out;
+  for (const nlohmann::json& span : spans) {
+    if (!span.is_object()) return std::nullopt;
+    for (const char* key : {"version", "first_frame", "snapshot_frame"}) {
+      if (!span.contains(key) || !span[key].is_number_integer()) return std::nullopt;
+    }
+    out.push_back(engine::ModelSpan{span["version"].get<std::uint32_t>(),
+                                    span["first_frame"].get<std::int64_t>(),
+                                    span["snapshot_frame"].get<std::int64_t>()});
+  }
+  return out;
+}
+
 engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz,
                             const FillArgs& args, const engine::ModelOptions& model,
                             engine::FillReport& report, bool show_progress) {
@@ -105,8 +132,12 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
   if (show_progress) {
     on_progress = [&progress](Eigen::Index done, Eigen::Index) { progress.update(done); };
   }
-  engine::FillResult result =
-      engine::fill_streaming(frames_mm, engine::stream_settings(settings), &report, on_progress);
+  engine::StreamingOptions options = engine::stream_settings(settings);
+  if (!args.model_schedule.empty()) {
+    // run_fill_command checked that the file reads.
+    options.forced_schedule = read_model_schedule(args.model_schedule).value_or(std::vector<engine::ModelSpan>{});
+  }
+  engine::FillResult result = engine::fill_streaming(frames_mm, options, &report, on_progress);
   progress.finish();
   return result;
 }
@@ -117,6 +148,17 @@ int run_fill_command(const FillArgs& args) {
   if (const std::optional<std::string> problem = model_options_from(args, model)) {
     std::fprintf(stderr, "markerfill fill: %s\n", problem->c_str());
     return 2;
+  }
+  if (!args.model_schedule.empty()) {
+    if (!args.lag_frames) {
+      std::fprintf(stderr, "markerfill fill: --model-schedule needs --lag\n");
+      return 2;
+    }
+    if (!read_model_schedule(args.model_schedule)) {
+      std::fprintf(stderr, "markerfill fill: %s is not a model schedule (record --schedule-out)\n",
+                   args.model_schedule.c_str());
+      return 2;
+    }
   }
   formats::ReadOptions read_options;
   read_options.fallback_units = args.units;

@@ -25,6 +25,7 @@ struct FillArgs {
   std::string process_noise = "std";   // std | var
   bool model_estimate = false;         // output the model estimate for observed samples too
   bool no_refit = false;               // with --lag: keep the warm-up model (markerfilld --no-refit)
+  std::string model_schedule;          // with --lag: replay this schedule (record --schedule-out)
   std::string units;                   // for files without units (CSV)
   bool quiet = false;
 };
@@ -39,6 +40,10 @@ std::optional<std::string> model_options_from(const FillArgs& args, engine::Mode
 // The streaming settings of `fill --lag` (= markerfilld's for the stream), from the flags.
 engine::StreamSettings stream_settings_from(const FillArgs& args, double rate_hz,
                                             const engine::ModelOptions& model);
+
+// A model schedule file of `markerfill record --schedule-out` ({"schedule": [...]}, or the bare
+// array of {"version", "first_frame", "snapshot_frame"}); std::nullopt when it does not read.
+std::optional<std::vector<engine::ModelSpan>> read_model_schedule(const std::string& path);
 
 engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz,
                             const FillArgs& args, const engine::ModelOptions& model,

@@ -58,6 +58,9 @@ CLI::App* add_record_command(CLI::App& app, RecordArgs& args) {
       ->check(CLI::PositiveNumber);
   record->add_flag("--allow-loss", args.allow_loss,
                    "Exit 0 even when frames were lost on the way (default: exit 3)");
+  record->add_option("--schedule-out", args.schedule_out,
+                     "Write the model schedule (which model version served which frames) from "
+                     "the daemon's status as JSON, for fill --lag --model-schedule");
   record->add_flag("-q,--quiet", args.quiet, "No summary line");
   return record;
 }
@@ -109,6 +112,7 @@ class RecordHandler final : public protocol::MessageHandler {
   // when the EndOfStream message itself was lost, and so are lost frames at the very end.
   void on_status(const protocol::MessageHeader& /*header*/,
                  protocol::StatusMessage& status) override {
+    if (!frames.empty() && status.session_id == session) remember_schedule(status.details);
     if (frames.empty() || status.session_id != session || done_receiving()) return;
     const nlohmann::json* last = nullptr;
     if (auto it = status.details.find("end_of_stream"); it != status.details.end() &&
@@ -123,6 +127,22 @@ class RecordHandler final : public protocol::MessageHandler {
     sequence.missing_through(last_sequence);
     ended = true;
     ended_by_status = true;
+  }
+
+  // Statuses carry the newest spans of the schedule; the union over all of them is the whole.
+  void remember_schedule(const nlohmann::json& details) {
+    if (auto late = details.find("late_swaps"); late != details.end() && late->is_number()) {
+      late_swaps = late->get<std::int64_t>();
+    }
+    const auto model = details.find("model");
+    if (model == details.end() || !model->is_object()) return;
+    const auto spans = model->find("schedule");
+    if (spans == model->end() || !spans->is_array()) return;
+    for (const nlohmann::json& span : *spans) {
+      if (span.is_object() && span.contains("version") && span["version"].is_number_unsigned()) {
+        schedule[span["version"].get<std::uint32_t>()] = span;
+      }
+    }
   }
 
   [[nodiscard]] bool done_receiving() const {
@@ -145,6 +165,8 @@ class RecordHandler final : public protocol::MessageHandler {
   std::optional<std::uint64_t> session;
   bool ended = false;
   bool ended_by_status = false;
+  std::map<std::uint32_t, nlohmann::json> schedule;  // model version → span
+  std::int64_t late_swaps = 0;
 
  private:
   const RecordArgs& args_;
@@ -306,6 +328,18 @@ int run_record_command(const RecordArgs& args) {
   if (!written) {
     std::fprintf(stderr, "%s: %s\n", me, written.error().message.c_str());
     return 1;
+  }
+  if (!args.schedule_out.empty()) {
+    nlohmann::json spans = nlohmann::json::array();
+    for (const auto& [version, span] : handler.schedule) spans.push_back(span);
+    const nlohmann::json out = {{"late_swaps", handler.late_swaps}, {"schedule", spans}};
+    std::FILE* file = std::fopen(args.schedule_out.c_str(), "w");
+    if (file == nullptr || std::fputs((out.dump(1) + "\n").c_str(), file) < 0) {
+      if (file != nullptr) std::fclose(file);
+      std::fprintf(stderr, "%s: cannot write %s\n", me, args.schedule_out.c_str());
+      return 1;
+    }
+    std::fclose(file);
   }
   if (!args.quiet) {
     long filled = 0;

@@ -18,6 +18,9 @@ struct RecordArgs {
   std::optional<long> frames;    // stop after this many frames (default: at end-of-stream)
   long timeout_ms = 10000;       // no frame of the topic for this long is an error
   bool allow_loss = false;       // lost frames (sequence gaps) do not change the exit code
+  // Writes the model schedule the daemon's status reported ({"late_swaps", "schedule"}), for
+  // `markerfill fill --lag --model-schedule FILE` to reproduce the run.
+  std::string schedule_out;
   bool quiet = false;
 };
 

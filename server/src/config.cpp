@@ -209,6 +209,7 @@ engine::StreamingOptions stream_options(const Config& config, double rate_hz) {
   settings.refit = config.refit;
   settings.model = config.model;
   settings.model_rank_given = config.model.rank.has_value() || config.model.tol != engine::ModelOptions{}.tol;
+  settings.never_block = config.never_block;
   return engine::stream_settings(settings);
 }
 

@@ -16,6 +16,9 @@
 #include <future>
 #include <random>
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include "markerfill/protocol/control.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/header.hpp"
@@ -36,11 +39,15 @@ std::uint64_t make_session_id() {
   return id;
 }
 
-// Refits run on their own thread; the filler only waits if one is not done by its swap frame.
+// Refits run on their own thread at a lower scheduling priority (nice +10: on a busy machine the
+// socket thread wins the cores, and a fit that is late only postpones its swap).
 engine::RefitLauncher async_launcher() {
   return [](std::function<std::optional<engine::SubspaceModel>()> fit) {
     try {
-      return std::async(std::launch::async, std::move(fit));
+      return std::async(std::launch::async, [fit = std::move(fit)]() {
+        (void)setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), 10);
+        return fit();
+      });
     } catch (const std::system_error&) {
       // No thread available: the filler runs the fit inline when it needs the result.
       return std::async(std::launch::deferred, std::move(fit));

@@ -287,6 +287,9 @@ void StreamProcessor::on_end_of_stream(const protocol::EndOfStreamMessage& eos) 
   } else {
     ended_last_sequence_.reset();
   }
+  // The status goes out before the EndOfStream too: a subscriber that stops at the end of
+  // stream still gets the final counters and model schedule.
+  publish_status(wall_time_ns());
   protocol::EndOfStreamMessage out = eos;
   out.stream = stream_;
   out.session_id = session_id_;

@@ -36,7 +36,8 @@ fail() {
 # Ephemeral loopback ports; the daemon's first log line says which it bound. Default delivery
 # settings: a max-rate replay must lose nothing on the way to a recorder that keeps up.
 # Refits are on (the default) in both the daemon and `fill --lag`: they run on a worker thread
-# in the daemon but swap in at the same frame, so the outputs must still agree.
+# in the daemon; a fit not done at its swap frame is postponed (never_block), and the schedule
+# record saves (--schedule-out) lets `fill --lag --model-schedule` reproduce the run exactly.
 "$markerfilld" --input 'tcp://127.0.0.1:*' --output 'tcp://127.0.0.1:*' --lag "$lag" \
   --warmup "$warmup" >"$work/daemon.log" 2>&1 &
 daemon_pid=$!
@@ -56,7 +57,8 @@ done
 echo "daemon input=$input_ep output=$output_ep"
 
 timeout 120 "$markerfill" record --from "$output_ep" --stream "$stream" --topic smoothed \
-  --out "$work/recorded.csv" --timeout-ms 30000 >"$work/record.log" 2>&1 &
+  --out "$work/recorded.csv" --timeout-ms 30000 --schedule-out "$work/schedule.json" \
+  >"$work/record.log" 2>&1 &
 record_pid=$!
 # Let the subscription reach the daemon (ZeroMQ slow joiner). The first smoothed frame is
 # published only after warm-up + lag frames, so this margin is generous.
@@ -70,7 +72,9 @@ record_pid=""
 [[ $record_rc -eq 0 ]] || fail "markerfill record exited $record_rc"
 cat "$work/replay.log" "$work/record.log"
 
-"$markerfill" fill "$input" "$work/reference.csv" --lag "$lag" --warmup "$warmup" -q \
+echo "schedule: $(tr -d ' \n' <"$work/schedule.json" | head -c 300)"
+grep -q '"late_swaps": *0' "$work/schedule.json" && schedule=() || schedule=(--model-schedule "$work/schedule.json")
+"$markerfill" fill "$input" "$work/reference.csv" --lag "$lag" --warmup "$warmup" -q "${schedule[@]}" \
   >"$work/fill.log" 2>&1 || fail "markerfill fill failed: $(cat "$work/fill.log")"
 
 units=$("$markerfill" info "$input" 2>/dev/null | awk '$1 == "units" {print $2}')

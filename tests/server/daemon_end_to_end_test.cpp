@@ -2,6 +2,8 @@
 // what it publishes, and the frames are compared with StreamingFiller run directly.
 #include <gtest/gtest.h>
 
+#include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <map>
 #include <thread>
@@ -17,8 +19,10 @@ constexpr double tol_mm = 1e-3;
 const std::string tennis = "ktk_derrick_tennis-serve-nan.c3d";
 
 // Sends the whole recording and collects the stream until its end of stream.
+// `speed` > 0: frames are paced at that multiple of the recording's rate (as a capture system
+// sends them), so fits can finish before their swap frames; 0: as fast as the sockets take them.
 Collected stream_through_daemon(const Config& config, const Recording& recording,
-                                const std::string& stream) {
+                                const std::string& stream, double speed = 0.0) {
   DaemonThread daemon(config);
   if (!daemon.ok()) return {};
   zmq::context_t context;
@@ -26,7 +30,13 @@ Collected stream_through_daemon(const Config& config, const Recording& recording
   EXPECT_TRUE(subscriber.wait_until_connected(5s));
   Producer producer(context, daemon.input());
   producer.send_metadata(stream, recording);
+  const auto start = std::chrono::steady_clock::now();
   for (std::ptrdiff_t t = 0; t < recording.frames_mm.rows(); ++t) {
+    if (speed > 0.0) {
+      std::this_thread::sleep_until(
+          start + std::chrono::nanoseconds(std::llround(static_cast<double>(t) * 1e9 /
+                                                        (speed * recording.rate_hz))));
+    }
     producer.send_frame(stream, recording, t, static_cast<std::uint64_t>(t));
   }
   producer.send_end(stream, static_cast<std::uint64_t>(recording.frames_mm.rows()),
@@ -57,9 +67,15 @@ TEST(DaemonEndToEnd, TennisServeMatchesStreamingFillerWithDefaultSettings) {
   ASSERT_TRUE(recording->frames_mm.array().isNaN().any()) << "the test needs a file with gaps";
 
   const Config config = loopback_config();
-  const Collected got = stream_through_daemon(config, *recording, "serve");
-  const engine::StreamingOptions options = stream_options(config, recording->rate_hz);
+  const Collected got = stream_through_daemon(config, *recording, "serve", 4.0);
+  std::int64_t late_swaps = 0;
+  const engine::StreamingOptions options =
+      as_served(stream_options(config, recording->rate_hz), got, &late_swaps);
   ASSERT_GT(options.refit_interval_frames, 0) << "defaults refit: the test covers the swaps";
+  // Paced, the daemon keeps the frame-count schedule unless the machine is overloaded; either
+  // way the reference below reproduces what it served.
+  std::printf("late swaps %lld, model %s\n", static_cast<long long>(late_swaps),
+              got.status.back().details["model"].dump().c_str());
   const ReferenceRun reference = run_reference(recording->frames_mm, options);
   ASSERT_GT(reference.live.back().model_version, 2U) << "several refits expected";
 
@@ -124,6 +140,7 @@ TEST(DaemonEndToEnd, ExplicitLagAndWarmupWithoutRefitsMatchTheFillCommandSetting
   engine::StreamingOptions options;
   options.lag_frames = 7;
   options.warmup_frames = 150;
+  options = as_served(options, got);
   const ReferenceRun reference = run_reference(recording->frames_mm, options);
   ASSERT_TRUE(got.eos);
   expect_frames_match(got.live, reference.live, false, tol_mm);
@@ -163,7 +180,8 @@ TEST(DaemonEndToEnd, TwoConcurrentStreamsWithDifferentMarkerSetsDoNotInterfere) 
   producer_b.join();
 
   for (const auto& [got, r] : {std::pair{&got_a, &*a}, std::pair{&got_b, &*b}}) {
-    const ReferenceRun reference = run_reference(r->frames_mm, stream_options(config, r->rate_hz));
+    const ReferenceRun reference =
+        run_reference(r->frames_mm, as_served(stream_options(config, r->rate_hz), *got));
     ASSERT_TRUE(got->eos);
     expect_frames_match(got->live, reference.live, false, tol_mm);
     expect_frames_match(got->smoothed, reference.smoothed, true, tol_mm);
@@ -279,7 +297,7 @@ TEST(DaemonEndToEnd, ChangedMarkerSetStartsANewModelAndMetadataVersion) {
     EXPECT_EQ(got.smoothed[t].marker_count(), t < 150 ? 39U : 30U);
   }
   // Each marker set is its own StreamingFiller from its first frame.
-  const engine::StreamingOptions options = stream_options(config, full->rate_hz);
+  const engine::StreamingOptions options = as_served(stream_options(config, full->rate_hz), got);
   const ReferenceRun second = run_reference(fewer.frames_mm.bottomRows(150), options);
   for (std::size_t t = 0; t < 150; ++t) {
     ASSERT_EQ(got.smoothed[150 + t].states.size(), second.smoothed[t].states.size());

@@ -123,7 +123,7 @@ TEST(DaemonHostileInput, BadMessagesAreCountedAndValidFramesStillFilled) {
 
   const Collected got = collect_until_eos(subscriber, stream, 5s, 60s);
   ASSERT_TRUE(got.eos);
-  const engine::StreamingOptions options = stream_options(config, recording->rate_hz);
+  const engine::StreamingOptions options = as_served(stream_options(config, recording->rate_hz), got);
   const ReferenceRun reference = run_reference(accepted, options);
   expect_frames_match(got.live, reference.live, false, 1e-3, rejected);
   expect_frames_match(got.smoothed, reference.smoothed, true, 1e-3, rejected);

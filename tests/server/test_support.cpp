@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 
 #include "markerfill/formats/trial.hpp"
 #include "markerfill/formats/trial_io.hpp"
@@ -182,6 +183,28 @@ ReferenceRun run_reference(const engine::FrameMatrix& frames_mm,
   }
   filler.flush(run.smoothed);
   return run;
+}
+
+engine::StreamingOptions as_served(engine::StreamingOptions options, const Collected& got,
+                                   std::int64_t* late_swaps) {
+  // Each status carries the newest spans; their union over the statuses is the schedule.
+  std::map<std::uint32_t, engine::ModelSpan> spans;
+  std::int64_t late = 0;
+  for (const protocol::StatusMessage& status : got.status) {
+    const nlohmann::json& details = status.details;
+    if (!details.contains("late_swaps") || details["late_swaps"].is_null()) continue;
+    late = details["late_swaps"].get<std::int64_t>();
+    for (const nlohmann::json& span : details["model"]["schedule"]) {
+      const auto version = span["version"].get<std::uint32_t>();
+      spans[version] = engine::ModelSpan{version, span["first_frame"].get<std::int64_t>(),
+                                         span["snapshot_frame"].get<std::int64_t>()};
+    }
+  }
+  if (late_swaps != nullptr) *late_swaps = late;
+  if (late == 0) return options;
+  options.forced_schedule.clear();
+  for (const auto& [version, span] : spans) options.forced_schedule.push_back(span);
+  return options;
 }
 
 Collected collect_until_eos(Subscriber& subscriber, const std::string& stream,

@@ -111,6 +111,13 @@ struct Collected {
   bool frame_before_metadata = false;  // a frame arrived before any metadata of its version
 };
 
+// The reference settings for what the daemon did: `options` unchanged when the last status of
+// the stream reports no late swap (the frame-count schedule of `fill --lag` was kept), else
+// with the model schedule that status reported as forced_schedule (which reproduces the run).
+// `late_swaps` (optional) receives the count.
+engine::StreamingOptions as_served(engine::StreamingOptions options, const Collected& got,
+                                   std::int64_t* late_swaps = nullptr);
+
 // Receives until `stream`'s end of stream (or the timeouts); returns what arrived for it.
 Collected collect_until_eos(Subscriber& subscriber, const std::string& stream,
                             std::chrono::milliseconds per_message, std::chrono::seconds total);

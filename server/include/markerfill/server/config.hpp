@@ -24,6 +24,10 @@ struct Config {
   double lag_s = 0.25;  // used when lag_frames is absent
   bool refit = true;    // keep refitting the model (engine::streaming_defaults schedule)
   engine::ModelOptions model;  // tol, rank, sigma_r (mm²) of the subspace model
+  // A fit not done at its swap frame postpones the swap (counted as a late swap, the model
+  // schedule in the status says which version served which frames) instead of holding the
+  // frames: engine::StreamingOptions::never_block. false: wait, as `fill --lag` computes.
+  bool never_block = true;
 
   std::int64_t idle_timeout_ms = 1000;        // pending smoothed frames go out after this idle
   std::int64_t metadata_interval_ms = 1000;   // periodic <stream>/meta republication
