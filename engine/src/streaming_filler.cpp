@@ -109,6 +109,7 @@ void StreamingFiller::take_result(bool wait) {
   if (fitted && job_->track) {
     shadow_ = std::move(job_->track);
     shadow_snapshot_ = job_->snapshot_index;
+    shadow_late_ = job_late_;
   } else {
     backlog_.clear();
   }
@@ -131,6 +132,12 @@ void StreamingFiller::swap_in(std::int64_t index) {
   shadow_.reset();
   model_ = active_->model;
   schedule_.push_back(ModelSpan{model_versions_, index, shadow_snapshot_});
+  // A late refit means fits take longer than the schedule allows: the next snapshot waits as
+  // long again, so the fits use at most about half of a core and the model refits less often.
+  if (shadow_late_ && options_.forced_schedule.empty()) {
+    next_refit_at_ = std::max(next_refit_at_, index + (index - shadow_snapshot_));
+  }
+  shadow_late_ = false;
   if (!stats_) unlearned_.clear();  // no refits: nothing more to learn
 }
 

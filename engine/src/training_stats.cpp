@@ -8,10 +8,10 @@ TrainingStats::TrainingStats(Eigen::Index coordinate_count, Eigen::Index block_f
     : coordinate_count_(coordinate_count),
       block_frames_(block_frames > 0 ? block_frames : 1),
       block_values_(Matrix::Zero(block_frames_, coordinate_count)),
-      block_observed_(Matrix::Zero(block_frames_, coordinate_count)),
+      block_observed_(Matrix::Zero(block_frames_, coordinate_count / 3)),
       complete_block_(Matrix::Zero(block_frames_, coordinate_count)),
-      pair_counts_(Matrix::Zero(coordinate_count, coordinate_count)),
-      pair_sums_(Matrix::Zero(coordinate_count, coordinate_count)),
+      pair_counts_(Matrix::Zero(coordinate_count / 3, coordinate_count / 3)),
+      pair_sums_(Matrix::Zero(coordinate_count, coordinate_count / 3)),
       pair_products_(Matrix::Zero(coordinate_count, coordinate_count)),
       complete_sum_(Vector::Zero(coordinate_count)),
       complete_products_(Matrix::Zero(coordinate_count, coordinate_count)),
@@ -31,7 +31,6 @@ void TrainingStats::add(const Eigen::Ref<const Vector>& frame) {
       const Eigen::Index i = 3 * k + a;
       if (seen && !std::isfinite(shift_(i))) shift_(i) = frame(i);
       block_values_(block_rows_, i) = seen ? frame(i) - shift_(i) : 0.0;
-      block_observed_(block_rows_, i) = seen ? 1.0 : 0.0;
       if (seen && has_previous_ && std::isfinite(previous_frame_(i))) {
         const double d = frame(i) - previous_frame_(i);
         diff_count_(i) += 1.0;
@@ -40,6 +39,7 @@ void TrainingStats::add(const Eigen::Ref<const Vector>& frame) {
       }
       previous_frame_(i) = seen ? frame(i) : std::nan("");
     }
+    block_observed_(block_rows_, k) = seen ? 1.0 : 0.0;
     complete = complete && seen;
   }
   has_previous_ = true;
@@ -60,27 +60,34 @@ void TrainingStats::fold_block() const {
     const Eigen::Ref<const Matrix> observed = block_observed_.topRows(block_rows_);
     pair_counts_.noalias() += observed.transpose() * observed;
     pair_sums_.noalias() += values.transpose() * observed;
-    pair_products_.noalias() += values.transpose() * values;
+    pair_products_.selfadjointView<Eigen::Lower>().rankUpdate(values.transpose());
+    pair_products_.triangularView<Eigen::StrictlyUpper>() = pair_products_.transpose();
     block_rows_ = 0;
   }
   if (complete_rows_ > 0) {
     const Eigen::Ref<const Matrix> rows = complete_block_.topRows(complete_rows_);
     complete_sum_ += rows.colwise().sum().transpose();
-    complete_products_.noalias() += rows.transpose() * rows;
+    complete_products_.selfadjointView<Eigen::Lower>().rankUpdate(rows.transpose());
+    complete_products_.triangularView<Eigen::StrictlyUpper>() = complete_products_.transpose();
     complete_rows_ = 0;
   }
 }
 
 Matrix TrainingStats::pair_counts() const {
   fold_block();
-  Matrix n = pair_counts_;
+  const Eigen::Index D = coordinate_count_;
+  Matrix n(D, D);
+  for (Eigen::Index j = 0; j < D; ++j) {
+    for (Eigen::Index i = 0; i < D; ++i) n(i, j) = pair_counts_(i / 3, j / 3);
+  }
   n.array() += static_cast<double>(complete_count_);
   return n;
 }
 Matrix TrainingStats::pair_sums() const {
   fold_block();
-  Matrix s = pair_sums_;
-  s.colwise() += complete_sum_;
+  const Eigen::Index D = coordinate_count_;
+  Matrix s(D, D);
+  for (Eigen::Index j = 0; j < D; ++j) s.col(j) = pair_sums_.col(j / 3) + complete_sum_;
   return s;
 }
 Matrix TrainingStats::pair_products() const {

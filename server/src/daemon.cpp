@@ -16,6 +16,7 @@
 #include <future>
 #include <random>
 
+#include <malloc.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -82,6 +83,16 @@ std::span<const std::byte> bytes_of(const zmq::message_t& message) {
   return {static_cast<const std::byte*>(message.data()), message.size()};
 }
 
+// The per-frame filter and smoother work allocates and frees blocks of tens to hundreds of kB
+// (d × d and D × d matrices); with glibc's defaults each such block at the top of the heap is
+// returned to the kernel on free and faulted in again on the next frame (measured: a third of
+// the socket thread's time in page faults and sysmalloc at 200 markers). The daemon keeps its
+// heap instead: memory stays at its high-water mark, which is bounded.
+void keep_heap() {
+  (void)mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  (void)mallopt(M_TRIM_THRESHOLD, 256 << 20);
+}
+
 constexpr std::chrono::milliseconds max_poll_wait{50};
 constexpr int max_messages_per_wakeup = 256;  // bounds the time between timer checks
 constexpr std::size_t max_sinks = 16;
@@ -93,6 +104,7 @@ Daemon::Daemon(Config config)
       session_id_(make_session_id()),
       context_(1),
       input_(context_, zmq::socket_type::pull) {
+  keep_heap();
   spdlog::set_level(spdlog::level::from_str(config_.log_level));
   auto xpub = std::make_unique<XpubSink>(context_, output_hwm_messages(config_));
   xpub_ = xpub.get();

@@ -4,9 +4,10 @@
 // throughput, frames lost per topic, the daemon's live-path latency (receive → publish,
 // steady clock) and the subscriber's end-to-end latency (capture → receipt, wall clock).
 //
-// Usage: markerfill_bench_daemon [--quick] [--seconds S] [--no-refit]
+// Usage: markerfill_bench_daemon [--quick] [--seconds S] [--no-refit] [--only TEXT]
 //   full: paced 240 Hz × 200 markers and 1 000 Hz × 50 markers for S = 60 s each, then the
-//   maximum rate at 50 and 200 markers; --quick: 3 s paced, short max-rate runs (CI).
+//   maximum rate at 50 and 200 markers; --quick: 3 s paced, short max-rate runs (CI); --only:
+//   the scenarios whose name contains TEXT.
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -43,16 +44,19 @@ int main(int argc, char** argv) {
   double paced_seconds = 60.0;
   double max_seconds = 20.0;
   bool refit = true;
+  std::string only;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) {
       paced_seconds = 3.0;
       max_seconds = 4.0;
     } else if (std::strcmp(argv[i], "--no-refit") == 0) {
       refit = false;
+    } else if (std::strcmp(argv[i], "--only") == 0 && i + 1 < argc) {
+      only = argv[++i];
     } else if (std::strcmp(argv[i], "--seconds") == 0 && i + 1 < argc) {
       paced_seconds = std::atof(argv[++i]);
     } else {
-      std::fprintf(stderr, "usage: %s [--quick] [--seconds S] [--no-refit]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--quick] [--seconds S] [--no-refit] [--only TEXT]\n", argv[0]);
       return 2;
     }
   }
@@ -73,6 +77,7 @@ int main(int argc, char** argv) {
               "TCP; data from %s\n", refit ? " (refits on)" : " but --no-refit", source.c_str());
   int failures = 0;
   for (const Scenario& s : scenarios) {
+    if (!only.empty() && std::string(s.name).find(only) == std::string::npos) continue;
     DaemonRunSpec spec;
     spec.frames = static_cast<std::int64_t>(s.seconds * s.stream_rate_hz);
     std::string description;

@@ -69,7 +69,9 @@ struct StreamingOptions {
   std::vector<double> tolerance_candidates{0.0025, 0.01, 0.03};
   // A refit (or the first fit) not finished at its swap frame: false = wait for it (the
   // output is then a function of the frames alone), true = postpone the swap to a later
-  // frame and count it (late_swaps()); the frames never wait.
+  // frame and count it (late_swaps()); the frames never wait. After a late swap the next
+  // snapshot is at least as many frames after the swap as that fit took (snapshot to swap), so
+  // under load the model refits less often instead of fitting back to back.
   bool never_block = false;
   // Reproduce a recorded model schedule (model_schedule() of another run): snapshots are taken
   // and models swapped in exactly at these frames instead of the frame-count schedule.
@@ -189,6 +191,7 @@ class StreamingFiller {
   std::optional<ModelTrack> active_;
   std::optional<ModelTrack> shadow_;     // a new model catching up
   std::int64_t shadow_snapshot_ = 0;
+  bool shadow_late_ = false;             // the shadow's fit missed its swap frame
   std::int64_t swap_not_before_ = 0;     // forced schedule: the recorded swap frame
   std::deque<std::pair<std::int64_t, SharedFrame>> backlog_;  // frames the new model has not seen
   std::deque<Pending> pending_;          // frames not yet on the smoothed output

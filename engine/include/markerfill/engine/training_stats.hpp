@@ -55,12 +55,14 @@ class TrainingStats {
   std::int64_t complete_count_ = 0;
 
   mutable Matrix block_values_;    // B × D, zero where missing
-  mutable Matrix block_observed_;  // B × D, 1 observed / 0 missing
+  mutable Matrix block_observed_;  // B × N, 1 observed / 0 missing (a marker as a whole)
   mutable Matrix complete_block_;  // B × D complete frames
   mutable Eigen::Index block_rows_ = 0;
   mutable Eigen::Index complete_rows_ = 0;
 
-  // Pairwise moments of the partial frames only.
+  // Pairwise moments of the partial frames only. A marker is observed or missing as a whole,
+  // so the counts are kept per marker pair (N × N) and the sums per (coordinate, marker)
+  // (D × N); the accessors expand them to D × D.
   mutable Matrix pair_counts_;
   mutable Matrix pair_sums_;
   mutable Matrix pair_products_;
