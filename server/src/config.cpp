@@ -142,11 +142,11 @@ std::optional<std::string> apply_json(const nlohmann::json& json, Config& config
       }
     } else if (key == "lag_s") {
       error = read_number(value, key, config.lag_s);
-    } else if (key == "refit") {
+    } else if (key == "refit" || key == "never_block") {
       if (!value.is_boolean()) {
         error = key + ": expected true or false";
       } else {
-        config.refit = value.get<bool>();
+        (key == "refit" ? config.refit : config.never_block) = value.get<bool>();
       }
     } else if (key == "model") {
       error = apply_model_json(value, config.model);
@@ -246,6 +246,7 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   std::optional<std::int64_t> rank;
   std::optional<double> sigma_r;
   bool no_refit = false;
+  bool wait_for_fits = false;
 
   app.add_option("--config", config_path, "JSON config file (flags override it)");
   app.add_flag("--check-config", result.check_config, "Validate the configuration and exit");
@@ -255,6 +256,9 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   app.add_option("--warmup", warmup, "Frames before the first model (default 2 s)");
   app.add_option("--lag-s", lag_s, "Fixed lag in seconds when --lag is absent");
   app.add_flag("--no-refit", no_refit, "Keep the first model (no periodic refits)");
+  app.add_flag("--wait-for-fits", wait_for_fits,
+               "Hold the frames until a fit due at its swap frame is done (never_block off): "
+               "output equals fill --lag whatever the input rate");
   app.add_option("--tol", tol, "Rank rule tolerance of the subspace model");
   app.add_option("--rank", rank, "Fixed subspace rank");
   app.add_option("--sigma-r", sigma_r, "Measurement noise variance, mm^2");
@@ -297,6 +301,7 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   if (warmup) config.warmup_frames = *warmup;
   if (lag_s) config.lag_s = *lag_s;
   if (no_refit) config.refit = false;
+  if (wait_for_fits) config.never_block = false;
   if (tol) config.model.tol = *tol;
   if (rank) {
     if (*rank < 1) {

@@ -93,12 +93,15 @@ DAEMON = os.environ.get("MARKERFILL_DAEMON")
 
 @pytest.mark.skipif(not DAEMON or not os.path.exists(DAEMON), reason="MARKERFILL_DAEMON not set")
 def test_producer_to_daemon_to_subscriber_equals_fill_lag(tmp_path, data_dir):
+    # Frames are sent as fast as possible: --wait-for-fits keeps the frame-count refit schedule
+    # of fill --lag (by default a late fit postpones its swap instead).
     lag, warmup = 10, 200
     trial = markerfill.read(data_dir / "ktk_derrick_tennis-serve-nan.c3d")
     log = open(tmp_path / "daemon.log", "w+")
     daemon = subprocess.Popen([DAEMON, "--input", "tcp://127.0.0.1:*", "--output",
                                "tcp://127.0.0.1:*", "--lag", str(lag), "--warmup", str(warmup),
-                               "--output-hwm", "0"], stdout=log, stderr=subprocess.STDOUT)
+                               "--output-hwm", "0", "--wait-for-fits"],
+                              stdout=log, stderr=subprocess.STDOUT)
     try:
         endpoints = None
         for _ in range(100):
