@@ -80,6 +80,10 @@ void StreamingFiller::launch(std::int64_t index, bool first) {
   job->window_first_index = pending_.empty() ? index + 1 : pending_.front().index;
   job->snapshot_index = index;
   job->model_options = options_.model;
+  if (first) {
+    job->model_options.em_iterations =
+        std::min(job->model_options.em_iterations, options_.first_fit_em_iterations);
+  }
   job->tolerance_candidates = options_.tolerance_candidates;
   refit_ = launcher_([job]() -> std::optional<SubspaceModel> {
     if (run_refit(*job)) return SubspaceModel{};
@@ -112,6 +116,7 @@ void StreamingFiller::take_result(bool wait) {
   if (fitted && job_->track) {
     shadow_ = std::move(job_->track);
     shadow_snapshot_ = job_->snapshot_index;
+    shadow_late_ = job_late_;
   } else {
     backlog_.clear();
   }
@@ -134,6 +139,12 @@ void StreamingFiller::swap_in(std::int64_t index) {
   shadow_.reset();
   model_ = active_->model;
   schedule_.push_back(ModelSpan{model_versions_, index, shadow_snapshot_});
+  // A late refit means fits take longer than the schedule allows: the next snapshot waits as
+  // long again, so the fits use at most about half of a core and the model refits less often.
+  if (shadow_late_ && options_.forced_schedule.empty()) {
+    next_refit_at_ = std::max(next_refit_at_, index + (index - shadow_snapshot_));
+  }
+  shadow_late_ = false;
   if (!stats_) unlearned_.clear();  // no refits: nothing more to learn
 }
 

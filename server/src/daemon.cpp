@@ -16,6 +16,10 @@
 #include <future>
 #include <random>
 
+#include <malloc.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include "markerfill/protocol/control.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/header.hpp"
@@ -36,11 +40,15 @@ std::uint64_t make_session_id() {
   return id;
 }
 
-// Refits run on their own thread; the filler only waits if one is not done by its swap frame.
+// Refits run on their own thread at a lower scheduling priority (nice +10: on a busy machine the
+// socket thread wins the cores, and a fit that is late only postpones its swap).
 engine::RefitLauncher async_launcher() {
   return [](std::function<std::optional<engine::SubspaceModel>()> fit) {
     try {
-      return std::async(std::launch::async, std::move(fit));
+      return std::async(std::launch::async, [fit = std::move(fit)]() {
+        (void)setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), 10);
+        return fit();
+      });
     } catch (const std::system_error&) {
       // No thread available: the filler runs the fit inline when it needs the result.
       return std::async(std::launch::deferred, std::move(fit));
@@ -75,6 +83,16 @@ std::span<const std::byte> bytes_of(const zmq::message_t& message) {
   return {static_cast<const std::byte*>(message.data()), message.size()};
 }
 
+// The per-frame filter and smoother work allocates and frees blocks of tens to hundreds of kB
+// (d × d and D × d matrices); with glibc's defaults each such block at the top of the heap is
+// returned to the kernel on free and faulted in again on the next frame (measured: a third of
+// the socket thread's time in page faults and sysmalloc at 200 markers). The daemon keeps its
+// heap instead: memory stays at its high-water mark, which is bounded.
+void keep_heap() {
+  (void)mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  (void)mallopt(M_TRIM_THRESHOLD, 256 << 20);
+}
+
 constexpr std::chrono::milliseconds max_poll_wait{50};
 constexpr int max_messages_per_wakeup = 256;  // bounds the time between timer checks
 constexpr std::size_t max_sinks = 16;
@@ -87,6 +105,7 @@ Daemon::Daemon(Config config)
       context_(1),
       input_(context_, zmq::socket_type::pull),
       admission_(config_) {
+  keep_heap();
   spdlog::set_level(spdlog::level::from_str(config_.log_level));
   auto xpub = std::make_unique<XpubSink>(context_, output_hwm_messages(config_));
   xpub_ = xpub.get();

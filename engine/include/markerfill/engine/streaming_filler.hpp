@@ -57,6 +57,11 @@ struct StreamingOptions {
   // markerfilld) from the warm-up frames; its result is taken this many frames after the end
   // of the warm-up.
   Eigen::Index first_fit_delay_frames = 12;
+  // EM passes of the first fit when the warm-up has too few complete frames (at most
+  // model.em_iterations). EM on a warm-up of a few hundred frames converges slowly (200
+  // markers, 2 % gaps: the fill still moves 0.4 mm RMS per pass after 30 passes); most of its
+  // gain is in the first passes, and the refits replace the model from the pairwise moments.
+  int first_fit_em_iterations = 5;
   // A new model first filters the frames that arrived after its snapshot, at most this many
   // per pushed frame besides the new one (so a swap never costs more than a few filter steps);
   // it serves from the first frame after it has caught up.
@@ -65,7 +70,9 @@ struct StreamingOptions {
   std::vector<double> tolerance_candidates{0.0025, 0.01, 0.03};
   // A refit (or the first fit) not finished at its swap frame: false = wait for it (the
   // output is then a function of the frames alone), true = postpone the swap to a later
-  // frame and count it (late_swaps()); the frames never wait.
+  // frame and count it (late_swaps()); the frames never wait. After a late swap the next
+  // snapshot is at least as many frames after the swap as that fit took (snapshot to swap), so
+  // under load the model refits less often instead of fitting back to back.
   bool never_block = false;
   // Reproduce a recorded model schedule (model_schedule() of another run): snapshots are taken
   // and models swapped in exactly at these frames instead of the frame-count schedule.
@@ -188,6 +195,7 @@ class StreamingFiller {
   std::optional<ModelTrack> active_;
   std::optional<ModelTrack> shadow_;     // a new model catching up
   std::int64_t shadow_snapshot_ = 0;
+  bool shadow_late_ = false;             // the shadow's fit missed its swap frame
   std::int64_t swap_not_before_ = 0;     // forced schedule: the recorded swap frame
   std::deque<std::pair<std::int64_t, SharedFrame>> backlog_;  // frames the new model has not seen
   std::deque<Pending> pending_;          // frames not yet on the smoothed output
