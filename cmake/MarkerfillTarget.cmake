@@ -52,3 +52,25 @@ endfunction()
 function(markerfill_configure_executable target)
   markerfill_configure_target(${target})
 endfunction()
+
+# Sets the cache variable MARKERFILL_PYTHON3 to a Python 3 that can import numpy: the one on PATH
+# when it has numpy, else /usr/bin/python3 (Debian's python3-numpy lives there even when a pyenv
+# shadows it); empty when neither has it. Used by the Python package and the Python client test.
+function(markerfill_find_python3)
+  set(MARKERFILL_PYTHON3 "" CACHE FILEPATH "Python 3 with numpy, for the Python package and tests")
+  if(MARKERFILL_PYTHON3)
+    return()
+  endif()
+  find_program(_markerfill_path_python3 NAMES python3)
+  foreach(candidate IN ITEMS "${_markerfill_path_python3}" /usr/bin/python3)
+    if(candidate AND EXISTS "${candidate}")
+      execute_process(COMMAND "${candidate}" -c "import numpy"
+                      RESULT_VARIABLE _markerfill_numpy_rc OUTPUT_QUIET ERROR_QUIET)
+      if(_markerfill_numpy_rc EQUAL 0)
+        set(MARKERFILL_PYTHON3 "${candidate}" CACHE FILEPATH
+            "Python 3 with numpy, for the Python package and tests" FORCE)
+        return()
+      endif()
+    endif()
+  endforeach()
+endfunction()

@@ -9,23 +9,7 @@ if(MARKERFILL_SANITIZE)
   return()
 endif()
 
-# The interpreter to build for: the one on PATH when it has numpy, else the system one
-# (Debian's python3-numpy lives there even when a pyenv shadows it). Shared with tests/protocol.
-set(MARKERFILL_PYTHON3 "" CACHE FILEPATH "Python 3 with numpy, for the Python package and tests")
-if(NOT MARKERFILL_PYTHON3)
-  find_program(_markerfill_path_python3 NAMES python3)
-  foreach(candidate IN ITEMS "${_markerfill_path_python3}" /usr/bin/python3)
-    if(candidate AND EXISTS "${candidate}")
-      execute_process(COMMAND "${candidate}" -c "import numpy"
-                      RESULT_VARIABLE _markerfill_numpy_rc OUTPUT_QUIET ERROR_QUIET)
-      if(_markerfill_numpy_rc EQUAL 0)
-        set(MARKERFILL_PYTHON3 "${candidate}" CACHE FILEPATH
-            "Python 3 with numpy, for the Python package and tests" FORCE)
-        break()
-      endif()
-    endif()
-  endforeach()
-endif()
+markerfill_find_python3()  # cmake/MarkerfillTarget.cmake
 if(NOT MARKERFILL_PYTHON3)
   message(STATUS "python: no python3 with numpy; the markerfill Python package is not built")
   return()

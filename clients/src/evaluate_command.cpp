@@ -89,7 +89,7 @@ Eigen::Index GapLengthSpec::frames(double rate_hz) const {
   return std::max<Eigen::Index>(1, std::lround(value * rate));
 }
 
-std::optional<std::string> parse_gap_lengths(const std::string& text,
+Expected<void, Error> parse_gap_lengths(const std::string& text,
                                              std::vector<GapLengthSpec>& out) {
   out.clear();
   for (const std::string& item : split_list(text)) {
@@ -102,19 +102,19 @@ std::optional<std::string> parse_gap_lengths(const std::string& text,
     }
     const std::optional<double> value = parse_number(number);
     if (!value || *value <= 0.0) {
-      return "--gaps: '" + item + "' is not a positive frame count or duration (e.g. 60 or 0.5s)";
+      return Error{"--gaps: '" + item + "' is not a positive frame count or duration (e.g. 60 or 0.5s)"};
     }
     if (!spec.seconds && *value != std::floor(*value)) {
-      return "--gaps: '" + item + "' is not a whole number of frames (add 's' for seconds)";
+      return Error{"--gaps: '" + item + "' is not a whole number of frames (add 's' for seconds)"};
     }
     spec.value = *value;
     out.push_back(spec);
   }
-  if (out.empty()) return "--gaps: no gap length given";
-  return std::nullopt;
+  if (out.empty()) return Error{"--gaps: no gap length given"};
+  return {};
 }
 
-std::optional<std::string> parse_marker_specs(const std::string& text,
+Expected<void, Error> parse_marker_specs(const std::string& text,
                                               std::vector<MarkerSpec>& out) {
   out.clear();
   for (const std::string& item : split_list(text)) {
@@ -126,17 +126,17 @@ std::optional<std::string> parse_marker_specs(const std::string& text,
     } else {
       const std::optional<double> value = parse_number(item);
       if (!value || *value < 1.0 || *value != std::floor(*value) || *value > 1e6) {
-        return "--markers: '" + item + "' is not a positive marker count or 'all'";
+        return Error{"--markers: '" + item + "' is not a positive marker count or 'all'"};
       }
       spec.count = static_cast<Eigen::Index>(*value);
     }
     out.push_back(spec);
   }
-  if (out.empty()) return "--markers: no marker count given";
-  return std::nullopt;
+  if (out.empty()) return Error{"--markers: no marker count given"};
+  return {};
 }
 
-std::optional<std::string> parse_method_list(const std::string& text,
+Expected<void, Error> parse_method_list(const std::string& text,
                                              std::vector<std::string>& out) {
   out.clear();
   const std::vector<std::string>& known = evaluation_method_names();
@@ -146,12 +146,12 @@ std::optional<std::string> parse_method_list(const std::string& text,
     if (std::find(known.begin(), known.end(), name) == known.end()) {
       std::string list;
       for (const std::string& k : known) list += (list.empty() ? "" : ", ") + k;
-      return "--methods: unknown method '" + name + "' (known: " + list + ", all)";
+      return Error{"--methods: unknown method '" + name + "' (known: " + list + ", all)"};
     }
     if (std::find(out.begin(), out.end(), name) == out.end()) out.push_back(name);
   }
-  if (out.empty()) return "--methods: no method given";
-  return std::nullopt;
+  if (out.empty()) return Error{"--methods: no method given"};
+  return {};
 }
 
 EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
@@ -489,9 +489,9 @@ std::string json_report(const EvaluationReport& report, bool with_timing) {
   return js.str();
 }
 
-std::optional<std::string> write_plot(const EvaluationReport& report, const std::string& png_path) {
+Expected<void, Error> write_plot(const EvaluationReport& report, const std::string& png_path) {
   if (std::system("command -v gnuplot >/dev/null 2>&1") != 0) {
-    return "gnuplot not found; plot skipped (apt-get install gnuplot-nox)";
+    return Error{"gnuplot not found; plot skipped (apt-get install gnuplot-nox)"};
   }
   std::vector<std::string> marker_labels;
   for (const ConditionResult& c : report.conditions) {
@@ -507,7 +507,7 @@ std::optional<std::string> write_plot(const EvaluationReport& report, const std:
     // One block per marker condition (separated by two blank lines, gnuplot's `index`):
     // gap seconds, then the mean error of each method (NaN where it has none).
     std::ofstream data(data_path);
-    if (!data) return "cannot write " + data_path.string();
+    if (!data) return Error{"cannot write " + data_path.string()};
     data << "# gap_s";
     for (const std::string& name : report.methods) data << " " << name;
     data << "\n";
@@ -526,7 +526,7 @@ std::optional<std::string> write_plot(const EvaluationReport& report, const std:
   }
   {
     std::ofstream script(script_path);
-    if (!script) return "cannot write " + script_path.string();
+    if (!script) return Error{"cannot write " + script_path.string()};
     const std::size_t panels = std::max<std::size_t>(1, marker_labels.size());
     script << "set terminal png size " << 420 * panels + 200 << ",520 noenhanced\n"
            << "set output '" << png.string() << "'\n"
@@ -547,8 +547,8 @@ std::optional<std::string> write_plot(const EvaluationReport& report, const std:
     script << "unset multiplot\n";
   }
   const std::string command = "gnuplot '" + script_path.string() + "' 2>&1";
-  if (std::system(command.c_str()) != 0) return "gnuplot failed on " + script_path.string();
-  return std::nullopt;
+  if (std::system(command.c_str()) != 0) return Error{"gnuplot failed on " + script_path.string()};
+  return {};
 }
 
 CLI::App* add_evaluate_command(CLI::App& app, EvaluateArgs& args) {
@@ -591,11 +591,11 @@ int run_evaluate_command(const EvaluateArgs& args) {
   config.seed = args.seed;
   config.gaps_per_trial = static_cast<std::size_t>(std::max(0L, args.gaps_per_trial));
   config.show_progress = !args.quiet;
-  for (const std::optional<std::string>& problem :
+  for (const Expected<void, Error>& parsed :
        {parse_gap_lengths(args.gaps, config.gaps), parse_marker_specs(args.markers, config.markers),
         parse_method_list(args.methods, config.methods)}) {
-    if (problem) {
-      std::fprintf(stderr, "markerfill evaluate: %s\n", problem->c_str());
+    if (!parsed) {
+      std::fprintf(stderr, "markerfill evaluate: %s\n", parsed.error().message.c_str());
       return 2;
     }
   }
@@ -644,8 +644,8 @@ int run_evaluate_command(const EvaluateArgs& args) {
     return 1;
   }
   if (!args.plot.empty()) {
-    if (const std::optional<std::string> problem = write_plot(report, args.plot)) {
-      std::fprintf(stderr, "markerfill evaluate: warning: %s\n", problem->c_str());
+    if (const auto problem = write_plot(report, args.plot); !problem) {
+      std::fprintf(stderr, "markerfill evaluate: warning: %s\n", problem.error().message.c_str());
     }
   }
   return 0;

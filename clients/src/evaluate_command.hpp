@@ -11,6 +11,7 @@
 #include "evaluate_metrics.hpp"
 #include "gap_simulation.hpp"
 #include "markerfill/engine/types.hpp"
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::clients {
 
@@ -46,11 +47,11 @@ struct MarkerSpec {
 };
 
 // Parsers for the list options; the error is one line.
-std::optional<std::string> parse_gap_lengths(const std::string& text,
+Expected<void, Error> parse_gap_lengths(const std::string& text,
                                              std::vector<GapLengthSpec>& out);
-std::optional<std::string> parse_marker_specs(const std::string& text,
+Expected<void, Error> parse_marker_specs(const std::string& text,
                                               std::vector<MarkerSpec>& out);
-std::optional<std::string> parse_method_list(const std::string& text,
+Expected<void, Error> parse_method_list(const std::string& text,
                                              std::vector<std::string>& out);
 
 // A trial to evaluate on, in mm.
@@ -123,7 +124,7 @@ std::string markdown_report(const EvaluationReport& report, bool with_timing);
 std::string json_report(const EvaluationReport& report, bool with_timing);
 // Writes the gnuplot data and script next to `png_path` and runs gnuplot. Returns a one-line
 // problem, or std::nullopt on success.
-std::optional<std::string> write_plot(const EvaluationReport& report, const std::string& png_path);
+Expected<void, Error> write_plot(const EvaluationReport& report, const std::string& png_path);
 
 CLI::App* add_evaluate_command(CLI::App& app, EvaluateArgs& args);
 int run_evaluate_command(const EvaluateArgs& args);

@@ -91,7 +91,7 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
     method.run = [](const engine::FrameMatrix& frames, double rate_hz) {
       const FillArgs args;
       engine::ModelOptions model;
-      model_options_from(args, model);
+      (void)model_options_from(args, model);  // the default FillArgs are valid
       engine::FillReport report;
       return from_fill(run_fill(frames, rate_hz, args, model, report, false));
     };

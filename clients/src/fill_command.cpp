@@ -87,9 +87,9 @@ engine::TaskRunner thread_task_runner() {
   };
 }
 
-std::optional<std::string> model_options_from(const FillArgs& args, engine::ModelOptions& model) {
+Expected<void, Error> model_options_from(const FillArgs& args, engine::ModelOptions& model) {
   if (args.tol) {
-    if (!(*args.tol > 0.0 && *args.tol < 1.0)) return "--tol must be in (0, 1)";
+    if (!(*args.tol > 0.0 && *args.tol < 1.0)) return Error{"--tol must be in (0, 1)"};
     model.tol = *args.tol;
   }
   if (args.rank) model.rank = *args.rank;
@@ -97,7 +97,7 @@ std::optional<std::string> model_options_from(const FillArgs& args, engine::Mode
   if (args.training == "complete") model.training = engine::TrainingFrames::complete_only;
   if (args.training == "all") model.training = engine::TrainingFrames::all_frames;
   if (args.process_noise == "var") model.process_noise = engine::ProcessNoise::diff_variance;
-  return std::nullopt;
+  return {};
 }
 
 engine::StreamSettings stream_settings_from(const FillArgs& args, double rate_hz,
@@ -175,8 +175,8 @@ int run_fill_command(const FillArgs& args) {
   mallopt(M_TRIM_THRESHOLD, 512 << 20);
 #endif
   engine::ModelOptions model;
-  if (const std::optional<std::string> problem = model_options_from(args, model)) {
-    std::fprintf(stderr, "markerfill fill: %s\n", problem->c_str());
+  if (const auto problem = model_options_from(args, model); !problem) {
+    std::fprintf(stderr, "markerfill fill: %s\n", problem.error().message.c_str());
     return 2;
   }
   if (!args.model_schedule.empty()) {

@@ -9,6 +9,7 @@
 #include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/engine/streaming_filler.hpp"
 #include "markerfill/formats/trial.hpp"
+#include "markerfill/common/expected.hpp"
 
 namespace markerfill::clients {
 
@@ -37,7 +38,7 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args);
 engine::TaskRunner thread_task_runner();
 
 // Engine options from the command line (shared with `evaluate`). Errors are one line.
-std::optional<std::string> model_options_from(const FillArgs& args, engine::ModelOptions& model);
+Expected<void, Error> model_options_from(const FillArgs& args, engine::ModelOptions& model);
 
 // Runs the filler on a trial already in millimetres: offline, or the streaming computation when
 // args.lag_frames is set. Returns the filled result (positions in mm).

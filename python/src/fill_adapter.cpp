@@ -51,8 +51,8 @@ engine::ModelOptions checked_model_options(const clients::FillArgs& args) {
     throw Error("--process-noise must be std or var, not '" + args.process_noise + "'");
   }
   engine::ModelOptions model;
-  if (const std::optional<std::string> problem = clients::model_options_from(args, model)) {
-    throw Error(*problem);
+  if (const auto problem = clients::model_options_from(args, model); !problem) {
+    throw Error(problem.error().message);
   }
   return model;
 }

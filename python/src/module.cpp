@@ -335,11 +335,11 @@ py::list evaluate(const std::vector<std::tuple<std::string, DoubleArray, double,
   config.repeats = repeats;
   config.seed = seed;
   config.gaps_per_trial = static_cast<std::size_t>(std::max(0L, gaps_per_trial));
-  for (const std::optional<std::string>& problem :
+  for (const Expected<void, markerfill::Error>& parsed :
        {clients::parse_gap_lengths(gaps, config.gaps),
         clients::parse_marker_specs(markers, config.markers),
         clients::parse_method_list(methods, config.methods)}) {
-    if (problem) throw Error(*problem);
+    if (!parsed) throw Error(parsed.error().message);
   }
   if (repeats <= 0) throw Error("--repeats must be > 0");
   std::vector<clients::EvaluationTrial> inputs;

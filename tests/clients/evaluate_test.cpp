@@ -30,9 +30,9 @@ EvaluationTrial load(const std::filesystem::path& path) {
 EvaluationConfig config_for(const std::string& gaps, const std::string& markers,
                             const std::string& methods, long repeats, std::uint64_t seed) {
   EvaluationConfig config;
-  EXPECT_FALSE(parse_gap_lengths(gaps, config.gaps));
-  EXPECT_FALSE(parse_marker_specs(markers, config.markers));
-  EXPECT_FALSE(parse_method_list(methods, config.methods));
+  EXPECT_TRUE(parse_gap_lengths(gaps, config.gaps));
+  EXPECT_TRUE(parse_marker_specs(markers, config.markers));
+  EXPECT_TRUE(parse_method_list(methods, config.methods));
   config.repeats = repeats;
   config.seed = seed;
   return config;
@@ -52,7 +52,7 @@ const ErrorSummary& result_of(const EvaluationReport& report, const std::string&
 
 TEST(EvaluateParsers, GapLengths) {
   std::vector<GapLengthSpec> gaps;
-  ASSERT_FALSE(parse_gap_lengths("12, 60,0.5s,2S", gaps));
+  ASSERT_TRUE(parse_gap_lengths("12, 60,0.5s,2S", gaps));
   ASSERT_EQ(gaps.size(), 4U);
   EXPECT_EQ(gaps[0].frames(50.0), 12);
   EXPECT_EQ(gaps[1].frames(200.0), 60);
@@ -62,25 +62,25 @@ TEST(EvaluateParsers, GapLengths) {
   EXPECT_EQ(gaps[2].frames(0.0), 60);  // unknown rate: 120 Hz
   EXPECT_EQ(gaps[3].frames(100.0), 200);
   for (const char* bad : {"", "abc", "0", "-5", "1.5", "s", "10,,20", "0s"}) {
-    EXPECT_TRUE(parse_gap_lengths(bad, gaps)) << bad;
+    EXPECT_FALSE(parse_gap_lengths(bad, gaps)) << bad;
   }
 }
 
 TEST(EvaluateParsers, MarkersAndMethods) {
   std::vector<MarkerSpec> markers;
-  ASSERT_FALSE(parse_marker_specs("1,3,all,blackout", markers));
+  ASSERT_TRUE(parse_marker_specs("1,3,all,blackout", markers));
   ASSERT_EQ(markers.size(), 4U);
   EXPECT_EQ(markers[1].count, 3);
   EXPECT_EQ(markers[2].count, 0);
   EXPECT_EQ(markers[3].label, "all");
-  for (const char* bad : {"0", "x", "2.5", "-1"}) EXPECT_TRUE(parse_marker_specs(bad, markers));
+  for (const char* bad : {"0", "x", "2.5", "-1"}) EXPECT_FALSE(parse_marker_specs(bad, markers));
 
   std::vector<std::string> methods;
-  ASSERT_FALSE(parse_method_list("all", methods));
+  ASSERT_TRUE(parse_method_list("all", methods));
   EXPECT_EQ(methods, evaluation_method_names());
-  ASSERT_FALSE(parse_method_list("ours,linear,ours", methods));
+  ASSERT_TRUE(parse_method_list("ours,linear,ours", methods));
   EXPECT_EQ(methods, (std::vector<std::string>{"ours", "linear"}));
-  EXPECT_TRUE(parse_method_list("ours,bogus", methods));
+  EXPECT_FALSE(parse_method_list("ours,bogus", methods));
   for (const std::string& name : evaluation_method_names()) {
     EXPECT_TRUE(make_evaluation_method(name).has_value()) << name;
   }

@@ -30,7 +30,7 @@ TEST(FillCommand, MethodSelectsThePredictors) {
   ASSERT_GT(frames.rows(), 0);
   FillArgs args;
   engine::ModelOptions model;
-  ASSERT_FALSE(model_options_from(args, model));
+  ASSERT_TRUE(model_options_from(args, model));
   engine::FillReport report;
   const engine::FillResult fused = run_fill(frames, rate_hz, args, model, report, false);
   EXPECT_GT(report.fused_gaps, 0);

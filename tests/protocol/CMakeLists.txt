@@ -21,23 +21,7 @@ add_executable(protocol_python_fixture_writer python_fixture_writer.cpp test_sup
 target_link_libraries(protocol_python_fixture_writer PRIVATE markerfill::protocol)
 markerfill_configure_executable(protocol_python_fixture_writer)
 
-# The Python client needs numpy (zmq only for subscribing); prefer the interpreter on PATH, fall
-# back to the system one (Debian's python3-numpy lives there even when a pyenv shadows it).
-set(MARKERFILL_PYTHON3 "" CACHE FILEPATH "Python 3 with numpy, for the Python client test")
-if(NOT MARKERFILL_PYTHON3)
-  find_program(_markerfill_path_python3 NAMES python3)
-  foreach(candidate IN ITEMS "${_markerfill_path_python3}" /usr/bin/python3)
-    if(candidate AND EXISTS "${candidate}")
-      execute_process(COMMAND "${candidate}" -c "import numpy"
-                      RESULT_VARIABLE _markerfill_numpy_rc OUTPUT_QUIET ERROR_QUIET)
-      if(_markerfill_numpy_rc EQUAL 0)
-        set(MARKERFILL_PYTHON3 "${candidate}" CACHE FILEPATH
-            "Python 3 with numpy, for the Python client test" FORCE)
-        break()
-      endif()
-    endif()
-  endforeach()
-endif()
+markerfill_find_python3()  # cmake/MarkerfillTarget.cmake
 
 if(MARKERFILL_PYTHON3)
   set(_fixture_dir ${CMAKE_CURRENT_BINARY_DIR}/python_fixtures)
