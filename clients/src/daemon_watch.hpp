@@ -3,7 +3,6 @@
 #include <chrono>
 #include <optional>
 #include <string>
-
 #include <zmq.hpp>
 
 #include "stream_support.hpp"

@@ -28,7 +28,8 @@ std::vector<std::string> split_list(const std::string& text) {
   while (std::getline(stream, item, ',')) {
     const auto first = item.find_first_not_of(" \t");
     const auto last = item.find_last_not_of(" \t");
-    items.push_back(first == std::string::npos ? std::string() : item.substr(first, last - first + 1));
+    items.push_back(first == std::string::npos ? std::string()
+                                               : item.substr(first, last - first + 1));
   }
   return items;
 }
@@ -60,10 +61,18 @@ std::string json_string(const std::string& text) {
   std::string out = "\"";
   for (const char c : text) {
     switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\t': out += "\\t"; break;
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
       default:
         if (static_cast<unsigned char>(c) < 0x20) {
           char buffer[8];
@@ -89,8 +98,7 @@ Eigen::Index GapLengthSpec::frames(double rate_hz) const {
   return std::max<Eigen::Index>(1, std::lround(value * rate));
 }
 
-Expected<void, Error> parse_gap_lengths(const std::string& text,
-                                             std::vector<GapLengthSpec>& out) {
+Expected<void, Error> parse_gap_lengths(const std::string& text, std::vector<GapLengthSpec>& out) {
   out.clear();
   for (const std::string& item : split_list(text)) {
     GapLengthSpec spec;
@@ -102,7 +110,8 @@ Expected<void, Error> parse_gap_lengths(const std::string& text,
     }
     const std::optional<double> value = parse_number(number);
     if (!value || *value <= 0.0) {
-      return Error{"--gaps: '" + item + "' is not a positive frame count or duration (e.g. 60 or 0.5s)"};
+      return Error{"--gaps: '" + item +
+                   "' is not a positive frame count or duration (e.g. 60 or 0.5s)"};
     }
     if (!spec.seconds && *value != std::floor(*value)) {
       return Error{"--gaps: '" + item + "' is not a whole number of frames (add 's' for seconds)"};
@@ -114,8 +123,7 @@ Expected<void, Error> parse_gap_lengths(const std::string& text,
   return {};
 }
 
-Expected<void, Error> parse_marker_specs(const std::string& text,
-                                              std::vector<MarkerSpec>& out) {
+Expected<void, Error> parse_marker_specs(const std::string& text, std::vector<MarkerSpec>& out) {
   out.clear();
   for (const std::string& item : split_list(text)) {
     MarkerSpec spec;
@@ -136,8 +144,7 @@ Expected<void, Error> parse_marker_specs(const std::string& text,
   return {};
 }
 
-Expected<void, Error> parse_method_list(const std::string& text,
-                                             std::vector<std::string>& out) {
+Expected<void, Error> parse_method_list(const std::string& text, std::vector<std::string>& out) {
   out.clear();
   const std::vector<std::string>& known = evaluation_method_names();
   std::vector<std::string> requested = split_list(text);
@@ -192,7 +199,8 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
   std::int64_t progress_done = 0;
   for (std::size_t f = 0; f < trials.size(); ++f) {
     const EvaluationTrial& trial = trials[f];
-    TrialInfo info{trial.name, trial.frames_mm.rows(), trial.frames_mm.cols() / 3, trial.rate_hz, 0};
+    TrialInfo info{trial.name, trial.frames_mm.rows(), trial.frames_mm.cols() / 3, trial.rate_hz,
+                   0};
     const double rate_hz = trial.rate_hz > 0.0 ? trial.rate_hz : assumed_rate_hz;
     if (trial.rate_hz <= 0.0) {
       report.notes.push_back(trial.name + ": frame rate unknown; 120 Hz assumed");
@@ -210,12 +218,11 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
       for (std::size_t k = 0; k < config.markers.size(); ++k) {
         const GapRequest request{config.gaps[g].frames(rate_hz), config.markers[k].count};
         if (!planner.feasible(request)) {
-          report.notes.push_back(trial.name + ": gap " + config.gaps[g].label + " (" +
-                                 std::to_string(request.length_frames) + " frames), markers " +
-                                 config.markers[k].label +
-                                 ": no interior interval where the markers are observed" +
-                                 (any_streaming ? " after the streaming warm-up" : "") +
-                                 "; skipped");
+          report.notes.push_back(
+              trial.name + ": gap " + config.gaps[g].label + " (" +
+              std::to_string(request.length_frames) + " frames), markers " +
+              config.markers[k].label + ": no interior interval where the markers are observed" +
+              (any_streaming ? " after the streaming warm-up" : "") + "; skipped");
           continue;
         }
         requests.push_back(request);
@@ -256,10 +263,12 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
             ErrorAccumulator& trial_acc = trial_accumulators[c][m];
             for (Eigen::Index t = gap.start_frame; t < gap.start_frame + gap.length_frames; ++t) {
               for (Eigen::Index marker : gap.markers) {
-                const Eigen::Vector3d truth = trial.frames_mm.block<1, 3>(t, 3 * marker).transpose();
-                const Eigen::Vector3d estimate = output.positions.block<1, 3>(t, 3 * marker).transpose();
-                const double sd = with_sd ? output.sd(t, marker)
-                                          : std::numeric_limits<double>::quiet_NaN();
+                const Eigen::Vector3d truth =
+                    trial.frames_mm.block<1, 3>(t, 3 * marker).transpose();
+                const Eigen::Vector3d estimate =
+                    output.positions.block<1, 3>(t, 3 * marker).transpose();
+                const double sd =
+                    with_sd ? output.sd(t, marker) : std::numeric_limits<double>::quiet_NaN();
                 acc.add(truth, estimate, sd);
                 trial_acc.add(truth, estimate, sd);
               }
@@ -279,8 +288,11 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
     }
     for (std::size_t c = 0; c < condition_count; ++c) {
       if (trial_gaps[c] == 0) continue;
-      TrialConditionResult row{trial.name, report.conditions[c].gap_label,
-                               report.conditions[c].markers_label, trial_gaps[c], {}};
+      TrialConditionResult row{trial.name,
+                               report.conditions[c].gap_label,
+                               report.conditions[c].markers_label,
+                               trial_gaps[c],
+                               {}};
       for (std::size_t m = 0; m < methods.size(); ++m) {
         ErrorSummary summary = trial_accumulators[c][m].summary();
         if (!report.method_has_sd[m]) {
@@ -425,8 +437,9 @@ std::string json_report(const EvaluationReport& report, bool with_timing) {
   js << "],\n  \"trials\": [";
   for (std::size_t i = 0; i < report.trials.size(); ++i) {
     const TrialInfo& t = report.trials[i];
-    js << (i ? "," : "") << "\n    {\"file\": " << json_string(t.name) << ", \"frames\": "
-       << t.frames << ", \"markers\": " << t.markers << ", \"rate_hz\": " << json_number(t.rate_hz)
+    js << (i ? "," : "") << "\n    {\"file\": " << json_string(t.name)
+       << ", \"frames\": " << t.frames << ", \"markers\": " << t.markers
+       << ", \"rate_hz\": " << json_number(t.rate_hz)
        << ", \"punched_trials\": " << t.punched_trials << "}";
   }
   js << "\n  ],\n  \"conditions\": [";
@@ -456,8 +469,9 @@ std::string json_report(const EvaluationReport& report, bool with_timing) {
   for (std::size_t i = 0; i < report.per_trial.size(); ++i) {
     const TrialConditionResult& r = report.per_trial[i];
     js << (i ? "," : "") << "\n    {\"file\": " << json_string(r.trial)
-       << ", \"gap\": " << json_string(r.gap_label) << ", \"markers\": "
-       << json_string(r.markers_label) << ", \"gaps\": " << r.gaps << ", \"results\": {";
+       << ", \"gap\": " << json_string(r.gap_label)
+       << ", \"markers\": " << json_string(r.markers_label) << ", \"gaps\": " << r.gaps
+       << ", \"results\": {";
     for (std::size_t m = 0; m < report.methods.size(); ++m) {
       const ErrorSummary& s = r.methods[m];
       js << (m ? ", " : "") << json_string(report.methods[m]) << ": {\"samples\": " << s.samples
@@ -502,7 +516,8 @@ Expected<void, Error> write_plot(const EvaluationReport& report, const std::stri
   }
   const std::filesystem::path png(png_path);
   const std::filesystem::path data_path = std::filesystem::path(png_path).replace_extension(".dat");
-  const std::filesystem::path script_path = std::filesystem::path(png_path).replace_extension(".gp");
+  const std::filesystem::path script_path =
+      std::filesystem::path(png_path).replace_extension(".gp");
   {
     // One block per marker condition (separated by two blank lines, gnuplot's `index`):
     // gap seconds, then the mean error of each method (NaN where it has none).
@@ -530,17 +545,19 @@ Expected<void, Error> write_plot(const EvaluationReport& report, const std::stri
     const std::size_t panels = std::max<std::size_t>(1, marker_labels.size());
     script << "set terminal png size " << 420 * panels + 200 << ",520 noenhanced\n"
            << "set output '" << png.string() << "'\n"
-           << "set multiplot layout 1," << panels << " title 'markerfill evaluate: mean 3-D error of "
+           << "set multiplot layout 1," << panels
+           << " title 'markerfill evaluate: mean 3-D error of "
               "hidden samples'\n"
            << "set logscale xy\nset grid\nset key top left font ',8'\n"
            << "set xlabel 'gap length (s)'\nset ylabel 'mean error (mm)'\n";
     for (std::size_t i = 0; i < marker_labels.size(); ++i) {
-      script << "set title '" << (marker_labels[i] == "all" ? std::string("blackout (all markers)")
-                                                            : marker_labels[i] + " marker(s) hidden")
+      script << "set title '"
+             << (marker_labels[i] == "all" ? std::string("blackout (all markers)")
+                                           : marker_labels[i] + " marker(s) hidden")
              << "'\nplot ";
       for (std::size_t m = 0; m < report.methods.size(); ++m) {
-        script << (m ? ", " : "") << "'" << data_path.string() << "' index " << i << " using 1:"
-               << m + 2 << " with linespoints title '" << report.methods[m] << "'";
+        script << (m ? ", " : "") << "'" << data_path.string() << "' index " << i
+               << " using 1:" << m + 2 << " with linespoints title '" << report.methods[m] << "'";
       }
       script << "\n";
     }

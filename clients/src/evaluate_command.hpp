@@ -1,17 +1,16 @@
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
-
 #include "evaluate_methods.hpp"
 #include "evaluate_metrics.hpp"
 #include "gap_simulation.hpp"
-#include "markerfill/engine/types.hpp"
 #include "markerfill/common/expected.hpp"
+#include "markerfill/engine/types.hpp"
 
 namespace markerfill::clients {
 
@@ -22,11 +21,11 @@ struct EvaluateArgs {
   long repeats = 50;
   std::uint64_t seed = 1;
   std::string methods = "all";
-  long gaps_per_trial = 0;             // 0 = pack as many non-overlapping gaps as fit
+  long gaps_per_trial = 0;  // 0 = pack as many non-overlapping gaps as fit
   std::string out;
   std::string plot;
   std::string json;
-  std::string units;                   // for files without units (CSV)
+  std::string units;  // for files without units (CSV)
   bool no_timing = false;
   bool quiet = false;
 };
@@ -42,17 +41,14 @@ struct GapLengthSpec {
 
 // A hidden-marker condition: k markers, or a blackout (every marker).
 struct MarkerSpec {
-  std::string label;          // "1", "3", "all"
-  Eigen::Index count = 0;     // 0 = blackout
+  std::string label;       // "1", "3", "all"
+  Eigen::Index count = 0;  // 0 = blackout
 };
 
 // Parsers for the list options; the error is one line.
-Expected<void, Error> parse_gap_lengths(const std::string& text,
-                                             std::vector<GapLengthSpec>& out);
-Expected<void, Error> parse_marker_specs(const std::string& text,
-                                              std::vector<MarkerSpec>& out);
-Expected<void, Error> parse_method_list(const std::string& text,
-                                             std::vector<std::string>& out);
+Expected<void, Error> parse_gap_lengths(const std::string& text, std::vector<GapLengthSpec>& out);
+Expected<void, Error> parse_marker_specs(const std::string& text, std::vector<MarkerSpec>& out);
+Expected<void, Error> parse_method_list(const std::string& text, std::vector<std::string>& out);
 
 // A trial to evaluate on, in mm.
 struct EvaluationTrial {
@@ -74,7 +70,7 @@ struct EvaluationConfig {
 struct ConditionResult {
   std::string gap_label;
   std::string markers_label;
-  std::int64_t gaps = 0;              // simulated gaps, over all files and repeats
+  std::int64_t gaps = 0;  // simulated gaps, over all files and repeats
   double mean_gap_frames = 0.0;
   double mean_gap_s = 0.0;
   std::vector<ErrorSummary> methods;  // in EvaluationReport::methods order
@@ -90,9 +86,9 @@ struct TrialConditionResult {
 };
 
 struct MethodTiming {
-  std::int64_t fills = 0;             // punched trials filled
-  double seconds = 0.0;               // total wall time of those fills
-  std::int64_t frames = 0;            // total frames of those trials
+  std::int64_t fills = 0;   // punched trials filled
+  double seconds = 0.0;     // total wall time of those fills
+  std::int64_t frames = 0;  // total frames of those trials
 };
 
 struct TrialInfo {
@@ -106,11 +102,11 @@ struct TrialInfo {
 struct EvaluationReport {
   std::vector<std::string> methods;
   std::vector<bool> method_has_sd;
-  std::vector<ConditionResult> conditions;  // gap-major, then marker spec
+  std::vector<ConditionResult> conditions;      // gap-major, then marker spec
   std::vector<TrialConditionResult> per_trial;  // trial-major, then as `conditions`
-  std::vector<MethodTiming> timing;         // per method
+  std::vector<MethodTiming> timing;             // per method
   std::vector<TrialInfo> trials;
-  std::vector<std::string> notes;           // skipped files / conditions, assumptions
+  std::vector<std::string> notes;  // skipped files / conditions, assumptions
   long repeats = 0;
   std::uint64_t seed = 0;
 };

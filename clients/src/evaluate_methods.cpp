@@ -1,10 +1,10 @@
 #include "evaluate_methods.hpp"
 
 #include "fill_command.hpp"
-#include "markerfill/engine/cubic_spline.hpp"
 #include "markerfill/engine/baselines/cv_kalman.hpp"
 #include "markerfill/engine/baselines/linear.hpp"
 #include "markerfill/engine/baselines/msvd.hpp"
+#include "markerfill/engine/cubic_spline.hpp"
 #include "markerfill/engine/offline_filler.hpp"
 #include "markerfill/engine/streaming_fill.hpp"
 
@@ -27,9 +27,8 @@ MethodOutput from_fill(engine::FillResult result) {
 
 const std::vector<std::string>& evaluation_method_names() {
   static const std::vector<std::string> names = {
-      "linear", "spline", "msvd", "cv-kalman", "published", "subspace", "relational", "fused",
-      "ours",
-      "stream-0", "stream-0.1", "stream-0.25", "stream-0.5"};
+      "linear", "spline", "msvd",     "cv-kalman",  "published",   "subspace",  "relational",
+      "fused",  "ours",   "stream-0", "stream-0.1", "stream-0.25", "stream-0.5"};
   return names;
 }
 

@@ -1,19 +1,18 @@
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <vector>
-
-#include <Eigen/Core>
 
 namespace markerfill::clients {
 
 // Summary of the errors of one method on one condition, in mm.
 struct ErrorSummary {
-  std::int64_t samples = 0;     // hidden samples with an estimate
-  std::int64_t unfilled = 0;    // hidden samples the method left without an estimate (NaN)
-  double mean_mm = 0.0;         // mean 3-D Euclidean error
-  double rmse_mm = 0.0;         // sqrt(mean squared 3-D error)
-  double p95_mm = 0.0;          // nearest-rank 95th percentile of the 3-D error
+  std::int64_t samples = 0;   // hidden samples with an estimate
+  std::int64_t unfilled = 0;  // hidden samples the method left without an estimate (NaN)
+  double mean_mm = 0.0;       // mean 3-D Euclidean error
+  double rmse_mm = 0.0;       // sqrt(mean squared 3-D error)
+  double p95_mm = 0.0;        // nearest-rank 95th percentile of the 3-D error
   double max_mm = 0.0;
   // Per-axis coverage of the reported 1σ: fraction of hidden coordinates with
   // |error_axis| <= k·sd, over the samples that have a finite sd. Negative = no sd reported.

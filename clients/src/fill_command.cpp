@@ -8,14 +8,13 @@
 #include <malloc.h>
 #endif
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <thread>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
+#include "fill_limits.hpp"
 #include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/formats/trial_io.hpp"
-#include "fill_limits.hpp"
 #include "progress.hpp"
 #include "trial_units.hpp"
 
@@ -43,8 +42,8 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
   CLI::Option* tol = fill->add_option("--tol", args.tol,
                                       "Rank rule: keep singular values holding >= 1-tol of "
                                       "their sum (default 0.0025)");
-  CLI::Option* rank = fill->add_option("--rank", args.rank, "Fixed subspace rank")
-                          ->check(CLI::PositiveNumber);
+  CLI::Option* rank =
+      fill->add_option("--rank", args.rank, "Fixed subspace rank")->check(CLI::PositiveNumber);
   tol->excludes(rank);
   rank->excludes(tol);
   fill->add_option("--sigma-r", args.sigma_r, "Measurement noise variance R = sigma_r*I, mm^2")
@@ -119,7 +118,8 @@ std::optional<std::vector<engine::ModelSpan>> read_model_schedule(const std::str
   if (!in) return std::nullopt;
   const nlohmann::json json = nlohmann::json::parse(in, nullptr, false);
   if (json.is_discarded()) return std::nullopt;
-  const nlohmann::json& spans = json.is_object() && json.contains("schedule") ? json["schedule"] : json;
+  const nlohmann::json& spans =
+      json.is_object() && json.contains("schedule") ? json["schedule"] : json;
   if (!spans.is_array()) return std::nullopt;
   std::vector<engine::ModelSpan> out;
   for (const nlohmann::json& span : spans) {
@@ -158,7 +158,8 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
   engine::StreamingOptions options = engine::stream_settings(settings);
   if (!args.model_schedule.empty()) {
     // run_fill_command checked that the file reads.
-    options.forced_schedule = read_model_schedule(args.model_schedule).value_or(std::vector<engine::ModelSpan>{});
+    options.forced_schedule =
+        read_model_schedule(args.model_schedule).value_or(std::vector<engine::ModelSpan>{});
   }
   engine::FillResult result = engine::fill_streaming(frames_mm, options, &report, on_progress);
   progress.finish();
@@ -209,8 +210,11 @@ int run_fill_command(const FillArgs& args) {
     trial.units = scale->units;
   }
 
-  if (const auto too_large = check_fill_size(trial.frame_count(), trial.marker_count(), args.max_memory_gib); !too_large) {
-    std::fprintf(stderr, "markerfill fill: %s: %s\n", args.input.c_str(), too_large.error().message.c_str());
+  if (const auto too_large =
+          check_fill_size(trial.frame_count(), trial.marker_count(), args.max_memory_gib);
+      !too_large) {
+    std::fprintf(stderr, "markerfill fill: %s: %s\n", args.input.c_str(),
+                 too_large.error().message.c_str());
     return 1;
   }
   if (trial.marker_count() > slow_fit_markers && !args.quiet) {
@@ -244,13 +248,11 @@ int run_fill_command(const FillArgs& args) {
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!args.quiet) {
-    const std::string mode =
-        args.lag_frames ? "lag " + std::to_string(*args.lag_frames) + " frames"
-                        : "offline " + args.method;
-    const std::string model_text =
-        report.model ? "rank " + std::to_string(report.model->rank()) + " (" +
-                           report.model->training_source + ")"
-                     : std::string("no model");
+    const std::string mode = args.lag_frames ? "lag " + std::to_string(*args.lag_frames) + " frames"
+                                             : "offline " + args.method;
+    const std::string model_text = report.model ? "rank " + std::to_string(report.model->rank()) +
+                                                      " (" + report.model->training_source + ")"
+                                                : std::string("no model");
     std::fprintf(stderr,
                  "markerfill fill: %lld frames, %lld markers, %lld samples filled, %lld "
                  "unfillable, %s, %s, %.3f s\n",

@@ -1,35 +1,34 @@
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <optional>
 #include <string>
 
-#include <CLI/CLI.hpp>
-
+#include "markerfill/common/expected.hpp"
 #include "markerfill/engine/offline_filler.hpp"
 #include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/engine/streaming_filler.hpp"
 #include "markerfill/formats/trial.hpp"
-#include "markerfill/common/expected.hpp"
 
 namespace markerfill::clients {
 
 struct FillArgs {
   std::string input;
   std::string output;
-  std::string method = "fused";        // offline: subspace | relational | fused
-  std::optional<long> lag_frames;      // set: the streaming computation
-  std::optional<long> warmup_frames;   // default: 2 s of frames (240 when the rate is unknown)
+  std::string method = "fused";       // offline: subspace | relational | fused
+  std::optional<long> lag_frames;     // set: the streaming computation
+  std::optional<long> warmup_frames;  // default: 2 s of frames (240 when the rate is unknown)
   std::optional<double> tol;
   std::optional<long> rank;
-  double sigma_r = 1e-3;               // mm²
-  std::string training = "auto";       // auto | complete | all
-  std::string process_noise = "std";   // std | var
-  bool model_estimate = false;         // output the model estimate for observed samples too
-  bool no_refit = false;               // with --lag: keep the warm-up model (markerfilld --no-refit)
-  std::string model_schedule;          // with --lag: replay this schedule (record --schedule-out)
-  std::string units;                   // for files without units (CSV)
+  double sigma_r = 1e-3;              // mm²
+  std::string training = "auto";      // auto | complete | all
+  std::string process_noise = "std";  // std | var
+  bool model_estimate = false;        // output the model estimate for observed samples too
+  bool no_refit = false;              // with --lag: keep the warm-up model (markerfilld --no-refit)
+  std::string model_schedule;         // with --lag: replay this schedule (record --schedule-out)
+  std::string units;                  // for files without units (CSV)
   bool quiet = false;
-  double max_memory_gib = 4.0;         // input size cap (fill_limits.hpp); 0 = none
+  double max_memory_gib = 4.0;  // input size cap (fill_limits.hpp); 0 = none
 };
 
 CLI::App* add_fill_command(CLI::App& app, FillArgs& args);

@@ -10,7 +10,7 @@ double estimate_fill_bytes(std::int64_t frames, std::int64_t markers) {
 }
 
 Expected<void, Error> check_fill_size(std::int64_t frames, std::int64_t markers,
-                                           double max_memory_gib) {
+                                      double max_memory_gib) {
   if (max_memory_gib <= 0.0) return {};
   const double gib = estimate_fill_bytes(frames, markers) / (1024.0 * 1024.0 * 1024.0);
   if (gib <= max_memory_gib) return {};

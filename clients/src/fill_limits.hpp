@@ -19,8 +19,7 @@ inline constexpr std::int64_t slow_fit_markers = 300;
 [[nodiscard]] double estimate_fill_bytes(std::int64_t frames, std::int64_t markers);
 
 // One line explaining the refusal, or std::nullopt when the input fits under the cap.
-[[nodiscard]] Expected<void, Error> check_fill_size(std::int64_t frames,
-                                                         std::int64_t markers,
-                                                         double max_memory_gib);
+[[nodiscard]] Expected<void, Error> check_fill_size(std::int64_t frames, std::int64_t markers,
+                                                    double max_memory_gib);
 
 }  // namespace markerfill::clients

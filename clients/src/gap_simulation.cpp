@@ -15,8 +15,8 @@ std::uint64_t GapRng::next() {
 }
 
 std::uint64_t GapRng::below(std::uint64_t n) {
-  const std::uint64_t limit = std::numeric_limits<std::uint64_t>::max() -
-                              std::numeric_limits<std::uint64_t>::max() % n;
+  const std::uint64_t limit =
+      std::numeric_limits<std::uint64_t>::max() - std::numeric_limits<std::uint64_t>::max() % n;
   std::uint64_t value = next();
   while (value >= limit) value = next();
   return value % n;
@@ -132,7 +132,8 @@ std::vector<PunchedTrial> simulate_repeat(const engine::FrameMatrix& frames,
     bool placed = false;
     for (Copy& copy : copies) {
       if (max_gaps_per_trial != 0 && copy.gaps.size() >= max_gaps_per_trial) continue;
-      if (std::optional<SimulatedGap> gap = planner.draw(requests[c], margin_frames, copy.taken, rng)) {
+      if (std::optional<SimulatedGap> gap =
+              planner.draw(requests[c], margin_frames, copy.taken, rng)) {
         gap->condition = c;
         copy.taken.emplace_back(gap->start_frame, gap->start_frame + gap->length_frames - 1);
         copy.gaps.push_back(std::move(*gap));
@@ -142,7 +143,8 @@ std::vector<PunchedTrial> simulate_repeat(const engine::FrameMatrix& frames,
     }
     if (placed) continue;
     Copy fresh;
-    if (std::optional<SimulatedGap> gap = planner.draw(requests[c], margin_frames, fresh.taken, rng)) {
+    if (std::optional<SimulatedGap> gap =
+            planner.draw(requests[c], margin_frames, fresh.taken, rng)) {
       gap->condition = c;
       fresh.taken.emplace_back(gap->start_frame, gap->start_frame + gap->length_frames - 1);
       fresh.gaps.push_back(std::move(*gap));

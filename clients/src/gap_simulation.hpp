@@ -30,7 +30,7 @@ std::uint64_t derive_seed(std::uint64_t seed, std::uint64_t file_index, std::uin
 // Each listed marker is observed in the original trial on every frame of the gap and on the
 // frames just before and just after it, so the gap is interior and exactly this long.
 struct SimulatedGap {
-  std::size_t condition = 0;    // index of the condition this gap belongs to
+  std::size_t condition = 0;  // index of the condition this gap belongs to
   Eigen::Index start_frame = 0;
   Eigen::Index length_frames = 0;
   std::vector<Eigen::Index> markers;  // scored markers, ascending

@@ -63,13 +63,14 @@ int run_info_command(const InfoArgs& args) {
               static_cast<long long>(trial.first_frame));
   std::printf("markers         %lld\n", static_cast<long long>(N));
   if (trial.rate_hz > 0) {
-    std::printf("rate            %g Hz (%.3f s)\n", trial.rate_hz, static_cast<double>(T) / trial.rate_hz);
+    std::printf("rate            %g Hz (%.3f s)\n", trial.rate_hz,
+                static_cast<double>(T) / trial.rate_hz);
   } else {
     std::printf("rate            unknown\n");
   }
   std::printf("units           %s\n", trial.units.empty() ? "unknown" : trial.units.c_str());
-  std::printf("missing         %.3f%% (%lld samples)\n", 100.0 * static_cast<double>(missing) / samples,
-              static_cast<long long>(missing));
+  std::printf("missing         %.3f%% (%lld samples)\n",
+              100.0 * static_cast<double>(missing) / samples, static_cast<long long>(missing));
   std::printf("complete frames %lld\n", static_cast<long long>(complete));
   std::int64_t gaps = 0;
   std::int64_t longest = 0;
@@ -87,10 +88,11 @@ int run_info_command(const InfoArgs& args) {
   std::printf("\n%-28s %9s %6s %9s %8s\n", "marker", "missing%", "gaps", "interior", "longest");
   for (Eigen::Index k = 0; k < N; ++k) {
     const MarkerGaps& g = per_marker[static_cast<std::size_t>(k)];
-    std::printf("%-28s %9.2f %6lld %9lld %8lld\n", trial.labels[static_cast<std::size_t>(k)].c_str(),
-                T > 0 ? 100.0 * static_cast<double>(g.missing_frames) / static_cast<double>(T) : 0.0,
-                static_cast<long long>(g.gaps), static_cast<long long>(g.interior_gaps),
-                static_cast<long long>(g.longest_gap));
+    std::printf(
+        "%-28s %9.2f %6lld %9lld %8lld\n", trial.labels[static_cast<std::size_t>(k)].c_str(),
+        T > 0 ? 100.0 * static_cast<double>(g.missing_frames) / static_cast<double>(T) : 0.0,
+        static_cast<long long>(g.gaps), static_cast<long long>(g.interior_gaps),
+        static_cast<long long>(g.longest_gap));
   }
   return 0;
 }

@@ -19,8 +19,9 @@
 namespace {
 
 int run(int argc, char** argv) {
-  CLI::App app{"markerfill: fill gaps in optical motion-capture marker data "
-               "(Burke & Lasenby 2016 low-dimensional Kalman smoothing)"};
+  CLI::App app{
+      "markerfill: fill gaps in optical motion-capture marker data "
+      "(Burke & Lasenby 2016 low-dimensional Kalman smoothing)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "markerfill 0.1.0");
 

@@ -52,8 +52,8 @@ std::string quoted(std::string_view text) {
 // std::uniform_int_distribution the same on every standard library).
 std::int64_t uniform_below(std::mt19937_64& engine, std::int64_t bound) {
   const std::uint64_t n = static_cast<std::uint64_t>(bound);
-  const std::uint64_t limit = std::numeric_limits<std::uint64_t>::max() -
-                              std::numeric_limits<std::uint64_t>::max() % n;
+  const std::uint64_t limit =
+      std::numeric_limits<std::uint64_t>::max() - std::numeric_limits<std::uint64_t>::max() % n;
   std::uint64_t draw = engine();
   while (draw >= limit) draw = engine();
   return static_cast<std::int64_t>(draw % n);
@@ -82,8 +82,7 @@ OcclusionParse parse_occlusion_spec(std::string_view spec, const std::vector<std
     const std::string_view item = trim(raw_item);
     const std::vector<std::string_view> fields = split(item, ':');
     if (fields.size() < 3) {
-      return "occlusion " + quoted(item) +
-             ": expected marker:start:length or random:N:LEN[:SEED]";
+      return "occlusion " + quoted(item) + ": expected marker:start:length or random:N:LEN[:SEED]";
     }
     if (trim(fields[0]) == "random") {
       if (fields.size() > 4) {

@@ -7,7 +7,6 @@
 #include <map>
 #include <set>
 #include <vector>
-
 #include <zmq.hpp>
 
 #include "markerfill/formats/trial_io.hpp"
@@ -49,11 +48,14 @@ CLI::App* add_record_command(CLI::App& app, RecordArgs& args) {
   record->add_option("--topic", args.topic, "live (causal filter) or smoothed (fixed-lag)")
       ->capture_default_str()
       ->check(CLI::IsMember({"live", "smoothed"}));
-  record->add_option("--frames", args.frames, "Stop after this many frames (default: at end-of-stream)")
+  record
+      ->add_option("--frames", args.frames,
+                   "Stop after this many frames (default: at end-of-stream)")
       ->check(CLI::PositiveNumber);
-  record->add_option("--timeout-ms", args.timeout_ms,
-                     "Fail when no frame of the topic arrives for this long (status and "
-                     "metadata do not count)")
+  record
+      ->add_option("--timeout-ms", args.timeout_ms,
+                   "Fail when no frame of the topic arrives for this long (status and "
+                   "metadata do not count)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   record->add_flag("--allow-loss", args.allow_loss,
@@ -70,7 +72,7 @@ namespace {
 
 struct Counters {
   long decode_errors = 0;
-  long frames_other_markers = 0; // frames whose marker set differs from the recording's
+  long frames_other_markers = 0;  // frames whose marker set differs from the recording's
 };
 
 // What record keeps of the messages of one stream and topic.
@@ -116,8 +118,8 @@ class RecordHandler final : public protocol::MessageHandler {
     if (!frames.empty() && status.session_id == session) remember_schedule(status.details);
     if (frames.empty() || status.session_id != session || done_receiving()) return;
     const nlohmann::json* last = nullptr;
-    if (auto it = status.details.find("end_of_stream"); it != status.details.end() &&
-                                                        it->is_object()) {
+    if (auto it = status.details.find("end_of_stream");
+        it != status.details.end() && it->is_object()) {
       if (auto l = it->find("last_sequence"); l != it->end() && l->is_number_unsigned()) {
         last = &*l;
       }
@@ -224,8 +226,8 @@ int run_record_command(const RecordArgs& args) {
     return 2;
   }
   const std::optional<protocol::TopicKind> wanted = protocol::parse_topic_kind(args.topic);
-  if (!wanted || (*wanted != protocol::TopicKind::live &&
-                  *wanted != protocol::TopicKind::smoothed)) {
+  if (!wanted ||
+      (*wanted != protocol::TopicKind::live && *wanted != protocol::TopicKind::smoothed)) {
     std::fprintf(stderr, "%s: --topic must be live or smoothed\n", me);
     return 2;
   }
@@ -291,8 +293,7 @@ int run_record_command(const RecordArgs& args) {
   if (frames.empty()) {
     if (timed_out) {
       std::fprintf(stderr, "%s: no frames of stream '%s' on %s/%s within %ld ms\n", me,
-                   args.stream.c_str(), args.endpoint.c_str(), args.topic.c_str(),
-                   args.timeout_ms);
+                   args.stream.c_str(), args.endpoint.c_str(), args.topic.c_str(), args.timeout_ms);
       return 1;
     }
     if (stopped) {
@@ -310,8 +311,10 @@ int run_record_command(const RecordArgs& args) {
     layout = &*latest_metadata;
   }
   if (layout == nullptr) {
-    std::fprintf(stderr, "%s: no metadata for stream '%s' arrived within %ld ms; cannot label %zu "
-                 "frames\n", me, args.stream.c_str(), args.timeout_ms, frames.size());
+    std::fprintf(stderr,
+                 "%s: no metadata for stream '%s' arrived within %ld ms; cannot label %zu "
+                 "frames\n",
+                 me, args.stream.c_str(), args.timeout_ms, frames.size());
     return 1;
   }
   std::vector<protocol::FrameMessage> kept;
@@ -359,20 +362,23 @@ int run_record_command(const RecordArgs& args) {
                  static_cast<unsigned long long>(handler.sequence.lost()), counters.decode_errors,
                  counters.frames_other_markers > 0
                      ? (", " + std::to_string(counters.frames_other_markers) +
-                        " frames with another marker set dropped").c_str()
+                        " frames with another marker set dropped")
+                           .c_str()
                      : "",
                  ended ? ", end of stream" : (timed_out || stopped ? ", incomplete" : ""),
                  handler.ended_by_status ? " (from the daemon status)" : "",
                  describe_latency(handler.latency).c_str());
   }
   if (timed_out) {
-    std::fprintf(stderr, "%s: no frame of %s/%s for %ld ms before the end of stream; "
-                 "wrote the %zu frames received\n", me, args.stream.c_str(), args.topic.c_str(),
-                 args.timeout_ms, kept.size());
+    std::fprintf(stderr,
+                 "%s: no frame of %s/%s for %ld ms before the end of stream; "
+                 "wrote the %zu frames received\n",
+                 me, args.stream.c_str(), args.topic.c_str(), args.timeout_ms, kept.size());
     return 1;
   }
   if (handler.sequence.lost() > 0 && !args.allow_loss) {
-    std::fprintf(stderr, "%s: %llu frames of %s/%s were lost on the way (gaps in the daemon's "
+    std::fprintf(stderr,
+                 "%s: %llu frames of %s/%s were lost on the way (gaps in the daemon's "
                  "sequence numbers); the file has the %zu received (--allow-loss accepts this)\n",
                  me, static_cast<unsigned long long>(handler.sequence.lost()), args.stream.c_str(),
                  args.topic.c_str(), kept.size());

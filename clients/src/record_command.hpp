@@ -1,9 +1,8 @@
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <optional>
 #include <string>
-
-#include <CLI/CLI.hpp>
 
 #include "markerfill/engine/types.hpp"
 #include "markerfill/protocol/frame.hpp"
@@ -12,13 +11,13 @@
 namespace markerfill::clients {
 
 struct RecordArgs {
-  std::string endpoint;          // the daemon's PUB output
+  std::string endpoint;  // the daemon's PUB output
   std::string stream;
-  std::string output;            // .c3d, .trc or .csv
-  std::string topic = "live";    // live | smoothed
-  std::optional<long> frames;    // stop after this many frames (default: at end-of-stream)
-  long timeout_ms = 10000;       // no frame of the topic for this long is an error
-  bool allow_loss = false;       // lost frames (sequence gaps) do not change the exit code
+  std::string output;          // .c3d, .trc or .csv
+  std::string topic = "live";  // live | smoothed
+  std::optional<long> frames;  // stop after this many frames (default: at end-of-stream)
+  long timeout_ms = 10000;     // no frame of the topic for this long is an error
+  bool allow_loss = false;     // lost frames (sequence gaps) do not change the exit code
   // Writes the model schedule the daemon's status reported ({"late_swaps", "schedule"}), for
   // `markerfill fill --lag --model-schedule FILE` to reproduce the run.
   std::string schedule_out;

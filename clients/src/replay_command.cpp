@@ -8,14 +8,13 @@
 #include <thread>
 #include <variant>
 #include <vector>
-
 #include <zmq.hpp>
 
+#include "daemon_watch.hpp"
 #include "markerfill/formats/trial_io.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/frame.hpp"
 #include "markerfill/protocol/metadata.hpp"
-#include "daemon_watch.hpp"
 #include "occlusion.hpp"
 #include "stream_support.hpp"
 #include "trial_units.hpp"
@@ -85,29 +84,35 @@ CLI::App* add_replay_command(CLI::App& app, ReplayArgs& args) {
   CLI::App* replay = app.add_subcommand(
       "replay", "Stream a C3D/TRC/CSV recording frame by frame to markerfilld (ZeroMQ PUSH).");
   replay->add_option("input", args.input, "Recording to replay (.c3d, .trc, .csv)")->required();
-  replay->add_option("--to", args.endpoint, "The daemon's input endpoint, e.g. tcp://127.0.0.1:5555")
+  replay
+      ->add_option("--to", args.endpoint, "The daemon's input endpoint, e.g. tcp://127.0.0.1:5555")
       ->required();
   replay->add_option("--stream", args.stream, "Stream name (default: the file name stem)");
-  replay->add_option("--rate", args.rate,
-                     "realtime (the file's rate, steady-clock deadlines), max (as fast as the "
-                     "daemon accepts, never dropping) or a rate in Hz")
+  replay
+      ->add_option("--rate", args.rate,
+                   "realtime (the file's rate, steady-clock deadlines), max (as fast as the "
+                   "daemon accepts, never dropping) or a rate in Hz")
       ->capture_default_str();
   replay->add_flag("--loop", args.loop,
                    "Repeat the recording until interrupted (sequence numbers continue, source "
                    "frame numbers restart)");
-  replay->add_option("--passes", args.passes, "Passes over the file (default 1; with --loop: no limit)")
+  replay
+      ->add_option("--passes", args.passes,
+                   "Passes over the file (default 1; with --loop: no limit)")
       ->check(CLI::PositiveNumber);
   replay->add_option("--occlude", args.occlude,
                      "Artificial gaps: marker:start:length (marker label or 0-based index, frames "
                      "0-based) or random:N:LEN[:SEED], comma-separated");
   replay->add_option("--units", args.units,
                      "Length unit of inputs that do not state one (CSV): mm, cm or m (default mm)");
-  replay->add_option("--metadata-period", args.metadata_period_s,
-                     "Seconds between repeated Metadata messages")
+  replay
+      ->add_option("--metadata-period", args.metadata_period_s,
+                   "Seconds between repeated Metadata messages")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  replay->add_option("--timeout-ms", args.timeout_ms,
-                     "Give up when the daemon accepts nothing for this long")
+  replay
+      ->add_option("--timeout-ms", args.timeout_ms,
+                   "Give up when the daemon accepts nothing for this long")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
   replay->add_flag("-q,--quiet", args.quiet, "No occlusion report or summary line");
@@ -120,8 +125,7 @@ CLI::App* add_replay_command(CLI::App& app, ReplayArgs& args) {
 
 int run_replay_command(const ReplayArgs& args) {
   const char* const me = "markerfill replay";
-  const std::string stream =
-      args.stream.empty() ? stream_name_from_path(args.input) : args.stream;
+  const std::string stream = args.stream.empty() ? stream_name_from_path(args.input) : args.stream;
   if (!protocol::is_valid_stream_name(stream)) {
     std::fprintf(stderr, "%s: stream name '%s' is not 1..64 characters of [A-Za-z0-9_.-]\n", me,
                  stream.c_str());
@@ -162,8 +166,7 @@ int run_replay_command(const ReplayArgs& args) {
     return 2;
   }
 
-  OcclusionParse occlusion =
-      parse_occlusion_spec(args.occlude, trial.labels, trial.frame_count());
+  OcclusionParse occlusion = parse_occlusion_spec(args.occlude, trial.labels, trial.frame_count());
   if (const std::string* bad = std::get_if<std::string>(&occlusion)) {
     std::fprintf(stderr, "%s: %s\n", me, bad->c_str());
     return 2;
@@ -218,9 +221,9 @@ int run_replay_command(const ReplayArgs& args) {
   // Watching the daemon's output tells us when it refuses the stream (rate_too_high, …).
   const bool watch_explicit = !args.status_from.empty() && args.status_from != "none";
   const std::string watch_endpoint =
-      args.status_from == "none" ? std::string()
-                                 : (watch_explicit ? args.status_from
-                                                   : default_output_endpoint(args.endpoint));
+      args.status_from == "none"
+          ? std::string()
+          : (watch_explicit ? args.status_from : default_output_endpoint(args.endpoint));
   DaemonWatch watch(context, watch_endpoint, stream, args.endpoint, args.curve);
   if (watch.setup_error()) {
     std::fprintf(stderr, "%s: %s\n", me, watch.setup_error()->c_str());
@@ -334,8 +337,8 @@ int run_replay_command(const ReplayArgs& args) {
     watch.wait_for_end(std::chrono::milliseconds(args.timeout_ms));
     if (watch.rejection()) return rejected();
     if (!watch.end_seen() && !was_interrupted) {
-      std::fprintf(stderr, "%s: the daemon published no end-of-stream for '%s' within %ld ms\n",
-                   me, stream.c_str(), args.timeout_ms);
+      std::fprintf(stderr, "%s: the daemon published no end-of-stream for '%s' within %ld ms\n", me,
+                   stream.c_str(), args.timeout_ms);
       return 1;
     }
   }

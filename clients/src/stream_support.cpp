@@ -16,7 +16,9 @@ namespace {
 std::atomic<bool> interrupt_flag{false};
 static_assert(std::atomic<bool>::is_always_lock_free);
 
-extern "C" void on_interrupt(int /*signal*/) { interrupt_flag.store(true); }
+extern "C" void on_interrupt(int /*signal*/) {
+  interrupt_flag.store(true);
+}
 
 }  // namespace
 
@@ -29,7 +31,9 @@ void install_interrupt_handlers() {
   sigaction(SIGTERM, &action, nullptr);
 }
 
-bool interrupted() { return interrupt_flag.load(); }
+bool interrupted() {
+  return interrupt_flag.load();
+}
 
 std::int64_t unix_time_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
@@ -7,12 +8,10 @@
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <CLI/CLI.hpp>
 #include <zmq.hpp>
 
-#include "markerfill/protocol/latency_histogram.hpp"
 #include "markerfill/common/expected.hpp"
+#include "markerfill/protocol/latency_histogram.hpp"
 
 namespace markerfill::clients {
 
@@ -63,7 +62,7 @@ void add_curve_options(CLI::App& command, CurveClientArgs& args);
 // Makes `socket` a CURVE client when args are set (before connect); an error line if the key
 // files are unusable or only one of the two was given.
 [[nodiscard]] Expected<void, Error> apply_curve_client(zmq::socket_t& socket,
-                                                            const CurveClientArgs& args);
+                                                       const CurveClientArgs& args);
 
 // Frames lost on the way to one subscriber, from the daemon's output sequence numbers (one
 // counter per topic: live and smoothed frames of a stream each count 0, 1, 2, …). The first

@@ -4,7 +4,6 @@
 #include <chrono>
 #include <map>
 #include <span>
-
 #include <zmq.hpp>
 
 #include "markerfill/protocol/dispatch.hpp"
@@ -18,8 +17,8 @@
 namespace markerfill::clients {
 
 CLI::App* add_tail_command(CLI::App& app, TailArgs& args) {
-  CLI::App* tail = app.add_subcommand(
-      "tail", "Print what markerfilld publishes, one line per message.");
+  CLI::App* tail =
+      app.add_subcommand("tail", "Print what markerfilld publishes, one line per message.");
   tail->add_option("--from", args.endpoint, "The daemon's output endpoint")->required();
   tail->add_option("--stream", args.stream, "Only this stream (default: all, and daemon status)");
   tail->add_option("--frames", args.frames, "Stop after this many frames")
@@ -44,7 +43,9 @@ std::string printable(std::string_view text, std::size_t limit = 80) {
   return out;
 }
 
-double milliseconds(std::int64_t ns) { return static_cast<double>(ns) / 1e6; }
+double milliseconds(std::int64_t ns) {
+  return static_cast<double>(ns) / 1e6;
+}
 
 void print_frame(std::FILE* out, const std::string& topic, const protocol::FrameMessage& frame,
                  std::int64_t now_ns) {
@@ -66,7 +67,8 @@ void print_frame(std::FILE* out, const std::string& topic, const protocol::Frame
     std::fprintf(out, " latency=%.3fms", milliseconds(now_ns - frame.capture_time_ns));
   }
   if (frame.receive_time_ns != 0 && frame.publish_time_ns != 0) {
-    std::fprintf(out, " daemon=%.3fms", milliseconds(frame.publish_time_ns - frame.receive_time_ns));
+    std::fprintf(out, " daemon=%.3fms",
+                 milliseconds(frame.publish_time_ns - frame.receive_time_ns));
   }
   std::fputc('\n', out);
 }
@@ -136,7 +138,7 @@ class TailPrinter final : public protocol::MessageHandler {
 
   long frames_seen = 0;
   long decode_errors = 0;
-  protocol::LatencyHistogram latency;              // capture → receipt here
+  protocol::LatencyHistogram latency;                // capture → receipt here
   std::map<std::string, SequenceTracker> sequences;  // by "<stream>/<topic>"
 
  private:
@@ -172,8 +174,9 @@ int run_tail_command(const TailArgs& args, std::FILE* out) {
     std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
     return 2;
   }
-  socket.set(zmq::sockopt::subscribe,
-             args.stream.empty() ? std::string() : protocol::stream_subscription_prefix(args.stream));
+  socket.set(zmq::sockopt::subscribe, args.stream.empty()
+                                          ? std::string()
+                                          : protocol::stream_subscription_prefix(args.stream));
 
   using Clock = std::chrono::steady_clock;
   long messages = 0;

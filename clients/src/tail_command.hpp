@@ -1,19 +1,18 @@
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <optional>
 #include <string>
-
-#include <CLI/CLI.hpp>
 
 #include "stream_support.hpp"
 
 namespace markerfill::clients {
 
 struct TailArgs {
-  std::string endpoint;        // the daemon's PUB output
-  std::string stream;          // "" = every stream and $daemon/status
-  std::optional<long> frames;  // stop after this many frames (default: until interrupted)
+  std::string endpoint;            // the daemon's PUB output
+  std::string stream;              // "" = every stream and $daemon/status
+  std::optional<long> frames;      // stop after this many frames (default: until interrupted)
   std::optional<long> timeout_ms;  // stop with exit 1 after this long without a message
   CurveClientArgs curve;
 };

@@ -11,7 +11,7 @@ namespace markerfill::clients {
 // and back, keeping the file's own unit on output.
 struct UnitScale {
   double mm_per_unit = 1.0;
-  std::string units;  // as the file names them
+  std::string units;     // as the file names them
   bool assumed = false;  // the file did not say; `units` came from --units or the mm default
 };
 

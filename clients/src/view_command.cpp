@@ -3,9 +3,8 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-#include <thread>
-
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "markerfill/formats/trial_io.hpp"
 #include "markerfill/protocol/topic.hpp"
@@ -22,8 +21,8 @@
 namespace markerfill::clients {
 
 CLI::App* add_view_command(CLI::App& app, ViewArgs& args) {
-  CLI::App* view = app.add_subcommand(
-      "view", "Show a live stream (--from) or a file in 3D in the web browser.");
+  CLI::App* view =
+      app.add_subcommand("view", "Show a live stream (--from) or a file in 3D in the web browser.");
   view->add_option("file", args.input, "A C3D / TRC / CSV file to inspect (filled or not)");
   view->add_option("--from", args.endpoint, "The daemon's output endpoint, to watch live");
   view->add_option("--stream", args.stream,
@@ -136,7 +135,8 @@ int run_view_command(const ViewArgs& args) {
     ViewSubscriber::Options options;
     options.endpoint = args.endpoint;
     options.stream = args.stream;
-    options.topic = args.topic == "live" ? protocol::TopicKind::live : protocol::TopicKind::smoothed;
+    options.topic =
+        args.topic == "live" ? protocol::TopicKind::live : protocol::TopicKind::smoothed;
     options.max_display_hz = args.max_rate_hz;
     options.curve = args.curve;
     exit_code = ViewSubscriber(server, options).run();

@@ -1,14 +1,13 @@
 #include "view_server.hpp"
 
-#include <deque>
-#include <fstream>
-#include <sstream>
-#include <utility>
-
 #include <boost/asio/post.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
+#include <deque>
+#include <fstream>
+#include <sstream>
+#include <utility>
 
 namespace markerfill::clients {
 
@@ -72,9 +71,8 @@ class ViewWebSocketSession : public std::enable_shared_from_this<ViewWebSocketSe
     ws_.set_option(websocket::stream_base::decorator([](websocket::response_type& response) {
       response.set(http::field::server, "markerfill-view");
     }));
-    ws_.async_accept(request, [self = shared_from_this()](beast::error_code error) {
-      self->on_accept(error);
-    });
+    ws_.async_accept(
+        request, [self = shared_from_this()](beast::error_code error) { self->on_accept(error); });
   }
 
   void offer_text(std::shared_ptr<const std::string> text, bool binary = false) {
@@ -196,8 +194,7 @@ class ViewHttpSession : public std::enable_shared_from_this<ViewHttpSession> {
         return;
       }
       stream_.expires_never();
-      auto session =
-          std::make_shared<ViewWebSocketSession>(server_, stream_.release_socket());
+      auto session = std::make_shared<ViewWebSocketSession>(server_, stream_.release_socket());
       session->accept(std::move(request_));
       return;
     }
@@ -205,9 +202,8 @@ class ViewHttpSession : public std::enable_shared_from_this<ViewHttpSession> {
       respond(http::status::method_not_allowed, "text/plain", "GET only\n");
       return;
     }
-    const std::optional<std::filesystem::path> path =
-        resolve_static(server_.web_root_, std::string_view(request_.target().data(),
-                                                           request_.target().size()));
+    const std::optional<std::filesystem::path> path = resolve_static(
+        server_.web_root_, std::string_view(request_.target().data(), request_.target().size()));
     std::ifstream file;
     if (path) file.open(*path, std::ios::binary);
     if (!path || !file || std::filesystem::is_directory(*path)) {
@@ -249,7 +245,9 @@ class ViewHttpSession : public std::enable_shared_from_this<ViewHttpSession> {
 ViewServer::ViewServer(std::filesystem::path web_root)
     : web_root_(std::move(web_root)), acceptor_(io_) {}
 
-ViewServer::~ViewServer() { stop(); }
+ViewServer::~ViewServer() {
+  stop();
+}
 
 Expected<void, Error> ViewServer::start(const std::string& address, std::uint16_t port) {
   beast::error_code error;
@@ -261,7 +259,8 @@ Expected<void, Error> ViewServer::start(const std::string& address, std::uint16_
   if (!error) acceptor_.bind(endpoint, error);
   if (!error) acceptor_.listen(asio::socket_base::max_listen_connections, error);
   if (error) {
-    return Error{"cannot listen on " + address + ":" + std::to_string(port) + ": " + error.message()};
+    return Error{"cannot listen on " + address + ":" + std::to_string(port) + ": " +
+                 error.message()};
   }
   port_ = acceptor_.local_endpoint().port();
   accept_next();
@@ -319,7 +318,8 @@ void ViewServer::flush() {
     texts.swap(pending_texts_);
     flush_posted_ = false;
   }
-  std::erase_if(sessions_, [](const std::weak_ptr<ViewWebSocketSession>& s) { return s.expired(); });
+  std::erase_if(sessions_,
+                [](const std::weak_ptr<ViewWebSocketSession>& s) { return s.expired(); });
   for (const std::weak_ptr<ViewWebSocketSession>& weak : sessions_) {
     const std::shared_ptr<ViewWebSocketSession> session = weak.lock();
     if (!session) continue;

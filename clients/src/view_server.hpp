@@ -1,6 +1,8 @@
 #pragma once
 
 #include <atomic>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -11,8 +13,6 @@
 #include <thread>
 #include <vector>
 
-#include <boost/asio/io_context.hpp>
-#include <boost/asio/ip/tcp.hpp>
 #include "markerfill/common/expected.hpp"
 
 namespace markerfill::clients {
@@ -30,10 +30,10 @@ class ViewWebSocketSession;
 class ViewServer {
  public:
   struct Stats {
-    long clients = 0;           // WebSocket sessions open now
-    long connections = 0;       // WebSocket sessions accepted so far
-    long frames_sent = 0;       // binary frames written to browsers (summed over browsers)
-    long frames_dropped = 0;    // frames replaced before a browser was ready for them
+    long clients = 0;         // WebSocket sessions open now
+    long connections = 0;     // WebSocket sessions accepted so far
+    long frames_sent = 0;     // binary frames written to browsers (summed over browsers)
+    long frames_dropped = 0;  // frames replaced before a browser was ready for them
     long http_requests = 0;
   };
 

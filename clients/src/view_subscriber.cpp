@@ -5,11 +5,10 @@
 #include <cstdio>
 #include <limits>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <span>
 #include <utility>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 #include <zmq.hpp>
 
 #include "markerfill/protocol/end_of_stream.hpp"
@@ -47,8 +46,8 @@ nlohmann::json metadata_json(const protocol::MetadataMessage& meta) {
           {"marker_names", meta.marker_names},
           {"rate_hz", meta.rate_hz},
           {"source", meta.source},
-          {"model", {{"state", protocol::to_string(meta.model_state)},
-                     {"version", meta.model_version}}}};
+          {"model",
+           {{"state", protocol::to_string(meta.model_state)}, {"version", meta.model_version}}}};
 }
 
 }  // namespace
@@ -105,9 +104,8 @@ int ViewSubscriber::run() {
   std::string encoded;
   std::map<std::string, ModelReadiness> readiness;
   while (true) {
-    const ReceiveOutcome outcome =
-        receive_published(socket, Clock::now() + std::chrono::milliseconds(view_receive_slice_ms),
-                          message);
+    const ReceiveOutcome outcome = receive_published(
+        socket, Clock::now() + std::chrono::milliseconds(view_receive_slice_ms), message);
     if (outcome == ReceiveOutcome::interrupted) break;
     const Clock::time_point now = Clock::now();
     if (outcome == ReceiveOutcome::malformed) {
@@ -123,7 +121,8 @@ int ViewSubscriber::run() {
         const bool smoothed = (header->flags & 0x02) != 0;
         if (smoothed == want_smoothed) {
           const bool stale = now - followed_last_frame > stream_switch_after;
-          if (followed.empty() || (options_.stream.empty() && header->stream != followed && stale)) {
+          if (followed.empty() ||
+              (options_.stream.empty() && header->stream != followed && stale)) {
             followed = header->stream;
             have_pending = false;
             skipped = 0;
@@ -170,9 +169,8 @@ int ViewSubscriber::run() {
         const protocol::DecodeResult<protocol::EndOfStreamMessage> end =
             protocol::decode_end_of_stream(bytes);
         if (end) {
-          const nlohmann::json json = {{"type", "eos"},
-                                       {"stream", end->stream},
-                                       {"frame_count", end->frame_count}};
+          const nlohmann::json json = {
+              {"type", "eos"}, {"stream", end->stream}, {"frame_count", end->frame_count}};
           server_.publish_text("eos:" + end->stream, json.dump());
         }
       }
@@ -187,9 +185,10 @@ int ViewSubscriber::run() {
           const auto v = r->second.ready_by_version.find(frame.metadata_version);
           extras.warming_up = v != r->second.ready_by_version.end() && !v->second;
         }
-        extras.latency_ms = frame.capture_time_ns != 0
-                                ? static_cast<double>(pending_receive_ns - frame.capture_time_ns) / 1e6
-                                : std::numeric_limits<double>::quiet_NaN();
+        extras.latency_ms =
+            frame.capture_time_ns != 0
+                ? static_cast<double>(pending_receive_ns - frame.capture_time_ns) / 1e6
+                : std::numeric_limits<double>::quiet_NaN();
         encode_view_frame(frame, extras, frame.predictors, encoded);
         server_.publish_frame(encoded);
         ++frames_displayed;

@@ -39,8 +39,9 @@ CausalRelational::CausalRelational(Eigen::Index marker_count, CausalRelationalOp
   hold_samples_.assign(static_cast<std::size_t>(marker_count) * ages_.size(), 0);
   options_.anchor_frames = std::max(1, options_.anchor_frames);
   options_.lookahead_frames = std::max<Eigen::Index>(0, options_.lookahead_frames);
-  history_.resize(static_cast<std::size_t>(
-      std::max(options_.max_error_age, options_.lookahead_frames) + 2 * options_.anchor_frames + 1));
+  history_.resize(
+      static_cast<std::size_t>(std::max(options_.max_error_age, options_.lookahead_frames) +
+                               2 * options_.anchor_frames + 1));
   anchor_.assign(static_cast<std::size_t>(marker_count), Eigen::Vector3d::Zero());
   anchor_index_.assign(static_cast<std::size_t>(marker_count), -1);
 }
@@ -177,8 +178,8 @@ void CausalRelational::measure_pseudo_gap(const Vector& frame) {
   next_bucket_ = (next_bucket_ + 1) % ages_.size();
   const std::int64_t age = ages_[bucket];
   if (frames_ < age) return;
-  const FramePtr& past =
-      history_[static_cast<std::size_t>((frames_ - age) % static_cast<std::int64_t>(history_.size()))];
+  const FramePtr& past = history_[static_cast<std::size_t>(
+      (frames_ - age) % static_cast<std::int64_t>(history_.size()))];
   if (!past) return;
   for (Eigen::Index k = 0; options_.hold && k < marker_count_; ++k) {
     if (!seen(frame, k) || !seen(*past, k)) continue;
@@ -290,7 +291,8 @@ double CausalRelational::raw_error_variance(Eigen::Index k, std::int64_t age_fra
     shrunk[b] = (nk * marker_error_[at + b] + prior_samples * age_error_[b]) / (nk + prior_samples);
     samples[b] = age_samples_[b] + marker_samples_[at + b];
   }
-  return interpolate(ages_, shrunk.data(), samples.data(), age_frames, options_.prior_error_variance);
+  return interpolate(ages_, shrunk.data(), samples.data(), age_frames,
+                     options_.prior_error_variance);
 }
 
 double CausalRelational::hold_error_variance(Eigen::Index k, std::int64_t age_frames) const {
@@ -305,12 +307,13 @@ bool CausalRelational::estimate(Eigen::Index k, const Vector& from, const Vector
   return estimate(k, from, from.segment<3>(3 * k), to, age_frames, out, variance, predictors);
 }
 
-bool CausalRelational::estimate(Eigen::Index k, const Vector& from, const Eigen::Vector3d& reference,
-                                const Vector& to, std::int64_t age_frames, Eigen::Vector3d& out,
-                                double& variance, std::uint8_t& predictors) const {
+bool CausalRelational::estimate(Eigen::Index k, const Vector& from,
+                                const Eigen::Vector3d& reference, const Vector& to,
+                                std::int64_t age_frames, Eigen::Vector3d& out, double& variance,
+                                std::uint8_t& predictors) const {
   const Eigen::Vector3d& held = reference;
-  const double hold_var = options_.hold ? hold_error_variance(k, age_frames)
-                                        : std::numeric_limits<double>::infinity();
+  const double hold_var =
+      options_.hold ? hold_error_variance(k, age_frames) : std::numeric_limits<double>::infinity();
   Eigen::Vector3d moved;
   if (!transfer_point(k, from, reference, to, moved)) {
     if (!options_.hold) return false;
@@ -381,8 +384,8 @@ std::vector<CausalRelational::FramePtr> CausalRelational::recent_frames() const 
 
 void blend_bidirectional(const Eigen::Vector3d& forward, double forward_variance,
                          std::int64_t forward_age, const Eigen::Vector3d& backward,
-                         double backward_variance, std::int64_t backward_age,
-                         Eigen::Vector3d& out, double& variance) {
+                         double backward_variance, std::int64_t backward_age, Eigen::Vector3d& out,
+                         double& variance) {
   const double a = static_cast<double>(std::max<std::int64_t>(1, forward_age));
   const double b = static_cast<double>(std::max<std::int64_t>(1, backward_age));
   const double w = a / (a + b);

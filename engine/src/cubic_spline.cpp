@@ -4,7 +4,6 @@
 #include <limits>
 #include <vector>
 
-
 namespace markerfill::engine {
 namespace {
 

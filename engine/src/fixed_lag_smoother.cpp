@@ -5,7 +5,9 @@ namespace markerfill::engine {
 FixedLagSmoother::FixedLagSmoother(Eigen::Index lag_frames)
     : lag_(lag_frames < 0 ? 0 : lag_frames) {}
 
-void FixedLagSmoother::push(FilterStep step) { steps_.push_back(std::move(step)); }
+void FixedLagSmoother::push(FilterStep step) {
+  steps_.push_back(std::move(step));
+}
 
 Vector FixedLagSmoother::oldest_state() const {
   const std::size_t n = steps_.size();
@@ -43,7 +45,9 @@ Vector FixedLagSmoother::oldest_variance(const Matrix& U) const {
   return variance;
 }
 
-void FixedLagSmoother::pop() { steps_.pop_front(); }
+void FixedLagSmoother::pop() {
+  steps_.pop_front();
+}
 
 void FixedLagSmoother::clear() {
   steps_.clear();

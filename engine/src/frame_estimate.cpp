@@ -11,7 +11,8 @@ Matrix estimate_directions(const SubspaceModel& model, const std::vector<std::ui
   Eigen::Index c = 0;
   for (std::size_t k = 0; k < need.size(); ++k) {
     if (need[k] == 0) continue;
-    U.middleCols(3 * c, 3) = model.basis.middleRows(3 * static_cast<Eigen::Index>(k), 3).transpose();
+    U.middleCols(3 * c, 3) =
+        model.basis.middleRows(3 * static_cast<Eigen::Index>(k), 3).transpose();
     ++c;
   }
   return U;
@@ -30,8 +31,8 @@ std::vector<std::uint8_t> markers_to_estimate(const SubspaceModel& model,
 void write_estimate(const SubspaceModel& model, const Eigen::Ref<const Vector>& frame,
                     const std::vector<std::uint8_t>& mask, const std::vector<std::uint8_t>& need,
                     const Vector& x, const Vector& coordinate_variance, bool coasted,
-                    const OutputOptions& options, Eigen::Ref<Vector> positions,
-                    SampleState* states, Eigen::Ref<Vector> sd) {
+                    const OutputOptions& options, Eigen::Ref<Vector> positions, SampleState* states,
+                    Eigen::Ref<Vector> sd) {
   const Eigen::Index N = model.marker_count();
   const double nan = std::nan("");
   Eigen::Index c = 0;
@@ -39,8 +40,8 @@ void write_estimate(const SubspaceModel& model, const Eigen::Ref<const Vector>& 
     const std::size_t ks = static_cast<std::size_t>(k);
     const Eigen::Index r = 3 * k;
     if (model.active_markers[ks] == 0) {
-      const bool seen = std::isfinite(frame(r)) && std::isfinite(frame(r + 1)) &&
-                        std::isfinite(frame(r + 2));
+      const bool seen =
+          std::isfinite(frame(r)) && std::isfinite(frame(r + 1)) && std::isfinite(frame(r + 2));
       // A marker the model does not know passes through when measured.
       positions.segment(r, 3) = seen ? Vector(frame.segment(r, 3)) : Vector::Constant(3, nan);
       states[ks] = seen ? SampleState::observed : SampleState::unfillable;

@@ -17,7 +17,8 @@ LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& g
   std::vector<std::uint8_t> hidden(static_cast<std::size_t>(T * N), 0);
   std::vector<std::uint8_t> touched(static_cast<std::size_t>(T), 0);  // frames with a pseudo gap
   Eigen::Index touched_count = 0;
-  const Eigen::Index budget = static_cast<Eigen::Index>(options.max_hidden_fraction * static_cast<double>(T));
+  const Eigen::Index budget =
+      static_cast<Eigen::Index>(options.max_hidden_fraction * static_cast<double>(T));
   const auto free_observed = [&](Eigen::Index u, Eigen::Index k) {
     return hidden[static_cast<std::size_t>(u * N + k)] == 0 && marker_observed(frames, u, k);
   };
@@ -82,7 +83,8 @@ LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& g
           }
           if (!ok) continue;
           Eigen::Index extra = 0;
-          for (Eigen::Index u = p; u < p + L; ++u) extra += touched[static_cast<std::size_t>(u)] == 0;
+          for (Eigen::Index u = p; u < p + L; ++u)
+            extra += touched[static_cast<std::size_t>(u)] == 0;
           if (touched_count + extra > budget) {
             group.exhausted = true;
             break;
@@ -101,9 +103,10 @@ LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& g
         // No room at this length for the first pseudo gap: try half the length (fuse_gap scales
         // the error up to the gap's length), down to min_pseudo_fraction of it.
         if (placed || group.exhausted || !group.intervals.empty() ||
-            group.trial_length / 2 < std::max<Eigen::Index>(
-                                          2, static_cast<Eigen::Index>(std::ceil(
-                                                 options.min_pseudo_fraction * static_cast<double>(group.length))))) {
+            group.trial_length / 2 <
+                std::max<Eigen::Index>(
+                    2, static_cast<Eigen::Index>(std::ceil(options.min_pseudo_fraction *
+                                                           static_cast<double>(group.length))))) {
           break;
         }
         group.trial_length /= 2;
@@ -130,7 +133,8 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   std::vector<std::optional<GapPrediction>> real(P);
   std::vector<std::size_t> serving;
   for (std::size_t i = 0; i < P; ++i) {
-    if (predictors[i] == nullptr || i >= pseudo_predictors.size() || pseudo_predictors[i] == nullptr) {
+    if (predictors[i] == nullptr || i >= pseudo_predictors.size() ||
+        pseudo_predictors[i] == nullptr) {
       continue;
     }
     real[i] = predictors[i]->predict(gap);
@@ -145,7 +149,8 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     return q.length_frames < gap.length_frames;
   });
   if (shortened) {
-    std::erase_if(serving, [&](std::size_t i) { return predictors[i]->bit() != predictor_subspace; });
+    std::erase_if(serving,
+                  [&](std::size_t i) { return predictors[i]->bit() != predictor_subspace; });
     if (serving.empty()) return std::nullopt;
   }
 
@@ -171,9 +176,9 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
       if (all) usable.push_back(q);
     }
     if (!usable.empty()) break;
-    const auto worst = std::min_element(serving.begin(), serving.end(), [&](std::size_t a, std::size_t b) {
-      return served_count[a] < served_count[b];
-    });
+    const auto worst = std::min_element(
+        serving.begin(), serving.end(),
+        [&](std::size_t a, std::size_t b) { return served_count[a] < served_count[b]; });
     serving.erase(worst);
   }
   if (serving.empty()) return std::nullopt;
@@ -185,7 +190,8 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   // its squared error scaled by length / its length (errors grow away from the observed ends,
   // like a Brownian bridge, whose mean variance over the gap is proportional to its length).
   const auto length_scale = [&](const Gap& q) {
-    return std::max(1.0, static_cast<double>(gap.length_frames) / static_cast<double>(q.length_frames));
+    return std::max(1.0,
+                    static_cast<double>(gap.length_frames) / static_cast<double>(q.length_frames));
   };
   double coordinates = 0.0;
   for (std::size_t q : usable) coordinates += 3.0 * static_cast<double>(pseudo[q].length_frames);

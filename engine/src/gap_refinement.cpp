@@ -4,9 +4,9 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <limits>
 #include <random>
-#include <iterator>
 
 #include "markerfill/engine/cubic_spline.hpp"
 
@@ -35,8 +35,8 @@ bool boundary_fit(const FrameMatrix& frames, const FrameMatrix& estimate, Eigen:
   Eigen::Vector3d sxy = Eigen::Vector3d::Zero();
   for (Eigen::Index u = from; u >= 0 && u < frames.rows() && n < count; u += dir) {
     if (!marker_observed(frames, u, marker)) break;
-    const Eigen::Vector3d r =
-        frames.row(u).segment(3 * marker, 3).transpose() - estimate.row(u).segment(3 * marker, 3).transpose();
+    const Eigen::Vector3d r = frames.row(u).segment(3 * marker, 3).transpose() -
+                              estimate.row(u).segment(3 * marker, 3).transpose();
     if (!r.allFinite()) break;
     const double x = static_cast<double>(u - from);
     sx += x;
@@ -59,7 +59,8 @@ double spline_error(const FrameMatrix& frames, Eigen::Index marker, Eigen::Index
                     Eigen::Index from, Eigen::Index to, unsigned seed) {
   const Eigen::Index T = frames.rows();
   FrameMatrix series = frames.middleCols(3 * marker, 3);
-  std::mt19937 rng(seed + 7919U * static_cast<unsigned>(marker) + 104729U * static_cast<unsigned>(gap));
+  std::mt19937 rng(seed + 7919U * static_cast<unsigned>(marker) +
+                   104729U * static_cast<unsigned>(gap));
   std::vector<std::pair<Eigen::Index, Eigen::Index>> hidden;  // [start, start + gap)
   FrameMatrix punched = series;
   const Eigen::Index lo = std::max<Eigen::Index>(1, from);
@@ -148,13 +149,14 @@ Vector leave_one_out_marker_error(const SubspaceModel& model, const FrameMatrix&
   for (Eigen::Index k = 0; k < N; ++k) {
     if (model.active_markers[static_cast<std::size_t>(k)] == 0) continue;
     const Matrix Ck = model.basis.middleRows(3 * k, 3);
-    const Matrix Bk = Ck * gram_inverse;                        // 3 × d
+    const Matrix Bk = Ck * gram_inverse;  // 3 × d
     const Eigen::Matrix3d Mk = Bk * Ck.transpose();
     const Eigen::Matrix3d IMk = Eigen::Matrix3d::Identity() - Mk;
-    Matrix rhs = Bk * projected;                                // 3 × F
+    Matrix rhs = Bk * projected;  // 3 × F
     rhs.noalias() -= Mk * centred.middleRows(3 * k, 3);
-    const Matrix predicted = IMk.partialPivLu().solve(rhs);    // 3 × F, centred
-    error(k) = std::sqrt((predicted - centred.middleRows(3 * k, 3)).squaredNorm() / static_cast<double>(F));
+    const Matrix predicted = IMk.partialPivLu().solve(rhs);  // 3 × F, centred
+    error(k) = std::sqrt((predicted - centred.middleRows(3 * k, 3)).squaredNorm() /
+                         static_cast<double>(F));
   }
   return error;
 }
@@ -202,7 +204,8 @@ bool enough_blocks(Eigen::Index T, Eigen::Index block) {
 Vector held_out_marker_error(const FrameMatrix& frames, const ModelOptions& options,
                              Eigen::Index block_frames) {
   const Eigen::Index block = std::max<Eigen::Index>(1, block_frames);
-  if (!enough_blocks(frames.rows(), block)) return Vector::Constant(frames.cols() / 3, std::nan(""));
+  if (!enough_blocks(frames.rows(), block))
+    return Vector::Constant(frames.cols() / 3, std::nan(""));
   const std::optional<SubspaceModel> model = fit_subspace(training_blocks(frames, block), options);
   if (!model) return Vector::Constant(frames.cols() / 3, std::nan(""));
   return leave_one_out_marker_error(*model, frames, evaluation_rows(frames, *model, block));
@@ -228,7 +231,8 @@ double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
     ModelOptions o = widest;
     o.tol = tol;
     const Eigen::Index d = rank_for_options(full->singular_values, o);
-    auto found = std::find_if(done.begin(), done.end(), [d](const auto& e) { return e.first == d; });
+    auto found =
+        std::find_if(done.begin(), done.end(), [d](const auto& e) { return e.first == d; });
     if (found == done.end()) {
       done.emplace_back(d, leave_one_out_marker_error(truncate_rank(*full, d), frames, rows));
       found = std::prev(done.end());

@@ -45,9 +45,8 @@ std::vector<std::uint8_t> observation_mask(const SubspaceModel& model,
   return mask;
 }
 
-void information_update(const Matrix& P_prior, const Eigen::LLT<Matrix>& prior_llt,
-                        const Matrix& S, const Vector& b, const Vector& x_prior, Matrix& P_post,
-                        Vector& x_post) {
+void information_update(const Matrix& P_prior, const Eigen::LLT<Matrix>& prior_llt, const Matrix& S,
+                        const Vector& b, const Vector& x_prior, Matrix& P_post, Vector& x_post) {
   (void)P_prior;
   const Eigen::Index d = S.rows();
   const Matrix L = prior_llt.matrixL();
@@ -97,9 +96,11 @@ Matrix SubspaceKalmanFilter::information_matrix(const std::vector<std::uint8_t>&
   return S;
 }
 
-std::shared_ptr<StepMatrices> SubspaceKalmanFilter::make_matrices(
-    const Matrix& P_prior, const Eigen::LLT<Matrix>& llt, const Matrix& S, const Vector& b,
-    const Vector& x_prior, Vector& x_post) {
+std::shared_ptr<StepMatrices> SubspaceKalmanFilter::make_matrices(const Matrix& P_prior,
+                                                                  const Eigen::LLT<Matrix>& llt,
+                                                                  const Matrix& S, const Vector& b,
+                                                                  const Vector& x_prior,
+                                                                  Vector& x_post) {
   auto m = std::make_shared<StepMatrices>();
   m->P_prior = P_prior;
   information_update(P_prior, llt, S, b, x_prior, m->P_post, x_post);
@@ -170,7 +171,8 @@ FilterStep SubspaceKalmanFilter::step(const Eigen::Ref<const Vector>& frame,
         make_matrices(prior.P_next_prior, prior.next_prior_llt, last_S_, b, x_, x_post);
     if (same_mask) {
       const double scale = std::max(1e-300, last_->P_post.cwiseAbs().maxCoeff());
-      last_converged_ = (m->P_post - last_->P_post).cwiseAbs().maxCoeff() <= steady_state_tolerance * scale;
+      last_converged_ =
+          (m->P_post - last_->P_post).cwiseAbs().maxCoeff() <= steady_state_tolerance * scale;
     } else {
       last_converged_ = false;
     }

@@ -54,16 +54,18 @@ void mark_subspace(FillResult& result) {
   result.predictors.assign(result.states.size(), predictor_none);
   for (std::size_t i = 0; i < result.states.size(); ++i) {
     const SampleState s = result.states[i];
-    if (s == SampleState::filled || s == SampleState::coasted) result.predictors[i] = predictor_subspace;
+    if (s == SampleState::filled || s == SampleState::coasted)
+      result.predictors[i] = predictor_subspace;
   }
 }
 
 // Predictor set in fusion order: subspace, relational, spline (null where the method leaves it
 // out; the subspace is always built on the trial itself, it is the fallback).
 // The smoother runs only near `wanted` (every gap when empty; see SubspacePredictor).
-PredictorSet make_predictors(const FrameMatrix& frames, const std::shared_ptr<const SubspaceModel>& model,
-                             const Vector& model_error, const FillOptions& options, bool with_subspace,
-                             const std::vector<Gap>& wanted) {
+PredictorSet make_predictors(const FrameMatrix& frames,
+                             const std::shared_ptr<const SubspaceModel>& model,
+                             const Vector& model_error, const FillOptions& options,
+                             bool with_subspace, const std::vector<Gap>& wanted) {
   PredictorSet set;
   RefineOptions refinement = options.refinement;
   refinement.spline_blend = false;  // the spline is a predictor of its own
@@ -76,7 +78,8 @@ PredictorSet make_predictors(const FrameMatrix& frames, const std::shared_ptr<co
   }
   set.push_back(std::make_unique<RelationalPredictor>(frames, options.relational));
   if (options.method == FillMethod::fused) {
-    set.push_back(std::make_unique<SplinePredictor>(frames, options.refinement.max_spline_gap_frames));
+    set.push_back(
+        std::make_unique<SplinePredictor>(frames, options.refinement.max_spline_gap_frames));
   }
   return set;
 }
@@ -108,8 +111,8 @@ FusionInputs prepare_fusion(const FrameMatrix& frames, const SubspaceModel& wide
 }
 
 FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const SubspaceModel>& model,
-                      const Vector& model_error, const FusionInputs& in,
-                      const FillOptions& options, FillReport* report) {
+                      const Vector& model_error, const FusionInputs& in, const FillOptions& options,
+                      FillReport* report) {
   const Eigen::Index N = frames.cols() / 3;
   const std::vector<Gap>& gaps = in.gaps;
   const LeaveOutPlan& plan = in.plan;
@@ -117,19 +120,22 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
   PredictorSet pseudo_set;
   PredictorSet set;
   // The trial's predictors and the leave-out copy's are independent tasks.
-  run_tasks(options.run_tasks, {
-      [&]() { set = make_predictors(frames, model, model_error, options, true, {}); },
-      [&]() {
-        std::shared_ptr<const SubspaceModel> pseudo_model = model;
-        if (pseudo_subspace && in.pseudo_model) {
-          pseudo_model = std::make_shared<const SubspaceModel>(truncate_rank(*in.pseudo_model, model->rank()));
-        }
-        std::vector<Gap> pseudo_gaps;
-        for (const std::vector<Gap>& p : plan.pseudo) pseudo_gaps.insert(pseudo_gaps.end(), p.begin(), p.end());
-        pseudo_set = make_predictors(plan.frames, pseudo_model, model_error, options,
-                                     pseudo_subspace, pseudo_gaps);
-      },
-  });
+  run_tasks(options.run_tasks,
+            {
+                [&]() { set = make_predictors(frames, model, model_error, options, true, {}); },
+                [&]() {
+                  std::shared_ptr<const SubspaceModel> pseudo_model = model;
+                  if (pseudo_subspace && in.pseudo_model) {
+                    pseudo_model = std::make_shared<const SubspaceModel>(
+                        truncate_rank(*in.pseudo_model, model->rank()));
+                  }
+                  std::vector<Gap> pseudo_gaps;
+                  for (const std::vector<Gap>& p : plan.pseudo)
+                    pseudo_gaps.insert(pseudo_gaps.end(), p.begin(), p.end());
+                  pseudo_set = make_predictors(plan.frames, pseudo_model, model_error, options,
+                                               pseudo_subspace, pseudo_gaps);
+                },
+            });
 
   const auto& subspace = static_cast<const SubspacePredictor&>(*set.front());
   FillResult result = subspace.result(frames);
@@ -168,7 +174,8 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
     }
   }
   if (options.fusion.calibrate_unmeasured && !sd_ratios.empty()) {
-    std::nth_element(sd_ratios.begin(), sd_ratios.begin() + static_cast<std::ptrdiff_t>(sd_ratios.size() / 2),
+    std::nth_element(sd_ratios.begin(),
+                     sd_ratios.begin() + static_cast<std::ptrdiff_t>(sd_ratios.size() / 2),
                      sd_ratios.end());
     // Only ever widened: the smoother's 1σ already holds half its held-out error.
     const double ratio = std::max(1.0, options.fusion.sd_scale * sd_ratios[sd_ratios.size() / 2]);
@@ -226,7 +233,8 @@ FillResult fill_with_model(const FrameMatrix& frames, std::shared_ptr<const Subs
   if (model_estimate != nullptr) {
     model_estimate->resize(T, 3 * N);
     for (Eigen::Index t = 0; t < T; ++t) {
-      model_estimate->row(t) = (model->mean + model->basis * smoothed.x[static_cast<std::size_t>(t)]).transpose();
+      model_estimate->row(t) =
+          (model->mean + model->basis * smoothed.x[static_cast<std::size_t>(t)]).transpose();
     }
   }
 
@@ -241,7 +249,8 @@ FillResult fill_with_model(const FrameMatrix& frames, std::shared_ptr<const Subs
     Vector positions(3 * N);
     Vector sd(N);
     write_estimate(*model, frames.row(t).transpose(), masks[ts], needs[ts], smoothed.x[ts],
-                   variance, steps[ts].coasted, options, positions, &result.states[ts * static_cast<std::size_t>(N)], sd);
+                   variance, steps[ts].coasted, options, positions,
+                   &result.states[ts * static_cast<std::size_t>(N)], sd);
     result.positions.row(t) = positions.transpose();
     result.sd.row(t) = sd.transpose();
     local.coasted_frames += steps[ts].coasted;
@@ -266,38 +275,44 @@ FillResult fill_offline(const FrameMatrix& frames, const FillOptions& options, F
   // (beside the selection) and truncated to the chosen one (truncate_rank).
   ModelOptions widest_options = model_options;
   if (select) {
-    widest_options.tol = std::min(model_options.tol, *std::min_element(options.tolerance_candidates.begin(),
-                                                                       options.tolerance_candidates.end()));
+    widest_options.tol =
+        std::min(model_options.tol, *std::min_element(options.tolerance_candidates.begin(),
+                                                      options.tolerance_candidates.end()));
   }
   Vector selected_error;
   std::optional<SubspaceModel> widest;
   std::optional<FusionInputs> fusion;
   run_tasks(options.run_tasks, {
-      [&]() {
-        if (select) {
-          model_options.tol = select_tolerance(frames, model_options, options.tolerance_candidates,
-                                               block, &selected_error);
-        }
-      },
-      [&]() {
-        widest = fit_subspace(frames, widest_options);
-        if (widest && fused) fusion = prepare_fusion(frames, *widest, options);
-      },
-  });
+                                   [&]() {
+                                     if (select) {
+                                       model_options.tol = select_tolerance(
+                                           frames, model_options, options.tolerance_candidates,
+                                           block, &selected_error);
+                                     }
+                                   },
+                                   [&]() {
+                                     widest = fit_subspace(frames, widest_options);
+                                     if (widest && fused)
+                                       fusion = prepare_fusion(frames, *widest, options);
+                                   },
+                               });
   std::optional<SubspaceModel> model;
   if (widest) {
-    model = select ? truncate_rank(*widest, rank_for_options(widest->singular_values, model_options))
-                   : std::move(*widest);
+    model = select
+                ? truncate_rank(*widest, rank_for_options(widest->singular_values, model_options))
+                : std::move(*widest);
   }
   if (!model) {
     FillResult result = pass_through(frames);
     if (report != nullptr) {
       *report = FillReport{};
-      for (SampleState s : result.states) report->unfillable_samples += s == SampleState::unfillable;
+      for (SampleState s : result.states)
+        report->unfillable_samples += s == SampleState::unfillable;
     }
     return result;
   }
-  std::shared_ptr<const SubspaceModel> shared = std::make_shared<const SubspaceModel>(std::move(*model));
+  std::shared_ptr<const SubspaceModel> shared =
+      std::make_shared<const SubspaceModel>(std::move(*model));
   if (!options.refine) {
     FillResult result = fill_with_model(frames, shared, options.output, report);
     mark_subspace(result);

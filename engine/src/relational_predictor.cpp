@@ -74,7 +74,8 @@ bool RelationalPredictor::one_side(const Gap& gap, Eigen::Index reference, int s
   if (static_cast<int>(complete.size()) >= std::min(3, static_cast<int>(candidates.size()))) {
     candidates = std::move(complete);
   }
-  const std::size_t keep = std::min(candidates.size(), static_cast<std::size_t>(std::max(1, options_.max_neighbours)));
+  const std::size_t keep =
+      std::min(candidates.size(), static_cast<std::size_t>(std::max(1, options_.max_neighbours)));
   std::partial_sort(candidates.begin(), candidates.begin() + static_cast<std::ptrdiff_t>(keep),
                     candidates.end(), [](const Neighbour& a, const Neighbour& b) {
                       return a.distance_variance < b.distance_variance;

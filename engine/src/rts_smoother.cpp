@@ -12,7 +12,8 @@ Vector project_variance(const Matrix& P, const Matrix& U) {
 
 }  // namespace
 
-SmoothedTrial rts_smooth(const std::vector<FilterStep>& steps, const std::vector<Matrix>& directions) {
+SmoothedTrial rts_smooth(const std::vector<FilterStep>& steps,
+                         const std::vector<Matrix>& directions) {
   SmoothedTrial out;
   const std::size_t T = steps.size();
   out.x.resize(T);

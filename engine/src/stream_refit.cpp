@@ -1,10 +1,9 @@
 #include "markerfill/engine/stream_refit.hpp"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <limits>
-
-#include <Eigen/Cholesky>
 
 namespace markerfill::engine {
 namespace {
@@ -26,7 +25,8 @@ FrameMatrix stack(const std::vector<SharedFrame>& frames, std::size_t begin, std
 // Per-axis mean squared error of each hidden marker predicted from the others by the MAP
 // projection (as project_observed) with the first `rank` components of `model`, on frames
 // sampled from `frames`: one sum per candidate rank. O(samples·(D·d² + d³)).
-std::vector<double> held_out_error(const SubspaceModel& model, const std::vector<Eigen::Index>& ranks,
+std::vector<double> held_out_error(const SubspaceModel& model,
+                                   const std::vector<Eigen::Index>& ranks,
                                    const std::vector<SharedFrame>& frames) {
   const Eigen::Index N = model.marker_count();
   const Eigen::Index d_max = model.rank();
@@ -53,7 +53,8 @@ std::vector<double> held_out_error(const SubspaceModel& model, const std::vector
     }
     if (observed.size() < 2) continue;
     for (int h = 0; h < markers_per_frame; ++h) {
-      const Eigen::Index k = observed[static_cast<std::size_t>(next_marker++ % static_cast<Eigen::Index>(observed.size()))];
+      const Eigen::Index k = observed[static_cast<std::size_t>(
+          next_marker++ % static_cast<Eigen::Index>(observed.size()))];
       const Eigen::Ref<const Matrix> rows = model.basis.middleRows(3 * k, 3);
       const Eigen::Vector3d centred = y.segment(3 * k, 3) - model.mean.segment(3 * k, 3);
       for (std::size_t c = 0; c < ranks.size(); ++c) {
@@ -65,8 +66,7 @@ std::vector<double> held_out_error(const SubspaceModel& model, const std::vector
         b.noalias() -= rows_r.transpose() * centred;
         double dropped = 0.0;
         for (Eigen::Index j = r; j < d_max; ++j) dropped += model.component_variance(j);
-        const double noise =
-            std::max(model.sigma_r, model.residual_variance.mean() + dropped / D);
+        const double noise = std::max(model.sigma_r, model.residual_variance.mean() + dropped / D);
         g.diagonal() += noise * model.component_variance.head(r).cwiseInverse();
         const Vector x = g.ldlt().solve(b);
         const Eigen::Vector3d e = rows_r * x - centred;
@@ -120,8 +120,8 @@ bool run_refit(RefitJob& job) {
 
   double error_variance = std::numeric_limits<double>::quiet_NaN();
   double chosen_tol = job.model_options.rank ? 0.0 : job.model_options.tol;
-  const std::vector<SharedFrame> held(job.new_frames.begin() + static_cast<std::ptrdiff_t>(held_from),
-                                      job.new_frames.end());
+  const std::vector<SharedFrame> held(
+      job.new_frames.begin() + static_cast<std::ptrdiff_t>(held_from), job.new_frames.end());
   if (!held.empty()) {
     const std::optional<SubspaceModel> trial = fit(job, job.new_frames, held_from, options);
     if (trial) {
@@ -160,9 +160,10 @@ bool run_refit(RefitJob& job) {
   track.first_index = job.window_first_index;
   track.tolerance = chosen_tol;
   // Without a measurement: the training residual (what the basis cannot explain).
-  track.error_variance = std::isfinite(error_variance)
-                             ? error_variance
-                             : std::max(track.model->sigma_r, track.model->residual_variance.mean());
+  track.error_variance =
+      std::isfinite(error_variance)
+          ? error_variance
+          : std::max(track.model->sigma_r, track.model->residual_variance.mean());
   for (const SharedFrame& f : job.window) track.step(*f);
   job.track = std::move(track);
   return true;

@@ -24,11 +24,13 @@ StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions
       marker_count_(coordinate_count / 3),
       options_(std::move(options)),
       launcher_(std::move(launcher)),
-      relational_(coordinate_count / 3, [this] {
-        CausalRelationalOptions relational = options_.relational;
-        relational.lookahead_frames = std::max(relational.lookahead_frames, options_.lag_frames);
-        return relational;
-      }()),
+      relational_(coordinate_count / 3,
+                  [this] {
+                    CausalRelationalOptions relational = options_.relational;
+                    relational.lookahead_frames =
+                        std::max(relational.lookahead_frames, options_.lag_frames);
+                    return relational;
+                  }()),
       gap_close_evidence_(std::make_shared<GapCloseEvidence>()),
       live_fusion_(coordinate_count / 3, options_.fuse_relational, gap_close_evidence_, true),
       smoothed_fusion_(coordinate_count / 3, options_.fuse_relational, gap_close_evidence_, false) {
@@ -47,7 +49,8 @@ StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions
     options_.first_fit_delay_frames = static_cast<Eigen::Index>(
         std::lround(static_cast<double>(options_.first_fit_delay_frames) * ratio));
   }
-  if (options_.refit_interval_frames > 0) stats_ = std::make_shared<TrainingStats>(coordinate_count);
+  if (options_.refit_interval_frames > 0)
+    stats_ = std::make_shared<TrainingStats>(coordinate_count);
   if (!launcher_) {
     launcher_ = [](std::function<std::optional<SubspaceModel>()> fit) {
       return std::async(std::launch::deferred, std::move(fit));
@@ -97,7 +100,8 @@ void StreamingFiller::launch(std::int64_t index, bool first) {
     ++forced_next_;
     take_at_ = index + 1;
   } else {
-    const Eigen::Index delay = first ? options_.first_fit_delay_frames : options_.refit_delay_frames;
+    const Eigen::Index delay =
+        first ? options_.first_fit_delay_frames : options_.refit_delay_frames;
     take_at_ = index + std::max<Eigen::Index>(1, delay);
   }
   // A failed first fit is retried one warm-up later; refits follow every interval.
@@ -219,9 +223,11 @@ StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
     const std::vector<std::uint8_t>& mask = active_->masks.back();
     const std::vector<std::uint8_t> need = markers_to_estimate(model, mask, options_.output);
     bool any_missing = false;
-    for (std::size_t k = 0; k < mask.size(); ++k) any_missing = any_missing || (need[k] != 0 && mask[k] == 0);
+    for (std::size_t k = 0; k < mask.size(); ++k)
+      any_missing = any_missing || (need[k] != 0 && mask[k] == 0);
     // ρ is tracked on every 8th frame and on every frame with a gap (O(D·d) each).
-    if (options_.residual_test_threshold > 0.0 && !step.coasted && (any_missing || index % 8 == 0)) {
+    if (options_.residual_test_threshold > 0.0 && !step.coasted &&
+        (any_missing || index % 8 == 0)) {
       const double ratio = residual_ratio(y, mask, step.x_post);
       pending.local_fill = residual_test_failed(ratio) && any_missing;
       if (pending.local_fill) ++local_fill_frames_;
@@ -294,7 +300,8 @@ void StreamingFiller::emit_oldest(std::vector<StreamFrame>& smoothed) {
     double back_var = infinity;
     std::uint8_t back_predictors = predictor_none;
     std::int64_t back_age = 0;
-    if (!relational_.estimate_backward(k, p.index, back, back_var, back_predictors, back_age)) continue;
+    if (!relational_.estimate_backward(k, p.index, back, back_var, back_predictors, back_age))
+      continue;
     Eigen::Vector3d both = back;
     double both_var = back_var;
     if (p.age[ks] > 0 && std::isfinite(relational_var[ks])) {
@@ -306,7 +313,8 @@ void StreamingFiller::emit_oldest(std::vector<StreamFrame>& smoothed) {
     relational_var[ks] = both_var;
     relational_predictors[ks] = back_predictors;
   }
-  fuse(smoothed_fusion_, y, relational, relational_var, relational_predictors, subspace && !p.local_fill, out);
+  fuse(smoothed_fusion_, y, relational, relational_var, relational_predictors,
+       subspace && !p.local_fill, out);
   smoothed.push_back(std::move(out));
   if (subspace) active_->pop();
   pending_.pop_front();
@@ -346,7 +354,8 @@ bool StreamingFiller::residual_test_failed(double ratio) {
   bool failed = false;
   if (ratio_history_.size() >= 32) {
     std::vector<double> sorted = ratio_history_;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+    std::nth_element(sorted.begin(),
+                     sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
     const double median = sorted[sorted.size() / 2];
     // ρ ≈ 1 is a residual at the training level; a near-zero median (rank close to the
     // number of coordinates) must not make every small residual look like a failure.

@@ -1,12 +1,12 @@
 #include "markerfill/engine/subspace_model.hpp"
 
-#include "markerfill/engine/symmetric_eigen.hpp"
-
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
+
+#include "markerfill/engine/symmetric_eigen.hpp"
 
 namespace markerfill::engine {
 namespace {
@@ -41,9 +41,10 @@ SubspaceModel build_model(const Vector& mean, const Matrix& covariance,
   const Vector lambda = eig.values().cwiseMax(0.0);
 
   SubspaceModel model;
-  model.singular_values = (lambda * static_cast<double>(std::max<std::int64_t>(training_frames, 1)))
-                              .cwiseSqrt();
-  Eigen::Index d = options.rank ? *options.rank : rank_for_tolerance(model.singular_values, options.tol);
+  model.singular_values =
+      (lambda * static_cast<double>(std::max<std::int64_t>(training_frames, 1))).cwiseSqrt();
+  Eigen::Index d =
+      options.rank ? *options.rank : rank_for_tolerance(model.singular_values, options.tol);
   if (options.max_rank > 0) d = std::min(d, options.max_rank);
   d = std::clamp<Eigen::Index>(d, 1, std::max<Eigen::Index>(A, 1));
   const Matrix vectors = eig.leading_vectors(d);
@@ -93,7 +94,8 @@ std::vector<std::uint8_t> active_from_counts(const Vector& counts, std::int64_t 
   std::vector<std::uint8_t> active(static_cast<std::size_t>(N), 0);
   for (Eigen::Index k = 0; k < N; ++k) {
     const double c = counts.segment(3 * k, 3).minCoeff();
-    active[static_cast<std::size_t>(k)] = c >= static_cast<double>(std::max<std::int64_t>(minimum, 1));
+    active[static_cast<std::size_t>(k)] =
+        c >= static_cast<double>(std::max<std::int64_t>(minimum, 1));
   }
   return active;
 }
@@ -112,7 +114,6 @@ bool use_complete_frames(std::int64_t complete, std::int64_t total, const ModelO
   return false;
 }
 
-
 // EM passes for large marker sets (A > SymmetricEigen::small_matrix active coordinates). Each
 // pass fills the missing coordinates from the current model, then updates the basis by one
 // block power step on the filled data with a Rayleigh–Ritz rotation, keeping the starting
@@ -120,7 +121,8 @@ bool use_complete_frames(std::int64_t complete, std::int64_t total, const ModelO
 // uses the orthonormal basis: Σ over observed markers of BₖᵀBₖ = I − Σ over missing ones, so a
 // frame costs O(A·d + missing·d² + d³). The model is built from the converged fill with the
 // rank rule, as after the full passes.
-SubspaceModel em_low_rank(Matrix filled, const std::vector<std::pair<Eigen::Index, Eigen::Index>>& missing,
+SubspaceModel em_low_rank(Matrix filled,
+                          const std::vector<std::pair<Eigen::Index, Eigen::Index>>& missing,
                           const std::vector<Eigen::Index>& rows,
                           const std::vector<std::uint8_t>& active, const Vector& spread,
                           const SubspaceModel& start, const ModelOptions& options) {
@@ -145,7 +147,8 @@ SubspaceModel em_low_rank(Matrix filled, const std::vector<std::pair<Eigen::Inde
   };
   std::vector<Gap> gaps;
   for (std::size_t m = 0; m < missing.size(); ++m) {
-    if (gaps.empty() || gaps.back().frame != missing[m].first) gaps.push_back({missing[m].first, m, m});
+    if (gaps.empty() || gaps.back().frame != missing[m].first)
+      gaps.push_back({missing[m].first, m, m});
     gaps.back().end = m + 1;
   }
   const auto G = static_cast<Eigen::Index>(gaps.size());
@@ -157,7 +160,8 @@ SubspaceModel em_low_rank(Matrix filled, const std::vector<std::pair<Eigen::Inde
     for (Eigen::Index g = 0; g < G; ++g) {
       const Gap& gap = gaps[static_cast<std::size_t>(g)];
       centred_observed.row(g) = filled.row(gap.frame) - mean.transpose();
-      for (std::size_t m = gap.begin; m < gap.end; ++m) centred_observed(g, missing[m].second) = 0.0;
+      for (std::size_t m = gap.begin; m < gap.end; ++m)
+        centred_observed(g, missing[m].second) = 0.0;
     }
     const Matrix rhs = centred_observed * basis;  // G × d
     for (Eigen::Index g = 0; g < G; ++g) {
@@ -192,10 +196,11 @@ SubspaceModel em_low_rank(Matrix filled, const std::vector<std::pair<Eigen::Inde
     basis = basis * ritz.eigenvectors().rowwise().reverse();
     component_variance = ritz.eigenvalues().reverse().cwiseMax(1e-12);
     mean = mu.transpose();
-    const Vector column_variance = centred.colwise().squaredNorm().transpose() / static_cast<double>(T);
+    const Vector column_variance =
+        centred.colwise().squaredNorm().transpose() / static_cast<double>(T);
     const Vector explained = basis.array().square().matrix() * component_variance;
-    noise = std::max(options.sigma_r, (column_variance - explained).cwiseMax(0.0).sum() /
-                                          static_cast<double>(D));
+    noise = std::max(options.sigma_r,
+                     (column_variance - explained).cwiseMax(0.0).sum() / static_cast<double>(D));
   }
   const Matrix cov_active = (centred.transpose() * centred) / static_cast<double>(T);
   Matrix cov = Matrix::Zero(D, D);
@@ -243,7 +248,8 @@ std::optional<SubspaceModel> fit_subspace(const TrainingStats& stats, const Mode
   }
 
   const Vector counts = n.diagonal();
-  const std::vector<std::uint8_t> active = active_from_counts(counts, options.min_marker_observations);
+  const std::vector<std::uint8_t> active =
+      active_from_counts(counts, options.min_marker_observations);
   if (std::none_of(active.begin(), active.end(), [](std::uint8_t a) { return a != 0; })) {
     return std::nullopt;
   }
@@ -322,7 +328,8 @@ std::optional<SubspaceModel> fit_subspace(const FrameMatrix& frames, const Model
     if (complete < 2) return std::nullopt;
     Matrix data(complete, A);
     for (Eigen::Index r = 0; r < complete; ++r) {
-      for (Eigen::Index i = 0; i < A; ++i) data(r, i) = frames(complete_rows[static_cast<std::size_t>(r)], rows[i]);
+      for (Eigen::Index i = 0; i < A; ++i)
+        data(r, i) = frames(complete_rows[static_cast<std::size_t>(r)], rows[i]);
     }
     const Eigen::RowVectorXd mu = data.colwise().mean();
     data.rowwise() -= mu;

@@ -11,21 +11,24 @@ FillResult smooth(const FrameMatrix& frames, std::shared_ptr<const SubspaceModel
   if (!refine) return fill_with_model(frames, std::move(model), output, &report);
   FrameMatrix estimate;
   FillResult result = fill_with_model(frames, std::move(model), output, &report, &estimate);
-  refine_gaps(frames, estimate, model_error, result.states, refinement, result.positions, &result.sd);
+  refine_gaps(frames, estimate, model_error, result.states, refinement, result.positions,
+              &result.sd);
   return result;
 }
 
 }  // namespace
 
-std::vector<std::pair<Eigen::Index, Eigen::Index>> smoothing_windows(
-    const FrameMatrix& frames, const SubspaceModel& model, const std::vector<Gap>& wanted,
-    Eigen::Index margin_frames) {
+std::vector<std::pair<Eigen::Index, Eigen::Index>> smoothing_windows(const FrameMatrix& frames,
+                                                                     const SubspaceModel& model,
+                                                                     const std::vector<Gap>& wanted,
+                                                                     Eigen::Index margin_frames) {
   const Eigen::Index T = frames.rows();
   const Eigen::Index N = frames.cols() / 3;
   std::vector<std::uint8_t> complete(static_cast<std::size_t>(T), 1);
   for (Eigen::Index t = 0; t < T; ++t) {
     for (Eigen::Index k = 0; k < N; ++k) {
-      if (model.active_markers[static_cast<std::size_t>(k)] != 0 && !marker_observed(frames, t, k)) {
+      if (model.active_markers[static_cast<std::size_t>(k)] != 0 &&
+          !marker_observed(frames, t, k)) {
         complete[static_cast<std::size_t>(t)] = 0;
         break;
       }
@@ -33,11 +36,14 @@ std::vector<std::pair<Eigen::Index, Eigen::Index>> smoothing_windows(
   }
   std::vector<std::pair<Eigen::Index, Eigen::Index>> windows;
   for (const Gap& gap : wanted) {
-    if (gap.length_frames <= 0 || model.active_markers[static_cast<std::size_t>(gap.marker)] == 0) continue;
+    if (gap.length_frames <= 0 || model.active_markers[static_cast<std::size_t>(gap.marker)] == 0)
+      continue;
     Eigen::Index lo = std::max<Eigen::Index>(0, gap.start_frame);
-    for (Eigen::Index seen = 0; lo > 0 && seen < margin_frames;) seen += complete[static_cast<std::size_t>(--lo)];
+    for (Eigen::Index seen = 0; lo > 0 && seen < margin_frames;)
+      seen += complete[static_cast<std::size_t>(--lo)];
     Eigen::Index hi = std::min(T, gap.end_frame());
-    for (Eigen::Index seen = 0; hi < T && seen < margin_frames; ++hi) seen += complete[static_cast<std::size_t>(hi)];
+    for (Eigen::Index seen = 0; hi < T && seen < margin_frames; ++hi)
+      seen += complete[static_cast<std::size_t>(hi)];
     windows.emplace_back(lo, hi);
   }
   std::sort(windows.begin(), windows.end());
@@ -59,8 +65,8 @@ SubspacePredictor::SubspacePredictor(const FrameMatrix& frames,
                                      const std::vector<Gap>& wanted, Eigen::Index margin_frames)
     : frame_count_(frames.rows()) {
   if (!windowed || !output.keep_observed) {
-    windows_.push_back(Window{0, smooth(frames, std::move(model), model_error, refinement, output,
-                                        refine, report_)});
+    windows_.push_back(Window{
+        0, smooth(frames, std::move(model), model_error, refinement, output, refine, report_)});
     return;
   }
   const std::vector<std::pair<Eigen::Index, Eigen::Index>> windows =
@@ -80,14 +86,17 @@ SubspacePredictor::SubspacePredictor(const FrameMatrix& frames,
   }
   // Outside the windows only markers the model does not know can be missing.
   for (Eigen::Index t = 0, w = 0; t < frames.rows(); ++t) {
-    while (w < static_cast<Eigen::Index>(windows.size()) && windows[static_cast<std::size_t>(w)].second <= t) ++w;
-    const bool inside = w < static_cast<Eigen::Index>(windows.size()) && windows[static_cast<std::size_t>(w)].first <= t;
+    while (w < static_cast<Eigen::Index>(windows.size()) &&
+           windows[static_cast<std::size_t>(w)].second <= t)
+      ++w;
+    const bool inside = w < static_cast<Eigen::Index>(windows.size()) &&
+                        windows[static_cast<std::size_t>(w)].first <= t;
     for (Eigen::Index k = 0; k < frames.cols() / 3; ++k) {
       if (inside) {
         const Window& win = windows_[static_cast<std::size_t>(w)];
         report_.unfillable_samples +=
-            win.result.states[static_cast<std::size_t>((t - win.first_frame) * (frames.cols() / 3) + k)] ==
-            SampleState::unfillable;
+            win.result.states[static_cast<std::size_t>((t - win.first_frame) * (frames.cols() / 3) +
+                                                       k)] == SampleState::unfillable;
       } else {
         report_.unfillable_samples += !marker_observed(frames, t, k);
       }

@@ -15,7 +15,11 @@ namespace {
 class TridiagonalLu {
  public:
   TridiagonalLu(const Vector& diag, const Vector& off, double shift, double tiny)
-      : n_(diag.size()), dl_(off), d_(diag.array() - shift), du_(off), du2_(Vector::Zero(std::max<Eigen::Index>(n_ - 2, 0))),
+      : n_(diag.size()),
+        dl_(off),
+        d_(diag.array() - shift),
+        du_(off),
+        du2_(Vector::Zero(std::max<Eigen::Index>(n_ - 2, 0))),
         swapped_(static_cast<std::size_t>(std::max<Eigen::Index>(n_ - 1, 0)), 0) {
     for (Eigen::Index i = 0; i + 1 < n_; ++i) {
       if (std::abs(d_(i)) >= std::abs(dl_(i))) {

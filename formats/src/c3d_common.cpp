@@ -53,7 +53,9 @@ double C3dDecoder::f32(std::size_t offset) const {
 
 namespace {
 
-char upper(char c) { return (c >= 'a' && c <= 'z') ? static_cast<char>(c - 'a' + 'A') : c; }
+char upper(char c) {
+  return (c >= 'a' && c <= 'z') ? static_cast<char>(c - 'a' + 'A') : c;
+}
 
 bool same_name(std::string_view a, std::string_view b) {
   if (a.size() != b.size()) {
@@ -90,8 +92,8 @@ Result<C3dParameters> C3dParameters::parse(const C3dDecoder& decoder, std::size_
   C3dParameters result(decoder);
   const std::size_t file_size = decoder.bytes().size();
   if (!decoder.has(section_start, 4)) {
-    return io_error(source_name, "truncated parameter section at byte " +
-                                     std::to_string(section_start));
+    return io_error(source_name,
+                    "truncated parameter section at byte " + std::to_string(section_start));
   }
   std::vector<std::pair<int, std::string>> groups;
   std::vector<RawParameter> raw;
@@ -241,7 +243,9 @@ std::vector<std::string> C3dParameters::strings(const C3dParameter& parameter) c
   return out;
 }
 
-void put_u8(std::vector<std::uint8_t>& out, std::uint8_t value) { out.push_back(value); }
+void put_u8(std::vector<std::uint8_t>& out, std::uint8_t value) {
+  out.push_back(value);
+}
 
 void put_u16_le(std::vector<std::uint8_t>& out, std::uint16_t value) {
   out.push_back(static_cast<std::uint8_t>(value & 0xff));

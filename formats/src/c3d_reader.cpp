@@ -195,9 +195,8 @@ Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::stri
   } else if ((parameter_count == kUnknown || parameter_count == header_count) &&
              fits(header_count)) {
     frame_count = header_count;
-  } else if (fits(trial_count) &&
-             (parameter_count == kUnknown || parameter_count == trial_count ||
-              parameter_count == (trial_count & 0xffffU))) {
+  } else if (fits(trial_count) && (parameter_count == kUnknown || parameter_count == trial_count ||
+                                   parameter_count == (trial_count & 0xffffU))) {
     frame_count = trial_count;
     first_frame = static_cast<std::int64_t>(trial_start_frame);
   } else if (fits(parameter_count)) {
@@ -298,8 +297,8 @@ Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::stri
         valid = word4 >= 0;
         residual = static_cast<double>(word4 & 0xff) * abs_scale;
       }
-      const bool missing = !valid || !std::isfinite(x) || !std::isfinite(y) ||
-                           !std::isfinite(z) || (x == 0.0 && y == 0.0 && z == 0.0);
+      const bool missing = !valid || !std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z) ||
+                           (x == 0.0 && y == 0.0 && z == 0.0);
       if (missing) {
         x = y = z = residual = nan;
       }

@@ -23,9 +23,9 @@ constexpr std::uint8_t kIntelProcessor = 84;
 constexpr std::int8_t kPointGroup = 1;
 constexpr std::int8_t kAnalogGroup = 2;
 constexpr std::int8_t kTrialGroup = 3;
-constexpr std::size_t kMaxMarkers = 32767;       // POINT:USED is a signed 16-bit word
-constexpr std::size_t kMaxStringBytes = 255;     // C3D dimensions are single bytes
-constexpr std::size_t kMaxParameterData = 32000; // keeps the 16-bit "offset to next" positive
+constexpr std::size_t kMaxMarkers = 32767;        // POINT:USED is a signed 16-bit word
+constexpr std::size_t kMaxStringBytes = 255;      // C3D dimensions are single bytes
+constexpr std::size_t kMaxParameterData = 32000;  // keeps the 16-bit "offset to next" positive
 constexpr std::uint64_t kMaxFrameNumber = 0xffffffffULL;  // TRIAL:ACTUAL_*_FIELD hold 32 bits
 
 // Appends group and parameter records to the parameter section.
@@ -137,8 +137,7 @@ double choose_residual_step(const Trial& trial, double max_residual) {
   return mm ? 0.1 / *mm : 0.1;
 }
 
-Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial,
-                                                       std::string_view name) {
+Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::string_view name) {
   if (const Expected<void, Error> shape = check_shape(trial); !shape) {
     return io_error(name, "cannot write C3D: " + shape.error().message);
   }
@@ -149,8 +148,9 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial,
                               " markers, the format allows at most 32767");
   }
   if (trial.first_frame < 1) {
-    return io_error(name, "cannot write C3D: frame numbers start at 1 in C3D, the trial starts at " +
-                              std::to_string(trial.first_frame));
+    return io_error(name,
+                    "cannot write C3D: frame numbers start at 1 in C3D, the trial starts at " +
+                        std::to_string(trial.first_frame));
   }
   const auto first = static_cast<std::uint64_t>(trial.first_frame);
   if (first + frames - (frames > 0 ? 1 : 0) > kMaxFrameNumber) {
@@ -252,9 +252,9 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial,
   writer.real(kAnalogGroup, "RATE", static_cast<float>(trial.rate_hz));
   writer.group(kTrialGroup, "TRIAL");
   const std::uint64_t end_field = last;  // before the start field for an empty trial
-  writer.int16(kTrialGroup, "ACTUAL_START_FIELD",
-               {static_cast<std::uint16_t>(first & 0xffffU), static_cast<std::uint16_t>(first >> 16)},
-               true);
+  writer.int16(
+      kTrialGroup, "ACTUAL_START_FIELD",
+      {static_cast<std::uint16_t>(first & 0xffffU), static_cast<std::uint16_t>(first >> 16)}, true);
   writer.int16(kTrialGroup, "ACTUAL_END_FIELD",
                {static_cast<std::uint16_t>(end_field & 0xffffU),
                 static_cast<std::uint16_t>(end_field >> 16)},
@@ -279,11 +279,11 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial,
   out.resize(kC3dBlockBytes, 0);
   out[0] = 2;  // parameter section starts in block 2
   out[1] = detail::kC3dHeaderKey;
-  detail::set_u16_le(out, 2, static_cast<std::uint16_t>(markers));   // word 2
-  detail::set_u16_le(out, 4, 0);                                     // word 3: analog words
+  detail::set_u16_le(out, 2, static_cast<std::uint16_t>(markers));  // word 2
+  detail::set_u16_le(out, 4, 0);                                    // word 3: analog words
   detail::set_u16_le(out, 6, static_cast<std::uint16_t>(std::min<std::uint64_t>(first, 0xffff)));
   detail::set_u16_le(out, 8, static_cast<std::uint16_t>(std::min<std::uint64_t>(last, 0xffff)));
-  detail::set_u16_le(out, 10, 0);  // word 6: maximum interpolation gap
+  detail::set_u16_le(out, 10, 0);                          // word 6: maximum interpolation gap
   detail::set_f32_le(out, 12, static_cast<float>(-step));  // words 7-8
   detail::set_u16_le(out, 16, static_cast<std::uint16_t>(data_start_block));  // word 9
   detail::set_u16_le(out, 18, 0);  // word 10: analog samples per frame

@@ -23,7 +23,9 @@ using engine::SampleState;
 
 constexpr std::size_t kNone = static_cast<std::size_t>(-1);
 
-std::string at_line(std::size_t line) { return "line " + std::to_string(line) + ": "; }
+std::string at_line(std::size_t line) {
+  return "line " + std::to_string(line) + ": ";
+}
 
 std::string_view unquote(std::string_view field) {
   field = detail::trim(field);
@@ -102,7 +104,8 @@ Result<Layout> header_layout(const std::vector<std::string_view>& fields,
     titles.emplace_back(unquote(field));
   }
   std::size_t i = 0;
-  if (i < titles.size() && (detail::iequals(titles[i], "frame") || detail::iequals(titles[i], "frame#"))) {
+  if (i < titles.size() &&
+      (detail::iequals(titles[i], "frame") || detail::iequals(titles[i], "frame#"))) {
     layout.frame_column = i++;
   }
   if (i < titles.size() && detail::iequals(titles[i], "time")) {
@@ -134,19 +137,21 @@ Result<Layout> header_layout(const std::vector<std::string_view>& fields,
     } else if (detail::iends_with(title, "_predictor")) {
       predictor_columns.emplace_back(title.substr(0, title.size() - 10), i++);
     } else {
-      return io_error(name, at_line(1) + "unexpected column " + std::to_string(i + 1) + " " +
-                                detail::quote_field(title) +
-                                " (expected frame, time, <label>_x/_y/_z, _state, _sd or _predictor)");
+      return io_error(name,
+                      at_line(1) + "unexpected column " + std::to_string(i + 1) + " " +
+                          detail::quote_field(title) +
+                          " (expected frame, time, <label>_x/_y/_z, _state, _sd or _predictor)");
     }
   }
-  if (Result<void> r = assign_extra_columns(state_columns, labels, "_state", layout.state, name); !r) {
+  if (Result<void> r = assign_extra_columns(state_columns, labels, "_state", layout.state, name);
+      !r) {
     return r.error();
   }
   if (Result<void> r = assign_extra_columns(sd_columns, labels, "_sd", layout.sd, name); !r) {
     return r.error();
   }
-  if (Result<void> r = assign_extra_columns(predictor_columns, labels, "_predictor",
-                                            layout.predictor, name);
+  if (Result<void> r =
+          assign_extra_columns(predictor_columns, labels, "_predictor", layout.predictor, name);
       !r) {
     return r.error();
   }
@@ -195,8 +200,8 @@ void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& 
   const bool with_sd = !layout.sd.empty();
   const bool with_predictors = !layout.predictor.empty();
   // Each row has column_count - 1 commas and a line break, which bounds the rows to reserve.
-  const std::size_t row_estimate = std::min(detail::count_lines(piece),
-                                            piece.size() / std::max<std::size_t>(1, layout.column_count) + 1);
+  const std::size_t row_estimate = std::min(
+      detail::count_lines(piece), piece.size() / std::max<std::size_t>(1, layout.column_count) + 1);
   out.values.reserve(row_estimate * 3 * markers);
   const auto fail = [&](std::string_view where, std::string message) {
     out.error = io_error(where, std::move(message));
@@ -213,15 +218,14 @@ void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& 
       fields.pop_back();
     }
     if (fields.size() != layout.column_count) {
-      return fail(name, at_line(line_number) + "expected " +
-                                std::to_string(layout.column_count) + " fields, found " +
-                                std::to_string(fields.size()));
+      return fail(name, at_line(line_number) + "expected " + std::to_string(layout.column_count) +
+                            " fields, found " + std::to_string(fields.size()));
     }
     if (layout.frame_column != kNone) {
       const std::optional<std::int64_t> frame = detail::parse_integer(fields[layout.frame_column]);
       if (!frame) {
         return fail(name, at_line(line_number) + "frame is not an integer: " +
-                                  detail::quote_field(fields[layout.frame_column]));
+                              detail::quote_field(fields[layout.frame_column]));
       }
       if (out.rows == 0) {
         out.first_frame = *frame;
@@ -231,7 +235,7 @@ void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& 
       const std::optional<double> time = detail::parse_double(fields[layout.time_column]);
       if (!time) {
         return fail(name, at_line(line_number) + "time is not a number: " +
-                                  detail::quote_field(fields[layout.time_column]));
+                              detail::quote_field(fields[layout.time_column]));
       }
       out.times.push_back(*time);
     }
@@ -243,7 +247,7 @@ void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& 
         const CoordinateField kind = detail::parse_coordinate(fields[column], xyz[axis]);
         if (kind == CoordinateField::invalid) {
           return fail(name, at_line(line_number) + "field " + std::to_string(column + 1) +
-                                    " is not a number: " + detail::quote_field(fields[column]));
+                                " is not a number: " + detail::quote_field(fields[column]));
         }
         missing = missing || !std::isfinite(xyz[axis]);
       }
@@ -254,18 +258,16 @@ void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& 
         const std::string_view text_state = detail::trim(fields[layout.state[m]]);
         const std::optional<SampleState> state = parse_state(text_state);
         if (!state) {
-          return fail(name, at_line(line_number) + "field " +
-                                    std::to_string(layout.state[m] + 1) +
-                                    " is not a sample state: " + detail::quote_field(text_state));
+          return fail(name, at_line(line_number) + "field " + std::to_string(layout.state[m] + 1) +
+                                " is not a sample state: " + detail::quote_field(text_state));
         }
         out.states.push_back(*state);
       }
       if (with_sd) {
         double sd = 0.0;
         if (detail::parse_coordinate(fields[layout.sd[m]], sd) == CoordinateField::invalid) {
-          return fail(name, at_line(line_number) + "field " +
-                                    std::to_string(layout.sd[m] + 1) + " is not a number: " +
-                                    detail::quote_field(fields[layout.sd[m]]));
+          return fail(name, at_line(line_number) + "field " + std::to_string(layout.sd[m] + 1) +
+                                " is not a number: " + detail::quote_field(fields[layout.sd[m]]));
         }
         out.sd_values.push_back(sd);
       }
@@ -274,9 +276,8 @@ void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& 
         const std::optional<std::uint8_t> bits = engine::parse_predictor_names(text_predictor);
         if (!bits) {
           return fail(name, at_line(line_number) + "field " +
-                                    std::to_string(layout.predictor[m] + 1) +
-                                    " is not a predictor name: " +
-                                    detail::quote_field(text_predictor));
+                                std::to_string(layout.predictor[m] + 1) +
+                                " is not a predictor name: " + detail::quote_field(text_predictor));
         }
         out.predictors.push_back(*bits);
       }
@@ -320,8 +321,9 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
     layout = std::move(parsed.value());
   } else {
     if (fields.size() % 3 != 0) {
-      return io_error(name, at_line(lines.line_number()) + "a CSV without header needs 3 columns "
-                                                         "per marker, found " +
+      return io_error(name, at_line(lines.line_number()) +
+                                "a CSV without header needs 3 columns "
+                                "per marker, found " +
                                 std::to_string(fields.size()));
     }
     layout.column_count = fields.size();
@@ -371,7 +373,9 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   const std::int64_t first_frame = first.rows > 0 ? first.first_frame : second.first_frame;
   std::vector<double> times = std::move(first.times);
   times.insert(times.end(), second.times.begin(), second.times.end());
-  const auto append = [](auto& into, const auto& from) { into.insert(into.end(), from.begin(), from.end()); };
+  const auto append = [](auto& into, const auto& from) {
+    into.insert(into.end(), from.begin(), from.end());
+  };
   std::vector<SampleState> states = std::move(first.states);
   append(states, second.states);
   std::vector<std::uint8_t> predictors = std::move(first.predictors);

@@ -1,5 +1,10 @@
 #include "file_io.hpp"
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -7,11 +12,6 @@
 #include <new>
 #include <system_error>
 #include <utility>
-
-#include <fcntl.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
 namespace markerfill::formats::detail {
 
@@ -22,7 +22,9 @@ struct FileCloser {
 };
 using FilePtr = std::unique_ptr<std::FILE, FileCloser>;
 
-std::string errno_text(int error) { return std::strerror(error); }
+std::string errno_text(int error) {
+  return std::strerror(error);
+}
 
 // Reads the whole file into `out` (vector<uint8_t> or string).
 template <class Buffer>
@@ -150,7 +152,8 @@ Result<void> write_file(const std::filesystem::path& path, std::string_view byte
   return write_file(path, std::vector<std::string_view>{bytes});
 }
 
-Result<void> write_file(const std::filesystem::path& path, const std::vector<std::string_view>& pieces) {
+Result<void> write_file(const std::filesystem::path& path,
+                        const std::vector<std::string_view>& pieces) {
   const std::string name = path.string();
   const std::string partial = name + ".partial";
   {

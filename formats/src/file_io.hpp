@@ -45,6 +45,7 @@ Result<FileText> map_file_text(const std::filesystem::path& path);
 // half-written file under the requested name.
 Result<void> write_file(const std::filesystem::path& path, std::string_view bytes);
 // The same with the bytes given in pieces, written one after the other.
-Result<void> write_file(const std::filesystem::path& path, const std::vector<std::string_view>& pieces);
+Result<void> write_file(const std::filesystem::path& path,
+                        const std::vector<std::string_view>& pieces);
 
 }  // namespace markerfill::formats::detail

@@ -45,9 +45,13 @@ std::size_t count_lines(std::string_view text) {
 
 namespace {
 
-bool is_trim_char(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\0'; }
+bool is_trim_char(char c) {
+  return c == ' ' || c == '\t' || c == '\r' || c == '\0';
+}
 
-char lower(char c) { return (c >= 'A' && c <= 'Z') ? static_cast<char>(c - 'A' + 'a') : c; }
+char lower(char c) {
+  return (c >= 'A' && c <= 'Z') ? static_cast<char>(c - 'A' + 'a') : c;
+}
 
 }  // namespace
 
@@ -63,7 +67,9 @@ std::string_view trim(std::string_view text) {
   return text.substr(begin, end - begin);
 }
 
-bool is_blank(std::string_view text) { return trim(text).empty(); }
+bool is_blank(std::string_view text) {
+  return trim(text).empty();
+}
 
 void split(std::string_view line, char separator, std::vector<std::string_view>& fields) {
   fields.clear();

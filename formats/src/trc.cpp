@@ -17,7 +17,9 @@ namespace {
 
 using detail::CoordinateField;
 
-std::string at_line(std::size_t line) { return "line " + std::to_string(line) + ": "; }
+std::string at_line(std::size_t line) {
+  return "line " + std::to_string(line) + ": ";
+}
 
 struct TrcHeader {
   std::optional<double> data_rate;
@@ -94,7 +96,8 @@ std::string describe(const TrcHeader& header) {
   };
   if (header.camera_rate) add("CameraRate", *header.camera_rate);
   if (header.orig_data_rate) add("OrigDataRate", *header.orig_data_rate);
-  if (header.orig_start_frame) add("OrigDataStartFrame", static_cast<double>(*header.orig_start_frame));
+  if (header.orig_start_frame)
+    add("OrigDataStartFrame", static_cast<double>(*header.orig_start_frame));
   if (header.orig_frames) add("OrigNumFrames", static_cast<double>(*header.orig_frames));
   if (out.size() > 3) out += ')';
   return out;
@@ -113,8 +116,8 @@ Result<Trial> parse_trc_unchecked(std::string_view text, std::string_view name,
   std::string_view header_lines[5];
   for (int i = 0; i < 5; ++i) {
     if (!lines.next(header_lines[i])) {
-      return io_error(name, "truncated header: expected 5 header lines, found " +
-                                std::to_string(i));
+      return io_error(name,
+                      "truncated header: expected 5 header lines, found " + std::to_string(i));
     }
   }
   if (!detail::iequals(detail::trim(header_lines[0]).substr(0, 12), "PathFileType")) {
@@ -186,8 +189,8 @@ Result<Trial> parse_trc_unchecked(std::string_view text, std::string_view name,
                                 detail::quote_field(fields[0]));
     }
     if (!detail::is_blank(fields[1]) && !detail::parse_double(fields[1])) {
-      return io_error(name, at_line(line_number) + "time is not a number: " +
-                                detail::quote_field(fields[1]));
+      return io_error(
+          name, at_line(line_number) + "time is not a number: " + detail::quote_field(fields[1]));
     }
     if (rows == 0) {
       first_frame = *frame;
@@ -216,7 +219,8 @@ Result<Trial> parse_trc_unchecked(std::string_view text, std::string_view name,
                               std::to_string(rows) + " data rows");
   }
 
-  trial.positions.resize(static_cast<std::ptrdiff_t>(rows), static_cast<std::ptrdiff_t>(3 * markers));
+  trial.positions.resize(static_cast<std::ptrdiff_t>(rows),
+                         static_cast<std::ptrdiff_t>(3 * markers));
   if (!values.empty()) {
     std::copy(values.begin(), values.end(), trial.positions.data());
   }
@@ -277,7 +281,7 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
   for (const std::string& label : trial.labels) {
     if (detail::trim(label).empty() || has_separator(label) || detail::trim(label) != label) {
       return io_error(source, "cannot write TRC: label " + detail::quote_field(label) +
-                                     " is empty, padded, or contains a tab or line break");
+                                  " is empty, padded, or contains a tab or line break");
     }
   }
   const std::ptrdiff_t frames = trial.positions.rows();
@@ -293,8 +297,9 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
   std::string out;
   out.reserve(static_cast<std::size_t>(frames * (markers * 3 * 12 + 24)) + 256);
   out += "PathFileType\t4\t(X/Y/Z)\t" + display_name + "\n";
-  out += "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\t"
-         "OrigNumFrames\n";
+  out +=
+      "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\t"
+      "OrigNumFrames\n";
   detail::append_double(out, trial.rate_hz);
   out += '\t';
   detail::append_double(out, trial.rate_hz);

@@ -30,33 +30,34 @@ Expected<void, Error> check_shape(const Trial& trial) {
   const std::ptrdiff_t frames = trial.positions.rows();
   const std::ptrdiff_t markers = trial.marker_count();
   if (trial.positions.cols() != 3 * markers) {
-    return Error{"positions have " + std::to_string(trial.positions.cols()) + " columns but there are " +
-           std::to_string(markers) + " labels (need 3 per marker)"};
+    return Error{"positions have " + std::to_string(trial.positions.cols()) +
+                 " columns but there are " + std::to_string(markers) +
+                 " labels (need 3 per marker)"};
   }
-  if (!trial.states.empty() &&
-      trial.states.size() != static_cast<std::size_t>(frames * markers)) {
-    return Error{"states hold " + std::to_string(trial.states.size()) + " entries, expected frames x markers = " +
-           std::to_string(frames * markers)};
+  if (!trial.states.empty() && trial.states.size() != static_cast<std::size_t>(frames * markers)) {
+    return Error{"states hold " + std::to_string(trial.states.size()) +
+                 " entries, expected frames x markers = " + std::to_string(frames * markers)};
   }
   if (!trial.predictors.empty() &&
       trial.predictors.size() != static_cast<std::size_t>(frames * markers)) {
     return Error{"predictors hold " + std::to_string(trial.predictors.size()) +
-           " entries, expected frames x markers = " + std::to_string(frames * markers)};
+                 " entries, expected frames x markers = " + std::to_string(frames * markers)};
   }
   if (trial.sd.size() != 0 && (trial.sd.rows() != frames || trial.sd.cols() != markers)) {
-    return Error{"sd is " + std::to_string(trial.sd.rows()) + " x " + std::to_string(trial.sd.cols()) +
-           ", expected " + std::to_string(frames) + " x " + std::to_string(markers)};
+    return Error{"sd is " + std::to_string(trial.sd.rows()) + " x " +
+                 std::to_string(trial.sd.cols()) + ", expected " + std::to_string(frames) + " x " +
+                 std::to_string(markers)};
   }
   if (trial.residuals.size() != 0 &&
       (trial.residuals.rows() != frames || trial.residuals.cols() != markers)) {
     return Error{"residuals are " + std::to_string(trial.residuals.rows()) + " x " +
-           std::to_string(trial.residuals.cols()) + ", expected " + std::to_string(frames) + " x " +
-           std::to_string(markers)};
+                 std::to_string(trial.residuals.cols()) + ", expected " + std::to_string(frames) +
+                 " x " + std::to_string(markers)};
   }
   if (!trial.descriptions.empty() &&
       trial.descriptions.size() != static_cast<std::size_t>(markers)) {
     return Error{"there are " + std::to_string(trial.descriptions.size()) + " descriptions for " +
-           std::to_string(markers) + " markers"};
+                 std::to_string(markers) + " markers"};
   }
   return {};
 }

@@ -14,9 +14,10 @@ namespace {
 
 IoError unknown_extension(const std::filesystem::path& path) {
   const std::string extension = path.extension().string();
-  return io_error(path.string(), (extension.empty() ? std::string("no file extension")
-                                                    : "unknown file extension '" + extension + "'") +
-                                     " (expected .c3d, .trc or .csv)");
+  return io_error(path.string(),
+                  (extension.empty() ? std::string("no file extension")
+                                     : "unknown file extension '" + extension + "'") +
+                      " (expected .c3d, .trc or .csv)");
 }
 
 }  // namespace

@@ -17,8 +17,8 @@ void deliver(DecodeResult<T> decoded, const MessageHeader& header, MessageHandle
 
 }  // namespace
 
-void dispatch(std::span<const std::byte> bytes, MessageHandler& handler,
-              FrameMessage& frame_buffer, const DecodeOptions& options) {
+void dispatch(std::span<const std::byte> bytes, MessageHandler& handler, FrameMessage& frame_buffer,
+              const DecodeOptions& options) {
   const DecodeResult<MessageHeader> peeked = peek_header(bytes, options);
   if (!peeked) {
     handler.on_malformed(nullptr, peeked.error());
@@ -39,10 +39,9 @@ void dispatch(std::span<const std::byte> bytes, MessageHandler& handler,
               [&](const MessageHeader& h, MetadataMessage& m) { handler.on_metadata(h, m); });
       return;
     case MessageType::end_of_stream:
-      deliver(decode_end_of_stream(bytes, options), header, handler,
-              [&](const MessageHeader& h, EndOfStreamMessage& m) {
-                handler.on_end_of_stream(h, m);
-              });
+      deliver(
+          decode_end_of_stream(bytes, options), header, handler,
+          [&](const MessageHeader& h, EndOfStreamMessage& m) { handler.on_end_of_stream(h, m); });
       return;
     case MessageType::status:
       deliver(decode_status(bytes, options), header, handler,

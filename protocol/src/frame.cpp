@@ -93,8 +93,7 @@ bool operator==(const FrameMessage& a, const FrameMessage& b) {
          a.capture_time_ns == b.capture_time_ns && a.receive_time_ns == b.receive_time_ns &&
          a.publish_time_ns == b.publish_time_ns && a.metadata_version == b.metadata_version &&
          a.states == b.states && same_predictors(a, b) &&
-         same_bits(a.positions_mm, b.positions_mm) &&
-         same_bits(a.sd_mm, b.sd_mm);
+         same_bits(a.positions_mm, b.positions_mm) && same_bits(a.sd_mm, b.sd_mm);
 }
 
 std::uint64_t encoded_frame_bytes(std::size_t stream_bytes, std::uint64_t marker_count,

@@ -36,7 +36,9 @@ void LatencyHistogram::record(std::int64_t duration_ns) {
   max_ns_ = std::max(max_ns_, d);
 }
 
-void LatencyHistogram::reset() { *this = LatencyHistogram{}; }
+void LatencyHistogram::reset() {
+  *this = LatencyHistogram{};
+}
 
 void LatencyHistogram::merge(const LatencyHistogram& other) {
   for (std::size_t b = 0; b < buckets_.size(); ++b) buckets_[b] += other.buckets_[b];

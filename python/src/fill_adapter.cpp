@@ -16,9 +16,10 @@ double millimetres_per_unit_or_throw(const std::string& units, const std::string
 }
 
 clients::FillArgs make_fill_args(std::optional<long> lag, std::optional<long> warmup,
-                            std::optional<double> tol, std::optional<long> rank, double sigma_r,
-                            const std::string& training, const std::string& process_noise,
-                            bool model_estimate, bool no_refit, const std::string& method) {
+                                 std::optional<double> tol, std::optional<long> rank,
+                                 double sigma_r, const std::string& training,
+                                 const std::string& process_noise, bool model_estimate,
+                                 bool no_refit, const std::string& method) {
   // The check CLI11 makes on `markerfill fill --method`.
   if (!method.empty() && method != "subspace" && method != "relational" && method != "fused") {
     throw Error("--method must be subspace, relational or fused, not '" + method + "'");
@@ -57,8 +58,8 @@ engine::ModelOptions checked_model_options(const clients::FillArgs& args) {
   return model;
 }
 
-FillOutput fill(const Eigen::Ref<const engine::FrameMatrix>& positions, double rate_hz, const std::string& units,
-                const clients::FillArgs& args) {
+FillOutput fill(const Eigen::Ref<const engine::FrameMatrix>& positions, double rate_hz,
+                const std::string& units, const clients::FillArgs& args) {
   const engine::ModelOptions model = checked_model_options(args);
   const double mm_per_unit = millimetres_per_unit_or_throw(units, "positions");
   // As run_fill_command: scale to mm, fill, scale back.

@@ -41,10 +41,11 @@ struct FillOutput {
   engine::FillReport report;
 };
 
-// `markerfill fill` on positions (frames × 3·markers) in `units` (read in place): scaled to mm, run_fill (the
-// offline fill, or the streaming computation when args.lag_frames is set), scaled back.
-FillOutput fill(const Eigen::Ref<const engine::FrameMatrix>& positions, double rate_hz, const std::string& units,
-                const clients::FillArgs& args);
+// `markerfill fill` on positions (frames × 3·markers) in `units` (read in place): scaled to mm,
+// run_fill (the offline fill, or the streaming computation when args.lag_frames is set), scaled
+// back.
+FillOutput fill(const Eigen::Ref<const engine::FrameMatrix>& positions, double rate_hz,
+                const std::string& units, const clients::FillArgs& args);
 
 // The StreamingOptions `markerfill fill --lag` (and markerfilld) use for a stream of this rate.
 engine::StreamingOptions streaming_options(double rate_hz, const clients::FillArgs& args);

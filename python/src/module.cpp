@@ -123,8 +123,8 @@ py::dict read_trial(const std::string& path, const std::string& fallback_units) 
   out["states"] = trial.states.empty()
                       ? py::object(py::none())
                       : py::object(states_array(std::move(trial.states), frames, markers));
-  out["sd"] = trial.sd.size() == 0 ? py::object(py::none())
-                                   : py::object(matrix_array(std::move(trial.sd)));
+  out["sd"] =
+      trial.sd.size() == 0 ? py::object(py::none()) : py::object(matrix_array(std::move(trial.sd)));
   out["residuals"] = trial.residuals.size() == 0
                          ? py::object(py::none())
                          : py::object(matrix_array(std::move(trial.residuals)));
@@ -205,12 +205,12 @@ py::dict report_dict(const engine::FillReport& report) {
 }
 
 py::dict fill_array(const DoubleArray& positions, double rate_hz, const std::string& units,
-              std::optional<long> lag, std::optional<long> warmup, std::optional<double> tol,
-              std::optional<long> rank, double sigma_r, const std::string& training,
-              const std::string& process_noise, bool model_estimate, bool no_refit,
-              const std::string& method) {
+                    std::optional<long> lag, std::optional<long> warmup, std::optional<double> tol,
+                    std::optional<long> rank, double sigma_r, const std::string& training,
+                    const std::string& process_noise, bool model_estimate, bool no_refit,
+                    const std::string& method) {
   const clients::FillArgs args = make_fill_args(lag, warmup, tol, rank, sigma_r, training,
-                                           process_noise, model_estimate, no_refit, method);
+                                                process_noise, model_estimate, no_refit, method);
   check_positions_shape(positions);
   // Read in place: the only copy is the conversion to mm, as in `markerfill fill`.
   const Eigen::Map<const FrameMatrix> frames(positions.data(), positions.shape(0),
@@ -248,17 +248,16 @@ struct StreamFrameView {
 class PyStreamingFiller {
  public:
   PyStreamingFiller(long markers, double rate_hz, const std::string& units, long lag,
-                    std::optional<long> warmup, std::optional<double> tol,
-                    std::optional<long> rank, double sigma_r, const std::string& training,
-                    const std::string& process_noise, bool model_estimate, bool no_refit,
-                    const std::string& method)
+                    std::optional<long> warmup, std::optional<double> tol, std::optional<long> rank,
+                    double sigma_r, const std::string& training, const std::string& process_noise,
+                    bool model_estimate, bool no_refit, const std::string& method)
       : markers_(markers) {
     if (markers <= 0) throw Error("markers must be > 0");
     const clients::FillArgs args = make_fill_args(lag, warmup, tol, rank, sigma_r, training,
-                                             process_noise, model_estimate, no_refit, method);
+                                                  process_noise, model_estimate, no_refit, method);
     mm_per_unit_ = millimetres_per_unit_or_throw(units, "positions");
-    filler_ = std::make_unique<engine::StreamingFiller>(3 * markers,
-                                                        streaming_options(rate_hz, args));
+    filler_ =
+        std::make_unique<engine::StreamingFiller>(3 * markers, streaming_options(rate_hz, args));
   }
 
   py::tuple push(const DoubleArray& frame) {
@@ -327,10 +326,10 @@ py::object optional_fraction(double value) {
   return value < 0.0 ? py::object(py::none()) : py::object(py::float_(value));
 }
 
-py::list evaluate(const std::vector<std::tuple<std::string, DoubleArray, double, std::string>>&
-                      trials,
-                  const std::string& gaps, const std::string& markers, long repeats,
-                  std::uint64_t seed, const std::string& methods, long gaps_per_trial) {
+py::list evaluate(
+    const std::vector<std::tuple<std::string, DoubleArray, double, std::string>>& trials,
+    const std::string& gaps, const std::string& markers, long repeats, std::uint64_t seed,
+    const std::string& methods, long gaps_per_trial) {
   clients::EvaluationConfig config;
   config.repeats = repeats;
   config.seed = seed;
@@ -402,9 +401,9 @@ py::bytes encoded(const Message& message) {
   return to_bytes(bytes);
 }
 
-py::bytes encode_frame(const std::string& stream, std::uint64_t sequence,
-                       std::int64_t source_frame, std::int64_t capture_time_ns,
-                       std::uint32_t metadata_version, const DoubleArray& positions_mm) {
+py::bytes encode_frame(const std::string& stream, std::uint64_t sequence, std::int64_t source_frame,
+                       std::int64_t capture_time_ns, std::uint32_t metadata_version,
+                       const DoubleArray& positions_mm) {
   if (positions_mm.ndim() != 2 || positions_mm.shape(1) != 3) {
     throw Error("frame must be a (markers, 3) array, got shape " + shape_text(positions_mm));
   }
@@ -467,8 +466,8 @@ PYBIND11_MODULE(_core, m) {
   m.def("millimetres_per_unit",
         [](const std::string& units) { return millimetres_per_unit_or_throw(units, "units"); });
 
-  m.def("fill", &fill_array, py::arg("positions"), py::arg("rate"), py::arg("units"), py::arg("lag"),
-        py::arg("warmup"), py::arg("tol"), py::arg("rank"), py::arg("sigma_r"),
+  m.def("fill", &fill_array, py::arg("positions"), py::arg("rate"), py::arg("units"),
+        py::arg("lag"), py::arg("warmup"), py::arg("tol"), py::arg("rank"), py::arg("sigma_r"),
         py::arg("training"), py::arg("process_noise"), py::arg("model_estimate"),
         py::arg("no_refit"), py::arg("method"));
 
@@ -488,18 +487,18 @@ PYBIND11_MODULE(_core, m) {
       .def_readonly("model_version", &StreamFrameView::model_version, "0 = no model")
       .def("__repr__", [](const StreamFrameView& v) {
         return "<StreamFrame index=" + std::to_string(v.index) +
-               (v.warming_up ? " warming_up" : "") + " model_version=" +
-               std::to_string(v.model_version) + ">";
+               (v.warming_up ? " warming_up" : "") +
+               " model_version=" + std::to_string(v.model_version) + ">";
       });
 
   py::class_<PyStreamingFiller>(m, "StreamingFiller")
       .def(py::init<long, double, const std::string&, long, std::optional<long>,
                     std::optional<double>, std::optional<long>, double, const std::string&,
                     const std::string&, bool, bool, const std::string&>(),
-           py::arg("markers"), py::arg("rate"), py::arg("units"), py::arg("lag"),
-           py::arg("warmup"), py::arg("tol"), py::arg("rank"), py::arg("sigma_r"),
-           py::arg("training"), py::arg("process_noise"), py::arg("model_estimate"),
-           py::arg("no_refit"), py::arg("method"))
+           py::arg("markers"), py::arg("rate"), py::arg("units"), py::arg("lag"), py::arg("warmup"),
+           py::arg("tol"), py::arg("rank"), py::arg("sigma_r"), py::arg("training"),
+           py::arg("process_noise"), py::arg("model_estimate"), py::arg("no_refit"),
+           py::arg("method"))
       .def("push", &PyStreamingFiller::push, py::arg("frame"))
       .def("flush", &PyStreamingFiller::flush)
       .def_property_readonly("frames_pushed", &PyStreamingFiller::frames_pushed)
@@ -519,5 +518,4 @@ PYBIND11_MODULE(_core, m) {
         py::arg("marker_names"), py::arg("rate"), py::arg("source"));
   m.def("encode_end_of_stream", &encode_end_of_stream, py::arg("stream"), py::arg("frame_count"),
         py::arg("last_source_frame"));
-
 }

@@ -33,10 +33,10 @@ std::int64_t AdmissionControl::estimate_stream_bytes(const Config& config, std::
 }
 
 Expected<void, Error> AdmissionControl::admit_metadata(std::string_view stream,
-                                                            const std::string& owner,
-                                                            std::size_t markers, double rate_hz,
-                                                            std::size_t message_bytes,
-                                                            std::int64_t now_ns) {
+                                                       const std::string& owner,
+                                                       std::size_t markers, double rate_hz,
+                                                       std::size_t message_bytes,
+                                                       std::int64_t now_ns) {
   const auto known = streams_.find(stream);
   if (known != streams_.end() && known->second.owner != owner) return Error{"not_stream_owner"};
   if (message_bytes > static_cast<std::size_t>(config_.max_metadata_bytes)) {

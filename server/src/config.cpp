@@ -21,8 +21,7 @@ std::optional<std::string> read_int(const Json& value, const std::string& key, s
                                     std::int64_t hi, std::int64_t& out) {
   if (!value.is_number_integer()) return key + ": expected an integer";
   // Unsigned values above INT64_MAX compare as out of range below.
-  if (value.is_number_unsigned() &&
-      value.get<std::uint64_t>() > static_cast<std::uint64_t>(hi)) {
+  if (value.is_number_unsigned() && value.get<std::uint64_t>() > static_cast<std::uint64_t>(hi)) {
     return key + ": out of range";
   }
   const std::int64_t v = value.get<std::int64_t>();
@@ -83,9 +82,10 @@ Expected<void, Error> validate(const Config& config) {
     const Expected<Endpoint, Error> parsed = parse_endpoint(*text);
     if (!parsed) return parsed.error();
     if (!curve && !config.insecure && !is_local_only(*parsed)) {
-      return Error{"endpoint " + *text +
-             " is reachable from other machines: enable CURVE (--curve-key, --curve-allow) or "
-             "pass --insecure"};
+      return Error{
+          "endpoint " + *text +
+          " is reachable from other machines: enable CURVE (--curve-key, --curve-allow) or "
+          "pass --insecure"};
     }
   }
   if (config.input_endpoint == config.output_endpoint &&
@@ -99,7 +99,8 @@ Expected<void, Error> validate(const Config& config) {
     return Error{"warmup_frames must be in [1, 1000000]"};
   }
   if (!(config.lag_s >= 0.0 && config.lag_s <= 60.0)) return Error{"lag_s must be in [0, 60]"};
-  if (!(config.model.tol > 0.0 && config.model.tol < 1.0)) return Error{"model.tol must be in (0, 1)"};
+  if (!(config.model.tol > 0.0 && config.model.tol < 1.0))
+    return Error{"model.tol must be in (0, 1)"};
   if (!(config.model.sigma_r > 0.0 && std::isfinite(config.model.sigma_r))) {
     return Error{"model.sigma_r must be finite and > 0"};
   }
@@ -140,11 +141,12 @@ Expected<void, Error> validate(const Config& config) {
   if (config.stream_release_ms < 1 || config.stream_release_ms > max_interval_ms) {
     return Error{"stream_release_ms must be in [1, 86400000]"};
   }
-  static const char* const levels[] = {"trace", "debug", "info", "warn",
+  static const char* const levels[] = {"trace", "debug",    "info", "warn",
                                        "error", "critical", "off"};
   bool level_ok = false;
   for (const char* level : levels) level_ok = level_ok || config.log_level == level;
-  if (!level_ok) return Error{"log_level must be one of trace, debug, info, warn, error, critical, off"};
+  if (!level_ok)
+    return Error{"log_level must be one of trace, debug, info, warn, error, critical, off"};
   return {};
 }
 
@@ -264,7 +266,8 @@ Expected<void, Error> load_config_file(const std::string& path, Config& config) 
                                 /*ignore_comments=*/false);
   if (json.is_discarded()) return Error{path + ": not valid JSON"};
   if (duplicate) return Error{path + ": duplicate key " + *duplicate};
-  if (const auto error = apply_json(json, config); !error) return Error{path + ": " + error.error().message};
+  if (const auto error = apply_json(json, config); !error)
+    return Error{path + ": " + error.error().message};
   return {};
 }
 
@@ -276,7 +279,8 @@ engine::StreamingOptions stream_options(const Config& config, double rate_hz) {
   settings.warmup_frames = config.warmup_frames;
   settings.refit = config.refit;
   settings.model = config.model;
-  settings.model_rank_given = config.model.rank.has_value() || config.model.tol != engine::ModelOptions{}.tol;
+  settings.model_rank_given =
+      config.model.rank.has_value() || config.model.tol != engine::ModelOptions{}.tol;
   settings.never_block = config.never_block;
   return engine::stream_settings(settings);
 }
@@ -284,8 +288,8 @@ engine::StreamingOptions stream_options(const Config& config, double rate_hz) {
 int output_hwm_messages(const Config& config) {
   if (config.output_hwm) return *config.output_hwm;
   const engine::StreamingOptions options = stream_options(config, config.max_rate_hz);
-  const double frames = static_cast<double>(options.warmup_frames + options.lag_frames) +
-                        config.max_rate_hz * 1.0;
+  const double frames =
+      static_cast<double>(options.warmup_frames + options.lag_frames) + config.max_rate_hz * 1.0;
   constexpr double frame_topics = 2.0;  // live and smoothed on one subscriber's pipe
   constexpr double most = 1 << 30;
   return static_cast<int>(std::min(most, std::ceil(frame_topics * frames)));
@@ -342,7 +346,8 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   app.add_option("--metadata-interval-ms", metadata_interval_ms, "Metadata republish period");
   app.add_option("--status-interval-ms", status_interval_ms, "Status publish period");
   app.add_option("--max-message-bytes", max_message_bytes, "Largest accepted input message");
-  app.add_option("--output-hwm", output_hwm, "Output high-water mark per subscriber, messages (0 = none; default: sized from "
+  app.add_option("--output-hwm", output_hwm,
+                 "Output high-water mark per subscriber, messages (0 = none; default: sized from "
                  "max_rate_hz and the warm-up)");
   app.add_option("--input-hwm", input_hwm, "Input high-water mark, messages (0 = none)");
   app.add_option("--max-streams", max_streams, "Most streams served at once");

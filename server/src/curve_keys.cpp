@@ -21,14 +21,14 @@ std::string trim(const std::string& line) {
   return line.substr(begin, end - begin + 1);
 }
 
-Expected<void, Error> write_file(const std::string& path, const std::string& text,
-                                      mode_t mode, bool overwrite) {
+Expected<void, Error> write_file(const std::string& path, const std::string& text, mode_t mode,
+                                 bool overwrite) {
   const int flags = O_WRONLY | O_CREAT | (overwrite ? O_TRUNC : O_EXCL);
   const int fd = ::open(path.c_str(), flags, mode);
   if (fd < 0) return Error{"cannot create " + path + ": " + std::strerror(errno)};
   // An existing file keeps its mode under O_TRUNC; a secret must not stay world-readable.
-  if (::fchmod(fd, mode) != 0 || ::write(fd, text.data(), text.size()) !=
-                                     static_cast<ssize_t>(text.size())) {
+  if (::fchmod(fd, mode) != 0 ||
+      ::write(fd, text.data(), text.size()) != static_cast<ssize_t>(text.size())) {
     const std::string error = std::strerror(errno);
     ::close(fd);
     return Error{"cannot write " + path + ": " + error};
@@ -39,7 +39,9 @@ Expected<void, Error> write_file(const std::string& path, const std::string& tex
 
 }  // namespace
 
-bool curve_available() { return zmq_has("curve") != 0; }
+bool curve_available() {
+  return zmq_has("curve") != 0;
+}
 
 bool is_z85_key(const std::string& text) {
   if (text.size() != z85_key_chars) return false;
@@ -94,12 +96,13 @@ Expected<std::string, Error> read_key_file(const std::string& path) {
 }
 
 Expected<void, Error> write_key_pair(const std::string& name, const CurveKeyPair& keys,
-                                          bool overwrite) {
+                                     bool overwrite) {
   const std::string secret_path = name + ".key";
   const std::string public_path = name + ".pub";
-  Expected<void, Error> written = write_file(
-      secret_path, "# markerfill CURVE secret key (Z85); keep it private\n" + keys.secret_z85 + "\n",
-      0600, overwrite);
+  Expected<void, Error> written =
+      write_file(secret_path,
+                 "# markerfill CURVE secret key (Z85); keep it private\n" + keys.secret_z85 + "\n",
+                 0600, overwrite);
   if (!written) return written;
   return write_file(public_path, "# markerfill CURVE public key (Z85)\n" + keys.public_z85 + "\n",
                     0644, overwrite);

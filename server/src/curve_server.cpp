@@ -36,7 +36,9 @@ std::string message_owner(const zmq::message_t& message) {
   return "";
 }
 
-CurveServer::~CurveServer() { stop(); }
+CurveServer::~CurveServer() {
+  stop();
+}
 
 void CurveServer::stop() {
   stop_.store(true);
@@ -44,13 +46,12 @@ void CurveServer::stop() {
 }
 
 Expected<void, Error> CurveServer::configure(const Config& config, zmq::context_t& context,
-                                                  zmq::socket_t& input, zmq::socket_t& output) {
+                                             zmq::socket_t& input, zmq::socket_t& output) {
   if (config.curve_key_file.empty()) return {};
   if (!curve_available()) return Error{"CURVE requested but this libzmq was built without it"};
   const Expected<std::string, Error> secret = read_key_file(config.curve_key_file);
   if (!secret) return secret.error();
-  const Expected<std::vector<std::string>, Error> allowed =
-      read_key_list(config.curve_allow_file);
+  const Expected<std::vector<std::string>, Error> allowed = read_key_list(config.curve_allow_file);
   if (!allowed) return allowed.error();
   for (const std::string& key : *allowed) {
     std::array<std::uint8_t, 32> binary{};
@@ -111,9 +112,10 @@ void CurveServer::serve(zmq::socket_t handler, zmq::socket_t input_monitor,
         handshake_failures_.fetch_add(1);
         std::uint64_t suppressed = 0;
         if (limiter.allow("handshake", wall_time_ns(), suppressed)) {
-          spdlog::warn("CURVE handshake failed on the {} socket (wrong server key or no CURVE) "
-                       "({} more suppressed)",
-                       m == 1 ? "input" : "output", suppressed);
+          spdlog::warn(
+              "CURVE handshake failed on the {} socket (wrong server key or no CURVE) "
+              "({} more suppressed)",
+              m == 1 ? "input" : "output", suppressed);
         }
       }
       if ((items[0].revents & ZMQ_POLLIN) == 0) continue;
@@ -143,9 +145,10 @@ void CurveServer::serve(zmq::socket_t handler, zmq::socket_t input_monitor,
         denied_.fetch_add(1);
         std::uint64_t suppressed = 0;
         if (limiter.allow("denied", wall_time_ns(), suppressed)) {
-          spdlog::warn("CURVE: denied {} client from {} (key not in the allow list) ({} more "
-                       "suppressed)",
-                       mechanism.empty() ? "a" : mechanism, address, suppressed);
+          spdlog::warn(
+              "CURVE: denied {} client from {} (key not in the allow list) ({} more "
+              "suppressed)",
+              mechanism.empty() ? "a" : mechanism, address, suppressed);
         }
       }
       const std::string request_id = parts.size() >= 2 ? part_text(parts[1]) : "";

@@ -1,7 +1,10 @@
 #include "markerfill/server/daemon.hpp"
 
+#include <malloc.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <sys/resource.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <boost/asio/executor_work_guard.hpp>
@@ -15,10 +18,6 @@
 #include <functional>
 #include <future>
 #include <random>
-
-#include <malloc.h>
-#include <sys/resource.h>
-#include <unistd.h>
 
 #include "markerfill/protocol/control.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
@@ -131,7 +130,8 @@ Expected<void, Error> Daemon::bind() {
   } catch (const zmq::error_t& error) {
     return Error{std::string("cannot configure sockets: ") + error.what()};
   }
-  if (Expected<void, Error> curve = curve_.configure(config_, context_, input_, *xpub_->poll_socket());
+  if (Expected<void, Error> curve =
+          curve_.configure(config_, context_, input_, *xpub_->poll_socket());
       !curve) {
     return curve;
   }
@@ -238,9 +238,10 @@ void Daemon::on_metadata(const protocol::MessageHeader& header,
     reject_stream("too_many_streams");
     return;
   }
-  if (const auto reason = admission_.admit_metadata(
-          stream, message_owner(*current_message_), metadata.marker_names.size(),
-          metadata.rate_hz, current_message_->size(), received_.steady_ns); !reason) {
+  if (const auto reason = admission_.admit_metadata(stream, message_owner(*current_message_),
+                                                    metadata.marker_names.size(), metadata.rate_hz,
+                                                    current_message_->size(), received_.steady_ns);
+      !reason) {
     reject_stream(reason.error().message);
     return;
   }
@@ -352,12 +353,13 @@ void Daemon::log_status() const {
   for (const auto& [name, processor] : streams_) {
     const StreamCounters& c = processor->counters();
     const protocol::LatencyHistogram& live = processor->live_latency();
-    spdlog::info("stream {}: {}; malformed {}, rejected frames {} samples {}, not published {}, "
-                 "live latency p50 {} ns p99 {} ns p99.9 {} ns max {} ns",
-                 name, processor->status(wall_time_ns()).message, c.malformed.total(),
-                 c.rejected_frames.total(), c.rejected_samples.total(),
-                 c.live_dropped + c.smoothed_dropped + c.other_dropped, live.quantile_ns(0.5),
-                 live.quantile_ns(0.99), live.quantile_ns(0.999), live.max_ns());
+    spdlog::info(
+        "stream {}: {}; malformed {}, rejected frames {} samples {}, not published {}, "
+        "live latency p50 {} ns p99 {} ns p99.9 {} ns max {} ns",
+        name, processor->status(wall_time_ns()).message, c.malformed.total(),
+        c.rejected_frames.total(), c.rejected_samples.total(),
+        c.live_dropped + c.smoothed_dropped + c.other_dropped, live.quantile_ns(0.5),
+        live.quantile_ns(0.99), live.quantile_ns(0.999), live.max_ns());
   }
 }
 
@@ -388,29 +390,28 @@ int Daemon::run() {
         for (auto& [name, processor] : streams_) processor->publish_metadata();
       }));
   const std::int64_t tick_ms = std::clamp<std::int64_t>(config_.idle_timeout_ms / 4, 1, 100);
-  timers.push_back(
-      std::make_unique<PeriodicTimer>(io, std::chrono::milliseconds(tick_ms), [this] {
-        const std::int64_t now_ns = steady_time_ns();
-        for (auto& [name, processor] : streams_) processor->on_tick(now_ns);
-        for (const std::string& name : admission_.idle_streams(now_ns)) {
-          spdlog::info("stream {} idle for {} ms: released", name, config_.stream_release_ms);
-          if (const auto it = streams_.find(name); it != streams_.end()) {
-            it->second->flush();
-            it->second->publish_status(wall_time_ns());
-            streams_.erase(it);
-          }
-          admission_.release(name);
-        }
-        const std::int64_t release_ns = config_.stream_release_ms * 1'000'000;
-        for (auto it = ended_streams_.begin(); it != ended_streams_.end();) {
-          if (now_ns - it->second < release_ns) {
-            ++it;
-            continue;
-          }
-          streams_.erase(streams_.find(it->first));
-          it = ended_streams_.erase(it);
-        }
-      }));
+  timers.push_back(std::make_unique<PeriodicTimer>(io, std::chrono::milliseconds(tick_ms), [this] {
+    const std::int64_t now_ns = steady_time_ns();
+    for (auto& [name, processor] : streams_) processor->on_tick(now_ns);
+    for (const std::string& name : admission_.idle_streams(now_ns)) {
+      spdlog::info("stream {} idle for {} ms: released", name, config_.stream_release_ms);
+      if (const auto it = streams_.find(name); it != streams_.end()) {
+        it->second->flush();
+        it->second->publish_status(wall_time_ns());
+        streams_.erase(it);
+      }
+      admission_.release(name);
+    }
+    const std::int64_t release_ns = config_.stream_release_ms * 1'000'000;
+    for (auto it = ended_streams_.begin(); it != ended_streams_.end();) {
+      if (now_ns - it->second < release_ns) {
+        ++it;
+        continue;
+      }
+      streams_.erase(streams_.find(it->first));
+      it = ended_streams_.erase(it);
+    }
+  }));
   for (auto& timer : timers) timer->start();
 
   spdlog::info("listening input={} output={} session={} output_hwm={}", input_endpoint_,
@@ -425,7 +426,8 @@ int Daemon::run() {
   std::vector<OutputSink*> polled;
   items.push_back({input_.handle(), 0, ZMQ_POLLIN, 0});
   for (const auto& sink : sinks_) {
-    if (zmq::socket_t* socket = sink->poll_socket(); socket != nullptr && polled.size() < max_sinks) {
+    if (zmq::socket_t* socket = sink->poll_socket();
+        socket != nullptr && polled.size() < max_sinks) {
       items.push_back({socket->handle(), 0, ZMQ_POLLIN, 0});
       polled.push_back(sink.get());
     }

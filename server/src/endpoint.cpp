@@ -19,7 +19,7 @@ Expected<Endpoint, Error> parse_endpoint(const std::string& text) {
   }
   if (endpoint.scheme != "tcp") {
     return Error{"endpoint '" + text + "': unsupported scheme '" + endpoint.scheme +
-           "' (tcp, ipc or inproc)"};
+                 "' (tcp, ipc or inproc)"};
   }
   const std::size_t colon = rest.rfind(':');
   if (colon == std::string::npos) return Error{"endpoint '" + text + "': missing :PORT"};
@@ -39,8 +39,7 @@ Expected<Endpoint, Error> parse_endpoint(const std::string& text) {
   int value = 0;
   const char* const end = port.data() + port.size();
   const std::from_chars_result parsed = std::from_chars(port.data(), end, value);
-  if (port.empty() || parsed.ec != std::errc{} || parsed.ptr != end || value < 1 ||
-      value > 65535) {
+  if (port.empty() || parsed.ec != std::errc{} || parsed.ptr != end || value < 1 || value > 65535) {
     return Error{"endpoint '" + text + "': port must be 1..65535 or *, not '" + port + "'"};
   }
   endpoint.port = value;

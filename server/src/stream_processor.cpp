@@ -52,16 +52,15 @@ static_assert(protocol::predictor_subspace == engine::predictor_subspace &&
 
 }  // namespace
 
-StreamProcessor::StreamProcessor(std::string stream, std::uint64_t session_id,
-                                 const Config& config, Publisher& publisher,
-                                 engine::RefitLauncher launcher)
+StreamProcessor::StreamProcessor(std::string stream, std::uint64_t session_id, const Config& config,
+                                 Publisher& publisher, engine::RefitLauncher launcher)
     : stream_(std::move(stream)),
       session_id_(session_id),
       config_(config),
       publisher_(publisher),
       launcher_(std::move(launcher)) {
-  for (TopicKind kind : {TopicKind::live, TopicKind::smoothed, TopicKind::meta, TopicKind::status,
-                         TopicKind::eos}) {
+  for (TopicKind kind :
+       {TopicKind::live, TopicKind::smoothed, TopicKind::meta, TopicKind::status, TopicKind::eos}) {
     topics_[static_cast<std::size_t>(kind)] = protocol::topic(stream_, kind);
   }
   out_frame_.stream = stream_;
@@ -104,7 +103,9 @@ void StreamProcessor::on_metadata(const protocol::MetadataMessage& metadata) {
   }
 }
 
-void StreamProcessor::reject_frame(const std::string& reason) { counters_.rejected_frames.add(reason); }
+void StreamProcessor::reject_frame(const std::string& reason) {
+  counters_.rejected_frames.add(reason);
+}
 
 bool StreamProcessor::check_sequence(std::uint64_t sequence) {
   last_sequence_verdict_ = sequence_tracker_.observe(sequence);
@@ -312,8 +313,8 @@ std::optional<protocol::MetadataMessage> StreamProcessor::output_metadata() cons
   const std::uint32_t version = std::max(published_version_, epoch_base_);
   out.metadata_version = version;
   out.model_version = version - epoch_base_;
-  out.model_state = out.model_version > 0 ? protocol::ModelState::ready
-                                          : protocol::ModelState::collecting;
+  out.model_state =
+      out.model_version > 0 ? protocol::ModelState::ready : protocol::ModelState::collecting;
   return out;
 }
 
@@ -328,24 +329,27 @@ void StreamProcessor::publish_metadata() {
 
 nlohmann::json StreamProcessor::details() const {
   const StreamCounters& c = counters_;
-  nlohmann::json model = {{"state", "none"}, {"version", model_version_}, {"rank", model_rank_},
-                          {"refits", refits_}};
+  nlohmann::json model = {
+      {"state", "none"}, {"version", model_version_}, {"rank", model_rank_}, {"refits", refits_}};
   if (metadata_) model["state"] = model_version_ > 0 ? "ready" : "collecting";
   nlohmann::json details = {
       {"frames_in", c.frames_in},
       {"frames_accepted", c.frames_accepted},
       {"live_out", c.live_out},
       {"smoothed_out", c.smoothed_out},
-      {"dropped", {{"live", c.live_dropped}, {"smoothed", c.smoothed_dropped},
-                   {"other", c.other_dropped}}},
+      {"dropped",
+       {{"live", c.live_dropped}, {"smoothed", c.smoothed_dropped}, {"other", c.other_dropped}}},
       {"metadata_in", c.metadata_in},
       {"end_of_streams", c.end_of_streams},
       {"marker_set_changes", c.marker_set_changes},
       {"idle_flushes", c.idle_flushes},
-      {"sequence", {{"gaps", c.sequence_gaps}, {"frames_lost", c.frames_lost},
-                    {"duplicates", c.duplicates}, {"reordered", c.reordered},
-                    {"restarts", c.source_restarts},
-                    {"stale_metadata_version", c.stale_metadata_version}}},
+      {"sequence",
+       {{"gaps", c.sequence_gaps},
+        {"frames_lost", c.frames_lost},
+        {"duplicates", c.duplicates},
+        {"reordered", c.reordered},
+        {"restarts", c.source_restarts},
+        {"stale_metadata_version", c.stale_metadata_version}}},
       {"malformed", c.malformed.to_json()},
       {"rejected_frames", c.rejected_frames.to_json()},
       {"rejected_samples", c.rejected_samples.to_json()},

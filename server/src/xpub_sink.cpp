@@ -76,6 +76,8 @@ nlohmann::json XpubSink::status() const {
           {"unsubscriptions", counters_.unsubscriptions}};
 }
 
-void XpubSink::close() { socket_.close(); }
+void XpubSink::close() {
+  socket_.close();
+}
 
 }  // namespace markerfill::server

@@ -11,22 +11,26 @@ namespace markerfill::bench {
 
 std::vector<Recording> load_complete_recordings(std::string& source) {
   // Complete recordings (no missing sample) per the data MANIFEST / tests/data/README.md.
-  const std::vector<std::string> shared_files = {
-      "hdm05_mm_01-02_03.c3d",           "btk_sprint-motion.trc",
-      "ezc3d_qualisys_fullbody.c3d",     "opensim_rajagopal_motion-capture-run.trc",
-      "ktk_derrick_tennis-serve.c3d",    "opensim_gait2392_subject01-walk1.trc",
-      "opensim_rajagopal_motion-capture-walk.trc"};
+  const std::vector<std::string> shared_files = {"hdm05_mm_01-02_03.c3d",
+                                                 "btk_sprint-motion.trc",
+                                                 "ezc3d_qualisys_fullbody.c3d",
+                                                 "opensim_rajagopal_motion-capture-run.trc",
+                                                 "ktk_derrick_tennis-serve.c3d",
+                                                 "opensim_gait2392_subject01-walk1.trc",
+                                                 "opensim_rajagopal_motion-capture-walk.trc"};
   const std::vector<std::string> bundled_files = {"ktk_derrick_tennis-serve.c3d",
                                                   "btk_sprint-motion.trc"};
   const std::filesystem::path shared = MARKERFILL_SHARED_DATA_DIR;
   const bool use_shared = std::filesystem::exists(shared / shared_files.front());
-  const std::filesystem::path dir = use_shared ? shared : std::filesystem::path(MARKERFILL_TEST_DATA_DIR);
+  const std::filesystem::path dir =
+      use_shared ? shared : std::filesystem::path(MARKERFILL_TEST_DATA_DIR);
   source = std::filesystem::weakly_canonical(dir).string();
   std::vector<Recording> out;
   for (const std::string& name : use_shared ? shared_files : bundled_files) {
     formats::Result<formats::Trial> read = formats::read_trial(dir / name);
     if (!read) continue;
-    const std::optional<double> mm = formats::millimetres_per_unit(read->units.empty() ? "mm" : read->units);
+    const std::optional<double> mm =
+        formats::millimetres_per_unit(read->units.empty() ? "mm" : read->units);
     if (!mm || !read->positions.allFinite() || read->frame_count() < 10) continue;
     out.push_back(Recording{name, read->rate_hz, read->positions * *mm});
   }

@@ -30,7 +30,9 @@ struct Scenario {
   double seconds;       // paced: duration; max: frames = seconds × stream rate
 };
 
-double ms(std::int64_t ns) { return static_cast<double>(ns) / 1e6; }
+double ms(std::int64_t ns) {
+  return static_cast<double>(ns) / 1e6;
+}
 
 void print_latency(const char* label, const markerfill::protocol::LatencyHistogram& h) {
   std::printf("    %-34s p50 %7.3f  p99 %7.3f  p99.9 %7.3f  max %8.3f ms  (n %llu)\n", label,
@@ -56,7 +58,8 @@ int main(int argc, char** argv) {
     } else if (std::strcmp(argv[i], "--seconds") == 0 && i + 1 < argc) {
       paced_seconds = std::atof(argv[++i]);
     } else {
-      std::fprintf(stderr, "usage: %s [--quick] [--seconds S] [--no-refit] [--only TEXT]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--quick] [--seconds S] [--no-refit] [--only TEXT]\n",
+                   argv[0]);
       return 2;
     }
   }
@@ -73,8 +76,10 @@ int main(int argc, char** argv) {
       {"max rate, 50 markers (1000 Hz stream)", 50, 1000.0, 0.0, max_seconds},
       {"max rate, 200 markers (240 Hz stream)", 200, 240.0, 0.0, max_seconds},
   };
-  std::printf("markerfill_bench_daemon: in-process markerfilld, default settings%s, loopback "
-              "TCP; data from %s\n", refit ? " (refits on)" : " but --no-refit", source.c_str());
+  std::printf(
+      "markerfill_bench_daemon: in-process markerfilld, default settings%s, loopback "
+      "TCP; data from %s\n",
+      refit ? " (refits on)" : " but --no-refit", source.c_str());
   int failures = 0;
   for (const Scenario& s : scenarios) {
     if (!only.empty() && std::string(s.name).find(only) == std::string::npos) continue;
@@ -88,16 +93,17 @@ int main(int argc, char** argv) {
     spec.send_rate_hz = s.send_rate_hz;
     spec.config.refit = refit;
     const DaemonRunResult r = markerfill::bench::run_daemon(spec);
-    std::printf("%s: %lld frames in %.2f s = %.0f frames/s; lost live %llu smoothed %llu; "
-                "received live %llu smoothed %llu; model v%lld, %lld refits%s%s\n",
-                s.name, static_cast<long long>(r.sent), r.seconds,
-                r.seconds > 0 ? static_cast<double>(r.sent) / r.seconds : 0.0,
-                static_cast<unsigned long long>(r.live_lost),
-                static_cast<unsigned long long>(r.smoothed_lost),
-                static_cast<unsigned long long>(r.live_received),
-                static_cast<unsigned long long>(r.smoothed_received),
-                static_cast<long long>(r.model_version), static_cast<long long>(r.refits),
-                r.ok ? "" : "; FAILED: ", r.problem.c_str());
+    std::printf(
+        "%s: %lld frames in %.2f s = %.0f frames/s; lost live %llu smoothed %llu; "
+        "received live %llu smoothed %llu; model v%lld, %lld refits%s%s\n",
+        s.name, static_cast<long long>(r.sent), r.seconds,
+        r.seconds > 0 ? static_cast<double>(r.sent) / r.seconds : 0.0,
+        static_cast<unsigned long long>(r.live_lost),
+        static_cast<unsigned long long>(r.smoothed_lost),
+        static_cast<unsigned long long>(r.live_received),
+        static_cast<unsigned long long>(r.smoothed_received),
+        static_cast<long long>(r.model_version), static_cast<long long>(r.refits),
+        r.ok ? "" : "; FAILED: ", r.problem.c_str());
     print_latency("daemon live path (receive->publish)", r.daemon_live);
     print_latency("subscriber (capture->receipt)", r.subscriber_live);
     if (!r.ok || r.live_lost + r.smoothed_lost > 0) ++failures;

@@ -7,7 +7,6 @@
 #include <random>
 #include <thread>
 #include <vector>
-
 #include <zmq.hpp>
 
 #include "markerfill/protocol/dispatch.hpp"

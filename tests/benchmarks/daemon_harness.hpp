@@ -30,13 +30,13 @@ struct DaemonRunSpec {
 struct DaemonRunResult {
   bool ok = false;
   std::string problem;
-  double seconds = 0.0;            // first frame sent → end of stream received
+  double seconds = 0.0;  // first frame sent → end of stream received
   std::int64_t sent = 0;
   std::uint64_t live_received = 0;
   std::uint64_t smoothed_received = 0;
-  std::uint64_t live_lost = 0;      // gaps in the subscriber's sequence numbers + missing tail
+  std::uint64_t live_lost = 0;  // gaps in the subscriber's sequence numbers + missing tail
   std::uint64_t smoothed_lost = 0;
-  protocol::LatencyHistogram daemon_live;  // receive → publish, as the daemon measured it
+  protocol::LatencyHistogram daemon_live;      // receive → publish, as the daemon measured it
   protocol::LatencyHistogram subscriber_live;  // capture → subscriber receipt (wall clocks)
   std::int64_t refits = 0;
   std::int64_t model_version = 0;

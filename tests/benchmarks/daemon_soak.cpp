@@ -41,9 +41,8 @@ int main(int argc, char** argv) {
   }
   markerfill::bench::DaemonRunSpec spec;
   std::string description;
-  spec.frames_mm = markerfill::bench::side_by_side(recordings, 50,
-                                                   std::min<std::int64_t>(frames, 20000),
-                                                   description);
+  spec.frames_mm = markerfill::bench::side_by_side(
+      recordings, 50, std::min<std::int64_t>(frames, 20000), description);
   markerfill::bench::punch_gaps(spec.frames_mm, 0.02, 11);
   spec.frames = frames;
   spec.stream_rate_hz = 1000.0;
@@ -57,10 +56,12 @@ int main(int argc, char** argv) {
                 static_cast<double>(now) / (1024.0 * 1024.0));
     std::fflush(stdout);
   };
-  std::printf("markerfill_bench_daemon_soak: %lld frames, 50 markers, 1000 Hz stream sent at "
-              "%s, refits on; data from %s\n", static_cast<long long>(frames),
-              rate_hz > 0 ? (std::to_string(static_cast<long>(rate_hz)) + " Hz").c_str() : "max",
-              source.c_str());
+  std::printf(
+      "markerfill_bench_daemon_soak: %lld frames, 50 markers, 1000 Hz stream sent at "
+      "%s, refits on; data from %s\n",
+      static_cast<long long>(frames),
+      rate_hz > 0 ? (std::to_string(static_cast<long>(rate_hz)) + " Hz").c_str() : "max",
+      source.c_str());
   const markerfill::bench::DaemonRunResult r = markerfill::bench::run_daemon(spec);
   // Warm-up ends with the first model (2 s of frames, then the fit and the held frames' filter
   // run): the baseline is the first sample at or after three warm-ups and a tenth of the run.
@@ -76,16 +77,17 @@ int main(int argc, char** argv) {
       rss.size() >= 2 && base_rss > 0
           ? 100.0 * static_cast<double>(rss.back() - base_rss) / static_cast<double>(base_rss)
           : 0.0;
-  std::printf("soak: %lld frames in %.1f s (%.0f frames/s), lost live %llu smoothed %llu, %lld "
-              "refits; RSS after warm-up (%lld frames) %.1f MiB, at the end %.1f MiB: growth "
-              "%.2f %%%s%s\n",
-              static_cast<long long>(r.sent), r.seconds,
-              r.seconds > 0 ? static_cast<double>(r.sent) / r.seconds : 0.0,
-              static_cast<unsigned long long>(r.live_lost),
-              static_cast<unsigned long long>(r.smoothed_lost), static_cast<long long>(r.refits),
-              static_cast<long long>(static_cast<std::int64_t>(base + 1) * spec.progress_every),
-              static_cast<double>(base_rss) / (1024.0 * 1024.0),
-              rss.empty() ? 0.0 : static_cast<double>(rss.back()) / (1024.0 * 1024.0), growth,
-              r.ok ? "" : "; FAILED: ", r.problem.c_str());
+  std::printf(
+      "soak: %lld frames in %.1f s (%.0f frames/s), lost live %llu smoothed %llu, %lld "
+      "refits; RSS after warm-up (%lld frames) %.1f MiB, at the end %.1f MiB: growth "
+      "%.2f %%%s%s\n",
+      static_cast<long long>(r.sent), r.seconds,
+      r.seconds > 0 ? static_cast<double>(r.sent) / r.seconds : 0.0,
+      static_cast<unsigned long long>(r.live_lost),
+      static_cast<unsigned long long>(r.smoothed_lost), static_cast<long long>(r.refits),
+      static_cast<long long>(static_cast<std::int64_t>(base + 1) * spec.progress_every),
+      static_cast<double>(base_rss) / (1024.0 * 1024.0),
+      rss.empty() ? 0.0 : static_cast<double>(rss.back()) / (1024.0 * 1024.0), growth,
+      r.ok ? "" : "; FAILED: ", r.problem.c_str());
   return r.ok && r.live_lost + r.smoothed_lost == 0 ? 0 : 1;
 }

@@ -27,7 +27,9 @@ using markerfill::engine::TrainingStats;
 using markerfill::engine::Vector;
 
 // The daemon benchmark's rates: 50 markers at 1 000 Hz, more at 240 Hz.
-double rate_for(Eigen::Index markers) { return markers <= 50 ? 1000.0 : 240.0; }
+double rate_for(Eigen::Index markers) {
+  return markers <= 50 ? 1000.0 : 240.0;
+}
 
 const FrameMatrix& frames_for(Eigen::Index markers) {
   static std::map<Eigen::Index, FrameMatrix> cache;
@@ -38,15 +40,16 @@ const FrameMatrix& frames_for(Eigen::Index markers) {
         markerfill::bench::load_complete_recordings(source);
     std::string description;
     const auto frames = static_cast<Eigen::Index>(60.0 * rate_for(markers));
-    FrameMatrix m = markerfill::bench::side_by_side(recordings, markers,
-                                                    std::min<Eigen::Index>(frames, 20000), description);
+    FrameMatrix m = markerfill::bench::side_by_side(
+        recordings, markers, std::min<Eigen::Index>(frames, 20000), description);
     markerfill::bench::punch_gaps(m, 0.02, 7);
     found = cache.emplace(markers, std::move(m)).first;
   }
   return found->second;
 }
 
-std::vector<SharedFrame> shared_rows(const FrameMatrix& frames, Eigen::Index begin, Eigen::Index end) {
+std::vector<SharedFrame> shared_rows(const FrameMatrix& frames, Eigen::Index begin,
+                                     Eigen::Index end) {
   std::vector<SharedFrame> out;
   for (Eigen::Index t = begin; t < end; ++t) {
     out.push_back(std::make_shared<const Vector>(frames.row(t).transpose()));
@@ -113,8 +116,20 @@ void BM_Refit(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_FirstFit)->ArgName("markers")->Arg(50)->Arg(200)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_Refit)->ArgName("markers")->Arg(50)->Arg(200)->Arg(512)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_FirstFit)
+    ->ArgName("markers")
+    ->Arg(50)
+    ->Arg(200)
+    ->Arg(512)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK(BM_Refit)
+    ->ArgName("markers")
+    ->Arg(50)
+    ->Arg(200)
+    ->Arg(512)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 int main(int argc, char** argv) {
   std::vector<char*> args(argv, argv + argc);

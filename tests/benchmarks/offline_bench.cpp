@@ -10,8 +10,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <limits>
 #include <functional>
+#include <limits>
 #include <string>
 #include <thread>
 #include <vector>
@@ -88,7 +88,8 @@ int main(int argc, char** argv) {
     const auto start = std::chrono::steady_clock::now();
     const markerfill::engine::FillResult result =
         markerfill::engine::fill_offline(frames, options, &report);
-    seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    seconds.push_back(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
     if (result.frame_count() != T) return 1;
   }
   const double rss_after = peak_rss_mib();

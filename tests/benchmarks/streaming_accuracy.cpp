@@ -103,9 +103,13 @@ Errors run_file(const FrameMatrix& truth, double rate, double gap_s, int repeats
       e.stream += es;
       e.reference += er;
       if (t + lag >= start + gap) {
-        e.ahead += es; e.ahead_ref += er; ++e.ahead_n;
+        e.ahead += es;
+        e.ahead_ref += er;
+        ++e.ahead_n;
       } else {
-        e.blind += es; e.blind_ref += er; ++e.blind_n;
+        e.blind += es;
+        e.blind_ref += er;
+        ++e.blind_n;
       }
       if (!stream.predictors.empty()) {
         const unsigned bits = stream.predictors[static_cast<std::size_t>(t * N + m)] & 15u;
@@ -165,7 +169,8 @@ int main(int argc, char** argv) {
   std::printf("%-42s %-5s %5s %8s %8s %-8s %6s %6s %6s\n", "file", "phase", "gap_s", "stream",
               "ref", "ref", "ratio", "cov1", "cov2");
   for (const std::string& path : files) {
-    markerfill::formats::Result<markerfill::formats::Trial> read = markerfill::formats::read_trial(path);
+    markerfill::formats::Result<markerfill::formats::Trial> read =
+        markerfill::formats::read_trial(path);
     if (!read) {
       std::fprintf(stderr, "%s\n", read.error().message.c_str());
       return 1;
@@ -181,14 +186,15 @@ int main(int argc, char** argv) {
       for (double g : gaps) {
         const Errors e = run_file(truth, trial.rate_hz, g, repeats, phase);
         if (e.samples == 0) {
-          std::printf("%-42s %-5s %5.2f   skipped (trial too short)\n", name.c_str(), phase_name, g);
+          std::printf("%-42s %-5s %5.2f   skipped (trial too short)\n", name.c_str(), phase_name,
+                      g);
           continue;
         }
         const double n = static_cast<double>(e.samples);
         const double axes = static_cast<double>(std::max<long>(e.axes, 1));
         std::printf("%-42s %-5s %5.2f %8.2f %8.2f %-8s %6.2f %6.1f %6.1f\n", name.c_str(),
-                    phase_name, g, e.stream / n, e.reference / n, reference,
-                    e.stream / e.reference, 100.0 * static_cast<double>(e.within_1sd) / axes,
+                    phase_name, g, e.stream / n, e.reference / n, reference, e.stream / e.reference,
+                    100.0 * static_cast<double>(e.within_1sd) / axes,
                     100.0 * static_cast<double>(e.within_2sd) / axes);
         if (detail) {
           std::printf("    blind %ld: %.2f vs %.2f   ahead %ld: %.2f vs %.2f  |", e.blind_n,
@@ -198,7 +204,8 @@ int main(int argc, char** argv) {
                       e.ahead_ref / std::max(1.0, static_cast<double>(e.ahead_n)));
           for (int b = 0; b < 16; ++b) {
             if (e.by_pred_n[b] == 0) continue;
-            std::printf(" %s:%ld %.2f", engine::predictor_names(static_cast<std::uint8_t>(b)).c_str(),
+            std::printf(" %s:%ld %.2f",
+                        engine::predictor_names(static_cast<std::uint8_t>(b)).c_str(),
                         e.by_pred_n[b], e.by_pred[b] / static_cast<double>(e.by_pred_n[b]));
           }
           std::printf("\n");

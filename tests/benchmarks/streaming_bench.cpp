@@ -40,10 +40,12 @@ const FrameMatrix& stream_for(Eigen::Index markers, bool missing, std::string* d
   auto found = cache.find(key);
   if (found == cache.end()) {
     std::string text;
-    FrameMatrix frames = markerfill::bench::side_by_side(recordings(), markers, stream_frames, text);
+    FrameMatrix frames =
+        markerfill::bench::side_by_side(recordings(), markers, stream_frames, text);
     descriptions[markers] = text;
     if (missing) {
-      const Eigen::Index warmup = markerfill::engine::streaming_defaults(rate_hz, 0.0).warmup_frames;
+      const Eigen::Index warmup =
+          markerfill::engine::streaming_defaults(rate_hz, 0.0).warmup_frames;
       for (Eigen::Index t = warmup; t < stream_frames; ++t) {
         if (((t - warmup) / gap_frames) % 2 == 0) {
           frames.block(t, 0, 1, 6).setConstant(std::numeric_limits<double>::quiet_NaN());
@@ -148,9 +150,10 @@ int main(int argc, char** argv) {
   const std::vector<markerfill::bench::Recording> loaded =
       markerfill::bench::load_complete_recordings(source);
   benchmark::AddCustomContext("data_dir", source);
-  benchmark::AddCustomContext("stream", "120 Hz settings (streaming_defaults(120, lag)); frames looped "
-                                        "after the 2 s warm-up; missing=1: 2 markers occluded 1 s "
-                                        "of every 2 s; rank 0 = tol rule 0.0025");
+  benchmark::AddCustomContext("stream",
+                              "120 Hz settings (streaming_defaults(120, lag)); frames looped "
+                              "after the 2 s warm-up; missing=1: 2 markers occluded 1 s "
+                              "of every 2 s; rank 0 = tol rule 0.0025");
   for (const long markers : {20L, 50L, 100L, 200L}) {
     std::string description;
     stream_for(markers, false, &description);

@@ -15,11 +15,11 @@ constexpr double nan = std::numeric_limits<double>::quiet_NaN();
 TEST(ErrorAccumulator, HandCheckedExample) {
   ErrorAccumulator acc;
   const Eigen::Vector3d origin = Eigen::Vector3d::Zero();
-  acc.add(origin, {3, 4, 0}, 4.0);     // |e| = 5; axes within 1 sd: 3, within 2 sd: 3
-  acc.add(origin, {1, 2, 2}, 1.0);     // |e| = 3; within 1 sd: 1 (x), within 2 sd: 3
-  acc.add(origin, {0, 0, 0}, nan);     // |e| = 0; no sd: not counted for coverage
-  acc.add(origin, {6, 0, 8}, 2.0);     // |e| = 10; within 1 sd: 1 (y), within 2 sd: 1
-  acc.add(origin, {nan, 1, 1}, 1.0);   // no estimate: unfilled
+  acc.add(origin, {3, 4, 0}, 4.0);    // |e| = 5; axes within 1 sd: 3, within 2 sd: 3
+  acc.add(origin, {1, 2, 2}, 1.0);    // |e| = 3; within 1 sd: 1 (x), within 2 sd: 3
+  acc.add(origin, {0, 0, 0}, nan);    // |e| = 0; no sd: not counted for coverage
+  acc.add(origin, {6, 0, 8}, 2.0);    // |e| = 10; within 1 sd: 1 (y), within 2 sd: 1
+  acc.add(origin, {nan, 1, 1}, 1.0);  // no estimate: unfilled
   const ErrorSummary s = acc.summary();
   EXPECT_EQ(s.samples, 4);
   EXPECT_EQ(s.unfilled, 1);
@@ -52,7 +52,7 @@ TEST(ErrorAccumulator, EmptyAndNoSd) {
 
 TEST(NearestRankPercentile, TextbookValues) {
   std::vector<double> values;
-  for (int i = 20; i >= 1; --i) values.push_back(i);  // unsorted input
+  for (int i = 20; i >= 1; --i) values.push_back(i);              // unsorted input
   EXPECT_DOUBLE_EQ(nearest_rank_percentile(values, 0.95), 19.0);  // rank ceil(19) = 19
   EXPECT_DOUBLE_EQ(nearest_rank_percentile(values, 0.5), 10.0);
   EXPECT_DOUBLE_EQ(nearest_rank_percentile(values, 1.0), 20.0);

@@ -1,5 +1,3 @@
-#include "evaluate_command.hpp"
-
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -8,6 +6,7 @@
 #include <limits>
 #include <sstream>
 
+#include "evaluate_command.hpp"
 #include "markerfill/formats/trial_io.hpp"
 #include "trial_units.hpp"
 
@@ -114,8 +113,8 @@ TEST(Evaluate, HiddenSampleCountsMatchTheConditions) {
       EXPECT_EQ(s.samples + s.unfilled, 5 * length * k);
       EXPECT_EQ(s.unfilled, 0);
     }
-    EXPECT_LT(c.methods[0].coverage_1sd, 0.0);   // linear: no sd
-    EXPECT_GE(c.methods[1].coverage_1sd, 0.0);   // cv-kalman reports one
+    EXPECT_LT(c.methods[0].coverage_1sd, 0.0);  // linear: no sd
+    EXPECT_GE(c.methods[1].coverage_1sd, 0.0);  // cv-kalman reports one
     EXPECT_EQ(c.methods[1].sd_samples, 5 * length * k);
   }
   ASSERT_EQ(report.trials.size(), 1U);
@@ -182,7 +181,8 @@ TEST(Evaluate, SkipsWhatCannotBeSimulated) {
 TEST(EvaluateCommand, WritesReportsAndJson) {
   const std::filesystem::path dir =
       std::filesystem::temp_directory_path() /
-      ("markerfill_evaluate_test_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
+      ("markerfill_evaluate_test_" +
+       std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
   std::filesystem::create_directories(dir);
   EvaluateArgs args;
   args.inputs = {tennis.string()};
@@ -221,9 +221,9 @@ namespace {
 // the reported sd covers the hidden coordinates near the Gaussian 68 % / 95 %. Margins leave
 // room for the few simulated gaps (measured values in docs/accuracy-fusion.md).
 TEST(Evaluate, FusedIsAccurateAndCalibratedOnBundledTrials) {
-  const std::vector<EvaluationTrial> trials = {
-      load(tennis), load(data_dir / "btk_optitrack_mocap36.c3d"),
-      load(data_dir / "btk_sprint-motion.trc")};
+  const std::vector<EvaluationTrial> trials = {load(tennis),
+                                               load(data_dir / "btk_optitrack_mocap36.c3d"),
+                                               load(data_dir / "btk_sprint-motion.trc")};
   const EvaluationConfig config = config_for("0.1s,1s", "1", "spline,published,fused,ours", 2, 1);
   const EvaluationReport report = run_evaluation(trials, config);
   const ErrorSummary& spline_short = result_of(report, "0.1s", "1", "spline");
@@ -231,11 +231,12 @@ TEST(Evaluate, FusedIsAccurateAndCalibratedOnBundledTrials) {
   const ErrorSummary& published = result_of(report, "1s", "1", "published");
   const ErrorSummary& fused = result_of(report, "1s", "1", "fused");
   const ErrorSummary& ours = result_of(report, "1s", "1", "ours");
-  std::printf("0.1 s: spline %.2f fused %.2f mm (%.0f / %.0f %%); 1 s: published %.2f fused %.2f mm "
-              "(%.0f / %.0f %%)\n",
-              spline_short.mean_mm, fused_short.mean_mm, 100 * fused_short.coverage_1sd,
-              100 * fused_short.coverage_2sd, published.mean_mm, fused.mean_mm,
-              100 * fused.coverage_1sd, 100 * fused.coverage_2sd);
+  std::printf(
+      "0.1 s: spline %.2f fused %.2f mm (%.0f / %.0f %%); 1 s: published %.2f fused %.2f mm "
+      "(%.0f / %.0f %%)\n",
+      spline_short.mean_mm, fused_short.mean_mm, 100 * fused_short.coverage_1sd,
+      100 * fused_short.coverage_2sd, published.mean_mm, fused.mean_mm, 100 * fused.coverage_1sd,
+      100 * fused.coverage_2sd);
   ASSERT_GT(fused.samples, 0);
   EXPECT_EQ(ours.mean_mm, fused.mean_mm);  // `ours` is the default fill
   EXPECT_LE(fused_short.mean_mm, 1.15 * spline_short.mean_mm);
@@ -259,9 +260,9 @@ namespace {
 // reached). Its 2σ coverage (measured 63 %, the target 95 % is not reached: the sprint's 0.5 s
 // gaps err far beyond their leave-out evidence) must not fall further.
 TEST(Evaluate, FusedBeatsThePublishedMethodOnLongGapsOfBundledTrials) {
-  const std::vector<EvaluationTrial> trials = {
-      load(tennis), load(data_dir / "btk_optitrack_mocap36.c3d"),
-      load(data_dir / "btk_sprint-motion.trc")};
+  const std::vector<EvaluationTrial> trials = {load(tennis),
+                                               load(data_dir / "btk_optitrack_mocap36.c3d"),
+                                               load(data_dir / "btk_sprint-motion.trc")};
   const EvaluationConfig config = config_for("0.5s,1s,2s", "1", "published,subspace,ours", 2, 1);
   const EvaluationReport report = run_evaluation(trials, config);
   double samples = 0.0;
@@ -281,8 +282,9 @@ TEST(Evaluate, FusedBeatsThePublishedMethodOnLongGapsOfBundledTrials) {
     ours += n * o.mean_mm;
     within_2sd += n * o.coverage_2sd;
   }
-  std::printf("gaps >= 0.5 s pooled: published %.2f subspace %.2f ours %.2f mm, ours 2 sd %.0f %%\n",
-              published / samples, subspace / samples, ours / samples, 100 * within_2sd / samples);
+  std::printf(
+      "gaps >= 0.5 s pooled: published %.2f subspace %.2f ours %.2f mm, ours 2 sd %.0f %%\n",
+      published / samples, subspace / samples, ours / samples, 100 * within_2sd / samples);
   EXPECT_LE(ours, 0.95 * published);
   EXPECT_LE(ours, 0.97 * subspace);
   EXPECT_GE(within_2sd / samples, 0.55);

@@ -37,8 +37,8 @@ FrameMatrix synthetic_trial(Eigen::Index frames, Eigen::Index markers, std::uint
   return out;
 }
 
-void expect_valid_gap(const FrameMatrix& frames, const SimulatedGap& gap,
-                      const GapRequest& request, Eigen::Index earliest) {
+void expect_valid_gap(const FrameMatrix& frames, const SimulatedGap& gap, const GapRequest& request,
+                      Eigen::Index earliest) {
   EXPECT_EQ(gap.length_frames, request.length_frames);
   EXPECT_GE(gap.start_frame, std::max<Eigen::Index>(1, earliest));
   EXPECT_LE(gap.start_frame + gap.length_frames, frames.rows() - 1);
@@ -84,9 +84,8 @@ TEST(GapRng, BelowIsRoughlyUniform) {
 
 TEST(GapPlanner, DrawnGapsAreInteriorObservedAndExactlyPunched) {
   for (std::uint64_t seed = 1; seed <= 12; ++seed) {
-    for (const auto& [frames, markers] : {std::pair<Eigen::Index, Eigen::Index>{60, 3},
-                                          {200, 10},
-                                          {500, 25}}) {
+    for (const auto& [frames, markers] :
+         {std::pair<Eigen::Index, Eigen::Index>{60, 3}, {200, 10}, {500, 25}}) {
       const FrameMatrix trial = synthetic_trial(frames, markers, seed, 0.01);
       const Eigen::Index earliest = static_cast<Eigen::Index>(seed % 3) * 5;
       const GapPlanner planner(trial, earliest);
@@ -149,7 +148,7 @@ TEST(GapPlanner, InfeasibleRequestsAreRefused) {
   GapRng rng(1);
   EXPECT_FALSE(planner.draw({29, 1}, 0, {}, rng));  // no frame left on both sides
   EXPECT_TRUE(planner.draw({28, 1}, 0, {}, rng));
-  EXPECT_FALSE(planner.draw({5, 4}, 0, {}, rng));   // more markers than the trial has
+  EXPECT_FALSE(planner.draw({5, 4}, 0, {}, rng));         // more markers than the trial has
   EXPECT_FALSE(planner.draw({5, 1}, 0, {{0, 29}}, rng));  // everything taken
 
   // A marker with a hole every 4 frames cannot take a 4-frame gap; the others can.

@@ -1,11 +1,11 @@
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
 #include <set>
 #include <string>
 #include <variant>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "markerfill/formats/trial_io.hpp"
 #include "occlusion.hpp"
@@ -60,9 +60,9 @@ TEST(StreamOcclusion, ExplicitSpecsRoundTripOverManySeeds) {
       // Alternate labels and indices; marker 3's label "7" is not an index, so use its label.
       const bool by_label = rng() % 2 == 0 || gap.marker == 3;
       if (!spec.empty()) spec += ',';
-      spec += (by_label ? kLabels[static_cast<std::size_t>(gap.marker)]
-                        : std::to_string(gap.marker)) +
-              ":" + std::to_string(gap.start_frame) + ":" + std::to_string(gap.length_frames);
+      spec +=
+          (by_label ? kLabels[static_cast<std::size_t>(gap.marker)] : std::to_string(gap.marker)) +
+          ":" + std::to_string(gap.start_frame) + ":" + std::to_string(gap.length_frames);
     }
     EXPECT_EQ(gaps_of(parse_occlusion_spec(spec, kLabels, frames)), expected) << spec;
   }
@@ -72,7 +72,8 @@ TEST(StreamOcclusion, RandomGapsAreInRangeAndDeterministic) {
   for (unsigned seed = 0; seed < 100; ++seed) {
     std::mt19937 rng(seed + 1000);
     const std::int64_t frames = 1 + static_cast<std::int64_t>(rng() % 400);
-    const std::int64_t length = 1 + static_cast<std::int64_t>(rng() % static_cast<unsigned>(frames));
+    const std::int64_t length =
+        1 + static_cast<std::int64_t>(rng() % static_cast<unsigned>(frames));
     const std::int64_t count = 1 + static_cast<std::int64_t>(rng() % 30);
     const std::string spec = "random:" + std::to_string(count) + ":" + std::to_string(length) +
                              ":" + std::to_string(seed);
@@ -112,10 +113,10 @@ TEST(StreamOcclusion, RandomGapsCoverMarkersAndStarts) {
 
 TEST(StreamOcclusion, BadSpecsAreOneLineErrors) {
   const std::vector<std::string> bad = {
-      "LASI",           "LASI:1",         "NOPE:1:2",     "9:1:2",         "-1:1:2",
-      "LASI:x:2",       "LASI:1:2.5",     "LASI:-1:2",    "LASI:1:0",      "LASI:95:6",
-      "LASI:100:1",     "random:0:5",     "random:3:0",   "random:3:101",  "random:a:5",
-      "random:3:5:x",   "random:3:5:1:2", "LASI:1:2,",    ",LASI:1:2",     "LASI: 1:2 x",
+      "LASI",         "LASI:1",         "NOPE:1:2",   "9:1:2",        "-1:1:2",
+      "LASI:x:2",     "LASI:1:2.5",     "LASI:-1:2",  "LASI:1:0",     "LASI:95:6",
+      "LASI:100:1",   "random:0:5",     "random:3:0", "random:3:101", "random:a:5",
+      "random:3:5:x", "random:3:5:1:2", "LASI:1:2,",  ",LASI:1:2",    "LASI: 1:2 x",
   };
   for (const std::string& spec : bad) {
     const OcclusionParse parse = parse_occlusion_spec(spec, kLabels, 100);
@@ -132,16 +133,16 @@ TEST(StreamOcclusion, ApplySetsExactlyTheGapsToNaN) {
     const Eigen::Index frames = 1 + static_cast<Eigen::Index>(rng() % 60);
     engine::FrameMatrix positions = engine::FrameMatrix::Random(frames, 3 * 4);
     const engine::FrameMatrix original = positions;
-    const std::string spec = "random:5:" + std::to_string(1 + rng() % frames) + ":" +
-                             std::to_string(seed);
+    const std::string spec =
+        "random:5:" + std::to_string(1 + rng() % frames) + ":" + std::to_string(seed);
     const std::vector<OcclusionGap> gaps = gaps_of(parse_occlusion_spec(spec, kLabels, frames));
     apply_occlusion(positions, gaps);
     for (Eigen::Index t = 0; t < frames; ++t) {
       for (Eigen::Index m = 0; m < 4; ++m) {
         bool in_gap = false;
         for (const OcclusionGap& g : gaps) {
-          in_gap = in_gap || (g.marker == m && t >= g.start_frame &&
-                              t < g.start_frame + g.length_frames);
+          in_gap = in_gap ||
+                   (g.marker == m && t >= g.start_frame && t < g.start_frame + g.length_frames);
         }
         for (int axis = 0; axis < 3; ++axis) {
           if (in_gap) {

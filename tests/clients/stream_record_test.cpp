@@ -1,15 +1,14 @@
 // markerfill record against a test XPUB socket standing in for markerfilld.
-#include <cmath>
-#include <limits>
-#include <random>
-#include <thread>
-#include <vector>
-
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <thread>
+#include <vector>
 #include <zmq.hpp>
 
 #include "markerfill/formats/trial_io.hpp"
@@ -30,7 +29,8 @@ protocol::MetadataMessage metadata_for(const std::string& stream, std::size_t ma
   metadata.stream = stream;
   metadata.session_id = 99;
   metadata.metadata_version = version;
-  for (std::size_t m = 0; m < markers; ++m) metadata.marker_names.push_back("Sub:M" + std::to_string(m));
+  for (std::size_t m = 0; m < markers; ++m)
+    metadata.marker_names.push_back("Sub:M" + std::to_string(m));
   metadata.rate_hz = 120.0;
   metadata.source = "test";
   metadata.model_state = protocol::ModelState::ready;
@@ -62,7 +62,8 @@ protocol::FrameMessage output_frame(const std::string& stream, std::uint64_t seq
     for (int axis = 0; axis < 3; ++axis) {
       frame.positions_mm.push_back(has_estimate ? coordinate(rng) : kNaN);
     }
-    const bool filled = state == MarkerState::filled_live || state == MarkerState::filled_smoothed ||
+    const bool filled = state == MarkerState::filled_live ||
+                        state == MarkerState::filled_smoothed ||
                         (state == MarkerState::input_rejected && has_estimate);
     frame.sd_mm.push_back(filled ? sigma(rng) : std::numeric_limits<float>::quiet_NaN());
   }
@@ -72,14 +73,19 @@ protocol::FrameMessage output_frame(const std::string& stream, std::uint64_t seq
 engine::SampleState expected_state(const protocol::FrameMessage& frame, std::size_t m) {
   const bool finite = std::isfinite(frame.positions_mm[3 * m]);
   switch (frame.states[m]) {
-    case MarkerState::observed: return engine::SampleState::observed;
+    case MarkerState::observed:
+      return engine::SampleState::observed;
     case MarkerState::filled_live:
-    case MarkerState::filled_smoothed: return engine::SampleState::filled;
-    case MarkerState::unfillable: return engine::SampleState::unfillable;
-    case MarkerState::missing: return engine::SampleState::missing;
+    case MarkerState::filled_smoothed:
+      return engine::SampleState::filled;
+    case MarkerState::unfillable:
+      return engine::SampleState::unfillable;
+    case MarkerState::missing:
+      return engine::SampleState::missing;
     case MarkerState::input_rejected:
       return finite ? engine::SampleState::filled : engine::SampleState::missing;
-    case MarkerState::unset: break;
+    case MarkerState::unset:
+      break;
   }
   return engine::SampleState::missing;
 }
@@ -256,8 +262,9 @@ LossRun record_with_gaps(const std::vector<std::uint64_t>& skip, bool allow_loss
   args.allow_loss = allow_loss;
   args.timeout_ms = 1000;
   LossRun run;
-  std::thread recorder(
-      [&] { run.stderr_lines = testing::stderr_lines_of([&] { run.code = run_record_command(args); }); });
+  std::thread recorder([&] {
+    run.stderr_lines = testing::stderr_lines_of([&] { run.code = run_record_command(args); });
+  });
   EXPECT_TRUE(testing::wait_for_subscription(daemon.xpub, "gap/"));
   testing::publish(daemon.xpub, metadata_for("gap", 2));
   std::mt19937 rng(3);

@@ -1,11 +1,11 @@
 // markerfill replay against a test PULL socket: message order and content (never timing).
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <cstring>
 #include <thread>
 #include <variant>
 #include <vector>
-
-#include <gtest/gtest.h>
 #include <zmq.hpp>
 
 #include "markerfill/formats/trial_io.hpp"
@@ -43,8 +43,7 @@ Received replay_into_pull(ReplayArgs args) {
       break;
     }
     EXPECT_FALSE(part.more()) << "producer messages are single-part";
-    const std::span<const std::byte> bytes(static_cast<const std::byte*>(part.data()),
-                                           part.size());
+    const std::span<const std::byte> bytes(static_cast<const std::byte*>(part.data()), part.size());
     protocol::DecodeResult<protocol::Message> decoded = protocol::decode(bytes);
     if (!decoded) {
       ADD_FAILURE() << "undecodable message: " << protocol::to_string(decoded.error());
@@ -239,26 +238,25 @@ TEST(StreamReplay, OcclusionPunchesGapsIntoTheSentFrames) {
   expected.positions.block(19, 6, 1, 3).setConstant(std::nan(""));
   int code = -1;
   Received received;
-  const std::vector<std::string> lines =
-      testing::stderr_lines_of([&] {
-        args.quiet = false;
-        zmq::context_t context(1);
-        zmq::socket_t pull(context, zmq::socket_type::pull);
-        pull.set(zmq::sockopt::rcvtimeo, 20000);
-        pull.set(zmq::sockopt::linger, 0);
-        args.endpoint = testing::bind_loopback(pull);
-        std::thread sender([&] { code = run_replay_command(args); });
-        while (true) {
-          zmq::message_t part;
-          if (!pull.recv(part, zmq::recv_flags::none)) break;
-          protocol::DecodeResult<protocol::Message> decoded = protocol::decode(
-              std::span<const std::byte>(static_cast<const std::byte*>(part.data()), part.size()));
-          if (!decoded) break;
-          received.messages.push_back(std::move(decoded).value());
-          if (std::holds_alternative<EndOfStreamMessage>(received.messages.back())) break;
-        }
-        sender.join();
-      });
+  const std::vector<std::string> lines = testing::stderr_lines_of([&] {
+    args.quiet = false;
+    zmq::context_t context(1);
+    zmq::socket_t pull(context, zmq::socket_type::pull);
+    pull.set(zmq::sockopt::rcvtimeo, 20000);
+    pull.set(zmq::sockopt::linger, 0);
+    args.endpoint = testing::bind_loopback(pull);
+    std::thread sender([&] { code = run_replay_command(args); });
+    while (true) {
+      zmq::message_t part;
+      if (!pull.recv(part, zmq::recv_flags::none)) break;
+      protocol::DecodeResult<protocol::Message> decoded = protocol::decode(
+          std::span<const std::byte>(static_cast<const std::byte*>(part.data()), part.size()));
+      if (!decoded) break;
+      received.messages.push_back(std::move(decoded).value());
+      if (std::holds_alternative<EndOfStreamMessage>(received.messages.back())) break;
+    }
+    sender.join();
+  });
   received.exit_code = code;
   expect_replay_of(received, expected, "occlude", 1, 250.0);
   // One line per gap, then the summary.

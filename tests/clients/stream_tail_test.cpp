@@ -1,11 +1,11 @@
 // markerfill tail against a test XPUB socket: one readable line per message.
+#include <gtest/gtest.h>
+
 #include <cstdio>
 #include <random>
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <gtest/gtest.h>
 #include <zmq.hpp>
 
 #include "markerfill/protocol/codec.hpp"
@@ -93,8 +93,9 @@ TEST(StreamTail, PrintsEveryKindOfMessageOnOneLine) {
   EXPECT_EQ(lines[2].rfind("! walk/live: ", 0), 0u) << lines[2];
   for (std::size_t s = 0; s < 3; ++s) {
     const std::string& line = lines[3 + s];
-    EXPECT_EQ(line.rfind("walk/live seq=" + std::to_string(10 + s) + " frame=" +
-                             std::to_string(100 + s) + " ", 0),
+    EXPECT_EQ(line.rfind("walk/live seq=" + std::to_string(10 + s) +
+                             " frame=" + std::to_string(100 + s) + " ",
+                         0),
               0u)
         << line;
     EXPECT_TRUE(contains(line, "observed=1 filled_live=1 unfillable=1")) << line;

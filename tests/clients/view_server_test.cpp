@@ -1,13 +1,9 @@
 // ViewServer over loopback with a Beast client: static files (and what is refused), the
 // WebSocket replay of sticky messages, and the newest-frame-wins policy for a browser that
 // does not read.
+#include "view_server.hpp"
+
 #include <gtest/gtest.h>
-
-#include <chrono>
-#include <filesystem>
-#include <fstream>
-#include <thread>
-
 #include <unistd.h>
 
 #include <boost/asio/connect.hpp>
@@ -15,8 +11,10 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
-
-#include "view_server.hpp"
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <thread>
 
 namespace markerfill::clients {
 namespace {
@@ -144,7 +142,8 @@ TEST_F(ViewServerTest, ASlowBrowserSeesTheNewestFrameAndDropsTheRest) {
     const ViewServer::Stats s = server_->stats();
     // The rest: one write in flight (blocked) and one frame in the slot.
     return s.frames_sent + s.frames_dropped >= published - 2;
-  })) << server_->stats().frames_sent << " sent, " << server_->stats().frames_dropped << " dropped";
+  })) << server_->stats().frames_sent
+      << " sent, " << server_->stats().frames_dropped << " dropped";
   EXPECT_GT(server_->stats().frames_dropped, published / 2);
   // Reading now delivers what was in flight, then the newest frame, nothing older after it.
   std::string last;

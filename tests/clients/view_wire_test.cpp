@@ -1,12 +1,12 @@
 // The binary messages of `markerfill view` (layout in clients/web/README.md), read back at the
 // documented offsets.
+#include "view_wire.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstring>
 #include <limits>
-
-#include "view_wire.hpp"
 
 namespace markerfill::clients {
 namespace {
@@ -38,8 +38,8 @@ protocol::FrameMessage frame_of(std::vector<MarkerState> states, bool with_sd) {
 }
 
 TEST(ViewWire, FrameFieldsAtTheirOffsets) {
-  const protocol::FrameMessage f =
-      frame_of({MarkerState::observed, MarkerState::filled_smoothed, MarkerState::unfillable}, true);
+  const protocol::FrameMessage f = frame_of(
+      {MarkerState::observed, MarkerState::filled_smoothed, MarkerState::unfillable}, true);
   std::string out;
   encode_view_frame(f, {.frames_skipped = 7, .latency_ms = 2.5}, {1, 2, 0}, out);
   const std::size_t n = 3;
@@ -83,7 +83,8 @@ TEST(ViewWire, SdAlignedForEveryMarkerCount) {
 
 TEST(ViewWire, WarmingUpAndCoastedFlags) {
   using S = MarkerState;
-  EXPECT_EQ(frame_condition_flags(frame_of({S::observed, S::missing}, false)), view_flag_warming_up);
+  EXPECT_EQ(frame_condition_flags(frame_of({S::observed, S::missing}, false)),
+            view_flag_warming_up);
   EXPECT_EQ(frame_condition_flags(frame_of({S::observed, S::filled_live}, false)), 0);
   EXPECT_EQ(frame_condition_flags(frame_of({S::filled_live, S::filled_live}, false)),
             view_flag_coasted);
@@ -112,7 +113,8 @@ TEST(ViewWire, TrialInMillimetresWithStatesAndSd) {
   trial.first_frame = 11;
   trial.positions.resize(3, 6);
   for (Eigen::Index r = 0; r < 3; ++r) {
-    for (Eigen::Index c = 0; c < 6; ++c) trial.positions(r, c) = 0.001 * static_cast<double>(10 * r + c);
+    for (Eigen::Index c = 0; c < 6; ++c)
+      trial.positions(r, c) = 0.001 * static_cast<double>(10 * r + c);
   }
   trial.positions(2, 3) = std::numeric_limits<double>::quiet_NaN();
   using E = engine::SampleState;

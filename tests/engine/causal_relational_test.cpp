@@ -26,10 +26,9 @@ FrameMatrix rigid_cluster(Eigen::Index frames, Eigen::Index markers, Eigen::Inde
   Eigen::Matrix3Xd walk = Eigen::Matrix3Xd::Random(3, loose) * 500.0;
   for (Eigen::Index t = 0; t < frames; ++t) {
     const double s = 0.02 * static_cast<double>(t);
-    const Eigen::Matrix3d R =
-        (Eigen::AngleAxisd(s * w.norm(), w.normalized()) *
-         Eigen::AngleAxisd(0.3 * std::sin(s), Eigen::Vector3d::UnitX()))
-            .toRotationMatrix();
+    const Eigen::Matrix3d R = (Eigen::AngleAxisd(s * w.norm(), w.normalized()) *
+                               Eigen::AngleAxisd(0.3 * std::sin(s), Eigen::Vector3d::UnitX()))
+                                  .toRotationMatrix();
     const Eigen::Vector3d shift(300.0 * std::sin(0.7 * s), 200.0 * s, 50.0 * std::cos(s));
     for (Eigen::Index k = 0; k < markers; ++k) {
       y.row(t).segment(3 * k, 3) = (R * body.col(k) + shift).transpose();
@@ -77,7 +76,8 @@ TEST(CausalRelational, RigidClusterMovedRigidlyIsRecoveredExactlyByTheStream) {
     StreamingFiller filler(y.cols(), options);
     std::vector<StreamFrame> smoothed;
     std::vector<StreamFrame> live;
-    for (Eigen::Index t = 0; t < y.rows(); ++t) live.push_back(filler.push(y.row(t).transpose(), smoothed));
+    for (Eigen::Index t = 0; t < y.rows(); ++t)
+      live.push_back(filler.push(y.row(t).transpose(), smoothed));
     filler.flush(smoothed);
     ASSERT_EQ(smoothed.size(), live.size());
     for (Eigen::Index t = 20; t < 80; ++t) {
@@ -86,7 +86,8 @@ TEST(CausalRelational, RigidClusterMovedRigidlyIsRecoveredExactlyByTheStream) {
         ASSERT_EQ(f.states[static_cast<std::size_t>(hidden)], SampleState::filled) << t;
         EXPECT_EQ(f.predictors[static_cast<std::size_t>(hidden)], predictor_relational) << t;
         for (int a = 0; a < 3; ++a) {
-          EXPECT_NEAR(f.positions(3 * hidden + a), truth(t, 3 * hidden + a), 1e-6) << "seed " << seed << " t " << t;
+          EXPECT_NEAR(f.positions(3 * hidden + a), truth(t, 3 * hidden + a), 1e-6)
+              << "seed " << seed << " t " << t;
         }
       }
     }
@@ -106,9 +107,11 @@ TEST(CausalRelational, StreamNeverReadsAFutureFrame) {
   options.warmup_frames = 100;
   options.refit_interval_frames = 40;
   options.refit_delay_frames = 7;
-  auto run = [&](Eigen::Index frames, std::vector<StreamFrame>& live, std::vector<StreamFrame>& smoothed) {
+  auto run = [&](Eigen::Index frames, std::vector<StreamFrame>& live,
+                 std::vector<StreamFrame>& smoothed) {
     StreamingFiller filler(y.cols(), options);
-    for (Eigen::Index t = 0; t < frames; ++t) live.push_back(filler.push(y.row(t).transpose(), smoothed));
+    for (Eigen::Index t = 0; t < frames; ++t)
+      live.push_back(filler.push(y.row(t).transpose(), smoothed));
   };
   std::vector<StreamFrame> full_live, full_smoothed;
   run(y.rows(), full_live, full_smoothed);

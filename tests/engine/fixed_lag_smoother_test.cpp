@@ -77,12 +77,14 @@ TEST(FixedLagSmoother, IntermediateLagEqualsTruncatedRts) {
   for (std::size_t t = 0; t < p.steps.size(); ++t) {
     smoother.push(p.steps[t]);
     if (!smoother.ready()) continue;
-    const std::vector<FilterStep> prefix(p.steps.begin(), p.steps.begin() + static_cast<std::ptrdiff_t>(t + 1));
+    const std::vector<FilterStep> prefix(p.steps.begin(),
+                                         p.steps.begin() + static_cast<std::ptrdiff_t>(t + 1));
     const Matrix U = p.model->basis.topRows(6).transpose();
     std::vector<Matrix> want(prefix.size());
     want[next_out] = U;
     const SmoothedTrial rts = rts_smooth(prefix, want);
-    EXPECT_LE((smoother.oldest_state() - rts.x[next_out]).norm(), 1e-9 * (1 + rts.x[next_out].norm()));
+    EXPECT_LE((smoother.oldest_state() - rts.x[next_out]).norm(),
+              1e-9 * (1 + rts.x[next_out].norm()));
     const Vector v = smoother.oldest_variance(U);
     const Vector& ref = rts.variance[next_out];
     EXPECT_LE((v - ref).norm(), 1e-9 * (1 + ref.norm()));

@@ -60,10 +60,12 @@ TEST(GapFusion, PerfectAndPoorGivesThePerfectOne) {
       const double poor = 0.1 * seed * seed;
       const PredictorSet real = perfect_and_poor(truth, poor, perfect_first);
       const PredictorSet pseudo = perfect_and_poor(truth, poor, perfect_first);
-      const std::optional<FusedGap> fused = fuse_gap(gap, plan.pseudo[0], y, real, pseudo, FusionOptions{});
+      const std::optional<FusedGap> fused =
+          fuse_gap(gap, plan.pseudo[0], y, real, pseudo, FusionOptions{});
       ASSERT_TRUE(fused.has_value());
       EXPECT_EQ(fused->predictors, predictor_relational);
-      EXPECT_EQ(fused->positions, truth.block(gap.start_frame, 3 * gap.marker, gap.length_frames, 3));
+      EXPECT_EQ(fused->positions,
+                truth.block(gap.start_frame, 3 * gap.marker, gap.length_frames, 3));
       EXPECT_LT(fused->measured_rms, 1e-9);
     }
   }
@@ -83,7 +85,8 @@ TEST(GapFusion, MixesPredictorsWhoseErrorsCancel) {
     set.push_back(std::make_unique<OffsetPredictor>(truth, -4.0, predictor_relational));
     return set;
   };
-  const std::optional<FusedGap> fused = fuse_gap(gap, plan.pseudo[0], y, make(), make(), FusionOptions{});
+  const std::optional<FusedGap> fused =
+      fuse_gap(gap, plan.pseudo[0], y, make(), make(), FusionOptions{});
   ASSERT_TRUE(fused.has_value());
   EXPECT_EQ(fused->predictors, predictor_subspace | predictor_relational);
   EXPECT_LT((fused->positions - truth.block(200, 6, 30, 3)).cwiseAbs().maxCoeff(), 1e-9);
@@ -143,7 +146,8 @@ TEST(GapFusion, LeaveOutPlanKeepsItsBudgetAndSharesIt) {
       fewest = std::min(fewest, pseudo.size());
       most = std::max(most, pseudo.size());
       for (const Gap& q : pseudo) {
-        for (Eigen::Index u = q.start_frame; u < q.end_frame(); ++u) touched[static_cast<std::size_t>(u)] = 1;
+        for (Eigen::Index u = q.start_frame; u < q.end_frame(); ++u)
+          touched[static_cast<std::size_t>(u)] = 1;
       }
     }
     Eigen::Index count = 0;
@@ -170,8 +174,10 @@ TEST(GapFusion, LeaveOutPlanFallsBackToShorterPseudoGaps) {
     for (const Gap& q : plan.pseudo[0]) {
       EXPECT_LE(q.length_frames, length);
       EXPECT_GE(4 * q.length_frames, length);
-      EXPECT_EQ(q.length_frames == length, length + std::max<Eigen::Index>(2, length / 4) < room) << length;
-      for (Eigen::Index u = q.start_frame; u < q.end_frame(); ++u) EXPECT_TRUE(marker_observed(y, u, 1));
+      EXPECT_EQ(q.length_frames == length, length + std::max<Eigen::Index>(2, length / 4) < room)
+          << length;
+      for (Eigen::Index u = q.start_frame; u < q.end_frame(); ++u)
+        EXPECT_TRUE(marker_observed(y, u, 1));
     }
     options.min_pseudo_fraction = 1.0;
     const LeaveOutPlan strict = plan_leave_out(y, {gap}, options);
@@ -187,9 +193,11 @@ TEST(GapFusion, FusedFillOfARigidTrialIsExactAndNamesTheRelationalFill) {
   FillReport report;
   const FillResult r = fill_offline(y, FillOptions{}, &report);
   EXPECT_EQ(report.fused_gaps, 1);
-  EXPECT_LT((r.positions.block(400, 15, 90, 3) - truth.block(400, 15, 90, 3)).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_LT((r.positions.block(400, 15, 90, 3) - truth.block(400, 15, 90, 3)).cwiseAbs().maxCoeff(),
+            1e-6);
   ASSERT_EQ(r.predictors.size(), r.states.size());
-  EXPECT_EQ(r.predictors[static_cast<std::size_t>(450 * 9 + 5)] & predictor_relational, predictor_relational);
+  EXPECT_EQ(r.predictors[static_cast<std::size_t>(450 * 9 + 5)] & predictor_relational,
+            predictor_relational);
   EXPECT_EQ(r.predictors[static_cast<std::size_t>(450 * 9 + 4)], predictor_none);  // observed
 }
 

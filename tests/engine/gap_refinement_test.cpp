@@ -57,7 +57,8 @@ TEST(GapRefinement, ShortGapsFollowTheSplineWhenTheModelIsPoor) {
   FrameMatrix estimate = truth;
   estimate.col(6).array() += 50.0 * (Eigen::ArrayXd::LinSpaced(300, 0, 40).sin());  // jittery model
   FrameMatrix positions = y;
-  for (Eigen::Index t = 150; t < 158; ++t) positions.row(t).segment(6, 3) = estimate.row(t).segment(6, 3);
+  for (Eigen::Index t = 150; t < 158; ++t)
+    positions.row(t).segment(6, 3) = estimate.row(t).segment(6, 3);
   RefineOptions options;
   options.boundary_correction = false;
   Vector model_error = Vector::Ones(4);

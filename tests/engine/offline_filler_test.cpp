@@ -84,7 +84,8 @@ TEST(OfflineFiller, BlackoutFramesAreFiniteAndFlagged) {
 TEST(OfflineFiller, TrialWithoutCompleteFrameStillFills) {
   const FrameMatrix truth = testing::low_rank_motion(400, 9, 3, 0.5, 5);
   FrameMatrix y = truth;
-  for (Eigen::Index t = 0; t < y.rows(); ++t) y.row(t).segment(3 * ((t / 20) % 9), 3).setConstant(std::nan(""));
+  for (Eigen::Index t = 0; t < y.rows(); ++t)
+    y.row(t).segment(3 * ((t / 20) % 9), 3).setConstant(std::nan(""));
   FillOptions options;
   options.model.rank = 3;
   options.refine = false;

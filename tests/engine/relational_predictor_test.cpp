@@ -17,8 +17,9 @@ TEST(RelationalPredictor, RecoversARigidClusterExactly) {
     FrameMatrix y = truth;
     const Gap gap{static_cast<Eigen::Index>(seed % 5), 30 + 25 * seed, 10 + 18 * seed};
     testing::punch_gap(y, gap.marker, gap.start_frame, gap.length_frames);
-    for (RelationalDirection direction : {RelationalDirection::forward, RelationalDirection::backward,
-                                          RelationalDirection::bidirectional}) {
+    for (RelationalDirection direction :
+         {RelationalDirection::forward, RelationalDirection::backward,
+          RelationalDirection::bidirectional}) {
       RelationalOptions options;
       options.direction = direction;
       options.max_neighbours = 3;
@@ -44,7 +45,8 @@ TEST(RelationalPredictor, TranslationOnlyWithTwoNeighbours) {
     const RelationalPredictor predictor(y);
     const std::optional<GapPrediction> p = predictor.predict(gap);
     ASSERT_TRUE(p.has_value());
-    EXPECT_LT((p->positions - truth.block(50, 0, gap.length_frames, 3)).cwiseAbs().maxCoeff(), 1e-6);
+    EXPECT_LT((p->positions - truth.block(50, 0, gap.length_frames, 3)).cwiseAbs().maxCoeff(),
+              1e-6);
   }
 }
 

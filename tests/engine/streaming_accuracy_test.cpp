@@ -79,7 +79,8 @@ Outcome simulate(const Trial& trial, double gap_s, int repeats, bool late) {
     }
     const Eigen::Index cut = std::min(T, start + gap + lag + 2);
     const FillResult filled = fill_streaming(y.topRows(cut), options);
-    const FrameMatrix ref = late ? fill_offline(y, FillOptions{}).positions : baselines::fill_linear(y);
+    const FrameMatrix ref =
+        late ? fill_offline(y, FillOptions{}).positions : baselines::fill_linear(y);
     for (const auto& [t, m] : hidden) {
       const Eigen::RowVector3d want = truth.row(t).segment(3 * m, 3);
       const Eigen::RowVector3d got = filled.positions.row(t).segment(3 * m, 3);
@@ -123,9 +124,8 @@ TEST(StreamingAccuracy, LateGapsWithinOnePointThreeTimesOffline) {
   for (const double gap_s : {0.5, 1.0}) {
     const Outcome o = simulate(trial, gap_s, 8, true);
     ASSERT_GT(o.reference_mm, 0.0);
-    EXPECT_LE(o.stream_mm, 1.3 * o.reference_mm)
-        << "gap " << gap_s << " s: stream " << o.stream_mm << " mm, offline " << o.reference_mm
-        << " mm";
+    EXPECT_LE(o.stream_mm, 1.3 * o.reference_mm) << "gap " << gap_s << " s: stream " << o.stream_mm
+                                                 << " mm, offline " << o.reference_mm << " mm";
     // A guard on the reported sd (the 95 % target itself is not met on every trial yet).
     EXPECT_GE(o.within_2sd, 0.85) << "gap " << gap_s << " s";
   }

@@ -49,7 +49,8 @@ TEST(StreamingFiller, WholeTrialWarmupAndLongLagEqualsOffline) {
       const StreamFrame& f = smoothed[static_cast<std::size_t>(t)];
       ASSERT_EQ(f.index, t);
       for (Eigen::Index i = 0; i < y.cols(); ++i) {
-        EXPECT_NEAR(f.positions(i), offline.positions(t, i), 1e-9 * (1 + std::abs(offline.positions(t, i))));
+        EXPECT_NEAR(f.positions(i), offline.positions(t, i),
+                    1e-9 * (1 + std::abs(offline.positions(t, i))));
       }
       for (Eigen::Index k = 0; k < 6; ++k) {
         EXPECT_EQ(f.states[static_cast<std::size_t>(k)], offline.state(t, k));

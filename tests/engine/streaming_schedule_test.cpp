@@ -15,7 +15,7 @@ using Fit = std::function<std::optional<SubspaceModel>()>;
 
 FrameMatrix gappy_stream(unsigned seed) {
   FrameMatrix y = testing::low_rank_motion(600, 10, 4, 1.0, seed);
-  testing::punch_gap(y, 1, 20, 40);   // inside the warm-up
+  testing::punch_gap(y, 1, 20, 40);  // inside the warm-up
   testing::punch_gap(y, 4, 150, 90);
   testing::punch_gap(y, 7, 300, 120);
   testing::punch_gap(y, 2, 310, 30);
@@ -40,7 +40,7 @@ struct StreamRun {
 };
 
 StreamRun run(const FrameMatrix& y, const StreamingOptions& options, RefitLauncher launcher = {},
-        const std::function<void(Eigen::Index)>& after_push = {}) {
+              const std::function<void(Eigen::Index)>& after_push = {}) {
   StreamingFiller filler(y.cols(), options, std::move(launcher));
   StreamRun r;
   for (Eigen::Index t = 0; t < y.rows(); ++t) {
@@ -63,7 +63,8 @@ void expect_identical(const std::vector<StreamFrame>& a, const std::vector<Strea
     for (Eigen::Index i = 0; i < a[t].positions.size(); ++i) {
       const double x = a[t].positions(i);
       const double z = b[t].positions(i);
-      ASSERT_TRUE((std::isnan(x) && std::isnan(z)) || x == z) << "frame " << t << " coordinate " << i;
+      ASSERT_TRUE((std::isnan(x) && std::isnan(z)) || x == z)
+          << "frame " << t << " coordinate " << i;
     }
     for (Eigen::Index k = 0; k < a[t].sd.size(); ++k) {
       const double x = a[t].sd(k);
@@ -116,7 +117,8 @@ TEST(StreamingSchedule, SwapsFollowTheFrameCountSchedule) {
     const Eigen::Index delay = i == 0 ? options.first_fit_delay_frames : options.refit_delay_frames;
     EXPECT_GE(s.first_frame, s.snapshot_frame + delay);
     // Catch-up: delay - 1 frames behind, catch_up_steps - 1 fewer every push.
-    EXPECT_LE(s.first_frame, s.snapshot_frame + delay + (delay + 1) / (options.catch_up_steps - 1) + 1);
+    EXPECT_LE(s.first_frame,
+              s.snapshot_frame + delay + (delay + 1) / (options.catch_up_steps - 1) + 1);
     if (i > 0) {
       EXPECT_GE(s.snapshot_frame, r.schedule[i - 1].first_frame);
     }

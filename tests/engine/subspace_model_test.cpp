@@ -9,7 +9,7 @@ namespace {
 
 TEST(RankRule, HandChecked) {
   Vector s(4);
-  s << 5, 3, 1, 1;  // sum 10
+  s << 5, 3, 1, 1;                            // sum 10
   EXPECT_EQ(rank_for_tolerance(s, 0.25), 2);  // needs >= 7.5: 5 + 3 = 8
   EXPECT_EQ(rank_for_tolerance(s, 0.2), 2);   // needs >= 8
   EXPECT_EQ(rank_for_tolerance(s, 0.15), 3);  // needs >= 8.5: 9
@@ -17,7 +17,9 @@ TEST(RankRule, HandChecked) {
   EXPECT_EQ(rank_for_tolerance(s, 0.0), 4);
 }
 
-Matrix projector(const SubspaceModel& m) { return m.basis * m.basis.transpose(); }
+Matrix projector(const SubspaceModel& m) {
+  return m.basis * m.basis.transpose();
+}
 
 TEST(SubspaceModel, RecoversExactLowRankSubspace) {
   for (unsigned seed = 1; seed <= 5; ++seed) {
@@ -76,7 +78,8 @@ TEST(SubspaceModel, EmFitsTrialWithoutCompleteFrames) {
   // Every frame misses one marker (round robin): no complete frame, the published method fails.
   const FrameMatrix truth = testing::low_rank_motion(600, 8, 3, 0.5, 11);
   FrameMatrix y = truth;
-  for (Eigen::Index t = 0; t < y.rows(); ++t) y.row(t).segment(3 * (t % 8), 3).setConstant(std::nan(""));
+  for (Eigen::Index t = 0; t < y.rows(); ++t)
+    y.row(t).segment(3 * (t % 8), 3).setConstant(std::nan(""));
   ModelOptions options;
   options.rank = 3;
   options.training = TrainingFrames::complete_only;

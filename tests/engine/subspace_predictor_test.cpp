@@ -32,10 +32,10 @@ TEST(SubspacePredictor, WindowedSmootherEqualsTheFullPass) {
     const FrameMatrix truth = testing::low_rank_motion(700, 8, 4, 0.3, seed);
     FrameMatrix y = truth;
     testing::punch_gap(y, seed % 8, 100, 40 + 10 * seed);
-    testing::punch_gap(y, (seed + 3) % 8, 120, 30);   // overlapping: one window
+    testing::punch_gap(y, (seed + 3) % 8, 120, 30);  // overlapping: one window
     testing::punch_gap(y, (seed + 1) % 8, 400, 25);
-    testing::punch_gap(y, (seed + 5) % 8, 0, 15);     // at the trial's start
-    testing::punch_gap(y, seed % 8, 680, 20);         // at the end
+    testing::punch_gap(y, (seed + 5) % 8, 0, 15);  // at the trial's start
+    testing::punch_gap(y, seed % 8, 680, 20);      // at the end
     ModelOptions model_options;
     model_options.rank = 4;
     const std::shared_ptr<const SubspaceModel> model =
@@ -45,7 +45,8 @@ TEST(SubspacePredictor, WindowedSmootherEqualsTheFullPass) {
     refine.spline_blend = false;  // as the fused fill (the spline is a predictor of its own)
     const SubspacePredictor full(y, model, error, refine, OutputOptions{}, true, false);
     for (Eigen::Index margin : {8, 16}) {
-      const SubspacePredictor windowed(y, model, error, refine, OutputOptions{}, true, true, {}, margin);
+      const SubspacePredictor windowed(y, model, error, refine, OutputOptions{}, true, true, {},
+                                       margin);
       const FillResult a = full.result(y);
       const FillResult b = windowed.result(y);
       EXPECT_LT(max_abs_difference(a.positions, b.positions), 1e-6) << seed << " " << margin;
@@ -127,7 +128,8 @@ TEST(SubspacePredictor, LeaveOneMarkerOutMatchesTheDirectSolve) {
     double sq = 0.0;
     for (Eigen::Index t : rows) {
       const Vector c = y.row(t).transpose() - model.mean;
-      const Vector x = G.ldlt().solve(model.basis.transpose() * c - Ck.transpose() * c.segment(3 * k, 3));
+      const Vector x =
+          G.ldlt().solve(model.basis.transpose() * c - Ck.transpose() * c.segment(3 * k, 3));
       sq += (Ck * x - c.segment(3 * k, 3)).squaredNorm();
     }
     const double direct = std::sqrt(sq / static_cast<double>(rows.size()));

@@ -30,10 +30,12 @@ TEST(SymmetricEigen, MatchesFullSolver) {
   for (unsigned seed = 1; seed <= 6; ++seed) {
     const Eigen::Index n = SymmetricEigen::small_matrix + 20 + 37 * seed;
     Vector spectrum(n);
-    for (Eigen::Index i = 0; i < n; ++i) spectrum(i) = 1e4 * std::exp(-0.05 * static_cast<double>(i));
+    for (Eigen::Index i = 0; i < n; ++i)
+      spectrum(i) = 1e4 * std::exp(-0.05 * static_cast<double>(i));
     if (seed % 2 == 0) {
       for (Eigen::Index i = 3; i < 9; ++i) spectrum(i) = spectrum(3);  // exact repeats
-      for (Eigen::Index i = 12; i < 16; ++i) spectrum(i) = spectrum(12) * (1.0 + 1e-9 * i);  // cluster
+      for (Eigen::Index i = 12; i < 16; ++i)
+        spectrum(i) = spectrum(12) * (1.0 + 1e-9 * i);  // cluster
     }
     const Matrix a = with_spectrum(spectrum, seed);
     const Eigen::SelfAdjointEigenSolver<Matrix> reference(a);
@@ -46,9 +48,11 @@ TEST(SymmetricEigen, MatchesFullSolver) {
       ASSERT_EQ(v.cols(), k);
       EXPECT_LE((v.transpose() * v - Matrix::Identity(k, k)).cwiseAbs().maxCoeff(), 1e-10);
       const Matrix residual = a * v - v * eig.values().head(k).asDiagonal();
-      EXPECT_LE(residual.colwise().norm().maxCoeff(), 1e-8 * expected(0)) << "n " << n << " k " << k;
+      EXPECT_LE(residual.colwise().norm().maxCoeff(), 1e-8 * expected(0))
+          << "n " << n << " k " << k;
       const Matrix reference_vectors = reference.eigenvectors().rowwise().reverse().leftCols(k);
-      const Matrix difference = v * v.transpose() - reference_vectors * reference_vectors.transpose();
+      const Matrix difference =
+          v * v.transpose() - reference_vectors * reference_vectors.transpose();
       EXPECT_LE(difference.norm(), 1e-6) << "n " << n << " k " << k;
     }
   }

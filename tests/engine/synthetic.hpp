@@ -36,7 +36,8 @@ inline FrameMatrix low_rank_motion(Eigen::Index frames, Eigen::Index markers, Ei
     Vector z(rank);
     for (Eigen::Index j = 0; j < rank; ++j) {
       z(j) = 0.0;
-      for (int h = 0; h < 3; ++h) z(j) += std::sin(6.28318 * freq(j, h) * static_cast<double>(t) + phase(j, h));
+      for (int h = 0; h < 3; ++h)
+        z(j) += std::sin(6.28318 * freq(j, h) * static_cast<double>(t) + phase(j, h));
     }
     Vector row = mean + A * z;
     for (Eigen::Index i = 0; i < D; ++i) row(i) += noise_sd * normal(rng);
@@ -46,7 +47,8 @@ inline FrameMatrix low_rank_motion(Eigen::Index frames, Eigen::Index markers, Ei
 }
 
 // Hides marker `marker` for frames [start, start + length).
-inline void punch_gap(FrameMatrix& y, Eigen::Index marker, Eigen::Index start, Eigen::Index length) {
+inline void punch_gap(FrameMatrix& y, Eigen::Index marker, Eigen::Index start,
+                      Eigen::Index length) {
   for (Eigen::Index t = start; t < start + length && t < y.rows(); ++t) {
     y.row(t).segment(3 * marker, 3).setConstant(std::nan(""));
   }
@@ -55,7 +57,7 @@ inline void punch_gap(FrameMatrix& y, Eigen::Index marker, Eigen::Index start, E
 // A rigid cluster of `cluster` markers (offsets up to ~150 mm) moving with a smooth rigid
 // motion, plus `free` markers moving independently (random walks).
 inline FrameMatrix rigid_cluster(Eigen::Index frames, Eigen::Index cluster, Eigen::Index free,
-                          unsigned seed, bool translation_only = false) {
+                                 unsigned seed, bool translation_only = false) {
   std::mt19937 rng(seed);
   std::normal_distribution<double> normal(0.0, 1.0);
   std::vector<Eigen::Vector3d> body(static_cast<std::size_t>(cluster));
@@ -64,7 +66,8 @@ inline FrameMatrix rigid_cluster(Eigen::Index frames, Eigen::Index cluster, Eige
   const Eigen::Vector3d axis2 = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
   FrameMatrix y(frames, 3 * (cluster + free));
   std::vector<Eigen::Vector3d> walkers(static_cast<std::size_t>(free));
-  for (Eigen::Vector3d& w : walkers) w = 300.0 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+  for (Eigen::Vector3d& w : walkers)
+    w = 300.0 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
   for (Eigen::Index t = 0; t < frames; ++t) {
     const double s = static_cast<double>(t);
     Eigen::Matrix3d R = Eigen::Matrix3d::Identity();

@@ -1,13 +1,12 @@
 // Fault suite (ctest label `faults`, issue 9): the real markerfilld and markerfill binaries on
 // loopback, each test injecting one hostile or careless input and checking what comes out.
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <poll.h>
 #include <signal.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <chrono>
 #include <filesystem>
@@ -17,7 +16,6 @@
 #include <random>
 #include <string>
 #include <vector>
-
 #include <zmq.hpp>
 
 #include "markerfill/protocol/codec.hpp"
@@ -114,9 +112,9 @@ Finished run(const std::string& program, const std::vector<std::string>& args,
 class Daemon {
  public:
   explicit Daemon(std::vector<std::string> args) {
-    const std::vector<std::string> base = {"--input", "tcp://127.0.0.1:*", "--output",
-                                           "tcp://127.0.0.1:*", "--status-interval-ms", "200",
-                                           "--warmup", "30", "--output-hwm", "0"};
+    const std::vector<std::string> base = {
+        "--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*", "--status-interval-ms",
+        "200",     "--warmup",          "30",       "--output-hwm",      "0"};
     args.insert(args.begin(), base.begin(), base.end());
     child_ = spawn(MARKERFILLD_PATH, args);
     log_ = read_until(child_.err_fd, "listening", 10s);
@@ -316,8 +314,8 @@ std::uint64_t count(const std::optional<nlohmann::json>& details, const char* gr
 }
 
 fs::path scratch_dir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() /
-                       ("markerfill_faults_" + std::to_string(getpid()) + "_" + name);
+  const fs::path dir =
+      fs::temp_directory_path() / ("markerfill_faults_" + std::to_string(getpid()) + "_" + name);
   fs::remove_all(dir);
   fs::create_directories(dir);
   return dir;
@@ -385,7 +383,8 @@ TEST(Faults, CurveAdmitsOnlyAllowedKeysAndCountsFailures) {
   Session alice(daemon, {"cam/"}, keys->alice);
   ASSERT_TRUE(alice.connected());
   send(alice.push, metadata("cam", 5));
-  for (std::uint64_t s = 0; s < 100; ++s) send(alice.push, frame("cam", 5, s, static_cast<double>(s)));
+  for (std::uint64_t s = 0; s < 100; ++s)
+    send(alice.push, frame("cam", 5, s, static_cast<double>(s)));
   protocol::EndOfStreamMessage eos;
   eos.stream = "cam";
   eos.frame_count = 100;
@@ -398,7 +397,8 @@ TEST(Faults, CurveAdmitsOnlyAllowedKeysAndCountsFailures) {
   // A stranger's frames never reach a stream either.
   send(stranger.push, metadata("evil", 3));
 
-  const std::optional<nlohmann::json> status = daemon_status(alice.push, alice.sub, alice.controls_sent);
+  const std::optional<nlohmann::json> status =
+      daemon_status(alice.push, alice.sub, alice.controls_sent);
   ASSERT_TRUE(status);
   EXPECT_TRUE((*status)["auth"]["curve"].get<bool>());
   EXPECT_GE((*status)["auth"]["denied"].get<std::uint64_t>(), 2U);  // stranger push + sub
@@ -428,8 +428,7 @@ TEST(Faults, CurveClientsReplayAndRecordWithKeys) {
                             daemon.input(), "--status-from", daemon.output(), "--stream", "serve",
                             // a slow (sanitized) daemon may need long for the backlog
                             "--rate", "max", "--timeout-ms", "60000", "--curve-server", pub,
-                            "--curve-key",
-                            (keys->dir / "alice.key").string(), "-q"});
+                            "--curve-key", (keys->dir / "alice.key").string(), "-q"});
   EXPECT_EQ(replay.exit_code, 0) << replay.err;
   const Finished recorded = wait_child(record, 30s);
   EXPECT_EQ(recorded.exit_code, 0) << recorded.err;
@@ -454,7 +453,8 @@ TEST(Faults, AnotherPeerCannotFeedResetOrEndAStream) {
   ASSERT_TRUE(alice.connected());
   ASSERT_TRUE(bob.connected());
   send(alice.push, metadata("cam", 4));
-  for (std::uint64_t s = 0; s < 50; ++s) send(alice.push, frame("cam", 4, s, static_cast<double>(s)));
+  for (std::uint64_t s = 0; s < 50; ++s)
+    send(alice.push, frame("cam", 4, s, static_cast<double>(s)));
   std::this_thread::sleep_for(200ms);
   // Bob spoofs frames, resets the model with other metadata, and ends the stream.
   for (std::uint64_t s = 50; s < 60; ++s) send(bob.push, frame("cam", 4, s, 0.0));
@@ -463,14 +463,16 @@ TEST(Faults, AnotherPeerCannotFeedResetOrEndAStream) {
   eos.stream = "cam";
   send(bob.push, eos);
   std::this_thread::sleep_for(200ms);
-  for (std::uint64_t s = 50; s < 100; ++s) send(alice.push, frame("cam", 4, s, static_cast<double>(s)));
+  for (std::uint64_t s = 50; s < 100; ++s)
+    send(alice.push, frame("cam", 4, s, static_cast<double>(s)));
   send(alice.push, eos);
   const StreamRun got = collect(alice.sub, "cam", 20s);
   EXPECT_EQ(got.live, 100U);  // Alice's 100 frames, none of Bob's
   ASSERT_TRUE(got.details);
   EXPECT_EQ((*got.details)["marker_set_changes"], 0);
   EXPECT_EQ((*got.details)["end_of_streams"], 1);
-  const std::optional<nlohmann::json> status = daemon_status(alice.push, alice.sub, alice.controls_sent);
+  const std::optional<nlohmann::json> status =
+      daemon_status(alice.push, alice.sub, alice.controls_sent);
   ASSERT_TRUE(status);
   EXPECT_EQ(count(status, "rejected", "not_stream_owner"), 12U);
   fs::remove_all(keys->dir);
@@ -480,9 +482,9 @@ TEST(Faults, NonLoopbackBindNeedsCurveOrInsecure) {
   const Finished refused = run(MARKERFILLD_PATH, {"--input", "tcp://0.0.0.0:*", "--check-config"});
   EXPECT_EQ(refused.exit_code, 2);
   EXPECT_NE(refused.err.find("--insecure"), std::string::npos) << refused.err;
-  const Finished allowed = run(MARKERFILLD_PATH, {"--input", "tcp://0.0.0.0:*", "--output",
-                                                  "tcp://127.0.0.1:*", "--insecure",
-                                                  "--check-config"});
+  const Finished allowed =
+      run(MARKERFILLD_PATH, {"--input", "tcp://0.0.0.0:*", "--output", "tcp://127.0.0.1:*",
+                             "--insecure", "--check-config"});
   EXPECT_EQ(allowed.exit_code, 0) << allowed.err;
 }
 
@@ -526,7 +528,8 @@ TEST(Faults, SlotsAreFreedAtEndOfStreamAndWhenIdle) {
   for (int i = 0; i < 5; ++i) {  // five streams one after the other, each ended
     const std::string name = "s" + std::to_string(i);
     send(session.push, metadata(name, 3));
-    for (std::uint64_t s = 0; s < 10; ++s) send(session.push, frame(name, 3, s, static_cast<double>(s)));
+    for (std::uint64_t s = 0; s < 10; ++s)
+      send(session.push, frame(name, 3, s, static_cast<double>(s)));
     protocol::EndOfStreamMessage eos;
     eos.stream = name;
     send(session.push, eos);
@@ -544,7 +547,8 @@ TEST(Faults, SlotsAreFreedAtEndOfStreamAndWhenIdle) {
   send(session.push, metadata("open2", 3));
   std::this_thread::sleep_for(1200ms);
   send(session.push, metadata("late", 3));  // the status request below follows it at once
-  const std::optional<nlohmann::json> status = daemon_status(session.push, session.sub, session.controls_sent);
+  const std::optional<nlohmann::json> status =
+      daemon_status(session.push, session.sub, session.controls_sent);
   ASSERT_TRUE(status);
   EXPECT_EQ(count(status, "rejected", "too_many_streams"), 0U) << status->dump();
   EXPECT_EQ((*status)["streams"], nlohmann::json::array({"late"}));
@@ -560,7 +564,8 @@ TEST(Faults, BudgetsPerPeerMemoryAndMetadataSize) {
   send(session.push, metadata("b", 3));
   send(session.push, metadata("c", 3));      // third stream of this peer
   send(session.push, metadata("big", 500));  // > 2048 bytes of names
-  const std::optional<nlohmann::json> first = daemon_status(session.push, session.sub, session.controls_sent);
+  const std::optional<nlohmann::json> first =
+      daemon_status(session.push, session.sub, session.controls_sent);
   ASSERT_TRUE(first);
   EXPECT_EQ(count(first, "rejected", "too_many_streams_per_peer"), 1U) << first->dump();
   EXPECT_EQ(count(first, "rejected", "metadata_too_large"), 1U);
@@ -571,7 +576,8 @@ TEST(Faults, BudgetsPerPeerMemoryAndMetadataSize) {
   ASSERT_TRUE(other.connected());
   protocol::MetadataMessage huge = metadata("huge", 500);
   send(other.push, huge);
-  const std::optional<nlohmann::json> second = daemon_status(other.push, other.sub, other.controls_sent);
+  const std::optional<nlohmann::json> second =
+      daemon_status(other.push, other.sub, other.controls_sent);
   ASSERT_TRUE(second);
   EXPECT_EQ(count(second, "rejected", "memory_budget"), 1U) << second->dump();
   EXPECT_EQ((*second)["streams"].size(), 0U);
@@ -613,7 +619,7 @@ TEST(Faults, ZeroPositionAndOneMetreJumpAreInputRejected) {
     protocol::FrameMessage f = frame("p", 4, s, static_cast<double>(s));
     if (s == 60) {
       f.positions_mm[0] = f.positions_mm[1] = f.positions_mm[2] = 0.0;  // marker 0 at origin
-      f.positions_mm[3] += 1000.0;                                       // marker 1 jumps 1 m
+      f.positions_mm[3] += 1000.0;                                      // marker 1 jumps 1 m
     }
     send(session.push, f);
   }
@@ -642,13 +648,15 @@ TEST(Faults, MultipartInputIsMalformedAndTheDaemonGoesOn) {
   session.push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::sndmore);
   session.push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
   send(session.push, metadata("ok", 3));
-  for (std::uint64_t s = 0; s < 20; ++s) send(session.push, frame("ok", 3, s, static_cast<double>(s)));
+  for (std::uint64_t s = 0; s < 20; ++s)
+    send(session.push, frame("ok", 3, s, static_cast<double>(s)));
   protocol::EndOfStreamMessage eos;
   eos.stream = "ok";
   send(session.push, eos);
   const StreamRun got = collect(session.sub, "ok", 20s);
   EXPECT_EQ(got.live, 20U);
-  const std::optional<nlohmann::json> status = daemon_status(session.push, session.sub, session.controls_sent);
+  const std::optional<nlohmann::json> status =
+      daemon_status(session.push, session.sub, session.controls_sent);
   ASSERT_TRUE(status);
   EXPECT_EQ(count(status, "malformed", "multipart"), 1U);
   EXPECT_EQ((*status)["streams"].size(), 0U) << "the multipart metadata opened a stream";

@@ -20,8 +20,8 @@ TEST(VaxFloat, DecodesHandbookValues) {
   EXPECT_EQ(vax_float_to_double(0xC100, 0x0000), -2.0);
   EXPECT_EQ(vax_float_to_double(0x4348, 0x0000), 50.0);
   EXPECT_NEAR(vax_float_to_double(0x3EAA, 0xAAAB), 1.0 / 12.0, 1e-8);
-  EXPECT_EQ(vax_float_to_double(0x0000, 0x1234), 0.0);               // exponent 0 = zero
-  EXPECT_TRUE(std::isnan(vax_float_to_double(0x8000, 0x0000)));      // reserved operand
+  EXPECT_EQ(vax_float_to_double(0x0000, 0x1234), 0.0);           // exponent 0 = zero
+  EXPECT_TRUE(std::isnan(vax_float_to_double(0x8000, 0x0000)));  // reserved operand
 }
 
 // A VAX F number equals the IEEE single with the same bit layout divided by 4 (bias 128 vs 127
@@ -46,10 +46,10 @@ TEST(C3dDecoder, ReadsEachProcessorEncoding) {
   EXPECT_EQ(C3dDecoder(bytes, C3dProcessor::intel).u16(0), 0x1234);
   EXPECT_EQ(C3dDecoder(bytes, C3dProcessor::dec).u16(0), 0x1234);
   EXPECT_EQ(C3dDecoder(bytes, C3dProcessor::mips).u16(0), 0x3412);
-  EXPECT_EQ(C3dDecoder(bytes, C3dProcessor::intel).f32(2), 1.0);      // 0x3F800000 LE
+  EXPECT_EQ(C3dDecoder(bytes, C3dProcessor::intel).f32(2), 1.0);  // 0x3F800000 LE
   const std::vector<std::uint8_t> big = {0x3F, 0x80, 0x00, 0x00};
   EXPECT_EQ(C3dDecoder(big, C3dProcessor::mips).f32(0), 1.0);
-  const std::vector<std::uint8_t> dec = {0x80, 0x40, 0x00, 0x00};     // VAX 1.0
+  const std::vector<std::uint8_t> dec = {0x80, 0x40, 0x00, 0x00};  // VAX 1.0
   EXPECT_EQ(C3dDecoder(dec, C3dProcessor::dec).f32(0), 1.0);
   EXPECT_EQ(C3dDecoder(bytes, C3dProcessor::intel).i16(4), 0x3F80);
   EXPECT_TRUE(C3dDecoder(bytes, C3dProcessor::intel).has(4, 2));
@@ -160,7 +160,8 @@ TEST(C3dParameters, RejectsCorruptEntries) {
         << parsed.error().message;
   }
   {
-    std::vector<std::uint8_t> bytes = {1, 0x50, 1, 84, 5, 0xFF, 'P', 'O', 'I', 'N', 'T', 0xFE, 0xFF};
+    std::vector<std::uint8_t> bytes = {1,   0x50, 1,   84,  5,    0xFF, 'P',
+                                       'O', 'I',  'N', 'T', 0xFE, 0xFF};
     Result<C3dParameters> parsed =
         C3dParameters::parse(C3dDecoder(bytes, C3dProcessor::intel), 0, "t.c3d");
     ASSERT_FALSE(parsed.ok());  // negative offset

@@ -53,60 +53,140 @@ constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
 const std::vector<Golden>& goldens() {
   static const std::vector<Golden> all = {
-      {"c3dorg-sample01_Eb015pi.c3d", "C3D Intel int16, POINT:SCALE 0.0833333", 450, 26, 50.0, "mm",
-       1, 226, "RFT1", "pv4",
+      {"c3dorg-sample01_Eb015pi.c3d",
+       "C3D Intel int16, POINT:SCALE 0.0833333",
+       450,
+       26,
+       50.0,
+       "mm",
+       1,
+       226,
+       "RFT1",
+       "pv4",
        {{0, 0, 248.58334074169397, 226.83334009349346, 37.41666778177023, 1.3333333730697632},
         {225, 13, -105.75000315159559, 1134.8333671540022, 287.2500085607171, 0.833333358168602},
         {225, 0, 231.5833402350545, 820.9166911318898, 37.41666778177023, 1.7500000521540642},
         {449, 25, 0, 0, 0, kNan},
         {0, 3, 0, 0, 0, kNan}}},
-      {"c3dorg-sample01_Eb015pr.c3d", "C3D Intel float, POINT:SCALE -0.0833333", 450, 26, 50.0,
-       "mm", 1, 226, "RFT1", "pv4",
+      {"c3dorg-sample01_Eb015pr.c3d",
+       "C3D Intel float, POINT:SCALE -0.0833333",
+       450,
+       26,
+       50.0,
+       "mm",
+       1,
+       226,
+       "RFT1",
+       "pv4",
        {{0, 0, 248.58334350585938, 226.83334350585938, 37.41666793823242, 1.3333333730697632},
         {225, 13, -105.75, 1134.8333740234375, 287.25, 0.833333358168602},
         {225, 0, 231.58334350585938, 820.9166870117188, 37.41666793823242, 1.7500000521540642},
         {449, 25, 0, 0, 0, kNan}}},
-      {"c3dorg-sample01_Eb015sr.c3d", "C3D MIPS float, POINT:SCALE -0.0833333", 450, 26, 50.0,
-       "mm", 1, 226, "RFT1", "pv4",
+      {"c3dorg-sample01_Eb015sr.c3d",
+       "C3D MIPS float, POINT:SCALE -0.0833333",
+       450,
+       26,
+       50.0,
+       "mm",
+       1,
+       226,
+       "RFT1",
+       "pv4",
        {{0, 0, 248.58334350585938, 226.83334350585938, 37.41666793823242, 1.3333333730697632},
         {225, 13, -105.75, 1134.8333740234375, 287.25, 0.833333358168602},
         {449, 25, 0, 0, 0, kNan}}},
-      {"c3dorg-sample01_Eb015vi.c3d", "C3D DEC int16, POINT:SCALE 0.0833333", 450, 26, 50.0, "mm",
-       1, 226, "RFT1", "pv4",
+      {"c3dorg-sample01_Eb015vi.c3d",
+       "C3D DEC int16, POINT:SCALE 0.0833333",
+       450,
+       26,
+       50.0,
+       "mm",
+       1,
+       226,
+       "RFT1",
+       "pv4",
        {{0, 0, 248.58334074169397, 226.83334009349346, 37.41666778177023, 1.3333333730697632},
         {225, 13, -105.75000315159559, 1134.8333671540022, 287.2500085607171, 0.833333358168602},
         {449, 25, 0, 0, 0, kNan}}},
-      {"c3dorg-sample03_gait-raw.c3d", "C3D DEC int16, POINT:SCALE 0.166829", 142, 27, 50.0, "mm",
-       1, 2089, "SACR", "RWRI",
+      {"c3dorg-sample03_gait-raw.c3d",
+       "C3D DEC int16, POINT:SCALE 0.166829",
+       142,
+       27,
+       50.0,
+       "mm",
+       1,
+       2089,
+       "SACR",
+       "RWRI",
        {{0, 0, -479.80120372772217, 525.8461036682129, 953.9302096366882, 1.0009760856628418},
         {71, 0, 1413.878720998764, 582.234423160553, 949.9263052940369, 1.1678054332733154},
         {71, 13, 0, 0, 0, kNan},
         {141, 26, 0, 0, 0, kNan}}},
-      {"codamotion_ADemo1_float.c3d", "C3D Intel float, POINT:SCALE -0.1", 512, 24, 200.0, "mm", 1,
-       85, "L.Sac.Wand", "R.Hip",
+      {"codamotion_ADemo1_float.c3d",
+       "C3D Intel float, POINT:SCALE -0.1",
+       512,
+       24,
+       200.0,
+       "mm",
+       1,
+       85,
+       "L.Sac.Wand",
+       "R.Hip",
        {{0, 0, 1907.9000244140625, -10.90000057220459, 891.9000244140625, 0.10000000149011612},
         {256, 12, -53.20000076293945, 198.5, 881.9000244140625, 0.10000000149011612},
         {511, 23, -1679.5999755859375, 117.20000457763672, 737.5, 0.10000000149011612},
         {1, 0, 0, 0, 0, kNan}}},
-      {"codamotion_ADemo1_integer.c3d", "C3D Intel int16, POINT:SCALE 0.1", 512, 24, 200.0, "mm",
-       1, 85, "L.Sac.Wand", "R.Hip",
+      {"codamotion_ADemo1_integer.c3d",
+       "C3D Intel int16, POINT:SCALE 0.1",
+       512,
+       24,
+       200.0,
+       "mm",
+       1,
+       85,
+       "L.Sac.Wand",
+       "R.Hip",
        {{0, 0, 1907.9000284299254, -10.900000162422657, 891.9000132903457, 0.10000000149011612},
         {256, 0, 253.00000376999378, 34.60000051558018, 918.7000136896968, 0.10000000149011612},
         {511, 23, -1679.6000250279903, 117.20000174641609, 737.5000109896064,
          0.10000000149011612}}},
-      {"btk_optitrack_mocap36.c3d", "C3D Intel float, POINT:SCALE -1", 1380, 36, 100.0, "mm", 1,
-       8244, "Skeleton_Hip2", "Skeleton_RFoot2",
+      {"btk_optitrack_mocap36.c3d",
+       "C3D Intel float, POINT:SCALE -1",
+       1380,
+       36,
+       100.0,
+       "mm",
+       1,
+       8244,
+       "Skeleton_Hip2",
+       "Skeleton_RFoot2",
        {{0, 0, -138.3683319091797, 24.722885131835938, 973.5464477539062, 0.0},
         {690, 18, -156.6841278076172, 1481.6287841796875, 1404.58935546875, 0.0},
         {1379, 35, 0, 0, 0, kNan},
         {1151, 0, 0, 0, 0, kNan}}},
-      {"ktk_derrick_tennis-serve.c3d", "C3D Intel float, POINT:SCALE -1", 1092, 39, 50.0, "m", 1, 0,
-       "Derrick:C7", "Derrick:T10",
+      {"ktk_derrick_tennis-serve.c3d",
+       "C3D Intel float, POINT:SCALE -1",
+       1092,
+       39,
+       50.0,
+       "m",
+       1,
+       0,
+       "Derrick:C7",
+       "Derrick:T10",
        {{0, 0, -0.37206408381462097, 2.1586902141571045, 1.4260714054107666, 0.0},
         {546, 19, -0.6253108382225037, 2.166865587234497, 0.19684521853923798, 0.0},
         {1091, 38, -0.31166040897369385, 1.8804073333740234, 1.219107985496521, 0.0}}},
-      {"ktk_derrick_tennis-serve-nan.c3d", "C3D Intel float, POINT:SCALE -1", 1092, 39, 50.0, "m",
-       1, 145, "Derrick:C7", "Derrick:T10",
+      {"ktk_derrick_tennis-serve-nan.c3d",
+       "C3D Intel float, POINT:SCALE -1",
+       1092,
+       39,
+       50.0,
+       "m",
+       1,
+       145,
+       "Derrick:C7",
+       "Derrick:T10",
        {{546, 0, -0.2849694490432739, 1.7381227016448975, 1.31041419506073, 0.0},
         {1091, 38, -0.31166040897369385, 1.8804073333740234, 1.219107985496521, 0.0},
         {134, 30, 0, 0, 0, kNan}}},
@@ -197,20 +277,18 @@ TEST(C3dReader, FullLabelListsMatchTheManifest) {
 // parameters after it (UNITS, DESCRIPTIONS, FRAMES ...) must still be found.
 TEST(C3dReader, OptiTrackLabelsWithoutDescriptionLengthByte) {
   const Trial trial = read_bundled("btk_optitrack_mocap36.c3d");
-  EXPECT_EQ(trial.labels,
-            (std::vector<std::string>{
-                "Skeleton_Hip2",       "Skeleton_Hip1",       "Skeleton_Hip4",
-                "Skeleton_Hip3",       "Skeleton_Chest1",     "Skeleton_Chest2",
-                "Skeleton_Chest3",     "Skeleton_Head2",      "Skeleton_Head1",
-                "Skeleton_Head3",      "Skeleton_LShoulder2", "Skeleton_LShoulder1",
-                "Skeleton_LUArm1",     "Skeleton_LUArm2",     "Skeleton_LHand1",
-                "Skeleton_LHand2",     "Skeleton_LHand3",     "Skeleton_RShoulder2",
-                "Skeleton_RShoulder1", "Skeleton_RUArm1",     "Skeleton_RUArm2",
-                "Skeleton_RHand1",     "Skeleton_RHand3",     "Skeleton_RHand2",
-                "Skeleton_LThigh2",    "Skeleton_LThigh1",    "Skeleton_LShin2",
-                "Skeleton_LShin1",     "Skeleton_LFoot1",     "Skeleton_LFoot2",
-                "Skeleton_RThigh2",    "Skeleton_RThigh1",    "Skeleton_RShin2",
-                "Skeleton_RShin1",     "Skeleton_RFoot1",     "Skeleton_RFoot2"}));
+  EXPECT_EQ(
+      trial.labels,
+      (std::vector<std::string>{
+          "Skeleton_Hip2",    "Skeleton_Hip1",       "Skeleton_Hip4",       "Skeleton_Hip3",
+          "Skeleton_Chest1",  "Skeleton_Chest2",     "Skeleton_Chest3",     "Skeleton_Head2",
+          "Skeleton_Head1",   "Skeleton_Head3",      "Skeleton_LShoulder2", "Skeleton_LShoulder1",
+          "Skeleton_LUArm1",  "Skeleton_LUArm2",     "Skeleton_LHand1",     "Skeleton_LHand2",
+          "Skeleton_LHand3",  "Skeleton_RShoulder2", "Skeleton_RShoulder1", "Skeleton_RUArm1",
+          "Skeleton_RUArm2",  "Skeleton_RHand1",     "Skeleton_RHand3",     "Skeleton_RHand2",
+          "Skeleton_LThigh2", "Skeleton_LThigh1",    "Skeleton_LShin2",     "Skeleton_LShin1",
+          "Skeleton_LFoot1",  "Skeleton_LFoot2",     "Skeleton_RThigh2",    "Skeleton_RThigh1",
+          "Skeleton_RShin2",  "Skeleton_RShin1",     "Skeleton_RFoot1",     "Skeleton_RFoot2"}));
   // The parameter right after LABELS in this file is DESCRIPTIONS (zero-sized): found.
   EXPECT_TRUE(trial.descriptions.size() == 36U);
   // Every marker misses exactly its last 229 frames (MANIFEST: gaps only at the ends).
@@ -220,16 +298,16 @@ TEST(C3dReader, OptiTrackLabelsWithoutDescriptionLengthByte) {
 
 TEST(C3dReader, MissingSamplesPerMarkerMatchTheRawBytes) {
   EXPECT_EQ(missing_per_marker(read_bundled("c3dorg-sample01_Eb015pi.c3d")),
-            (std::vector<std::ptrdiff_t>{0, 0, 0, 30, 6, 4, 0, 0, 0, 0, 0, 0, 0,
-                                         0, 0, 6, 0, 2, 41, 0, 0, 0, 19, 59, 47, 12}));
+            (std::vector<std::ptrdiff_t>{0, 0, 0, 30, 6, 4,  0, 0, 0, 0,  0,  0,  0,
+                                         0, 0, 6, 0,  2, 41, 0, 0, 0, 19, 59, 47, 12}));
   EXPECT_EQ(missing_per_marker(read_bundled("c3dorg-sample03_gait-raw.c3d")),
             (std::vector<std::ptrdiff_t>{0,   28,  0,   0,   0,   16,  1,   28,  0,
                                          12,  0,   0,   16,  142, 142, 142, 142, 142,
                                          142, 142, 142, 142, 142, 142, 142, 142, 142}));
   // sample03: LASI and RASI hold the MANIFEST's longest visible gap (28 frames).
   EXPECT_EQ(missing_per_marker(read_bundled("codamotion_ADemo1_float.c3d")),
-            (std::vector<std::ptrdiff_t>{1, 1, 1, 1, 1, 1, 1, 1, 1, 30, 17, 1,
-                                         1, 1, 1, 1, 1, 4, 1, 14, 1, 1, 1, 1}));
+            (std::vector<std::ptrdiff_t>{1, 1, 1, 1, 1, 1, 1, 1,  1, 30, 17, 1,
+                                         1, 1, 1, 1, 1, 4, 1, 14, 1, 1,  1,  1}));
 }
 
 // Same recording in Intel int16, Intel float, MIPS float and DEC int16.
@@ -464,17 +542,17 @@ TEST(C3dReaderErrors, RandomByteFlipsNeverCrash) {
   std::mt19937_64 rng(12345);
   int ok = 0;
   int failed = 0;
-  for (const char* name : {"c3dorg-sample01_Eb015pr.c3d", "c3dorg-sample01_Eb015vi.c3d",
-                           "c3dorg-sample01_Eb015sr.c3d", "btk_optitrack_mocap36.c3d",
-                           "ktk_derrick_tennis-serve-nan.c3d"}) {
+  for (const char* name :
+       {"c3dorg-sample01_Eb015pr.c3d", "c3dorg-sample01_Eb015vi.c3d", "c3dorg-sample01_Eb015sr.c3d",
+        "btk_optitrack_mocap36.c3d", "ktk_derrick_tennis-serve-nan.c3d"}) {
     const std::vector<std::uint8_t> full = file_bytes(bundled(name));
     for (int round = 0; round < 120; ++round) {
       std::vector<std::uint8_t> bytes = full;
       const int flips = 1 + static_cast<int>(rng() % 8);
       for (int i = 0; i < flips; ++i) {
         // Mostly in the header and parameters, where the structure lives.
-        const std::size_t limit = (rng() % 5 != 0) ? std::min<std::size_t>(6144, bytes.size())
-                                                   : bytes.size();
+        const std::size_t limit =
+            (rng() % 5 != 0) ? std::min<std::size_t>(6144, bytes.size()) : bytes.size();
         bytes[rng() % limit] ^= static_cast<std::uint8_t>(1U << (rng() % 8));
       }
       Result<Trial> trial = parse_c3d(bytes, name);
@@ -498,8 +576,8 @@ TEST(C3dReaderErrors, GarbageNeverCrashes) {
       std::vector<std::uint8_t> bytes(size);
       for (std::uint8_t& b : bytes) b = static_cast<std::uint8_t>(rng());
       if (size >= 1024 && round % 2 == 0) {
-        bytes[0] = 2;       // parameter section in block 2
-        bytes[1] = 0x50;    // C3D key
+        bytes[0] = 2;     // parameter section in block 2
+        bytes[1] = 0x50;  // C3D key
         bytes[512 + 3] = static_cast<std::uint8_t>(84 + rng() % 3);
         bytes[512 + 4] = static_cast<std::uint8_t>(1 + rng() % 20);  // short names
       }

@@ -56,12 +56,12 @@ void expect_round_trip(const Trial& trial) {
   EXPECT_EQ(back.units, trial.units);
   EXPECT_EQ(back.first_frame, trial.first_frame);
   EXPECT_EQ(back.rate_hz, static_cast<double>(static_cast<float>(trial.rate_hz)));
-  EXPECT_EQ(back.source_format, "C3D Intel float, POINT:SCALE " +
-                                    [&] {
-                                      char b[32];
-                                      std::snprintf(b, sizeof b, "%g", -back.residual_step);
-                                      return std::string(b);
-                                    }());
+  EXPECT_EQ(
+      back.source_format, "C3D Intel float, POINT:SCALE " + [&] {
+        char b[32];
+        std::snprintf(b, sizeof b, "%g", -back.residual_step);
+        return std::string(b);
+      }());
   ASSERT_EQ(back.frame_count(), trial.frame_count());
   ASSERT_EQ(back.marker_count(), trial.marker_count());
   const double step = back.residual_step;
@@ -129,7 +129,7 @@ TEST(C3dWriter, KeepsResidualsExactlyWithTheirOwnStep) {
   EXPECT_EQ(back.residuals(0, 1), 0.25);
   EXPECT_EQ(back.residuals(1, 0), 63.75);  // residual byte 255
   EXPECT_EQ(back.residuals(1, 1), 1.0);
-  EXPECT_EQ(back.residuals(2, 0), 0.25);   // unknown → one step
+  EXPECT_EQ(back.residuals(2, 0), 0.25);  // unknown → one step
   EXPECT_EQ(back.residuals(2, 1), 2.5);
 }
 
@@ -172,10 +172,10 @@ TEST(C3dWriter, WritesTheExpectedHeaderAndParameters) {
   const detail::C3dDecoder decoder(bytes, detail::C3dProcessor::intel);
   EXPECT_EQ(bytes[0], 2);
   EXPECT_EQ(bytes[1], 0x50);
-  EXPECT_EQ(decoder.u16(2), 3);    // points
-  EXPECT_EQ(decoder.u16(4), 0);    // analog words per frame
-  EXPECT_EQ(decoder.u16(6), 5);    // first frame
-  EXPECT_EQ(decoder.u16(8), 14);   // last frame
+  EXPECT_EQ(decoder.u16(2), 3);     // points
+  EXPECT_EQ(decoder.u16(4), 0);     // analog words per frame
+  EXPECT_EQ(decoder.u16(6), 5);     // first frame
+  EXPECT_EQ(decoder.u16(8), 14);    // last frame
   EXPECT_LT(decoder.f32(12), 0.0);  // float storage
   EXPECT_EQ(decoder.f32(20), 120.0);
   EXPECT_EQ(bytes[512 + 1], 0x50);
@@ -236,7 +236,8 @@ void expect_label_chunks(const std::vector<std::string>& labels,
   Trial trial;
   trial.units = "mm";
   trial.labels = labels;
-  trial.positions = engine::FrameMatrix::Constant(2, 3 * static_cast<std::ptrdiff_t>(labels.size()), 1.0);
+  trial.positions =
+      engine::FrameMatrix::Constant(2, 3 * static_cast<std::ptrdiff_t>(labels.size()), 1.0);
   const std::vector<std::uint8_t> bytes = encode(trial);
   const detail::C3dDecoder decoder(bytes, detail::C3dProcessor::intel);
   Result<detail::C3dParameters> parsed = detail::C3dParameters::parse(decoder, 512, "out.c3d");

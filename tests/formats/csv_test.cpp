@@ -3,9 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
-#include <ctime>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <random>
 #include <string>
 
@@ -92,10 +92,9 @@ TEST(CsvReader, ReadsHeaderWithFrameTimeStateAndSd) {
   EXPECT_EQ(trial->labels, (std::vector<std::string>{"LASI", "R.Knee"}));
   EXPECT_EQ(trial->first_frame, 7);
   EXPECT_EQ(trial->rate_hz, 100.0);
-  EXPECT_EQ(trial->states,
-            (std::vector<SampleState>{SampleState::observed, SampleState::filled,
-                                      SampleState::unfillable, SampleState::coasted,
-                                      SampleState::missing, SampleState::observed}));
+  EXPECT_EQ(trial->states, (std::vector<SampleState>{SampleState::observed, SampleState::filled,
+                                                     SampleState::unfillable, SampleState::coasted,
+                                                     SampleState::missing, SampleState::observed}));
   ASSERT_EQ(trial->sd.rows(), 3);
   EXPECT_TRUE(std::isnan(trial->sd(0, 0)));
   EXPECT_EQ(trial->sd(1, 1), 0.25);
@@ -185,11 +184,11 @@ TEST(CsvWriter, WritesAndReadsThePredictorColumn) {
   trial.labels = {"A", "B"};
   trial.positions = engine::FrameMatrix::Constant(3, 6, 1.5);
   trial.states = {SampleState::observed, SampleState::filled, SampleState::filled,
-                  SampleState::filled, SampleState::filled, SampleState::observed};
-  trial.predictors = {engine::predictor_none, engine::predictor_subspace,
-                      engine::predictor_relational,
-                      engine::predictor_subspace | engine::predictor_relational,
-                      engine::predictor_spline, engine::predictor_none};
+                  SampleState::filled,   SampleState::filled, SampleState::observed};
+  trial.predictors = {
+      engine::predictor_none,       engine::predictor_subspace,
+      engine::predictor_relational, engine::predictor_subspace | engine::predictor_relational,
+      engine::predictor_spline,     engine::predictor_none};
   Result<std::string> text = encode_csv(trial, "p.csv");
   ASSERT_TRUE(text.ok()) << text.error().message;
   EXPECT_EQ(text.value(),
@@ -340,8 +339,8 @@ TEST(CsvPerformance, ReadsALargeTrialQuickly) {
   ASSERT_TRUE(back.ok());
   EXPECT_TRUE(matrices_match(back->positions, trial.positions, 0.0));
   EXPECT_EQ(back->rate_hz, 100.0);
-  std::printf("[ perf     ] CSV %td x 50 (%.1f MB) parsed in %.3f s CPU (%.3f s wall)\n",
-              frames, static_cast<double>(text->size()) / 1e6, cpu_seconds, seconds);
+  std::printf("[ perf     ] CSV %td x 50 (%.1f MB) parsed in %.3f s CPU (%.3f s wall)\n", frames,
+              static_cast<double>(text->size()) / 1e6, cpu_seconds, seconds);
   if (!kSanitized) {
     EXPECT_LT(cpu_seconds, 2.0);
   }

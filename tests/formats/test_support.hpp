@@ -22,7 +22,9 @@ inline std::filesystem::path bundled(const std::string& name) {
   return std::filesystem::path(MARKERFILL_TEST_DATA_DIR) / name;
 }
 
-inline std::filesystem::path shared_dir() { return MARKERFILL_SHARED_DATA_DIR; }
+inline std::filesystem::path shared_dir() {
+  return MARKERFILL_SHARED_DATA_DIR;
+}
 
 inline bool shared_available() {
   std::error_code ec;
@@ -125,20 +127,20 @@ inline ::testing::AssertionResult matrices_match(const engine::FrameMatrix& a,
                                                  const engine::FrameMatrix& b,
                                                  double tolerance = 0.0) {
   if (a.rows() != b.rows() || a.cols() != b.cols()) {
-    return ::testing::AssertionFailure() << "shape " << a.rows() << "x" << a.cols() << " vs "
-                                         << b.rows() << "x" << b.cols();
+    return ::testing::AssertionFailure()
+           << "shape " << a.rows() << "x" << a.cols() << " vs " << b.rows() << "x" << b.cols();
   }
   for (std::ptrdiff_t r = 0; r < a.rows(); ++r) {
     for (std::ptrdiff_t c = 0; c < a.cols(); ++c) {
       const double x = a(r, c);
       const double y = b(r, c);
       if (std::isnan(x) != std::isnan(y)) {
-        return ::testing::AssertionFailure() << "NaN mismatch at (" << r << ", " << c << "): " << x
-                                             << " vs " << y;
+        return ::testing::AssertionFailure()
+               << "NaN mismatch at (" << r << ", " << c << "): " << x << " vs " << y;
       }
       if (!std::isnan(x) && std::abs(x - y) > tolerance * std::max(1.0, std::abs(x))) {
-        return ::testing::AssertionFailure() << "value mismatch at (" << r << ", " << c
-                                             << "): " << x << " vs " << y;
+        return ::testing::AssertionFailure()
+               << "value mismatch at (" << r << ", " << c << "): " << x << " vs " << y;
       }
     }
   }

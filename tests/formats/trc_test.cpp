@@ -3,9 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
-#include <ctime>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <random>
 #include <string>
 
@@ -32,11 +32,13 @@ std::string small_trc(const std::string& rows, int frames, const std::string& un
   return "PathFileType\t4\t(X/Y/Z)\tsmall.trc\n"
          "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\t"
          "OrigNumFrames\n"
-         "100\t100\t" + std::to_string(frames) + "\t2\t" + units + "\t100\t1\t" +
-         std::to_string(frames) + "\n"
+         "100\t100\t" +
+         std::to_string(frames) + "\t2\t" + units + "\t100\t1\t" + std::to_string(frames) +
+         "\n"
          "Frame#\tTime\tA\t\t\tB\t\t\n"
          "\t\tX1\tY1\tZ1\tX2\tY2\tZ2\n"
-         "\n" + rows;
+         "\n" +
+         rows;
 }
 
 // Golden values: header and labels from the MANIFEST; spot coordinates copied from the text of
@@ -94,7 +96,7 @@ TEST(TrcReader, ToleratesPaddedDoubleTabHeaders) {
 
 TEST(TrcReader, EmptyNanAndZeroSamplesAreMissing) {
   const std::string rows =
-      "1\t0\t1\t2\t3\t\t\t\n"           // B empty
+      "1\t0\t1\t2\t3\t\t\t\n"              // B empty
       "2\t0.01\tnan\tNaN\tNAN\t4\t5\t6\n"  // A nan in any case
       "3\t0.02\t0\t0\t0\t0\t5\t0\n"        // A exactly 0,0,0; B has one zero only
       "4\t0.03\t1\t-nan\t3\t7\t8\t9\n";    // a single NaN coordinate loses the sample
@@ -114,7 +116,8 @@ TEST(TrcReader, EmptyNanAndZeroSamplesAreMissing) {
 }
 
 TEST(TrcReader, AcceptsCrlfTrailingTabsAndFrameNumbersFromTheFile) {
-  const std::string text = small_trc("23\t0.23\t1\t2\t3\t4\t5\t6\t\r\n24\t0.24\t1\t2\t3\t4\t5\t6\t\t\r\n", 2);
+  const std::string text =
+      small_trc("23\t0.23\t1\t2\t3\t4\t5\t6\t\r\n24\t0.24\t1\t2\t3\t4\t5\t6\t\t\r\n", 2);
   Result<Trial> trial = parse(text);
   ASSERT_TRUE(trial.ok()) << trial.error().message;
   EXPECT_EQ(trial->first_frame, 23);
@@ -327,8 +330,8 @@ TEST(TrcPerformance, ReadsALargeTrialQuickly) {
   const double cpu_seconds = static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
   ASSERT_TRUE(back.ok());
   EXPECT_TRUE(matrices_match(back->positions, trial.positions, 0.0));
-  std::printf("[ perf     ] TRC %td x 50 (%.1f MB) parsed in %.3f s CPU (%.3f s wall)\n",
-              frames, static_cast<double>(text->size()) / 1e6, cpu_seconds, seconds);
+  std::printf("[ perf     ] TRC %td x 50 (%.1f MB) parsed in %.3f s CPU (%.3f s wall)\n", frames,
+              static_cast<double>(text->size()) / 1e6, cpu_seconds, seconds);
   if (!kSanitized) {
     EXPECT_LT(cpu_seconds, 2.0);
   }

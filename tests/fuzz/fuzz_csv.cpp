@@ -6,7 +6,7 @@
 #include "markerfill/formats/csv.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  (void)markerfill::formats::parse_csv(
-      std::string_view(reinterpret_cast<const char*>(data), size), "fuzz.csv");
+  (void)markerfill::formats::parse_csv(std::string_view(reinterpret_cast<const char*>(data), size),
+                                       "fuzz.csv");
   return 0;
 }

@@ -6,7 +6,7 @@
 #include "markerfill/formats/trc.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  (void)markerfill::formats::parse_trc(
-      std::string_view(reinterpret_cast<const char*>(data), size), "fuzz.trc");
+  (void)markerfill::formats::parse_trc(std::string_view(reinterpret_cast<const char*>(data), size),
+                                       "fuzz.trc");
   return 0;
 }

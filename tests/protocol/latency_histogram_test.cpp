@@ -27,8 +27,8 @@ TEST(LatencyHistogram, BucketsTileTheRangeWithoutGapsOrOverlap) {
   // (Bucket 0 is never used: durations below 1 ns count as 1 ns.)
   for (std::size_t b = 2; b < LatencyHistogram::bucket_count; ++b) {
     const std::int64_t lower = LatencyHistogram::bucket_lower_ns(b);
-    ASSERT_EQ(lower, LatencyHistogram::bucket_lower_ns(b - 1) +
-                         LatencyHistogram::bucket_width_ns(b - 1))
+    ASSERT_EQ(lower,
+              LatencyHistogram::bucket_lower_ns(b - 1) + LatencyHistogram::bucket_width_ns(b - 1))
         << b;
     ASSERT_EQ(LatencyHistogram::bucket_of(lower), b);
     ASSERT_EQ(LatencyHistogram::bucket_of(lower - 1), b - 1);
@@ -57,8 +57,8 @@ TEST(LatencyHistogram, QuantilesWithinOneBucketOfTheExactOnes) {
     ASSERT_EQ(stats.count(), n);
     EXPECT_EQ(stats.max_ns(), samples.back());
     for (double q : {0.0, 0.1, 0.5, 0.9, 0.99, 0.999, 1.0}) {
-      const std::size_t rank = std::max<std::size_t>(
-          1, static_cast<std::size_t>(std::ceil(q * static_cast<double>(n))));
+      const std::size_t rank =
+          std::max<std::size_t>(1, static_cast<std::size_t>(std::ceil(q * static_cast<double>(n))));
       const double exact = static_cast<double>(samples[rank - 1]);
       const double got = static_cast<double>(stats.quantile_ns(q));
       EXPECT_LE(std::abs(got - exact), exact * bucket_fraction + 1.0)

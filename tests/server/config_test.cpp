@@ -55,8 +55,10 @@ TEST(ServerConfig, FlagsOverrideDefaults) {
 
 TEST(ServerConfig, JsonKeysApplyAndUnknownOnesFail) {
   Config config;
-  const nlohmann::json json = {{"lag_frames", 20}, {"warmup_frames", nullptr},
-                               {"model", {{"tol", 0.01}, {"rank", 8}}}, {"output_hwm", 3}};
+  const nlohmann::json json = {{"lag_frames", 20},
+                               {"warmup_frames", nullptr},
+                               {"model", {{"tol", 0.01}, {"rank", 8}}},
+                               {"output_hwm", 3}};
   ASSERT_TRUE(apply_json(json, config));
   EXPECT_EQ(config.lag_frames, 20);
   EXPECT_FALSE(config.warmup_frames);

@@ -34,8 +34,8 @@ Collected stream_through_daemon(const Config& config, const Recording& recording
   for (std::ptrdiff_t t = 0; t < recording.frames_mm.rows(); ++t) {
     if (speed > 0.0) {
       std::this_thread::sleep_until(
-          start + std::chrono::nanoseconds(std::llround(static_cast<double>(t) * 1e9 /
-                                                        (speed * recording.rate_hz))));
+          start + std::chrono::nanoseconds(
+                      std::llround(static_cast<double>(t) * 1e9 / (speed * recording.rate_hz))));
     }
     producer.send_frame(stream, recording, t, static_cast<std::uint64_t>(t));
   }
@@ -115,13 +115,13 @@ TEST(DaemonEndToEnd, TennisServeMatchesStreamingFillerWithDefaultSettings) {
   EXPECT_GT(details["latency"]["live"]["p50_ns"].get<std::int64_t>(), 0);
   EXPECT_GE(details["latency"]["smoothed"]["p99_ns"].get<std::int64_t>(),
             details["latency"]["live"]["p50_ns"].get<std::int64_t>());
-  std::printf("markerfilld latency (receive -> publish), %lld frames: live p50 %lld ns p99 %lld "
-              "ns, smoothed p50 %lld ns p99 %lld ns\n",
-              static_cast<long long>(T),
-              details["latency"]["live"]["p50_ns"].get<long long>(),
-              details["latency"]["live"]["p99_ns"].get<long long>(),
-              details["latency"]["smoothed"]["p50_ns"].get<long long>(),
-              details["latency"]["smoothed"]["p99_ns"].get<long long>());
+  std::printf(
+      "markerfilld latency (receive -> publish), %lld frames: live p50 %lld ns p99 %lld "
+      "ns, smoothed p50 %lld ns p99 %lld ns\n",
+      static_cast<long long>(T), details["latency"]["live"]["p50_ns"].get<long long>(),
+      details["latency"]["live"]["p99_ns"].get<long long>(),
+      details["latency"]["smoothed"]["p50_ns"].get<long long>(),
+      details["latency"]["smoothed"]["p99_ns"].get<long long>());
   for (const protocol::FrameMessage& f : got.live) {
     EXPECT_GE(f.publish_time_ns, f.receive_time_ns);
     EXPECT_GT(f.receive_time_ns, 0);
@@ -340,7 +340,8 @@ class CountingSink final : public OutputSink {
   [[nodiscard]] const std::string& endpoint() const override { return name_; }
   [[nodiscard]] nlohmann::json status() const override { return {{"kind", "counting"}}; }
 
-  std::shared_ptr<std::map<std::string, int>> counts = std::make_shared<std::map<std::string, int>>();
+  std::shared_ptr<std::map<std::string, int>> counts =
+      std::make_shared<std::map<std::string, int>>();
   std::shared_ptr<std::vector<std::uint64_t>> smoothed_sequences =
       std::make_shared<std::vector<std::uint64_t>>();
 
@@ -349,7 +350,8 @@ class CountingSink final : public OutputSink {
 };
 
 TEST(DaemonEndToEnd, AnAttachedOutputSinkGetsWhatTheXpubGets) {
-  const std::optional<Recording> recording = load_recording("ktk_derrick_tennis-serve-nan.c3d", 300);
+  const std::optional<Recording> recording =
+      load_recording("ktk_derrick_tennis-serve-nan.c3d", 300);
   ASSERT_TRUE(recording);
   Daemon daemon(loopback_config());
   auto sink = std::make_unique<CountingSink>();

@@ -63,8 +63,8 @@ TEST(DaemonHostileInput, BadMessagesAreCountedAndValidFramesStillFilled) {
   }
   // Every truncation of a valid frame (a few of them).
   for (std::size_t cut : {std::size_t{13}, std::size_t{60}, valid_bytes.size() - 1}) {
-    producer.send_bytes(std::vector<std::byte>(valid_bytes.begin(),
-                                               valid_bytes.begin() + static_cast<long>(cut)));
+    producer.send_bytes(
+        std::vector<std::byte>(valid_bytes.begin(), valid_bytes.begin() + static_cast<long>(cut)));
   }
   std::vector<std::byte> wrong_version = valid_bytes;
   wrong_version[4] = std::byte{1};  // the previous protocol version
@@ -123,7 +123,8 @@ TEST(DaemonHostileInput, BadMessagesAreCountedAndValidFramesStillFilled) {
 
   const Collected got = collect_until_eos(subscriber, stream, 5s, 60s);
   ASSERT_TRUE(got.eos);
-  const engine::StreamingOptions options = as_served(stream_options(config, recording->rate_hz), got);
+  const engine::StreamingOptions options =
+      as_served(stream_options(config, recording->rate_hz), got);
   const ReferenceRun reference = run_reference(accepted, options);
   expect_frames_match(got.live, reference.live, false, 1e-3, rejected);
   expect_frames_match(got.smoothed, reference.smoothed, true, 1e-3, rejected);

@@ -1,11 +1,10 @@
 // The real markerfilld binary as a subprocess: SIGTERM mid-stream, and bad configurations.
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <poll.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -88,7 +87,8 @@ int wait_exit(pid_t pid, std::chrono::milliseconds timeout, std::chrono::millise
   while (SteadyClock::now() - start < timeout) {
     int status = 0;
     if (waitpid(pid, &status, WNOHANG) == pid) {
-      if (took) *took = std::chrono::duration_cast<std::chrono::milliseconds>(SteadyClock::now() - start);
+      if (took)
+        *took = std::chrono::duration_cast<std::chrono::milliseconds>(SteadyClock::now() - start);
       return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
     }
     std::this_thread::sleep_for(2ms);
@@ -117,9 +117,8 @@ RunResult run(const std::vector<std::string>& args) {
 }
 
 std::string write_temp(const std::string& name, const std::string& text) {
-  const std::filesystem::path path =
-      std::filesystem::temp_directory_path() /
-      ("markerfilld_test_" + std::to_string(getpid()) + "_" + name);
+  const std::filesystem::path path = std::filesystem::temp_directory_path() /
+                                     ("markerfilld_test_" + std::to_string(getpid()) + "_" + name);
   std::ofstream(path) << text;
   return path.string();
 }
@@ -156,7 +155,8 @@ std::int64_t resident_bytes(pid_t pid) {
 }
 
 TEST(DaemonProcess, SigtermMidStreamPublishesEverySmoothedFrameAndExitsZeroWithinOneSecond) {
-  const std::optional<Recording> recording = load_recording("ktk_derrick_tennis-serve-nan.c3d", 300);
+  const std::optional<Recording> recording =
+      load_recording("ktk_derrick_tennis-serve-nan.c3d", 300);
   ASSERT_TRUE(recording);
   Child child = spawn({"--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*",
                        "--status-interval-ms", "60000"});
@@ -218,8 +218,8 @@ TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
   // A small explicit high-water mark so the bound is a few MB: a stalled subscriber's pipe
   // holds at most 5 000 messages (~5.5 MB of 39-marker frames). It must hold one pass of both
   // topics (2 × 1 092 messages) with room to spare, or the healthy subscriber, which drains
-  // between passes, loses frames on a loaded machine (seen with 2 000 in CI). No periodic status: nobody
-  // reads the daemon's log pipe during the test. No refits: delivery is what is tested, and
+  // between passes, loses frames on a loaded machine (seen with 2 000 in CI). No periodic status:
+  // nobody reads the daemon's log pipe during the test. No refits: delivery is what is tested, and
   // refits at max rate would make the run long.
   Child child = spawn({"--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*",
                        "--output-hwm", "5000", "--status-interval-ms", "60000", "--no-refit"});
@@ -243,7 +243,8 @@ TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
   stalled.connect(endpoints.output);
   zmq::message_t ignored;
   stalled.set(zmq::sockopt::rcvtimeo, 5000);
-  ASSERT_TRUE(stalled.recv(ignored).has_value());  // connected: the daemon answered its subscription
+  ASSERT_TRUE(
+      stalled.recv(ignored).has_value());  // connected: the daemon answered its subscription
 
   Producer producer(context, endpoints.input);
   producer.send_metadata("stall", *recording);
@@ -317,8 +318,8 @@ TEST(DaemonProcess, BadConfigFailsWithOneLineAndExitCode2) {
     EXPECT_NE(result.err.find("markerfilld"), std::string::npos);
     EXPECT_TRUE(result.out.empty());
   }
-  const std::string example = std::string(MARKERFILL_TEST_DATA_DIR) +
-                              "/../../server/markerfilld.example.json";
+  const std::string example =
+      std::string(MARKERFILL_TEST_DATA_DIR) + "/../../server/markerfilld.example.json";
   for (const std::string& file : {good, example}) {
     // --check-config binds the endpoints: ephemeral ports, so 5555 / 5556 may be in use.
     const RunResult ok = run({"--check-config", "--config", file, "--input", "tcp://127.0.0.1:*",

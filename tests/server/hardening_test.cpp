@@ -57,8 +57,9 @@ TEST(SequenceTracker, ReorderWithinTheWindowLosesNothingAndDropsOnlyTheLateOnes)
                    order.begin() + static_cast<std::ptrdiff_t>(std::min(n, b + window + 1)), rng);
     }
     // The first frame defines the start; put the smallest first.
-    std::iter_swap(order.begin(), std::min_element(order.begin(), order.begin() +
-                                                   static_cast<std::ptrdiff_t>(window + 1)));
+    std::iter_swap(
+        order.begin(),
+        std::min_element(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(window + 1)));
     SequenceTracker tracker;
     std::size_t accepted_count = 0;
     for (std::uint64_t s : order) accepted_count += accepted(tracker.observe(s)) ? 1 : 0;
@@ -86,8 +87,8 @@ TEST(SequenceTracker, NoSingleFrameCanPoisonTheStream) {
     SequenceTracker tracker;
     std::uint64_t s = rng() % 1000;
     for (int i = 0; i < 50; ++i) (void)tracker.observe(s++);
-    const std::uint64_t outliers[] = {std::uint64_t{1} << 62, std::numeric_limits<std::uint64_t>::max(),
-                                      rng(), s + 10'001, 0};
+    const std::uint64_t outliers[] = {
+        std::uint64_t{1} << 62, std::numeric_limits<std::uint64_t>::max(), rng(), s + 10'001, 0};
     (void)tracker.observe(outliers[trial % 5]);
     const std::uint64_t resume = s + 1 + rng() % 3;  // the producer goes on (maybe a gap)
     const SequenceVerdict first = tracker.observe(resume);
@@ -194,7 +195,7 @@ TEST(InputPlausibility, RejectsNothingOnTheBundledRecordingsAtTheDefaultSpeed) {
   int files = 0;
   std::vector<std::filesystem::directory_entry> entries;
   for (const std::filesystem::path& dir : {std::filesystem::path(MARKERFILL_TEST_DATA_DIR),
-                                          std::filesystem::path(MARKERFILL_SHARED_DATA_DIR)}) {
+                                           std::filesystem::path(MARKERFILL_SHARED_DATA_DIR)}) {
     if (!std::filesystem::is_directory(dir)) continue;  // shared data is optional
     for (const auto& entry : std::filesystem::directory_iterator(dir)) entries.push_back(entry);
   }
@@ -235,7 +236,8 @@ TEST(AdmissionControl, OwnersPeersBudgetAndRelease) {
   config.memory_budget_bytes = AdmissionControl::estimate_stream_bytes(config, 100, 100.0) * 3;
   AdmissionControl admission(config);
   EXPECT_TRUE(admission.admit_metadata("a", "alice", 100, 100.0, 500, 0));
-  EXPECT_EQ(rejection(admission.admit_metadata("a", "mallory", 100, 100.0, 500, 0)), "not_stream_owner");
+  EXPECT_EQ(rejection(admission.admit_metadata("a", "mallory", 100, 100.0, 500, 0)),
+            "not_stream_owner");
   EXPECT_FALSE(admission.may_feed("a", "mallory"));
   EXPECT_TRUE(admission.may_feed("a", "alice"));
   EXPECT_TRUE(admission.admit_metadata("b", "alice", 100, 100.0, 500, 0));
@@ -243,7 +245,8 @@ TEST(AdmissionControl, OwnersPeersBudgetAndRelease) {
             "too_many_streams_per_peer");
   EXPECT_TRUE(admission.admit_metadata("c", "bob", 100, 100.0, 500, 0));
   EXPECT_EQ(rejection(admission.admit_metadata("d", "bob", 100, 100.0, 500, 0)), "memory_budget");
-  EXPECT_EQ(rejection(admission.admit_metadata("d", "bob", 10, 100.0, 1'000'000, 0)), "metadata_too_large");
+  EXPECT_EQ(rejection(admission.admit_metadata("d", "bob", 10, 100.0, 1'000'000, 0)),
+            "metadata_too_large");
   admission.release("a");
   EXPECT_TRUE(admission.admit_metadata("d", "bob", 100, 100.0, 500, 0));
   EXPECT_EQ(admission.reserved_bytes(),
@@ -257,8 +260,10 @@ TEST(AdmissionControl, OwnersPeersBudgetAndRelease) {
 
 TEST(AdmissionControl, EstimateIsQuadraticInMarkers) {
   Config config;
-  const double small = static_cast<double>(AdmissionControl::estimate_stream_bytes(config, 256, 100.0));
-  const double large = static_cast<double>(AdmissionControl::estimate_stream_bytes(config, 512, 100.0));
+  const double small =
+      static_cast<double>(AdmissionControl::estimate_stream_bytes(config, 256, 100.0));
+  const double large =
+      static_cast<double>(AdmissionControl::estimate_stream_bytes(config, 512, 100.0));
   EXPECT_GT(large / small, 3.5);
   // 512 markers: at least the 58 MiB measured in issue 9.
   EXPECT_GT(large, 58.0 * 1024 * 1024);
@@ -272,9 +277,9 @@ TEST(Endpoint, ParsesAndRejects) {
                            "tcp://[::1]:65535", "ipc:///tmp/x", "inproc://a"}) {
     EXPECT_TRUE(parse_endpoint(good).ok()) << good;
   }
-  for (const char* bad : {"foo://bar", "tcp://127.0.0.1:99999", "tcp://127.0.0.1:0",
-                          "tcp://127.0.0.1", "tcp://:5555", "tcp://127.0.0.1:55x", "ipc://",
-                          "127.0.0.1:5555", "tcp://a b:1"}) {
+  for (const char* bad :
+       {"foo://bar", "tcp://127.0.0.1:99999", "tcp://127.0.0.1:0", "tcp://127.0.0.1", "tcp://:5555",
+        "tcp://127.0.0.1:55x", "ipc://", "127.0.0.1:5555", "tcp://a b:1"}) {
     EXPECT_TRUE(!parse_endpoint(bad).ok()) << bad;
   }
   EXPECT_TRUE(is_local_only(parse_endpoint("tcp://127.0.0.1:1").value()));
@@ -300,8 +305,8 @@ TEST(ConfigChecks, NonLoopbackNeedsCurveOrInsecure) {
 }
 
 TEST(ConfigChecks, DuplicateJsonKeysAreRejected) {
-  const std::filesystem::path path =
-      std::filesystem::temp_directory_path() / ("markerfill_dup_" + std::to_string(::getpid()) + ".json");
+  const std::filesystem::path path = std::filesystem::temp_directory_path() /
+                                     ("markerfill_dup_" + std::to_string(::getpid()) + ".json");
   {
     std::ofstream out(path);
     out << R"({"lag_s": 0.1, "model": {"tol": 0.01, "tol": 0.02}})";
@@ -325,8 +330,8 @@ TEST(ConfigChecks, DuplicateJsonKeysAreRejected) {
 
 TEST(CurveKeys, KeygenWritesAPrivateSecretAndItsPublicKey) {
   if (!curve_available()) GTEST_SKIP() << "libzmq without CURVE";
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
-                                    ("markerfill_keys_" + std::to_string(::getpid()));
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("markerfill_keys_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   const std::string name = (dir / "k").string();
   const auto pair = generate_key_pair();

@@ -122,9 +122,8 @@ TEST(StreamProcessor, EveryInputFrameGivesOneLiveAndOneSmoothedFrameInOrder) {
       EXPECT_GT(filled_samples, 0) << "seed " << seed;
     }
     // The status repeats where the stream ended, for subscribers that lost the EndOfStream.
-    const nlohmann::json ended =
-        std::get<protocol::StatusMessage>(publisher.messages.back().second)
-            .details["end_of_stream"];
+    const nlohmann::json ended = std::get<protocol::StatusMessage>(publisher.messages.back().second)
+                                     .details["end_of_stream"];
     EXPECT_EQ(ended["frame_count"], 7);
     EXPECT_EQ(ended["last_sequence"], frames - 1);
     protocol::FrameMessage next = synthetic_frame(markers, 0, rng, 0.0);

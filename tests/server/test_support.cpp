@@ -59,7 +59,9 @@ void DaemonThread::stop() {
   }
 }
 
-DaemonThread::~DaemonThread() { stop(); }
+DaemonThread::~DaemonThread() {
+  stop();
+}
 
 Subscriber::Subscriber(zmq::context_t& context, const std::string& endpoint,
                        const std::vector<std::string>& prefixes)
@@ -145,9 +147,9 @@ protocol::FrameMessage input_frame(const std::string& stream, const Recording& r
   frame.stream = stream;
   frame.sequence = sequence;
   frame.source_frame = recording.first_frame + t;
-  frame.capture_time_ns = 1'000'000'000 + static_cast<std::int64_t>(
-                                              std::llround(static_cast<double>(t) * 1e9 /
-                                                           recording.rate_hz));
+  frame.capture_time_ns =
+      1'000'000'000 +
+      static_cast<std::int64_t>(std::llround(static_cast<double>(t) * 1e9 / recording.rate_hz));
   frame.metadata_version = metadata_version;
   const std::ptrdiff_t D = recording.frames_mm.cols();
   frame.positions_mm.resize(static_cast<std::size_t>(D));
@@ -158,9 +160,8 @@ protocol::FrameMessage input_frame(const std::string& stream, const Recording& r
   return frame;
 }
 
-void Producer::send_frame(const std::string& stream, const Recording& recording,
-                          std::ptrdiff_t t, std::uint64_t sequence,
-                          std::uint32_t metadata_version) {
+void Producer::send_frame(const std::string& stream, const Recording& recording, std::ptrdiff_t t,
+                          std::uint64_t sequence, std::uint32_t metadata_version) {
   send(input_frame(stream, recording, t, sequence, metadata_version));
 }
 

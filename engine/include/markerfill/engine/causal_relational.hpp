@@ -79,11 +79,12 @@ class CausalRelational {
   // Backward fill for the smoothed topic: marker k in frame `index` (missing there) from the
   // first frame after it, among those observed so far, where it is seen. False when there is
   // none in the history or no neighbour. `age_frames` = frames between the two.
-  bool estimate_backward(Eigen::Index k, std::int64_t index, Eigen::Vector3d& out,
-                         double& variance, std::uint8_t& predictors, std::int64_t& age_frames) const;
+  bool estimate_backward(Eigen::Index k, std::int64_t index, Eigen::Vector3d& out, double& variance,
+                         std::uint8_t& predictors, std::int64_t& age_frames) const;
 
   // Marker k in frame `now` (the frame observed last) from its last observation before it;
-  // `age_frames` = how many frames back that was. False when it was never observed or no neighbour is.
+  // `age_frames` = how many frames back that was. False when it was never observed or no neighbour
+  // is.
   bool predict(Eigen::Index k, const Vector& now, Eigen::Vector3d& out,
                std::int64_t& age_frames) const;
   // As estimate() from the marker's last observation; false when it was never observed.
@@ -108,8 +109,8 @@ class CausalRelational {
                 Eigen::Vector3d& out, double& variance, std::uint8_t& predictors) const;
   // The same from a reference position of k given in the coordinates of `from` (anchor()).
   bool estimate(Eigen::Index k, const Vector& from, const Eigen::Vector3d& reference,
-                const Vector& to, std::int64_t age_frames, Eigen::Vector3d& out,
-                double& variance, std::uint8_t& predictors) const;
+                const Vector& to, std::int64_t age_frames, Eigen::Vector3d& out, double& variance,
+                std::uint8_t& predictors) const;
 
   [[nodiscard]] std::int64_t frames_observed() const { return frames_; }
   // Index of the last frame where marker k was observed (-1: never).
@@ -149,8 +150,8 @@ class CausalRelational {
   std::vector<std::uint32_t> age_samples_;
   std::vector<double> marker_error_;           // N × buckets
   std::vector<std::uint32_t> marker_samples_;  // N × buckets
-  std::vector<double> hold_error_;           // N × buckets, per-axis mean squared displacement
-  std::vector<std::uint32_t> hold_samples_;  // N × buckets
+  std::vector<double> hold_error_;             // N × buckets, per-axis mean squared displacement
+  std::vector<std::uint32_t> hold_samples_;    // N × buckets
   // Calibration of the per-marker variance: per-axis |error| / σ of recent pseudo-gaps (ring),
   // and the variance factor c² chosen from their quantiles (heavy tails make the mean squared
   // error cover more than 68 % within 1σ).
@@ -168,7 +169,7 @@ class CausalRelational {
 // meets the observations at both ends. `variance` is the cross-faded per-axis error variance.
 void blend_bidirectional(const Eigen::Vector3d& forward, double forward_variance,
                          std::int64_t forward_age, const Eigen::Vector3d& backward,
-                         double backward_variance, std::int64_t backward_age,
-                         Eigen::Vector3d& out, double& variance);
+                         double backward_variance, std::int64_t backward_age, Eigen::Vector3d& out,
+                         double& variance);
 
 }  // namespace markerfill::engine

@@ -8,7 +8,7 @@
 namespace markerfill::engine {
 
 struct OutputOptions {
-  bool keep_observed = true;        // false: observed samples get the model estimate too
+  bool keep_observed = true;               // false: observed samples get the model estimate too
   bool sd_includes_model_residual = true;  // add the training variance the basis misses
 };
 
@@ -29,7 +29,7 @@ std::vector<std::uint8_t> markers_to_estimate(const SubspaceModel& model,
 void write_estimate(const SubspaceModel& model, const Eigen::Ref<const Vector>& frame,
                     const std::vector<std::uint8_t>& mask, const std::vector<std::uint8_t>& need,
                     const Vector& x, const Vector& coordinate_variance, bool coasted,
-                    const OutputOptions& options, Eigen::Ref<Vector> positions,
-                    SampleState* states, Eigen::Ref<Vector> sd);
+                    const OutputOptions& options, Eigen::Ref<Vector> positions, SampleState* states,
+                    Eigen::Ref<Vector> sd);
 
 }  // namespace markerfill::engine

@@ -46,7 +46,7 @@ struct FusionOptions {
 // two-marker gap) where all of them are observed, with an observed frame on each side; pseudo
 // gaps of one marker never touch each other.
 struct LeaveOutPlan {
-  FrameMatrix frames;                    // the trial with every pseudo gap hidden as well
+  FrameMatrix frames;  // the trial with every pseudo gap hidden as well
   // Per gap given (same order): same marker, same length (or shorter, see min_pseudo_fraction).
   std::vector<std::vector<Gap>> pseudo;
 };
@@ -55,8 +55,8 @@ LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& g
                             const FusionOptions& options);
 
 struct FusedGap {
-  GapPositions positions;   // length × 3
-  Vector sd;                // length: per-axis 1σ from the measured error
+  GapPositions positions;                    // length × 3
+  Vector sd;                                 // length: per-axis 1σ from the measured error
   std::uint8_t predictors = predictor_none;  // PredictorBits of what contributed
   double measured_rms = 0.0;  // per-axis RMS error of the chosen combination on the pseudo gaps
   bool shortened = false;     // measured on pseudo gaps shorter than the gap

@@ -27,7 +27,7 @@ struct RefineOptions {
   // gaps (measured: blending 1 s gaps of a 250 Hz sprint doubled the error), so long gaps keep
   // the subspace estimate.
   Eigen::Index max_spline_gap_frames = 30;
-  unsigned seed = 1;                   // for the simulated spline gaps (deterministic)
+  unsigned seed = 1;  // for the simulated spline gaps (deterministic)
 };
 
 // The rank fit_subspace gives for `options` from the singular values of its training data

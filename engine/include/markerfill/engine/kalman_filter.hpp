@@ -1,10 +1,9 @@
 #pragma once
 
+#include <Eigen/Cholesky>
 #include <cstdint>
 #include <memory>
 #include <vector>
-
-#include <Eigen/Cholesky>
 
 #include "markerfill/engine/subspace_model.hpp"
 #include "markerfill/engine/types.hpp"
@@ -15,12 +14,12 @@ namespace markerfill::engine {
 // observed markers share one instance once the Riccati recursion has converged (the steady
 // state), which is what makes the per-frame cost O(m·d + d²) in long stretches.
 struct StepMatrices {
-  Matrix P_prior;       // P⁻_t = P⁺_{t-1} + Q
-  Matrix P_post;        // P⁺_t
-  Matrix P_next_prior;  // P⁻_{t+1} = P⁺_t + Q (random walk)
+  Matrix P_prior;                     // P⁻_t = P⁺_{t-1} + Q
+  Matrix P_post;                      // P⁺_t
+  Matrix P_next_prior;                // P⁻_{t+1} = P⁺_t + Q (random walk)
   Eigen::LLT<Matrix> next_prior_llt;  // Cholesky factor of P_next_prior
-  Matrix J;             // RTS gain J_t = P⁺_t (P⁻_{t+1})⁻¹
-  std::uint64_t id = 0; // unique per instance: equal ids mean identical matrices
+  Matrix J;                           // RTS gain J_t = P⁺_t (P⁻_{t+1})⁻¹
+  std::uint64_t id = 0;               // unique per instance: equal ids mean identical matrices
 };
 
 struct FilterStep {
@@ -39,9 +38,8 @@ std::vector<std::uint8_t> observation_mask(const SubspaceModel& model,
 // Evaluated as P⁺ = L (I + LᵀSL)⁻¹ Lᵀ with P⁻ = LLᵀ: the matrix inverted has eigenvalues >= 1,
 // and P⁺ comes out as a product W·Wᵀ, so it stays symmetric positive semi-definite.
 // Cost O(d³); no m×m matrix is ever formed.
-void information_update(const Matrix& P_prior, const Eigen::LLT<Matrix>& prior_llt,
-                        const Matrix& S, const Vector& b, const Vector& x_prior,
-                        Matrix& P_post, Vector& x_post);
+void information_update(const Matrix& P_prior, const Eigen::LLT<Matrix>& prior_llt, const Matrix& S,
+                        const Vector& b, const Vector& x_prior, Matrix& P_post, Vector& x_post);
 
 // Random-walk Kalman filter in the subspace of a SubspaceModel (eqs. 2-3 of the paper):
 // x_t = x_{t-1} + w_t, w ~ N(0, Q); y_t = mean + C x_t + v_t, v ~ N(0, σ_R I), with the
@@ -71,8 +69,8 @@ class SubspaceKalmanFilter {
                                               const Vector& x_prior, Vector& x_post);
 
   std::shared_ptr<const SubspaceModel> model_;
-  Matrix gram_;             // Cᵀ C over active rows (I up to rounding)
-  Vector x_;                // x⁺ of the last step (x⁻ of the next)
+  Matrix gram_;  // Cᵀ C over active rows (I up to rounding)
+  Vector x_;     // x⁺ of the last step (x⁻ of the next)
   std::shared_ptr<const StepMatrices> last_;
   std::shared_ptr<StepMatrices> initial_prior_;  // P⁻_0 = diag(component variance)
   std::vector<std::uint8_t> last_mask_;

@@ -48,8 +48,8 @@ struct FillOptions {
 
 struct FillReport {
   std::shared_ptr<const SubspaceModel> model;  // null when no model could be fitted
-  std::int64_t filled_samples = 0;      // filled or coasted
-  std::int64_t coasted_frames = 0;      // frames with no modelled marker observed
+  std::int64_t filled_samples = 0;             // filled or coasted
+  std::int64_t coasted_frames = 0;             // frames with no modelled marker observed
   std::int64_t unfillable_samples = 0;
   std::int64_t steady_state_steps = 0;  // filter steps that reused converged covariances
   double tolerance = 0.0;               // rank tolerance used (after selection)

@@ -18,6 +18,7 @@ struct SmoothedTrial {
 
 // `directions[t]` is U_t (d × k_t) or empty. In stretches where the step matrices are shared
 // (steady state) and P̂ has converged, the covariance recursion is skipped.
-SmoothedTrial rts_smooth(const std::vector<FilterStep>& steps, const std::vector<Matrix>& directions);
+SmoothedTrial rts_smooth(const std::vector<FilterStep>& steps,
+                         const std::vector<Matrix>& directions);
 
 }  // namespace markerfill::engine

@@ -64,7 +64,7 @@ class StreamFusion {
   Vector last_subspace_;  // D: the subspace estimate of each missing marker in the last frame
   std::vector<double> gap_excess_;  // per marker: sum over the current gap of d²/3 − v_r
   std::vector<double> gap_samples_;
-  double pooled_excess_ = 0.0;      // exponentially weighted mean of d²/3 − v_r
+  double pooled_excess_ = 0.0;  // exponentially weighted mean of d²/3 − v_r
   double pooled_samples_ = 0.0;
 };
 

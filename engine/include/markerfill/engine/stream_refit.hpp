@@ -31,23 +31,23 @@ struct ModelTrack {
 
   // Filters the next frame onto the end of the window; returns its step.
   const FilterStep& step(const Vector& frame);
-  void pop();                      // drops the oldest step
+  void pop();  // drops the oldest step
 };
 
 // One model fit, run by the RefitLauncher (on another thread in markerfilld). The inputs are
 // immutable frames and statistics nobody else touches while the job runs; the result is read
 // by the filler only after the launcher's future is ready.
 struct RefitJob {
-  bool first = false;                  // the first model: fitted from `new_frames` (EM)
-  std::vector<SharedFrame> new_frames; // frames not in `stats` yet, in order (held out first)
+  bool first = false;                    // the first model: fitted from `new_frames` (EM)
+  std::vector<SharedFrame> new_frames;   // frames not in `stats` yet, in order (held out first)
   std::shared_ptr<TrainingStats> stats;  // null when refits are off
-  std::vector<SharedFrame> window;     // frames to filter with the new model, in order
+  std::vector<SharedFrame> window;       // frames to filter with the new model, in order
   std::int64_t window_first_index = 0;
-  std::int64_t snapshot_index = 0;     // last frame the job knows
+  std::int64_t snapshot_index = 0;  // last frame the job knows
   ModelOptions model_options;
   std::vector<double> tolerance_candidates;
 
-  std::optional<ModelTrack> track;     // set when a model was fitted
+  std::optional<ModelTrack> track;  // set when a model was fitted
 };
 
 // Fits the job's model: a held-out fit (before the newest frames) chooses the rank tolerance

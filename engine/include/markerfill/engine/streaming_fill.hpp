@@ -12,8 +12,8 @@ namespace markerfill::engine {
 // place where the settings of markerfilld, `markerfill fill --lag` and `markerfill evaluate`
 // (stream-*) are built, so the three cannot drift apart.
 struct StreamSettings {
-  double rate_hz = 0.0;                       // 0 = unknown: 120 Hz assumed
-  double lag_s = 0.25;                        // used when lag_frames is unset
+  double rate_hz = 0.0;  // 0 = unknown: 120 Hz assumed
+  double lag_s = 0.25;   // used when lag_frames is unset
   std::optional<Eigen::Index> lag_frames;
   std::optional<Eigen::Index> warmup_frames;  // default 2 s of frames
   bool refit = true;                          // keep refitting (false: the first model stays)

@@ -8,9 +8,9 @@
 #include <optional>
 #include <vector>
 
+#include "markerfill/engine/causal_relational.hpp"
 #include "markerfill/engine/fixed_lag_smoother.hpp"
 #include "markerfill/engine/frame_estimate.hpp"
-#include "markerfill/engine/causal_relational.hpp"
 #include "markerfill/engine/kalman_filter.hpp"
 #include "markerfill/engine/stream_fusion.hpp"
 #include "markerfill/engine/stream_refit.hpp"
@@ -97,15 +97,15 @@ using RefitLauncher = std::function<std::future<std::optional<SubspaceModel>>(
 
 // One output frame of the streaming filler (live or smoothed).
 struct StreamFrame {
-  std::int64_t index = 0;             // 0-based position of the input frame in the stream
-  Vector positions;                   // D; NaN where there is no estimate
-  std::vector<SampleState> states;    // N
-  Vector sd;                          // N; per-axis 1σ of filled samples, NaN elsewhere
+  std::int64_t index = 0;                // 0-based position of the input frame in the stream
+  Vector positions;                      // D; NaN where there is no estimate
+  std::vector<SampleState> states;       // N
+  Vector sd;                             // N; per-axis 1σ of filled samples, NaN elsewhere
   std::vector<std::uint8_t> predictors;  // N; PredictorBits per marker
-  bool warming_up = false;            // no model yet: filled by the relational predictor only
-  bool local_fill = false;            // the subspace failed the residual test: filled samples
-                                      // come from the relational predictor alone
-  std::uint32_t model_version = 0;    // 0 = no model
+  bool warming_up = false;               // no model yet: filled by the relational predictor only
+  bool local_fill = false;               // the subspace failed the residual test: filled samples
+                                         // come from the relational predictor alone
+  std::uint32_t model_version = 0;       // 0 = no model
 };
 
 // The streaming computation shared by markerfilld and `markerfill fill --lag`. Every frame is
@@ -152,8 +152,12 @@ class StreamingFiller {
   [[nodiscard]] const std::shared_ptr<const SubspaceModel>& model() const { return model_; }
   [[nodiscard]] const StreamingOptions& options() const { return options_; }
   [[nodiscard]] std::int64_t local_fill_frames() const { return local_fill_frames_; }
-  [[nodiscard]] std::uint32_t refits() const { return model_versions_ > 0 ? model_versions_ - 1 : 0; }
-  [[nodiscard]] double tolerance() const { return active_ ? active_->tolerance : options_.model.tol; }
+  [[nodiscard]] std::uint32_t refits() const {
+    return model_versions_ > 0 ? model_versions_ - 1 : 0;
+  }
+  [[nodiscard]] double tolerance() const {
+    return active_ ? active_->tolerance : options_.model.tol;
+  }
   // Swaps postponed because their fit was not ready at the swap frame (never_block).
   [[nodiscard]] std::uint64_t late_swaps() const { return late_swaps_; }
   [[nodiscard]] const std::vector<ModelSpan>& model_schedule() const { return schedule_; }
@@ -163,10 +167,10 @@ class StreamingFiller {
   struct Pending {
     std::int64_t index = 0;
     SharedFrame frame;
-    Vector forward;                  // D: causal forward fill of missing markers (NaN: none)
-    std::vector<double> forward_var; // N: its per-axis error variance
+    Vector forward;                   // D: causal forward fill of missing markers (NaN: none)
+    std::vector<double> forward_var;  // N: its per-axis error variance
     std::vector<std::uint8_t> forward_predictors;  // N: PredictorBits of the forward fill
-    std::vector<std::int32_t> age;   // N: frames since the marker's last observation (0: seen)
+    std::vector<std::int32_t> age;  // N: frames since the marker's last observation (0: seen)
     bool local_fill = false;
   };
 
@@ -193,26 +197,26 @@ class StreamingFiller {
   std::uint32_t model_versions_ = 0;
   std::shared_ptr<const SubspaceModel> model_;
   std::optional<ModelTrack> active_;
-  std::optional<ModelTrack> shadow_;     // a new model catching up
+  std::optional<ModelTrack> shadow_;  // a new model catching up
   std::int64_t shadow_snapshot_ = 0;
-  bool shadow_late_ = false;             // the shadow's fit missed its swap frame
-  std::int64_t swap_not_before_ = 0;     // forced schedule: the recorded swap frame
+  bool shadow_late_ = false;          // the shadow's fit missed its swap frame
+  std::int64_t swap_not_before_ = 0;  // forced schedule: the recorded swap frame
   std::deque<std::pair<std::int64_t, SharedFrame>> backlog_;  // frames the new model has not seen
-  std::deque<Pending> pending_;          // frames not yet on the smoothed output
+  std::deque<Pending> pending_;  // frames not yet on the smoothed output
   CausalRelational relational_;
   std::shared_ptr<GapCloseEvidence> gap_close_evidence_;
-  StreamFusion live_fusion_;      // per topic: subspace / relational fusion with its evidence
+  StreamFusion live_fusion_;  // per topic: subspace / relational fusion with its evidence
   StreamFusion smoothed_fusion_;
 
-  std::shared_ptr<TrainingStats> stats_;   // touched only by the running job
-  std::vector<SharedFrame> unlearned_;     // frames since the last snapshot
+  std::shared_ptr<TrainingStats> stats_;  // touched only by the running job
+  std::vector<SharedFrame> unlearned_;    // frames since the last snapshot
   std::shared_ptr<RefitJob> job_;
   std::future<std::optional<SubspaceModel>> refit_;
-  std::int64_t take_at_ = -1;              // frame index at which the job's result is needed
+  std::int64_t take_at_ = -1;  // frame index at which the job's result is needed
   bool job_late_ = false;
   std::int64_t next_refit_at_ = 0;
   std::int64_t next_first_fit_at_ = 0;
-  std::size_t forced_next_ = 0;            // next span of options_.forced_schedule
+  std::size_t forced_next_ = 0;  // next span of options_.forced_schedule
   std::uint64_t late_swaps_ = 0;
   std::vector<ModelSpan> schedule_;
 

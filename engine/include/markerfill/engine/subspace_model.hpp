@@ -24,11 +24,11 @@ enum class ProcessNoise : std::uint8_t {
 };
 
 struct ModelOptions {
-  double tol = 0.0025;                 // rank rule: first d singular values hold >= 1 - tol
-  std::optional<Eigen::Index> rank;    // fixed rank instead of the rule
-  Eigen::Index max_rank = 0;           // 0 = no cap
-  double sigma_r = 1e-3;               // measurement noise variance R = σ_R·I (units²)
-  double process_noise_scale = 1.0;    // multiplies Q
+  double tol = 0.0025;               // rank rule: first d singular values hold >= 1 - tol
+  std::optional<Eigen::Index> rank;  // fixed rank instead of the rule
+  Eigen::Index max_rank = 0;         // 0 = no cap
+  double sigma_r = 1e-3;             // measurement noise variance R = σ_R·I (units²)
+  double process_noise_scale = 1.0;  // multiplies Q
   ProcessNoise process_noise = ProcessNoise::diff_std;
   TrainingFrames training = TrainingFrames::automatic;
   // automatic: complete frames are used when there are at least this many and at least
@@ -36,23 +36,23 @@ struct ModelOptions {
   // complete-frame PCA beats the partial-frame fit even from a third of the frames.)
   std::int64_t min_complete_frames = 30;
   double min_complete_fraction = 0.0;
-  int em_iterations = 30;              // EM refinement passes for all_frames with frames given
-  double em_tolerance = 1e-6;          // stop when the relative change of filled values is below
+  int em_iterations = 30;      // EM refinement passes for all_frames with frames given
+  double em_tolerance = 1e-6;  // stop when the relative change of filled values is below
   std::int64_t min_marker_observations = 3;  // a marker seen fewer times is unfillable
 };
 
 // The learned subspace: y ≈ mean + basis·x, x ∈ R^d, with a random-walk prior on x.
 struct SubspaceModel {
-  Vector mean;                    // D; zero on inactive coordinates
-  Matrix basis;                   // D × d; orthonormal columns; zero rows on inactive markers
-  Vector component_variance;      // d: training variance along each basis vector
-  Matrix Q;                       // d × d process noise per frame
-  double sigma_r = 1e-3;          // measurement noise variance (units²)
-  Vector residual_variance;       // D: training variance the basis does not explain
+  Vector mean;                // D; zero on inactive coordinates
+  Matrix basis;               // D × d; orthonormal columns; zero rows on inactive markers
+  Vector component_variance;  // d: training variance along each basis vector
+  Matrix Q;                   // d × d process noise per frame
+  double sigma_r = 1e-3;      // measurement noise variance (units²)
+  Vector residual_variance;   // D: training variance the basis does not explain
   std::vector<std::uint8_t> active_markers;  // N: 1 when the model can estimate the marker
-  Vector singular_values;         // all singular values of the (centred) training data, sorted
+  Vector singular_values;  // all singular values of the (centred) training data, sorted
   std::int64_t training_frames = 0;
-  std::string training_source;    // "complete frames", "pairwise moments", "EM"
+  std::string training_source;  // "complete frames", "pairwise moments", "EM"
   std::uint32_t version = 0;
 
   [[nodiscard]] Eigen::Index rank() const { return basis.cols(); }

@@ -16,9 +16,10 @@ namespace markerfill::engine {
 // model knows, each widened on both sides until it holds `margin_frames` frames in which every
 // active marker is observed (or reaches the trial's edge); overlapping or touching windows are
 // merged. A window therefore never cuts a gap of an active marker.
-std::vector<std::pair<Eigen::Index, Eigen::Index>> smoothing_windows(
-    const FrameMatrix& frames, const SubspaceModel& model, const std::vector<Gap>& wanted,
-    Eigen::Index margin_frames);
+std::vector<std::pair<Eigen::Index, Eigen::Index>> smoothing_windows(const FrameMatrix& frames,
+                                                                     const SubspaceModel& model,
+                                                                     const std::vector<Gap>& wanted,
+                                                                     Eigen::Index margin_frames);
 
 // The subspace Kalman smoother as a gap predictor: at construction, forward filter + RTS with
 // `model`, then refine_gaps with `refinement` (pass spline_blend = false when the spline is

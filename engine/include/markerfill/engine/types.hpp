@@ -32,10 +32,10 @@ const char* to_string(SampleState state);
 // missing samples. Numeric values are stable (written to files and to the wire).
 enum PredictorBits : std::uint8_t {
   predictor_none = 0,
-  predictor_subspace = 1 << 0,   // the low-dimensional Kalman smoother / filter
-  predictor_relational = 1 << 1, // rigid motion of neighbouring markers
-  predictor_spline = 1 << 2,     // cubic spline of the marker's own samples
-  predictor_local = 1 << 3,      // streaming fallback: moved with the observed centroid
+  predictor_subspace = 1 << 0,    // the low-dimensional Kalman smoother / filter
+  predictor_relational = 1 << 1,  // rigid motion of neighbouring markers
+  predictor_spline = 1 << 2,      // cubic spline of the marker's own samples
+  predictor_local = 1 << 3,       // streaming fallback: moved with the observed centroid
 };
 
 // Names of the predictors in `bits` joined by '+' in bit order ("subspace", "relational",
@@ -47,7 +47,7 @@ std::optional<std::uint8_t> parse_predictor_names(std::string_view text);
 // A filled trial: positions for every sample the filler could estimate, a state per marker
 // sample, and a 1-sigma uncertainty for every filled / coasted sample (NaN elsewhere).
 struct FillResult {
-  FrameMatrix positions;  // frames × 3·markers; NaN only where state is unfillable
+  FrameMatrix positions;            // frames × 3·markers; NaN only where state is unfillable
   std::vector<SampleState> states;  // frames × markers, frame-major
   FrameMatrix sd;                   // frames × markers, per-axis 1σ in the input's length unit
   // frames × markers, frame-major, PredictorBits; empty = not recorded (treated as subspace
@@ -62,7 +62,8 @@ struct FillResult {
 };
 
 // True when all three coordinates of marker `marker` in row `frame` are finite.
-inline bool marker_observed(const FrameMatrix& frames, std::ptrdiff_t frame, std::ptrdiff_t marker) {
+inline bool marker_observed(const FrameMatrix& frames, std::ptrdiff_t frame,
+                            std::ptrdiff_t marker) {
   return std::isfinite(frames(frame, 3 * marker)) && std::isfinite(frames(frame, 3 * marker + 1)) &&
          std::isfinite(frames(frame, 3 * marker + 2));
 }

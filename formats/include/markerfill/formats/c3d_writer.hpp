@@ -16,7 +16,8 @@ namespace markerfill::formats {
 //
 // Per sample, following the C3D residual convention:
 //  - filled / coasted (Trial::states): valid point with residual 0 (interpolated / modelled);
-//  - missing (any coordinate NaN), unfillable or state missing: invalid point, residual word −1, XYZ 0;
+//  - missing (any coordinate NaN), unfillable or state missing: invalid point, residual word −1,
+//  XYZ 0;
 //  - otherwise observed: the residual from Trial::residuals when known, else one residual step.
 // The residual step (|POINT:SCALE|) is Trial::residual_step when every residual fits in the
 // 8-bit residual field with it, else the smallest step that fits, else 0.1 mm in the trial's

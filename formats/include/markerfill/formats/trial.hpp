@@ -5,18 +5,18 @@
 #include <string>
 #include <vector>
 
-#include "markerfill/engine/types.hpp"
 #include "markerfill/common/expected.hpp"
+#include "markerfill/engine/types.hpp"
 
 namespace markerfill::formats {
 
 // One marker recording as read from, or written to, a file.
 struct Trial {
-  std::vector<std::string> labels;   // one per marker, in file order
-  double rate_hz = 0.0;              // 0 when the file does not say
-  std::string units;                 // length unit as the file names it ("mm", "m", ...); "" = unknown
-  std::int64_t first_frame = 1;      // number of the first frame as the file counts
-  engine::FrameMatrix positions;     // frames × 3·markers in `units`; NaN = missing
+  std::vector<std::string> labels;  // one per marker, in file order
+  double rate_hz = 0.0;             // 0 when the file does not say
+  std::string units;              // length unit as the file names it ("mm", "m", ...); "" = unknown
+  std::int64_t first_frame = 1;   // number of the first frame as the file counts
+  engine::FrameMatrix positions;  // frames × 3·markers in `units`; NaN = missing
 
   // Optional, written by writers that support them; empty when absent.
   std::vector<engine::SampleState> states;  // frames × markers, frame-major
@@ -24,7 +24,8 @@ struct Trial {
   std::vector<std::uint8_t> predictors;     // frames × markers, engine::PredictorBits
 
   // Metadata for display and for writing back; empty / 0 when the source has none.
-  std::string source_format;  // how the file stored the data, e.g. "C3D Intel float, POINT:SCALE -0.1"
+  std::string
+      source_format;  // how the file stored the data, e.g. "C3D Intel float, POINT:SCALE -0.1"
   std::vector<std::string> descriptions;  // per marker (C3D POINT:DESCRIPTIONS); empty = none
   // C3D residuals: frames × markers in `units`, >= 0 for a valid sample (0 = the source marked
   // it interpolated or modelled); NaN where the sample is missing or its residual is unknown.

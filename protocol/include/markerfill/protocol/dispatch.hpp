@@ -36,7 +36,7 @@ class MessageHandler {
 // Validates the header, asks handler.wants, decodes the body (frames into `frame_buffer`,
 // reusing its capacity) and calls the handler for its type, or on_malformed. Never throws on
 // any input bytes (handlers may).
-void dispatch(std::span<const std::byte> bytes, MessageHandler& handler,
-              FrameMessage& frame_buffer, const DecodeOptions& options = {});
+void dispatch(std::span<const std::byte> bytes, MessageHandler& handler, FrameMessage& frame_buffer,
+              const DecodeOptions& options = {});
 
 }  // namespace markerfill::protocol

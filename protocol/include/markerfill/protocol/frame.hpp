@@ -54,7 +54,7 @@ struct FrameMessage {
   std::vector<MarkerState> states;   // one per marker; defines the marker count
   // Empty (all zero on the wire) or one predictor bit set per marker; decoders always fill it.
   std::vector<std::uint8_t> predictors;
-  std::vector<float> sd_mm;          // empty (no sd block) or per-axis 1σ per marker; NaN = none
+  std::vector<float> sd_mm;  // empty (no sd block) or per-axis 1σ per marker; NaN = none
 
   [[nodiscard]] std::size_t marker_count() const { return states.size(); }
   [[nodiscard]] bool has_sd() const { return !sd_mm.empty(); }

@@ -3,7 +3,6 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
-
 #include <nlohmann/json.hpp>
 
 namespace markerfill::protocol {

@@ -3,16 +3,15 @@
 #include <cstddef>
 #include <cstdint>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
+#include "markerfill/common/expected.hpp"
 #include "markerfill/server/config.hpp"
 #include "markerfill/server/publisher.hpp"
-#include "markerfill/common/expected.hpp"
 
 namespace markerfill::server {
 
@@ -26,8 +25,8 @@ class AdmissionControl {
   // Estimated bytes of one stream's model: the refit statistics and the fit's working copies
   // are O(D²) for D = 3·markers (4 D×D double matrices), plus two copies of the warm-up
   // buffer (warmup frames × D doubles) and a fixed 1 MiB.
-  [[nodiscard]] static std::int64_t estimate_stream_bytes(const Config& config,
-                                                          std::size_t markers, double rate_hz);
+  [[nodiscard]] static std::int64_t estimate_stream_bytes(const Config& config, std::size_t markers,
+                                                          double rate_hz);
   // Half the machine's physical memory (sysconf), or 4 GiB when it cannot be read.
   [[nodiscard]] static std::int64_t default_budget_bytes();
 
@@ -36,10 +35,9 @@ class AdmissionControl {
   // the rejection reason: not_stream_owner, metadata_too_large, too_many_streams_per_peer,
   // memory_budget.
   [[nodiscard]] Expected<void, Error> admit_metadata(std::string_view stream,
-                                                          const std::string& owner,
-                                                          std::size_t markers, double rate_hz,
-                                                          std::size_t message_bytes,
-                                                          std::int64_t now_ns);
+                                                     const std::string& owner, std::size_t markers,
+                                                     double rate_hz, std::size_t message_bytes,
+                                                     std::int64_t now_ns);
   // Frames and end-of-stream: only the owner of a known stream may send them.
   [[nodiscard]] bool may_feed(std::string_view stream, const std::string& owner) const;
   [[nodiscard]] bool admitted(std::string_view stream) const { return streams_.contains(stream); }

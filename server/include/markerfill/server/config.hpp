@@ -2,14 +2,13 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
-#include "markerfill/engine/streaming_filler.hpp"
 #include "markerfill/common/expected.hpp"
+#include "markerfill/engine/streaming_filler.hpp"
 
 namespace markerfill::server {
 
@@ -22,23 +21,23 @@ struct Config {
   // Absent: from each stream's rate via engine::streaming_defaults(rate_hz, lag_s).
   std::optional<std::int64_t> lag_frames;
   std::optional<std::int64_t> warmup_frames;
-  double lag_s = 0.25;  // used when lag_frames is absent
-  bool refit = true;    // keep refitting the model (engine::streaming_defaults schedule)
+  double lag_s = 0.25;         // used when lag_frames is absent
+  bool refit = true;           // keep refitting the model (engine::streaming_defaults schedule)
   engine::ModelOptions model;  // tol, rank, sigma_r (mm²) of the subspace model
   // A fit not done at its swap frame postpones the swap (counted as a late swap, the model
   // schedule in the status says which version served which frames) instead of holding the
   // frames: engine::StreamingOptions::never_block. false: wait, as `fill --lag` computes.
   bool never_block = true;
 
-  std::int64_t idle_timeout_ms = 1000;        // pending smoothed frames go out after this idle
-  std::int64_t metadata_interval_ms = 1000;   // periodic <stream>/meta republication
-  std::int64_t status_interval_ms = 1000;     // periodic <stream>/status and $daemon/status
+  std::int64_t idle_timeout_ms = 1000;       // pending smoothed frames go out after this idle
+  std::int64_t metadata_interval_ms = 1000;  // periodic <stream>/meta republication
+  std::int64_t status_interval_ms = 1000;    // periodic <stream>/status and $daemon/status
   std::size_t max_message_bytes = std::size_t{4} << 20;  // input cap (decoder and ZMQ_MAXMSGSIZE)
   // ZMQ_SNDHWM of the XPUB socket, messages per subscriber pipe; 0 = none (unbounded memory
   // for a stalled subscriber). Absent: output_hwm_messages() sizes it from max_rate_hz and the
   // warm-up, so a subscriber that keeps up loses nothing (README "Delivery").
   std::optional<int> output_hwm;
-  int input_hwm = 10000;  // ZMQ_RCVHWM of the PULL socket
+  int input_hwm = 10000;           // ZMQ_RCVHWM of the PULL socket
   std::int64_t max_streams = 256;  // metadata for more streams is rejected (too_many_streams)
   // Bounds on what one stream's metadata may ask for (memory: the refit statistics hold a
   // (3·markers)² matrix, the warm-up buffer 2 s of frames): rejected as too_many_markers /

@@ -27,12 +27,11 @@ struct CurveKeyPair {
 // The single Z85 key in a key file, or what is wrong naming the file.
 [[nodiscard]] Expected<std::string, Error> read_key_file(const std::string& path);
 // Every Z85 key in an allow-list file (at least one), or what is wrong naming the file.
-[[nodiscard]] Expected<std::vector<std::string>, Error> read_key_list(
-    const std::string& path);
+[[nodiscard]] Expected<std::vector<std::string>, Error> read_key_list(const std::string& path);
 
 // Writes NAME.key (0600, created exclusively unless `overwrite`) and NAME.pub (0644).
 [[nodiscard]] Expected<void, Error> write_key_pair(const std::string& name,
-                                                        const CurveKeyPair& keys, bool overwrite);
+                                                   const CurveKeyPair& keys, bool overwrite);
 
 [[nodiscard]] bool is_z85_key(const std::string& text);
 

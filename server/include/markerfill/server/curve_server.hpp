@@ -2,16 +2,15 @@
 
 #include <atomic>
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <set>
 #include <string>
 #include <thread>
-
-#include <nlohmann/json.hpp>
 #include <zmq.hpp>
 
-#include "markerfill/server/config.hpp"
 #include "markerfill/common/expected.hpp"
+#include "markerfill/server/config.hpp"
 
 namespace markerfill::server {
 
@@ -30,10 +29,8 @@ class CurveServer {
 
   // Without curve_key_file: does nothing. Else reads the keys, starts the ZAP handler and makes
   // both sockets CURVE servers; call before binding them. An error line on failure.
-  [[nodiscard]] Expected<void, Error> configure(const Config& config,
-                                                     zmq::context_t& context,
-                                                     zmq::socket_t& input,
-                                                     zmq::socket_t& output);
+  [[nodiscard]] Expected<void, Error> configure(const Config& config, zmq::context_t& context,
+                                                zmq::socket_t& input, zmq::socket_t& output);
   // Joins the handler thread (before the context is closed). Idempotent.
   void stop();
 

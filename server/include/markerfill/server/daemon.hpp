@@ -9,9 +9,9 @@
 #include <string>
 #include <string_view>
 #include <vector>
-
 #include <zmq.hpp>
 
+#include "markerfill/common/expected.hpp"
 #include "markerfill/protocol/dispatch.hpp"
 #include "markerfill/protocol/frame.hpp"
 #include "markerfill/server/admission_control.hpp"
@@ -24,15 +24,14 @@
 #include "markerfill/server/publisher.hpp"
 #include "markerfill/server/stream_processor.hpp"
 #include "markerfill/server/xpub_sink.hpp"
-#include "markerfill/common/expected.hpp"
 
 namespace markerfill::server {
 
 struct DaemonCounters {
   std::uint64_t messages_in = 0;
   std::uint64_t controls = 0;
-  CounterMap malformed;                 // every undecodable input message, by DecodeError
-  CounterMap rejected;                  // decodable but not acceptable, by reason
+  CounterMap malformed;  // every undecodable input message, by DecodeError
+  CounterMap rejected;   // decodable but not acceptable, by reason
 };
 
 // markerfilld: a PULL input socket, one StreamProcessor per stream, output sinks (the XPUB
@@ -58,8 +57,8 @@ class Daemon final : private protocol::MessageHandler {
   [[nodiscard]] const DaemonCounters& counters() const { return counters_; }
   [[nodiscard]] const XpubSink& xpub() const { return *xpub_; }
   [[nodiscard]] zmq::context_t& context() { return context_; }
-  [[nodiscard]] const std::map<std::string, std::unique_ptr<StreamProcessor>, std::less<>>& streams()
-      const {
+  [[nodiscard]] const std::map<std::string, std::unique_ptr<StreamProcessor>, std::less<>>&
+  streams() const {
     return streams_;
   }
 

@@ -10,8 +10,8 @@ namespace markerfill::server {
 // A ZeroMQ endpoint the daemon may bind: tcp://HOST:PORT (PORT 1..65535 or *), ipc://PATH or
 // inproc://NAME.
 struct Endpoint {
-  std::string scheme;  // tcp, ipc or inproc
-  std::string host;    // tcp: host name, IPv4, [IPv6] or * ; else the path / name
+  std::string scheme;       // tcp, ipc or inproc
+  std::string host;         // tcp: host name, IPv4, [IPv6] or * ; else the path / name
   std::optional<int> port;  // tcp with a numeric port
 };
 

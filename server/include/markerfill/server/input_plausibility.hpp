@@ -21,7 +21,7 @@ namespace markerfill::server {
 class InputPlausibility {
  public:
   static constexpr double default_max_speed_m_s = 50.0;  // faster than any body segment
-  static constexpr double slack_mm = 20.0;  // marker noise and reconstruction flips
+  static constexpr double slack_mm = 20.0;               // marker noise and reconstruction flips
 
   InputPlausibility() = default;
   // max_speed_m_s ≤ 0 turns the jump test off (zero positions are still missing).

@@ -5,23 +5,22 @@
 #include <cstdint>
 #include <deque>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "markerfill/engine/streaming_filler.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/errors.hpp"
 #include "markerfill/protocol/frame.hpp"
+#include "markerfill/protocol/latency_histogram.hpp"
 #include "markerfill/protocol/metadata.hpp"
 #include "markerfill/protocol/status.hpp"
 #include "markerfill/protocol/topic.hpp"
+#include "markerfill/server/clock.hpp"
 #include "markerfill/server/config.hpp"
 #include "markerfill/server/counter_map.hpp"
-#include "markerfill/protocol/latency_histogram.hpp"
-#include "markerfill/server/clock.hpp"
 #include "markerfill/server/input_plausibility.hpp"
 #include "markerfill/server/publisher.hpp"
 #include "markerfill/server/sequence_tracker.hpp"
@@ -35,25 +34,25 @@ struct StreamCounters {
   std::uint64_t smoothed_out = 0;     // published on <stream>/smoothed
   std::uint64_t live_dropped = 0;     // not published: encoding failed or the publisher refused
   std::uint64_t smoothed_dropped = 0;
-  std::uint64_t other_dropped = 0;    // meta / status / eos not published
+  std::uint64_t other_dropped = 0;  // meta / status / eos not published
   std::uint64_t metadata_in = 0;
   std::uint64_t end_of_streams = 0;
   std::uint64_t marker_set_changes = 0;  // a new marker set started a new model
   std::uint64_t idle_flushes = 0;
-  std::uint64_t sequence_gaps = 0;       // a jump forward in the producer's sequence
-  std::uint64_t frames_lost = 0;         // frames skipped by those jumps
-  std::uint64_t duplicates = 0;          // a sequence seen already: dropped
-  std::uint64_t reordered = 0;           // late within the reorder window: dropped
-  std::uint64_t source_restarts = 0;     // back to 0 or out-of-window jump: accepted
+  std::uint64_t sequence_gaps = 0;           // a jump forward in the producer's sequence
+  std::uint64_t frames_lost = 0;             // frames skipped by those jumps
+  std::uint64_t duplicates = 0;              // a sequence seen already: dropped
+  std::uint64_t reordered = 0;               // late within the reorder window: dropped
+  std::uint64_t source_restarts = 0;         // back to 0 or out-of-window jump: accepted
   std::uint64_t stale_metadata_version = 0;  // frame names another metadata_version: accepted
   CounterMap malformed;         // DecodeError names, for messages whose header named us
   CounterMap rejected_frames;   // frames not pushed, by reason
   CounterMap rejected_samples;  // marker samples turned input_rejected, by reason
 };
 
-// One stream: its StreamingFiller (one model per marker set), counters, and the mapping of filler output to published Frame / Metadata / EndOfStream / Status
-// messages. Not thread-safe: the daemon's socket thread owns it; only model refits run
-// elsewhere (through the RefitLauncher).
+// One stream: its StreamingFiller (one model per marker set), counters, and the mapping of filler
+// output to published Frame / Metadata / EndOfStream / Status messages. Not thread-safe: the
+// daemon's socket thread owns it; only model refits run elsewhere (through the RefitLauncher).
 class StreamProcessor {
  public:
   StreamProcessor(std::string stream, std::uint64_t session_id, const Config& config,
@@ -94,12 +93,12 @@ class StreamProcessor {
  private:
   // What the publisher needs of an input frame until its smoothed output is out.
   struct FrameInfo {
-    std::int64_t index = 0;  // filler index
+    std::int64_t index = 0;      // filler index
     std::uint64_t sequence = 0;  // our output sequence
     std::int64_t source_frame = 0;
     std::int64_t capture_time_ns = 0;
-    std::int64_t receive_time_ns = 0;      // wall clock, for the wire
-    std::int64_t receive_steady_ns = 0;    // steady clock, for the latency
+    std::int64_t receive_time_ns = 0;    // wall clock, for the wire
+    std::int64_t receive_steady_ns = 0;  // steady clock, for the latency
     std::vector<std::uint32_t> rejected_markers;
   };
 
@@ -124,8 +123,8 @@ class StreamProcessor {
   // Output metadata_version = epoch_base_ + model version (0 while warming up), so every
   // model and every marker set has its own metadata version.
   std::uint32_t epoch_base_ = 0;
-  std::uint32_t model_version_ = 0;      // newest model version seen in this epoch
-  std::int64_t model_rank_ = 0;          // of the newest model (kept after end of stream)
+  std::uint32_t model_version_ = 0;  // newest model version seen in this epoch
+  std::int64_t model_rank_ = 0;      // of the newest model (kept after end of stream)
   std::uint32_t refits_ = 0;
   std::uint32_t published_version_ = 0;  // newest metadata_version published (0 = none)
   bool epoch_open_ = false;

@@ -4,8 +4,8 @@
 #include <optional>
 #include <string>
 
-#include "markerfill/server/output_sink.hpp"
 #include "markerfill/common/expected.hpp"
+#include "markerfill/server/output_sink.hpp"
 
 namespace markerfill::server {
 
