@@ -72,7 +72,8 @@ Errors run_file(const FrameMatrix& truth, double rate, double gap_s, int repeats
     FrameMatrix y = truth;
     std::vector<std::pair<Eigen::Index, Eigen::Index>> hidden;
     std::uniform_int_distribution<Eigen::Index> pick_marker(0, N - 1);
-    std::uniform_int_distribution<Eigen::Index> pick_start(late_earliest, T - gap - lag - 2);
+    // `earliest`, not late_earliest: the range is non-empty in both phases (checked above).
+    std::uniform_int_distribution<Eigen::Index> pick_start(earliest, T - gap - lag - 2);
     const Eigen::Index start = phase == Phase::early ? early_start : pick_start(rng);
     std::vector<Eigen::Index> chosen;
     for (int attempt = 0; attempt < 50 && chosen.size() < 2; ++attempt) {

@@ -58,8 +58,14 @@ Outcome simulate(const Trial& trial, double gap_s, int repeats, bool late) {
   long within = 0;
   for (int rep = 0; rep < repeats; ++rep) {
     std::uniform_int_distribution<Eigen::Index> pick_marker(0, N - 1);
-    std::uniform_int_distribution<Eigen::Index> pick_start(late_earliest, T - gap - lag - 2);
-    const Eigen::Index start = late ? pick_start(rng) : std::lround(2.5 * trial.rate_hz);
+    // Only late gaps draw their start: on a trial shorter than 20 s + gap the range is empty
+    // (a distribution with lo > hi is undefined behaviour; _GLIBCXX_ASSERTIONS aborts on it).
+    Eigen::Index start = std::lround(2.5 * trial.rate_hz);
+    if (late) {
+      if (T - gap - lag - 2 < late_earliest) return Outcome{};
+      std::uniform_int_distribution<Eigen::Index> pick_start(late_earliest, T - gap - lag - 2);
+      start = pick_start(rng);
+    }
     FrameMatrix y = truth;
     std::vector<Eigen::Index> chosen;
     for (int attempt = 0; attempt < 50 && chosen.size() < 2; ++attempt) {
