@@ -63,7 +63,7 @@ Expected<void, Error> AdmissionControl::admit_metadata(std::string_view stream,
   return {};
 }
 
-bool AdmissionControl::may_feed(std::string_view stream, const std::string& owner) const {
+bool AdmissionControl::may_feed(std::string_view stream, std::string_view owner) const {
   const auto it = streams_.find(stream);
   return it == streams_.end() || it->second.owner == owner;
 }

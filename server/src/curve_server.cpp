@@ -27,7 +27,7 @@ std::string part_text(const zmq::message_t& part) {
 
 }  // namespace
 
-std::string message_owner(const zmq::message_t& message) {
+std::string_view message_owner(const zmq::message_t& message) {
   // zmq_msg_gets returns NULL (EINVAL) when the property does not exist.
   if (const char* user = zmq_msg_gets(message.handle(), "User-Id"); user && *user) return user;
   if (const char* address = zmq_msg_gets(message.handle(), "Peer-Address"); address) {

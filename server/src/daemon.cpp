@@ -238,9 +238,9 @@ void Daemon::on_metadata(const protocol::MessageHeader& header,
     reject_stream("too_many_streams");
     return;
   }
-  if (const auto reason = admission_.admit_metadata(stream, message_owner(*current_message_),
-                                                    metadata.marker_names.size(), metadata.rate_hz,
-                                                    current_message_->size(), received_.steady_ns);
+  if (const auto reason = admission_.admit_metadata(
+          stream, std::string(message_owner(*current_message_)), metadata.marker_names.size(),
+          metadata.rate_hz, current_message_->size(), received_.steady_ns);
       !reason) {
     reject_stream(reason.error().message);
     return;

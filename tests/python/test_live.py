@@ -91,6 +91,18 @@ def test_subscriber_yields_frames_with_labels_until_end_of_stream():
 DAEMON = os.environ.get("MARKERFILL_DAEMON")
 
 
+def wait_for_endpoints(daemon, log):
+    """The (input, output) endpoints a starting markerfilld logs to `log` (its stdout file)."""
+    for _ in range(100):
+        log.seek(0)
+        found = re.search(r"listening input=(\S+) output=(\S+)", log.read())
+        if found:
+            return found.groups()
+        assert daemon.poll() is None, "markerfilld exited"
+        time.sleep(0.1)
+    raise AssertionError("markerfilld printed no endpoints")
+
+
 @pytest.mark.skipif(not DAEMON or not os.path.exists(DAEMON), reason="MARKERFILL_DAEMON not set")
 def test_producer_to_daemon_to_subscriber_equals_fill_lag(tmp_path, data_dir):
     # Frames are sent as fast as possible: --wait-for-fits keeps the frame-count refit schedule
@@ -103,16 +115,7 @@ def test_producer_to_daemon_to_subscriber_equals_fill_lag(tmp_path, data_dir):
                                "--output-hwm", "0", "--wait-for-fits"],
                               stdout=log, stderr=subprocess.STDOUT)
     try:
-        endpoints = None
-        for _ in range(100):
-            log.seek(0)
-            found = re.search(r"listening input=(\S+) output=(\S+)", log.read())
-            if found:
-                endpoints = found.groups()
-                break
-            assert daemon.poll() is None, "markerfilld exited"
-            time.sleep(0.1)
-        assert endpoints, "markerfilld printed no endpoints"
+        endpoints = wait_for_endpoints(daemon, log)
         subscriber = markerfill.Subscriber(endpoints[1], "py_e2e", kinds=("smoothed",),
                                            timeout_ms=30000)
         time.sleep(1.0)  # let the subscription reach the daemon (ZeroMQ slow joiner)
@@ -152,16 +155,7 @@ def test_curve_keys_let_the_owner_in_and_keep_a_stranger_out(cli, tmp_path, data
     stranger = dict(curve_server_key_file=str(tmp_path / "daemon.pub"),
                     curve_key_file=str(tmp_path / "stranger.key"))
     try:
-        endpoints = None
-        for _ in range(100):
-            log.seek(0)
-            found = re.search(r"listening input=(\S+) output=(\S+)", log.read())
-            if found:
-                endpoints = found.groups()
-                break
-            assert daemon.poll() is None, "markerfilld exited"
-            time.sleep(0.1)
-        assert endpoints, "markerfilld printed no endpoints"
+        endpoints = wait_for_endpoints(daemon, log)
         owner = markerfill.Subscriber(endpoints[1], "py_curve", kinds=("live",),
                                       timeout_ms=20000, **alice)
         outsider = markerfill.Subscriber(endpoints[1], "py_curve", kinds=("live",),

@@ -39,7 +39,7 @@ class AdmissionControl {
                                                      double rate_hz, std::size_t message_bytes,
                                                      std::int64_t now_ns);
   // Frames and end-of-stream: only the owner of a known stream may send them.
-  [[nodiscard]] bool may_feed(std::string_view stream, const std::string& owner) const;
+  [[nodiscard]] bool may_feed(std::string_view stream, std::string_view owner) const;
   [[nodiscard]] bool admitted(std::string_view stream) const { return streams_.contains(stream); }
   // Input for the stream arrived now (it is not idle).
   void touch(std::string_view stream, std::int64_t now_ns);

@@ -6,6 +6,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <string_view>
 #include <thread>
 #include <zmq.hpp>
 
@@ -52,7 +53,8 @@ class CurveServer {
 };
 
 // Who sent a message: the CURVE client key ("User-Id") when there is one, else the peer's
-// address ("Peer-Address", tcp only), else "".
-[[nodiscard]] std::string message_owner(const zmq::message_t& message);
+// address ("Peer-Address", tcp only), else "". Valid while `message` is (libzmq owns the text),
+// so the per-frame ownership check allocates nothing.
+[[nodiscard]] std::string_view message_owner(const zmq::message_t& message);
 
 }  // namespace markerfill::server
