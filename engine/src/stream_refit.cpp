@@ -94,9 +94,14 @@ std::optional<SubspaceModel> fit(const RefitJob& job, const std::vector<SharedFr
 const FilterStep& ModelTrack::step(const Vector& frame) {
   std::vector<std::uint8_t> mask = observation_mask(*model, frame);
   FilterStep s = filter->step(frame, mask);
+  // The frame's smoothed estimate is asked for when some modelled marker needs an estimate
+  // (markers_to_estimate); the smoother keeps no compositions for frames that never are.
+  bool smoothed = false;
+  for (std::size_t k = 0; k < mask.size() && !smoothed; ++k)
+    smoothed = model->active_markers[k] != 0 && (mask[k] == 0 || !keep_observed);
   coasted.push_back(s.coasted ? 1 : 0);
   masks.push_back(std::move(mask));
-  smoother.push(std::move(s));
+  smoother.push(std::move(s), smoothed);
   return smoother.newest();
 }
 
@@ -159,6 +164,8 @@ bool run_refit(RefitJob& job) {
   track.filter.emplace(track.model);
   track.first_index = job.window_first_index;
   track.tolerance = chosen_tol;
+  track.keep_observed = job.keep_observed;
+  track.smoother = FixedLagSmoother(job.lag_frames);
   // Without a measurement: the training residual (what the basis cannot explain).
   track.error_variance =
       std::isfinite(error_variance)

@@ -88,6 +88,8 @@ void StreamingFiller::launch(std::int64_t index, bool first) {
         std::min(job->model_options.em_iterations, options_.first_fit_em_iterations);
   }
   job->tolerance_candidates = options_.tolerance_candidates;
+  job->keep_observed = options_.output.keep_observed;
+  job->lag_frames = options_.lag_frames;
   refit_ = launcher_([job]() -> std::optional<SubspaceModel> {
     if (run_refit(*job)) return SubspaceModel{};
     return std::nullopt;

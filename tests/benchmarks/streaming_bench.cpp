@@ -104,6 +104,10 @@ void streaming_grid(benchmark::internal::Benchmark* b) {
       }
     }
   }
+  // A lag of 0.25 s at 1 000 Hz (250 frames): long against the rank, the smoother composes.
+  for (const long markers : {50L, 200L}) {
+    for (const long rank : {10L, 30L}) b->Args({markers, rank, 250, 1, 0});
+  }
   // The daemon's full configuration: refits every 0.25 s, computed inline here.
   for (const long markers : {20L, 50L, 100L, 200L}) b->Args({markers, 0, 30, 1, 1});
 }

@@ -21,13 +21,14 @@ using SharedFrame = std::shared_ptr<const Vector>;
 struct ModelTrack {
   std::shared_ptr<SubspaceModel> model;  // const once the track serves
   std::optional<SubspaceKalmanFilter> filter;
-  FixedLagSmoother smoother{0};
+  FixedLagSmoother smoother{0};  // its lag (set by run_refit) picks composing or a backward pass
   std::deque<std::vector<std::uint8_t>> masks;
   std::deque<std::uint8_t> coasted;
   std::int64_t first_index = 0;
   // Measured per-axis error variance (mm²) of the subspace estimate of a hidden marker.
   double error_variance = 0.0;
-  double tolerance = 0.0;  // rank tolerance of the model (0 when the rank was fixed)
+  double tolerance = 0.0;     // rank tolerance of the model (0 when the rank was fixed)
+  bool keep_observed = true;  // OutputOptions::keep_observed: which frames get smoothed
 
   // Filters the next frame onto the end of the window; returns its step.
   const FilterStep& step(const Vector& frame);
@@ -46,6 +47,8 @@ struct RefitJob {
   std::int64_t snapshot_index = 0;  // last frame the job knows
   ModelOptions model_options;
   std::vector<double> tolerance_candidates;
+  bool keep_observed = true;    // OutputOptions::keep_observed of the filler
+  Eigen::Index lag_frames = 0;  // the filler's lag (the track's window length − 1)
 
   std::optional<ModelTrack> track;  // set when a model was fitted
 };

@@ -130,7 +130,8 @@ struct StreamFrame {
 // swap (late_swaps()).
 //
 // Cost per push: the filter step O(m·d + d²) in a steady stretch, O(d³) when the set of
-// observed markers changes; the smoother O(L·d²); at most catch_up_steps more filter steps
+// observed markers changes; the smoother O(d³) (L > 2d) or O(L·d²); at most catch_up_steps more
+// filter steps
 // while a new model catches up; the relational predictor O(N²/stride + N) plus O(N) per
 // missing marker (O(L) more per missing marker on the smoothed topic).
 class StreamingFiller {
