@@ -105,6 +105,34 @@ const FilterStep& ModelTrack::step(const Vector& frame) {
   return smoother.newest();
 }
 
+void FrameInbox::put(SharedFrame frame) {
+  {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    frames_.push_back(std::move(frame));
+  }
+  arrived_.notify_one();
+}
+
+void FrameInbox::close() {
+  {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    closed_ = true;
+  }
+  arrived_.notify_all();
+}
+
+SharedFrame FrameInbox::wait_for(std::size_t i) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  arrived_.wait(lock, [&] { return i < frames_.size() || closed_; });
+  return i < frames_.size() ? frames_[i] : nullptr;
+}
+
+std::vector<SharedFrame> FrameInbox::from(std::size_t i) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  if (i >= frames_.size()) return {};
+  return {frames_.begin() + static_cast<std::ptrdiff_t>(i), frames_.end()};
+}
+
 void ModelTrack::pop() {
   smoother.pop();
   masks.pop_front();
@@ -172,6 +200,14 @@ bool run_refit(RefitJob& job) {
           ? error_variance
           : std::max(track.model->sigma_r, track.model->residual_variance.mean());
   for (const SharedFrame& f : job.window) track.step(*f);
+  if (job.inbox) {
+    for (std::int64_t index = job.snapshot_index + 1; index <= job.filter_through; ++index) {
+      const SharedFrame f =
+          job.inbox->wait_for(static_cast<std::size_t>(index - job.snapshot_index - 1));
+      if (!f) break;
+      track.step(*f);
+    }
+  }
   job.track = std::move(track);
   return true;
 }

@@ -23,8 +23,15 @@ StreamingOptions stream_settings(const StreamSettings& settings) {
   }
   options.first_fit_delay_frames = std::max<Eigen::Index>(0, std::lround(0.1 * rate));
   options.model = settings.model;
-  // The per-frame cost is O(d³) whenever the set of missing markers changes.
-  if (options.model.max_rank == 0) options.model.max_rank = 100;
+  // The per-frame cost is O(d³) whenever the set of missing markers changes (and, with the
+  // smoother composing, on every frame near a gap), so the rank is capped by a compute budget
+  // per second of stream, d³ · rate ≤ 2.7·10⁷: d ≤ 30 at 1 000 Hz, 48 at 240 Hz, 60 at 120 Hz,
+  // and never above 100. Measured (markerfill_bench_daemon, paced 1 000 Hz × 50 markers): the
+  // tolerance rule chose d = 52 there and the socket thread needed 0.8 ms per frame.
+  if (options.model.max_rank == 0) {
+    options.model.max_rank = std::min<Eigen::Index>(
+        100, static_cast<Eigen::Index>(std::floor(std::cbrt(2.7e7 / rate) + 1e-9)));
+  }
   if (settings.model_rank_given) options.tolerance_candidates.clear();
   options.output = settings.output;
   options.never_block = settings.never_block;

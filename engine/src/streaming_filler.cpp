@@ -59,7 +59,11 @@ StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions
   next_first_fit_at_ = options_.warmup_frames - 1;
 }
 
-StreamingFiller::~StreamingFiller() = default;
+// A running job may be waiting for frames: it returns once its inbox is closed (and the
+// future's destructor waits for it).
+StreamingFiller::~StreamingFiller() {
+  if (job_ && job_->inbox) job_->inbox->close();
+}
 
 std::int64_t StreamingFiller::next_snapshot_frame() const {
   constexpr std::int64_t never = std::numeric_limits<std::int64_t>::max();
@@ -90,22 +94,31 @@ void StreamingFiller::launch(std::int64_t index, bool first) {
   job->tolerance_candidates = options_.tolerance_candidates;
   job->keep_observed = options_.output.keep_observed;
   job->lag_frames = options_.lag_frames;
+  job_late_ = false;
+  swap_not_before_ = 0;
+  // The job itself filters the frames that arrive before its swap frame, but for the last
+  // 4 × catch_up_steps (this thread catches up on those at catch_up_steps per push): a fit that
+  // finishes just in time is not late, and the swap costs this thread a few filter steps.
+  // A recorded schedule swaps at its recorded frame: the job filters every frame before it.
+  std::int64_t filter_through = index;
+  if (!options_.forced_schedule.empty()) {
+    swap_not_before_ = options_.forced_schedule[forced_next_].first_frame;
+    ++forced_next_;
+    take_at_ = std::max<std::int64_t>(index + 1, swap_not_before_);
+    filter_through = take_at_ - 1;
+  } else {
+    const Eigen::Index delay =
+        first ? options_.first_fit_delay_frames : options_.refit_delay_frames;
+    take_at_ = index + std::max<Eigen::Index>(1, delay);
+    filter_through = std::max<std::int64_t>(index, take_at_ - 1 - 4 * options_.catch_up_steps);
+  }
+  job->inbox = std::make_shared<FrameInbox>();
+  job->filter_through = filter_through;
   refit_ = launcher_([job]() -> std::optional<SubspaceModel> {
     if (run_refit(*job)) return SubspaceModel{};
     return std::nullopt;
   });
   job_ = std::move(job);
-  job_late_ = false;
-  swap_not_before_ = 0;
-  if (!options_.forced_schedule.empty()) {
-    swap_not_before_ = options_.forced_schedule[forced_next_].first_frame;
-    ++forced_next_;
-    take_at_ = index + 1;
-  } else {
-    const Eigen::Index delay =
-        first ? options_.first_fit_delay_frames : options_.refit_delay_frames;
-    take_at_ = index + std::max<Eigen::Index>(1, delay);
-  }
   // A failed first fit is retried one warm-up later; refits follow every interval.
   if (first) next_first_fit_at_ = index + options_.warmup_frames;
   next_refit_at_ = index + options_.refit_interval_frames;
@@ -118,13 +131,19 @@ void StreamingFiller::take_result(bool wait) {
     job_late_ = true;
     return;
   }
+  // Waiting here means the frames the job waits for have all been put, or none will come.
+  job_->inbox->close();
   const bool fitted = refit_.get().has_value();
+  backlog_.clear();
   if (fitted && job_->track) {
     shadow_ = std::move(job_->track);
     shadow_snapshot_ = job_->snapshot_index;
     shadow_late_ = job_late_;
-  } else {
-    backlog_.clear();
+    // The frames after the last one the job filtered are caught up on here.
+    std::int64_t next = shadow_->first_index + static_cast<std::int64_t>(shadow_->masks.size());
+    for (SharedFrame& f :
+         job_->inbox->from(static_cast<std::size_t>(next - job_->snapshot_index - 1)))
+      backlog_.emplace_back(next++, std::move(f));
   }
   job_.reset();
 }
@@ -193,7 +212,11 @@ StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
     advance_shadow(index, false);
     if (backlog_.empty() && index >= swap_not_before_) swap_in(index);
   }
-  if (job_ || shadow_) backlog_.emplace_back(index, shared);
+  if (job_) {
+    job_->inbox->put(shared);
+  } else if (shadow_) {
+    backlog_.emplace_back(index, shared);
+  }
   if (stats_ || !active_) unlearned_.push_back(shared);
 
   relational_.observe(shared);

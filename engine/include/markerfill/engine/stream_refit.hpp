@@ -1,8 +1,10 @@
 #pragma once
 
+#include <condition_variable>
 #include <cstdint>
 #include <deque>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <vector>
 
@@ -35,6 +37,29 @@ struct ModelTrack {
   void pop();  // drops the oldest step
 };
 
+// The frames pushed after a job's snapshot, in order, handed from the filler's thread to the
+// job's: the job filters them onto its new model, so a swap costs the filler's thread (the
+// daemon's socket thread) almost nothing. Frames are immutable and shared; the inbox only
+// orders and hands them over.
+class FrameInbox {
+ public:
+  void put(SharedFrame frame);
+  // No frame will be waited for any more (end of stream, result taken, filler destroyed);
+  // put() still appends.
+  void close();
+  // Frame number `i` (0 = the first after the snapshot): waits for it while the inbox is open;
+  // null when it is closed before the frame came.
+  SharedFrame wait_for(std::size_t i);
+  // The frames from number `i` on (once the job is done).
+  std::vector<SharedFrame> from(std::size_t i);
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable arrived_;
+  std::vector<SharedFrame> frames_;
+  bool closed_ = false;
+};
+
 // One model fit, run by the RefitLauncher (on another thread in markerfilld). The inputs are
 // immutable frames and statistics nobody else touches while the job runs; the result is read
 // by the filler only after the launcher's future is ready.
@@ -47,6 +72,10 @@ struct RefitJob {
   std::int64_t snapshot_index = 0;  // last frame the job knows
   ModelOptions model_options;
   std::vector<double> tolerance_candidates;
+  // Frames after the snapshot; the job filters them up to frame index `filter_through`
+  // (inclusive) before it returns, waiting for them (none when filter_through ≤ snapshot).
+  std::shared_ptr<FrameInbox> inbox;
+  std::int64_t filter_through = -1;
   bool keep_observed = true;    // OutputOptions::keep_observed of the filler
   Eigen::Index lag_frames = 0;  // the filler's lag (the track's window length − 1)
 

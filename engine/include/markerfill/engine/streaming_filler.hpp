@@ -123,9 +123,10 @@ struct StreamFrame {
 // fusion is also measured on the stream (StreamFusion: its disagreement with the relational
 // fill and its error at the gaps that closed).
 //
-// Model changes: fits run through the RefitLauncher; a new model comes with the window it
-// filtered at its snapshot and then catches up on the newer frames a few steps per push, so the
-// swap itself is O(1). The output is a function of the frames and the schedule of snapshots and
+// Model changes: fits run through the RefitLauncher; the job filters the window of its
+// snapshot and the frames pushed since (handed over in a FrameInbox) up to a few frames before
+// its swap frame, and the filler catches up on the rest a few steps per push, so the swap itself
+// is O(1). The output is a function of the frames and the schedule of snapshots and
 // swaps (model_schedule()), which depends on frame counts only unless never_block postponed a
 // swap (late_swaps()).
 //
