@@ -39,13 +39,19 @@ std::uint64_t make_session_id() {
   return id;
 }
 
-// Refits run on their own thread at a lower scheduling priority (nice +10: on a busy machine the
-// socket thread wins the cores, and a fit that is late only postpones its swap).
+// Fits run on their own thread. Refits at a lower scheduling priority (nice +10: on a busy
+// machine the socket thread wins the cores, and a refit that is late only postpones its swap).
+// The first fit of each filler (each copy of the launcher; a filler makes it first) keeps the
+// daemon's priority: until it lands there is no subspace fill at all, and at nice +10 beside a
+// saturated socket thread it took longer than a 20 000-frame max-rate run
+// (markerfill_bench_daemon, "max rate, 50 markers": model v1 only at end of stream).
 engine::RefitLauncher async_launcher() {
-  return [](std::function<std::optional<engine::SubspaceModel>()> fit) {
+  return [first = true](std::function<std::optional<engine::SubspaceModel>()> fit) mutable {
+    const int nice = first ? 0 : 10;
+    first = false;
     try {
-      return std::async(std::launch::async, [fit = std::move(fit)]() {
-        (void)setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), 10);
+      return std::async(std::launch::async, [fit = std::move(fit), nice]() {
+        if (nice != 0) (void)setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), nice);
         return fit();
       });
     } catch (const std::system_error&) {

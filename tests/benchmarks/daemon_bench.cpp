@@ -4,10 +4,11 @@
 // throughput, frames lost per topic, the daemon's live-path latency (receive → publish,
 // steady clock) and the subscriber's end-to-end latency (capture → receipt, wall clock).
 //
-// Usage: markerfill_bench_daemon [--quick] [--seconds S] [--no-refit] [--only TEXT]
+// Usage: markerfill_bench_daemon [--quick] [--seconds S] [--max-seconds S] [--no-refit]
+//                                [--only TEXT]
 //   full: paced 240 Hz × 200 markers and 1 000 Hz × 50 markers for S = 60 s each, then the
-//   maximum rate at 50 and 200 markers; --quick: 3 s paced, short max-rate runs (CI); --only:
-//   the scenarios whose name contains TEXT.
+//   maximum rate at 50 and 200 markers (S = 20 s of stream each, --max-seconds); --quick: 3 s
+//   paced, short max-rate runs (CI); --only: the scenarios whose name contains TEXT.
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -57,9 +58,13 @@ int main(int argc, char** argv) {
       only = argv[++i];
     } else if (std::strcmp(argv[i], "--seconds") == 0 && i + 1 < argc) {
       paced_seconds = std::atof(argv[++i]);
+    } else if (std::strcmp(argv[i], "--max-seconds") == 0 && i + 1 < argc) {
+      max_seconds = std::atof(argv[++i]);
     } else {
-      std::fprintf(stderr, "usage: %s [--quick] [--seconds S] [--no-refit] [--only TEXT]\n",
-                   argv[0]);
+      std::fprintf(
+          stderr,
+          "usage: %s [--quick] [--seconds S] [--max-seconds S] [--no-refit] [--only TEXT]\n",
+          argv[0]);
       return 2;
     }
   }
