@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <deque>
+#include <future>
+#include <memory>
 #include <thread>
 
 #include "markerfill/engine/streaming_fill.hpp"
@@ -75,7 +77,8 @@ void expect_identical(const std::vector<StreamFrame>& a, const std::vector<Strea
 }
 
 // A launcher that runs the fit on a thread of its own and hands back a ready future: a worker
-// that always keeps up.
+// that always keeps up. (It waits for the fit, so it serves only delays ≤ 4 × catch_up_steps
+// + 1, where the job waits for no frame pushed after its launch.)
 std::future<std::optional<SubspaceModel>> thread_keeping_up(Fit fit) {
   std::promise<std::optional<SubspaceModel>> promise;
   std::future<std::optional<SubspaceModel>> future = promise.get_future();
@@ -101,6 +104,50 @@ TEST(StreamingSchedule, DeferredAsyncAndThreadLaunchersGiveIdenticalOutput) {
     expect_identical(deferred.live, threaded.live);
     expect_identical(deferred.smoothed, threaded.smoothed);
   }
+}
+
+// With swap delays longer than the filler's own catch-up (4 × catch_up_steps), the job filters
+// the frames pushed after its snapshot on its own thread (FrameInbox): the output is the same
+// as with the fit run inline, and the swap comes within a few frames of its delay.
+TEST(StreamingSchedule, JobsFilterTheFramesAfterTheirSnapshotOnTheirOwnThread) {
+  StreamingOptions options = schedule_options();
+  options.refit_delay_frames = 30;
+  options.first_fit_delay_frames = 40;
+  for (unsigned seed = 1; seed <= 3; ++seed) {
+    const FrameMatrix y = gappy_stream(seed);
+    const StreamRun deferred = run(y, options);
+    ASSERT_GE(deferred.schedule.size(), 4U);
+    const StreamRun async =
+        run(y, options, [](Fit fit) { return std::async(std::launch::async, std::move(fit)); });
+    expect_identical(deferred.live, async.live);
+    expect_identical(deferred.smoothed, async.smoothed);
+    for (std::size_t i = 0; i < async.schedule.size(); ++i) {
+      const ModelSpan& span = async.schedule[i];
+      const Eigen::Index delay =
+          i == 0 ? options.first_fit_delay_frames : options.refit_delay_frames;
+      EXPECT_GE(span.first_frame, span.snapshot_frame + delay);
+      // The filler caught up on at most 4 × catch_up_steps frames, catch_up_steps − 1 net per
+      // push.
+      EXPECT_LE(span.first_frame, span.snapshot_frame + delay +
+                                      4 * options.catch_up_steps / (options.catch_up_steps - 1) +
+                                      1);
+    }
+  }
+}
+
+// A filler destroyed while its job waits for frames that will never come does not hang.
+TEST(StreamingSchedule, DestroyingTheFillerReleasesAJobWaitingForFrames) {
+  StreamingOptions options = schedule_options();
+  options.first_fit_delay_frames = 60;
+  const FrameMatrix y = gappy_stream(2);
+  auto filler = std::make_unique<StreamingFiller>(
+      y.cols(), options, [](Fit fit) { return std::async(std::launch::async, std::move(fit)); });
+  std::vector<StreamFrame> smoothed;
+  for (Eigen::Index t = 0; t < options.warmup_frames + 5; ++t)
+    (void)filler->push(y.row(t).transpose(), smoothed);
+  EXPECT_EQ(filler->model(), nullptr);
+  filler.reset();  // hangs (and the test times out) unless the waiting job is released
+  SUCCEED();
 }
 
 // The schedule is a function of frame counts: snapshots every interval from the end of the

@@ -90,8 +90,10 @@ struct StreamingOptions {
 StreamingOptions streaming_defaults(double rate_hz, double lag_s);
 
 // Runs a model fit, possibly on another thread. The default runs it inline when its result
-// is needed. The fit function stores the fitted model and its filtered window in the job it
-// captures; the future's value only says whether a model was fitted (an empty model when so).
+// is needed. A launcher must not wait for the fit before it returns: the fit may wait for
+// frames pushed after its launch (its FrameInbox). The fit function stores the fitted model and its
+// filtered window in the job it captures; the future's value only says whether a model was fitted
+// (an empty model when so).
 using RefitLauncher = std::function<std::future<std::optional<SubspaceModel>>(
     std::function<std::optional<SubspaceModel>()>)>;
 
