@@ -133,6 +133,13 @@ std::vector<SharedFrame> FrameInbox::from(std::size_t i) {
   return {frames_.begin() + static_cast<std::ptrdiff_t>(i), frames_.end()};
 }
 
+void ModelTrack::catch_up(const Vector& frame, Eigen::Index lag_frames) {
+  (void)step(frame);
+  // The swap keeps only the frames still in the filler's window, so older steps are dropped
+  // as the track goes rather than all at once by the filler's thread at the swap.
+  while (static_cast<Eigen::Index>(masks.size()) > lag_frames + 1) pop();
+}
+
 void ModelTrack::pop() {
   smoother.pop();
   masks.pop_front();
@@ -153,8 +160,8 @@ bool run_refit(RefitJob& job) {
 
   double error_variance = std::numeric_limits<double>::quiet_NaN();
   double chosen_tol = job.model_options.rank ? 0.0 : job.model_options.tol;
-  const std::vector<SharedFrame> held(
-      job.new_frames.begin() + static_cast<std::ptrdiff_t>(held_from), job.new_frames.end());
+  std::vector<SharedFrame> held(job.new_frames.begin() + static_cast<std::ptrdiff_t>(held_from),
+                                job.new_frames.end());
   if (!held.empty()) {
     const std::optional<SubspaceModel> trial = fit(job, job.new_frames, held_from, options);
     if (trial) {
@@ -185,6 +192,12 @@ bool run_refit(RefitJob& job) {
   }
   if (choose) options.tol = chosen_tol;
   std::optional<SubspaceModel> model = fit(job, job.new_frames, n, options);
+  // Released now, on the job's thread and before it waits for new frames: often the last
+  // references to thousands of frames, whose release took the filler's thread 2.2 ms at a
+  // 200-marker swap and, at the job's end, stalled it as long (markerfill_bench_daemon, paced
+  // 240 Hz × 200).
+  std::vector<SharedFrame>().swap(job.new_frames);
+  std::vector<SharedFrame>().swap(held);
   if (!model) return false;
 
   ModelTrack track;
@@ -205,7 +218,7 @@ bool run_refit(RefitJob& job) {
       const SharedFrame f =
           job.inbox->wait_for(static_cast<std::size_t>(index - job.snapshot_index - 1));
       if (!f) break;
-      track.step(*f);
+      track.catch_up(*f, job.lag_frames);
     }
   }
   job.track = std::move(track);

@@ -151,7 +151,7 @@ void StreamingFiller::take_result(bool wait) {
 void StreamingFiller::advance_shadow(std::int64_t, bool all) {
   Eigen::Index steps = all ? std::numeric_limits<Eigen::Index>::max() : options_.catch_up_steps;
   while (steps-- > 0 && !backlog_.empty()) {
-    shadow_->step(*backlog_.front().second);
+    shadow_->catch_up(*backlog_.front().second, options_.lag_frames);
     backlog_.pop_front();
   }
 }

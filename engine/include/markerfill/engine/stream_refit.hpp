@@ -34,6 +34,10 @@ struct ModelTrack {
 
   // Filters the next frame onto the end of the window; returns its step.
   const FilterStep& step(const Vector& frame);
+  // For a new model catching up (on the job's thread or the filler's): step, then drop the
+  // steps older than the last `lag_frames` + 1, which no swap keeps. The same calls in the same
+  // order whoever makes them, so a run and its reproduction agree to the bit.
+  void catch_up(const Vector& frame, Eigen::Index lag_frames);
   void pop();  // drops the oldest step
 };
 
