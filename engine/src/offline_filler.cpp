@@ -70,9 +70,9 @@ PredictorSet make_predictors(const FrameMatrix& frames,
   RefineOptions refinement = options.refinement;
   refinement.spline_blend = false;  // the spline is a predictor of its own
   if (with_subspace) {
-    set.push_back(std::make_unique<SubspacePredictor>(frames, model, model_error, refinement,
-                                                      options.output, options.refine, true, wanted,
-                                                      options.fusion.smoothing_margin_frames));
+    set.push_back(std::make_unique<SubspacePredictor>(
+        frames, model, model_error, refinement, options.output, options.refine, true, wanted,
+        options.fusion.smoothing_margin_frames, options.run_tasks));
   } else {
     set.push_back(nullptr);
   }
@@ -119,24 +119,22 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
   const bool pseudo_subspace = options.method == FillMethod::fused;
   PredictorSet pseudo_set;
   PredictorSet set;
-  // The trial's predictors and the leave-out copy's are independent tasks.
-  run_tasks(options.run_tasks,
-            {
-                [&]() { set = make_predictors(frames, model, model_error, options, true, {}); },
-                [&]() {
-                  std::shared_ptr<const SubspaceModel> pseudo_model = model;
-                  if (pseudo_subspace && in.pseudo_model) {
-                    pseudo_model = std::make_shared<const SubspaceModel>(
-                        truncate_rank(*in.pseudo_model, model->rank()));
-                  }
-                  std::vector<Gap> pseudo_gaps;
-                  for (const std::vector<Gap>& p : plan.pseudo)
-                    pseudo_gaps.insert(pseudo_gaps.end(), p.begin(), p.end());
-                  pseudo_set = make_predictors(plan.frames, pseudo_model, model_error, options,
-                                               pseudo_subspace, pseudo_gaps);
-                },
-            });
-
+  // One set after the other, each smoothing its windows in parallel (run_indexed): building the
+  // two sets at once (four threads on two cores) was slower on the speed trial of
+  // docs/accuracy-fusion.md (126 against 114 ms).
+  set = make_predictors(frames, model, model_error, options, true, {});
+  {
+    std::shared_ptr<const SubspaceModel> pseudo_model = model;
+    if (pseudo_subspace && in.pseudo_model) {
+      pseudo_model =
+          std::make_shared<const SubspaceModel>(truncate_rank(*in.pseudo_model, model->rank()));
+    }
+    std::vector<Gap> pseudo_gaps;
+    for (const std::vector<Gap>& p : plan.pseudo)
+      pseudo_gaps.insert(pseudo_gaps.end(), p.begin(), p.end());
+    pseudo_set = make_predictors(plan.frames, pseudo_model, model_error, options, pseudo_subspace,
+                                 pseudo_gaps);
+  }
   const auto& subspace = static_cast<const SubspacePredictor&>(*set.front());
   FillResult result = subspace.result(frames);
   mark_subspace(result);
@@ -145,10 +143,14 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
   if (!pseudo_subspace) set.front().reset();
   std::vector<double> sd_ratios;  // measured error / the subspace's own 1σ, per fused gap
   std::vector<std::uint8_t> measured(gaps.size(), 0);
+  // Gaps are fused independently (the predictors are const); the results are applied in order.
+  std::vector<std::optional<FusedGap>> fused_gaps(gaps.size());
+  run_indexed(options.run_tasks, gaps.size(), [&](std::size_t g) {
+    fused_gaps[g] = fuse_gap(gaps[g], plan.pseudo[g], frames, set, pseudo_set, options.fusion);
+  });
   for (std::size_t g = 0; g < gaps.size(); ++g) {
     const Gap& gap = gaps[g];
-    const std::optional<FusedGap> fused =
-        fuse_gap(gap, plan.pseudo[g], frames, set, pseudo_set, options.fusion);
+    const std::optional<FusedGap>& fused = fused_gaps[g];
     if (!fused) continue;
     ++local.fused_gaps;
     measured[g] = 1;

@@ -62,7 +62,8 @@ SubspacePredictor::SubspacePredictor(const FrameMatrix& frames,
                                      std::shared_ptr<const SubspaceModel> model,
                                      const Vector& model_error, const RefineOptions& refinement,
                                      const OutputOptions& output, bool refine, bool windowed,
-                                     const std::vector<Gap>& wanted, Eigen::Index margin_frames)
+                                     const std::vector<Gap>& wanted, Eigen::Index margin_frames,
+                                     const TaskRunner& runner)
     : frame_count_(frames.rows()) {
   if (!windowed || !output.keep_observed) {
     windows_.push_back(Window{
@@ -73,14 +74,25 @@ SubspacePredictor::SubspacePredictor(const FrameMatrix& frames,
       smoothing_windows(frames, *model, wanted.empty() ? find_gaps(frames) : wanted, margin_frames);
   report_ = FillReport{};
   report_.model = model;
-  for (const auto& [first, last] : windows) {
+  windows_.resize(windows.size());
+  std::vector<FillReport> reports(windows.size());
+  // Longest first, so that no long window starts when the other windows are done.
+  std::vector<std::size_t> order(windows.size());
+  for (std::size_t w = 0; w < order.size(); ++w) order[w] = w;
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    return windows[a].second - windows[a].first > windows[b].second - windows[b].first;
+  });
+  run_indexed(runner, windows.size(), [&](std::size_t i) {
+    const std::size_t w = order[i];
+    const auto [first, last] = windows[w];
     const FrameMatrix part = frames.middleRows(first, last - first);
-    FillReport part_report;
-    windows_.push_back(
-        Window{first, smooth(part, model, model_error, refinement, output, refine, part_report)});
-    report_.coasted_frames += part_report.coasted_frames;
-    report_.steady_state_steps += part_report.steady_state_steps;
-    for (SampleState s : windows_.back().result.states) {
+    windows_[w] =
+        Window{first, smooth(part, model, model_error, refinement, output, refine, reports[w])};
+  });
+  for (std::size_t w = 0; w < windows.size(); ++w) {
+    report_.coasted_frames += reports[w].coasted_frames;
+    report_.steady_state_steps += reports[w].steady_state_steps;
+    for (SampleState s : windows_[w].result.states) {
       report_.filled_samples += s == SampleState::filled || s == SampleState::coasted;
     }
   }

@@ -2,10 +2,13 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
+#include <condition_variable>
 #include <exception>
 #include <limits>
 #include <map>
+#include <mutex>
 #include <new>
 #include <optional>
 #include <thread>
@@ -483,8 +486,8 @@ void encode_rows(const Trial& trial, std::ptrdiff_t first, std::ptrdiff_t last, 
   }
 }
 
-// The text in one or two pieces to be concatenated (two for long trials, encoded in parallel).
-Result<std::vector<std::string>> encode_csv_unchecked(const Trial& trial, std::string_view name) {
+// The header line (with its line break), or why `trial` cannot be written as CSV.
+Result<std::string> csv_header(const Trial& trial, std::string_view name) {
   if (const Expected<void, Error> shape = check_shape(trial); !shape) {
     return io_error(name, "cannot write CSV: " + shape.error().message);
   }
@@ -498,83 +501,87 @@ Result<std::vector<std::string>> encode_csv_unchecked(const Trial& trial, std::s
                                 " is empty, padded, or contains a comma, quote or line break");
     }
   }
-  const std::ptrdiff_t frames = trial.positions.rows();
-  const std::ptrdiff_t markers = trial.marker_count();
-  if (trial.first_frame > std::numeric_limits<std::int64_t>::max() - frames) {
+  if (trial.first_frame > std::numeric_limits<std::int64_t>::max() - trial.positions.rows()) {
     return io_error(name, "cannot write CSV: frame numbers overflow");
   }
-  const bool with_time = trial.rate_hz > 0.0;
-  const bool with_states = !trial.states.empty();
-  const bool with_sd = trial.sd.size() != 0;
-  const bool with_predictors = !trial.predictors.empty();
-
-  std::string out;
-  // An upper bound (to_chars needs at most 24 characters for a double, state and predictor
-  // names are shorter than 40), so the buffer is never copied while growing; pages reserved
-  // but not written are never touched.
-  std::size_t header_bytes = 16;
-  for (const std::string& label : trial.labels) header_bytes += 6 * (label.size() + 12);
-  const std::size_t row_bytes = static_cast<std::size_t>(markers) * (3 * 25 + 12 + 25 + 40) + 48;
-  out.reserve(static_cast<std::size_t>(frames) * row_bytes + header_bytes);
-  out += with_time ? "frame,time" : "frame";
+  std::string out = trial.rate_hz > 0.0 ? "frame,time" : "frame";
   for (const std::string& label : trial.labels) {
     out += ',' + label + "_x," + label + "_y," + label + "_z";
   }
-  if (with_states) {
-    for (const std::string& label : trial.labels) {
-      out += ',' + label + "_state";
-    }
+  if (!trial.states.empty()) {
+    for (const std::string& label : trial.labels) out += ',' + label + "_state";
   }
-  if (with_sd) {
-    for (const std::string& label : trial.labels) {
-      out += ',' + label + "_sd";
-    }
+  if (trial.sd.size() != 0) {
+    for (const std::string& label : trial.labels) out += ',' + label + "_sd";
   }
-  if (with_predictors) {
-    for (const std::string& label : trial.labels) {
-      out += ',' + label + "_predictor";
-    }
+  if (!trial.predictors.empty()) {
+    for (const std::string& label : trial.labels) out += ',' + label + "_predictor";
   }
   out += '\n';
-  // Rows are encoded in two halves, the second on another thread, for long trials.
-  constexpr std::ptrdiff_t kParallelFrames = 2000;
-  if (frames < kParallelFrames) {
-    encode_rows(trial, 0, frames, out);
-    return std::vector<std::string>{std::move(out)};
-  }
-  const std::ptrdiff_t half = frames / 2;
-  std::string second;
-  second.reserve(static_cast<std::size_t>(frames - half) * row_bytes);
+  return out;
+}
+
+// Rows are encoded in chunks of this many, each into a buffer its thread reuses, and written
+// in order as they are done: the text never exists whole (a trial-sized buffer is a page fault
+// per 4 KiB, a large share of a fill's time on the development VM).
+constexpr std::ptrdiff_t kChunkRows = 256;
+// From this many frames a second thread encodes every other chunk.
+constexpr std::ptrdiff_t kParallelFrames = 2000;
+
+// Encodes the rows of `trial` chunk by chunk and passes the chunks to `sink` in order;
+// false when the sink failed. Encoding throws only std::bad_alloc.
+bool write_rows(const Trial& trial, const detail::ByteSink& sink) {
+  const std::ptrdiff_t frames = trial.positions.rows();
+  const std::ptrdiff_t chunks = (frames + kChunkRows - 1) / kChunkRows;
+  std::atomic<std::ptrdiff_t> next_chunk{0};
+  std::mutex mutex;
+  std::condition_variable turn;
+  std::ptrdiff_t written = 0;  // chunks passed to the sink (guarded by mutex)
+  bool stopped = false;        // the sink failed or a thread threw (guarded by mutex)
+  bool sink_failed = false;
   std::exception_ptr failure;
-  std::thread worker([&]() {
+  const auto work = [&]() {
+    std::string buffer;
     try {
-      encode_rows(trial, half, frames, second);
+      for (std::ptrdiff_t c = next_chunk++; c < chunks; c = next_chunk++) {
+        buffer.clear();
+        encode_rows(trial, c * kChunkRows, std::min(frames, (c + 1) * kChunkRows), buffer);
+        std::unique_lock<std::mutex> lock(mutex);
+        turn.wait(lock, [&]() { return stopped || written == c; });
+        if (stopped) return;
+        if (!sink(buffer)) {
+          stopped = sink_failed = true;
+          turn.notify_all();
+          return;
+        }
+        ++written;
+        turn.notify_all();
+      }
     } catch (...) {
-      failure = std::current_exception();
+      const std::lock_guard<std::mutex> lock(mutex);
+      if (!failure) failure = std::current_exception();
+      stopped = true;
+      turn.notify_all();
     }
-  });
-  try {
-    encode_rows(trial, 0, half, out);
-  } catch (...) {
+  };
+  if (frames < kParallelFrames) {
+    work();
+  } else {
+    std::thread worker(work);
+    work();
     worker.join();
-    throw;
   }
-  worker.join();
   if (failure) std::rethrow_exception(failure);
-  std::vector<std::string> parts;
-  parts.push_back(std::move(out));
-  parts.push_back(std::move(second));
-  return parts;
+  return !sink_failed;
 }
 
 }  // namespace
 
 Result<std::string> encode_csv(const Trial& trial, std::string_view source_name) {
   try {
-    Result<std::vector<std::string>> parts = encode_csv_unchecked(trial, source_name);
-    if (!parts) return parts.error();
-    std::string text = std::move(parts.value().front());
-    for (std::size_t i = 1; i < parts.value().size(); ++i) text += parts.value()[i];
+    Result<std::string> text = csv_header(trial, source_name);
+    if (!text) return text.error();
+    encode_rows(trial, 0, trial.positions.rows(), text.value());
     return text;
   } catch (const std::bad_alloc&) {
     return io_error(source_name, "out of memory while encoding CSV");
@@ -584,21 +591,21 @@ Result<std::string> encode_csv(const Trial& trial, std::string_view source_name)
 }
 
 Result<void> write_csv(const std::filesystem::path& path, const Trial& trial) {
-  const auto encode = [&]() -> Result<std::vector<std::string>> {
+  const Result<std::string> header = csv_header(trial, path.string());
+  if (!header) return header.error();
+  std::optional<IoError> encode_error;
+  Result<void> written = detail::write_file(path, [&](const detail::ByteSink& sink) {
     try {
-      return encode_csv_unchecked(trial, path.string());
+      return sink(header.value()) && write_rows(trial, sink);
     } catch (const std::bad_alloc&) {
-      return io_error(path.string(), "out of memory while encoding CSV");
+      encode_error = io_error(path.string(), "out of memory while encoding CSV");
     } catch (const std::exception& e) {
-      return io_error(path.string(), std::string("unexpected error: ") + e.what());
+      encode_error = io_error(path.string(), std::string("unexpected error: ") + e.what());
     }
-  };
-  const Result<std::vector<std::string>> parts = encode();
-  if (!parts) {
-    return parts.error();
-  }
-  const std::vector<std::string_view> views(parts.value().begin(), parts.value().end());
-  return detail::write_file(path, views);
+    return false;
+  });
+  if (encode_error) return *encode_error;
+  return written;
 }
 
 }  // namespace markerfill::formats

@@ -154,6 +154,16 @@ Result<void> write_file(const std::filesystem::path& path, std::string_view byte
 
 Result<void> write_file(const std::filesystem::path& path,
                         const std::vector<std::string_view>& pieces) {
+  return write_file(path, [&](const ByteSink& sink) {
+    for (std::string_view bytes : pieces) {
+      if (!sink(bytes)) return false;
+    }
+    return true;
+  });
+}
+
+Result<void> write_file(const std::filesystem::path& path,
+                        const std::function<bool(const ByteSink&)>& produce) {
   const std::string name = path.string();
   const std::string partial = name + ".partial";
   {
@@ -162,11 +172,14 @@ Result<void> write_file(const std::filesystem::path& path,
     if (!file) {
       return io_error(name, "cannot open " + partial + " for writing: " + errno_text(errno));
     }
-    bool complete = true;
-    for (std::string_view bytes : pieces) {
-      complete = complete && std::fwrite(bytes.data(), 1, bytes.size(), file.get()) == bytes.size();
-    }
-    const int write_errno = errno;
+    int write_errno = 0;
+    const ByteSink sink = [&](std::string_view bytes) {
+      if (std::fwrite(bytes.data(), 1, bytes.size(), file.get()) == bytes.size()) return true;
+      write_errno = errno;
+      return false;
+    };
+    const bool complete = produce(sink);
+    if (write_errno == 0) write_errno = errno;
     const bool flushed = std::fflush(file.get()) == 0;
     const int close_result = std::fclose(file.release());
     if (!complete || !flushed || close_result != 0) {

@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -47,5 +48,12 @@ Result<void> write_file(const std::filesystem::path& path, std::string_view byte
 // The same with the bytes given in pieces, written one after the other.
 Result<void> write_file(const std::filesystem::path& path,
                         const std::vector<std::string_view>& pieces);
+
+// Appends bytes to the file being written; false once a write has failed.
+using ByteSink = std::function<bool(std::string_view bytes)>;
+// The same with the bytes produced as they are written: `produce` calls the sink (from any one
+// thread at a time) and returns false when it failed or gave up.
+Result<void> write_file(const std::filesystem::path& path,
+                        const std::function<bool(const ByteSink&)>& produce);
 
 }  // namespace markerfill::formats::detail

@@ -137,11 +137,16 @@ TEST(SubspacePredictor, LeaveOneMarkerOutMatchesTheDirectSolve) {
   }
 }
 
-// The fill through a threaded task runner is the serial fill, bit for bit.
+// The fill through a threaded task runner (windows smoothed and gaps fused in parallel) is the
+// serial fill, bit for bit.
 TEST(SubspacePredictor, ThreadedTaskRunnerGivesTheSerialFill) {
-  FrameMatrix y = testing::low_rank_motion(900, 8, 4, 0.3, 11);
+  FrameMatrix y = testing::low_rank_motion(1800, 8, 4, 0.3, 11);
   testing::punch_gap(y, 1, 200, 60);
   testing::punch_gap(y, 5, 500, 40);
+  testing::punch_gap(y, 2, 520, 30);
+  testing::punch_gap(y, 6, 900, 50);
+  testing::punch_gap(y, 3, 1300, 45);
+  testing::punch_gap(y, 7, 1600, 25);
   FillOptions serial;
   FillOptions threaded;
   threaded.run_tasks = [](const std::vector<std::function<void()>>& tasks) {
@@ -154,6 +159,7 @@ TEST(SubspacePredictor, ThreadedTaskRunnerGivesTheSerialFill) {
   const FillResult b = fill_offline(y, threaded);
   EXPECT_EQ(max_abs_difference(a.positions, b.positions), 0.0);
   EXPECT_EQ(max_abs_difference(a.sd, b.sd), 0.0);
+  EXPECT_EQ(a.states, b.states);
   EXPECT_EQ(a.predictors, b.predictors);
 }
 

@@ -277,6 +277,49 @@ TEST(CsvWriter, WritesAFileThatReadsBack) {
   EXPECT_EQ(back->source_format, "CSV with header");
 }
 
+// Law: the file write_csv streams (rows encoded in chunks, by two threads from 2 000 frames)
+// holds exactly encode_csv's text, for lengths around the chunk and thread thresholds.
+TEST(CsvWriter, StreamedFileEqualsTheEncodedText) {
+  testing::TempDir dir;
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> coordinate(-2000.0, 2000.0);
+  for (std::ptrdiff_t frames : {0, 1, 255, 256, 257, 1999, 2000, 2001, 4097}) {
+    Trial trial;
+    trial.rate_hz = 120.0;
+    trial.labels = {"A", "B", "C"};
+    trial.positions.resize(frames, 9);
+    for (std::ptrdiff_t i = 0; i < trial.positions.size(); ++i) {
+      trial.positions.data()[i] = coordinate(rng);
+    }
+    trial.states.assign(static_cast<std::size_t>(frames * 3), SampleState::observed);
+    trial.sd = engine::FrameMatrix::Constant(frames, 3, std::nan(""));
+    if (frames > 3) {
+      trial.positions.row(frames / 2).head<3>().setConstant(std::nan(""));
+      trial.states[static_cast<std::size_t>(frames / 2 * 3)] = SampleState::unfillable;
+      trial.sd(frames - 1, 2) = 0.75;
+    }
+    const std::filesystem::path path = dir.path() / "streamed.csv";
+    ASSERT_TRUE(write_csv(path, trial).ok()) << frames;
+    const Result<std::string> text = encode_csv(trial, "streamed.csv");
+    ASSERT_TRUE(text.ok());
+    EXPECT_EQ(testing::file_text(path), text.value()) << frames << " frames";
+  }
+}
+
+// A write that cannot happen is an error and leaves no file behind, partial or complete.
+TEST(CsvWriter, UnwritablePathIsAnErrorAndLeavesNoFile) {
+  testing::TempDir dir;
+  Trial trial;
+  trial.labels = {"A"};
+  trial.positions = engine::FrameMatrix::Constant(3000, 3, 1.0);
+  const std::filesystem::path path = dir.path() / "missing-folder" / "out.csv";
+  const Result<void> written = write_csv(path, trial);
+  ASSERT_FALSE(written.ok());
+  EXPECT_NE(written.error().message.find("cannot open"), std::string::npos)
+      << written.error().message;
+  EXPECT_FALSE(std::filesystem::exists(path));
+}
+
 // ---------------------------------------------------------------------------------------------
 
 // CSV has no frame count, so a cut at a line end reads as fewer rows; anything else must be

@@ -9,6 +9,7 @@
 #include "markerfill/engine/gap_refinement.hpp"
 #include "markerfill/engine/offline_filler.hpp"
 #include "markerfill/engine/subspace_model.hpp"
+#include "markerfill/engine/task_runner.hpp"
 
 namespace markerfill::engine {
 
@@ -33,13 +34,15 @@ std::vector<std::pair<Eigen::Index, Eigen::Index>> smoothing_windows(const Frame
 // keep a longer memory; with 8 frames the fill is within 1e-6 mm of the full pass on the
 // synthetic tests and 2e-11 mm on the speed trial of docs/accuracy-fusion.md, 3 frames gave
 // 1e-3 mm). Outside the windows the result is the data (states observed / unfillable, sd NaN).
-// Needs output.keep_observed (else the whole trial is smoothed).
+// Needs output.keep_observed (else the whole trial is smoothed). The windows are independent
+// and are smoothed through `runner` (run_indexed).
 class SubspacePredictor final : public GapPredictor {
  public:
   SubspacePredictor(const FrameMatrix& frames, std::shared_ptr<const SubspaceModel> model,
                     const Vector& model_error, const RefineOptions& refinement,
                     const OutputOptions& output, bool refine = true, bool windowed = false,
-                    const std::vector<Gap>& wanted = {}, Eigen::Index margin_frames = 8);
+                    const std::vector<Gap>& wanted = {}, Eigen::Index margin_frames = 8,
+                    const TaskRunner& runner = {});
 
   [[nodiscard]] PredictorBits bit() const override { return predictor_subspace; }
   [[nodiscard]] std::optional<GapPrediction> predict(const Gap& gap) const override;
