@@ -186,8 +186,11 @@ double rate_from_times(const std::vector<double>& times) {
 
 // Rows of one piece of a CSV body, in order, or the first error in it.
 struct RowBlock {
-  std::vector<double> values;  // rows × 3·markers
-  std::vector<double> sd_values;
+  // Where the block's rows go: at most capacity_rows rows of 3·markers positions (and markers
+  // sd values when the file has them), written in place in the trial's matrices.
+  double* values = nullptr;
+  double* sd_values = nullptr;
+  std::size_t capacity_rows = 0;
   std::vector<SampleState> states;
   std::vector<std::uint8_t> predictors;
   std::vector<double> times;
@@ -202,10 +205,6 @@ void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& 
   const bool with_states = !layout.state.empty();
   const bool with_sd = !layout.sd.empty();
   const bool with_predictors = !layout.predictor.empty();
-  // Each row has column_count - 1 commas and a line break, which bounds the rows to reserve.
-  const std::size_t row_estimate = std::min(
-      detail::count_lines(piece), piece.size() / std::max<std::size_t>(1, layout.column_count) + 1);
-  out.values.reserve(row_estimate * 3 * markers);
   const auto fail = [&](std::string_view where, std::string message) {
     out.error = io_error(where, std::move(message));
   };
@@ -216,6 +215,10 @@ void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& 
       continue;
     }
     const std::size_t line_number = lines.line_number();
+    // Never reached: the capacity is the piece's line count.
+    if (out.rows == out.capacity_rows) return fail(name, at_line(line_number) + "too many rows");
+    double* row_values = out.values + out.rows * 3 * markers;
+    double* row_sd = with_sd ? out.sd_values + out.rows * markers : nullptr;
     detail::split(line, ',', fields);
     while (fields.size() > layout.column_count && detail::is_blank(fields.back())) {
       fields.pop_back();
@@ -254,8 +257,8 @@ void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& 
         }
         missing = missing || !std::isfinite(xyz[axis]);
       }
-      for (double v : xyz) {
-        out.values.push_back(missing ? std::numeric_limits<double>::quiet_NaN() : v);
+      for (std::size_t axis = 0; axis < 3; ++axis) {
+        row_values[3 * m + axis] = missing ? std::numeric_limits<double>::quiet_NaN() : xyz[axis];
       }
       if (with_states) {
         const std::string_view text_state = detail::trim(fields[layout.state[m]]);
@@ -272,7 +275,7 @@ void parse_rows(std::string_view piece, std::size_t lines_before, const Layout& 
           return fail(name, at_line(line_number) + "field " + std::to_string(layout.sd[m] + 1) +
                                 " is not a number: " + detail::quote_field(fields[layout.sd[m]]));
         }
-        out.sd_values.push_back(sd);
+        row_sd[m] = sd;
       }
       if (with_predictors) {
         const std::string_view text_predictor = detail::trim(fields[layout.predictor[m]]);
@@ -352,8 +355,30 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
     const std::size_t newline = body.find('\n', body.size() / 2);
     if (newline != std::string_view::npos) cut = newline + 1;
   }
+  const std::string_view head = body.substr(0, cut);
+  const std::string_view tail = body.substr(cut);
+  // Rows are parsed in place into the trial's matrices, sized for the most rows each piece can
+  // hold: its lines, and the bytes a row of column_count fields needs (so a file of mostly
+  // blank lines cannot make a huge reservation).
+  const auto capacity = [&](std::string_view piece) {
+    return std::min(detail::count_lines(piece),
+                    piece.size() / std::max<std::size_t>(1, layout.column_count) + 1);
+  };
+  const std::size_t head_lines = detail::count_lines(head);
   RowBlock first;
   RowBlock second;
+  first.capacity_rows = capacity(head);
+  second.capacity_rows = tail.empty() ? 0 : capacity(tail);
+  const auto columns = static_cast<std::ptrdiff_t>(markers);
+  const auto reserved = static_cast<std::ptrdiff_t>(first.capacity_rows + second.capacity_rows);
+  trial.positions.resize(reserved, 3 * columns);
+  if (with_sd) trial.sd.resize(reserved, columns);
+  const auto place = [&](RowBlock& block, std::size_t first_row) {
+    block.values = trial.positions.data() + first_row * 3 * markers;
+    if (with_sd) block.sd_values = trial.sd.data() + first_row * markers;
+  };
+  place(first, 0);
+  place(second, first.capacity_rows);
   const auto parse_piece = [&](std::string_view piece, std::size_t lines_before, RowBlock& out) {
     try {
       parse_rows(piece, lines_before, layout, markers, name, out);
@@ -361,14 +386,12 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
       out.error = io_error(name, "out of memory while reading the CSV data");
     }
   };
-  if (cut < body.size()) {
-    const std::string_view head = body.substr(0, cut);
-    std::thread worker(parse_piece, body.substr(cut), lines_before_body + detail::count_lines(head),
-                       std::ref(second));
+  if (!tail.empty()) {
+    std::thread worker(parse_piece, tail, lines_before_body + head_lines, std::ref(second));
     parse_piece(head, lines_before_body, first);
     worker.join();
   } else {
-    parse_piece(body, lines_before_body, first);
+    parse_piece(head, lines_before_body, first);
   }
   if (first.error) return *first.error;
   if (second.error) return *second.error;
@@ -384,23 +407,26 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   std::vector<std::uint8_t> predictors = std::move(first.predictors);
   append(predictors, second.predictors);
 
+  // Blank lines leave the reservation larger than the rows: close the hole between the pieces
+  // and drop the unused end (a shrink in place).
+  if (first.rows < first.capacity_rows && second.rows > 0) {
+    std::copy(second.values, second.values + second.rows * 3 * markers,
+              trial.positions.data() + first.rows * 3 * markers);
+    if (with_sd) {
+      std::copy(second.sd_values, second.sd_values + second.rows * markers,
+                trial.sd.data() + first.rows * markers);
+    }
+  }
   const auto frames = static_cast<std::ptrdiff_t>(rows);
-  const auto columns = static_cast<std::ptrdiff_t>(markers);
-  trial.positions.resize(frames, 3 * columns);
-  std::copy(first.values.begin(), first.values.end(), trial.positions.data());
-  std::copy(second.values.begin(), second.values.end(),
-            trial.positions.data() + static_cast<std::ptrdiff_t>(first.values.size()));
+  if (frames < reserved) {
+    trial.positions.conservativeResize(frames, 3 * columns);
+    if (with_sd) trial.sd.conservativeResize(frames, columns);
+  }
   if (with_states) {
     trial.states = std::move(states);
   }
   if (with_predictors) {
     trial.predictors = std::move(predictors);
-  }
-  if (with_sd) {
-    trial.sd.resize(frames, columns);
-    std::copy(first.sd_values.begin(), first.sd_values.end(), trial.sd.data());
-    std::copy(second.sd_values.begin(), second.sd_values.end(),
-              trial.sd.data() + static_cast<std::ptrdiff_t>(first.sd_values.size()));
   }
   trial.first_frame = first_frame;
   trial.rate_hz = rate_from_times(times);

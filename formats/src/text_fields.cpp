@@ -1,5 +1,6 @@
 #include "text_fields.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <limits>
@@ -33,11 +34,11 @@ bool LineReader::next(std::string_view& line) {
 }
 
 std::size_t count_lines(std::string_view text) {
-  std::size_t count = 0;
-  for (std::size_t i = 0; i < text.size(); ++i) {
-    if (text[i] == '\n' || (text[i] == '\r' && (i + 1 == text.size() || text[i + 1] != '\n'))) {
-      ++count;
-    }
+  // Line feeds (a vectorised count), then carriage returns not followed by one (old Mac line
+  // ends; most files have none, and a CRLF file costs one search per line).
+  auto count = static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n'));
+  for (std::size_t i = text.find('\r'); i != std::string_view::npos; i = text.find('\r', i + 1)) {
+    if (i + 1 == text.size() || text[i + 1] != '\n') ++count;
   }
   const char last = text.empty() ? '\n' : text.back();
   return count + ((last == '\n' || last == '\r') ? 0 : 1);

@@ -29,6 +29,18 @@ TEST(LineReader, HandlesEveryLineEnding) {
   EXPECT_EQ(count_lines("x\r\ny\r\n"), 2U);
 }
 
+// Law: count_lines is the number of lines LineReader returns, for any mix of line ends.
+TEST(LineReader, CountLinesAgreesWithTheReader) {
+  std::mt19937 rng(5);
+  const char alphabet[] = {'a', ',', '\n', '\r', ' '};
+  for (int trial = 0; trial < 2000; ++trial) {
+    std::string text(static_cast<std::size_t>(rng() % 40), 'a');
+    for (char& c : text) c = alphabet[rng() % sizeof alphabet];
+    ASSERT_EQ(count_lines(text), all_lines(text).size())
+        << "text: " << testing::PrintToString(text);
+  }
+}
+
 TEST(LineReader, CountsLinesFromOne) {
   LineReader reader("a\nb\n");
   std::string_view line;
