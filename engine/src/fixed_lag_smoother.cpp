@@ -217,7 +217,8 @@ Vector FixedLagSmoother::backward_variance(const Matrix& U) const {
   for (std::size_t j = 1; j < n; ++j) {
     const Matrix next_W = steps_[j - 1].matrices->J.transpose() * W;
     W = next_W;
-    const Matrix delta = steps_[j].matrices->P_post - steps_[j].matrices->P_prior;
+    // P⁻_j is the previous step's P_next_prior (the steps are consecutive).
+    const Matrix delta = steps_[j].matrices->P_post - steps_[j - 1].matrices->P_next_prior;
     PU.noalias() = delta * W;
     variance += (W.array() * PU.array()).colwise().sum().transpose().matrix();
   }

@@ -68,7 +68,7 @@ SubspaceKalmanFilter::SubspaceKalmanFilter(std::shared_ptr<const SubspaceModel> 
   x_ = Vector::Zero(d);
   auto initial = std::make_shared<StepMatrices>();
   initial->P_next_prior = model_->component_variance.asDiagonal();
-  initial->next_prior_llt.compute(initial->P_next_prior);
+  initial_llt_.compute(initial->P_next_prior);
   initial->id = 0;
   initial_prior_ = std::move(initial);
 }
@@ -102,11 +102,10 @@ std::shared_ptr<StepMatrices> SubspaceKalmanFilter::make_matrices(const Matrix& 
                                                                   const Vector& x_prior,
                                                                   Vector& x_post) {
   auto m = std::make_shared<StepMatrices>();
-  m->P_prior = P_prior;
   information_update(P_prior, llt, S, b, x_prior, m->P_post, x_post);
   m->P_next_prior = m->P_post + model_->Q;
-  m->next_prior_llt.compute(m->P_next_prior);
-  m->J = m->next_prior_llt.solve(m->P_post).transpose();
+  next_prior_llt_.compute(m->P_next_prior);
+  m->J = next_prior_llt_.solve(m->P_post).transpose();
   m->id = next_matrices_id();
   return m;
 }
@@ -119,6 +118,7 @@ FilterStep SubspaceKalmanFilter::step(const Eigen::Ref<const Vector>& frame,
                                       const std::vector<std::uint8_t>& mask) {
   const SubspaceModel& model = *model_;
   const StepMatrices& prior = frames_ == 0 ? *initial_prior_ : *last_;
+  const Eigen::LLT<Matrix>& prior_llt = frames_ == 0 ? initial_llt_ : next_prior_llt_;
   const Eigen::Index D = model.coordinate_count();
   const Eigen::Index d = model.rank();
   ++frames_;
@@ -130,11 +130,10 @@ FilterStep SubspaceKalmanFilter::step(const Eigen::Ref<const Vector>& frame,
   if (!any_observed) {
     // Coast: predict only. P⁺ = P⁻ grows by Q each frame, so this never reaches steady state.
     auto m = std::make_shared<StepMatrices>();
-    m->P_prior = prior.P_next_prior;
     m->P_post = prior.P_next_prior;
     m->P_next_prior = m->P_post + model.Q;
-    m->next_prior_llt.compute(m->P_next_prior);
-    m->J = m->next_prior_llt.solve(m->P_post).transpose();
+    next_prior_llt_.compute(m->P_next_prior);
+    m->J = next_prior_llt_.solve(m->P_post).transpose();
     m->id = next_matrices_id();
     out.x_post = x_;
     out.matrices = m;
@@ -168,7 +167,7 @@ FilterStep SubspaceKalmanFilter::step(const Eigen::Ref<const Vector>& frame,
   } else {
     Vector x_post;
     std::shared_ptr<StepMatrices> m =
-        make_matrices(prior.P_next_prior, prior.next_prior_llt, last_S_, b, x_, x_post);
+        make_matrices(prior.P_next_prior, prior_llt, last_S_, b, x_, x_post);
     if (same_mask) {
       const double scale = std::max(1e-300, last_->P_post.cwiseAbs().maxCoeff());
       last_converged_ =

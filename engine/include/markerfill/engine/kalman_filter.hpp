@@ -12,14 +12,14 @@ namespace markerfill::engine {
 
 // Covariances of one filter step. Immutable once built; consecutive frames with the same set of
 // observed markers share one instance once the Riccati recursion has converged (the steady
-// state), which is what makes the per-frame cost O(m·d + d²) in long stretches.
+// state), which is what makes the per-frame cost O(m·d + d²) in long stretches. Only what the
+// smoothers read is kept (P⁻_t is the previous step's P_next_prior; the filter holds the
+// Cholesky factor it needs next): an offline smoothing pass holds one per changing step.
 struct StepMatrices {
-  Matrix P_prior;                     // P⁻_t = P⁺_{t-1} + Q
-  Matrix P_post;                      // P⁺_t
-  Matrix P_next_prior;                // P⁻_{t+1} = P⁺_t + Q (random walk)
-  Eigen::LLT<Matrix> next_prior_llt;  // Cholesky factor of P_next_prior
-  Matrix J;                           // RTS gain J_t = P⁺_t (P⁻_{t+1})⁻¹
-  std::uint64_t id = 0;               // unique per instance: equal ids mean identical matrices
+  Matrix P_post;         // P⁺_t
+  Matrix P_next_prior;   // P⁻_{t+1} = P⁺_t + Q (random walk)
+  Matrix J;              // RTS gain J_t = P⁺_t (P⁻_{t+1})⁻¹
+  std::uint64_t id = 0;  // unique per instance: equal ids mean identical matrices
 };
 
 struct FilterStep {
@@ -64,6 +64,8 @@ class SubspaceKalmanFilter {
   [[nodiscard]] Matrix information_matrix(const std::vector<std::uint8_t>& mask) const;
 
  private:
+  // A new step's matrices from the prior P⁻ (and its factor); leaves the factor of the step's
+  // P_next_prior in next_prior_llt_.
   std::shared_ptr<StepMatrices> make_matrices(const Matrix& P_prior, const Eigen::LLT<Matrix>& llt,
                                               const Matrix& S, const Vector& b,
                                               const Vector& x_prior, Vector& x_post);
@@ -73,6 +75,8 @@ class SubspaceKalmanFilter {
   Vector x_;     // x⁺ of the last step (x⁻ of the next)
   std::shared_ptr<const StepMatrices> last_;
   std::shared_ptr<StepMatrices> initial_prior_;  // P⁻_0 = diag(component variance)
+  Eigen::LLT<Matrix> initial_llt_;               // its Cholesky factor
+  Eigen::LLT<Matrix> next_prior_llt_;            // factor of last_->P_next_prior
   std::vector<std::uint8_t> last_mask_;
   Matrix last_S_;
   bool last_converged_ = false;
