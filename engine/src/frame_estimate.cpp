@@ -23,7 +23,7 @@ std::vector<std::uint8_t> markers_to_estimate(const SubspaceModel& model,
                                               const OutputOptions& options) {
   std::vector<std::uint8_t> need(mask.size(), 0);
   for (std::size_t k = 0; k < mask.size(); ++k) {
-    need[k] = model.active_markers[k] != 0 && (mask[k] == 0 || !options.keep_observed);
+    need[k] = needs_estimate(model, mask, k, options.keep_observed) ? 1 : 0;
   }
   return need;
 }

@@ -94,11 +94,11 @@ std::optional<SubspaceModel> fit(const RefitJob& job, const std::vector<SharedFr
 const FilterStep& ModelTrack::step(const Vector& frame) {
   std::vector<std::uint8_t> mask = observation_mask(*model, frame);
   FilterStep s = filter->step(frame, mask);
-  // The frame's smoothed estimate is asked for when some modelled marker needs an estimate
-  // (markers_to_estimate); the smoother keeps no compositions for frames that never are.
+  // The frame's smoothed estimate is asked for when some marker needs an estimate; the
+  // smoother keeps no compositions for frames that never are.
   bool smoothed = false;
   for (std::size_t k = 0; k < mask.size() && !smoothed; ++k)
-    smoothed = model->active_markers[k] != 0 && (mask[k] == 0 || !keep_observed);
+    smoothed = needs_estimate(*model, mask, k, settings.keep_observed);
   coasted.push_back(s.coasted ? 1 : 0);
   masks.push_back(std::move(mask));
   smoother.push(std::move(s), smoothed);
@@ -133,11 +133,11 @@ std::vector<SharedFrame> FrameInbox::from(std::size_t i) {
   return {frames_.begin() + static_cast<std::ptrdiff_t>(i), frames_.end()};
 }
 
-void ModelTrack::catch_up(const Vector& frame, Eigen::Index lag_frames) {
+void ModelTrack::catch_up(const Vector& frame) {
   (void)step(frame);
   // The swap keeps only the frames still in the filler's window, so older steps are dropped
   // as the track goes rather than all at once by the filler's thread at the swap.
-  while (static_cast<Eigen::Index>(masks.size()) > lag_frames + 1) pop();
+  while (static_cast<Eigen::Index>(masks.size()) > settings.lag_frames + 1) pop();
 }
 
 void ModelTrack::pop() {
@@ -205,8 +205,8 @@ bool run_refit(RefitJob& job) {
   track.filter.emplace(track.model);
   track.first_index = job.window_first_index;
   track.tolerance = chosen_tol;
-  track.keep_observed = job.keep_observed;
-  track.smoother = FixedLagSmoother(job.lag_frames);
+  track.settings = job.track_settings;
+  track.smoother = FixedLagSmoother(track.settings.lag_frames);
   // Without a measurement: the training residual (what the basis cannot explain).
   track.error_variance =
       std::isfinite(error_variance)
@@ -218,7 +218,7 @@ bool run_refit(RefitJob& job) {
       const SharedFrame f =
           job.inbox->wait_for(static_cast<std::size_t>(index - job.snapshot_index - 1));
       if (!f) break;
-      track.catch_up(*f, job.lag_frames);
+      track.catch_up(*f);
     }
   }
   job.track = std::move(track);

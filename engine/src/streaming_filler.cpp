@@ -92,8 +92,7 @@ void StreamingFiller::launch(std::int64_t index, bool first) {
         std::min(job->model_options.em_iterations, options_.first_fit_em_iterations);
   }
   job->tolerance_candidates = options_.tolerance_candidates;
-  job->keep_observed = options_.output.keep_observed;
-  job->lag_frames = options_.lag_frames;
+  job->track_settings = TrackSettings{options_.output.keep_observed, options_.lag_frames};
   job_late_ = false;
   swap_not_before_ = 0;
   // The job itself filters the frames that arrive before its swap frame, but for the last
@@ -151,7 +150,7 @@ void StreamingFiller::take_result(bool wait) {
 void StreamingFiller::advance_shadow(std::int64_t, bool all) {
   Eigen::Index steps = all ? std::numeric_limits<Eigen::Index>::max() : options_.catch_up_steps;
   while (steps-- > 0 && !backlog_.empty()) {
-    shadow_->catch_up(*backlog_.front().second, options_.lag_frames);
+    shadow_->catch_up(*backlog_.front().second);
     backlog_.pop_front();
   }
 }

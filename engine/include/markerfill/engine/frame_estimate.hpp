@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cstddef>
 #include <vector>
 
 #include "markerfill/engine/subspace_model.hpp"
@@ -16,8 +17,14 @@ struct OutputOptions {
 // frame (`need[k] != 0`); used to read the per-coordinate variance diag(C_f P C_fᵀ).
 Matrix estimate_directions(const SubspaceModel& model, const std::vector<std::uint8_t>& need);
 
-// Which markers of a frame need an estimate: active and unobserved (all active markers when
-// observed samples are replaced by the model estimate).
+// Whether marker k of a frame needs an estimate: active and unobserved (every active marker
+// when observed samples are replaced by the model estimate, keep_observed false).
+inline bool needs_estimate(const SubspaceModel& model, const std::vector<std::uint8_t>& mask,
+                           std::size_t k, bool keep_observed) {
+  return model.active_markers[k] != 0 && (mask[k] == 0 || !keep_observed);
+}
+
+// needs_estimate for every marker of a frame.
 std::vector<std::uint8_t> markers_to_estimate(const SubspaceModel& model,
                                               const std::vector<std::uint8_t>& mask,
                                               const OutputOptions& options);

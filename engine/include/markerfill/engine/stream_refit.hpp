@@ -18,6 +18,12 @@ namespace markerfill::engine {
 
 using SharedFrame = std::shared_ptr<const Vector>;
 
+// What a model track needs of the filler's settings, handed to every job as one value.
+struct TrackSettings {
+  bool keep_observed = true;    // OutputOptions::keep_observed: which frames get smoothed
+  Eigen::Index lag_frames = 0;  // the filler's lag (the track's window length − 1)
+};
+
 // A model and the filter running on it, with the steps of the frames still in the smoothing
 // window (steps, masks and coasted flags aligned, the oldest first at first_index).
 struct ModelTrack {
@@ -29,15 +35,15 @@ struct ModelTrack {
   std::int64_t first_index = 0;
   // Measured per-axis error variance (mm²) of the subspace estimate of a hidden marker.
   double error_variance = 0.0;
-  double tolerance = 0.0;     // rank tolerance of the model (0 when the rank was fixed)
-  bool keep_observed = true;  // OutputOptions::keep_observed: which frames get smoothed
+  double tolerance = 0.0;  // rank tolerance of the model (0 when the rank was fixed)
+  TrackSettings settings;
 
   // Filters the next frame onto the end of the window; returns its step.
   const FilterStep& step(const Vector& frame);
   // For a new model catching up (on the job's thread or the filler's): step, then drop the
-  // steps older than the last `lag_frames` + 1, which no swap keeps. The same calls in the same
-  // order whoever makes them, so a run and its reproduction agree to the bit.
-  void catch_up(const Vector& frame, Eigen::Index lag_frames);
+  // steps older than the last settings.lag_frames + 1, which no swap keeps. The same calls in
+  // the same order whoever makes them, so a run and its reproduction agree to the bit.
+  void catch_up(const Vector& frame);
   void pop();  // drops the oldest step
 };
 
@@ -80,8 +86,7 @@ struct RefitJob {
   // (inclusive) before it returns, waiting for them (none when filter_through ≤ snapshot).
   std::shared_ptr<FrameInbox> inbox;
   std::int64_t filter_through = -1;
-  bool keep_observed = true;    // OutputOptions::keep_observed of the filler
-  Eigen::Index lag_frames = 0;  // the filler's lag (the track's window length − 1)
+  TrackSettings track_settings;
 
   std::optional<ModelTrack> track;  // set when a model was fitted
 };
