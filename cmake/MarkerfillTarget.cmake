@@ -22,6 +22,13 @@ function(markerfill_configure_target target)
   target_compile_options(${target} PRIVATE
     -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor -Wcast-align
     -Woverloaded-virtual -Wimplicit-fallthrough)
+  if(MARKERFILL_NATIVE AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU"
+     AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    # GCC 12's AVX intrinsics leave their undefined vectors self-initialised (__m256d __Y = __Y),
+    # which -Wmaybe-uninitialized reports wherever Eigen inlines them into our code (GCC bug
+    # 105593, fixed in GCC 13).
+    target_compile_options(${target} PRIVATE -Wno-maybe-uninitialized)
+  endif()
   if(MARKERFILL_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
   endif()

@@ -14,7 +14,10 @@ COPY scripts/install-deps scripts/install-deps
 RUN scripts/install-deps && rm -rf /var/lib/apt/lists/*
 COPY . .
 # scripts/build = cmake -G Ninja -DCMAKE_BUILD_TYPE=Release -DMARKERFILL_WERROR=ON into build/.
-RUN scripts/build -DMARKERFILL_BUILD_BENCHMARKS=OFF
+# An image runs on other machines than the one that built it: generic CPU, not -march=native
+# (override with --build-arg NATIVE=ON when building where it runs).
+ARG NATIVE=OFF
+RUN scripts/build -DMARKERFILL_BUILD_BENCHMARKS=OFF -DMARKERFILL_NATIVE="$NATIVE"
 RUN if [ "$RUN_TESTS" = 1 ]; then ctest --test-dir build --output-on-failure -j"$(nproc)"; fi
 RUN install -D -m 0755 build/server/markerfilld /out/usr/local/bin/markerfilld \
  && install -D -m 0755 build/clients/markerfill /out/usr/local/bin/markerfill \

@@ -297,7 +297,7 @@ void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
             const double h01 = -2 * a * a * a + 3 * a * a;
             const double h11 = a * a * a - a * a;
             const Eigen::Vector3d c = h00 * v0 + h01 * v1 + w * L * (h10 * s0 + h11 * s1);
-            positions.row(u).segment(3 * k, 3) += c.transpose();
+            positions.row(u).segment<3>(3 * k) += c.transpose();
           }
         }
       }

@@ -31,7 +31,7 @@ FrameMatrix rigid_cluster(Eigen::Index frames, Eigen::Index markers, Eigen::Inde
                                   .toRotationMatrix();
     const Eigen::Vector3d shift(300.0 * std::sin(0.7 * s), 200.0 * s, 50.0 * std::cos(s));
     for (Eigen::Index k = 0; k < markers; ++k) {
-      y.row(t).segment(3 * k, 3) = (R * body.col(k) + shift).transpose();
+      y.row(t).segment<3>(3 * k) = (R * body.col(k) + shift).transpose();
     }
     for (Eigen::Index k = 0; k < loose; ++k) {
       walk.col(k) += Eigen::Vector3d(normal(rng), normal(rng), normal(rng)) * 20.0;
