@@ -68,7 +68,7 @@ SubspaceKalmanFilter::SubspaceKalmanFilter(std::shared_ptr<const SubspaceModel> 
   x_ = Vector::Zero(d);
   auto initial = std::make_shared<StepMatrices>();
   initial->P_next_prior = model_->component_variance.asDiagonal();
-  initial_llt_.compute(initial->P_next_prior);
+  next_prior_llt_.compute(initial->P_next_prior);
   initial->id = 0;
   initial_prior_ = std::move(initial);
 }
@@ -118,7 +118,6 @@ FilterStep SubspaceKalmanFilter::step(const Eigen::Ref<const Vector>& frame,
                                       const std::vector<std::uint8_t>& mask) {
   const SubspaceModel& model = *model_;
   const StepMatrices& prior = frames_ == 0 ? *initial_prior_ : *last_;
-  const Eigen::LLT<Matrix>& prior_llt = frames_ == 0 ? initial_llt_ : next_prior_llt_;
   const Eigen::Index D = model.coordinate_count();
   const Eigen::Index d = model.rank();
   ++frames_;
@@ -167,7 +166,7 @@ FilterStep SubspaceKalmanFilter::step(const Eigen::Ref<const Vector>& frame,
   } else {
     Vector x_post;
     std::shared_ptr<StepMatrices> m =
-        make_matrices(prior.P_next_prior, prior_llt, last_S_, b, x_, x_post);
+        make_matrices(prior.P_next_prior, next_prior_llt_, last_S_, b, x_, x_post);
     if (same_mask) {
       const double scale = std::max(1e-300, last_->P_post.cwiseAbs().maxCoeff());
       last_converged_ =

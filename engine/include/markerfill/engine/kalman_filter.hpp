@@ -75,8 +75,9 @@ class SubspaceKalmanFilter {
   Vector x_;     // x⁺ of the last step (x⁻ of the next)
   std::shared_ptr<const StepMatrices> last_;
   std::shared_ptr<StepMatrices> initial_prior_;  // P⁻_0 = diag(component variance)
-  Eigen::LLT<Matrix> initial_llt_;               // its Cholesky factor
-  Eigen::LLT<Matrix> next_prior_llt_;            // factor of last_->P_next_prior
+  // Cholesky factor of the next step's prior: of initial_prior_ before the first step, then of
+  // last_->P_next_prior (always computed: a default LLT holds an indeterminate status).
+  Eigen::LLT<Matrix> next_prior_llt_;
   std::vector<std::uint8_t> last_mask_;
   Matrix last_S_;
   bool last_converged_ = false;
