@@ -97,12 +97,11 @@ Matrix SubspaceKalmanFilter::information_matrix(const std::vector<std::uint8_t>&
 }
 
 std::shared_ptr<StepMatrices> SubspaceKalmanFilter::make_matrices(const Matrix& P_prior,
-                                                                  const Eigen::LLT<Matrix>& llt,
                                                                   const Matrix& S, const Vector& b,
                                                                   const Vector& x_prior,
                                                                   Vector& x_post) {
   auto m = std::make_shared<StepMatrices>();
-  information_update(P_prior, llt, S, b, x_prior, m->P_post, x_post);
+  information_update(P_prior, next_prior_llt_, S, b, x_prior, m->P_post, x_post);
   m->P_next_prior = m->P_post + model_->Q;
   next_prior_llt_.compute(m->P_next_prior);
   m->J = next_prior_llt_.solve(m->P_post).transpose();
@@ -165,8 +164,7 @@ FilterStep SubspaceKalmanFilter::step(const Eigen::Ref<const Vector>& frame,
     ++reused_;
   } else {
     Vector x_post;
-    std::shared_ptr<StepMatrices> m =
-        make_matrices(prior.P_next_prior, next_prior_llt_, last_S_, b, x_, x_post);
+    std::shared_ptr<StepMatrices> m = make_matrices(prior.P_next_prior, last_S_, b, x_, x_post);
     if (same_mask) {
       const double scale = std::max(1e-300, last_->P_post.cwiseAbs().maxCoeff());
       last_converged_ =

@@ -360,15 +360,14 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   // Rows are parsed in place into the trial's matrices, sized for the most rows each piece can
   // hold: its lines, and the bytes a row of column_count fields needs (so a file of mostly
   // blank lines cannot make a huge reservation).
-  const auto capacity = [&](std::string_view piece) {
-    return std::min(detail::count_lines(piece),
-                    piece.size() / std::max<std::size_t>(1, layout.column_count) + 1);
+  const auto capacity = [&](std::string_view piece, std::size_t line_count) {
+    return std::min(line_count, piece.size() / std::max<std::size_t>(1, layout.column_count) + 1);
   };
   const std::size_t head_lines = detail::count_lines(head);
   RowBlock first;
   RowBlock second;
-  first.capacity_rows = capacity(head);
-  second.capacity_rows = tail.empty() ? 0 : capacity(tail);
+  first.capacity_rows = capacity(head, head_lines);
+  second.capacity_rows = tail.empty() ? 0 : capacity(tail, detail::count_lines(tail));
   const auto columns = static_cast<std::ptrdiff_t>(markers);
   const auto reserved = static_cast<std::ptrdiff_t>(first.capacity_rows + second.capacity_rows);
   trial.positions.resize(reserved, 3 * columns);

@@ -64,11 +64,11 @@ class SubspaceKalmanFilter {
   [[nodiscard]] Matrix information_matrix(const std::vector<std::uint8_t>& mask) const;
 
  private:
-  // A new step's matrices from the prior P⁻ (and its factor); leaves the factor of the step's
-  // P_next_prior in next_prior_llt_.
-  std::shared_ptr<StepMatrices> make_matrices(const Matrix& P_prior, const Eigen::LLT<Matrix>& llt,
-                                              const Matrix& S, const Vector& b,
-                                              const Vector& x_prior, Vector& x_post);
+  // A new step's matrices from the prior P⁻, whose factor next_prior_llt_ holds on entry; on
+  // return it holds the factor of the step's P_next_prior.
+  std::shared_ptr<StepMatrices> make_matrices(const Matrix& P_prior, const Matrix& S,
+                                              const Vector& b, const Vector& x_prior,
+                                              Vector& x_post);
 
   std::shared_ptr<const SubspaceModel> model_;
   Matrix gram_;  // Cᵀ C over active rows (I up to rounding)
