@@ -62,6 +62,13 @@ std::int64_t LatencyHistogram::quantile_ns(double q) const {
   return max_ns_;
 }
 
+std::uint64_t LatencyHistogram::count_at_least(std::int64_t threshold_ns) const {
+  std::uint64_t n = 0;
+  for (std::size_t b = bucket_of(std::max<std::int64_t>(1, threshold_ns)); b < buckets_.size(); ++b)
+    n += buckets_[b];
+  return n;
+}
+
 nlohmann::json LatencyHistogram::to_json() const {
   return nlohmann::json{{"count", count_},
                         {"p50_ns", quantile_ns(0.5)},

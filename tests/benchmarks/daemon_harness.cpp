@@ -66,29 +66,100 @@ bool receive(zmq::socket_t& socket, std::vector<std::byte>& payload, int timeout
   return index == 2;
 }
 
-}  // namespace
-
-std::int64_t resident_bytes() {
-  std::ifstream in("/proc/self/status");
-  for (std::string line; std::getline(in, line);) {
-    if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6)) * 1024;
+// The ZeroMQ floor: the daemon's sockets and loop shape (PULL in, XPUB out, one poll loop) with
+// no engine: each input frame is decoded, held for compute_ns by a busy wait (the engine's time;
+// while it runs, the thread that delivered the frame goes idle, as with the daemon), re-encoded
+// and published as live and then as smoothed; receive → live publish is timed as the daemon
+// times it.
+class FloorRelay {
+ public:
+  explicit FloorRelay(std::int64_t compute_ns)
+      : compute_ns_(compute_ns),
+        input_(context_, zmq::socket_type::pull),
+        output_(context_, zmq::socket_type::xpub) {
+    input_.set(zmq::sockopt::rcvhwm, 0);
+    output_.set(zmq::sockopt::sndhwm, 0);
+    output_.set(zmq::sockopt::linger, 0);
+    input_.bind("tcp://127.0.0.1:*");
+    output_.bind("tcp://127.0.0.1:*");
   }
-  return 0;
-}
 
-DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
-  DaemonRunResult result;
-  server::Config config = spec.config;
-  config.input_endpoint = "tcp://127.0.0.1:*";
-  config.output_endpoint = "tcp://127.0.0.1:*";
-  config.handle_signals = false;
-  config.log_level = "warn";
-  server::Daemon daemon(config);
-  if (const auto error = daemon.bind(); !error) {
-    result.problem = error.error().message;
-    return result;
+  [[nodiscard]] std::string input_endpoint() const {
+    return input_.get(zmq::sockopt::last_endpoint);
   }
-  std::thread daemon_thread([&] { daemon.run(); });
+  [[nodiscard]] std::string output_endpoint() const {
+    return output_.get(zmq::sockopt::last_endpoint);
+  }
+  void request_stop() { stop_ = true; }
+  [[nodiscard]] const protocol::LatencyHistogram& live_latency() const { return live_latency_; }
+
+  void run() {
+    zmq_pollitem_t items[] = {{input_.handle(), 0, ZMQ_POLLIN, 0},
+                              {output_.handle(), 0, ZMQ_POLLIN, 0}};
+    zmq::message_t message;
+    protocol::FrameMessage frame;
+    std::vector<std::byte> bytes;
+    const std::string live = protocol::topic(stream_name, protocol::TopicKind::live);
+    const std::string smoothed = protocol::topic(stream_name, protocol::TopicKind::smoothed);
+    const std::string eos = protocol::topic(stream_name, protocol::TopicKind::eos);
+    while (!stop_) {
+      zmq::poll(items, 2, std::chrono::milliseconds(50));
+      if ((items[1].revents & ZMQ_POLLIN) != 0) {
+        while (output_.recv(message, zmq::recv_flags::dontwait)) {
+          protocol::StatusMessage status;  // answers a subscription as the daemon does
+          (void)protocol::encode(status, bytes);
+          publish(protocol::daemon_status_topic, bytes);
+        }
+      }
+      if ((items[0].revents & ZMQ_POLLIN) == 0) continue;
+      while (input_.recv(message, zmq::recv_flags::dontwait)) {
+        const std::int64_t received_ns = server::steady_time_ns();
+        const std::span<const std::byte> in(static_cast<const std::byte*>(message.data()),
+                                            message.size());
+        const auto header = protocol::peek_header(in);
+        if (!header) continue;
+        if (header->type == protocol::MessageType::end_of_stream) {
+          publish(eos, in);
+          continue;
+        }
+        if (header->type != protocol::MessageType::frame) continue;
+        if (!protocol::decode_frame_into(in, frame)) continue;
+        while (server::steady_time_ns() - received_ns < compute_ns_) {
+        }
+        frame.sd_mm.assign(frame.states.size(), 1.0F);  // the daemon's frames carry an sd block
+        frame.smoothed = false;
+        frame.publish_time_ns = server::wall_time_ns();
+        (void)protocol::encode(frame, bytes);
+        publish(live, bytes);
+        live_latency_.record(server::steady_time_ns() - received_ns);
+        frame.smoothed = true;
+        (void)protocol::encode(frame, bytes);
+        publish(smoothed, bytes);
+      }
+    }
+  }
+
+ private:
+  void publish(std::string_view topic, std::span<const std::byte> payload) {
+    if (output_.send(zmq::const_buffer(topic.data(), topic.size()),
+                     zmq::send_flags::sndmore | zmq::send_flags::dontwait)) {
+      (void)output_.send(zmq::const_buffer(payload.data(), payload.size()),
+                         zmq::send_flags::dontwait);
+    }
+  }
+
+  std::int64_t compute_ns_;
+  zmq::context_t context_{1};
+  zmq::socket_t input_;
+  zmq::socket_t output_;
+  std::atomic<bool> stop_{false};
+  protocol::LatencyHistogram live_latency_;
+};
+
+// The run against either server: the Daemon, or the FloorRelay.
+template <typename Server>
+void drive(Server& server, const DaemonRunSpec& spec, DaemonRunResult& result, Counter& counter) {
+  std::thread server_thread([&] { server.run(); });
 
   zmq::context_t context(1);
   zmq::socket_t sub(context, zmq::socket_type::sub);
@@ -96,8 +167,7 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
   sub.set(zmq::sockopt::linger, 0);
   sub.set(zmq::sockopt::subscribe, protocol::stream_subscription_prefix(stream_name));
   sub.set(zmq::sockopt::subscribe, std::string(protocol::daemon_status_topic));
-  sub.connect(daemon.output_endpoint());
-  Counter counter;
+  sub.connect(server.output_endpoint());
   protocol::FrameMessage scratch;
   std::vector<std::byte> payload;
   // The daemon answers a $daemon/status subscription at once: then ours are in place.
@@ -105,10 +175,10 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
     if (receive(sub, payload, 100)) protocol::dispatch(payload, counter, scratch);
   }
   if (!counter.saw_daemon_status) {
-    daemon.request_stop();
-    daemon_thread.join();
+    server.request_stop();
+    server_thread.join();
     result.problem = "subscriber did not connect";
-    return result;
+    return;
   }
 
   std::thread subscriber([&] {
@@ -126,7 +196,7 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
   zmq::socket_t push(context, zmq::socket_type::push);
   push.set(zmq::sockopt::sndhwm, 1000);
   push.set(zmq::sockopt::linger, 2000);
-  push.connect(daemon.input_endpoint());
+  push.connect(server.input_endpoint());
   const Eigen::Index markers = spec.frames_mm.cols() / 3;
   std::vector<std::byte> bytes;
   protocol::MetadataMessage metadata;
@@ -175,8 +245,8 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
   (void)push.send(zmq::const_buffer(bytes.data(), bytes.size()), zmq::send_flags::none);
   subscriber.join();
   result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  daemon.request_stop();
-  daemon_thread.join();
+  server.request_stop();
+  server_thread.join();
 
   const auto expected = static_cast<std::uint64_t>(spec.frames);
   result.live_received = counter.live;
@@ -185,14 +255,49 @@ DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
   result.smoothed_lost =
       counter.smoothed_lost + (expected - std::min(expected, counter.next_smoothed));
   result.subscriber_live = counter.subscriber_live;
+  result.ok = counter.ended;
+  if (!counter.ended) result.problem = "no end of stream within 300 s of silence";
+}
+
+}  // namespace
+
+std::int64_t resident_bytes() {
+  std::ifstream in("/proc/self/status");
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6)) * 1024;
+  }
+  return 0;
+}
+
+DaemonRunResult run_daemon(const DaemonRunSpec& spec) {
+  DaemonRunResult result;
+  server::Config config = spec.config;
+  config.input_endpoint = "tcp://127.0.0.1:*";
+  config.output_endpoint = "tcp://127.0.0.1:*";
+  config.handle_signals = false;
+  config.log_level = "warn";
+  server::Daemon daemon(config);
+  if (const auto error = daemon.bind(); !error) {
+    result.problem = error.error().message;
+    return result;
+  }
+  Counter counter;
+  drive(daemon, spec, result, counter);
   if (auto it = daemon.streams().find(stream_name); it != daemon.streams().end()) {
     result.daemon_live = it->second->live_latency();
     const nlohmann::json details = it->second->details();
     result.refits = details["model"]["refits"].get<std::int64_t>();
     result.model_version = details["model"]["version"].get<std::int64_t>();
   }
-  result.ok = counter.ended;
-  if (!counter.ended) result.problem = "no end of stream within 300 s of silence";
+  return result;
+}
+
+DaemonRunResult run_zmq_floor(const DaemonRunSpec& spec, std::int64_t compute_ns) {
+  DaemonRunResult result;
+  FloorRelay relay(compute_ns);
+  Counter counter;
+  drive(relay, spec, result, counter);
+  result.daemon_live = relay.live_latency();
   return result;
 }
 

@@ -44,6 +44,13 @@ struct DaemonRunResult {
 
 DaemonRunResult run_daemon(const DaemonRunSpec& spec);
 
+// The same run with the daemon replaced by a relay with its socket types and poll loop but no
+// engine (spec.config is ignored): each frame is decoded, held for compute_ns by a busy wait
+// standing in for the engine, re-encoded and published as live and as smoothed; receive → live
+// publish lands in daemon_live. The transport's own latency on this machine, under the same
+// traffic and the same time per frame: the floor under the daemon's figures.
+DaemonRunResult run_zmq_floor(const DaemonRunSpec& spec, std::int64_t compute_ns);
+
 // Resident set of this process in bytes (VmRSS), 0 when unknown.
 std::int64_t resident_bytes();
 

@@ -67,6 +67,29 @@ TEST(LatencyHistogram, QuantilesWithinOneBucketOfTheExactOnes) {
   }
 }
 
+TEST(LatencyHistogram, CountAtLeastABucketBoundIsTheExactCount) {
+  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+    std::mt19937_64 rng(seed);
+    std::lognormal_distribution<double> dist(std::log(200'000.0), 1.5);
+    std::vector<std::int64_t> samples(1 + rng() % 3000);
+    LatencyHistogram stats;
+    for (std::int64_t& v : samples) {
+      v = static_cast<std::int64_t>(std::max(1.0, dist(rng)));
+      stats.record(v);
+    }
+    for (std::int64_t probe : {std::int64_t{1}, std::int64_t{31}, std::int64_t{1000},
+                               std::int64_t{1'000'000}, std::int64_t{2'000'000}, samples[0]}) {
+      const std::int64_t bound =
+          LatencyHistogram::bucket_lower_ns(LatencyHistogram::bucket_of(probe));
+      const auto exact = static_cast<std::uint64_t>(std::count_if(
+          samples.begin(), samples.end(), [&](std::int64_t v) { return v >= bound; }));
+      EXPECT_EQ(stats.count_at_least(bound), exact) << "seed " << seed << " bound " << bound;
+      EXPECT_EQ(stats.count_at_least(probe), exact) << "seed " << seed << " probe " << probe;
+    }
+  }
+  EXPECT_EQ(LatencyHistogram{}.count_at_least(0), 0U);
+}
+
 TEST(LatencyHistogram, MergeEqualsRecordingEverythingInOne) {
   std::mt19937_64 rng(7);
   LatencyHistogram a, b, all;

@@ -30,6 +30,9 @@ class LatencyHistogram {
   [[nodiscard]] std::int64_t max_ns() const { return max_ns_; }
   // The middle of the bucket holding quantile q ∈ [0, 1] (clamped to max_ns); 0 when empty.
   [[nodiscard]] std::int64_t quantile_ns(double q) const;
+  // Samples in the bucket holding threshold_ns and above: exact when threshold_ns is a bucket's
+  // lower bound, else it may count samples up to one bucket (3.1 %) below the threshold.
+  [[nodiscard]] std::uint64_t count_at_least(std::int64_t threshold_ns) const;
 
   // {"count", "p50_ns", "p99_ns", "p999_ns", "max_ns"}.
   [[nodiscard]] nlohmann::json to_json() const;
