@@ -106,11 +106,13 @@ const FilterStep& ModelTrack::step(const Vector& frame) {
 }
 
 void FrameInbox::put(SharedFrame frame) {
+  bool wake = false;
   {
     const std::lock_guard<std::mutex> lock(mutex_);
     frames_.push_back(std::move(frame));
+    wake = waiting_for_ != no_waiter && waiting_for_ < frames_.size();
   }
-  arrived_.notify_one();
+  if (wake) arrived_.notify_one();
 }
 
 void FrameInbox::close() {
@@ -121,10 +123,19 @@ void FrameInbox::close() {
   arrived_.notify_all();
 }
 
-SharedFrame FrameInbox::wait_for(std::size_t i) {
+SharedFrame FrameInbox::wait_for(std::size_t i, std::size_t wake_at) {
   std::unique_lock<std::mutex> lock(mutex_);
-  arrived_.wait(lock, [&] { return i < frames_.size() || closed_; });
+  if (i >= frames_.size() && !closed_) {
+    waiting_for_ = std::max(i, wake_at);
+    arrived_.wait(lock, [&] { return waiting_for_ < frames_.size() || closed_; });
+    waiting_for_ = no_waiter;
+  }
   return i < frames_.size() ? frames_[i] : nullptr;
+}
+
+bool FrameInbox::has_waiter() {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return waiting_for_ != no_waiter;
 }
 
 std::vector<SharedFrame> FrameInbox::from(std::size_t i) {
@@ -214,9 +225,14 @@ bool run_refit(RefitJob& job) {
           : std::max(track.model->sigma_r, track.model->residual_variance.mean());
   for (const SharedFrame& f : job.window) track.step(*f);
   if (job.inbox) {
+    // Woken once per inbox_batch_frames frames; the last batch ends at filter_through, so the
+    // job is done as soon as that frame has come (and been filtered).
+    constexpr std::int64_t inbox_batch_frames = 8;
     for (std::int64_t index = job.snapshot_index + 1; index <= job.filter_through; ++index) {
+      const std::int64_t wake_at = std::min(index + inbox_batch_frames - 1, job.filter_through);
       const SharedFrame f =
-          job.inbox->wait_for(static_cast<std::size_t>(index - job.snapshot_index - 1));
+          job.inbox->wait_for(static_cast<std::size_t>(index - job.snapshot_index - 1),
+                              static_cast<std::size_t>(wake_at - job.snapshot_index - 1));
       if (!f) break;
       track.catch_up(*f);
     }

@@ -57,17 +57,25 @@ class FrameInbox {
   // No frame will be waited for any more (end of stream, result taken, filler destroyed);
   // put() still appends.
   void close();
-  // Frame number `i` (0 = the first after the snapshot): waits for it while the inbox is open;
-  // null when it is closed before the frame came.
-  SharedFrame wait_for(std::size_t i);
+  // Frame number `i` (0 = the first after the snapshot); null when the inbox is closed before
+  // it came. When frame i has not come yet, waits until frame `wake_at` (≥ i) has, or the
+  // inbox closes: put() wakes the waiter once per batch of frames rather than once per frame,
+  // since each wake-up is paid for on the thread that puts (the daemon's socket thread; on a
+  // VM, waking a halted vCPU can cost the waker milliseconds).
+  SharedFrame wait_for(std::size_t i, std::size_t wake_at);
   // The frames from number `i` on (once the job is done).
   std::vector<SharedFrame> from(std::size_t i);
+  // Whether a thread is blocked in wait_for (exposed for tests).
+  [[nodiscard]] bool has_waiter();
 
  private:
   std::mutex mutex_;
   std::condition_variable arrived_;
   std::vector<SharedFrame> frames_;
+  std::size_t waiting_for_ = no_waiter;  // the waiter's wake_at
   bool closed_ = false;
+
+  static constexpr std::size_t no_waiter = static_cast<std::size_t>(-1);
 };
 
 // One model fit, run by the RefitLauncher (on another thread in markerfilld). The inputs are
