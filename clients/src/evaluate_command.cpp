@@ -247,6 +247,15 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
           simulate_repeat(trial.frames_mm, planner, requests, margin, config.gaps_per_trial, rng);
       for (const PunchedTrial& copy : punched) {
         ++info.punched_trials;
+        const std::size_t first_gap = report.per_gap.size();
+        for (const SimulatedGap& gap : copy.gaps) {
+          const std::size_t c = request_condition[gap.condition];
+          report.per_gap.push_back(GapResult{trial.name, report.conditions[c].gap_label,
+                                             report.conditions[c].markers_label, r, gap.start_frame,
+                                             gap.length_frames, gap.markers,
+                                             std::vector<double>(methods.size(), 0.0),
+                                             std::vector<std::int64_t>(methods.size(), 0)});
+        }
         for (std::size_t m = 0; m < methods.size(); ++m) {
           const auto start = std::chrono::steady_clock::now();
           const MethodOutput output = methods[m].run(copy.frames, rate_hz);
@@ -257,10 +266,14 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
           timing.seconds += seconds;
           timing.frames += copy.frames.rows();
           const bool with_sd = output.sd.rows() == copy.frames.rows();
-          for (const SimulatedGap& gap : copy.gaps) {
+          for (std::size_t g = 0; g < copy.gaps.size(); ++g) {
+            const SimulatedGap& gap = copy.gaps[g];
             const std::size_t c = request_condition[gap.condition];
             ErrorAccumulator& acc = accumulators[c][m];
             ErrorAccumulator& trial_acc = trial_accumulators[c][m];
+            GapResult& gap_result = report.per_gap[first_gap + g];
+            double error_sum = 0.0;
+            std::int64_t filled = 0;
             for (Eigen::Index t = gap.start_frame; t < gap.start_frame + gap.length_frames; ++t) {
               for (Eigen::Index marker : gap.markers) {
                 const Eigen::Vector3d truth =
@@ -271,8 +284,15 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
                     with_sd ? output.sd(t, marker) : std::numeric_limits<double>::quiet_NaN();
                 acc.add(truth, estimate, sd);
                 trial_acc.add(truth, estimate, sd);
+                if (estimate.allFinite()) {
+                  error_sum += (estimate - truth).norm();
+                  ++filled;
+                }
               }
             }
+            gap_result.filled_samples[m] = filled;
+            gap_result.mean_mm[m] = filled > 0 ? error_sum / static_cast<double>(filled)
+                                               : std::numeric_limits<double>::quiet_NaN();
           }
         }
         for (const SimulatedGap& gap : copy.gaps) {
@@ -425,6 +445,35 @@ std::string markdown_report(const EvaluationReport& report, bool with_timing) {
     for (const std::string& note : report.notes) md << "- " << note << "\n";
   }
   return md.str();
+}
+
+namespace {
+
+// A CSV field, quoted when it holds a separator, quote or line break (RFC 4180).
+std::string csv_field(const std::string& text) {
+  if (text.find_first_of(",\"\r\n") == std::string::npos) return text;
+  std::string quoted = "\"";
+  for (const char c : text) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return quoted + "\"";
+}
+
+}  // namespace
+
+std::string gaps_csv_report(const EvaluationReport& report) {
+  std::ostringstream csv;
+  csv << "file,gap,markers,repeat,start_frame,length_frames,hidden_markers";
+  for (const std::string& name : report.methods) csv << "," << name << "_mean_mm";
+  for (const std::string& name : report.methods) csv << "," << name << "_filled";
+  csv << "\n";
+  for (const GapResult& g : report.per_gap) {
+    csv << csv_field(g.trial) << "," << csv_field(g.gap_label) << "," << g.markers_label << ","
+        << g.repeat << "," << g.start_frame << "," << g.length_frames << ",";
+    for (std::size_t i = 0; i < g.markers.size(); ++i) csv << (i ? " " : "") << g.markers[i];
+    for (double mean : g.mean_mm) csv << "," << (std::isfinite(mean) ? json_number(mean) : "");
+    for (std::int64_t n : g.filled_samples) csv << "," << n;
+    csv << "\n";
+  }
+  return csv.str();
 }
 
 std::string json_report(const EvaluationReport& report, bool with_timing) {
@@ -595,6 +644,9 @@ CLI::App* add_evaluate_command(CLI::App& app, EvaluateArgs& args) {
   cmd->add_option("--out", args.out, "Write the markdown report here too");
   cmd->add_option("--plot", args.plot, "Write a PNG plot (mean error vs gap length; gnuplot)");
   cmd->add_option("--json", args.json, "Write the results as JSON");
+  cmd->add_option("--gaps-csv", args.gaps_csv,
+                  "Write one CSV row per simulated gap: where it was and each method's mean "
+                  "error there");
   cmd->add_option("--units", args.units,
                   "Length unit of inputs that do not state one (CSV): mm, cm or m (default mm)");
   cmd->add_flag("--no-timing", args.no_timing, "Leave wall times out (reproducible output)");
@@ -658,6 +710,10 @@ int run_evaluate_command(const EvaluateArgs& args) {
   }
   if (!args.json.empty() && !write_text(args.json, json_report(report, !args.no_timing))) {
     std::fprintf(stderr, "markerfill evaluate: cannot write %s\n", args.json.c_str());
+    return 1;
+  }
+  if (!args.gaps_csv.empty() && !write_text(args.gaps_csv, gaps_csv_report(report))) {
+    std::fprintf(stderr, "markerfill evaluate: cannot write %s\n", args.gaps_csv.c_str());
     return 1;
   }
   if (!args.plot.empty()) {

@@ -25,7 +25,8 @@ struct EvaluateArgs {
   std::string out;
   std::string plot;
   std::string json;
-  std::string units;  // for files without units (CSV)
+  std::string gaps_csv;  // one row per simulated gap
+  std::string units;     // for files without units (CSV)
   bool no_timing = false;
   bool quiet = false;
 };
@@ -85,6 +86,20 @@ struct TrialConditionResult {
   std::vector<ErrorSummary> methods;  // in EvaluationReport::methods order
 };
 
+// One simulated gap: each method's mean error over its filled samples (NaN when it filled none)
+// and how many it filled.
+struct GapResult {
+  std::string trial;
+  std::string gap_label;
+  std::string markers_label;
+  long repeat = 0;
+  Eigen::Index start_frame = 0;
+  Eigen::Index length_frames = 0;
+  std::vector<Eigen::Index> markers;
+  std::vector<double> mean_mm;               // in EvaluationReport::methods order
+  std::vector<std::int64_t> filled_samples;  // in EvaluationReport::methods order
+};
+
 struct MethodTiming {
   std::int64_t fills = 0;   // punched trials filled
   double seconds = 0.0;     // total wall time of those fills
@@ -104,6 +119,7 @@ struct EvaluationReport {
   std::vector<bool> method_has_sd;
   std::vector<ConditionResult> conditions;      // gap-major, then marker spec
   std::vector<TrialConditionResult> per_trial;  // trial-major, then as `conditions`
+  std::vector<GapResult> per_gap;               // in the order they were simulated
   std::vector<MethodTiming> timing;             // per method
   std::vector<TrialInfo> trials;
   std::vector<std::string> notes;  // skipped files / conditions, assumptions
@@ -116,6 +132,7 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
                                 const EvaluationConfig& config);
 
 // Report writers. `with_timing` = false leaves wall times out (reproducible output).
+[[nodiscard]] std::string gaps_csv_report(const EvaluationReport& report);
 std::string markdown_report(const EvaluationReport& report, bool with_timing);
 std::string json_report(const EvaluationReport& report, bool with_timing);
 // Writes the gnuplot data and script next to `png_path` and runs gnuplot. Returns a one-line

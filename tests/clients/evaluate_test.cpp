@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -120,6 +121,43 @@ TEST(Evaluate, HiddenSampleCountsMatchTheConditions) {
   ASSERT_EQ(report.trials.size(), 1U);
   EXPECT_GE(report.trials[0].punched_trials, 5);
   EXPECT_EQ(report.timing[0].fills, report.trials[0].punched_trials);
+}
+
+// The per-gap rows are the per-trial figures taken apart: one row per simulated gap, and each
+// method's filled-sample-weighted mean over a trial's rows of a condition is its mean there.
+TEST(Evaluate, PerGapRowsAddUpToThePerTrialMeans) {
+  const EvaluationTrial trial = load(tennis);
+  const EvaluationConfig config = config_for("10,40", "1,3", "linear,spline,cv-kalman", 4, 9);
+  const EvaluationReport report = run_evaluation({trial}, config);
+  std::int64_t gaps = 0;
+  for (const ConditionResult& c : report.conditions) gaps += c.gaps;
+  ASSERT_EQ(static_cast<std::int64_t>(report.per_gap.size()), gaps);
+  ASSERT_FALSE(report.per_trial.empty());
+  for (const TrialConditionResult& row : report.per_trial) {
+    for (std::size_t m = 0; m < report.methods.size(); ++m) {
+      double sum = 0.0;
+      std::int64_t filled = 0;
+      for (const GapResult& g : report.per_gap) {
+        if (g.gap_label != row.gap_label || g.markers_label != row.markers_label) continue;
+        EXPECT_EQ(g.markers.size(), row.markers_label == "1" ? 1U : 3U);
+        EXPECT_EQ(g.length_frames, row.gap_label == "10" ? 10 : 40);
+        if (g.filled_samples[m] == 0) continue;
+        sum += g.mean_mm[m] * static_cast<double>(g.filled_samples[m]);
+        filled += g.filled_samples[m];
+      }
+      EXPECT_EQ(filled, row.methods[m].samples) << row.gap_label << " " << report.methods[m];
+      EXPECT_NEAR(sum / static_cast<double>(filled), row.methods[m].mean_mm,
+                  1e-9 * row.methods[m].mean_mm)
+          << row.gap_label << "/" << row.markers_label << " " << report.methods[m];
+    }
+  }
+  const std::string csv = gaps_csv_report(report);
+  EXPECT_EQ(static_cast<std::size_t>(std::count(csv.begin(), csv.end(), '\n')),
+            report.per_gap.size() + 1);
+  EXPECT_EQ(csv.rfind("file,gap,markers,repeat,start_frame,length_frames,hidden_markers,"
+                      "linear_mean_mm,spline_mean_mm,cv-kalman_mean_mm,",
+                      0),
+            0U);
 }
 
 TEST(Evaluate, OneGapPerTrialFillsOncePerGap) {
