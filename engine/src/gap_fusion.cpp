@@ -249,7 +249,18 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   }
   out.measured_rms = std::sqrt(chosen_mse);
   out.shortened = shortened;
-  out.sd = Vector::Constant(gap.length_frames, options.sd_scale * out.measured_rms);
+  // Pseudo gaps can be unlike the gap itself; then the predictors disagree on it by more than
+  // their measured errors allow. For independent errors E|c − p_i|²/3 = v_c + v_i (per axis),
+  // so v_c ≈ D_i² − v_i with D_i² the mean per-axis squared distance of the choice c from
+  // predictor i over the gap and v_i its measured MSE: the 1σ is raised to the largest such
+  // estimate when that exceeds the measured one (the method-of-moments bound the stream uses).
+  double sd_mse = chosen_mse;
+  for (std::size_t i : serving) {
+    const double D2 = (out.positions - real[i]->positions).squaredNorm() /
+                      (3.0 * static_cast<double>(gap.length_frames));
+    sd_mse = std::max(sd_mse, D2 - mse[i]);
+  }
+  out.sd = Vector::Constant(gap.length_frames, options.sd_scale * std::sqrt(sd_mse));
   if (options.bridge_shape) {
     const double L = static_cast<double>(gap.length_frames);
     // Normalised so that the mean of the variance over the frames equals rms².

@@ -295,8 +295,9 @@ namespace {
 // Long gaps (0.5 / 1 / 2 s) pooled over the bundled real trials, sample-weighted as the
 // evaluate report: the default fill beats the published method and the smoother alone by a
 // margin (measured 0.88 × and 0.93 ×, docs/accuracy-fusion.md; the 0.6 × is not yet
-// reached). Its 2σ coverage (measured 63 %, the target 95 % is not reached: the sprint's 0.5 s
-// gaps err far beyond their leave-out evidence) must not fall further.
+// reached). Its 2σ coverage (measured 71 %, 63 % before the sd was raised where the predictors
+// disagree on a gap; the target 95 % is not reached here: the sprint's 0.5 s gaps err far beyond
+// their leave-out evidence) must not fall back.
 TEST(Evaluate, FusedBeatsThePublishedMethodOnLongGapsOfBundledTrials) {
   const std::vector<EvaluationTrial> trials = {load(tennis),
                                                load(data_dir / "btk_optitrack_mocap36.c3d"),
@@ -325,7 +326,7 @@ TEST(Evaluate, FusedBeatsThePublishedMethodOnLongGapsOfBundledTrials) {
       published / samples, subspace / samples, ours / samples, 100 * within_2sd / samples);
   EXPECT_LE(ours, 0.95 * published);
   EXPECT_LE(ours, 0.97 * subspace);
-  EXPECT_GE(within_2sd / samples, 0.55);
+  EXPECT_GE(within_2sd / samples, 0.66);
 }
 
 }  // namespace

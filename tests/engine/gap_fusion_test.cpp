@@ -92,6 +92,61 @@ TEST(GapFusion, MixesPredictorsWhoseErrorsCancel) {
   EXPECT_LT((fused->positions - truth.block(200, 6, 30, 3)).cwiseAbs().maxCoeff(), 1e-9);
 }
 
+// Predicts the truth on every gap but one (starting at `failing_start`), where it is off by
+// `offset` in every coordinate: perfect on the pseudo gaps, wrong on the real gap.
+class FailsOnOneGapPredictor final : public GapPredictor {
+ public:
+  FailsOnOneGapPredictor(const FrameMatrix& truth, Eigen::Index failing_start, double offset,
+                         PredictorBits bit)
+      : truth_(truth), failing_start_(failing_start), offset_(offset), bit_(bit) {}
+  [[nodiscard]] PredictorBits bit() const override { return bit_; }
+  [[nodiscard]] std::optional<GapPrediction> predict(const Gap& gap) const override {
+    GapPrediction p;
+    p.positions = truth_.block(gap.start_frame, 3 * gap.marker, gap.length_frames, 3);
+    if (gap.start_frame == failing_start_) p.positions.array() += offset_;
+    p.variance = Vector::Constant(gap.length_frames, 1.0);
+    return p;
+  }
+
+ private:
+  const FrameMatrix& truth_;
+  Eigen::Index failing_start_;
+  double offset_;
+  PredictorBits bit_;
+};
+
+// Pseudo gaps unlike the gap: both predictors are perfect on them, but one is off by c on the
+// gap itself. Their mix is then off by c / 2 per coordinate, and the disagreement (c / 2 from
+// each) says so: the reported 1σ has RMS sd_scale · c / 2, not the measured 0; when the
+// predictors agree on the gap too it stays 0.
+TEST(GapFusion, DisagreementOnTheGapRaisesItsSdToTheErrorItImplies) {
+  const FrameMatrix truth = testing::low_rank_motion(600, 5, 3, 0.5, 11);
+  FrameMatrix y = truth;
+  const Gap gap{1, 300, 40};
+  testing::punch_gap(y, gap.marker, gap.start_frame, gap.length_frames);
+  const LeaveOutPlan plan = plan_leave_out(y, {gap}, FusionOptions{});
+  ASSERT_FALSE(plan.pseudo[0].empty());
+  const FusionOptions options;
+  for (double c : {0.0, 2.0, 30.0}) {
+    const auto make = [&]() {
+      PredictorSet set;
+      set.push_back(std::make_unique<OffsetPredictor>(truth, 0.0, predictor_relational));
+      set.push_back(
+          std::make_unique<FailsOnOneGapPredictor>(truth, gap.start_frame, c, predictor_subspace));
+      return set;
+    };
+    const std::optional<FusedGap> fused = fuse_gap(gap, plan.pseudo[0], y, make(), make(), options);
+    ASSERT_TRUE(fused.has_value());
+    EXPECT_LT(fused->measured_rms, 1e-9);
+    const GapPositions error =
+        fused->positions - truth.block(gap.start_frame, 3 * gap.marker, gap.length_frames, 3);
+    EXPECT_NEAR(error.cwiseAbs().maxCoeff(), c / 2.0, 1e-9);  // the mix of the two
+    const double sd_rms =
+        std::sqrt(fused->sd.squaredNorm() / static_cast<double>(gap.length_frames));
+    EXPECT_NEAR(sd_rms, options.sd_scale * c / 2.0, 1e-9 + 1e-12 * c) << "c " << c;
+  }
+}
+
 // The plan hides, for each gap, stretches of the same marker set and length where they were
 // observed, with observed frames around them, never overlapping for one marker.
 TEST(GapFusion, LeaveOutPlanHidesObservedStretchesOfTheSameShape) {

@@ -20,9 +20,10 @@ struct FusionOptions {
   // from the frames left complete, so hiding more would make it (and its measured error) worse
   // than the trial's own model. Placed round robin, nearest first, across the gaps.
   double max_hidden_fraction = 0.3;
-  // Multiplies the measured error to give the reported 1σ (a few pseudo gaps slightly
-  // underestimate the error of the real gap; see docs/accuracy-fusion.md).
-  double sd_scale = 1.1;
+  // Multiplies the measured error (raised where the predictors disagree on the gap, see
+  // fuse_gap) to give the reported 1σ. Below 1 because the raise is conservative: measured on
+  // the 9 shared trials it gave the pooled coverage nearest 68 / 95 % (docs/accuracy-fusion.md).
+  double sd_scale = 0.9;
   // Gaps with no leave-out evidence (trial edges, no room for a pseudo gap) keep the subspace
   // estimate; their 1σ is multiplied by the trial's median ratio of measured error to the
   // subspace 1σ over the gaps that were measured (when there is one).
@@ -68,8 +69,9 @@ struct FusedGap {
 // each single predictor and the inverse-variance mix (weights 1 / measured MSE) of all that
 // serve the gap; the best single one is used when it clearly wins (clear_win_ratio), else the
 // mix. The
-// reported 1σ is sd_scale × that measured per-axis RMS error (shaped over the gap, see
-// FusionOptions::bridge_shape). std::nullopt when no predictor
+// reported 1σ is sd_scale × that measured per-axis RMS error, raised to the error the
+// predictors' disagreement on the gap itself implies when that is larger (shaped over the gap,
+// see FusionOptions::bridge_shape). std::nullopt when no predictor
 // serves the gap or none has a pseudo gap to be measured on.
 std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
                                  const FrameMatrix& truth, const PredictorSet& predictors,
