@@ -271,9 +271,7 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
             const std::size_t c = request_condition[gap.condition];
             ErrorAccumulator& acc = accumulators[c][m];
             ErrorAccumulator& trial_acc = trial_accumulators[c][m];
-            GapResult& gap_result = report.per_gap[first_gap + g];
-            double error_sum = 0.0;
-            std::int64_t filled = 0;
+            ErrorAccumulator gap_acc;
             for (Eigen::Index t = gap.start_frame; t < gap.start_frame + gap.length_frames; ++t) {
               for (Eigen::Index marker : gap.markers) {
                 const Eigen::Vector3d truth =
@@ -284,15 +282,15 @@ EvaluationReport run_evaluation(const std::vector<EvaluationTrial>& trials,
                     with_sd ? output.sd(t, marker) : std::numeric_limits<double>::quiet_NaN();
                 acc.add(truth, estimate, sd);
                 trial_acc.add(truth, estimate, sd);
-                if (estimate.allFinite()) {
-                  error_sum += (estimate - truth).norm();
-                  ++filled;
-                }
+                gap_acc.add(truth, estimate, sd);
               }
             }
-            gap_result.filled_samples[m] = filled;
-            gap_result.mean_mm[m] = filled > 0 ? error_sum / static_cast<double>(filled)
-                                               : std::numeric_limits<double>::quiet_NaN();
+            const ErrorSummary gap_summary = gap_acc.summary();
+            GapResult& gap_result = report.per_gap[first_gap + g];
+            gap_result.filled_samples[m] = gap_summary.samples;
+            gap_result.mean_mm[m] = gap_summary.samples > 0
+                                        ? gap_summary.mean_mm
+                                        : std::numeric_limits<double>::quiet_NaN();
           }
         }
         for (const SimulatedGap& gap : copy.gaps) {
