@@ -27,8 +27,8 @@ MethodOutput from_fill(engine::FillResult result) {
 
 const std::vector<std::string>& evaluation_method_names() {
   static const std::vector<std::string> names = {
-      "linear", "spline", "msvd",     "cv-kalman",  "published",   "subspace",  "relational",
-      "fused",  "ours",   "stream-0", "stream-0.1", "stream-0.25", "stream-0.5"};
+      "linear",   "spline", "msvd", "cv-kalman", "published",  "subspace",    "relational",
+      "exemplar", "fused",  "ours", "stream-0",  "stream-0.1", "stream-0.25", "stream-0.5"};
   return names;
 }
 
@@ -74,10 +74,11 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
       options.run_tasks = thread_task_runner();
       return from_fill(engine::fill_offline(frames, options));
     };
-  } else if (name == "relational" || name == "fused") {
+  } else if (name == "relational" || name == "exemplar" || name == "fused") {
     method.has_sd = true;
-    const engine::FillMethod fill_method =
-        name == "relational" ? engine::FillMethod::relational : engine::FillMethod::fused;
+    const engine::FillMethod fill_method = name == "relational" ? engine::FillMethod::relational
+                                           : name == "exemplar" ? engine::FillMethod::exemplar
+                                                                : engine::FillMethod::fused;
     method.run = [fill_method](const engine::FrameMatrix& frames, double) {
       engine::FillOptions options;
       options.method = fill_method;

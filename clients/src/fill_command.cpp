@@ -27,11 +27,12 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
   fill->add_option("output", args.output, "Output recording (.c3d, .trc, .csv)")->required();
   fill->add_option("--method", args.method,
                    "Offline gap predictor: fused (per gap the best of subspace smoother, "
-                   "relational fill, spline or their mix, by leave-out error), relational "
-                   "(rigid-neighbour fill, the smoother where it cannot serve), or subspace "
-                   "(the smoother with its refinements alone)")
+                   "relational fill, spline, exemplar or their mix, by leave-out error), "
+                   "relational (rigid-neighbour fill, the smoother where it cannot serve), "
+                   "exemplar (nearest poses elsewhere in the trial, the smoother where it "
+                   "cannot serve), or subspace (the smoother with its refinements alone)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"subspace", "relational", "fused"}));
+      ->check(CLI::IsMember({"subspace", "relational", "exemplar", "fused"}));
   fill->add_option("--lag", args.lag_frames,
                    "Streaming computation with this fixed lag in frames (as markerfilld); "
                    "without it: offline, model from the whole trial, full RTS smoother")
@@ -145,6 +146,7 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
     options.output = output;
     if (args.method == "subspace") options.method = engine::FillMethod::subspace;
     if (args.method == "relational") options.method = engine::FillMethod::relational;
+    if (args.method == "exemplar") options.method = engine::FillMethod::exemplar;
     if (args.rank || args.tol) options.tolerance_candidates.clear();
     options.run_tasks = thread_task_runner();
     return engine::fill_offline(frames_mm, options, &report);

@@ -1,5 +1,6 @@
 #include "markerfill/engine/gap_fusion.hpp"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <map>
@@ -125,6 +126,50 @@ LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& g
   return plan;
 }
 
+namespace {
+
+// Shapes a constant 1σ over the gap like a Brownian bridge pinned at the observed ends,
+// sd(a) ∝ sqrt(a·(1 − a)) at a = (i + 1) / (length + 1), keeping the mean variance.
+void bridge_shape(Vector& sd) {
+  const Eigen::Index n = sd.size();
+  const double L = static_cast<double>(n);
+  double mean_shape = 0.0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double a = static_cast<double>(i + 1) / (L + 1.0);
+    mean_shape += a * (1.0 - a) / L;
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double a = static_cast<double>(i + 1) / (L + 1.0);
+    sd(i) *= std::sqrt(a * (1.0 - a) / mean_shape);
+  }
+}
+
+// No leave-out evidence for the gap: the first of FusionOptions::prior_order that serves it,
+// with its own variance × prior_sd_scale as the 1σ. std::nullopt when that is the subspace
+// smoother (the filler keeps its estimate and calibrates its 1σ) or nothing in the order serves.
+std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predictors,
+                                     const std::vector<std::optional<GapPrediction>>& real,
+                                     const std::vector<std::size_t>& serving,
+                                     const FusionOptions& options) {
+  for (const PredictorBits bit : options.prior_order) {
+    for (std::size_t i : serving) {
+      if (predictors[i]->bit() != bit) continue;
+      if (bit == predictor_subspace) return std::nullopt;
+      FusedGap out;
+      out.positions = real[i]->positions;
+      out.predictors = bit;
+      out.measured = false;
+      const double rms = std::sqrt(real[i]->variance.mean());
+      out.sd = Vector::Constant(gap.length_frames, options.prior_sd_scale * rms);
+      if (options.bridge_shape) bridge_shape(out.sd);
+      return out;
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
 std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
                                  const FrameMatrix& truth, const PredictorSet& predictors,
                                  const PredictorSet& pseudo_predictors,
@@ -140,99 +185,129 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     real[i] = predictors[i]->predict(gap);
     if (real[i]) serving.push_back(i);
   }
-  if (serving.empty() || pseudo.empty()) return std::nullopt;
-  // Shortened pseudo gaps measure the smoother's error level (nearly independent of the
-  // length) but not which predictor wins: a relational fill's error grows much faster than a
-  // Brownian bridge's (measured: on qualisys 1 s gaps, half-length evidence picked it at 2.3× the
-  // smoother's error). With them, the smoother is the only candidate.
+  if (serving.empty()) return std::nullopt;
+  if (pseudo.empty()) return prior_choice(gap, predictors, real, serving, options);
   const bool shortened = std::any_of(pseudo.begin(), pseudo.end(), [&](const Gap& q) {
     return q.length_frames < gap.length_frames;
   });
-  if (shortened) {
-    std::erase_if(serving,
-                  [&](std::size_t i) { return predictors[i]->bit() != predictor_subspace; });
-    if (serving.empty()) return std::nullopt;
-  }
 
+  const std::vector<std::size_t> serving_all = serving;
   // Predictions on every pseudo gap, by predictor.
   const std::size_t Q = pseudo.size();
   std::vector<std::vector<std::optional<GapPrediction>>> simulated(P);
-  std::vector<std::size_t> served_count(P, 0);
   for (std::size_t i : serving) {
     simulated[i].resize(Q);
     for (std::size_t q = 0; q < Q; ++q) {
       simulated[i][q] = pseudo_predictors[i]->predict(pseudo[q]);
-      served_count[i] += simulated[i][q].has_value();
     }
   }
-  // Keep the pseudo gaps every remaining predictor served; drop the least-served predictor
-  // until at least one such pseudo gap is left.
-  std::vector<std::size_t> usable;
-  while (!serving.empty()) {
-    usable.clear();
-    for (std::size_t q = 0; q < Q; ++q) {
-      bool all = true;
-      for (std::size_t i : serving) all = all && simulated[i][q].has_value();
-      if (all) usable.push_back(q);
-    }
-    if (!usable.empty()) break;
-    const auto worst = std::min_element(
-        serving.begin(), serving.end(),
-        [&](std::size_t a, std::size_t b) { return served_count[a] < served_count[b]; });
-    serving.erase(worst);
-  }
-  if (serving.empty()) return std::nullopt;
-
   const auto truth_block = [&](const Gap& q) {
     return truth.block(q.start_frame, 3 * q.marker, q.length_frames, 3);
   };
   // A pseudo gap shorter than the gap (no room for a full-length one) stands for the gap with
-  // its squared error scaled by length / its length (errors grow away from the observed ends,
-  // like a Brownian bridge, whose mean variance over the gap is proportional to its length).
-  const auto length_scale = [&](const Gap& q) {
-    return std::max(1.0,
-                    static_cast<double>(gap.length_frames) / static_cast<double>(q.length_frames));
+  // its squared error scaled by (length / its length)^γ: errors grow away from the observed
+  // ends, like a Brownian bridge (γ = 1, its mean variance over the gap is proportional to the
+  // length) for the smoother and the nearest-pose fill, which are pinned to the data on both
+  // sides, and like a drift (γ = 2, the error grows linearly) for the relational fill and the
+  // spline, which extrapolate a motion (measured: with γ = 1 for all, half-length evidence on
+  // qualisys 1 s gaps picked the relational fill at 2.3× the smoother's error).
+  const auto length_scale = [&](const Gap& q, std::size_t i) {
+    const double ratio = std::max(
+        1.0, static_cast<double>(gap.length_frames) / static_cast<double>(q.length_frames));
+    const PredictorBits bit = predictors[i]->bit();
+    return bit == predictor_relational || bit == predictor_spline ? ratio * ratio : ratio;
   };
-  double coordinates = 0.0;
-  for (std::size_t q : usable) coordinates += 3.0 * static_cast<double>(pseudo[q].length_frames);
-  // Squared error per usable pseudo gap, by predictor (and of the mix below).
-  std::vector<std::vector<double>> sse_of(P);
+  // Each predictor is measured on every pseudo gap it served (few pseudo gaps fit in a short
+  // trial: none is thrown away because another predictor could not serve it).
   std::vector<double> mse(P, 0.0);
+  std::vector<double> measured_count(P, 0.0);
   for (std::size_t i : serving) {
     double sse = 0.0;
-    for (std::size_t q : usable) {
-      sse_of[i].push_back(length_scale(pseudo[q]) *
-                          (simulated[i][q]->positions - truth_block(pseudo[q])).squaredNorm());
-      sse += sse_of[i].back();
+    double coordinates = 0.0;
+    for (std::size_t q = 0; q < Q; ++q) {
+      if (!simulated[i][q]) continue;
+      sse += length_scale(pseudo[q], i) *
+             (simulated[i][q]->positions - truth_block(pseudo[q])).squaredNorm();
+      coordinates += 3.0 * static_cast<double>(pseudo[q].length_frames);
+      measured_count[i] += 1.0;
     }
-    mse[i] = sse / coordinates;
+    if (coordinates > 0.0) mse[i] = sse / coordinates;
   }
+  std::erase_if(serving, [&](std::size_t i) { return measured_count[i] == 0.0; });
+  if (serving.empty()) return prior_choice(gap, predictors, real, serving_all, options);
+  // The mix is measured on the pseudo gaps every candidate served.
+  std::vector<std::size_t> usable;
+  for (std::size_t q = 0; q < Q; ++q) {
+    bool all = true;
+    for (std::size_t i : serving) all = all && simulated[i][q].has_value();
+    if (all) usable.push_back(q);
+  }
+  double coordinates = 0.0;
+  for (std::size_t q : usable) coordinates += 3.0 * static_cast<double>(pseudo[q].length_frames);
 
+  // The predictors' errors on the gap itself, from their disagreement there: for independent
+  // errors E|p_i − p_j|²/3 = v_i + v_j per axis, so three or more predictors determine every v_i
+  // (least squares over the pairs, the "three-cornered hat" of clock comparison, Gray & Allan
+  // 1974). That estimate counts as one more pseudo gap beside the measured ones: a pseudo gap
+  // can be unlike the gap (few fit in a short trial), the gap cannot.
+  if (options.disagreement_evidence && serving.size() >= 3) {
+    const std::size_t n = serving.size();
+    Matrix A =
+        Matrix::Zero(static_cast<Eigen::Index>(n * (n - 1) / 2), static_cast<Eigen::Index>(n));
+    Vector d(A.rows());
+    Eigen::Index row = 0;
+    for (std::size_t x = 0; x < n; ++x) {
+      for (std::size_t y = x + 1; y < n; ++y, ++row) {
+        A(row, static_cast<Eigen::Index>(x)) = 1.0;
+        A(row, static_cast<Eigen::Index>(y)) = 1.0;
+        d(row) = (real[serving[x]]->positions - real[serving[y]]->positions).squaredNorm() /
+                 (3.0 * static_cast<double>(gap.length_frames));
+      }
+    }
+    const Vector v = (A.transpose() * A).ldlt().solve(A.transpose() * d);
+    for (std::size_t x = 0; x < n; ++x) {
+      const std::size_t i = serving[x];
+      mse[i] = (measured_count[i] * mse[i] + std::max(0.0, v(static_cast<Eigen::Index>(x)))) /
+               (measured_count[i] + 1.0);
+    }
+  }
+  // The choice and the mix weights use the evidence times each predictor's prior factor (few
+  // pseudo gaps are noisy evidence; the factors are what the shared trials measured).
+  std::vector<double> score(P, 0.0);
+  for (std::size_t i : serving) {
+    double factor = 1.0;
+    for (const auto& [bit, f] : options.prior_error_factor) {
+      if (predictors[i]->bit() == bit) factor = f;
+    }
+    score[i] = factor * mse[i];
+  }
   std::size_t best = serving.front();
   for (std::size_t i : serving) {
-    if (mse[i] < mse[best]) best = i;
+    if (score[i] < score[best]) best = i;
   }
   FusedGap out;
   double chosen_mse = mse[best];
-  std::vector<double> mix_sse;
   out.positions = real[best]->positions;
   out.predictors = predictors[best]->bit();
-  if (serving.size() > 1) {
+  if (serving.size() > 1 && !usable.empty()) {
     // Inverse-variance mix; a predictor with (near) zero measured error takes all the weight.
     constexpr double tiny = 1e-18;
     std::vector<double> weight(P, 0.0);
     double total = 0.0;
     for (std::size_t i : serving) {
-      weight[i] = 1.0 / std::max(mse[i], tiny);
+      weight[i] = 1.0 / std::max(score[i], tiny);
       total += weight[i];
     }
     for (std::size_t i : serving) weight[i] /= total;
     double sse = 0.0;
     for (std::size_t q : usable) {
       GapPositions mix = GapPositions::Zero(pseudo[q].length_frames, 3);
-      for (std::size_t i : serving) mix += weight[i] * simulated[i][q]->positions;
-      mix_sse.push_back(length_scale(pseudo[q]) * (mix - truth_block(pseudo[q])).squaredNorm());
-      sse += mix_sse.back();
+      double scale = 0.0;
+      for (std::size_t i : serving) {
+        mix += weight[i] * simulated[i][q]->positions;
+        scale += weight[i] * length_scale(pseudo[q], i);
+      }
+      sse += scale * (mix - truth_block(pseudo[q])).squaredNorm();
     }
     const double mix_mse = sse / coordinates;
     if (!(chosen_mse < options.clear_win_ratio * mix_mse)) {
@@ -261,19 +336,7 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     sd_mse = std::max(sd_mse, D2 - mse[i]);
   }
   out.sd = Vector::Constant(gap.length_frames, options.sd_scale * std::sqrt(sd_mse));
-  if (options.bridge_shape) {
-    const double L = static_cast<double>(gap.length_frames);
-    // Normalised so that the mean of the variance over the frames equals rms².
-    double mean_shape = 0.0;
-    for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
-      const double a = static_cast<double>(i + 1) / (L + 1.0);
-      mean_shape += a * (1.0 - a) / L;
-    }
-    for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
-      const double a = static_cast<double>(i + 1) / (L + 1.0);
-      out.sd(i) *= std::sqrt(a * (1.0 - a) / mean_shape);
-    }
-  }
+  if (options.bridge_shape) bridge_shape(out.sd);
   return out;
 }
 

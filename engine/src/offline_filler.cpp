@@ -59,8 +59,8 @@ void mark_subspace(FillResult& result) {
   }
 }
 
-// Predictor set in fusion order: subspace, relational, spline (null where the method leaves it
-// out; the subspace is always built on the trial itself, it is the fallback).
+// Predictor set in fusion order: subspace, relational, spline, exemplar (null where the method
+// leaves it out; the subspace is always built on the trial itself, it is the fallback).
 // The smoother runs only near `wanted` (every gap when empty; see SubspacePredictor).
 PredictorSet make_predictors(const FrameMatrix& frames,
                              const std::shared_ptr<const SubspaceModel>& model,
@@ -76,10 +76,22 @@ PredictorSet make_predictors(const FrameMatrix& frames,
   } else {
     set.push_back(nullptr);
   }
-  set.push_back(std::make_unique<RelationalPredictor>(frames, options.relational));
-  if (options.method == FillMethod::fused) {
+  const bool fused = options.method == FillMethod::fused;
+  if (fused || options.method == FillMethod::relational) {
+    set.push_back(std::make_unique<RelationalPredictor>(frames, options.relational));
+  } else {
+    set.push_back(nullptr);
+  }
+  if (fused) {
     set.push_back(
         std::make_unique<SplinePredictor>(frames, options.refinement.max_spline_gap_frames));
+  } else {
+    set.push_back(nullptr);
+  }
+  if (fused || options.method == FillMethod::exemplar) {
+    set.push_back(std::make_unique<ExemplarPredictor>(frames, options.exemplar));
+  } else {
+    set.push_back(nullptr);
   }
   return set;
 }
@@ -139,7 +151,7 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
   FillResult result = subspace.result(frames);
   mark_subspace(result);
   FillReport local = subspace.report();
-  // Relational-only: the subspace is the fallback, not a candidate.
+  // Relational or exemplar only: the subspace is the fallback, not a candidate.
   if (!pseudo_subspace) set.front().reset();
   std::vector<double> sd_ratios;  // measured error / the subspace's own 1σ, per fused gap
   std::vector<std::uint8_t> measured(gaps.size(), 0);

@@ -24,11 +24,12 @@ const char* to_string(SampleState state) {
 
 namespace {
 
-constexpr std::array<std::pair<std::uint8_t, const char*>, 4> predictor_table{{
+constexpr std::array<std::pair<std::uint8_t, const char*>, 5> predictor_table{{
     {predictor_subspace, "subspace"},
     {predictor_relational, "relational"},
     {predictor_spline, "spline"},
     {predictor_local, "local"},
+    {predictor_exemplar, "exemplar"},
 }};
 
 bool same_name(std::string_view a, std::string_view b) {

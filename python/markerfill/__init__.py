@@ -55,6 +55,7 @@ class Predictor(enum.IntFlag):
     RELATIONAL = 2
     SPLINE = 4
     LOCAL = 8
+    EXEMPLAR = 16
 
 
 @dataclasses.dataclass

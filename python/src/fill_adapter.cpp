@@ -21,8 +21,9 @@ clients::FillArgs make_fill_args(std::optional<long> lag, std::optional<long> wa
                                  const std::string& process_noise, bool model_estimate,
                                  bool no_refit, const std::string& method) {
   // The check CLI11 makes on `markerfill fill --method`.
-  if (!method.empty() && method != "subspace" && method != "relational" && method != "fused") {
-    throw Error("--method must be subspace, relational or fused, not '" + method + "'");
+  if (!method.empty() && method != "subspace" && method != "relational" && method != "exemplar" &&
+      method != "fused") {
+    throw Error("--method must be subspace, relational, exemplar or fused, not '" + method + "'");
   }
   clients::FillArgs args;
   if (!method.empty()) args.method = method;

@@ -48,7 +48,8 @@ std::uint8_t wire_predictors(const engine::StreamFrame& out, std::size_t k) {
 static_assert(protocol::predictor_subspace == engine::predictor_subspace &&
               protocol::predictor_relational == engine::predictor_relational &&
               protocol::predictor_spline == engine::predictor_spline &&
-              protocol::predictor_local == engine::predictor_local);
+              protocol::predictor_local == engine::predictor_local &&
+              protocol::predictor_exemplar == engine::predictor_exemplar);
 
 }  // namespace
 

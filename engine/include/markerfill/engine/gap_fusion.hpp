@@ -1,6 +1,7 @@
 #pragma once
 
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "markerfill/engine/gap_predictor.hpp"
@@ -13,8 +14,8 @@ struct FusionOptions {
   int pseudo_gaps_per_gap = 4;
   int max_placement_steps = 12;  // placements tried on each side
   // With no room for a pseudo gap of the gap's length, pseudo gaps of half the length (then a
-  // quarter, ...) down to this fraction of it are tried; their error is scaled to the length,
-  // and they measure only the subspace smoother (its 1σ), see fuse_gap.
+  // quarter, ...) down to this fraction of it are tried; their error is scaled to the length
+  // by each predictor's growth law, see fuse_gap.
   double min_pseudo_fraction = 0.25;
   // At most this fraction of the frames holds a pseudo gap: the copy's subspace model learns
   // from the frames left complete, so hiding more would make it (and its measured error) worse
@@ -35,6 +36,21 @@ struct FusionOptions {
   // The best single predictor is used alone only when its measured MSE is below this fraction
   // of the inverse-variance mix's; otherwise the mix (a hedge against a lucky leave-out).
   double clear_win_ratio = 0.7;
+  // With no leave-out evidence at all (no room even for a shortened pseudo gap), the first of
+  // these that serves the gap fills it (measured on the shared trials, docs/accuracy-fusion.md);
+  // the subspace smoother's estimate is kept where it comes first. Its 1σ is then its own
+  // spread × prior_sd_scale.
+  std::vector<PredictorBits> prior_order{predictor_exemplar, predictor_subspace,
+                                         predictor_relational};
+  double prior_sd_scale = 1.0;
+  // With three or more predictors serving a gap, their disagreement on it adds an estimate of
+  // each one's error there to the leave-out evidence (see fuse_gap).
+  bool disagreement_evidence = true;
+  // The measured mean squared error of these predictors is multiplied by the factor when
+  // choosing and weighting (not for the reported 1σ): a prior for evidence from few pseudo
+  // gaps, from the errors pooled over the shared trials (docs/accuracy-fusion.md).
+  std::vector<std::pair<PredictorBits, double>> prior_error_factor{{predictor_subspace, 3.0},
+                                                                   {predictor_relational, 3.0}};
   // Predictors weighted at least this much in an inverse-variance mix are named in its bits.
   double min_named_weight = 0.05;
   // The subspace smoother runs only over windows around the gaps (and, on the leave-out copy,
@@ -61,6 +77,7 @@ struct FusedGap {
   std::uint8_t predictors = predictor_none;  // PredictorBits of what contributed
   double measured_rms = 0.0;  // per-axis RMS error of the chosen combination on the pseudo gaps
   bool shortened = false;     // measured on pseudo gaps shorter than the gap
+  bool measured = true;       // false: no pseudo gap, chosen by FusionOptions::prior_order
 };
 
 // Fuses the predictions of `predictors` (built on the trial; null entries are skipped) for

@@ -2,6 +2,7 @@
 
 #include <memory>
 
+#include "markerfill/engine/exemplar_predictor.hpp"
 #include "markerfill/engine/frame_estimate.hpp"
 #include "markerfill/engine/gap_fusion.hpp"
 #include "markerfill/engine/gap_refinement.hpp"
@@ -16,7 +17,8 @@ namespace markerfill::engine {
 enum class FillMethod : std::uint8_t {
   subspace,    // the subspace smoother (+ refinements when `refine`), its own 1σ
   relational,  // bidirectional relational fill where it serves, else the subspace smoother
-  fused,       // per gap, the best of subspace / relational / spline / their inverse-variance mix
+  exemplar,    // nearest-pose (exemplar) fill where it serves, else the subspace smoother
+  fused,       // per gap, the best of subspace / relational / spline / exemplar / their mix
 };
 
 struct FillOptions {
@@ -34,6 +36,7 @@ struct FillOptions {
   // the 1σ of an interior gap is its measured leave-out error (gap_fusion.hpp); gaps at the
   // trial's edges and gaps with no room for a leave-out simulation keep the subspace estimate.
   RelationalOptions relational;
+  ExemplarOptions exemplar;
   FusionOptions fusion;
   // Runs the fill's independent parts (tolerance selection beside the model fit, the trial's
   // predictors beside the leave-out copy's); empty: one after the other on the calling thread.

@@ -36,10 +36,11 @@ enum PredictorBits : std::uint8_t {
   predictor_relational = 1 << 1,  // rigid motion of neighbouring markers
   predictor_spline = 1 << 2,      // cubic spline of the marker's own samples
   predictor_local = 1 << 3,       // streaming fallback: moved with the observed centroid
+  predictor_exemplar = 1 << 4,    // nearest poses elsewhere in the trial (ExemplarPredictor)
 };
 
 // Names of the predictors in `bits` joined by '+' in bit order ("subspace", "relational",
-// "spline", "local"; e.g. "subspace+relational"); "" for predictor_none.
+// "spline", "local", "exemplar"; e.g. "subspace+relational"); "" for predictor_none.
 std::string predictor_names(std::uint8_t bits);
 // Inverse of predictor_names (any order, case-insensitive); std::nullopt for an unknown name.
 std::optional<std::uint8_t> parse_predictor_names(std::string_view text);

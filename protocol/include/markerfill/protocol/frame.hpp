@@ -31,7 +31,8 @@ inline constexpr std::uint8_t predictor_subspace = 0x01;
 inline constexpr std::uint8_t predictor_relational = 0x02;
 inline constexpr std::uint8_t predictor_spline = 0x04;
 inline constexpr std::uint8_t predictor_local = 0x08;
-inline constexpr std::uint8_t predictor_bits_defined = 0x0f;
+inline constexpr std::uint8_t predictor_exemplar = 0x10;
+inline constexpr std::uint8_t predictor_bits_defined = 0x1f;
 
 const char* to_string(MarkerState state);
 
