@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #ifdef __GLIBC__
 #include <malloc.h>
@@ -68,6 +69,8 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
   fill->add_option("--units", args.units,
                    "Length unit of inputs that do not state one (CSV): mm, cm or m (default mm)");
   fill->add_flag("-q,--quiet", args.quiet, "No summary line");
+  fill->add_flag("--in-place", args.in_place,
+                 "Allow OUTPUT to be INPUT (written to a temporary file, then renamed over it)");
   fill->add_option("--max-memory-gib", args.max_memory_gib,
                    "Refuse inputs whose estimated memory exceeds this (0 = no cap)")
       ->capture_default_str()
@@ -190,6 +193,12 @@ int run_fill_command(const FillArgs& args) {
                    args.model_schedule.c_str());
       return 2;
     }
+  }
+  if (std::error_code ec;
+      !args.in_place && std::filesystem::equivalent(args.input, args.output, ec)) {
+    std::fprintf(stderr, "markerfill fill: %s is the input file; pass --in-place to replace it\n",
+                 args.output.c_str());
+    return 2;
   }
   formats::ReadOptions read_options;
   read_options.fallback_units = args.units;

@@ -28,6 +28,7 @@ struct FillArgs {
   std::string model_schedule;         // with --lag: replay this schedule (record --schedule-out)
   std::string units;                  // for files without units (CSV)
   bool quiet = false;
+  bool in_place = false;        // allow OUTPUT to be INPUT (replaced atomically)
   double max_memory_gib = 4.0;  // input size cap (fill_limits.hpp); 0 = none
 };
 

@@ -105,6 +105,7 @@ int run_view_command(const ViewArgs& args) {
       std::fprintf(stderr, "%s: %s states no length unit; assuming %s (use --units)\n", me,
                    args.input.c_str(), scale->units.c_str());
     }
+    if (trial->states.empty()) trial->states = formats::states_from_residuals(*trial);
     hello["mode"] = "file";
     hello["file"] = std::filesystem::path(args.input).filename().string();
     hello["marker_names"] = trial->labels;

@@ -243,6 +243,35 @@ std::vector<std::string> C3dParameters::strings(const C3dParameter& parameter) c
   return out;
 }
 
+void C3dEncoder::u16(std::span<std::uint8_t> bytes, std::size_t offset, std::uint16_t value) const {
+  const auto low = static_cast<std::uint8_t>(value & 0xff);
+  const auto high = static_cast<std::uint8_t>(value >> 8);
+  bytes[offset] = processor_ == C3dProcessor::mips ? high : low;
+  bytes[offset + 1] = processor_ == C3dProcessor::mips ? low : high;
+}
+
+void C3dEncoder::f32(std::span<std::uint8_t> bytes, std::size_t offset, float value) const {
+  const auto bits = std::bit_cast<std::uint32_t>(value);
+  if (processor_ == C3dProcessor::dec) {
+    // VAX F: the IEEE single layout with the exponent 2 higher (see vax_float_to_double).
+    const std::uint32_t sign = bits & 0x80000000U;
+    const int exponent = static_cast<int>((bits >> 23) & 0xffU) + 2;
+    std::uint32_t vax = 0;
+    if (exponent > 2) {  // IEEE zero and subnormals are below the VAX range: 0
+      vax = exponent > 255
+                ? sign | 0x7fffffffU
+                : sign | (static_cast<std::uint32_t>(exponent) << 23) | (bits & 0x7fffffU);
+    }
+    u16(bytes, offset, static_cast<std::uint16_t>(vax >> 16));
+    u16(bytes, offset + 2, static_cast<std::uint16_t>(vax & 0xffffU));
+    return;
+  }
+  for (std::size_t i = 0; i < 4; ++i) {
+    const std::size_t shift = processor_ == C3dProcessor::mips ? 8 * (3 - i) : 8 * i;
+    bytes[offset + i] = static_cast<std::uint8_t>((bits >> shift) & 0xffU);
+  }
+}
+
 void put_u8(std::vector<std::uint8_t>& out, std::uint8_t value) {
   out.push_back(value);
 }

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "markerfill/formats/result.hpp"
+#include "markerfill/formats/trial.hpp"
 
 namespace markerfill::formats::detail {
 
@@ -100,6 +101,46 @@ class C3dParameters {
   C3dDecoder decoder_;
   std::vector<C3dParameter> parameters_;
 };
+
+// Writes integers and floats into a byte buffer in one processor's encoding (the inverse of
+// C3dDecoder). Callers check bounds.
+class C3dEncoder {
+ public:
+  explicit C3dEncoder(C3dProcessor processor) : processor_(processor) {}
+  void u16(std::span<std::uint8_t> bytes, std::size_t offset, std::uint16_t value) const;
+  void i16(std::span<std::uint8_t> bytes, std::size_t offset, std::int16_t value) const {
+    u16(bytes, offset, static_cast<std::uint16_t>(value));
+  }
+  // `value` must be finite. For DEC, magnitudes below the VAX F range (about 2.9e-39) become 0
+  // and above it (about 1.7e38) are clamped to the largest VAX F number.
+  void f32(std::span<std::uint8_t> bytes, std::size_t offset, float value) const;
+
+ private:
+  C3dProcessor processor_;
+};
+
+// Where a C3D file keeps its 3D points, as the reader found it (what the carry-through writer
+// patches). Offsets are in bytes from the start of the file.
+struct C3dLayout {
+  C3dProcessor processor = C3dProcessor::intel;
+  bool float_storage = true;
+  double scale = -1.0;  // POINT:SCALE as used by the reader (negative for float storage)
+  std::size_t point_count = 0;
+  std::size_t analog_words_per_frame = 0;
+  std::size_t data_offset = 0;
+  std::size_t frame_bytes = 0;
+  std::size_t frame_count = 0;
+};
+
+struct C3dParsed {
+  Trial trial;
+  C3dLayout layout;
+};
+
+// parse_c3d (default ReadOptions, no copy of the bytes into the trial) that also reports the
+// layout of the data section.
+Result<C3dParsed> parse_c3d_layout(std::span<const std::uint8_t> bytes,
+                                   std::string_view source_name);
 
 // Little-endian (Intel) encoding helpers for the writer.
 void put_u8(std::vector<std::uint8_t>& out, std::uint8_t value);

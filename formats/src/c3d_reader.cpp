@@ -80,7 +80,7 @@ std::vector<std::string> continued_strings(const C3dParameters& parameters, std:
 }
 
 Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::string_view name,
-                                  const ReadOptions& options) {
+                                  const ReadOptions& options, detail::C3dLayout& layout) {
   const std::size_t size = bytes.size();
   if (size == 0) {
     return io_error(name, "empty file");
@@ -264,6 +264,15 @@ Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::stri
     trial.source_format += " analog words/frame";
   }
 
+  layout.processor = processor;
+  layout.float_storage = float_storage;
+  layout.scale = scale;
+  layout.point_count = point_count;
+  layout.analog_words_per_frame = analog_words_per_frame;
+  layout.data_offset = data_offset;
+  layout.frame_bytes = frame_bytes;
+  layout.frame_count = frame_count;
+
   const auto frames = static_cast<std::ptrdiff_t>(frame_count);
   const auto points = static_cast<std::ptrdiff_t>(point_count);
   trial.positions.resize(frames, 3 * points);
@@ -311,12 +320,10 @@ Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::stri
   return trial;
 }
 
-}  // namespace
-
-Result<Trial> parse_c3d(std::span<const std::uint8_t> bytes, std::string_view source_name,
-                        const ReadOptions& options) {
+Result<Trial> parse_guarded(std::span<const std::uint8_t> bytes, std::string_view source_name,
+                            const ReadOptions& options, detail::C3dLayout& layout) {
   try {
-    return parse_c3d_unchecked(bytes, source_name, options);
+    return parse_c3d_unchecked(bytes, source_name, options, layout);
   } catch (const std::bad_alloc&) {
     return io_error(source_name, "out of memory while reading the C3D data");
   } catch (const std::exception& e) {
@@ -326,12 +333,46 @@ Result<Trial> parse_c3d(std::span<const std::uint8_t> bytes, std::string_view so
   }
 }
 
+}  // namespace
+
+Result<Trial> parse_c3d(std::span<const std::uint8_t> bytes, std::string_view source_name,
+                        const ReadOptions& options) {
+  detail::C3dLayout layout;
+  Result<Trial> trial = parse_guarded(bytes, source_name, options, layout);
+  if (trial) {
+    trial.value().c3d_source =
+        std::make_shared<const std::vector<std::uint8_t>>(bytes.begin(), bytes.end());
+  }
+  return trial;
+}
+
 Result<Trial> read_c3d(const std::filesystem::path& path, const ReadOptions& options) {
   Result<std::vector<std::uint8_t>> bytes = detail::read_file_bytes(path);
   if (!bytes) {
     return bytes.error();
   }
-  return parse_c3d(bytes.value(), path.string(), options);
+  auto source = std::make_shared<const std::vector<std::uint8_t>>(std::move(bytes).value());
+  detail::C3dLayout layout;
+  Result<Trial> trial = parse_guarded(*source, path.string(), options, layout);
+  if (trial) {
+    trial.value().c3d_source = std::move(source);
+  }
+  return trial;
 }
+
+namespace detail {
+
+Result<C3dParsed> parse_c3d_layout(std::span<const std::uint8_t> bytes,
+                                   std::string_view source_name) {
+  C3dParsed parsed;
+  Result<Trial> trial = parse_guarded(bytes, source_name, ReadOptions{}, parsed.layout);
+  if (!trial) {
+    return trial.error();
+  }
+  parsed.trial = std::move(trial).value();
+  return parsed;
+}
+
+}  // namespace detail
 
 }  // namespace markerfill::formats

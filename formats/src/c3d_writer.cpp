@@ -5,6 +5,7 @@
 #include <cmath>
 #include <exception>
 #include <new>
+#include <span>
 #include <string>
 
 #include "c3d_common.hpp"
@@ -137,6 +138,152 @@ double choose_residual_step(const Trial& trial, double max_residual) {
   return mm ? 0.1 / *mm : 0.1;
 }
 
+// What each sample becomes: invalid, modelled (valid, residual 0) or observed.
+enum class Kind : std::uint8_t { invalid, modelled, observed };
+
+Kind sample_kind(const Trial& trial, std::ptrdiff_t f, std::ptrdiff_t m) {
+  if (!engine::marker_observed(trial.positions, f, m)) {
+    return Kind::invalid;
+  }
+  if (!trial.states.empty()) {
+    switch (trial.states[static_cast<std::size_t>(f * trial.marker_count() + m)]) {
+      case engine::SampleState::filled:
+      case engine::SampleState::coasted:
+        return Kind::modelled;
+      case engine::SampleState::unfillable:
+      case engine::SampleState::missing:
+        return Kind::invalid;
+      case engine::SampleState::observed:
+        break;
+    }
+  }
+  return Kind::observed;
+}
+
+bool same_value(double a, double b) {
+  return a == b || (std::isnan(a) && std::isnan(b));
+}
+
+// True when `trial` still has the shape of the C3D it was read from, so that it can be written
+// over a copy of that file.
+bool fits_source(const Trial& trial, const detail::C3dParsed& source) {
+  const Trial& old = source.trial;
+  return trial.labels == old.labels && trial.frame_count() == old.frame_count() &&
+         trial.first_frame == old.first_frame && (old.units.empty() || trial.units == old.units) &&
+         source.layout.point_count == trial.labels.size();
+}
+
+// The source file with the point samples that differ from it rewritten in its own storage
+// (processor, int16 / float, POINT:SCALE); everything else stays byte for byte.
+Result<std::vector<std::uint8_t>> encode_carried(const Trial& trial,
+                                                 const detail::C3dParsed& source,
+                                                 std::string_view name) {
+  const detail::C3dLayout& layout = source.layout;
+  const Trial& old = source.trial;
+  const std::vector<std::uint8_t>& input = *trial.c3d_source;
+  std::vector<std::uint8_t> out(input);
+  const detail::C3dDecoder decoder(input, layout.processor);
+  const detail::C3dEncoder encoder(layout.processor);
+  const std::size_t word = layout.float_storage ? 4 : 2;
+  const double abs_scale = std::abs(layout.scale);
+  const bool have_residuals = trial.residuals.size() != 0;
+
+  // XYZ of sample (f, m) in the file's encoding, into `xyz`; false when it does not fit.
+  std::uint8_t xyz[12] = {};
+  auto encode_xyz = [&](std::ptrdiff_t f, std::ptrdiff_t m) {
+    for (std::size_t axis = 0; axis < 3; ++axis) {
+      const double v = trial.positions(f, 3 * m + static_cast<std::ptrdiff_t>(axis));
+      if (layout.float_storage) {
+        if (!(std::abs(v) <= FLT_MAX)) {
+          return false;
+        }
+        encoder.f32(xyz, 4 * axis, static_cast<float>(v));
+      } else {
+        const double stored = std::round(v / layout.scale);
+        if (!(stored >= -32768.0 && stored <= 32767.0)) {
+          return false;
+        }
+        encoder.i16(xyz, 2 * axis, static_cast<std::int16_t>(stored));
+      }
+    }
+    return true;
+  };
+  // The 4th word: camera mask (high byte) and residual byte, or -1 for an invalid point.
+  auto put_word4 = [&](std::size_t offset, int mask, int residual_byte) {
+    if (layout.float_storage) {
+      const float value =
+          residual_byte < 0 ? -1.0F : static_cast<float>(mask * 256 + residual_byte);
+      encoder.f32(out, offset + 12, value);
+    } else {
+      const int value = residual_byte < 0 ? -1 : ((mask & 0x7f) << 8) | residual_byte;
+      encoder.i16(out, offset + 6, static_cast<std::int16_t>(value));
+    }
+  };
+  auto source_mask = [&](std::size_t offset) {
+    if (layout.float_storage) {
+      const double w = decoder.f32(offset + 12);
+      return w >= 0.0 ? static_cast<int>(static_cast<std::uint32_t>(std::min(w, 65535.0)) >> 8) : 0;
+    }
+    return (decoder.i16(offset + 6) >> 8) & 0x7f;
+  };
+  auto residual_byte_of = [&](std::ptrdiff_t f, std::ptrdiff_t m) {
+    const double r = have_residuals ? trial.residuals(f, m) : -1.0;
+    if (!(std::isfinite(r) && r >= 0.0)) {
+      return 1;  // unknown: one step, a valid observed point
+    }
+    return static_cast<int>(std::clamp(std::lround(r / abs_scale), r > 0.0 ? 1L : 0L, 255L));
+  };
+
+  const std::ptrdiff_t frames = trial.frame_count();
+  const std::ptrdiff_t markers = trial.marker_count();
+  for (std::ptrdiff_t f = 0; f < frames; ++f) {
+    for (std::ptrdiff_t m = 0; m < markers; ++m) {
+      const std::size_t offset = layout.data_offset +
+                                 static_cast<std::size_t>(f) * layout.frame_bytes +
+                                 static_cast<std::size_t>(m) * 4 * word;
+      const Kind kind = sample_kind(trial, f, m);
+      const bool was_valid = engine::marker_observed(old.positions, f, m);
+      if (kind == Kind::invalid) {
+        if (was_valid) {
+          std::fill_n(xyz, sizeof xyz, std::uint8_t{0});
+          std::copy_n(xyz, 3 * word, out.begin() + static_cast<std::ptrdiff_t>(offset));
+          put_word4(offset, 0, -1);
+        }
+        continue;
+      }
+      bool same_xyz = true;
+      for (std::ptrdiff_t axis = 0; axis < 3; ++axis) {
+        same_xyz = same_xyz && trial.positions(f, 3 * m + axis) == old.positions(f, 3 * m + axis);
+      }
+      if (!same_xyz || !was_valid) {
+        if (!encode_xyz(f, m)) {
+          return io_error(name, "cannot write C3D: a coordinate of marker '" +
+                                    trial.labels[static_cast<std::size_t>(m)] + "' at frame " +
+                                    std::to_string(trial.first_frame + f) +
+                                    " does not fit the file's storage (POINT:SCALE " +
+                                    std::to_string(layout.scale) + ")");
+        }
+        same_xyz =
+            std::equal(xyz, xyz + 3 * word, input.begin() + static_cast<std::ptrdiff_t>(offset));
+      }
+      if (kind == Kind::observed && was_valid) {
+        if (!same_xyz) {
+          std::copy_n(xyz, 3 * word, out.begin() + static_cast<std::ptrdiff_t>(offset));
+        }
+        if (have_residuals && !same_value(trial.residuals(f, m), old.residuals(f, m))) {
+          put_word4(offset, source_mask(offset), residual_byte_of(f, m));
+        }
+        continue;
+      }
+      // A filled (modelled) sample, or an observed one where the file has none: new point,
+      // no camera saw it (mask 0).
+      std::copy_n(xyz, 3 * word, out.begin() + static_cast<std::ptrdiff_t>(offset));
+      put_word4(offset, 0, kind == Kind::modelled ? 0 : residual_byte_of(f, m));
+    }
+  }
+  return out;
+}
+
 Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::string_view name) {
   if (const Expected<void, Error> shape = check_shape(trial); !shape) {
     return io_error(name, "cannot write C3D: " + shape.error().message);
@@ -175,28 +322,9 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
     return io_error(name, "cannot write C3D: unit name longer than 255 bytes");
   }
 
-  // What each sample becomes: 0 invalid, 1 modelled (residual 0), 2 observed.
-  enum class Kind : std::uint8_t { invalid, modelled, observed };
   const auto rows = static_cast<std::ptrdiff_t>(frames);
   const auto columns = static_cast<std::ptrdiff_t>(markers);
-  auto kind_of = [&](std::ptrdiff_t f, std::ptrdiff_t m) {
-    if (!engine::marker_observed(trial.positions, f, m)) {
-      return Kind::invalid;
-    }
-    if (!trial.states.empty()) {
-      switch (trial.states[static_cast<std::size_t>(f * columns + m)]) {
-        case engine::SampleState::filled:
-        case engine::SampleState::coasted:
-          return Kind::modelled;
-        case engine::SampleState::unfillable:
-        case engine::SampleState::missing:
-          return Kind::invalid;
-        case engine::SampleState::observed:
-          break;
-      }
-    }
-    return Kind::observed;
-  };
+  auto kind_of = [&](std::ptrdiff_t f, std::ptrdiff_t m) { return sample_kind(trial, f, m); };
   auto known_residual = [&](std::ptrdiff_t f, std::ptrdiff_t m) {
     if (trial.residuals.size() == 0) {
       return -1.0;
@@ -320,6 +448,12 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
 
 Result<std::vector<std::uint8_t>> encode_c3d(const Trial& trial, std::string_view source_name) {
   try {
+    if (trial.c3d_source && check_shape(trial)) {
+      Result<detail::C3dParsed> source = detail::parse_c3d_layout(*trial.c3d_source, source_name);
+      if (source && fits_source(trial, source.value())) {
+        return encode_carried(trial, source.value(), source_name);
+      }
+    }
     return encode_c3d_unchecked(trial, source_name);
   } catch (const std::bad_alloc&) {
     return io_error(source_name, "out of memory while encoding C3D");

@@ -75,4 +75,30 @@ std::ptrdiff_t missing_sample_count(const Trial& trial) {
   return missing;
 }
 
+std::vector<engine::SampleState> states_from_residuals(const Trial& trial) {
+  const std::ptrdiff_t frames = trial.frame_count();
+  const std::ptrdiff_t markers = trial.marker_count();
+  if (!trial.states.empty() || trial.residuals.rows() != frames ||
+      trial.residuals.cols() != markers || trial.positions.cols() != 3 * markers) {
+    return {};
+  }
+  std::vector<engine::SampleState> states(static_cast<std::size_t>(frames * markers));
+  bool informative = false;
+  for (std::ptrdiff_t f = 0; f < frames; ++f) {
+    for (std::ptrdiff_t m = 0; m < markers; ++m) {
+      engine::SampleState state = engine::SampleState::missing;
+      if (engine::marker_observed(trial.positions, f, m)) {
+        const bool modelled = trial.residuals(f, m) == 0.0;
+        informative = informative || !modelled;
+        state = modelled ? engine::SampleState::filled : engine::SampleState::observed;
+      }
+      states[static_cast<std::size_t>(f * markers + m)] = state;
+    }
+  }
+  if (!informative) {
+    return {};
+  }
+  return states;
+}
+
 }  // namespace markerfill::formats

@@ -2,6 +2,9 @@
 foreach(name gap_simulation evaluate_metrics evaluate fill_command)
   markerfill_add_test(clients_${name}_test SOURCES ${name}_test.cpp LIBS markerfill_cli)
 endforeach()
+# fill on C3D input, judged by the test-only reader in tests/formats.
+markerfill_add_test(clients_fill_c3d_test SOURCES fill_c3d_test.cpp LIBS markerfill_cli)
+target_include_directories(clients_fill_c3d_test PRIVATE ${CMAKE_SOURCE_DIR}/tests/formats)
 
 # markerfill replay / record / tail against real loopback sockets.
 find_package(cppzmq REQUIRED)

@@ -10,10 +10,24 @@
 
 namespace markerfill::formats {
 
-// Writes an Intel float C3D (processor type 84, POINT:SCALE < 0) with POINT:USED, SCALE, RATE,
-// FRAMES, DATA_START, UNITS, LABELS(2...), DESCRIPTIONS(2...), an ANALOG group with USED 0 and
-// TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD (32-bit frame numbers for long trials).
+// Writes a C3D file.
 //
+// Carry-through: a trial read from a C3D (Trial::c3d_source) that still has the file's labels,
+// frame count, first frame and unit is written as a copy of that file — header, every parameter
+// group, analog data and anything else byte for byte, in the file's own storage (Intel / DEC /
+// MIPS, int16 / float, POINT:SCALE). Only the point words of samples that differ from the file
+// are rewritten:
+//  - filled / coasted (Trial::states): the new XYZ and a 4th word of 0 (valid, residual 0, no
+//    camera: the C3D convention for interpolated / modelled points);
+//  - observed samples keep their words; when their XYZ or residual differ from the file, the new
+//    value is written and the camera-mask byte kept;
+//  - a valid sample of the file that is now missing / unfillable: XYZ 0, 4th word −1 (invalid).
+// A changed coordinate that does not fit int16 storage at POINT:SCALE is an error.
+//
+// Otherwise (another source format, or the marker set / frame count changed) a minimal Intel
+// float C3D (processor type 84, POINT:SCALE < 0) with POINT:USED, SCALE, RATE, FRAMES,
+// DATA_START, UNITS, LABELS(2...), DESCRIPTIONS(2...), an ANALOG group with USED 0 and
+// TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD (32-bit frame numbers for long trials).
 // Per sample, following the C3D residual convention:
 //  - filled / coasted (Trial::states): valid point with residual 0 (interpolated / modelled);
 //  - missing (any coordinate NaN), unfillable or state missing: invalid point, residual word −1,

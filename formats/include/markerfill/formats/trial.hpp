@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -33,6 +34,10 @@ struct Trial {
   // Quantum of the C3D residual byte (|POINT:SCALE|, in `units`); lets writers store the
   // residuals back exactly. 0 = unknown.
   double residual_step = 0.0;
+  // C3D input only: the file the trial was read from, byte for byte (header, parameter section,
+  // 3D and analog data). write_c3d carries it through and rewrites only the point samples that
+  // changed (c3d_writer.hpp); null for trials from other formats.
+  std::shared_ptr<const std::vector<std::uint8_t>> c3d_source;
 
   [[nodiscard]] std::ptrdiff_t frame_count() const { return positions.rows(); }
   [[nodiscard]] std::ptrdiff_t marker_count() const {
@@ -47,6 +52,13 @@ std::optional<double> millimetres_per_unit(const std::string& units);
 // Success when the fields of `trial` fit together, else why not (positions columns vs labels,
 // states / sd / residuals / descriptions sizes). Writers refuse such trials.
 Expected<void, Error> check_shape(const Trial& trial);
+
+// Per-sample states from the C3D residuals (frames × markers, frame-major) for a trial read
+// without states: valid samples with residual 0 (the C3D convention for interpolated / modelled
+// points, which write_c3d uses for filled samples) are `filled`, other valid samples
+// `observed`, the rest `missing`. Empty when the trial has states already, has no residuals,
+// or no valid sample has a residual other than 0 (a writer that stores no residuals).
+std::vector<engine::SampleState> states_from_residuals(const Trial& trial);
 
 // Number of marker samples that are missing (any coordinate non-finite).
 std::ptrdiff_t missing_sample_count(const Trial& trial);
