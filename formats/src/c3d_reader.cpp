@@ -1,5 +1,6 @@
 #include "markerfill/formats/c3d_reader.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <exception>
@@ -374,5 +375,102 @@ Result<C3dParsed> parse_c3d_layout(std::span<const std::uint8_t> bytes,
 }
 
 }  // namespace detail
+
+Result<C3dContents> c3d_contents(std::span<const std::uint8_t> bytes,
+                                 std::string_view source_name) {
+  Result<detail::C3dParsed> parsed = detail::parse_c3d_layout(bytes, source_name);
+  if (!parsed) {
+    return parsed.error();
+  }
+  const detail::C3dLayout& layout = parsed.value().layout;
+  const C3dDecoder decoder(bytes, layout.processor);
+  const std::size_t section_start = (static_cast<std::size_t>(bytes[0]) - 1) * kC3dBlockBytes;
+  Result<C3dParameters> read = C3dParameters::parse(decoder, section_start, source_name);
+  if (!read) {
+    return read.error();
+  }
+  const C3dParameters& parameters = read.value();
+  C3dContents out;
+  out.parameter_section.assign(
+      bytes.begin() + static_cast<std::ptrdiff_t>(section_start),
+      bytes.begin() + static_cast<std::ptrdiff_t>(std::max(section_start, layout.data_offset)));
+
+  // Analog: ANALOG:USED channels when they divide the words per frame, else one per word.
+  const std::size_t words = layout.analog_words_per_frame;
+  std::size_t channels = words;
+  if (const C3dParameter* used = parameters.find("ANALOG", "USED"); used != nullptr) {
+    const std::size_t n = count_from(parameters.unsigned_number(*used)).value_or(0);
+    if (n > 0 && words % n == 0) {
+      channels = n;
+    }
+  }
+  if (words > 0 && layout.frame_count > 0) {
+    const std::size_t per_frame = words / channels;
+    const std::size_t word_bytes = layout.float_storage ? 4 : 2;
+    out.analog.resize(static_cast<std::ptrdiff_t>(layout.frame_count * per_frame),
+                      static_cast<std::ptrdiff_t>(channels));
+    for (std::size_t f = 0; f < layout.frame_count; ++f) {
+      const std::size_t base =
+          layout.data_offset + f * layout.frame_bytes + 4 * layout.point_count * word_bytes;
+      for (std::size_t w = 0; w < words; ++w) {
+        const std::size_t at = base + w * word_bytes;
+        const double value = layout.float_storage ? decoder.f32(at) : decoder.i16(at);
+        out.analog(static_cast<std::ptrdiff_t>(f * per_frame + w / channels),
+                   static_cast<std::ptrdiff_t>(w % channels)) = value;
+      }
+    }
+    std::vector<std::string> labels;
+    for (int k = 1; labels.size() < channels; ++k) {
+      const std::string name = k == 1 ? "LABELS" : "LABELS" + std::to_string(k);
+      const C3dParameter* parameter = parameters.find("ANALOG", name);
+      if (parameter == nullptr) {
+        break;
+      }
+      for (std::string& text : parameters.strings(*parameter)) {
+        labels.push_back(std::move(text));
+      }
+    }
+    labels.resize(channels);
+    out.analog_labels = std::move(labels);
+  }
+  if (const C3dParameter* rate = parameters.find("ANALOG", "RATE"); rate != nullptr) {
+    out.analog_rate_hz = parameters.number(*rate).value_or(0.0);
+  }
+
+  // Events: the EVENT group, else the header's.
+  const C3dParameter* used = parameters.find("EVENT", "USED");
+  const C3dParameter* times = parameters.find("EVENT", "TIMES");
+  const std::size_t event_count =
+      used != nullptr ? count_from(parameters.unsigned_number(*used)).value_or(0) : 0;
+  if (event_count > 0 && times != nullptr && times->type == detail::C3dType::real &&
+      times->element_count >= 2 * event_count) {
+    std::vector<std::string> labels;
+    std::vector<std::string> contexts;
+    if (const C3dParameter* p = parameters.find("EVENT", "LABELS"); p != nullptr) {
+      labels = parameters.strings(*p);
+    }
+    if (const C3dParameter* p = parameters.find("EVENT", "CONTEXTS"); p != nullptr) {
+      contexts = parameters.strings(*p);
+    }
+    labels.resize(event_count);
+    contexts.resize(event_count);
+    for (std::size_t i = 0; i < event_count; ++i) {
+      const double minutes = parameters.number(*times, 2 * i).value_or(0.0);
+      const double seconds = parameters.number(*times, 2 * i + 1).value_or(0.0);
+      out.events.push_back(C3dEvent{contexts[i], labels[i], 60.0 * minutes + seconds});
+    }
+  } else {
+    // Header words 151 (count, at most 18), 153-188 (times), 199-234 (4-character labels).
+    const std::size_t count = std::min<std::size_t>(decoder.u16(300), 18);
+    for (std::size_t i = 0; i < count; ++i) {
+      std::string label(reinterpret_cast<const char*>(bytes.data() + 396 + 4 * i), 4);
+      while (!label.empty() && (label.back() == ' ' || label.back() == '\0')) {
+        label.pop_back();
+      }
+      out.events.push_back(C3dEvent{"", label, decoder.f32(304 + 4 * i)});
+    }
+  }
+  return out;
+}
 
 }  // namespace markerfill::formats

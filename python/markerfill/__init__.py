@@ -66,6 +66,11 @@ class Trial:
     units: length unit as the file names it ("mm", "m", ...; "" = unknown, mm assumed).
     states / sd: (frames, markers) per-sample State and 1-sigma (in ``units``), or None.
     The other fields carry file metadata so that ``write`` can store it back.
+    c3d_source: the bytes of the C3D file the trial was read from (None for other formats).
+    ``write`` to C3D carries it through: header, parameters, analog data and events stay as
+    they were; only the point samples that differ from the file are rewritten (filled ones as
+    valid points with residual 0). ``c3d_parameters``, ``analog``, ``analog_labels``,
+    ``analog_rate`` and ``events`` decode it.
     """
 
     positions: np.ndarray
@@ -79,6 +84,7 @@ class Trial:
     residual_step: float = 0.0
     descriptions: List[str] = dataclasses.field(default_factory=list)
     source_format: str = ""
+    c3d_source: Optional[bytes] = dataclasses.field(default=None, repr=False)
 
     @property
     def frame_count(self) -> int:
@@ -93,6 +99,38 @@ class Trial:
         missing = int(np.isnan(self.positions).any(axis=2).sum())
         return (f"<Trial {self.frame_count} frames x {self.marker_count} markers, {rate}, "
                 f"unit {self.units or '?'}, {missing} missing samples>")
+
+    def _c3d(self) -> Optional[dict]:
+        return None if self.c3d_source is None else _core.c3d_contents(self.c3d_source)
+
+    @property
+    def c3d_parameters(self) -> Optional[bytes]:
+        """The raw C3D parameter section (all groups, as stored), or None."""
+        c3d = self._c3d()
+        return None if c3d is None else c3d["parameter_section"]
+
+    @property
+    def analog(self) -> Optional[np.ndarray]:
+        """(samples, channels) C3D analog values as stored (ANALOG:SCALE / OFFSET not
+        applied; samples = frames x analog samples per frame), or None."""
+        c3d = self._c3d()
+        return None if c3d is None else c3d["analog"]
+
+    @property
+    def analog_labels(self) -> List[str]:
+        c3d = self._c3d()
+        return [] if c3d is None else c3d["analog_labels"]
+
+    @property
+    def analog_rate(self) -> float:
+        c3d = self._c3d()
+        return 0.0 if c3d is None else c3d["analog_rate"]
+
+    @property
+    def events(self) -> List[Tuple[str, str, float]]:
+        """C3D events as (context, label, time in s): the EVENT group, else the header's."""
+        c3d = self._c3d()
+        return [] if c3d is None else [tuple(e) for e in c3d["events"]]
 
     def marker(self, label: str) -> np.ndarray:
         """(frames, 3) positions of the marker called ``label``."""
@@ -147,7 +185,7 @@ def write(path: PathLike, trial: Trial) -> None:
     _core.write_trial(os.fspath(path), list(trial.labels), float(trial.rate), trial.units,
                       int(trial.first_frame), trial.positions, trial.states, trial.sd,
                       trial.residuals, float(trial.residual_step), list(trial.descriptions),
-                      trial.source_format)
+                      trial.source_format, trial.c3d_source)
 
 
 def _positions_rate_units(data, rate, units) -> Tuple[np.ndarray, float, str]:

@@ -19,6 +19,7 @@
 
 #include "evaluate_command.hpp"
 #include "fill_adapter.hpp"
+#include "markerfill/formats/c3d_reader.hpp"
 #include "markerfill/formats/trial_io.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/frame.hpp"
@@ -131,6 +132,11 @@ py::dict read_trial(const std::string& path, const std::string& fallback_units) 
   out["residual_step"] = trial.residual_step;
   out["descriptions"] = trial.descriptions;
   out["source_format"] = trial.source_format;
+  out["c3d_source"] =
+      trial.c3d_source
+          ? py::object(py::bytes(reinterpret_cast<const char*>(trial.c3d_source->data()),
+                                 trial.c3d_source->size()))
+          : py::object(py::none());
   return out;
 }
 
@@ -149,7 +155,7 @@ void write_trial(const std::string& path, const std::vector<std::string>& labels
                  const std::string& units, std::int64_t first_frame, const DoubleArray& positions,
                  const py::object& states, const py::object& sd, const py::object& residuals,
                  double residual_step, const std::vector<std::string>& descriptions,
-                 const std::string& source_format) {
+                 const std::string& source_format, const py::object& c3d_source) {
   formats::Trial trial;
   trial.labels = labels;
   trial.rate_hz = rate_hz;
@@ -179,6 +185,11 @@ void write_trial(const std::string& path, const std::vector<std::string>& labels
   trial.residual_step = residual_step;
   trial.descriptions = descriptions;
   trial.source_format = source_format;
+  if (!c3d_source.is_none()) {
+    const std::string bytes = py::cast<py::bytes>(c3d_source);
+    trial.c3d_source =
+        std::make_shared<const std::vector<std::uint8_t>>(bytes.begin(), bytes.end());
+  }
   if (const Expected<void, markerfill::Error> shape = formats::check_shape(trial); !shape) {
     throw Error(path + ": " + shape.error().message);
   }
@@ -188,6 +199,28 @@ void write_trial(const std::string& path, const std::vector<std::string>& labels
     written.emplace(formats::write_trial(path, trial));
   }
   if (!*written) throw Error(written->error().message);
+}
+
+py::dict c3d_contents(const py::bytes& source) {
+  const std::string bytes = source;
+  const auto* data = reinterpret_cast<const std::uint8_t*>(bytes.data());
+  formats::Result<formats::C3dContents> read =
+      formats::c3d_contents(std::span<const std::uint8_t>(data, bytes.size()), "c3d_source");
+  if (!read) throw Error(read.error().message);
+  formats::C3dContents contents = std::move(read).value();
+  py::dict out;
+  out["parameter_section"] =
+      py::bytes(reinterpret_cast<const char*>(contents.parameter_section.data()),
+                contents.parameter_section.size());
+  out["analog"] = matrix_array(std::move(contents.analog));
+  out["analog_labels"] = contents.analog_labels;
+  out["analog_rate"] = contents.analog_rate_hz;
+  py::list events;
+  for (const formats::C3dEvent& event : contents.events) {
+    events.append(py::make_tuple(event.context, event.label, event.time_s));
+  }
+  out["events"] = events;
+  return out;
 }
 
 // --- fill ------------------------------------------------------------------------------------
@@ -462,7 +495,8 @@ PYBIND11_MODULE(_core, m) {
   m.def("write_trial", &write_trial, py::arg("path"), py::arg("labels"), py::arg("rate"),
         py::arg("units"), py::arg("first_frame"), py::arg("positions"), py::arg("states"),
         py::arg("sd"), py::arg("residuals"), py::arg("residual_step"), py::arg("descriptions"),
-        py::arg("source_format"));
+        py::arg("source_format"), py::arg("c3d_source") = py::none());
+  m.def("c3d_contents", &c3d_contents, py::arg("c3d_source"));
   m.def("millimetres_per_unit",
         [](const std::string& units) { return millimetres_per_unit_or_throw(units, "units"); });
 
