@@ -193,5 +193,36 @@ TEST(LittleEndianWriters, ProduceIntelBytes) {
   EXPECT_EQ(out, (std::vector<std::uint8_t>{0xEF, 0xBE, 0x00, 0x00, 0x00, 0xC0, 9}));
 }
 
+TEST(C3dEncoder, IsTheInverseOfTheDecoderForEachProcessor) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> mantissa(-1.0F, 1.0F);
+  std::uniform_int_distribution<int> exponent(-30, 30);
+  std::uniform_int_distribution<int> word(-32768, 32767);
+  for (C3dProcessor processor : {C3dProcessor::intel, C3dProcessor::dec, C3dProcessor::mips}) {
+    const C3dEncoder encoder(processor);
+    std::vector<std::uint8_t> bytes(6);
+    const C3dDecoder decoder(bytes, processor);
+    for (int i = 0; i < 2000; ++i) {
+      const float value = i == 0 ? 0.0F : std::ldexp(mantissa(rng), exponent(rng));
+      const auto integer = static_cast<std::int16_t>(word(rng));
+      encoder.f32(bytes, 0, value);
+      encoder.i16(bytes, 4, integer);
+      ASSERT_EQ(decoder.f32(0), static_cast<double>(value)) << processor_name(processor);
+      ASSERT_EQ(decoder.i16(4), integer) << processor_name(processor);
+    }
+  }
+  // The byte orders themselves.
+  std::vector<std::uint8_t> bytes(4);
+  C3dEncoder(C3dProcessor::intel).f32(bytes, 0, 1.0F);
+  EXPECT_EQ(bytes, (std::vector<std::uint8_t>{0x00, 0x00, 0x80, 0x3f}));
+  C3dEncoder(C3dProcessor::mips).f32(bytes, 0, 1.0F);
+  EXPECT_EQ(bytes, (std::vector<std::uint8_t>{0x3f, 0x80, 0x00, 0x00}));
+  C3dEncoder(C3dProcessor::dec).f32(bytes, 0, 1.0F);  // VAX F 1.0 = 0x4080 0x0000
+  EXPECT_EQ(bytes, (std::vector<std::uint8_t>{0x80, 0x40, 0x00, 0x00}));
+  C3dEncoder(C3dProcessor::mips).i16(bytes, 0, -2);
+  EXPECT_EQ(bytes[0], 0xff);
+  EXPECT_EQ(bytes[1], 0xfe);
+}
+
 }  // namespace
 }  // namespace markerfill::formats::detail

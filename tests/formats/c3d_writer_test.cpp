@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "c3d_common.hpp"
+#include "c3d_manual_reader.hpp"
 #include "markerfill/formats/c3d_reader.hpp"
 #include "test_support.hpp"
 
@@ -340,6 +341,147 @@ TEST(C3dWriterErrors, UnwritablePathIsAnErrorValue) {
   const Result<void> written = write_c3d("/nonexistent_dir_for_markerfill/x.c3d", trial);
   ASSERT_FALSE(written.ok());
   EXPECT_EQ(written.error().message.rfind("/nonexistent_dir_for_markerfill/x.c3d: ", 0), 0U);
+}
+
+// --- carry-through of a trial read from a C3D (c3d_writer.hpp) --------------------------------
+
+// The camera-mask byte of a stored 4th word (valid points only).
+int camera_mask(const markerfill::testing::ManualC3d& c3d, std::size_t f, std::size_t p) {
+  const double word = c3d.point_word(f, p, 3);
+  return static_cast<int>(static_cast<std::uint32_t>(word) >> 8);
+}
+
+TEST(C3dWriterCarryThrough, WritesEditsInTheFilesOwnStorage) {
+  for (const char* name : {"c3dorg-sample01_Eb015pi.c3d", "c3dorg-sample01_Eb015pr.c3d",
+                           "c3dorg-sample01_Eb015sr.c3d", "c3dorg-sample01_Eb015vi.c3d",
+                           "codamotion_ADemo1_float.c3d", "codamotion_ADemo1_integer.c3d"}) {
+    SCOPED_TRACE(name);
+    Result<Trial> read = read_c3d(bundled(name));
+    ASSERT_TRUE(read.ok());
+    Trial trial = std::move(read).value();
+    ASSERT_TRUE(trial.c3d_source);
+    const markerfill::testing::ManualC3d before(*trial.c3d_source);
+    ASSERT_TRUE(before.ok());
+    const Trial original = trial;
+    const std::ptrdiff_t frames = trial.frame_count();
+    const std::ptrdiff_t markers = trial.marker_count();
+    const double scale = std::abs(before.scale());  // int16 quantum, or the residual step
+    trial.states.assign(static_cast<std::size_t>(frames * markers), SampleState::observed);
+
+    // Fill every missing sample with multiples of the quantum (exact in either storage).
+    std::vector<std::pair<std::ptrdiff_t, std::ptrdiff_t>> observed;
+    std::size_t filled = 0;
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      for (std::ptrdiff_t m = 0; m < markers; ++m) {
+        if (engine::marker_observed(trial.positions, f, m)) {
+          if (observed.size() < 3 && m == static_cast<std::ptrdiff_t>(observed.size())) {
+            observed.emplace_back(f, m);
+          }
+          continue;
+        }
+        for (std::ptrdiff_t axis = 0; axis < 3; ++axis) {
+          trial.positions(f, 3 * m + axis) = static_cast<double>(7 * (m + 1) + axis) * scale;
+        }
+        trial.states[static_cast<std::size_t>(f * markers + m)] = SampleState::filled;
+        ++filled;
+      }
+    }
+    ASSERT_GT(filled, 0U);
+    ASSERT_EQ(observed.size(), 3U);
+    const auto [f0, m0] = observed[0];  // moved
+    const auto [f1, m1] = observed[1];  // deleted
+    const auto [f2, m2] = observed[2];  // new residual
+    trial.positions(f0, 3 * m0) += 3 * scale;
+    trial.positions.block(f1, 3 * m1, 1, 3).setConstant(std::nan(""));
+    trial.residuals(f2, m2) = 2 * scale;
+
+    const std::vector<std::uint8_t> bytes = encode(trial);
+    const markerfill::testing::ManualC3d after(bytes);
+    ASSERT_TRUE(after.ok());
+    ASSERT_EQ(bytes.size(), trial.c3d_source->size());
+    EXPECT_EQ(after.parameter_section(), before.parameter_section());
+    EXPECT_EQ(after.analog_block(), before.analog_block());
+    const Trial back = decode(bytes);
+    EXPECT_EQ(back.source_format, original.source_format);
+    const double tolerance = before.is_float() ? 1e-6 : 1e-9;
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      for (std::ptrdiff_t m = 0; m < markers; ++m) {
+        const auto uf = static_cast<std::size_t>(f);
+        const auto um = static_cast<std::size_t>(m);
+        const std::size_t at = before.point_offset(uf, um);
+        const bool same_bytes =
+            std::equal(bytes.begin() + static_cast<std::ptrdiff_t>(at),
+                       bytes.begin() + static_cast<std::ptrdiff_t>(at + 4 * before.word_bytes()),
+                       before.bytes().begin() + static_cast<std::ptrdiff_t>(at));
+        const bool is_filled =
+            trial.states[static_cast<std::size_t>(f * markers + m)] == SampleState::filled;
+        const bool edited = (f == f0 && m == m0) || (f == f1 && m == m1) || (f == f2 && m == m2);
+        if (!is_filled && !edited) {
+          ASSERT_TRUE(same_bytes) << f << "," << m;
+          continue;
+        }
+        if (f == f1 && m == m1) {
+          EXPECT_FALSE(engine::marker_observed(back.positions, f, m));
+          EXPECT_EQ(after.point_word(uf, um, 3), -1.0);
+          continue;
+        }
+        for (std::ptrdiff_t c = 3 * m; c < 3 * m + 3; ++c) {
+          EXPECT_NEAR(back.positions(f, c), trial.positions(f, c),
+                      tolerance * std::max(1.0, std::abs(trial.positions(f, c))))
+              << f << "," << m;
+        }
+        if (is_filled) {
+          EXPECT_EQ(after.point_word(uf, um, 3), 0.0) << f << "," << m;
+          EXPECT_EQ(back.residuals(f, m), 0.0);
+        } else {
+          EXPECT_EQ(camera_mask(after, uf, um), camera_mask(before, uf, um));
+          EXPECT_NEAR(back.residuals(f, m), trial.residuals(f, m), 1e-9);
+        }
+      }
+    }
+    const std::vector<engine::SampleState> states = states_from_residuals(back);
+    ASSERT_EQ(states.size(), trial.states.size());
+    for (std::size_t i = 0; i < states.size(); ++i) {
+      if (trial.states[i] == SampleState::filled) {
+        EXPECT_EQ(states[i], SampleState::filled) << i;
+      }
+    }
+  }
+}
+
+TEST(C3dWriterCarryThrough, UnchangedTrialIsTheFileItself) {
+  for (const char* name : {"c3dorg-sample01_Eb015sr.c3d", "codamotion_ADemo1_integer.c3d",
+                           "btk_optitrack_mocap36.c3d"}) {
+    Result<Trial> read = read_c3d(bundled(name));
+    ASSERT_TRUE(read.ok());
+    EXPECT_EQ(encode(read.value()), testing::file_bytes(bundled(name))) << name;
+  }
+}
+
+TEST(C3dWriterCarryThrough, AnotherMarkerSetGetsTheMinimalFile) {
+  Result<Trial> read = read_c3d(bundled("c3dorg-sample01_Eb015pi.c3d"));
+  ASSERT_TRUE(read.ok());
+  Trial trial = std::move(read).value();
+  trial.labels.pop_back();
+  trial.descriptions.pop_back();
+  trial.positions.conservativeResize(Eigen::NoChange, trial.positions.cols() - 3);
+  trial.residuals.conservativeResize(Eigen::NoChange, trial.residuals.cols() - 1);
+  const markerfill::testing::ManualC3d written(encode(trial));
+  ASSERT_TRUE(written.ok());
+  EXPECT_EQ(written.processor(), 84);
+  EXPECT_TRUE(written.is_float());
+  EXPECT_EQ(written.analog_words(), 0U);
+  EXPECT_EQ(written.points(), static_cast<std::size_t>(trial.marker_count()));
+}
+
+TEST(C3dWriterCarryThrough, RefusesAFilledValueOutsideTheInt16Range) {
+  Result<Trial> read = read_c3d(bundled("c3dorg-sample01_Eb015vi.c3d"));
+  ASSERT_TRUE(read.ok());
+  Trial trial = std::move(read).value();
+  trial.positions(0, 0) = 1e9;
+  const Result<std::vector<std::uint8_t>> bytes = encode_c3d(trial, "out.c3d");
+  ASSERT_FALSE(bytes.ok());
+  EXPECT_NE(bytes.error().message.find("does not fit"), std::string::npos) << bytes.error().message;
 }
 
 }  // namespace

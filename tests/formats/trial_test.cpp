@@ -69,5 +69,26 @@ TEST(MissingSampleCount, CountsSamplesWithAnyNonFiniteCoordinate) {
   EXPECT_EQ(missing_sample_count(trial), 2);
 }
 
+TEST(StatesFromResiduals, ResidualZeroIsFilled) {
+  Trial trial;
+  trial.labels = {"A", "B"};
+  trial.positions = engine::FrameMatrix::Ones(3, 6);
+  trial.positions(2, 3) = std::nan("");
+  trial.residuals = engine::FrameMatrix::Ones(3, 2);
+  trial.residuals(1, 0) = 0.0;
+  trial.residuals(2, 1) = std::nan("");
+  using engine::SampleState;
+  EXPECT_EQ(states_from_residuals(trial),
+            (std::vector<SampleState>{SampleState::observed, SampleState::observed,
+                                      SampleState::filled, SampleState::observed,
+                                      SampleState::observed, SampleState::missing}));
+  // No information when no valid sample has a residual other than 0, or states exist.
+  trial.residuals.setZero();
+  EXPECT_TRUE(states_from_residuals(trial).empty());
+  trial.residuals(0, 0) = 1.0;
+  trial.states.assign(6, SampleState::observed);
+  EXPECT_TRUE(states_from_residuals(trial).empty());
+}
+
 }  // namespace
 }  // namespace markerfill::formats
