@@ -180,7 +180,8 @@ def read(path: PathLike, units: Optional[str] = None) -> Trial:
 
 def write(path: PathLike, trial: Trial) -> None:
     """Writes ``trial`` as C3D, TRC or CSV (by extension), states and sd included where the
-    format holds them. Raises markerfill.Error when the fields do not fit together or the file
+    format holds them. A trial read from C3D (``c3d_source``) is written to C3D as that file
+    with only the changed point samples rewritten (analog data, events, parameters kept). Raises markerfill.Error when the fields do not fit together or the file
     cannot be written."""
     _core.write_trial(os.fspath(path), list(trial.labels), float(trial.rate), trial.units,
                       int(trial.first_frame), trial.positions, trial.states, trial.sd,
