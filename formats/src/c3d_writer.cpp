@@ -10,6 +10,7 @@
 
 #include "c3d_common.hpp"
 #include "file_io.hpp"
+#include "text_fields.hpp"
 
 namespace markerfill::formats {
 
@@ -164,13 +165,222 @@ bool same_value(double a, double b) {
   return a == b || (std::isnan(a) && std::isnan(b));
 }
 
-// True when `trial` still has the shape of the C3D it was read from, so that it can be written
-// over a copy of that file.
+// True when `trial` still has the shape of the C3D it was read from (markers may have been
+// appended), so that it can be written over a copy of that file.
 bool fits_source(const Trial& trial, const detail::C3dParsed& source) {
   const Trial& old = source.trial;
-  return trial.labels == old.labels && trial.frame_count() == old.frame_count() &&
-         trial.first_frame == old.first_frame && (old.units.empty() || trial.units == old.units) &&
-         source.layout.point_count == trial.labels.size();
+  return trial.labels.size() >= old.labels.size() && trial.labels.size() <= kMaxMarkers &&
+         std::equal(old.labels.begin(), old.labels.end(), trial.labels.begin()) &&
+         trial.frame_count() == old.frame_count() && trial.first_frame == old.first_frame &&
+         (old.units.empty() || trial.units == old.units) &&
+         source.layout.point_count == old.labels.size();
+}
+
+// A carried-through file grown by the markers of `trial` beyond the file's: the parameter
+// section with POINT:LABELS / DESCRIPTIONS (and their continuations) rebuilt for every marker
+// and POINT:USED / DATA_START updated, header words 2 and 9 updated, and in every frame the new
+// points (invalid until written) between the file's points and its analog data. Everything
+// else is copied.
+struct Widened {
+  std::vector<std::uint8_t> bytes;
+  std::size_t data_offset = 0;
+  std::size_t frame_bytes = 0;
+};
+
+bool is_point_string_parameter(std::string_view name) {
+  for (std::string_view base : {std::string_view("LABELS"), std::string_view("DESCRIPTIONS")}) {
+    if (name.size() >= base.size() && detail::iequals(name.substr(0, base.size()), base) &&
+        std::all_of(name.begin() + static_cast<std::ptrdiff_t>(base.size()), name.end(),
+                    [](char c) { return c >= '0' && c <= '9'; })) {
+      return true;
+    }
+  }
+  return false;
+}
+
+Result<Widened> widen(const Trial& trial, const detail::C3dLayout& layout, std::string_view name) {
+  const std::vector<std::uint8_t>& input = *trial.c3d_source;
+  const detail::C3dDecoder decoder(input, layout.processor);
+  const detail::C3dEncoder encoder(layout.processor);
+  const std::size_t word = layout.float_storage ? 4 : 2;
+  const std::size_t section_start = (static_cast<std::size_t>(input[0]) - 1) * kC3dBlockBytes;
+  const std::size_t section_end = layout.data_offset;
+  auto cannot = [&](const std::string& why) {
+    return io_error(name, "cannot add markers to the C3D: " + why);
+  };
+  if (section_end < section_start + 4) {
+    return cannot("no room for the parameter section");
+  }
+
+  // The entries of the parameter section as byte ranges.
+  struct Entry {
+    std::size_t begin;
+    std::size_t end;
+    int id;
+    std::string name;
+  };
+  std::vector<Entry> entries;
+  int point_group = 0;
+  for (std::size_t pos = section_start + 4; pos + 4 <= section_end;) {
+    const std::size_t length =
+        static_cast<std::size_t>(std::abs(static_cast<int>(decoder.i8(pos))));
+    if (length == 0 || pos + 4 + length > section_end) {
+      break;
+    }
+    const int id = decoder.i8(pos + 1);
+    std::string entry_name(reinterpret_cast<const char*>(input.data() + pos + 2), length);
+    const std::size_t offset_pos = pos + 2 + length;
+    const std::int16_t offset = decoder.i16(offset_pos);
+    const bool last = offset <= 0 || offset_pos + static_cast<std::size_t>(offset) >= section_end;
+    const std::size_t end = last ? section_end : offset_pos + static_cast<std::size_t>(offset);
+    if (id < 0 && detail::iequals(entry_name, "POINT")) {
+      point_group = -id;
+    }
+    entries.push_back(Entry{pos, end, id, std::move(entry_name)});
+    if (last) {
+      break;
+    }
+    pos = end;
+  }
+  if (point_group == 0) {
+    return cannot("it has no POINT group");
+  }
+
+  // New POINT:LABELS and DESCRIPTIONS, split in the writer's chunks, in the file's encoding.
+  std::vector<std::uint8_t> strings;
+  auto string_array = [&](std::string_view base, const std::vector<std::string>& values) {
+    std::size_t width = 1;
+    for (const std::string& v : values) {
+      width = std::max(width, v.size());
+    }
+    const std::size_t per_parameter = std::min<std::size_t>(255, kMaxParameterData / width);
+    for (std::size_t index = 0, chunk = 1; index < values.size(); ++chunk) {
+      const std::size_t count = std::min(per_parameter, values.size() - index);
+      const std::string chunk_name =
+          chunk == 1 ? std::string(base) : std::string(base) + std::to_string(chunk);
+      put_u8(strings, static_cast<std::uint8_t>(chunk_name.size()));
+      put_u8(strings, static_cast<std::uint8_t>(point_group));
+      strings.insert(strings.end(), chunk_name.begin(), chunk_name.end());
+      const std::size_t offset_pos = strings.size();
+      strings.resize(strings.size() + 2);
+      put_u8(strings,
+             static_cast<std::uint8_t>(static_cast<std::int8_t>(detail::C3dType::character)));
+      put_u8(strings, 2);
+      put_u8(strings, static_cast<std::uint8_t>(width));
+      put_u8(strings, static_cast<std::uint8_t>(count));
+      for (std::size_t i = index; i < index + count; ++i) {
+        strings.insert(strings.end(), values[i].begin(), values[i].end());
+        strings.insert(strings.end(), width - values[i].size(), static_cast<std::uint8_t>(' '));
+      }
+      put_u8(strings, 0);  // description length
+      encoder.u16(strings, offset_pos, static_cast<std::uint16_t>(strings.size() - offset_pos));
+      index += count;
+    }
+  };
+  for (const std::string& label : trial.labels) {
+    if (label.size() > kMaxStringBytes) {
+      return cannot("label '" + label.substr(0, 40) + "...' is longer than 255 bytes");
+    }
+  }
+  std::vector<std::string> descriptions = trial.descriptions;
+  descriptions.resize(trial.labels.size());
+  for (const std::string& description : descriptions) {
+    if (description.size() > kMaxStringBytes) {
+      return cannot("a description is longer than 255 bytes");
+    }
+  }
+  string_array("LABELS", trial.labels);
+  string_array("DESCRIPTIONS", descriptions);
+
+  // Header blocks, then the section: entries copied, the string parameters replaced.
+  Widened out;
+  std::vector<std::uint8_t>& bytes = out.bytes;
+  bytes.assign(input.begin(), input.begin() + static_cast<std::ptrdiff_t>(section_start + 4));
+  bool inserted = false;
+  for (const Entry& entry : entries) {
+    if (entry.id == point_group && is_point_string_parameter(entry.name)) {
+      if (!inserted) {
+        bytes.insert(bytes.end(), strings.begin(), strings.end());
+        inserted = true;
+      }
+      continue;
+    }
+    bytes.insert(bytes.end(), input.begin() + static_cast<std::ptrdiff_t>(entry.begin),
+                 input.begin() + static_cast<std::ptrdiff_t>(entry.end));
+  }
+  if (!inserted) {
+    // Nothing to extend in place (the reader names unlabelled points M<n> anyway).
+    return cannot("it has no POINT:LABELS to extend");
+  }
+  // A zero name length ends the chain (the last entry's offset may point here).
+  put_u8(bytes, 0);
+  put_u8(bytes, 0);
+  const std::size_t blocks = (bytes.size() - section_start + kC3dBlockBytes - 1) / kC3dBlockBytes;
+  if (blocks > 255) {
+    return cannot("the parameter section would exceed 255 blocks");
+  }
+  bytes.resize(section_start + blocks * kC3dBlockBytes, 0);
+  bytes[section_start + 2] = static_cast<std::uint8_t>(blocks);
+  out.data_offset = section_start + blocks * kC3dBlockBytes;
+  const std::size_t data_start_block = out.data_offset / kC3dBlockBytes + 1;
+  if (data_start_block > 0xffff) {
+    return cannot("data start block beyond 65535");
+  }
+
+  // POINT:USED and POINT:DATA_START in the new section; header words 2 and 9.
+  {
+    const detail::C3dDecoder section(bytes, layout.processor);
+    Result<detail::C3dParameters> parsed =
+        detail::C3dParameters::parse(section, section_start, name);
+    if (!parsed) {
+      return cannot(parsed.error().message);
+    }
+    for (const char* parameter_name : {"USED", "DATA_START"}) {
+      const detail::C3dParameter* p = parsed.value().find("POINT", parameter_name);
+      if (p == nullptr) {
+        continue;
+      }
+      if (p->type != detail::C3dType::int16 || p->element_count < 1) {
+        return cannot(std::string("POINT:") + parameter_name + " is not a 16-bit integer");
+      }
+      const std::size_t value =
+          parameter_name == std::string_view("USED") ? trial.labels.size() : data_start_block;
+      encoder.u16(bytes, p->data_offset, static_cast<std::uint16_t>(value));
+    }
+  }
+  encoder.u16(bytes, 2, static_cast<std::uint16_t>(trial.labels.size()));
+  encoder.u16(bytes, 16, static_cast<std::uint16_t>(data_start_block));
+
+  // Frames: the file's points, the new (invalid) points, the analog data.
+  const std::size_t old_points = layout.point_count * 4 * word;
+  const std::size_t new_points = (trial.labels.size() - layout.point_count) * 4 * word;
+  out.frame_bytes = layout.frame_bytes + new_points;
+  std::vector<std::uint8_t> invalid(new_points, 0);
+  for (std::size_t at = 0; at < new_points; at += 4 * word) {
+    if (layout.float_storage) {
+      encoder.f32(invalid, at + 12, -1.0F);
+    } else {
+      encoder.i16(invalid, at + 6, -1);
+    }
+  }
+  bytes.reserve(
+      out.data_offset + layout.frame_count * out.frame_bytes +
+      (input.size() -
+       std::min(input.size(), layout.data_offset + layout.frame_count * layout.frame_bytes)));
+  for (std::size_t f = 0; f < layout.frame_count; ++f) {
+    const auto frame =
+        input.begin() + static_cast<std::ptrdiff_t>(layout.data_offset + f * layout.frame_bytes);
+    bytes.insert(bytes.end(), frame, frame + static_cast<std::ptrdiff_t>(old_points));
+    bytes.insert(bytes.end(), invalid.begin(), invalid.end());
+    bytes.insert(bytes.end(), frame + static_cast<std::ptrdiff_t>(old_points),
+                 frame + static_cast<std::ptrdiff_t>(layout.frame_bytes));
+  }
+  const std::size_t data_end = layout.data_offset + layout.frame_count * layout.frame_bytes;
+  if (data_end < input.size()) {
+    bytes.insert(bytes.end(), input.begin() + static_cast<std::ptrdiff_t>(data_end), input.end());
+  }
+  bytes.resize((bytes.size() + kC3dBlockBytes - 1) / kC3dBlockBytes * kC3dBlockBytes, 0);
+  return out;
 }
 
 // The source file with the point samples that differ from it rewritten in its own storage
@@ -181,10 +391,23 @@ Result<std::vector<std::uint8_t>> encode_carried(const Trial& trial,
   const detail::C3dLayout& layout = source.layout;
   const Trial& old = source.trial;
   const std::vector<std::uint8_t>& input = *trial.c3d_source;
-  std::vector<std::uint8_t> out(input);
   const detail::C3dDecoder decoder(input, layout.processor);
   const detail::C3dEncoder encoder(layout.processor);
   const std::size_t word = layout.float_storage ? 4 : 2;
+  std::vector<std::uint8_t> out;
+  std::size_t data_offset = layout.data_offset;
+  std::size_t frame_bytes = layout.frame_bytes;
+  if (trial.labels.size() == layout.point_count) {
+    out = input;
+  } else {
+    Result<Widened> widened = widen(trial, layout, name);
+    if (!widened) {
+      return widened.error();
+    }
+    out = std::move(widened.value().bytes);
+    data_offset = widened.value().data_offset;
+    frame_bytes = widened.value().frame_bytes;
+  }
   const double abs_scale = std::abs(layout.scale);
   const bool have_residuals = trial.residuals.size() != 0;
 
@@ -236,13 +459,16 @@ Result<std::vector<std::uint8_t>> encode_carried(const Trial& trial,
 
   const std::ptrdiff_t frames = trial.frame_count();
   const std::ptrdiff_t markers = trial.marker_count();
+  const auto old_markers = static_cast<std::ptrdiff_t>(layout.point_count);
   for (std::ptrdiff_t f = 0; f < frames; ++f) {
     for (std::ptrdiff_t m = 0; m < markers; ++m) {
-      const std::size_t offset = layout.data_offset +
-                                 static_cast<std::size_t>(f) * layout.frame_bytes +
+      const std::size_t in_offset = layout.data_offset +
+                                    static_cast<std::size_t>(f) * layout.frame_bytes +
+                                    static_cast<std::size_t>(m) * 4 * word;
+      const std::size_t offset = data_offset + static_cast<std::size_t>(f) * frame_bytes +
                                  static_cast<std::size_t>(m) * 4 * word;
       const Kind kind = sample_kind(trial, f, m);
-      const bool was_valid = engine::marker_observed(old.positions, f, m);
+      const bool was_valid = m < old_markers && engine::marker_observed(old.positions, f, m);
       if (kind == Kind::invalid) {
         if (was_valid) {
           std::fill_n(xyz, sizeof xyz, std::uint8_t{0});
@@ -251,9 +477,9 @@ Result<std::vector<std::uint8_t>> encode_carried(const Trial& trial,
         }
         continue;
       }
-      bool same_xyz = true;
-      for (std::ptrdiff_t axis = 0; axis < 3; ++axis) {
-        same_xyz = same_xyz && trial.positions(f, 3 * m + axis) == old.positions(f, 3 * m + axis);
+      bool same_xyz = was_valid;
+      for (std::ptrdiff_t axis = 0; axis < 3 && same_xyz; ++axis) {
+        same_xyz = trial.positions(f, 3 * m + axis) == old.positions(f, 3 * m + axis);
       }
       if (!same_xyz || !was_valid) {
         if (!encode_xyz(f, m)) {
@@ -263,15 +489,15 @@ Result<std::vector<std::uint8_t>> encode_carried(const Trial& trial,
                                     " does not fit the file's storage (POINT:SCALE " +
                                     std::to_string(layout.scale) + ")");
         }
-        same_xyz =
-            std::equal(xyz, xyz + 3 * word, input.begin() + static_cast<std::ptrdiff_t>(offset));
+        same_xyz = was_valid && std::equal(xyz, xyz + 3 * word,
+                                           input.begin() + static_cast<std::ptrdiff_t>(in_offset));
       }
       if (kind == Kind::observed && was_valid) {
         if (!same_xyz) {
           std::copy_n(xyz, 3 * word, out.begin() + static_cast<std::ptrdiff_t>(offset));
         }
         if (have_residuals && !same_value(trial.residuals(f, m), old.residuals(f, m))) {
-          put_word4(offset, source_mask(offset), residual_byte_of(f, m));
+          put_word4(offset, source_mask(in_offset), residual_byte_of(f, m));
         }
         continue;
       }

@@ -458,6 +458,92 @@ TEST(C3dWriterCarryThrough, UnchangedTrialIsTheFileItself) {
   }
 }
 
+TEST(C3dWriterCarryThrough, AppendedMarkersWidenEveryFrame) {
+  for (const char* name : {"c3dorg-sample01_Eb015pi.c3d", "c3dorg-sample01_Eb015sr.c3d",
+                           "c3dorg-sample01_Eb015vi.c3d", "codamotion_ADemo1_float.c3d"}) {
+    SCOPED_TRACE(name);
+    Result<Trial> read = read_c3d(bundled(name));
+    ASSERT_TRUE(read.ok());
+    const Trial original = std::move(read).value();
+    const markerfill::testing::ManualC3d before(*original.c3d_source);
+    const double scale = std::abs(before.scale());
+    const std::ptrdiff_t frames = original.frame_count();
+    const std::ptrdiff_t markers = original.marker_count();
+    Trial trial = original;
+    trial.labels.push_back("VIRTUAL_A");
+    trial.labels.push_back("VIRTUAL_B");
+    if (!trial.descriptions.empty()) {
+      trial.descriptions.push_back("added");
+      trial.descriptions.push_back("");
+    }
+    trial.positions.conservativeResize(Eigen::NoChange, 3 * (markers + 2));
+    trial.residuals.conservativeResize(Eigen::NoChange, markers + 2);
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      for (std::ptrdiff_t c = 0; c < 6; ++c) {
+        trial.positions(f, 3 * markers + c) =
+            (f % 3 == 0 && c >= 3) ? std::nan("") : static_cast<double>(f + 10 * c + 1) * scale;
+      }
+      trial.residuals(f, markers) = scale;
+      trial.residuals(f, markers + 1) = std::nan("");
+    }
+    trial.states.assign(static_cast<std::size_t>(frames * (markers + 2)), SampleState::observed);
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      trial.states[static_cast<std::size_t>(f * (markers + 2) + markers + 1)] = SampleState::filled;
+    }
+
+    const std::vector<std::uint8_t> bytes = encode(trial);
+    const markerfill::testing::ManualC3d after(bytes);
+    ASSERT_TRUE(after.ok());
+    EXPECT_EQ(after.points(), static_cast<std::size_t>(markers + 2));
+    EXPECT_EQ(after.frames(), before.frames());
+    EXPECT_EQ(after.processor(), before.processor());
+    EXPECT_EQ(after.is_float(), before.is_float());
+    EXPECT_EQ(after.analog_block(), before.analog_block());
+    EXPECT_EQ(after.parameter_number("POINT", "USED"), static_cast<double>(markers + 2));
+    EXPECT_TRUE(std::equal(bytes.begin() + 4, bytes.begin() + 16,
+                           before.bytes().begin() + 4));  // header words 3-8
+    for (std::size_t f = 0; f < after.frames(); ++f) {
+      ASSERT_TRUE(std::equal(
+          bytes.begin() + static_cast<std::ptrdiff_t>(after.point_offset(f, 0)),
+          bytes.begin() + static_cast<std::ptrdiff_t>(after.point_offset(f, before.points())),
+          before.bytes().begin() + static_cast<std::ptrdiff_t>(before.point_offset(f, 0))))
+          << "frame " << f;
+    }
+    Result<C3dContents> old_contents = c3d_contents(*original.c3d_source, name);
+    Result<C3dContents> new_contents = c3d_contents(bytes, name);
+    ASSERT_TRUE(old_contents.ok());
+    ASSERT_TRUE(new_contents.ok()) << new_contents.error().message;
+    EXPECT_TRUE(matrices_match(new_contents->analog, old_contents->analog));
+    EXPECT_EQ(new_contents->analog_labels, old_contents->analog_labels);
+    EXPECT_EQ(new_contents->events.size(), old_contents->events.size());
+
+    const Trial back = decode(bytes);
+    EXPECT_EQ(back.labels, trial.labels);
+    if (!trial.descriptions.empty()) {
+      EXPECT_EQ(back.descriptions, trial.descriptions);
+    }
+    EXPECT_EQ(back.first_frame, original.first_frame);
+    EXPECT_TRUE(matrices_match(back.positions.leftCols(3 * markers), original.positions));
+    const double tolerance = before.is_float() ? 1e-6 : 1e-9;
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      for (std::ptrdiff_t c = 3 * markers; c < 3 * markers + 6; ++c) {
+        if (std::isnan(trial.positions(f, c))) {
+          EXPECT_TRUE(std::isnan(back.positions(f, c)));
+        } else {
+          EXPECT_NEAR(back.positions(f, c), trial.positions(f, c),
+                      tolerance * std::abs(trial.positions(f, c)));
+        }
+      }
+      EXPECT_NEAR(back.residuals(f, markers), scale, 1e-9);
+      if (f % 3 != 0) {
+        EXPECT_EQ(back.residuals(f, markers + 1), 0.0);
+      }
+    }
+    // A second write of what was read back is the same file.
+    EXPECT_EQ(encode(back), bytes);
+  }
+}
+
 TEST(C3dWriterCarryThrough, AnotherMarkerSetGetsTheMinimalFile) {
   Result<Trial> read = read_c3d(bundled("c3dorg-sample01_Eb015pi.c3d"));
   ASSERT_TRUE(read.ok());

@@ -23,8 +23,13 @@ namespace markerfill::formats {
 //    value is written and the camera-mask byte kept;
 //  - a valid sample of the file that is now missing / unfillable: XYZ 0, 4th word −1 (invalid).
 // A changed coordinate that does not fit int16 storage at POINT:SCALE is an error.
+// Markers appended after the file's own widen every frame (their points between the file's and
+// the analog data): POINT:LABELS / DESCRIPTIONS (and continuations) are rebuilt for all markers,
+// POINT:USED, POINT:DATA_START, the parameter block count and header words 2 and 9 updated;
+// every other parameter and all analog data are copied unchanged.
 //
-// Otherwise (another source format, or the marker set / frame count changed) a minimal Intel
+// Otherwise (another source format, markers removed / renamed / reordered, or the frame count,
+// first frame or unit changed) a minimal Intel
 // float C3D (processor type 84, POINT:SCALE < 0) with POINT:USED, SCALE, RATE, FRAMES,
 // DATA_START, UNITS, LABELS(2...), DESCRIPTIONS(2...), an ANALOG group with USED 0 and
 // TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD (32-bit frame numbers for long trials).
