@@ -351,13 +351,47 @@ int camera_mask(const markerfill::testing::ManualC3d& c3d, std::size_t f, std::s
   return static_cast<int>(static_cast<std::uint32_t>(word) >> 8);
 }
 
+// An Intel float C3D re-encoded as DEC float (no such file is bundled): every float of the
+// header (scale, rate, event times), of the parameters and of the data section.
+std::vector<std::uint8_t> intel_float_as_dec(std::vector<std::uint8_t> bytes) {
+  const markerfill::testing::ManualC3d c3d(bytes);
+  EXPECT_TRUE(c3d.ok() && c3d.processor() == 84 && c3d.is_float());
+  std::vector<std::uint8_t> copy = bytes;
+  const detail::C3dDecoder from(copy, detail::C3dProcessor::intel);
+  const detail::C3dEncoder dec(detail::C3dProcessor::dec);
+  auto convert = [&](std::size_t at) { dec.f32(bytes, at, static_cast<float>(from.f32(at))); };
+  convert(12);
+  convert(20);
+  for (std::size_t at = 304; at < 376; at += 4) convert(at);
+  const std::size_t section = (static_cast<std::size_t>(bytes[0]) - 1) * 512;
+  Result<detail::C3dParameters> parameters = detail::C3dParameters::parse(from, section, "x");
+  EXPECT_TRUE(parameters.ok());
+  for (const detail::C3dParameter& p : parameters.value().all()) {
+    if (p.type != detail::C3dType::real) continue;
+    for (std::size_t i = 0; i < p.element_count; ++i) convert(p.data_offset + 4 * i);
+  }
+  for (std::size_t at = c3d.data_start(); at < c3d.data_end(); at += 4) convert(at);
+  bytes[section + 3] = 85;
+  return bytes;
+}
+
 TEST(C3dWriterCarryThrough, WritesEditsInTheFilesOwnStorage) {
-  for (const char* name : {"c3dorg-sample01_Eb015pi.c3d", "c3dorg-sample01_Eb015pr.c3d",
-                           "c3dorg-sample01_Eb015sr.c3d", "c3dorg-sample01_Eb015vi.c3d",
-                           "codamotion_ADemo1_float.c3d", "codamotion_ADemo1_integer.c3d"}) {
+  for (const char* name :
+       {"c3dorg-sample01_Eb015pi.c3d", "c3dorg-sample01_Eb015pr.c3d", "c3dorg-sample01_Eb015sr.c3d",
+        "c3dorg-sample01_Eb015vi.c3d", "codamotion_ADemo1_float.c3d",
+        "codamotion_ADemo1_integer.c3d", "DEC float"}) {
     SCOPED_TRACE(name);
-    Result<Trial> read = read_c3d(bundled(name));
+    const std::string dec = "DEC float";
+    Result<Trial> read = name == dec ? parse_c3d(intel_float_as_dec(testing::file_bytes(
+                                                     bundled("c3dorg-sample01_Eb015pr.c3d"))),
+                                                 name)
+                                     : read_c3d(bundled(name));
     ASSERT_TRUE(read.ok());
+    if (name == dec) {
+      EXPECT_EQ(read->source_format.substr(0, 13), "C3D DEC float");
+      Result<Trial> intel = read_c3d(bundled("c3dorg-sample01_Eb015pr.c3d"));
+      EXPECT_TRUE(matrices_match(read->positions, intel->positions));
+    }
     Trial trial = std::move(read).value();
     ASSERT_TRUE(trial.c3d_source);
     const markerfill::testing::ManualC3d before(*trial.c3d_source);
