@@ -1,5 +1,6 @@
 #include "markerfill/formats/c3d_reader.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <exception>
@@ -80,7 +81,7 @@ std::vector<std::string> continued_strings(const C3dParameters& parameters, std:
 }
 
 Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::string_view name,
-                                  const ReadOptions& options) {
+                                  const ReadOptions& options, detail::C3dLayout& layout) {
   const std::size_t size = bytes.size();
   if (size == 0) {
     return io_error(name, "empty file");
@@ -264,6 +265,15 @@ Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::stri
     trial.source_format += " analog words/frame";
   }
 
+  layout.processor = processor;
+  layout.float_storage = float_storage;
+  layout.scale = scale;
+  layout.point_count = point_count;
+  layout.analog_words_per_frame = analog_words_per_frame;
+  layout.data_offset = data_offset;
+  layout.frame_bytes = frame_bytes;
+  layout.frame_count = frame_count;
+
   const auto frames = static_cast<std::ptrdiff_t>(frame_count);
   const auto points = static_cast<std::ptrdiff_t>(point_count);
   trial.positions.resize(frames, 3 * points);
@@ -311,12 +321,10 @@ Result<Trial> parse_c3d_unchecked(std::span<const std::uint8_t> bytes, std::stri
   return trial;
 }
 
-}  // namespace
-
-Result<Trial> parse_c3d(std::span<const std::uint8_t> bytes, std::string_view source_name,
-                        const ReadOptions& options) {
+Result<Trial> parse_guarded(std::span<const std::uint8_t> bytes, std::string_view source_name,
+                            const ReadOptions& options, detail::C3dLayout& layout) {
   try {
-    return parse_c3d_unchecked(bytes, source_name, options);
+    return parse_c3d_unchecked(bytes, source_name, options, layout);
   } catch (const std::bad_alloc&) {
     return io_error(source_name, "out of memory while reading the C3D data");
   } catch (const std::exception& e) {
@@ -326,12 +334,143 @@ Result<Trial> parse_c3d(std::span<const std::uint8_t> bytes, std::string_view so
   }
 }
 
+}  // namespace
+
+Result<Trial> parse_c3d(std::span<const std::uint8_t> bytes, std::string_view source_name,
+                        const ReadOptions& options) {
+  detail::C3dLayout layout;
+  Result<Trial> trial = parse_guarded(bytes, source_name, options, layout);
+  if (trial) {
+    trial.value().c3d_source =
+        std::make_shared<const std::vector<std::uint8_t>>(bytes.begin(), bytes.end());
+  }
+  return trial;
+}
+
 Result<Trial> read_c3d(const std::filesystem::path& path, const ReadOptions& options) {
   Result<std::vector<std::uint8_t>> bytes = detail::read_file_bytes(path);
   if (!bytes) {
     return bytes.error();
   }
-  return parse_c3d(bytes.value(), path.string(), options);
+  auto source = std::make_shared<const std::vector<std::uint8_t>>(std::move(bytes).value());
+  detail::C3dLayout layout;
+  Result<Trial> trial = parse_guarded(*source, path.string(), options, layout);
+  if (trial) {
+    trial.value().c3d_source = std::move(source);
+  }
+  return trial;
+}
+
+namespace detail {
+
+Result<C3dParsed> parse_c3d_layout(std::span<const std::uint8_t> bytes,
+                                   std::string_view source_name) {
+  C3dParsed parsed;
+  Result<Trial> trial = parse_guarded(bytes, source_name, ReadOptions{}, parsed.layout);
+  if (!trial) {
+    return trial.error();
+  }
+  parsed.trial = std::move(trial).value();
+  return parsed;
+}
+
+}  // namespace detail
+
+Result<C3dContents> c3d_contents(std::span<const std::uint8_t> bytes,
+                                 std::string_view source_name) {
+  Result<detail::C3dParsed> parsed = detail::parse_c3d_layout(bytes, source_name);
+  if (!parsed) {
+    return parsed.error();
+  }
+  const detail::C3dLayout& layout = parsed.value().layout;
+  const C3dDecoder decoder(bytes, layout.processor);
+  const std::size_t section_start = (static_cast<std::size_t>(bytes[0]) - 1) * kC3dBlockBytes;
+  Result<C3dParameters> read = C3dParameters::parse(decoder, section_start, source_name);
+  if (!read) {
+    return read.error();
+  }
+  const C3dParameters& parameters = read.value();
+  C3dContents out;
+  out.parameter_section.assign(
+      bytes.begin() + static_cast<std::ptrdiff_t>(section_start),
+      bytes.begin() + static_cast<std::ptrdiff_t>(std::max(section_start, layout.data_offset)));
+
+  // Analog: ANALOG:USED channels when they divide the words per frame, else one per word.
+  const std::size_t words = layout.analog_words_per_frame;
+  std::size_t channels = words;
+  if (const C3dParameter* used = parameters.find("ANALOG", "USED"); used != nullptr) {
+    const std::size_t n = count_from(parameters.unsigned_number(*used)).value_or(0);
+    if (n > 0 && words % n == 0) {
+      channels = n;
+    }
+  }
+  if (words > 0 && layout.frame_count > 0) {
+    const std::size_t per_frame = words / channels;
+    const std::size_t word_bytes = layout.float_storage ? 4 : 2;
+    out.analog.resize(static_cast<std::ptrdiff_t>(layout.frame_count * per_frame),
+                      static_cast<std::ptrdiff_t>(channels));
+    for (std::size_t f = 0; f < layout.frame_count; ++f) {
+      const std::size_t base =
+          layout.data_offset + f * layout.frame_bytes + 4 * layout.point_count * word_bytes;
+      for (std::size_t w = 0; w < words; ++w) {
+        const std::size_t at = base + w * word_bytes;
+        const double value = layout.float_storage ? decoder.f32(at) : decoder.i16(at);
+        out.analog(static_cast<std::ptrdiff_t>(f * per_frame + w / channels),
+                   static_cast<std::ptrdiff_t>(w % channels)) = value;
+      }
+    }
+    std::vector<std::string> labels;
+    for (int k = 1; labels.size() < channels; ++k) {
+      const std::string name = k == 1 ? "LABELS" : "LABELS" + std::to_string(k);
+      const C3dParameter* parameter = parameters.find("ANALOG", name);
+      if (parameter == nullptr) {
+        break;
+      }
+      for (std::string& text : parameters.strings(*parameter)) {
+        labels.push_back(std::move(text));
+      }
+    }
+    labels.resize(channels);
+    out.analog_labels = std::move(labels);
+  }
+  if (const C3dParameter* rate = parameters.find("ANALOG", "RATE"); rate != nullptr) {
+    out.analog_rate_hz = parameters.number(*rate).value_or(0.0);
+  }
+
+  // Events: the EVENT group, else the header's.
+  const C3dParameter* used = parameters.find("EVENT", "USED");
+  const C3dParameter* times = parameters.find("EVENT", "TIMES");
+  const std::size_t event_count =
+      used != nullptr ? count_from(parameters.unsigned_number(*used)).value_or(0) : 0;
+  if (event_count > 0 && times != nullptr && times->type == detail::C3dType::real &&
+      times->element_count >= 2 * event_count) {
+    std::vector<std::string> labels;
+    std::vector<std::string> contexts;
+    if (const C3dParameter* p = parameters.find("EVENT", "LABELS"); p != nullptr) {
+      labels = parameters.strings(*p);
+    }
+    if (const C3dParameter* p = parameters.find("EVENT", "CONTEXTS"); p != nullptr) {
+      contexts = parameters.strings(*p);
+    }
+    labels.resize(event_count);
+    contexts.resize(event_count);
+    for (std::size_t i = 0; i < event_count; ++i) {
+      const double minutes = parameters.number(*times, 2 * i).value_or(0.0);
+      const double seconds = parameters.number(*times, 2 * i + 1).value_or(0.0);
+      out.events.push_back(C3dEvent{contexts[i], labels[i], 60.0 * minutes + seconds});
+    }
+  } else {
+    // Header words 151 (count, at most 18), 153-188 (times), 199-234 (4-character labels).
+    const std::size_t count = std::min<std::size_t>(decoder.u16(300), 18);
+    for (std::size_t i = 0; i < count; ++i) {
+      std::string label(reinterpret_cast<const char*>(bytes.data() + 396 + 4 * i), 4);
+      while (!label.empty() && (label.back() == ' ' || label.back() == '\0')) {
+        label.pop_back();
+      }
+      out.events.push_back(C3dEvent{"", label, decoder.f32(304 + 4 * i)});
+    }
+  }
+  return out;
 }
 
 }  // namespace markerfill::formats

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "c3d_common.hpp"
+#include "c3d_manual_reader.hpp"
 #include "markerfill/formats/c3d_reader.hpp"
 #include "test_support.hpp"
 
@@ -340,6 +341,267 @@ TEST(C3dWriterErrors, UnwritablePathIsAnErrorValue) {
   const Result<void> written = write_c3d("/nonexistent_dir_for_markerfill/x.c3d", trial);
   ASSERT_FALSE(written.ok());
   EXPECT_EQ(written.error().message.rfind("/nonexistent_dir_for_markerfill/x.c3d: ", 0), 0U);
+}
+
+// --- carry-through of a trial read from a C3D (c3d_writer.hpp) --------------------------------
+
+// The camera-mask byte of a stored 4th word (valid points only).
+int camera_mask(const markerfill::testing::ManualC3d& c3d, std::size_t f, std::size_t p) {
+  const double word = c3d.point_word(f, p, 3);
+  return static_cast<int>(static_cast<std::uint32_t>(word) >> 8);
+}
+
+// An Intel float C3D re-encoded as DEC float (no such file is bundled): every float of the
+// header (scale, rate, event times), of the parameters and of the data section.
+std::vector<std::uint8_t> intel_float_as_dec(std::vector<std::uint8_t> bytes) {
+  const markerfill::testing::ManualC3d c3d(bytes);
+  EXPECT_TRUE(c3d.ok() && c3d.processor() == 84 && c3d.is_float());
+  std::vector<std::uint8_t> copy = bytes;
+  const detail::C3dDecoder from(copy, detail::C3dProcessor::intel);
+  const detail::C3dEncoder dec(detail::C3dProcessor::dec);
+  auto convert = [&](std::size_t at) { dec.f32(bytes, at, static_cast<float>(from.f32(at))); };
+  convert(12);
+  convert(20);
+  for (std::size_t at = 304; at < 376; at += 4) convert(at);
+  const std::size_t section = (static_cast<std::size_t>(bytes[0]) - 1) * 512;
+  Result<detail::C3dParameters> parameters = detail::C3dParameters::parse(from, section, "x");
+  EXPECT_TRUE(parameters.ok());
+  for (const detail::C3dParameter& p : parameters.value().all()) {
+    if (p.type != detail::C3dType::real) continue;
+    for (std::size_t i = 0; i < p.element_count; ++i) convert(p.data_offset + 4 * i);
+  }
+  for (std::size_t at = c3d.data_start(); at < c3d.data_end(); at += 4) convert(at);
+  bytes[section + 3] = 85;
+  return bytes;
+}
+
+TEST(C3dWriterCarryThrough, WritesEditsInTheFilesOwnStorage) {
+  for (const char* name :
+       {"c3dorg-sample01_Eb015pi.c3d", "c3dorg-sample01_Eb015pr.c3d", "c3dorg-sample01_Eb015sr.c3d",
+        "c3dorg-sample01_Eb015vi.c3d", "codamotion_ADemo1_float.c3d",
+        "codamotion_ADemo1_integer.c3d", "DEC float"}) {
+    SCOPED_TRACE(name);
+    const std::string dec = "DEC float";
+    Result<Trial> read = name == dec ? parse_c3d(intel_float_as_dec(testing::file_bytes(
+                                                     bundled("c3dorg-sample01_Eb015pr.c3d"))),
+                                                 name)
+                                     : read_c3d(bundled(name));
+    ASSERT_TRUE(read.ok());
+    if (name == dec) {
+      EXPECT_EQ(read->source_format.substr(0, 13), "C3D DEC float");
+      Result<Trial> intel = read_c3d(bundled("c3dorg-sample01_Eb015pr.c3d"));
+      EXPECT_TRUE(matrices_match(read->positions, intel->positions));
+    }
+    Trial trial = std::move(read).value();
+    ASSERT_TRUE(trial.c3d_source);
+    const markerfill::testing::ManualC3d before(*trial.c3d_source);
+    ASSERT_TRUE(before.ok());
+    const Trial original = trial;
+    const std::ptrdiff_t frames = trial.frame_count();
+    const std::ptrdiff_t markers = trial.marker_count();
+    const double scale = std::abs(before.scale());  // int16 quantum, or the residual step
+    trial.states.assign(static_cast<std::size_t>(frames * markers), SampleState::observed);
+
+    // Fill every missing sample with multiples of the quantum (exact in either storage).
+    std::vector<std::pair<std::ptrdiff_t, std::ptrdiff_t>> observed;
+    std::size_t filled = 0;
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      for (std::ptrdiff_t m = 0; m < markers; ++m) {
+        if (engine::marker_observed(trial.positions, f, m)) {
+          if (observed.size() < 3 && m == static_cast<std::ptrdiff_t>(observed.size())) {
+            observed.emplace_back(f, m);
+          }
+          continue;
+        }
+        for (std::ptrdiff_t axis = 0; axis < 3; ++axis) {
+          trial.positions(f, 3 * m + axis) = static_cast<double>(7 * (m + 1) + axis) * scale;
+        }
+        trial.states[static_cast<std::size_t>(f * markers + m)] = SampleState::filled;
+        ++filled;
+      }
+    }
+    ASSERT_GT(filled, 0U);
+    ASSERT_EQ(observed.size(), 3U);
+    const auto [f0, m0] = observed[0];  // moved
+    const auto [f1, m1] = observed[1];  // deleted
+    const auto [f2, m2] = observed[2];  // new residual
+    trial.positions(f0, 3 * m0) += 3 * scale;
+    trial.positions.block(f1, 3 * m1, 1, 3).setConstant(std::nan(""));
+    trial.residuals(f2, m2) = 2 * scale;
+
+    const std::vector<std::uint8_t> bytes = encode(trial);
+    const markerfill::testing::ManualC3d after(bytes);
+    ASSERT_TRUE(after.ok());
+    ASSERT_EQ(bytes.size(), trial.c3d_source->size());
+    EXPECT_EQ(after.parameter_section(), before.parameter_section());
+    EXPECT_EQ(after.analog_block(), before.analog_block());
+    const Trial back = decode(bytes);
+    EXPECT_EQ(back.source_format, original.source_format);
+    const double tolerance = before.is_float() ? 1e-6 : 1e-9;
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      for (std::ptrdiff_t m = 0; m < markers; ++m) {
+        const auto uf = static_cast<std::size_t>(f);
+        const auto um = static_cast<std::size_t>(m);
+        const std::size_t at = before.point_offset(uf, um);
+        const bool same_bytes =
+            std::equal(bytes.begin() + static_cast<std::ptrdiff_t>(at),
+                       bytes.begin() + static_cast<std::ptrdiff_t>(at + 4 * before.word_bytes()),
+                       before.bytes().begin() + static_cast<std::ptrdiff_t>(at));
+        const bool is_filled =
+            trial.states[static_cast<std::size_t>(f * markers + m)] == SampleState::filled;
+        const bool edited = (f == f0 && m == m0) || (f == f1 && m == m1) || (f == f2 && m == m2);
+        if (!is_filled && !edited) {
+          ASSERT_TRUE(same_bytes) << f << "," << m;
+          continue;
+        }
+        if (f == f1 && m == m1) {
+          EXPECT_FALSE(engine::marker_observed(back.positions, f, m));
+          EXPECT_EQ(after.point_word(uf, um, 3), -1.0);
+          continue;
+        }
+        for (std::ptrdiff_t c = 3 * m; c < 3 * m + 3; ++c) {
+          EXPECT_NEAR(back.positions(f, c), trial.positions(f, c),
+                      tolerance * std::max(1.0, std::abs(trial.positions(f, c))))
+              << f << "," << m;
+        }
+        if (is_filled) {
+          EXPECT_EQ(after.point_word(uf, um, 3), 0.0) << f << "," << m;
+          EXPECT_EQ(back.residuals(f, m), 0.0);
+        } else {
+          EXPECT_EQ(camera_mask(after, uf, um), camera_mask(before, uf, um));
+          EXPECT_NEAR(back.residuals(f, m), trial.residuals(f, m), 1e-9);
+        }
+      }
+    }
+    const std::vector<engine::SampleState> states = states_from_residuals(back);
+    ASSERT_EQ(states.size(), trial.states.size());
+    for (std::size_t i = 0; i < states.size(); ++i) {
+      if (trial.states[i] == SampleState::filled) {
+        EXPECT_EQ(states[i], SampleState::filled) << i;
+      }
+    }
+  }
+}
+
+TEST(C3dWriterCarryThrough, UnchangedTrialIsTheFileItself) {
+  for (const char* name : {"c3dorg-sample01_Eb015sr.c3d", "codamotion_ADemo1_integer.c3d",
+                           "btk_optitrack_mocap36.c3d"}) {
+    Result<Trial> read = read_c3d(bundled(name));
+    ASSERT_TRUE(read.ok());
+    EXPECT_EQ(encode(read.value()), testing::file_bytes(bundled(name))) << name;
+  }
+}
+
+TEST(C3dWriterCarryThrough, AppendedMarkersWidenEveryFrame) {
+  for (const char* name : {"c3dorg-sample01_Eb015pi.c3d", "c3dorg-sample01_Eb015sr.c3d",
+                           "c3dorg-sample01_Eb015vi.c3d", "codamotion_ADemo1_float.c3d"}) {
+    SCOPED_TRACE(name);
+    Result<Trial> read = read_c3d(bundled(name));
+    ASSERT_TRUE(read.ok());
+    const Trial original = std::move(read).value();
+    const markerfill::testing::ManualC3d before(*original.c3d_source);
+    const double scale = std::abs(before.scale());
+    const std::ptrdiff_t frames = original.frame_count();
+    const std::ptrdiff_t markers = original.marker_count();
+    Trial trial = original;
+    trial.labels.push_back("VIRTUAL_A");
+    trial.labels.push_back("VIRTUAL_B");
+    if (!trial.descriptions.empty()) {
+      trial.descriptions.push_back("added");
+      trial.descriptions.push_back("");
+    }
+    trial.positions.conservativeResize(Eigen::NoChange, 3 * (markers + 2));
+    trial.residuals.conservativeResize(Eigen::NoChange, markers + 2);
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      for (std::ptrdiff_t c = 0; c < 6; ++c) {
+        trial.positions(f, 3 * markers + c) =
+            (f % 3 == 0 && c >= 3) ? std::nan("") : static_cast<double>(f + 10 * c + 1) * scale;
+      }
+      trial.residuals(f, markers) = scale;
+      trial.residuals(f, markers + 1) = std::nan("");
+    }
+    trial.states.assign(static_cast<std::size_t>(frames * (markers + 2)), SampleState::observed);
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      trial.states[static_cast<std::size_t>(f * (markers + 2) + markers + 1)] = SampleState::filled;
+    }
+
+    const std::vector<std::uint8_t> bytes = encode(trial);
+    const markerfill::testing::ManualC3d after(bytes);
+    ASSERT_TRUE(after.ok());
+    EXPECT_EQ(after.points(), static_cast<std::size_t>(markers + 2));
+    EXPECT_EQ(after.frames(), before.frames());
+    EXPECT_EQ(after.processor(), before.processor());
+    EXPECT_EQ(after.is_float(), before.is_float());
+    EXPECT_EQ(after.analog_block(), before.analog_block());
+    EXPECT_EQ(after.parameter_number("POINT", "USED"), static_cast<double>(markers + 2));
+    EXPECT_TRUE(std::equal(bytes.begin() + 4, bytes.begin() + 16,
+                           before.bytes().begin() + 4));  // header words 3-8
+    for (std::size_t f = 0; f < after.frames(); ++f) {
+      ASSERT_TRUE(std::equal(
+          bytes.begin() + static_cast<std::ptrdiff_t>(after.point_offset(f, 0)),
+          bytes.begin() + static_cast<std::ptrdiff_t>(after.point_offset(f, before.points())),
+          before.bytes().begin() + static_cast<std::ptrdiff_t>(before.point_offset(f, 0))))
+          << "frame " << f;
+    }
+    Result<C3dContents> old_contents = c3d_contents(*original.c3d_source, name);
+    Result<C3dContents> new_contents = c3d_contents(bytes, name);
+    ASSERT_TRUE(old_contents.ok());
+    ASSERT_TRUE(new_contents.ok()) << new_contents.error().message;
+    EXPECT_TRUE(matrices_match(new_contents->analog, old_contents->analog));
+    EXPECT_EQ(new_contents->analog_labels, old_contents->analog_labels);
+    EXPECT_EQ(new_contents->events.size(), old_contents->events.size());
+
+    const Trial back = decode(bytes);
+    EXPECT_EQ(back.labels, trial.labels);
+    if (!trial.descriptions.empty()) {
+      EXPECT_EQ(back.descriptions, trial.descriptions);
+    }
+    EXPECT_EQ(back.first_frame, original.first_frame);
+    EXPECT_TRUE(matrices_match(back.positions.leftCols(3 * markers), original.positions));
+    const double tolerance = before.is_float() ? 1e-6 : 1e-9;
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      for (std::ptrdiff_t c = 3 * markers; c < 3 * markers + 6; ++c) {
+        if (std::isnan(trial.positions(f, c))) {
+          EXPECT_TRUE(std::isnan(back.positions(f, c)));
+        } else {
+          EXPECT_NEAR(back.positions(f, c), trial.positions(f, c),
+                      tolerance * std::abs(trial.positions(f, c)));
+        }
+      }
+      EXPECT_NEAR(back.residuals(f, markers), scale, 1e-9);
+      if (f % 3 != 0) {
+        EXPECT_EQ(back.residuals(f, markers + 1), 0.0);
+      }
+    }
+    // A second write of what was read back is the same file.
+    EXPECT_EQ(encode(back), bytes);
+  }
+}
+
+TEST(C3dWriterCarryThrough, AnotherMarkerSetGetsTheMinimalFile) {
+  Result<Trial> read = read_c3d(bundled("c3dorg-sample01_Eb015pi.c3d"));
+  ASSERT_TRUE(read.ok());
+  Trial trial = std::move(read).value();
+  trial.labels.pop_back();
+  trial.descriptions.pop_back();
+  trial.positions.conservativeResize(Eigen::NoChange, trial.positions.cols() - 3);
+  trial.residuals.conservativeResize(Eigen::NoChange, trial.residuals.cols() - 1);
+  const markerfill::testing::ManualC3d written(encode(trial));
+  ASSERT_TRUE(written.ok());
+  EXPECT_EQ(written.processor(), 84);
+  EXPECT_TRUE(written.is_float());
+  EXPECT_EQ(written.analog_words(), 0U);
+  EXPECT_EQ(written.points(), static_cast<std::size_t>(trial.marker_count()));
+}
+
+TEST(C3dWriterCarryThrough, RefusesAFilledValueOutsideTheInt16Range) {
+  Result<Trial> read = read_c3d(bundled("c3dorg-sample01_Eb015vi.c3d"));
+  ASSERT_TRUE(read.ok());
+  Trial trial = std::move(read).value();
+  trial.positions(0, 0) = 1e9;
+  const Result<std::vector<std::uint8_t>> bytes = encode_c3d(trial, "out.c3d");
+  ASSERT_FALSE(bytes.ok());
+  EXPECT_NE(bytes.error().message.find("does not fit"), std::string::npos) << bytes.error().message;
 }
 
 }  // namespace
