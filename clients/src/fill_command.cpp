@@ -8,6 +8,7 @@
 #include <malloc.h>
 #endif
 #include <functional>
+#include <new>
 #include <nlohmann/json.hpp>
 #include <thread>
 #include <vector>
@@ -76,14 +77,7 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
 }
 
 engine::TaskRunner thread_task_runner() {
-  return [](const std::vector<std::function<void()>>& tasks) {
-    if (tasks.empty()) return;
-    std::vector<std::thread> threads;
-    threads.reserve(tasks.size() - 1);
-    for (std::size_t i = 1; i < tasks.size(); ++i) threads.emplace_back(tasks[i]);
-    tasks.front()();
-    for (std::thread& thread : threads) thread.join();
-  };
+  return engine::run_on_threads;
 }
 
 Expected<void, Error> model_options_from(const FillArgs& args, engine::ModelOptions& model) {
@@ -166,7 +160,15 @@ engine::FillResult run_fill(const engine::FrameMatrix& frames_mm, double rate_hz
   return result;
 }
 
-int run_fill_command(const FillArgs& args) {
+namespace {
+
+// What the out-of-memory line says about the input (set once the input is read).
+struct FillSize {
+  std::int64_t frames = -1;
+  std::int64_t markers = -1;
+};
+
+int fill_command(const FillArgs& args, FillSize& size) {
   const auto start = std::chrono::steady_clock::now();
 #ifdef __GLIBC__
   // Trial-sized buffers (text, frames, results) come and go several times per fill: keep freed
@@ -210,6 +212,7 @@ int run_fill_command(const FillArgs& args) {
     trial.units = scale->units;
   }
 
+  size = FillSize{trial.frame_count(), trial.marker_count()};
   if (const auto too_large =
           check_fill_size(trial.frame_count(), trial.marker_count(), args.max_memory_gib);
       !too_large) {
@@ -263,6 +266,30 @@ int run_fill_command(const FillArgs& args) {
                  mode.c_str(), seconds);
   }
   return 0;
+}
+
+}  // namespace
+
+int run_fill_command(const FillArgs& args) {
+  FillSize size;
+  try {
+    return fill_command(args, size);
+  } catch (const std::bad_alloc&) {
+    // The unwinding has freed the fill's buffers; the line is formatted in a fixed buffer all
+    // the same. Nothing else is printed after it (the summary line is after the write).
+    char line[512];
+    if (size.frames >= 0) {
+      std::snprintf(line, sizeof line,
+                    "%lld frames x %lld markers: out of memory (estimated %.1f GiB; "
+                    "--max-memory-gib sets the cap)",
+                    static_cast<long long>(size.frames), static_cast<long long>(size.markers),
+                    estimate_fill_bytes(size.frames, size.markers) / (1024.0 * 1024.0 * 1024.0));
+    } else {
+      std::snprintf(line, sizeof line, "out of memory reading the input");
+    }
+    std::fprintf(stderr, "markerfill fill: %s: %s\n", args.input.c_str(), line);
+    return 1;
+  }
 }
 
 }  // namespace markerfill::clients

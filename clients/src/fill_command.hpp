@@ -33,7 +33,8 @@ struct FillArgs {
 
 CLI::App* add_fill_command(CLI::App& app, FillArgs& args);
 
-// Runs the engine's independent tasks on one std::thread each (the first on the caller's).
+// Runs the engine's independent tasks on one std::thread each (the first on the caller's),
+// joining every thread before it rethrows a task's exception (engine::run_on_threads).
 engine::TaskRunner thread_task_runner();
 
 // Engine options from the command line (shared with `evaluate`). Errors are one line.
