@@ -166,6 +166,7 @@ namespace {
 struct FillSize {
   std::int64_t frames = -1;
   std::int64_t markers = -1;
+  bool pairwise_fit = true;
 };
 
 int fill_command(const FillArgs& args, FillSize& size) {
@@ -212,9 +213,10 @@ int fill_command(const FillArgs& args, FillSize& size) {
     trial.units = scale->units;
   }
 
-  size = FillSize{trial.frame_count(), trial.marker_count()};
-  if (const auto too_large =
-          check_fill_size(trial.frame_count(), trial.marker_count(), args.max_memory_gib);
+  size = FillSize{trial.frame_count(), trial.marker_count(),
+                  fit_uses_pairwise_moments(trial.positions, model)};
+  if (const auto too_large = check_fill_size(trial.frame_count(), trial.marker_count(),
+                                             size.pairwise_fit, args.max_memory_gib);
       !too_large) {
     std::fprintf(stderr, "markerfill fill: %s: %s\n", args.input.c_str(),
                  too_large.error().message.c_str());
@@ -283,7 +285,8 @@ int run_fill_command(const FillArgs& args) {
                     "%lld frames x %lld markers: out of memory (estimated %.1f GiB; "
                     "--max-memory-gib sets the cap)",
                     static_cast<long long>(size.frames), static_cast<long long>(size.markers),
-                    estimate_fill_bytes(size.frames, size.markers) / (1024.0 * 1024.0 * 1024.0));
+                    estimate_fill_bytes(size.frames, size.markers, size.pairwise_fit) /
+                        (1024.0 * 1024.0 * 1024.0));
     } else {
       std::snprintf(line, sizeof line, "out of memory reading the input");
     }

@@ -5,21 +5,52 @@
 #include <string>
 
 #include "markerfill/common/expected.hpp"
+#include "markerfill/engine/subspace_model.hpp"
+#include "markerfill/engine/types.hpp"
 
 namespace markerfill::clients {
 
 // `markerfill fill` refuses inputs whose estimated peak memory exceeds a cap (default 4 GiB,
-// --max-memory-gib overrides, 0 = no cap) instead of dying of std::bad_alloc: 8 bytes ×
-// (4·D² + 10·T·D) for T frames and D = 3·markers coordinates (the model's D×D moments and
-// their working copies, and the per-frame estimates, covariances and output).
+// --max-memory-gib overrides, 0 = no cap) instead of running out of memory. The estimate is
+// the offline fill's peak resident memory, for T frames and D = 3·markers coordinates:
+//
+//   bytes = 8 · (F·D² + 9·T·D) + 12 MiB,   F = 18 (pairwise-moment fit) or 14 (complete frames)
+//
+// D² part: the model fits. The tolerance selection fits a model on the training blocks while
+// the trial's own model is fitted (two fits at once; the leave-out copy's fit follows the
+// trial's on the same thread). One fit holds the TrainingStats moments (two D×D, a D×markers
+// and a markers² matrix: 22/9·D²), the covariance and its active copy (2·D²), and in
+// build_model the active covariance, the eigensolver's copy and its tridiagonalisation
+// (3·D²): 7.4·D², 15·D² for two fits in step; they are less in step the more frames there are
+// (12–15·D² measured), hence 14. A pairwise fit (too few complete frames, or --training all)
+// also keeps the pair counts, sums and products expanded to D×D while it builds the model:
+// 9.4·D² a fit, 19·D² for two in step (18 measured).
+// T·D part: the trial as read, the leave-out copy, the training blocks and the fits'
+// complete-frame data, the smoother windows of the trial and of the leave-out copy (positions,
+// model estimate, per-frame filter states and estimate directions, which grow with the
+// model's rank), the fused result: about 8 frame-sized double buffers measured, plus one of
+// headroom for gap predictors of O(frames × markers) memory. 12 MiB: the program, its
+// libraries and thread stacks. tests/benchmarks/fill_memory_bench.cpp prints the estimate
+// beside the measured peak (docs/fill-memory.md). The streaming fill (--lag) is capped by the
+// same estimate (its own peak is not measured).
 inline constexpr double default_fill_max_memory_gib = 4.0;
 // Above this many markers the O(markers³) model fit takes noticeable time: announced.
 inline constexpr std::int64_t slow_fit_markers = 300;
 
-[[nodiscard]] double estimate_fill_bytes(std::int64_t frames, std::int64_t markers);
+// `pairwise_fit`: the model is fitted from pairwise moments (fit_uses_pairwise_moments); when
+// that is unknown, true gives the larger estimate.
+[[nodiscard]] double estimate_fill_bytes(std::int64_t frames, std::int64_t markers,
+                                         bool pairwise_fit = true);
+
+// Whether fit_subspace fits this trial's model from pairwise moments rather than from its
+// complete frames (as it decides: frames complete over the markers seen often enough, at least
+// options.min_complete_frames and options.min_complete_fraction of them with automatic
+// training).
+[[nodiscard]] bool fit_uses_pairwise_moments(const engine::FrameMatrix& frames,
+                                             const engine::ModelOptions& options);
 
 // One line explaining the refusal, or std::nullopt when the input fits under the cap.
 [[nodiscard]] Expected<void, Error> check_fill_size(std::int64_t frames, std::int64_t markers,
-                                                    double max_memory_gib);
+                                                    bool pairwise_fit, double max_memory_gib);
 
 }  // namespace markerfill::clients
