@@ -2,8 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
+#include <cmath>
 #include <filesystem>
+#include <new>
+#include <thread>
 
+#include "fill_limits.hpp"
 #include "markerfill/formats/trial_io.hpp"
 #include "trial_units.hpp"
 
@@ -57,6 +63,62 @@ TEST(FillCommand, MethodSelectsThePredictors) {
     }
   }
   EXPECT_GT(relational, 0);
+}
+
+// The CLI's (and the Python binding's) thread runner: a std::bad_alloc in one task is
+// rethrown on the caller after the other tasks ran to the end (their threads joined).
+TEST(FillCommand, ThreadTaskRunnerJoinsThenRethrowsBadAlloc) {
+  std::atomic<int> finished{0};
+  const std::vector<std::function<void()>> tasks = {
+      [&]() {
+        std::this_thread::sleep_for(std::chrono::milliseconds(30));
+        ++finished;
+      },
+      []() { throw std::bad_alloc(); },
+      [&]() {
+        std::this_thread::sleep_for(std::chrono::milliseconds(30));
+        ++finished;
+      },
+  };
+  EXPECT_THROW(thread_task_runner()(tasks), std::bad_alloc);
+  EXPECT_EQ(finished.load(), 2);
+}
+
+// The size estimate: the D² term of the model fits dominates wide trials, a pairwise fit costs
+// more than a complete-frame one, and the cap refuses with one line naming the flag.
+TEST(FillLimits, EstimateGrowsWithSizeAndThePairwiseFitCostsMore) {
+  const double gib = 1024.0 * 1024.0 * 1024.0;
+  // The trial: 3 000 markers x 40 frames (pairwise fit) needs more than 8 GB.
+  EXPECT_GT(estimate_fill_bytes(40, 3000, true), 8e9);
+  EXPECT_LT(estimate_fill_bytes(40, 3000, false), estimate_fill_bytes(40, 3000, true));
+  EXPECT_LT(estimate_fill_bytes(1000, 50), estimate_fill_bytes(2000, 50));
+  EXPECT_TRUE(check_fill_size(40, 3000, true, 0.0));  // 0 = no cap
+  EXPECT_TRUE(check_fill_size(1000, 50, true, default_fill_max_memory_gib));
+  const auto refused = check_fill_size(40, 3000, true, default_fill_max_memory_gib);
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message.find("--max-memory-gib"), std::string::npos);
+  EXPECT_EQ(refused.error().message.find('\n'), std::string::npos);
+  EXPECT_GT(estimate_fill_bytes(40, 3000, true) / gib, default_fill_max_memory_gib);
+}
+
+// fit_uses_pairwise_moments decides as fit_subspace: complete frames when there are enough
+// (over the markers seen often enough), pairwise moments otherwise or with --training all.
+TEST(FillLimits, PairwiseFitIsDetectedAsTheEngineChoosesIt) {
+  engine::FrameMatrix frames = engine::FrameMatrix::Constant(100, 6, 1.0);
+  engine::ModelOptions options;
+  EXPECT_FALSE(fit_uses_pairwise_moments(frames, options));
+  options.training = engine::TrainingFrames::all_frames;
+  EXPECT_TRUE(fit_uses_pairwise_moments(frames, options));
+  options = engine::ModelOptions{};
+  // Marker 1 missing in 80 of 100 frames: 20 complete frames, fewer than 30.
+  frames.block(0, 3, 80, 3).setConstant(std::nan(""));
+  EXPECT_TRUE(fit_uses_pairwise_moments(frames, options));
+  options.training = engine::TrainingFrames::complete_only;
+  EXPECT_FALSE(fit_uses_pairwise_moments(frames, options));
+  // A marker never seen does not make every frame incomplete.
+  options = engine::ModelOptions{};
+  frames.block(0, 3, 100, 3).setConstant(std::nan(""));
+  EXPECT_FALSE(fit_uses_pairwise_moments(frames, options));
 }
 
 }  // namespace

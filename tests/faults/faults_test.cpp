@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -39,7 +40,9 @@ struct Child {
   int err_fd = -1;
 };
 
-Child spawn(const std::string& program, const std::vector<std::string>& args) {
+// `address_space_bytes` > 0: the child runs under that RLIMIT_AS (as `prlimit --as`).
+Child spawn(const std::string& program, const std::vector<std::string>& args,
+            rlim_t address_space_bytes = 0) {
   int err_pipe[2];
   if (pipe(err_pipe) != 0) return {};
   std::vector<std::string> storage = args;
@@ -54,6 +57,10 @@ Child spawn(const std::string& program, const std::vector<std::string>& args) {
     dup2(err_pipe[1], STDERR_FILENO);
     close(err_pipe[0]);
     close(err_pipe[1]);
+    if (address_space_bytes > 0) {
+      const rlimit limit{address_space_bytes, address_space_bytes};
+      if (setrlimit(RLIMIT_AS, &limit) != 0) _exit(126);
+    }
     execv(argv[0], argv.data());
     _exit(127);
   }
@@ -104,8 +111,8 @@ Finished wait_child(Child child, std::chrono::milliseconds timeout) {
 }
 
 Finished run(const std::string& program, const std::vector<std::string>& args,
-             std::chrono::milliseconds timeout = 60s) {
-  return wait_child(spawn(program, args), timeout);
+             std::chrono::milliseconds timeout = 60s, rlim_t address_space_bytes = 0) {
+  return wait_child(spawn(program, args, address_space_bytes), timeout);
 }
 
 // markerfilld on ephemeral loopback ports; SIGTERM on destruction.
@@ -709,6 +716,46 @@ TEST(Faults, FillRefusesAnInputTooLargeInsteadOfAborting) {
   EXPECT_EQ(fill.exit_code, 1) << fill.err;
   EXPECT_NE(fill.err.find("--max-memory-gib"), std::string::npos) << fill.err;
   fs::remove_all(dir);
+}
+
+// Issue 19: an input under the size cap that the machine still cannot hold (here: a 256 MiB
+// address-space limit, as `prlimit --as`) ends with exit 1 and one line, not std::terminate
+// (SIGABRT) from a std::bad_alloc thrown while the fill's other threads run. Skipped in
+// sanitizer builds: ASan and TSan reserve terabytes of shadow address space, and a binary
+// built with them cannot start under RLIMIT_AS.
+TEST(Faults, FillOutOfMemoryUnderAnAddressSpaceLimitIsOneLineAndExit1) {
+#if defined(MARKERFILL_SANITIZED)
+  GTEST_SKIP() << "sanitizer build: RLIMIT_AS leaves no room for the shadow memory";
+#else
+  const fs::path dir = scratch_dir("fill-oom");
+  const fs::path csv = dir / "wide.csv";
+  {
+    // 800 markers x 40 frames, one marker missing in half the frames: a pairwise fit of a few
+    // D x D = 2400 x 2400 matrices, about 0.8 GiB, under the default 4 GiB cap.
+    std::ofstream out(csv);
+    std::mt19937 rng(2);
+    for (int t = 0; t < 40; ++t) {
+      for (int c = 0; c < 3 * 800; ++c) {
+        out << (c ? "," : "");
+        if (!(c < 3 && t % 2 == 0)) out << (rng() % 1000);
+      }
+      out << "\n";
+    }
+  }
+  const rlim_t limit = rlim_t{256} << 20;
+  for (const std::vector<std::string>& extra :
+       {std::vector<std::string>{"-q"}, std::vector<std::string>{"-q", "--method", "subspace"}}) {
+    std::vector<std::string> args = {"fill", csv.string(), (dir / "o.csv").string(), "--units",
+                                     "mm"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const Finished fill = run(MARKERFILL_PATH, args, 60s, limit);
+    EXPECT_EQ(fill.exit_code, 1) << fill.err;
+    EXPECT_EQ(std::count(fill.err.begin(), fill.err.end(), '\n'), 1) << fill.err;
+    EXPECT_NE(fill.err.find("out of memory"), std::string::npos) << fill.err;
+    EXPECT_EQ(fill.err.find("terminate"), std::string::npos) << fill.err;
+  }
+  fs::remove_all(dir);
+#endif
 }
 
 }  // namespace
