@@ -9,7 +9,8 @@ double estimate_fill_bytes(std::int64_t frames, std::int64_t markers, bool pairw
   const double d = 3.0 * static_cast<double>(markers);
   const double t = static_cast<double>(frames);
   const double fits = pairwise_fit ? 18.0 : 14.0;
-  return 8.0 * (fits * d * d + 9.0 * t * d) + 12.0 * 1024.0 * 1024.0;
+  const double frame_buffers = pairwise_fit ? 18.0 : 9.0;
+  return 8.0 * (fits * d * d + frame_buffers * t * d) + 12.0 * 1024.0 * 1024.0;
 }
 
 bool fit_uses_pairwise_moments(const engine::FrameMatrix& frames,

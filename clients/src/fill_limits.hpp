@@ -14,7 +14,10 @@ namespace markerfill::clients {
 // --max-memory-gib overrides, 0 = no cap) instead of running out of memory. The estimate is
 // the offline fill's peak resident memory, for T frames and D = 3·markers coordinates:
 //
-//   bytes = 8 · (F·D² + 9·T·D) + 12 MiB,   F = 18 (pairwise-moment fit) or 14 (complete frames)
+//   bytes = 8 · (F·D² + B·T·D) + 12 MiB
+//   F = 14, B = 9 when the model is fitted from complete frames,
+//   F = 18, B = 18 when it is fitted from pairwise moments (too few complete frames, or
+//   --training all; fit_uses_pairwise_moments decides as fit_subspace does).
 //
 // D² part: the model fits. The tolerance selection fits a model on the training blocks while
 // the trial's own model is fitted (two fits at once; the leave-out copy's fit follows the
@@ -22,17 +25,21 @@ namespace markerfill::clients {
 // and a markers² matrix: 22/9·D²), the covariance and its active copy (2·D²), and in
 // build_model the active covariance, the eigensolver's copy and its tridiagonalisation
 // (3·D²): 7.4·D², 15·D² for two fits in step; they are less in step the more frames there are
-// (12–15·D² measured), hence 14. A pairwise fit (too few complete frames, or --training all)
-// also keeps the pair counts, sums and products expanded to D×D while it builds the model:
-// 9.4·D² a fit, 19·D² for two in step (18 measured).
+// (12–15·D² measured), hence 14. A pairwise fit also keeps the pair counts, sums and products
+// expanded to D×D while it builds the model: 9.4·D² a fit, 19·D² for two in step (18
+// measured).
 // T·D part: the trial as read, the leave-out copy, the training blocks and the fits'
 // complete-frame data, the smoother windows of the trial and of the leave-out copy (positions,
 // model estimate, per-frame filter states and estimate directions, which grow with the
 // model's rank), the fused result: about 8 frame-sized double buffers measured, plus one of
-// headroom for gap predictors of O(frames × markers) memory. 12 MiB: the program, its
-// libraries and thread stacks. tests/benchmarks/fill_memory_bench.cpp prints the estimate
-// beside the measured peak (docs/fill-memory.md). The streaming fill (--lag) is capped by the
-// same estimate (its own peak is not measured).
+// headroom for gap predictors of O(frames × markers) memory. A pairwise fit adds its EM
+// refinement: the filled and centred training frames of each fit, and the heap its thirty
+// iterations' frame-sized temporaries leave behind (freed blocks below M_MMAP_THRESHOLD stay
+// resident): 17 buffers measured, 18 with the headroom. 12 MiB: the program, its libraries
+// and thread stacks. tests/benchmarks/fill_memory_bench.cpp prints the estimate beside the
+// measured peak (docs/fill-memory.md). Known miss: a pairwise fit of a long trial with as many
+// frames as coordinates (500 markers x 1000 frames) peaked at about twice the estimate. The
+// streaming fill (--lag) is capped by the same estimate (its own peak is not measured).
 inline constexpr double default_fill_max_memory_gib = 4.0;
 // Above this many markers the O(markers³) model fit takes noticeable time: announced.
 inline constexpr std::int64_t slow_fit_markers = 300;
