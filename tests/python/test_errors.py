@@ -58,3 +58,32 @@ def test_bad_shape_and_options():
         markerfill.fill(np.zeros((10, 2, 3)), rank=0)
     with pytest.raises(markerfill.Error, match="--method"):
         markerfill.fill(np.zeros((10, 2, 3)), method="magic")
+
+
+def test_fill_out_of_memory_is_memory_error_not_abort():
+    """A std::bad_alloc in one of the fill's worker threads reaches Python as MemoryError after
+    the other threads are joined (before issue 19 it called std::terminate). The fill runs in a
+    child interpreter under a 700 MiB address-space limit (RLIMIT_AS, as `prlimit --as`)."""
+    import resource
+    import subprocess
+    import sys
+    script = (
+        "import numpy as np, markerfill\n"
+        "x = np.random.default_rng(1).uniform(0, 1000, (40, 800, 3))\n"
+        "x[::2, 0, :] = np.nan\n"
+        "try:\n"
+        "    markerfill.fill(x, 100.0, units='mm')\n"
+        "    print('filled')\n"
+        "except MemoryError:\n"
+        "    print('MemoryError')\n")
+    limit = 700 << 20
+
+    def limit_address_space():
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, preexec_fn=limit_address_space)
+    if "ASan" in done.stderr or "AddressSanitizer" in done.stderr:
+        pytest.skip("sanitizer build: RLIMIT_AS leaves no room for the shadow memory")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "MemoryError", done.stdout + done.stderr
