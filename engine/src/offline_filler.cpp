@@ -77,18 +77,21 @@ PredictorSet make_predictors(const FrameMatrix& frames,
     set.push_back(nullptr);
   }
   const bool fused = options.method == FillMethod::fused;
-  if (fused || options.method == FillMethod::relational) {
+  const auto fuses = [&](PredictorBits bit) {
+    return fused && (options.fused_predictors & bit) != 0;
+  };
+  if (fuses(predictor_relational) || options.method == FillMethod::relational) {
     set.push_back(std::make_unique<RelationalPredictor>(frames, options.relational));
   } else {
     set.push_back(nullptr);
   }
-  if (fused) {
+  if (fuses(predictor_spline)) {
     set.push_back(
         std::make_unique<SplinePredictor>(frames, options.refinement.max_spline_gap_frames));
   } else {
     set.push_back(nullptr);
   }
-  if (fused || options.method == FillMethod::exemplar) {
+  if (fuses(predictor_exemplar) || options.method == FillMethod::exemplar) {
     set.push_back(std::make_unique<ExemplarPredictor>(frames, options.exemplar));
   } else {
     set.push_back(nullptr);

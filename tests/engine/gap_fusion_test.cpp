@@ -241,7 +241,10 @@ TEST(GapFusion, LeaveOutPlanFallsBackToShorterPseudoGaps) {
 }
 
 // The fused fill of a rigid-cluster trial: the relational fill is exact there, fusion finds it.
-TEST(GapFusion, FusedFillOfARigidTrialIsExactAndNamesTheRelationalFill) {
+// Both rigid-motion predictors are exact on a rigid cluster (the relational fill moves the marker
+// with its neighbours; the exemplar finds the same local position in every library frame): the
+// fill is exact and names one of them, never the smoother alone.
+TEST(GapFusion, FusedFillOfARigidTrialIsExactAndNamesARigidPredictor) {
   const FrameMatrix truth = testing::rigid_cluster(900, 6, 3, 9);  // markers 0–5 rigid
   FrameMatrix y = truth;
   testing::punch_gap(y, 5, 400, 90);
@@ -251,8 +254,9 @@ TEST(GapFusion, FusedFillOfARigidTrialIsExactAndNamesTheRelationalFill) {
   EXPECT_LT((r.positions.block(400, 15, 90, 3) - truth.block(400, 15, 90, 3)).cwiseAbs().maxCoeff(),
             1e-6);
   ASSERT_EQ(r.predictors.size(), r.states.size());
-  EXPECT_EQ(r.predictors[static_cast<std::size_t>(450 * 9 + 5)] & predictor_relational,
-            predictor_relational);
+  EXPECT_NE(r.predictors[static_cast<std::size_t>(450 * 9 + 5)] &
+                (predictor_relational | predictor_exemplar),
+            0);
   EXPECT_EQ(r.predictors[static_cast<std::size_t>(450 * 9 + 4)], predictor_none);  // observed
 }
 

@@ -259,7 +259,7 @@ TEST(HostileInput, PredictorBytesWithUndefinedBitsAreBadPredictor) {
   }
   FrameMessage frame = test::example_frame();
   std::vector<std::byte> out;
-  frame.predictors[1] = 0x10;
+  frame.predictors[1] = 0x20;
   EXPECT_EQ(encode(frame, out).error(), EncodeError::bad_predictor);
   frame.predictors.resize(2);
   EXPECT_EQ(encode(frame, out).error(), EncodeError::size_mismatch);

@@ -174,7 +174,7 @@ int main(int argc, char** argv) {
   bytes[153] = std::byte{7};
   ok = ok && writer.add_invalid("bad_state", bytes);
   bytes = example;
-  bytes[156] = std::byte{0x10};
+  bytes[156] = std::byte{0x20};
   ok = ok && writer.add_invalid("bad_predictor", bytes);
   bytes = example;
   bytes[158] = std::byte{1};

@@ -32,11 +32,11 @@ struct ExemplarOptions {
   Eigen::Index min_common_frames = 30;
   // The library is every `stride`-th frame, stride = ceil(frames / max_library_frames): the
   // cost per gap frame stays bounded on long trials, which hold many similar cycles.
-  Eigen::Index max_library_frames = 2400;
+  Eigen::Index max_library_frames = 1200;
   // The estimate is computed at every query_stride-th gap frame (and both ends) and
   // interpolated linearly in the local frame between them: the local position varies slowly,
   // the rigid motion of the frame markers is applied at every frame.
-  Eigen::Index query_stride = 2;
+  Eigen::Index query_stride = 3;
 };
 
 // Nearest-pose (exemplar) gap predictor. For a gap of marker j:

@@ -42,7 +42,7 @@ struct FusionOptions {
   // spread × prior_sd_scale.
   std::vector<PredictorBits> prior_order{predictor_exemplar, predictor_subspace,
                                          predictor_relational};
-  double prior_sd_scale = 1.0;
+  double prior_sd_scale = 4.0;
   // With three or more predictors serving a gap, their disagreement on it adds an estimate of
   // each one's error there to the leave-out evidence (see fuse_gap).
   bool disagreement_evidence = true;

@@ -37,6 +37,10 @@ struct FillOptions {
   // trial's edges and gaps with no room for a leave-out simulation keep the subspace estimate.
   RelationalOptions relational;
   ExemplarOptions exemplar;
+  // The predictors FillMethod::fused chooses among (PredictorBits; the subspace smoother is
+  // always built, it is the fallback).
+  std::uint8_t fused_predictors =
+      predictor_subspace | predictor_relational | predictor_spline | predictor_exemplar;
   FusionOptions fusion;
   // Runs the fill's independent parts (tolerance selection beside the model fit, the trial's
   // predictors beside the leave-out copy's); empty: one after the other on the calling thread.
