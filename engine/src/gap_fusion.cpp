@@ -144,6 +144,28 @@ void bridge_shape(Vector& sd) {
   }
 }
 
+// The predictors' per-axis error variances on the gap itself, from their disagreement there
+// (`serving`: at least 3): for independent errors E|p_i − p_j|²/3 = v_i + v_j per axis, so three
+// or more predictors determine every v_i (least squares over the pairs, clamped at 0: the
+// "three-cornered hat" of clock comparison, Gray & Allan 1974).
+Vector disagreement_variances(const Gap& gap, const std::vector<std::optional<GapPrediction>>& real,
+                              const std::vector<std::size_t>& serving) {
+  const std::size_t n = serving.size();
+  Matrix A = Matrix::Zero(static_cast<Eigen::Index>(n * (n - 1) / 2), static_cast<Eigen::Index>(n));
+  Vector d(A.rows());
+  Eigen::Index row = 0;
+  for (std::size_t x = 0; x < n; ++x) {
+    for (std::size_t y = x + 1; y < n; ++y, ++row) {
+      A(row, static_cast<Eigen::Index>(x)) = 1.0;
+      A(row, static_cast<Eigen::Index>(y)) = 1.0;
+      d(row) = (real[serving[x]]->positions - real[serving[y]]->positions).squaredNorm() /
+               (3.0 * static_cast<double>(gap.length_frames));
+    }
+  }
+  const Vector v = (A.transpose() * A).ldlt().solve(A.transpose() * d);
+  return v.cwiseMax(0.0);
+}
+
 // No leave-out evidence for the gap: the first of FusionOptions::prior_order that serves it,
 // with its own variance × prior_sd_scale as the 1σ. std::nullopt when that is the subspace
 // smoother (the filler keeps its estimate and calibrates its 1σ) or nothing in the order serves.
@@ -159,8 +181,15 @@ std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predict
       out.positions = real[i]->positions;
       out.predictors = bit;
       out.measured = false;
-      const double rms = std::sqrt(real[i]->variance.mean());
-      out.sd = Vector::Constant(gap.length_frames, options.prior_sd_scale * rms);
+      // Its own spread × prior_sd_scale, raised to its error implied by the predictors'
+      // disagreement on the gap where three or more serve it.
+      double sd_mse = options.prior_sd_scale * options.prior_sd_scale * real[i]->variance.mean();
+      if (options.disagreement_evidence && serving.size() >= 3) {
+        const Vector v = disagreement_variances(gap, real, serving);
+        const auto at = std::find(serving.begin(), serving.end(), i) - serving.begin();
+        sd_mse = std::max(sd_mse, v(static_cast<Eigen::Index>(at)));
+      }
+      out.sd = Vector::Constant(gap.length_frames, std::sqrt(sd_mse));
       if (options.bridge_shape) bridge_shape(out.sd);
       return out;
     }
@@ -245,29 +274,13 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   double coordinates = 0.0;
   for (std::size_t q : usable) coordinates += 3.0 * static_cast<double>(pseudo[q].length_frames);
 
-  // The predictors' errors on the gap itself, from their disagreement there: for independent
-  // errors E|p_i − p_j|²/3 = v_i + v_j per axis, so three or more predictors determine every v_i
-  // (least squares over the pairs, the "three-cornered hat" of clock comparison, Gray & Allan
-  // 1974). That estimate counts as one more pseudo gap beside the measured ones: a pseudo gap
-  // can be unlike the gap (few fit in a short trial), the gap cannot.
+  // The disagreement estimate counts as one more pseudo gap beside the measured ones: a pseudo
+  // gap can be unlike the gap (few fit in a short trial), the gap cannot.
   if (options.disagreement_evidence && serving.size() >= 3) {
-    const std::size_t n = serving.size();
-    Matrix A =
-        Matrix::Zero(static_cast<Eigen::Index>(n * (n - 1) / 2), static_cast<Eigen::Index>(n));
-    Vector d(A.rows());
-    Eigen::Index row = 0;
-    for (std::size_t x = 0; x < n; ++x) {
-      for (std::size_t y = x + 1; y < n; ++y, ++row) {
-        A(row, static_cast<Eigen::Index>(x)) = 1.0;
-        A(row, static_cast<Eigen::Index>(y)) = 1.0;
-        d(row) = (real[serving[x]]->positions - real[serving[y]]->positions).squaredNorm() /
-                 (3.0 * static_cast<double>(gap.length_frames));
-      }
-    }
-    const Vector v = (A.transpose() * A).ldlt().solve(A.transpose() * d);
-    for (std::size_t x = 0; x < n; ++x) {
+    const Vector v = disagreement_variances(gap, real, serving);
+    for (std::size_t x = 0; x < serving.size(); ++x) {
       const std::size_t i = serving[x];
-      mse[i] = (measured_count[i] * mse[i] + std::max(0.0, v(static_cast<Eigen::Index>(x)))) /
+      mse[i] = (measured_count[i] * mse[i] + v(static_cast<Eigen::Index>(x))) /
                (measured_count[i] + 1.0);
     }
   }

@@ -293,11 +293,9 @@ namespace markerfill::clients {
 namespace {
 
 // Long gaps (0.5 / 1 / 2 s) pooled over the bundled real trials, sample-weighted as the
-// evaluate report: the default fill beats the published method and the smoother alone by a
-// margin (measured 0.88 × and 0.93 ×, docs/accuracy-fusion.md; the 0.6 × is not yet
-// reached). Its 2σ coverage (measured 71 %, 63 % before the sd was raised where the predictors
-// disagree on a gap; the target 95 % is not reached here: the sprint's 0.5 s gaps err far beyond
-// their leave-out evidence) must not fall back.
+// evaluate report: the default fill (with the nearest-pose predictor) is well below the
+// published method and the smoother alone, and its 2σ coverage stays near 95 %
+// (docs/accuracy-fusion.md has the measured figures on the shared trials).
 TEST(Evaluate, FusedBeatsThePublishedMethodOnLongGapsOfBundledTrials) {
   const std::vector<EvaluationTrial> trials = {load(tennis),
                                                load(data_dir / "btk_optitrack_mocap36.c3d"),
@@ -324,9 +322,9 @@ TEST(Evaluate, FusedBeatsThePublishedMethodOnLongGapsOfBundledTrials) {
   std::printf(
       "gaps >= 0.5 s pooled: published %.2f subspace %.2f ours %.2f mm, ours 2 sd %.0f %%\n",
       published / samples, subspace / samples, ours / samples, 100 * within_2sd / samples);
-  EXPECT_LE(ours, 0.95 * published);
-  EXPECT_LE(ours, 0.97 * subspace);
-  EXPECT_GE(within_2sd / samples, 0.66);
+  EXPECT_LE(ours, 0.6 * published);
+  EXPECT_LE(ours, 0.6 * subspace);
+  EXPECT_GE(within_2sd / samples, 0.85);
 }
 
 }  // namespace

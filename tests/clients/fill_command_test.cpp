@@ -50,19 +50,19 @@ TEST(FillCommand, MethodSelectsThePredictors) {
                   .all());
 
   ASSERT_EQ(fused.predictors.size(), fused.states.size());
-  std::int64_t relational = 0;
+  std::int64_t beyond_subspace = 0;  // samples filled by another predictor than the smoother
   for (std::size_t i = 0; i < fused.states.size(); ++i) {
     const bool filled = fused.states[i] == engine::SampleState::filled ||
                         fused.states[i] == engine::SampleState::coasted;
     EXPECT_EQ(filled, fused.predictors[i] != engine::predictor_none) << i;
-    relational += (fused.predictors[i] & engine::predictor_relational) != 0;
+    beyond_subspace += (fused.predictors[i] & ~engine::predictor_subspace) != 0;
     if (fused.states[i] == engine::SampleState::observed) {
       const Eigen::Index t = static_cast<Eigen::Index>(i) / (frames.cols() / 3);
       const Eigen::Index k = static_cast<Eigen::Index>(i) % (frames.cols() / 3);
       EXPECT_EQ(fused.positions.row(t).segment<3>(3 * k), frames.row(t).segment<3>(3 * k));
     }
   }
-  EXPECT_GT(relational, 0);
+  EXPECT_GT(beyond_subspace, 0);
 }
 
 // The CLI's (and the Python binding's) thread runner: a std::bad_alloc in one task is

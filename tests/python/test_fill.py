@@ -16,6 +16,7 @@ CASES = [
     ("c3dorg-sample01_Eb015pr.c3d", ["--lag", "25"], {"lag": 25}),   # default warm-up (2 s)
     ("c3dorg-sample01_Eb015pr.c3d", ["--rank", "6", "--model-estimate"],
      {"rank": 6, "model_estimate": True}),
+    ("c3dorg-sample01_Eb015pr.c3d", ["--method", "exemplar"], {"method": "exemplar"}),
 ]
 
 
@@ -83,3 +84,15 @@ def test_report_and_result_fields(data_dir):
     assert np.isfinite(result.sd[filled]).all()
     assert np.isnan(result.sd[observed]).all()
     assert result.positions.flags["C_CONTIGUOUS"] and result.positions.dtype == np.float64
+
+
+def test_exemplar_method_names_its_predictor(data_dir):
+    trial = markerfill.read(data_dir / "c3dorg-sample01_Eb015pr.c3d")
+    result = markerfill.fill(trial, method="exemplar")
+    filled = result.states == markerfill.State.FILLED
+    assert filled.sum() > 0
+    exemplar = (result.predictors & markerfill.Predictor.EXEMPLAR) != 0
+    assert exemplar.sum() > 0
+    assert not (exemplar & ~filled).any()
+    with pytest.raises(Exception, match="exemplar"):
+        markerfill.fill(trial, method="nearest")
