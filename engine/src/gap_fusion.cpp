@@ -166,35 +166,45 @@ Vector disagreement_variances(const Gap& gap, const std::vector<std::optional<Ga
   return v.cwiseMax(0.0);
 }
 
-// No leave-out evidence for the gap: the first of FusionOptions::prior_order that serves it,
-// with its own variance × prior_sd_scale as the 1σ. std::nullopt when that is the subspace
-// smoother (the filler keeps its estimate and calibrates its 1σ) or nothing in the order serves.
+double prior_factor(PredictorBits bit, const FusionOptions& options) {
+  for (const auto& [b, f] : options.prior_error_factor) {
+    if (b == bit) return f;
+  }
+  return 1.0;
+}
+
+// No leave-out evidence for the gap: the first of FusionOptions::prior_order that serves it.
+// Its 1σ: its own spread × prior_sd_scale, raised to its error implied by the predictors'
+// disagreement on the gap where three or more serve it. std::nullopt when the choice is the
+// subspace smoother (the filler keeps its estimate and calibrates its 1σ) or nothing in the order
+// serves.
 std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predictors,
                                      const std::vector<std::optional<GapPrediction>>& real,
                                      const std::vector<std::size_t>& serving,
                                      const FusionOptions& options) {
+  const bool disagreement = options.disagreement_evidence && serving.size() >= 3;
+  const Vector v = disagreement ? disagreement_variances(gap, real, serving) : Vector();
+  // Choosing by the disagreement alone was measured worse than this order (docs/).
+  std::optional<std::size_t> chosen;
   for (const PredictorBits bit : options.prior_order) {
-    for (std::size_t i : serving) {
-      if (predictors[i]->bit() != bit) continue;
-      if (bit == predictor_subspace) return std::nullopt;
-      FusedGap out;
-      out.positions = real[i]->positions;
-      out.predictors = bit;
-      out.measured = false;
-      // Its own spread × prior_sd_scale, raised to its error implied by the predictors'
-      // disagreement on the gap where three or more serve it.
-      double sd_mse = options.prior_sd_scale * options.prior_sd_scale * real[i]->variance.mean();
-      if (options.disagreement_evidence && serving.size() >= 3) {
-        const Vector v = disagreement_variances(gap, real, serving);
-        const auto at = std::find(serving.begin(), serving.end(), i) - serving.begin();
-        sd_mse = std::max(sd_mse, v(static_cast<Eigen::Index>(at)));
-      }
-      out.sd = Vector::Constant(gap.length_frames, std::sqrt(sd_mse));
-      if (options.bridge_shape) bridge_shape(out.sd);
-      return out;
+    for (std::size_t x = 0; x < serving.size() && !chosen; ++x) {
+      if (predictors[serving[x]]->bit() == bit) chosen = x;
     }
+    if (chosen) break;
   }
-  return std::nullopt;
+  if (!chosen) return std::nullopt;
+  const std::size_t i = serving[*chosen];
+  const PredictorBits bit = predictors[i]->bit();
+  if (bit == predictor_subspace) return std::nullopt;
+  FusedGap out;
+  out.positions = real[i]->positions;
+  out.predictors = bit;
+  out.measured = false;
+  double sd_mse = options.prior_sd_scale * options.prior_sd_scale * real[i]->variance.mean();
+  if (disagreement) sd_mse = std::max(sd_mse, v(static_cast<Eigen::Index>(*chosen)));
+  out.sd = Vector::Constant(gap.length_frames, std::sqrt(sd_mse));
+  if (options.bridge_shape) bridge_shape(out.sd);
+  return out;
 }
 
 }  // namespace
@@ -288,11 +298,7 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   // pseudo gaps are noisy evidence; the factors are what the shared trials measured).
   std::vector<double> score(P, 0.0);
   for (std::size_t i : serving) {
-    double factor = 1.0;
-    for (const auto& [bit, f] : options.prior_error_factor) {
-      if (predictors[i]->bit() == bit) factor = f;
-    }
-    score[i] = factor * mse[i];
+    score[i] = prior_factor(predictors[i]->bit(), options) * mse[i];
   }
   std::size_t best = serving.front();
   for (std::size_t i : serving) {

@@ -19,6 +19,11 @@ add_executable(markerfill_bench_offline offline_bench.cpp)
 target_link_libraries(markerfill_bench_offline PRIVATE markerfill_bench_data)
 markerfill_configure_target(markerfill_bench_offline)
 
+# Cost of the exemplar predictor per gap frame on the complete recordings.
+add_executable(markerfill_bench_exemplar exemplar_bench.cpp)
+target_link_libraries(markerfill_bench_exemplar PRIVATE markerfill_bench_data)
+markerfill_configure_target(markerfill_bench_exemplar)
+
 # Streaming accuracy on late gaps (stream vs offline smoother vs linear), a printed harness.
 add_executable(markerfill_bench_streaming_accuracy streaming_accuracy.cpp)
 target_link_libraries(markerfill_bench_streaming_accuracy PRIVATE markerfill::engine markerfill::formats)

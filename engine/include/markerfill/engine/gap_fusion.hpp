@@ -37,11 +37,12 @@ struct FusionOptions {
   // of the inverse-variance mix's; otherwise the mix (a hedge against a lucky leave-out).
   double clear_win_ratio = 0.7;
   // With no leave-out evidence at all (no room even for a shortened pseudo gap), the first of
-  // these that serves the gap fills it (measured on the shared trials, docs/accuracy-fusion.md);
-  // the subspace smoother's estimate is kept where it comes first. Its 1σ is then its own
-  // spread × prior_sd_scale.
-  std::vector<PredictorBits> prior_order{predictor_exemplar, predictor_subspace,
-                                         predictor_relational};
+  // these that serves the gap fills it (the pooled ranking on the shared trials and on short
+  // trials, docs/accuracy-fusion.md); the subspace smoother's estimate is kept where it is the
+  // choice. Otherwise the 1σ is the choice's own spread × prior_sd_scale, raised to its error
+  // implied by the predictors' disagreement on the gap where three or more serve it.
+  std::vector<PredictorBits> prior_order{predictor_exemplar, predictor_relational,
+                                         predictor_subspace};
   double prior_sd_scale = 4.0;
   // With three or more predictors serving a gap, their disagreement on it adds an estimate of
   // each one's error there to the leave-out evidence (see fuse_gap).
