@@ -112,7 +112,7 @@ Expected<void, Error> apply_curve_client(zmq::socket_t& socket, const CurveClien
   if (!server::curve_available()) return Error{"this libzmq was built without CURVE"};
   const auto server_key = server::read_key_file(args.server_public_file);
   if (!server_key) return server_key.error();
-  const auto secret = server::read_key_file(args.secret_key_file);
+  const auto secret = server::read_secret_key_file(args.secret_key_file);
   if (!secret) return secret.error();
   const auto public_key = server::public_key_of(*secret);
   if (!public_key) {

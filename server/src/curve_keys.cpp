@@ -13,6 +13,7 @@ namespace markerfill::server {
 namespace {
 
 constexpr std::size_t z85_key_chars = 40;
+constexpr const char* public_key_header = "# markerfill CURVE public key";
 
 std::string trim(const std::string& line) {
   const std::size_t begin = line.find_first_not_of(" \t\r\n");
@@ -95,17 +96,41 @@ Expected<std::string, Error> read_key_file(const std::string& path) {
   return list.front();
 }
 
+Expected<std::string, Error> read_secret_key_file(const std::string& path) {
+  Expected<std::string, Error> key = read_key_file(path);
+  if (!key) return key;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (trim(line).rfind(public_key_header, 0) == 0) {
+      return Error{path + " holds a public key (keygen's NAME.pub); pass the secret NAME.key"};
+    }
+  }
+  return key;
+}
+
 Expected<void, Error> write_key_pair(const std::string& name, const CurveKeyPair& keys,
                                      bool overwrite) {
   const std::string secret_path = name + ".key";
   const std::string public_path = name + ".pub";
+  if (!overwrite) {
+    for (const std::string& path : {secret_path, public_path}) {
+      struct stat info = {};
+      if (::lstat(path.c_str(), &info) == 0) {
+        return Error{"cannot write " + path + ": it exists (--force overwrites both files)"};
+      }
+    }
+  }
   Expected<void, Error> written =
       write_file(secret_path,
                  "# markerfill CURVE secret key (Z85); keep it private\n" + keys.secret_z85 + "\n",
                  0600, overwrite);
   if (!written) return written;
-  return write_file(public_path, "# markerfill CURVE public key (Z85)\n" + keys.public_z85 + "\n",
-                    0644, overwrite);
+  written =
+      write_file(public_path, std::string(public_key_header) + " (Z85)\n" + keys.public_z85 + "\n",
+                 0644, overwrite);
+  if (!written) ::unlink(secret_path.c_str());
+  return written;
 }
 
 }  // namespace markerfill::server

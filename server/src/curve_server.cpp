@@ -49,7 +49,7 @@ Expected<void, Error> CurveServer::configure(const Config& config, zmq::context_
                                              zmq::socket_t& input, zmq::socket_t& output) {
   if (config.curve_key_file.empty()) return {};
   if (!curve_available()) return Error{"CURVE requested but this libzmq was built without it"};
-  const Expected<std::string, Error> secret = read_key_file(config.curve_key_file);
+  const Expected<std::string, Error> secret = read_secret_key_file(config.curve_key_file);
   if (!secret) return secret.error();
   const Expected<std::vector<std::string>, Error> allowed = read_key_list(config.curve_allow_file);
   if (!allowed) return allowed.error();

@@ -355,6 +355,37 @@ TEST(CurveKeys, KeygenWritesAPrivateSecretAndItsPublicKey) {
     bad << "not a key\n";
   }
   EXPECT_FALSE(read_key_list((dir / "bad.pub").string()));
+  // The public key file where the secret belongs is refused by name.
+  ASSERT_TRUE(read_secret_key_file(name + ".key"));
+  const auto swapped = read_secret_key_file(name + ".pub");
+  ASSERT_FALSE(swapped);
+  EXPECT_NE(swapped.error().message.find("public key"), std::string::npos);
+  std::filesystem::remove_all(dir);
+}
+
+// keygen NAME beside an existing NAME.pub alone writes nothing (no new NAME.key that would not
+// match the old NAME.pub); --force replaces both.
+TEST(CurveKeys, KeygenNeverLeavesAMismatchedPair) {
+  if (!curve_available()) GTEST_SKIP() << "libzmq without CURVE";
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("markerfill_pair_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string name = (dir / "k").string();
+  {
+    std::ofstream old(name + ".pub");
+    old << "# markerfill CURVE public key (Z85)\n" << std::string(40, 'a') << "\n";
+  }
+  const auto pair = generate_key_pair();
+  ASSERT_TRUE(pair);
+  const Expected<void, Error> refused = write_key_pair(name, *pair, false);
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message.find(".pub"), std::string::npos);
+  EXPECT_FALSE(std::filesystem::exists(name + ".key"));
+  ASSERT_TRUE(write_key_pair(name, *pair, true));
+  const auto secret = read_secret_key_file(name + ".key");
+  const auto pub = read_key_file(name + ".pub");
+  ASSERT_TRUE(secret && pub);
+  EXPECT_EQ(*public_key_of(*secret), *pub);
   std::filesystem::remove_all(dir);
 }
 

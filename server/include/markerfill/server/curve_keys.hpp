@@ -26,10 +26,16 @@ struct CurveKeyPair {
 
 // The single Z85 key in a key file, or what is wrong naming the file.
 [[nodiscard]] Expected<std::string, Error> read_key_file(const std::string& path);
+// The secret key in a key file, or what is wrong naming the file: also refused when the file is
+// marked as keygen's public key (its `# markerfill CURVE public key` line), so that passing
+// NAME.pub where NAME.key belongs fails at start instead of at the handshake.
+[[nodiscard]] Expected<std::string, Error> read_secret_key_file(const std::string& path);
 // Every Z85 key in an allow-list file (at least one), or what is wrong naming the file.
 [[nodiscard]] Expected<std::vector<std::string>, Error> read_key_list(const std::string& path);
 
-// Writes NAME.key (0600, created exclusively unless `overwrite`) and NAME.pub (0644).
+// Writes NAME.key (0600, created exclusively unless `overwrite`) and NAME.pub (0644). Without
+// `overwrite`, refused before anything is written when either file exists (a new NAME.key beside
+// an old NAME.pub would be a mismatched pair); if NAME.pub cannot be written, NAME.key is removed.
 [[nodiscard]] Expected<void, Error> write_key_pair(const std::string& name,
                                                    const CurveKeyPair& keys, bool overwrite);
 
