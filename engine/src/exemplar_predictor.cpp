@@ -1,9 +1,10 @@
 #include "markerfill/engine/exemplar_predictor.hpp"
 
-#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+
+#include "exemplar_regression.hpp"
 
 namespace markerfill::engine {
 namespace {
@@ -174,71 +175,19 @@ std::optional<GapPrediction> ExemplarPredictor::predict(const Gap& gap) const {
     describe(frames_, g * stride_, motion, only_j, y);
     target.row(s) = y;
   }
-  const Eigen::RowVectorXd centre = description.colwise().mean();
-  Eigen::RowVectorXd scale =
-      ((description.rowwise() - centre).colwise().squaredNorm() / static_cast<double>(S))
-          .cwiseSqrt();
-  scale = (scale.array() + 1e-6).inverse().matrix();
-  const Matrix standard = (description.rowwise() - centre).array().rowwise() * scale.array();
-  // The scan reads one description per library frame: store them as columns.
-  const Matrix library_t = standard.transpose();
+  detail::ExemplarLibrary library_set;
+  detail::standardise(description, library_set);
+  library_set.targets = std::move(target);
 
   // 3. The estimate of j's local position (and its spread) at frame u.
-  struct Estimate {
-    Eigen::Vector3d local = Eigen::Vector3d::Zero();
-    double variance = 0.0;
-  };
+  using Estimate = detail::ExemplarEstimate;
   Vector d2(S);
-  std::vector<Eigen::Index> order(static_cast<std::size_t>(S));
+  std::vector<Eigen::Index> order;
   const auto estimate_at = [&](Eigen::Index u, const RigidTransform& motion) {
     Eigen::RowVectorXd f(D);
     describe(frames_, u, motion, describing, f);
-    const Eigen::VectorXd q = ((f - centre).array() * scale.array()).matrix().transpose();
-    d2 = (library_t.colwise() - q).colwise().squaredNorm().transpose();
-    std::iota(order.begin(), order.end(), Eigen::Index{0});
-    const Eigen::Index take = std::min(S, knn + 1);
-    std::nth_element(order.begin(), order.begin() + (take - 1), order.end(),
-                     [&](Eigen::Index x, Eigen::Index y) { return d2(x) < d2(y); });
-    const double h2 = d2(order[static_cast<std::size_t>(take - 1)]);
-    Estimate e;
-    Vector w(knn);
-    for (Eigen::Index i = 0; i < knn; ++i) {
-      const double di = d2(order[static_cast<std::size_t>(i)]);
-      if (options_.local_regression) {
-        const double r = h2 > 0.0 ? di / h2 : 0.0;
-        w(i) = std::max(0.0, 1.0 - r) * std::max(0.0, 1.0 - r);  // biweight kernel
-      } else {
-        w(i) = 1.0 / (di + 1e-3);
-      }
-    }
-    if (!(w.sum() > 0.0)) w.setOnes();
-    w /= w.sum();
-    Matrix Y(knn, 3);
-    for (Eigen::Index i = 0; i < knn; ++i)
-      Y.row(i) = target.row(order[static_cast<std::size_t>(i)]);
-    if (options_.local_regression) {
-      // Weighted ridge regression y ≈ β₀ + βᵀ(f_i − q), intercept free: the intercept is the
-      // estimate at q (a local-linear kernel estimate, Cleveland & Devlin 1988).
-      Matrix X(knn, D + 1);
-      X.col(0).setOnes();
-      for (Eigen::Index i = 0; i < knn; ++i) {
-        X.row(i).tail(D) = (library_t.col(order[static_cast<std::size_t>(i)]) - q).transpose();
-      }
-      const Matrix Xw = w.asDiagonal() * X;
-      Matrix A = X.transpose() * Xw;
-      A.diagonal().tail(D).array() += options_.ridge / static_cast<double>(knn);
-      const Matrix B = Xw.transpose() * Y;
-      const Matrix beta = A.ldlt().solve(B);
-      e.local = beta.row(0).transpose();
-      const Matrix residual = Y - X * beta;
-      e.variance = (w.asDiagonal() * residual.rowwise().squaredNorm()).sum() / 3.0;
-    } else {
-      e.local = (w.transpose() * Y).transpose();
-      e.variance =
-          (w.asDiagonal() * (Y.rowwise() - e.local.transpose()).rowwise().squaredNorm()).sum() /
-          3.0;
-    }
-    return e;
+    return detail::estimate_local(library_set, f, knn, options_.local_regression, options_.ridge,
+                                  d2, order);
   };
 
   // Rigid motions at every gap frame (the frame set is observed through the gap).

@@ -22,6 +22,8 @@ StreamingOptions stream_settings(const StreamSettings& settings) {
     options.refit_delay_frames = 0;
   }
   options.first_fit_delay_frames = std::max<Eigen::Index>(0, std::lround(0.1 * rate));
+  options.exemplar.offset_decay_frames = 2.0 * rate;
+  options.exemplar.min_stream_frames = std::lround(10.0 * rate);
   options.model = settings.model;
   // The per-frame cost is O(d³) whenever the set of missing markers changes (and, with the
   // smoother composing, on every frame near a gap), so the rank is capped by a compute budget

@@ -31,6 +31,7 @@ StreamingFiller::StreamingFiller(Eigen::Index coordinate_count, StreamingOptions
                         std::max(relational.lookahead_frames, options_.lag_frames);
                     return relational;
                   }()),
+      exemplar_(coordinate_count / 3, options_.exemplar),
       gap_close_evidence_(std::make_shared<GapCloseEvidence>()),
       live_fusion_(coordinate_count / 3, options_.fuse_relational, gap_close_evidence_, true),
       smoothed_fusion_(coordinate_count / 3, options_.fuse_relational, gap_close_evidence_, false) {
@@ -192,10 +193,38 @@ StreamFrame StreamingFiller::unfilled_frame(std::int64_t index, const Vector& fr
 void StreamingFiller::fuse(StreamFusion& fusion, const Vector& frame, const Vector& relational,
                            const std::vector<double>& relational_var,
                            const std::vector<std::uint8_t>& relational_predictors,
-                           bool trust_subspace, StreamFrame& out) const {
-  fusion.fuse(frame, relational, relational_var, relational_predictors,
-              active_ ? active_->error_variance : infinity, trust_subspace, out.positions, out.sd,
-              out.states, out.predictors);
+                           const std::vector<ExemplarSample>& exemplar, bool trust_subspace,
+                           StreamFrame& out) const {
+  Vector exemplar_positions;
+  std::vector<double> exemplar_spread;
+  if (!exemplar.empty()) {
+    exemplar_positions = Vector::Constant(coordinate_count_, nan);
+    exemplar_spread.assign(static_cast<std::size_t>(marker_count_), infinity);
+    for (const ExemplarSample& e : exemplar) {
+      exemplar_positions.segment<3>(3 * e.marker) = e.position;
+      exemplar_spread[static_cast<std::size_t>(e.marker)] = e.variance;
+    }
+  }
+  fusion.fuse(frame, relational, relational_var, relational_predictors, exemplar_positions,
+              exemplar_spread, active_ ? active_->error_variance : infinity, trust_subspace,
+              out.positions, out.sd, out.states, out.predictors);
+}
+
+void StreamingFiller::correct_exemplar(const ExemplarGapClose& closed) {
+  // As the offline predictor: offsets blended linearly from the start's to the end's, here over
+  // the part of the gap still pending (the frames published before keep the start's offset).
+  if (pending_.empty()) return;
+  const std::int64_t first = std::max(closed.start, pending_.front().index);
+  if (first >= closed.end) return;
+  const double span = static_cast<double>(closed.end - first + 1);
+  const Eigen::Vector3d change = closed.after - closed.before;
+  for (Pending& p : pending_) {
+    if (p.index < first || p.index >= closed.end) continue;
+    const double s = static_cast<double>(p.index - first + 1) / span;
+    for (ExemplarSample& e : p.exemplar) {
+      if (e.marker == closed.marker) e.position += e.rotation * (s * change);
+    }
+  }
 }
 
 StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
@@ -220,6 +249,11 @@ StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
 
   relational_.observe(shared);
   Pending pending;
+  if (options_.fuse_exemplar && options_.fuse_relational) {
+    exemplar_closed_.clear();
+    exemplar_.observe(shared, relational_, pending.exemplar, exemplar_closed_);
+    for (const ExemplarGapClose& closed : exemplar_closed_) correct_exemplar(closed);
+  }
   pending.index = index;
   pending.frame = shared;
   pending.age.assign(static_cast<std::size_t>(N), 0);
@@ -274,7 +308,7 @@ StreamFrame StreamingFiller::push(const Eigen::Ref<const Vector>& frame,
     live = unfilled_frame(index, y);
   }
   fuse(live_fusion_, y, pending.forward, pending.forward_var, pending.forward_predictors,
-       active_ && !pending.local_fill, live);
+       pending.exemplar, active_ && !pending.local_fill, live);
 
   pending_.push_back(std::move(pending));
   while (static_cast<Eigen::Index>(pending_.size()) > options_.lag_frames) emit_oldest(smoothed);
@@ -337,7 +371,7 @@ void StreamingFiller::emit_oldest(std::vector<StreamFrame>& smoothed) {
     relational_var[ks] = both_var;
     relational_predictors[ks] = back_predictors;
   }
-  fuse(smoothed_fusion_, y, relational, relational_var, relational_predictors,
+  fuse(smoothed_fusion_, y, relational, relational_var, relational_predictors, p.exemplar,
        subspace && !p.local_fill, out);
   smoothed.push_back(std::move(out));
   if (subspace) active_->pop();

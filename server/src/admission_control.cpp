@@ -27,7 +27,14 @@ std::int64_t AdmissionControl::estimate_stream_bytes(const Config& config, std::
   const double d = 3.0 * static_cast<double>(markers);
   const engine::StreamingOptions options = stream_options(config, rate_hz);
   const double warmup = static_cast<double>(std::max<std::int64_t>(options.warmup_frames, 0));
-  const double bytes = 8.0 * (4.0 * d * d + 2.0 * warmup * d) + double{1 << 20};
+  // The causal exemplar: its library of frames, and the library rows of its open gaps.
+  const engine::CausalExemplarOptions& exemplar = options.exemplar;
+  const double library = static_cast<double>(exemplar.library_frames);
+  const double gaps =
+      std::min(static_cast<double>(exemplar.max_gaps), static_cast<double>(markers));
+  const double rows = library * (3.0 * exemplar.describing_markers + 3.0);
+  const double bytes = 8.0 * (4.0 * d * d + 2.0 * warmup * d + library * d + gaps * rows) +
+                       64.0 * library + double{1 << 20};
   const double cap = static_cast<double>(std::numeric_limits<std::int64_t>::max() / 2);
   return static_cast<std::int64_t>(std::min(bytes, cap));
 }

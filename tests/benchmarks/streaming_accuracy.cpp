@@ -41,8 +41,8 @@ struct Errors {
   // the sample is published (ahead) or not (blind), and by predictor bits.
   double blind = 0, ahead = 0, blind_ref = 0, ahead_ref = 0;
   long blind_n = 0, ahead_n = 0;
-  double by_pred[16] = {};
-  long by_pred_n[16] = {};
+  double by_pred[32] = {};
+  long by_pred_n[32] = {};
 };
 
 int g_variant = 0;  // 0 default, 1 relational only, 2 subspace only (published streaming)
@@ -113,7 +113,7 @@ Errors run_file(const FrameMatrix& truth, double rate, double gap_s, int repeats
         ++e.blind_n;
       }
       if (!stream.predictors.empty()) {
-        const unsigned bits = stream.predictors[static_cast<std::size_t>(t * N + m)] & 15u;
+        const unsigned bits = stream.predictors[static_cast<std::size_t>(t * N + m)] & 31u;
         e.by_pred[bits] += es;
         ++e.by_pred_n[bits];
       }
@@ -203,7 +203,7 @@ int main(int argc, char** argv) {
                       e.blind_ref / std::max(1.0, static_cast<double>(e.blind_n)), e.ahead_n,
                       e.ahead / std::max(1.0, static_cast<double>(e.ahead_n)),
                       e.ahead_ref / std::max(1.0, static_cast<double>(e.ahead_n)));
-          for (int b = 0; b < 16; ++b) {
+          for (int b = 0; b < 32; ++b) {
             if (e.by_pred_n[b] == 0) continue;
             std::printf(" %s:%ld %.2f",
                         engine::predictor_names(static_cast<std::uint8_t>(b)).c_str(),

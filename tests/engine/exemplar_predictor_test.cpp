@@ -12,51 +12,6 @@
 namespace markerfill::engine {
 namespace {
 
-constexpr double pi = 3.14159265358979323846;
-
-// An articulated body: a rigid trunk of 4 markers moving rigidly through space, a single marker
-// on a limb hinged to it, and a second limb of 4 markers on another hinge whose angle follows
-// the first limb's (coupled joints, as in gait). The joint angle is periodic with `period`
-// frames. The single limb marker has no rigid neighbour: only the pose of the rest tells where
-// it is. Marker 4 is that marker.
-FrameMatrix articulated(Eigen::Index frames, double period, unsigned seed, double noise_mm = 0.0) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<double> normal(0.0, 1.0);
-  const auto random_vector = [&](double scale) {
-    return Eigen::Vector3d(scale * normal(rng), scale * normal(rng), scale * normal(rng));
-  };
-  std::vector<Eigen::Vector3d> trunk(4);
-  for (Eigen::Vector3d& p : trunk) p = random_vector(80.0);
-  const Eigen::Vector3d hinge1 = random_vector(100.0);
-  const Eigen::Vector3d hinge2 = random_vector(100.0);
-  const Eigen::Vector3d axis1 = random_vector(1.0).normalized();
-  const Eigen::Vector3d axis2 = random_vector(1.0).normalized();
-  const Eigen::Vector3d limb1 = random_vector(150.0);
-  std::vector<Eigen::Vector3d> limb2(4);
-  for (Eigen::Vector3d& p : limb2) p = random_vector(120.0);
-  const Eigen::Vector3d turn = random_vector(1.0).normalized();
-  const double phase = 2.0 * pi * std::uniform_real_distribution<double>(0.0, 1.0)(rng);
-  FrameMatrix y(frames, 3 * 9);
-  for (Eigen::Index t = 0; t < frames; ++t) {
-    const double s = static_cast<double>(t);
-    const double theta = 0.9 * std::sin(2.0 * pi * s / period + phase);
-    const Eigen::Matrix3d R = Eigen::AngleAxisd(0.7 * std::sin(0.011 * s), turn).toRotationMatrix();
-    const Eigen::Vector3d c(500.0 * std::sin(0.004 * s), 300.0 * std::cos(0.006 * s), 2.0 * s);
-    const auto put = [&](Eigen::Index k, const Eigen::Vector3d& local) {
-      Eigen::Vector3d p = R * local + c;
-      if (noise_mm > 0.0) p += random_vector(noise_mm);
-      y.row(t).segment<3>(3 * k) = p.transpose();
-    };
-    for (Eigen::Index k = 0; k < 4; ++k) put(k, trunk[static_cast<std::size_t>(k)]);
-    put(4, hinge1 + Eigen::AngleAxisd(theta, axis1) * limb1);
-    for (Eigen::Index k = 0; k < 4; ++k) {
-      put(5 + k,
-          hinge2 + Eigen::AngleAxisd(0.8 * theta, axis2) * limb2[static_cast<std::size_t>(k)]);
-    }
-  }
-  return y;
-}
-
 double mean_error(const GapPositions& p, const FrameMatrix& truth, const Gap& gap) {
   return (p - truth.block(gap.start_frame, 3 * gap.marker, gap.length_frames, 3))
       .rowwise()
@@ -93,7 +48,7 @@ TEST(ExemplarPredictor, RecoversARigidClusterExactly) {
 // and gap positions, with 0.5 mm of marker noise.
 TEST(ExemplarPredictor, FindsTheSamePoseInOtherCycles) {
   for (unsigned seed = 1; seed <= 6; ++seed) {
-    const FrameMatrix truth = articulated(1200, 120.0, seed, 0.5);
+    const FrameMatrix truth = testing::articulated(1200, 120.0, seed, 0.5);
     FrameMatrix y = truth;
     const Gap gap{4, 400 + 40 * seed, 120};
     testing::punch_gap(y, gap.marker, gap.start_frame, gap.length_frames);
@@ -112,7 +67,7 @@ TEST(ExemplarPredictor, FindsTheSamePoseInOtherCycles) {
 // at most 1 mm against querying every frame (a joint cycle of 120 frames, as a stride at
 // 100 Hz).
 TEST(ExemplarPredictor, RepeatedAndStridedQueriesAgree) {
-  const FrameMatrix truth = articulated(1000, 120.0, 3);
+  const FrameMatrix truth = testing::articulated(1000, 120.0, 3);
   FrameMatrix y = truth;
   const Gap first{4, 300, 90};
   const Gap second{4, 650, 60};
@@ -141,7 +96,7 @@ TEST(ExemplarPredictor, RepeatedAndStridedQueriesAgree) {
 // and last gap frames are within one frame's motion of them.
 TEST(ExemplarPredictor, JoinsTheObservedEnds) {
   for (unsigned seed = 1; seed <= 4; ++seed) {
-    const FrameMatrix truth = articulated(800, 80.0, seed, 0.3);
+    const FrameMatrix truth = testing::articulated(800, 80.0, seed, 0.3);
     FrameMatrix y = truth;
     const Gap gap{4, 250 + 30 * seed, 120};
     testing::punch_gap(y, 4, gap.start_frame, gap.length_frames);
@@ -175,7 +130,7 @@ TEST(ExemplarPredictor, SaysWhenItCannotServe) {
 
 // Edge gaps are served (one end's offset only) and stay within the trial's motion.
 TEST(ExemplarPredictor, ServesEdgeGaps) {
-  const FrameMatrix truth = articulated(600, 60.0, 9);
+  const FrameMatrix truth = testing::articulated(600, 60.0, 9);
   FrameMatrix y = truth;
   testing::punch_gap(y, 4, 0, 50);
   testing::punch_gap(y, 4, 560, 40);

@@ -1,10 +1,7 @@
 // Streaming accuracy targets of issue 7 on the bundled recordings, with default settings
 // (engine::stream_settings, lag 0.25 s), the smoothed topic as fill_streaming collects it:
 //   early gaps (starting 2.5 s into the session) no worse than offline linear interpolation;
-//   late gaps (starting >= 20 s in) within 1.3 x the offline fill of the predictors the stream
-//   has (subspace, relational, spline: the offline default without the exemplar predictor,
-//   which the stream does not have yet; against the default itself the stream is 1.6 / 1.8 x on
-//   this trial, the long-gap issue's live target, not met).
+//   late gaps (starting >= 20 s in) within 1.3 x the offline default fill.
 // Two markers hidden over the same interval, seeded as in the streaming accuracy harness
 // (tests/benchmarks/streaming_accuracy.cpp), whose figures are in docs/streaming.md.
 #include <gtest/gtest.h>
@@ -88,9 +85,8 @@ Outcome simulate(const Trial& trial, double gap_s, int repeats, bool late) {
     }
     const Eigen::Index cut = std::min(T, start + gap + lag + 2);
     const FillResult filled = fill_streaming(y.topRows(cut), options);
-    FillOptions offline;
-    offline.fused_predictors = predictor_subspace | predictor_relational | predictor_spline;
-    const FrameMatrix ref = late ? fill_offline(y, offline).positions : baselines::fill_linear(y);
+    const FrameMatrix ref =
+        late ? fill_offline(y, FillOptions{}).positions : baselines::fill_linear(y);
     for (const auto& [t, m] : hidden) {
       const Eigen::RowVector3d want = truth.row(t).segment(3 * m, 3);
       const Eigen::RowVector3d got = filled.positions.row(t).segment(3 * m, 3);
@@ -127,7 +123,6 @@ TEST(StreamingAccuracy, EarlyGapsNoWorseThanOfflineLinearInterpolation) {
   }
 }
 
-// Measured (harness): 0.74 / 1.01 x the offline fill at 0.5 / 1 s; 2σ coverage 97 / 95 %.
 TEST(StreamingAccuracy, LateGapsWithinOnePointThreeTimesOffline) {
   const Trial trial = read("ktk_derrick_tennis-serve.c3d");
   ASSERT_GT(trial.truth.rows(), 0);

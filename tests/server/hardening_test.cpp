@@ -258,13 +258,14 @@ TEST(AdmissionControl, OwnersPeersBudgetAndRelease) {
   EXPECT_EQ(idle, (std::vector<std::string>{"c", "d"}));
 }
 
-TEST(AdmissionControl, EstimateIsQuadraticInMarkers) {
+TEST(AdmissionControl, EstimateGrowsWithMarkers) {
   Config config;
   const double small =
       static_cast<double>(AdmissionControl::estimate_stream_bytes(config, 256, 100.0));
   const double large =
       static_cast<double>(AdmissionControl::estimate_stream_bytes(config, 512, 100.0));
-  EXPECT_GT(large / small, 3.5);
+  // Quadratic model memory plus the exemplar's bounded part (linear, then constant).
+  EXPECT_GT(large / small, 2.0);
   // 512 markers: at least the 58 MiB measured in issue 9.
   EXPECT_GT(large, 58.0 * 1024 * 1024);
   EXPECT_GT(AdmissionControl::default_budget_bytes(), 0);

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -112,6 +113,13 @@ class CausalRelational {
                 const Vector& to, std::int64_t age_frames, Eigen::Vector3d& out, double& variance,
                 std::uint8_t& predictors) const;
 
+  // Recent (exponentially weighted) variance of the distance between markers i and j, mm²;
+  // infinity while they were never seen together.
+  [[nodiscard]] double distance_variance(Eigen::Index i, Eigen::Index j) const {
+    const std::size_t ij = pair(i, j);
+    return distance_updates_[ij] > 0 ? distance_variance_[ij]
+                                     : std::numeric_limits<double>::infinity();
+  }
   [[nodiscard]] std::int64_t frames_observed() const { return frames_; }
   // Index of the last frame where marker k was observed (-1: never).
   [[nodiscard]] std::int64_t last_seen_index(Eigen::Index k) const {

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -42,9 +43,13 @@ class StreamFusion {
   // relational fill of the missing markers. subspace_variance = the model's measured per-axis
   // error (infinity without a model); trust_subspace = false when the residual test failed.
   // Writes the fused positions, sd, states and predictors of the missing markers.
+  // `exemplar` (D, NaN: none; size 0: no exemplar) and `exemplar_spread` (N, per-axis mm²) the
+  // causal exemplar's estimate and its neighbours' spread; its error variance is measured like
+  // the subspace's, from its disagreement with the relational fill.
   void fuse(const Vector& frame, const Vector& relational,
             const std::vector<double>& relational_variance,
-            const std::vector<std::uint8_t>& relational_predictors, double subspace_variance,
+            const std::vector<std::uint8_t>& relational_predictors, const Vector& exemplar,
+            const std::vector<double>& exemplar_spread, double subspace_variance,
             bool trust_subspace, Vector& positions, Vector& sd, std::vector<SampleState>& states,
             std::vector<std::uint8_t>& predictors);
 
@@ -53,19 +58,32 @@ class StreamFusion {
   [[nodiscard]] double disagreement_excess(Eigen::Index k) const;
   // Per-axis error variance (mm²) of the subspace at the gaps closed so far (0: none yet).
   [[nodiscard]] double closed_gap_error() const;
+  // Per-axis error variance (mm²) of the exemplar estimate of marker k whose neighbours' spread
+  // is `spread`.
+  [[nodiscard]] double exemplar_variance(Eigen::Index k, double spread) const;
 
  private:
-  void record(Eigen::Index k, double disagreement, double relational_variance);
+  // Method-of-moments excess d²/3 − v_r of a predictor over the relational fill: per marker over
+  // its current gap, and pooled over the topic with exponential forgetting.
+  struct Excess {
+    explicit Excess(std::size_t markers) : gap_sum(markers, 0.0), gap_samples(markers, 0.0) {}
+    void record(std::size_t k, double excess);
+    void reset(std::size_t k);
+    // Shrunk towards the pooled value while the gap is young; ≥ 0.
+    [[nodiscard]] double value(std::size_t k) const;
+    std::vector<double> gap_sum;
+    std::vector<double> gap_samples;
+    double pooled = 0.0;
+    double pooled_samples = 0.0;
+  };
 
   Eigen::Index marker_count_;
   bool fuse_relational_;
   GapCloseEvidence* evidence_;  // non-null when this topic records
   std::shared_ptr<GapCloseEvidence> shared_evidence_;
   Vector last_subspace_;  // D: the subspace estimate of each missing marker in the last frame
-  std::vector<double> gap_excess_;  // per marker: sum over the current gap of d²/3 − v_r
-  std::vector<double> gap_samples_;
-  double pooled_excess_ = 0.0;  // exponentially weighted mean of d²/3 − v_r
-  double pooled_samples_ = 0.0;
+  Excess subspace_excess_;
+  Excess exemplar_excess_;
 };
 
 }  // namespace markerfill::engine

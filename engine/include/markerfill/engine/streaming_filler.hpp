@@ -8,6 +8,7 @@
 #include <optional>
 #include <vector>
 
+#include "markerfill/engine/causal_exemplar.hpp"
 #include "markerfill/engine/causal_relational.hpp"
 #include "markerfill/engine/fixed_lag_smoother.hpp"
 #include "markerfill/engine/frame_estimate.hpp"
@@ -81,6 +82,10 @@ struct StreamingOptions {
   // false: once a model exists the subspace alone fills what it can (the published
   // streaming method); the relational fill serves only where the subspace has no estimate.
   bool fuse_relational = true;
+  // The causal exemplar (nearest poses of the session so far) as a third predictor in the
+  // fusion once its library holds enough frames (only with fuse_relational).
+  bool fuse_exemplar = true;
+  CausalExemplarOptions exemplar;
 };
 
 // The settings markerfilld uses for a stream of the given rate (0 = unknown: 120 Hz assumed):
@@ -176,6 +181,7 @@ class StreamingFiller {
     std::vector<std::uint8_t> forward_predictors;  // N: PredictorBits of the forward fill
     std::vector<std::int32_t> age;  // N: frames since the marker's last observation (0: seen)
     bool local_fill = false;
+    std::vector<ExemplarSample> exemplar;  // the causal exemplar's estimates of missing markers
   };
 
   void launch(std::int64_t index, bool first);
@@ -185,8 +191,11 @@ class StreamingFiller {
   void emit_oldest(std::vector<StreamFrame>& smoothed);
   void fuse(StreamFusion& fusion, const Vector& frame, const Vector& relational,
             const std::vector<double>& relational_var,
-            const std::vector<std::uint8_t>& relational_predictors, bool trust_subspace,
+            const std::vector<std::uint8_t>& relational_predictors,
+            const std::vector<ExemplarSample>& exemplar, bool trust_subspace,
             StreamFrame& out) const;
+  // Blends the end offset of an exemplar gap that closed into its frames still pending.
+  void correct_exemplar(const ExemplarGapClose& closed);
   StreamFrame unfilled_frame(std::int64_t index, const Vector& frame) const;
   [[nodiscard]] std::int64_t next_snapshot_frame() const;
   double residual_ratio(const Vector& frame, const std::vector<std::uint8_t>& mask,
@@ -208,6 +217,8 @@ class StreamingFiller {
   std::deque<std::pair<std::int64_t, SharedFrame>> backlog_;  // frames the new model has not seen
   std::deque<Pending> pending_;  // frames not yet on the smoothed output
   CausalRelational relational_;
+  CausalExemplar exemplar_;
+  std::vector<ExemplarGapClose> exemplar_closed_;  // scratch
   std::shared_ptr<GapCloseEvidence> gap_close_evidence_;
   StreamFusion live_fusion_;  // per topic: subspace / relational fusion with its evidence
   StreamFusion smoothed_fusion_;
