@@ -144,11 +144,16 @@ void bridge_shape(Vector& sd) {
   }
 }
 
+// Mean per-axis squared distance between two estimates of a gap's positions.
+double mean_axis_squared_distance(const GapPositions& a, const GapPositions& b) {
+  return (a - b).squaredNorm() / (3.0 * static_cast<double>(a.rows()));
+}
+
 // The predictors' per-axis error variances on the gap itself, from their disagreement there
 // (`serving`: at least 3): for independent errors E|p_i − p_j|²/3 = v_i + v_j per axis, so three
 // or more predictors determine every v_i (least squares over the pairs, clamped at 0: the
 // "three-cornered hat" of clock comparison, Gray & Allan 1974).
-Vector disagreement_variances(const Gap& gap, const std::vector<std::optional<GapPrediction>>& real,
+Vector disagreement_variances(const std::vector<std::optional<GapPrediction>>& real,
                               const std::vector<std::size_t>& serving) {
   const std::size_t n = serving.size();
   Matrix A = Matrix::Zero(static_cast<Eigen::Index>(n * (n - 1) / 2), static_cast<Eigen::Index>(n));
@@ -158,8 +163,7 @@ Vector disagreement_variances(const Gap& gap, const std::vector<std::optional<Ga
     for (std::size_t y = x + 1; y < n; ++y, ++row) {
       A(row, static_cast<Eigen::Index>(x)) = 1.0;
       A(row, static_cast<Eigen::Index>(y)) = 1.0;
-      d(row) = (real[serving[x]]->positions - real[serving[y]]->positions).squaredNorm() /
-               (3.0 * static_cast<double>(gap.length_frames));
+      d(row) = mean_axis_squared_distance(real[serving[x]]->positions, real[serving[y]]->positions);
     }
   }
   const Vector v = (A.transpose() * A).ldlt().solve(A.transpose() * d);
@@ -183,7 +187,7 @@ std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predict
                                      const std::vector<std::size_t>& serving,
                                      const FusionOptions& options) {
   const bool disagreement = options.disagreement_evidence && serving.size() >= 3;
-  const Vector v = disagreement ? disagreement_variances(gap, real, serving) : Vector();
+  const Vector v = disagreement ? disagreement_variances(real, serving) : Vector();
   // Choosing by the disagreement alone was measured worse than this order (docs/).
   std::optional<std::size_t> chosen;
   for (const PredictorBits bit : options.prior_order) {
@@ -199,7 +203,6 @@ std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predict
   FusedGap out;
   out.positions = real[i]->positions;
   out.predictors = bit;
-  out.measured = false;
   double sd_mse = options.prior_sd_scale * options.prior_sd_scale * real[i]->variance.mean();
   if (disagreement) sd_mse = std::max(sd_mse, v(static_cast<Eigen::Index>(*chosen)));
   out.sd = Vector::Constant(gap.length_frames, std::sqrt(sd_mse));
@@ -287,7 +290,7 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   // The disagreement estimate counts as one more pseudo gap beside the measured ones: a pseudo
   // gap can be unlike the gap (few fit in a short trial), the gap cannot.
   if (options.disagreement_evidence && serving.size() >= 3) {
-    const Vector v = disagreement_variances(gap, real, serving);
+    const Vector v = disagreement_variances(real, serving);
     for (std::size_t x = 0; x < serving.size(); ++x) {
       const std::size_t i = serving[x];
       mse[i] = (measured_count[i] * mse[i] + v(static_cast<Eigen::Index>(x))) /
@@ -350,9 +353,8 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   // estimate when that exceeds the measured one (the method-of-moments bound the stream uses).
   double sd_mse = chosen_mse;
   for (std::size_t i : serving) {
-    const double D2 = (out.positions - real[i]->positions).squaredNorm() /
-                      (3.0 * static_cast<double>(gap.length_frames));
-    sd_mse = std::max(sd_mse, D2 - mse[i]);
+    sd_mse =
+        std::max(sd_mse, mean_axis_squared_distance(out.positions, real[i]->positions) - mse[i]);
   }
   out.sd = Vector::Constant(gap.length_frames, options.sd_scale * std::sqrt(sd_mse));
   if (options.bridge_shape) bridge_shape(out.sd);

@@ -46,7 +46,7 @@ SmoothedTrial rts_smooth(const std::vector<FilterStep>& steps,
       Matrix P = m.P_post;
       const Matrix diff = P_next - m.P_next_prior;
       P.noalias() += m.J * diff * m.J.transpose();
-      P = 0.5 * (P + P.transpose());
+      P = (0.5 * (P + P.transpose())).eval();  // eval: the transpose aliases P
       const double scale = std::max(1e-300, P.cwiseAbs().maxCoeff());
       converged = same && (P - P_next).cwiseAbs().maxCoeff() <= converged_tolerance * scale;
       P_next = std::move(P);

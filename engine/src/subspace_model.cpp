@@ -65,7 +65,7 @@ SubspaceModel build_model(const Vector& mean, const Matrix& covariance,
   Vector q = Vector::Zero(D);
   for (Eigen::Index i = 0; i < A; ++i) q(rows[i]) = diff_spread(rows[i]);
   model.Q = options.process_noise_scale * (model.basis.transpose() * q.asDiagonal() * model.basis);
-  model.Q = 0.5 * (model.Q + model.Q.transpose());
+  model.Q = (0.5 * (model.Q + model.Q.transpose())).eval();
   // A component with no frame-to-frame motion would freeze the filter; keep Q positive definite.
   const double floor = 1e-9 * std::max(1.0, model.Q.diagonal().maxCoeff());
   model.Q.diagonal().array() += floor;
@@ -191,7 +191,7 @@ SubspaceModel em_low_rank(Matrix filled,
     basis = qr.householderQ() * Matrix::Identity(A, d);
     const Matrix projected = centred * basis;
     Matrix small = projected.transpose() * projected / static_cast<double>(T);
-    small = 0.5 * (small + small.transpose());
+    small = (0.5 * (small + small.transpose())).eval();
     const Eigen::SelfAdjointEigenSolver<Matrix> ritz(small);
     basis = basis * ritz.eigenvectors().rowwise().reverse();
     component_variance = ritz.eigenvalues().reverse().cwiseMax(1e-12);
@@ -268,7 +268,7 @@ std::optional<SubspaceModel> fit_subspace(const TrainingStats& stats, const Mode
       cov(i, j) = (s2(i, j) - mj * s1(i, j) - mi * s1(j, i) + n(i, j) * mi * mj) / n(i, j);
     }
   }
-  cov = 0.5 * (cov + cov.transpose());
+  cov = (0.5 * (cov + cov.transpose())).eval();
   Vector mean = centred_mean;
   for (Eigen::Index i = 0; i < D; ++i) mean(i) = counts(i) > 0 ? centred_mean(i) + shift(i) : 0.0;
   return build_model(mean, cov, active, spread, stats.frame_count(), options, "pairwise moments");

@@ -156,7 +156,7 @@ Matrix SymmetricEigen::leading_vectors(Eigen::Index k) const {
   Matrix tz(n, k);
   for (Eigen::Index j = 0; j < k; ++j) tz.col(j) = tridiagonal_times(diag, off, basis.col(j));
   Matrix small = basis.transpose() * tz;
-  small = 0.5 * (small + small.transpose());
+  small = (0.5 * (small + small.transpose())).eval();
   const Eigen::SelfAdjointEigenSolver<Matrix> ritz(small);
   const Matrix rotation = ritz.eigenvectors().rowwise().reverse();
   basis = basis * rotation;

@@ -1,6 +1,7 @@
 #include "bench_data.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <limits>
 #include <random>
@@ -88,6 +89,13 @@ void punch_gaps(engine::FrameMatrix& frames_mm, double fraction, unsigned seed) 
     frames_mm.block(s, 3 * m, n, 3).setConstant(std::numeric_limits<double>::quiet_NaN());
     punched += static_cast<double>(n);
   }
+}
+
+double median(std::vector<double> values) {
+  std::sort(values.begin(), values.end());
+  const std::size_t n = values.size();
+  if (n == 0) return std::nan("");
+  return n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
 }
 
 }  // namespace markerfill::bench

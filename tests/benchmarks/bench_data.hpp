@@ -28,6 +28,9 @@ engine::FrameMatrix side_by_side(const std::vector<Recording>& recordings, Eigen
 // One recording looped in time to at least `frames` frames.
 engine::FrameMatrix looped(const Recording& recording, Eigen::Index frames);
 
+// The median of `values` (NaN when empty).
+double median(std::vector<double> values);
+
 // Deterministic gaps: about `fraction` of the samples set to NaN, in runs of 10..60 frames.
 void punch_gaps(engine::FrameMatrix& frames_mm, double fraction, unsigned seed);
 

@@ -19,17 +19,6 @@
 #include "bench_data.hpp"
 #include "markerfill/engine/exemplar_predictor.hpp"
 
-namespace {
-
-double median(std::vector<double> values) {
-  std::sort(values.begin(), values.end());
-  const std::size_t n = values.size();
-  if (n == 0) return std::nan("");
-  return n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
-}
-
-}  // namespace
-
 int main(int argc, char** argv) {
   int gaps = 10;
   for (int i = 1; i < argc; ++i) {
@@ -80,8 +69,9 @@ int main(int argc, char** argv) {
     }
     all_cold.insert(all_cold.end(), cold.begin(), cold.end());
     std::printf("%-44s %7ld %7ld %6zu %14.2f %14.2f\n", r.name.c_str(), static_cast<long>(T),
-                static_cast<long>(N), cold.size(), median(cold), median(warm));
+                static_cast<long>(N), cold.size(), markerfill::bench::median(cold),
+                markerfill::bench::median(warm));
   }
-  std::printf("median over all gaps: %.2f us per gap frame\n", median(all_cold));
+  std::printf("median over all gaps: %.2f us per gap frame\n", markerfill::bench::median(all_cold));
   return 0;
 }

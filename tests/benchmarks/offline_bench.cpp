@@ -27,12 +27,6 @@ double peak_rss_mib() {
   return static_cast<double>(usage.ru_maxrss) / 1024.0;  // Linux: kilobytes
 }
 
-double median(std::vector<double> values) {
-  std::sort(values.begin(), values.end());
-  const std::size_t n = values.size();
-  return n % 2 == 1 ? values[n / 2] : 0.5 * (values[n / 2 - 1] + values[n / 2]);
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -93,7 +87,7 @@ int main(int argc, char** argv) {
     if (result.frame_count() != T) return 1;
   }
   const double rss_after = peak_rss_mib();
-  const double wall = median(seconds);
+  const double wall = markerfill::bench::median(seconds);
   std::printf("offline fill (fill_offline, default FillOptions, tasks on 2 threads)\n");
   std::printf("  data            %s/%s looped to %lld frames, %lld markers, %.0f Hz\n",
               source.c_str(), recording.name.c_str(), static_cast<long long>(T),

@@ -78,7 +78,6 @@ struct FusedGap {
   std::uint8_t predictors = predictor_none;  // PredictorBits of what contributed
   double measured_rms = 0.0;  // per-axis RMS error of the chosen combination on the pseudo gaps
   bool shortened = false;     // measured on pseudo gaps shorter than the gap
-  bool measured = true;       // false: no pseudo gap, chosen by FusionOptions::prior_order
 };
 
 // Fuses the predictions of `predictors` (built on the trial; null entries are skipped) for
