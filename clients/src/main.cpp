@@ -7,6 +7,7 @@
 #include <exception>
 #include <new>
 
+#include "bridge_natnet_command.hpp"
 #include "evaluate_command.hpp"
 #include "fill_command.hpp"
 #include "info_command.hpp"
@@ -41,6 +42,12 @@ int run(int argc, char** argv) {
   CLI::App* keygen = markerfill::clients::add_keygen_command(app, keygen_args);
   markerfill::clients::ViewArgs view_args;
   CLI::App* view = markerfill::clients::add_view_command(app, view_args);
+  CLI::App* bridge =
+      app.add_subcommand("bridge", "Connect a capture system to markerfilld (NatNet in)");
+  bridge->require_subcommand(1);
+  markerfill::clients::BridgeNatNetArgs bridge_natnet_args;
+  CLI::App* bridge_natnet =
+      markerfill::clients::add_bridge_natnet_command(*bridge, bridge_natnet_args);
 
   try {
     app.parse(argc, argv);
@@ -62,6 +69,9 @@ int run(int argc, char** argv) {
   if (tail->parsed()) return markerfill::clients::run_tail_command(tail_args);
   if (keygen->parsed()) return markerfill::clients::run_keygen_command(keygen_args);
   if (view->parsed()) return markerfill::clients::run_view_command(view_args);
+  if (bridge_natnet->parsed()) {
+    return markerfill::clients::run_bridge_natnet_command(bridge_natnet_args);
+  }
   return 2;
 }
 
