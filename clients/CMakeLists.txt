@@ -2,6 +2,9 @@
 find_package(CLI11 REQUIRED)
 find_package(cppzmq REQUIRED)
 find_package(Boost 1.74 REQUIRED)
+# liblo (liblo-dev) for `markerfill bridge osc`.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBLO REQUIRED IMPORTED_TARGET liblo)
 
 file(GLOB MARKERFILL_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 list(REMOVE_ITEM MARKERFILL_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
@@ -9,7 +12,7 @@ add_library(markerfill_cli STATIC ${MARKERFILL_CLI_SOURCES})
 target_include_directories(markerfill_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 # markerfill::server for the CURVE key files (server/curve_keys.hpp), shared with markerfilld.
 target_link_libraries(markerfill_cli PUBLIC markerfill::engine markerfill::formats
-                                            markerfill::protocol markerfill::server markerfill::bridges CLI11::CLI11 cppzmq
+                                            markerfill::protocol markerfill::server markerfill::bridges PkgConfig::LIBLO CLI11::CLI11 cppzmq
                                             Boost::headers Threads::Threads)
 # `markerfill view` serves the page and three.js from here unless --web-root says otherwise.
 target_compile_definitions(markerfill_cli PRIVATE

@@ -8,6 +8,7 @@
 #include <new>
 
 #include "bridge_natnet_command.hpp"
+#include "bridge_osc_command.hpp"
 #include "evaluate_command.hpp"
 #include "fill_command.hpp"
 #include "info_command.hpp"
@@ -43,11 +44,13 @@ int run(int argc, char** argv) {
   markerfill::clients::ViewArgs view_args;
   CLI::App* view = markerfill::clients::add_view_command(app, view_args);
   CLI::App* bridge =
-      app.add_subcommand("bridge", "Connect a capture system to markerfilld (NatNet in)");
+      app.add_subcommand("bridge", "Connect a capture system to markerfilld (NatNet in, OSC out)");
   bridge->require_subcommand(1);
   markerfill::clients::BridgeNatNetArgs bridge_natnet_args;
   CLI::App* bridge_natnet =
       markerfill::clients::add_bridge_natnet_command(*bridge, bridge_natnet_args);
+  markerfill::clients::BridgeOscArgs bridge_osc_args;
+  CLI::App* bridge_osc = markerfill::clients::add_bridge_osc_command(*bridge, bridge_osc_args);
 
   try {
     app.parse(argc, argv);
@@ -72,6 +75,7 @@ int run(int argc, char** argv) {
   if (bridge_natnet->parsed()) {
     return markerfill::clients::run_bridge_natnet_command(bridge_natnet_args);
   }
+  if (bridge_osc->parsed()) return markerfill::clients::run_bridge_osc_command(bridge_osc_args);
   return 2;
 }
 
