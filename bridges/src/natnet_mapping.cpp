@@ -99,7 +99,9 @@ FrameTally to_protocol_frame(const FrameOfData& frame, const LabelTable& table,
     if (!(std::isfinite(xyz[0]) && std::isfinite(xyz[1]) && std::isfinite(xyz[2]))) continue;
     for (int a = 0; a < 3; ++a)
       out.positions_mm[3 * slot + static_cast<std::size_t>(a)] = 1000.0 * xyz[a];
-    out.states[slot] = protocol::MarkerState::observed;
+    out.states[slot] = filled_by_source && policy == SourceFilledPolicy::source_filled
+                           ? protocol::MarkerState::source_filled
+                           : protocol::MarkerState::observed;
     if (!filled_by_source) ++tally.observed;
   }
   return tally;

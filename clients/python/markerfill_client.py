@@ -72,6 +72,7 @@ class MarkerState(enum.IntEnum):
     FILLED_SMOOTHED = 4
     UNFILLABLE = 5
     INPUT_REJECTED = 6
+    SOURCE_FILLED = 7
 
 
 _MAX_MARKER_STATE = max(MarkerState)

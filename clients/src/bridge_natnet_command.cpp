@@ -157,10 +157,11 @@ CLI::App* add_bridge_natnet_command(CLI::App& bridge, BridgeNatNetArgs& args) {
   cmd->add_option("--rate", args.rate_hz, "Frame rate in Hz (default: asked of the server)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--source-filled", args.source_filled,
-                  "Markers Motive solved from its model (ModelSolved, no point cloud): missing "
-                  "(markerfill fills them) or observed (pass Motive's estimate on)")
+                  "Markers Motive solved from its model (ModelSolved, no point cloud): source "
+                  "(sent and published as source_filled), missing (markerfill fills them) or "
+                  "observed (Motive's estimate as a measurement)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"missing", "observed"}));
+      ->check(CLI::IsMember({"source", "missing", "observed"}));
   cmd->add_option("--metadata-period", args.metadata_period_s,
                   "Seconds between repeated Metadata messages")
       ->capture_default_str()
@@ -206,9 +207,9 @@ int run_bridge_natnet_command(const BridgeNatNetArgs& args) {
       return 2;
     }
   }
-  const natnet::SourceFilledPolicy policy = args.source_filled == "observed"
-                                                ? natnet::SourceFilledPolicy::observed
-                                                : natnet::SourceFilledPolicy::missing;
+  natnet::SourceFilledPolicy policy = natnet::SourceFilledPolicy::source_filled;
+  if (args.source_filled == "observed") policy = natnet::SourceFilledPolicy::observed;
+  if (args.source_filled == "missing") policy = natnet::SourceFilledPolicy::missing;
 
   install_interrupt_handlers();
   zmq::context_t context(1);

@@ -17,12 +17,12 @@ struct BridgeNatNetArgs {
   std::optional<int> data_port;   // default: as the server announces (1511)
   std::string endpoint;           // the daemon's PULL input
   std::string stream;
-  std::optional<double> rate_hz;          // default: the server's answer to FrameRate
-  std::string source_filled = "missing";  // missing | observed (ModelSolved markers)
-  double metadata_period_s = 1.0;         // Metadata is re-sent this often
-  double status_period_s = 10.0;          // status line on stderr this often (0 = only at exit)
-  long timeout_ms = 5000;                 // handshake answers and the first daemon send
-  std::optional<long> max_frames;         // stop after this many frames (tests, benchmarks)
+  std::optional<double> rate_hz;         // default: the server's answer to FrameRate
+  std::string source_filled = "source";  // source | missing | observed (ModelSolved markers)
+  double metadata_period_s = 1.0;        // Metadata is re-sent this often
+  double status_period_s = 10.0;         // status line on stderr this often (0 = only at exit)
+  long timeout_ms = 5000;                // handshake answers and the first daemon send
+  std::optional<long> max_frames;        // stop after this many frames (tests, benchmarks)
   bool quiet = false;
   CurveClientArgs curve;
 };

@@ -33,6 +33,9 @@ engine::SampleState sample_state_from_wire(protocol::MarkerState state, bool has
       return engine::SampleState::missing;
     case MarkerState::input_rejected:
       return has_position ? engine::SampleState::filled : engine::SampleState::missing;
+    case MarkerState::source_filled:
+      // Not a measurement: the capture system estimated it.
+      return has_position ? engine::SampleState::filled : engine::SampleState::missing;
     case MarkerState::unset:
       break;
   }

@@ -29,7 +29,8 @@ CLI::App* add_record_command(CLI::App& app, RecordArgs& args);
 
 // Wire state → file state: observed → observed, filled_live / filled_smoothed → filled,
 // unfillable → unfillable, missing → missing; input_rejected is filled when it carries an
-// estimate and missing otherwise; unset (never in daemon output) is derived from the position.
+// estimate and missing otherwise, as is source_filled; unset (never in daemon output) is derived
+// from the position.
 [[nodiscard]] engine::SampleState sample_state_from_wire(protocol::MarkerState state,
                                                          bool has_position);
 

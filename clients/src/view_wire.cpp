@@ -88,7 +88,11 @@ void encode_view_frame(const protocol::FrameMessage& frame, const ViewFrameExtra
   put<double>(out, extras.latency_ms);
   put<double>(out, milliseconds_between(frame.receive_time_ns, frame.publish_time_ns));
   for (double v : frame.positions_mm) put<float>(out, static_cast<float>(v));
-  for (protocol::MarkerState s : frame.states) put<std::uint8_t>(out, static_cast<std::uint8_t>(s));
+  for (protocol::MarkerState s : frame.states) {
+    // The page's state 7 is "coasted"; a source's own fill is drawn as an estimate.
+    if (s == protocol::MarkerState::source_filled) s = protocol::MarkerState::filled_smoothed;
+    put<std::uint8_t>(out, static_cast<std::uint8_t>(s));
+  }
   pad_to_4(out);
   for (float sd : frame.sd_mm) put<float>(out, sd);
   if (has_predictors) out.append(reinterpret_cast<const char*>(predictors.data()), n);

@@ -83,6 +83,8 @@ const char* to_string(MarkerState state) {
       return "unfillable";
     case MarkerState::input_rejected:
       return "input_rejected";
+    case MarkerState::source_filled:
+      return "source_filled";
   }
   return "invalid";
 }

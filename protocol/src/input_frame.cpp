@@ -33,7 +33,8 @@ std::optional<InputFrameError> prepare_input_frame(FrameMessage& frame) {
   if (!all_unset) {
     for (MarkerState s : frame.states) {
       if (s == MarkerState::unset) return InputFrameError::mixed_states;
-      if (s != MarkerState::observed && s != MarkerState::missing) {
+      if (s != MarkerState::observed && s != MarkerState::missing &&
+          s != MarkerState::source_filled) {
         return InputFrameError::bad_input_state;
       }
     }
@@ -44,7 +45,11 @@ std::optional<InputFrameError> prepare_input_frame(FrameMessage& frame) {
     double* xyz = frame.positions_mm.data() + 3 * m;
     const bool finite = std::isfinite(xyz[0]) && std::isfinite(xyz[1]) && std::isfinite(xyz[2]);
     const bool observed = finite && frame.states[m] != MarkerState::missing;
-    frame.states[m] = observed ? MarkerState::observed : MarkerState::missing;
+    // A source-filled sample is used as a measurement; the daemon restores its state on output.
+    frame.states[m] =
+        observed ? (frame.states[m] == MarkerState::source_filled ? MarkerState::source_filled
+                                                                  : MarkerState::observed)
+                 : MarkerState::missing;
     if (!observed) xyz[0] = xyz[1] = xyz[2] = nan;
   }
   return std::nullopt;

@@ -178,6 +178,12 @@ void StreamProcessor::on_frame(protocol::FrameMessage& frame, Timestamp received
   info.receive_time_ns = received.wall_ns;
   info.receive_steady_ns = received.steady_ns;
   info.rejected_markers = rejected_scratch_;
+  info.source_filled_markers.clear();
+  for (std::size_t k = 0; k < N; ++k) {
+    if (frame.states[k] == MarkerState::source_filled) {
+      info.source_filled_markers.push_back(static_cast<std::uint32_t>(k));
+    }
+  }
 
   smoothed_.clear();
   const engine::StreamFrame live = filler_->push(input_mm_, smoothed_);
@@ -238,6 +244,9 @@ void StreamProcessor::publish_frame(const engine::StreamFrame& out, const FrameI
     f.states[k] = wire_state(out.states[k], smoothed);
     f.sd_mm[k] = static_cast<float>(out.sd(static_cast<Eigen::Index>(k)));
     f.predictors[k] = wire_predictors(out, k);
+  }
+  for (std::uint32_t k : info.source_filled_markers) {
+    if (f.states[k] == MarkerState::observed) f.states[k] = MarkerState::source_filled;
   }
   for (std::uint32_t k : info.rejected_markers) f.states[k] = MarkerState::input_rejected;
   if (N == 0) f.sd_mm.clear();  // an empty sd block is spelled by clearing has_sd

@@ -222,8 +222,14 @@ TEST(BridgeNatNet, RecordedMotiveSessionReachesTheDaemon) {
   ASSERT_EQ(session->frames.size(), 518u);
   ASSERT_TRUE(session->replies.count("0") && session->replies.count("4") &&
               session->replies.count("2FrameRate"));
-  const std::vector<std::vector<std::byte>> frames = session->frames;
+  std::vector<std::vector<std::byte>> frames = session->frames;
   const std::vector<std::uint64_t> times_us = session->frame_times_us;
+  // Frame 50: marker 3 solved by Motive's model, not seen (ModelSolved | HasModel).
+  constexpr std::size_t marker3_params = 4 + 122 + 2 * 26 + 20;
+  const std::int16_t model_solved = 0x0c;
+  std::memcpy(frames[50].data() + marker3_params, &model_solved, 2);
+  ASSERT_TRUE(decode(frames[50]).labeled_markers[2].model_solved());
+  ASSERT_FALSE(decode(frames[50]).labeled_markers[2].point_cloud_solved());
   FakeServer server(std::move(*session));
 
   server::test::DaemonThread daemon(server::test::loopback_config());
@@ -284,7 +290,10 @@ TEST(BridgeNatNet, RecordedMotiveSessionReachesTheDaemon) {
     for (std::size_t k = 0; k < 5; ++k) {
       const LabeledMarker& m = f.labeled_markers[k];
       ASSERT_EQ(m.marker_id(), k + 1);
-      EXPECT_EQ(out.states[k], protocol::MarkerState::observed) << i << " " << k;
+      const protocol::MarkerState expected_state = i == 50 && k == 2
+                                                       ? protocol::MarkerState::source_filled
+                                                       : protocol::MarkerState::observed;
+      EXPECT_EQ(out.states[k], expected_state) << i << " " << k;
       EXPECT_NEAR(out.positions_mm[3 * k + 0], 1000.0 * m.position.x, 1e-9);
       EXPECT_NEAR(out.positions_mm[3 * k + 1], 1000.0 * m.position.y, 1e-9);
       EXPECT_NEAR(out.positions_mm[3 * k + 2], 1000.0 * m.position.z, 1e-9);
@@ -297,6 +306,7 @@ TEST(BridgeNatNet, RecordedMotiveSessionReachesTheDaemon) {
                 expected_ns, 2e6);
   }
   EXPECT_NE(err.find("518 frames in, 518 sent, 3 malformed"), std::string::npos) << err;
+  EXPECT_NE(err.find("0 occluded, 1 source-filled"), std::string::npos) << err;
   EXPECT_NE(err.find("dropped a malformed data packet (100 bytes): size_mismatch"),
             std::string::npos)
       << err;

@@ -139,8 +139,7 @@ TEST(BridgeOsc, OscdumpReceivesOneBundlePerDaemonFrame) {
   server::test::DaemonThread daemon(server::test::loopback_config());
   ASSERT_TRUE(daemon.ok());
   zmq::context_t context(1);
-  server::test::Subscriber subscriber(context, daemon.output(),
-                                      std::vector<std::string>{"osc/"});
+  server::test::Subscriber subscriber(context, daemon.output(), std::vector<std::string>{"osc/"});
   ASSERT_TRUE(subscriber.wait_until_connected(5s));
 
   const int port = free_udp_port();

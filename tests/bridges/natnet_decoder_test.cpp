@@ -311,6 +311,39 @@ TEST(NatNetDecoder, MappingTakesMetresToMillimetresAndDropsUnlabelled) {
   EXPECT_NEAR(out.positions_mm[0], 127.2, 0.1);  // printed as 0.13 m
 }
 
+TEST(NatNetDecoder, SourceFilledMarkersFollowThePolicy) {
+  ModelDefinitions defs;
+  RigidBodyDescription body;
+  body.name = "Wand";
+  body.id = 3;
+  body.marker_offsets.resize(2);
+  defs.rigid_bodies.push_back(body);
+  const LabelTable table(defs);
+  FrameOfData frame;
+  LabeledMarker seen;
+  seen.id = (3u << 16) | 1u;
+  seen.position = {0.5F, 1.0F, -0.25F};
+  seen.params = 0x0a;  // PointCloudSolved | HasModel
+  LabeledMarker solved = seen;
+  solved.id = (3u << 16) | 2u;
+  solved.params = 0x0c;  // ModelSolved | HasModel: the source filled it
+  frame.labeled_markers = {seen, solved};
+  protocol::FrameMessage out;
+  FrameTally tally = to_protocol_frame(frame, table, SourceFilledPolicy::source_filled, out);
+  EXPECT_EQ(tally.observed, 1u);
+  EXPECT_EQ(tally.source_filled, 1u);
+  EXPECT_EQ(out.states[0], protocol::MarkerState::observed);
+  EXPECT_EQ(out.states[1], protocol::MarkerState::source_filled);
+  EXPECT_DOUBLE_EQ(out.positions_mm[3], 500.0);
+  EXPECT_DOUBLE_EQ(out.positions_mm[5], -250.0);
+  tally = to_protocol_frame(frame, table, SourceFilledPolicy::missing, out);
+  EXPECT_EQ(out.states[1], protocol::MarkerState::missing);
+  EXPECT_TRUE(std::isnan(out.positions_mm[3]));
+  tally = to_protocol_frame(frame, table, SourceFilledPolicy::observed, out);
+  EXPECT_EQ(out.states[1], protocol::MarkerState::observed);
+  EXPECT_DOUBLE_EQ(out.positions_mm[4], 1000.0);
+}
+
 TEST(NatNetDecoder, CaptureTimesFollowTheServerClock) {
   FrameOfData a;
   a.mid_exposure_ticks = 1'000'000;

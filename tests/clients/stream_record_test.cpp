@@ -83,6 +83,7 @@ engine::SampleState expected_state(const protocol::FrameMessage& frame, std::siz
     case MarkerState::missing:
       return engine::SampleState::missing;
     case MarkerState::input_rejected:
+    case MarkerState::source_filled:
       return finite ? engine::SampleState::filled : engine::SampleState::missing;
     case MarkerState::unset:
       break;
@@ -404,6 +405,8 @@ TEST(StreamRecord, WireStateMapping) {
   EXPECT_EQ(sample_state_from_wire(MarkerState::missing, false), SampleState::missing);
   EXPECT_EQ(sample_state_from_wire(MarkerState::input_rejected, true), SampleState::filled);
   EXPECT_EQ(sample_state_from_wire(MarkerState::input_rejected, false), SampleState::missing);
+  EXPECT_EQ(sample_state_from_wire(MarkerState::source_filled, true), SampleState::filled);
+  EXPECT_EQ(sample_state_from_wire(MarkerState::source_filled, false), SampleState::missing);
   EXPECT_EQ(sample_state_from_wire(MarkerState::unset, true), SampleState::observed);
   EXPECT_EQ(sample_state_from_wire(MarkerState::unset, false), SampleState::missing);
 }

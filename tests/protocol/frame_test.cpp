@@ -121,7 +121,7 @@ TEST(FrameCodec, EncoderRejectsInconsistentFrames) {
   frame.positions_mm.clear();  // sd left with 3 entries for 0 markers
   EXPECT_EQ(encode(frame, bytes), EncodeStatus(EncodeError::size_mismatch));
   frame = test::example_frame();
-  frame.states[1] = static_cast<MarkerState>(7);
+  frame.states[1] = static_cast<MarkerState>(8);
   EXPECT_EQ(encode(frame, bytes), EncodeStatus(EncodeError::bad_state));
   for (const char* name : {"", "has space", "slash/", "dollar$", "\xC3\xA9"}) {
     frame = test::example_frame();

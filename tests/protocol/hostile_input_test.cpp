@@ -233,7 +233,7 @@ TEST(HostileInput, SdFlagWithoutMarkersIsBadFlags) {
 TEST(HostileInput, BadStateBytesAndNonzeroPadding) {
   const std::vector<std::byte> valid = test::encode_or_die(test::example_frame());
   constexpr std::size_t states_offset = 24 + 56 + 72;
-  for (int v = 7; v < 256; ++v) {
+  for (int v = 8; v < 256; ++v) {
     std::vector<std::byte> bytes = valid;
     bytes[states_offset + static_cast<std::size_t>(v % 3)] = static_cast<std::byte>(v);
     ASSERT_EQ(decode_error(bytes), DecodeError::bad_state) << v;

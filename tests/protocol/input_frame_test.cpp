@@ -32,6 +32,17 @@ TEST(PrepareInputFrame, DerivesStatesFromNanWhenAllUnset) {
   EXPECT_EQ(frame.positions_mm[11], 12.0);
 }
 
+TEST(PrepareInputFrame, KeepsSourceFilledUnlessAPositionIsNotFinite) {
+  FrameMessage frame = producer_frame(
+      {1, 2, 3, 4, nan, 6, 7, 8, 9},
+      {MarkerState::source_filled, MarkerState::source_filled, MarkerState::observed});
+  ASSERT_FALSE(prepare_input_frame(frame).has_value());
+  EXPECT_EQ(frame.states, (std::vector<MarkerState>{MarkerState::source_filled,
+                                                    MarkerState::missing, MarkerState::observed}));
+  EXPECT_EQ(frame.positions_mm[2], 3.0);
+  EXPECT_TRUE(std::isnan(frame.positions_mm[3]));
+}
+
 TEST(PrepareInputFrame, KeepsExplicitStatesAndClearsMissingPositions) {
   FrameMessage frame =
       producer_frame({1, 2, 3, 4, 5, 6, nan, 8, 9},

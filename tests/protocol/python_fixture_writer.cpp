@@ -171,7 +171,7 @@ int main(int argc, char** argv) {
   mp::test::patch_u32(bytes, 24 + 52, 4);
   ok = ok && writer.add_invalid("bad_marker_count", bytes);
   bytes = example;
-  bytes[153] = std::byte{7};
+  bytes[153] = std::byte{8};
   ok = ok && writer.add_invalid("bad_state", bytes);
   bytes = example;
   bytes[156] = std::byte{0x20};

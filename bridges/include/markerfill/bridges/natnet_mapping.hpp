@@ -29,10 +29,11 @@ class LabelTable {
 };
 
 // What to do with a marker the source filled from its model (ModelSolved without
-// PointCloudSolved): our protocol's producers send observed or missing only.
+// PointCloudSolved).
 enum class SourceFilledPolicy {
-  missing,   // drop the source's estimate; the daemon fills the marker itself
-  observed,  // pass the source's estimate on as a measurement
+  source_filled,  // send it as source_filled: used as a measurement, published as the source's
+  missing,        // drop the source's estimate; the daemon fills the marker itself
+  observed,       // pass the source's estimate on as a plain measurement
 };
 
 // Per-frame tallies of the conversion.

@@ -20,9 +20,10 @@ enum class MarkerState : std::uint8_t {
   filled_smoothed = 4,  // estimated by the fixed-lag smoother
   unfillable = 5,       // the model has no information for this marker; position NaN
   input_rejected = 6,   // the input sample was rejected as implausible; position is the estimate
+  source_filled = 7,    // estimated by the capture system itself (e.g. Motive's model solve)
 };
 
-inline constexpr std::uint8_t max_marker_state = 6;
+inline constexpr std::uint8_t max_marker_state = 7;
 
 // Per-marker predictor bits of an output frame: which predictors produced a filled sample
 // (the values of engine::PredictorBits). 0 for observed, missing and unfillable samples and in

@@ -19,9 +19,10 @@ enum class InputFrameError : std::uint8_t {
 const char* to_string(InputFrameError error);
 
 // Checks that `frame` is a producer Frame and normalises its states so that afterwards
-// every state is observed or missing, with observed <=> all three coordinates finite:
+// every state is observed, source_filled (kept: a measurement the source estimated itself) or
+// missing, with observed / source_filled <=> all three coordinates finite:
 //  - all-unset states are derived from the positions;
-//  - an observed marker with a non-finite coordinate becomes missing;
+//  - an observed or source_filled marker with a non-finite coordinate becomes missing;
 //  - every missing marker's coordinates are set to NaN.
 // On error `frame` is unchanged.
 [[nodiscard]] std::optional<InputFrameError> prepare_input_frame(FrameMessage& frame);

@@ -100,6 +100,7 @@ class StreamProcessor {
     std::int64_t receive_time_ns = 0;    // wall clock, for the wire
     std::int64_t receive_steady_ns = 0;  // steady clock, for the latency
     std::vector<std::uint32_t> rejected_markers;
+    std::vector<std::uint32_t> source_filled_markers;  // published as source_filled
   };
 
   void start_epoch();
