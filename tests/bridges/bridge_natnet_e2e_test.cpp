@@ -11,6 +11,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -428,6 +430,168 @@ TEST(BridgeNatNet, NewerServerVersionIsRefusedClearly) {
   EXPECT_NE(err.find("speaks NatNet 5.0.0.0; this bridge decodes NatNet 2.x to 4.x only"),
             std::string::npos)
       << err;
+}
+
+}  // namespace
+}  // namespace markerfill::bridges::natnet
+
+namespace markerfill::bridges::natnet {
+namespace {
+
+void put_bytes(std::vector<std::byte>& out, const void* data, std::size_t n) {
+  const auto* p = static_cast<const std::byte*>(data);
+  out.insert(out.end(), p, p + n);
+}
+template <class T>
+void put(std::vector<std::byte>& out, T value) {
+  put_bytes(out, &value, sizeof value);
+}
+void put_string(std::vector<std::byte>& out, const std::string& s) {
+  put_bytes(out, s.c_str(), s.size() + 1);
+}
+std::vector<std::byte> with_header(std::uint16_t id, const std::vector<std::byte>& payload) {
+  std::vector<std::byte> out;
+  put<std::uint16_t>(out, id);
+  put<std::uint16_t>(out, static_cast<std::uint16_t>(payload.size()));
+  out.insert(out.end(), payload.begin(), payload.end());
+  return out;
+}
+
+// NatNet 3.0 model definitions: one rigid body "Body" (id 1) and its marker set M1..Mn.
+std::vector<std::byte> synthetic_definitions(int markers) {
+  std::vector<std::byte> p;
+  put<std::int32_t>(p, 2);
+  put<std::int32_t>(p, 1);
+  put_string(p, "Body");
+  put<std::int32_t>(p, 1);
+  put<std::int32_t>(p, -1);
+  for (int a = 0; a < 3; ++a) put<float>(p, 0.0F);
+  put<std::int32_t>(p, markers);
+  for (int k = 0; k < 3 * markers; ++k) put<float>(p, 0.01F * static_cast<float>(k));
+  for (int k = 0; k < markers; ++k) put<std::int32_t>(p, 0);
+  put<std::int32_t>(p, 0);
+  put_string(p, "Body");
+  put<std::int32_t>(p, markers);
+  for (int k = 0; k < markers; ++k) {
+    std::string name(1, 'M');  // not "M" + ...: GCC 12 -Wrestrict false positive
+    name += std::to_string(k + 1);
+    put_string(p, name);
+  }
+  return with_header(5, p);
+}
+
+// A NatNet 3.0 frame of `markers` labelled markers of model 1.
+std::vector<std::byte> synthetic_frame(std::int32_t number, int markers, std::uint64_t ticks) {
+  std::vector<std::byte> p;
+  put<std::int32_t>(p, number);
+  for (int section = 0; section < 4; ++section) put<std::int32_t>(p, 0);  // sets .. skeletons
+  put<std::int32_t>(p, markers);
+  for (int k = 0; k < markers; ++k) {
+    put<std::uint32_t>(p, (1u << 16) | static_cast<std::uint32_t>(k + 1));
+    const float phase = 0.01F * static_cast<float>(number) + static_cast<float>(k);
+    put<float>(p, std::cos(phase));
+    put<float>(p, std::sin(phase));
+    put<float>(p, 1.0F + 0.001F * static_cast<float>(k));
+    put<float>(p, 0.014F);
+    put<std::int16_t>(p, 0x0a);
+    put<float>(p, 0.0002F);
+  }
+  put<std::int32_t>(p, 0);  // force plates
+  put<std::int32_t>(p, 0);  // devices
+  put<std::uint32_t>(p, 0);
+  put<std::uint32_t>(p, 0);
+  put<double>(p, static_cast<double>(ticks) / 3312787.0);
+  put<std::uint64_t>(p, ticks);
+  put<std::uint64_t>(p, ticks + 10000);
+  put<std::uint64_t>(p, ticks + 12000);
+  put<std::int16_t>(p, 0);
+  put<std::int32_t>(p, 0);
+  return with_header(7, p);
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))];
+}
+
+std::int64_t wall_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// Added latency of the NatNet hop (UDP datagram sent → daemon receipt) beside the daemon's own
+// (receipt → publication of the live frame), at 240 Hz x 100 markers for 10 s. Not in CI:
+// build/tests/bridges/bridges_natnet_e2e_test --gtest_also_run_disabled_tests
+//   --gtest_filter='*HopLatency*'
+TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
+  constexpr int markers = 100;
+  constexpr double rate_hz = 240.0;
+  constexpr int frames = 2400;
+  Session session;
+  session.replies["0"] = testing::read_bytes(testing::bundled_natnet("serverinfo_packet_v3.bin"));
+  std::vector<std::byte> rate;
+  put<float>(rate, static_cast<float>(rate_hz));
+  session.replies["2FrameRate"] = with_header(3, rate);
+  session.replies["4"] = synthetic_definitions(markers);
+  FakeServer server(std::move(session));
+  server::test::DaemonThread daemon(server::test::loopback_config());
+  ASSERT_TRUE(daemon.ok());
+  zmq::context_t context(1);
+  server::test::Subscriber subscriber(context, daemon.output(),
+                                      std::vector<std::string>{"bench/live"});
+  ASSERT_TRUE(subscriber.wait_until_connected(5s));
+  Child bridge = spawn({"bridge", "natnet", "--server", "127.0.0.1", "--local", "127.0.0.1",
+                        "--command-port", std::to_string(server.port()), "--unicast", "--to",
+                        daemon.input(), "--stream", "bench", "--status-period", "0"});
+  const auto deadline = SteadyClock::now() + 10s;
+  while (!server.data_peer() && SteadyClock::now() < deadline) server.serve(20ms);
+  ASSERT_TRUE(server.data_peer());
+
+  std::vector<std::int64_t> sent_ns(frames, 0);
+  std::vector<double> hop_ms;
+  std::vector<double> daemon_ms;
+  std::atomic<bool> sending_done{false};
+  std::thread receiver([&] {
+    // Daemon status keeps arriving, so the end is a deadline after the last frame was sent.
+    std::optional<SteadyClock::time_point> stop_at;
+    while (!stop_at || SteadyClock::now() < *stop_at) {
+      if (!stop_at && sending_done) stop_at = SteadyClock::now() + 2s;
+      std::optional<server::test::Received> r = subscriber.receive(100ms);
+      if (!r) continue;
+      if (const auto* f = std::get_if<protocol::FrameMessage>(&r->message)) {
+        const auto i = static_cast<std::size_t>(f->source_frame);
+        if (i < sent_ns.size() && sent_ns[i] != 0) {
+          hop_ms.push_back(static_cast<double>(f->receive_time_ns - sent_ns[i]) / 1e6);
+          daemon_ms.push_back(static_cast<double>(f->publish_time_ns - f->receive_time_ns) / 1e6);
+        }
+      }
+    }
+  });
+  const SteadyClock::time_point start = SteadyClock::now();
+  std::vector<std::vector<std::byte>> packets;
+  for (int i = 0; i < frames; ++i) {
+    packets.push_back(
+        synthetic_frame(i, markers, 1'000'000 + static_cast<std::uint64_t>(i) * 13803));
+  }
+  for (int i = 0; i < frames; ++i) {
+    std::this_thread::sleep_until(
+        start + std::chrono::microseconds(static_cast<std::int64_t>(i * 1e6 / rate_hz)));
+    sent_ns[static_cast<std::size_t>(i)] = wall_ns();
+    server.send_to(packets[static_cast<std::size_t>(i)], *server.data_peer());
+  }
+  sending_done = true;
+  receiver.join();
+  kill(bridge.pid, SIGINT);
+  std::string err;
+  EXPECT_EQ(wait_exit(bridge, err, 10s), 0) << err;
+  std::printf("natnet hop (UDP sent -> daemon receipt): p50 %.3f ms, p99 %.3f ms (%zu frames)\n",
+              percentile(hop_ms, 0.5), percentile(hop_ms, 0.99), hop_ms.size());
+  std::printf("daemon (receipt -> live publication):    p50 %.3f ms, p99 %.3f ms\n",
+              percentile(daemon_ms, 0.5), percentile(daemon_ms, 0.99));
+  std::printf("%s", err.c_str());
+  EXPECT_GT(hop_ms.size(), static_cast<std::size_t>(frames) * 9 / 10);
 }
 
 }  // namespace
