@@ -31,7 +31,7 @@ RUN install -D -m 0755 build/server/markerfilld /out/usr/local/bin/markerfilld \
 FROM debian:12-slim AS runtime
 # Shared libraries only (Eigen, Boost.Asio, cppzmq, CLI11 and nlohmann_json are header-only).
 RUN apt-get update \
- && apt-get install -y --no-install-recommends libzmq5 libspdlog1.10 libfmt9 \
+ && apt-get install -y --no-install-recommends libzmq5 libspdlog1.10 libfmt9 liblo7 \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --uid 10001 --user-group --home-dir /nonexistent --shell /usr/sbin/nologin markerfill \
  && mkdir -p /data && chown markerfill:markerfill /data

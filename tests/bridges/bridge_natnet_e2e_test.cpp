@@ -552,6 +552,7 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
   std::vector<std::int64_t> sent_ns(frames, 0);
   std::vector<double> hop_ms;
   std::vector<double> daemon_ms;
+  std::vector<std::int64_t> received_ns(frames, 0);
   std::atomic<bool> sending_done{false};
   std::thread receiver([&] {
     // Daemon status keeps arriving, so the end is a deadline after the last frame was sent.
@@ -564,6 +565,7 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
         const auto i = static_cast<std::size_t>(f->source_frame);
         if (i < sent_ns.size() && sent_ns[i] != 0) {
           hop_ms.push_back(static_cast<double>(f->receive_time_ns - sent_ns[i]) / 1e6);
+          received_ns[i] = f->receive_time_ns;
           daemon_ms.push_back(static_cast<double>(f->publish_time_ns - f->receive_time_ns) / 1e6);
         }
       }
@@ -590,6 +592,16 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
               percentile(hop_ms, 0.5), percentile(hop_ms, 0.99), hop_ms.size());
   std::printf("daemon (receipt -> live publication):    p50 %.3f ms, p99 %.3f ms\n",
               percentile(daemon_ms, 0.5), percentile(daemon_ms, 0.99));
+  // Late frames: how many reached the daemon together with the frame after them.
+  int late = 0;
+  int with_next = 0;
+  for (std::size_t i = 0; i + 1 < received_ns.size(); ++i) {
+    if (received_ns[i] == 0 || received_ns[i] - sent_ns[i] < 2'000'000) continue;
+    ++late;
+    if (received_ns[i + 1] != 0 && received_ns[i + 1] - received_ns[i] < 500'000) ++with_next;
+  }
+  std::printf("frames later than 2 ms: %d, of which %d arrived with the next frame\n", late,
+              with_next);
   std::printf("%s", err.c_str());
   EXPECT_GT(hop_ms.size(), static_cast<std::size_t>(frames) * 9 / 10);
 }
