@@ -549,7 +549,8 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
   while (!server.data_peer() && SteadyClock::now() < deadline) server.serve(20ms);
   ASSERT_TRUE(server.data_peer());
 
-  std::vector<std::int64_t> sent_ns(frames, 0);
+  // Written here, read by the receiver: the datagram between them is invisible to TSan.
+  std::vector<std::atomic<std::int64_t>> sent_ns(frames);
   std::vector<double> hop_ms;
   std::vector<double> daemon_ms;
   std::vector<std::int64_t> received_ns(frames, 0);
@@ -563,8 +564,8 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
       if (!r) continue;
       if (const auto* f = std::get_if<protocol::FrameMessage>(&r->message)) {
         const auto i = static_cast<std::size_t>(f->source_frame);
-        if (i < sent_ns.size() && sent_ns[i] != 0) {
-          hop_ms.push_back(static_cast<double>(f->receive_time_ns - sent_ns[i]) / 1e6);
+        if (i < sent_ns.size() && sent_ns[i].load() != 0) {
+          hop_ms.push_back(static_cast<double>(f->receive_time_ns - sent_ns[i].load()) / 1e6);
           received_ns[i] = f->receive_time_ns;
           daemon_ms.push_back(static_cast<double>(f->publish_time_ns - f->receive_time_ns) / 1e6);
         }
@@ -596,7 +597,7 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
   int late = 0;
   int with_next = 0;
   for (std::size_t i = 0; i + 1 < received_ns.size(); ++i) {
-    if (received_ns[i] == 0 || received_ns[i] - sent_ns[i] < 2'000'000) continue;
+    if (received_ns[i] == 0 || received_ns[i] - sent_ns[i].load() < 2'000'000) continue;
     ++late;
     if (received_ns[i + 1] != 0 && received_ns[i + 1] - received_ns[i] < 500'000) ++with_next;
   }
