@@ -137,7 +137,8 @@ CLI::App* add_bridge_natnet_command(CLI::App& bridge, BridgeNatNetArgs& args) {
       "  markerfill bridge natnet --server 192.168.0.106 --local 192.168.0.100 \\\n"
       "      --to tcp://127.0.0.1:5555 --stream motive\n"
       "Markers are named Model:Marker from Motive's model definitions, in metres on the wire\n"
-      "and millimetres on ours; occluded markers are sent as missing.");
+      "and millimetres on ours; occluded markers are sent as missing, markers Motive\n"
+      "solved from its model as source_filled (see --source-filled).");
   cmd->add_option("--server", args.server, "The NatNet server's IPv4 address")->required();
   cmd->add_option("--local", args.local, "Our IPv4 address on the capture network")
       ->capture_default_str();
