@@ -7,9 +7,9 @@ file(GLOB MARKERFILL_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/s
 list(REMOVE_ITEM MARKERFILL_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
 add_library(markerfill_cli STATIC ${MARKERFILL_CLI_SOURCES})
 target_include_directories(markerfill_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
-# markerfill::server for the CURVE key files (server/curve_keys.hpp), shared with markerfilld.
-target_link_libraries(markerfill_cli PUBLIC markerfill::engine markerfill::formats
-                                            markerfill::protocol markerfill::server CLI11::CLI11 cppzmq
+# The use cases (fill, evaluate) are markerfill::app; the commands parse flags and print.
+target_link_libraries(markerfill_cli PUBLIC markerfill::app markerfill::engine markerfill::formats
+                                            markerfill::protocol markerfill::keys CLI11::CLI11 cppzmq
                                             Boost::headers Threads::Threads)
 # `markerfill view` serves the page and three.js from here unless --web-root says otherwise.
 target_compile_definitions(markerfill_cli PRIVATE

@@ -24,7 +24,7 @@ endif()
 message(STATUS "python: building the markerfill package for ${MARKERFILL_PYTHON3}")
 
 # The extension is a shared object: the static libraries it links need position-independent code.
-set_target_properties(markerfill_engine markerfill_formats markerfill_protocol markerfill_cli
+set_target_properties(markerfill_engine markerfill_formats markerfill_protocol markerfill_app
                       PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 set(MARKERFILL_PYTHON_PACKAGE_DIR ${CMAKE_BINARY_DIR}/python/markerfill)
@@ -37,7 +37,7 @@ set_target_properties(markerfill_python_core PROPERTIES
   CXX_VISIBILITY_PRESET hidden
   VISIBILITY_INLINES_HIDDEN ON)
 target_include_directories(markerfill_python_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(markerfill_python_core PRIVATE markerfill_cli)
+target_link_libraries(markerfill_python_core PRIVATE markerfill::app markerfill::protocol)
 markerfill_configure_target(markerfill_python_core)
 
 # Pure-Python sources, copied at build time so edits show up after `cmake --build`. The wire

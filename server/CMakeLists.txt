@@ -13,7 +13,7 @@ target_include_directories(markerfill_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/
 target_link_libraries(markerfill_server
   PUBLIC markerfill::engine markerfill::protocol cppzmq nlohmann_json::nlohmann_json
          Threads::Threads
-  PRIVATE Boost::headers spdlog::spdlog CLI11::CLI11)
+  PRIVATE markerfill::keys Boost::headers spdlog::spdlog CLI11::CLI11)
 markerfill_configure_target(markerfill_server)
 
 add_executable(markerfilld src/main.cpp)

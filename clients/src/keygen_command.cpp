@@ -2,7 +2,7 @@
 
 #include <cstdio>
 
-#include "markerfill/server/curve_keys.hpp"
+#include "markerfill/keys/curve_keys.hpp"
 
 namespace markerfill::clients {
 
@@ -18,12 +18,12 @@ CLI::App* add_keygen_command(CLI::App& app, KeygenArgs& args) {
 }
 
 int run_keygen_command(const KeygenArgs& args) {
-  const Expected<server::CurveKeyPair, Error> pair = server::generate_key_pair();
+  const Expected<keys::CurveKeyPair, Error> pair = keys::generate_key_pair();
   if (!pair) {
     std::fprintf(stderr, "markerfill keygen: %s\n", pair.error().message.c_str());
     return 1;
   }
-  if (const Expected<void, Error> written = server::write_key_pair(args.name, *pair, args.force);
+  if (const Expected<void, Error> written = keys::write_key_pair(args.name, *pair, args.force);
       !written) {
     std::fprintf(stderr, "markerfill keygen: %s\n", written.error().message.c_str());
     return 1;

@@ -33,6 +33,11 @@ void Progress::update(std::int64_t done) {
   drawn_ = true;
 }
 
+void Progress::update(std::int64_t done, std::int64_t total) {
+  total_ = total;
+  update(done);
+}
+
 void Progress::finish() {
   if (drawn_) {
     std::fprintf(stderr, "\r\033[K");

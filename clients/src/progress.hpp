@@ -15,6 +15,8 @@ class Progress {
   Progress& operator=(const Progress&) = delete;
 
   void update(std::int64_t done);
+  // The same when the total is known only once the work has started.
+  void update(std::int64_t done, std::int64_t total);
   void finish();
 
  private:

@@ -11,13 +11,13 @@
 #include <zmq.hpp>
 
 #include "daemon_watch.hpp"
+#include "markerfill/app/occlusion.hpp"
+#include "markerfill/app/trial_units.hpp"
 #include "markerfill/formats/trial_io.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/frame.hpp"
 #include "markerfill/protocol/metadata.hpp"
-#include "occlusion.hpp"
 #include "stream_support.hpp"
-#include "trial_units.hpp"
 
 namespace markerfill::clients {
 
@@ -144,7 +144,7 @@ int run_replay_command(const ReplayArgs& args) {
     return 1;
   }
   formats::Trial trial = std::move(read).value();
-  formats::Result<UnitScale> scale = unit_scale(trial, args.input);
+  formats::Result<app::UnitScale> scale = app::unit_scale(trial, args.input);
   if (!scale) {
     std::fprintf(stderr, "%s: %s\n", me, scale.error().message.c_str());
     return 1;
@@ -166,19 +166,20 @@ int run_replay_command(const ReplayArgs& args) {
     return 2;
   }
 
-  OcclusionParse occlusion = parse_occlusion_spec(args.occlude, trial.labels, trial.frame_count());
+  app::OcclusionParse occlusion =
+      app::parse_occlusion_spec(args.occlude, trial.labels, trial.frame_count());
   if (const std::string* bad = std::get_if<std::string>(&occlusion)) {
     std::fprintf(stderr, "%s: %s\n", me, bad->c_str());
     return 2;
   }
-  const std::vector<OcclusionGap>& gaps = std::get<std::vector<OcclusionGap>>(occlusion);
+  const std::vector<app::OcclusionGap>& gaps = std::get<std::vector<app::OcclusionGap>>(occlusion);
 
   // Protocol v1 carries millimetres only.
   engine::FrameMatrix positions_mm = trial.positions * scale->mm_per_unit;
-  apply_occlusion(positions_mm, gaps);
+  app::apply_occlusion(positions_mm, gaps);
   if (!args.quiet) {
-    for (const OcclusionGap& gap : gaps) {
-      std::fprintf(stderr, "%s: occluded %s\n", me, describe_gap(gap, trial.labels).c_str());
+    for (const app::OcclusionGap& gap : gaps) {
+      std::fprintf(stderr, "%s: occluded %s\n", me, app::describe_gap(gap, trial.labels).c_str());
     }
   }
 

@@ -6,7 +6,7 @@
 #include <cstdio>
 #include <variant>
 
-#include "markerfill/server/curve_keys.hpp"
+#include "markerfill/keys/curve_keys.hpp"
 
 namespace markerfill::clients {
 
@@ -109,12 +109,12 @@ Expected<void, Error> apply_curve_client(zmq::socket_t& socket, const CurveClien
   if (args.server_public_file.empty() || args.secret_key_file.empty()) {
     return Error{"--curve-server and --curve-key go together"};
   }
-  if (!server::curve_available()) return Error{"this libzmq was built without CURVE"};
-  const auto server_key = server::read_key_file(args.server_public_file);
+  if (!keys::curve_available()) return Error{"this libzmq was built without CURVE"};
+  const auto server_key = keys::read_key_file(args.server_public_file);
   if (!server_key) return server_key.error();
-  const auto secret = server::read_secret_key_file(args.secret_key_file);
+  const auto secret = keys::read_secret_key_file(args.secret_key_file);
   if (!secret) return secret.error();
-  const auto public_key = server::public_key_of(*secret);
+  const auto public_key = keys::public_key_of(*secret);
   if (!public_key) {
     return Error{args.secret_key_file + ": " + public_key.error().message};
   }

@@ -6,10 +6,10 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "markerfill/app/trial_units.hpp"
 #include "markerfill/formats/trial_io.hpp"
 #include "markerfill/protocol/topic.hpp"
 #include "stream_support.hpp"
-#include "trial_units.hpp"
 #include "view_server.hpp"
 #include "view_subscriber.hpp"
 #include "view_wire.hpp"
@@ -96,7 +96,7 @@ int run_view_command(const ViewArgs& args) {
       std::fprintf(stderr, "%s: %s\n", me, trial.error().message.c_str());
       return 1;
     }
-    formats::Result<UnitScale> scale = unit_scale(*trial, args.input);
+    formats::Result<app::UnitScale> scale = app::unit_scale(*trial, args.input);
     if (!scale) {
       std::fprintf(stderr, "%s: %s\n", me, scale.error().message.c_str());
       return 1;

@@ -17,8 +17,9 @@
 #include <utility>
 #include <vector>
 
-#include "evaluate_command.hpp"
 #include "fill_adapter.hpp"
+#include "markerfill/app/evaluation.hpp"
+#include "markerfill/app/fill.hpp"
 #include "markerfill/formats/c3d_reader.hpp"
 #include "markerfill/formats/trial_io.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
@@ -242,22 +243,23 @@ py::dict fill_array(const DoubleArray& positions, double rate_hz, const std::str
                     std::optional<long> rank, double sigma_r, const std::string& training,
                     const std::string& process_noise, bool model_estimate, bool no_refit,
                     const std::string& method) {
-  const clients::FillArgs args = make_fill_args(lag, warmup, tol, rank, sigma_r, training,
-                                                process_noise, model_estimate, no_refit, method);
+  const app::FillPlan plan = fill_plan(lag, warmup, tol, rank, sigma_r, training, process_noise,
+                                       model_estimate, no_refit, method);
   check_positions_shape(positions);
   // Read in place: the only copy is the conversion to mm, as in `markerfill fill`.
   const Eigen::Map<const FrameMatrix> frames(positions.data(), positions.shape(0),
                                              3 * positions.shape(1));
-  std::optional<FillOutput> out;
+  std::optional<Expected<app::ScaledFill, markerfill::Error>> out;
   {
     py::gil_scoped_release release;
-    out.emplace(python::fill(frames, rate_hz, units, args));
+    out.emplace(app::fill_positions(frames, rate_hz, units, plan, "positions"));
   }
-  engine::FillResult& result = out->result;
+  if (!*out) throw Error(out->error().message);
+  engine::FillResult& result = (*out)->result;
   const py::ssize_t t = result.frame_count();
   const py::ssize_t n = result.marker_count();
   py::dict d;
-  d["report"] = report_dict(out->report);
+  d["report"] = report_dict((*out)->report);
   d["predictors"] = bytes_array_or_none(std::move(result.predictors), {t, n});
   d["states"] = states_array(std::move(result.states), t, n);
   d["sd"] = matrix_array(std::move(result.sd));
@@ -286,11 +288,11 @@ class PyStreamingFiller {
                     bool model_estimate, bool no_refit, const std::string& method)
       : markers_(markers) {
     if (markers <= 0) throw Error("markers must be > 0");
-    const clients::FillArgs args = make_fill_args(lag, warmup, tol, rank, sigma_r, training,
-                                                  process_noise, model_estimate, no_refit, method);
+    const app::FillPlan plan = fill_plan(lag, warmup, tol, rank, sigma_r, training, process_noise,
+                                         model_estimate, no_refit, method);
     mm_per_unit_ = millimetres_per_unit_or_throw(units, "positions");
-    filler_ =
-        std::make_unique<engine::StreamingFiller>(3 * markers, streaming_options(rate_hz, args));
+    filler_ = std::make_unique<engine::StreamingFiller>(3 * markers,
+                                                        app::streaming_options(plan, rate_hz));
   }
 
   py::tuple push(const DoubleArray& frame) {
@@ -363,34 +365,33 @@ py::list evaluate(
     const std::vector<std::tuple<std::string, DoubleArray, double, std::string>>& trials,
     const std::string& gaps, const std::string& markers, long repeats, std::uint64_t seed,
     const std::string& methods, long gaps_per_trial) {
-  clients::EvaluationConfig config;
+  app::EvaluationConfig config;
   config.repeats = repeats;
   config.seed = seed;
   config.gaps_per_trial = static_cast<std::size_t>(std::max(0L, gaps_per_trial));
   for (const Expected<void, markerfill::Error>& parsed :
-       {clients::parse_gap_lengths(gaps, config.gaps),
-        clients::parse_marker_specs(markers, config.markers),
-        clients::parse_method_list(methods, config.methods)}) {
+       {app::parse_gap_lengths(gaps, config.gaps), app::parse_marker_specs(markers, config.markers),
+        app::parse_method_list(methods, config.methods)}) {
     if (!parsed) throw Error(parsed.error().message);
   }
   if (repeats <= 0) throw Error("--repeats must be > 0");
-  std::vector<clients::EvaluationTrial> inputs;
+  std::vector<app::EvaluationTrial> inputs;
   for (const auto& [name, positions, rate_hz, units] : trials) {
-    clients::EvaluationTrial trial;
+    app::EvaluationTrial trial;
     trial.name = name;
     trial.frames_mm = frames_from(positions) * millimetres_per_unit_or_throw(units, name);
     trial.rate_hz = rate_hz;
     inputs.push_back(std::move(trial));
   }
-  std::optional<clients::EvaluationReport> report;
+  std::optional<app::EvaluationReport> report;
   {
     py::gil_scoped_release release;
-    report.emplace(clients::run_evaluation(inputs, config));
+    report.emplace(app::run_evaluation(inputs, config));
   }
   py::list records;
-  for (const clients::ConditionResult& condition : report->conditions) {
+  for (const app::ConditionResult& condition : report->conditions) {
     for (std::size_t i = 0; i < report->methods.size() && i < condition.methods.size(); ++i) {
-      const clients::ErrorSummary& s = condition.methods[i];
+      const app::ErrorSummary& s = condition.methods[i];
       py::dict r;
       r["gap"] = condition.gap_label;
       r["markers"] = condition.markers_label;
@@ -543,7 +544,7 @@ PYBIND11_MODULE(_core, m) {
 
   m.def("evaluate", &evaluate, py::arg("trials"), py::arg("gaps"), py::arg("markers"),
         py::arg("repeats"), py::arg("seed"), py::arg("methods"), py::arg("gaps_per_trial"));
-  m.def("evaluation_method_names", &markerfill::clients::evaluation_method_names);
+  m.def("evaluation_method_names", &markerfill::app::evaluation_method_names);
 
   m.def("encode_frame", &encode_frame, py::arg("stream"), py::arg("sequence"),
         py::arg("source_frame"), py::arg("capture_time_ns"), py::arg("metadata_version"),

@@ -8,8 +8,8 @@
 #include <variant>
 #include <vector>
 
+#include "markerfill/keys/curve_keys.hpp"
 #include "markerfill/server/clock.hpp"
-#include "markerfill/server/curve_keys.hpp"
 #include "markerfill/server/log_limiter.hpp"
 
 namespace markerfill::server {
@@ -48,10 +48,12 @@ void CurveServer::stop() {
 Expected<void, Error> CurveServer::configure(const Config& config, zmq::context_t& context,
                                              zmq::socket_t& input, zmq::socket_t& output) {
   if (config.curve_key_file.empty()) return {};
-  if (!curve_available()) return Error{"CURVE requested but this libzmq was built without it"};
-  const Expected<std::string, Error> secret = read_secret_key_file(config.curve_key_file);
+  if (!keys::curve_available())
+    return Error{"CURVE requested but this libzmq was built without it"};
+  const Expected<std::string, Error> secret = keys::read_secret_key_file(config.curve_key_file);
   if (!secret) return secret.error();
-  const Expected<std::vector<std::string>, Error> allowed = read_key_list(config.curve_allow_file);
+  const Expected<std::vector<std::string>, Error> allowed =
+      keys::read_key_list(config.curve_allow_file);
   if (!allowed) return allowed.error();
   for (const std::string& key : *allowed) {
     std::array<std::uint8_t, 32> binary{};

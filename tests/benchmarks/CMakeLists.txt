@@ -49,10 +49,10 @@ add_executable(markerfill_bench_fit fit_bench.cpp)
 target_link_libraries(markerfill_bench_fit PRIVATE markerfill_bench_data benchmark::benchmark)
 markerfill_configure_target(markerfill_bench_fit)
 
-# Memory estimate of `markerfill fill` (clients/src/fill_limits) against the binary's measured
+# Memory estimate of `markerfill fill` (app/src/fill_limits) against the binary's measured
 # peak resident memory on generated trials of 50..3000 markers (a printed harness).
 add_executable(markerfill_bench_fill_memory fill_memory_bench.cpp)
-target_link_libraries(markerfill_bench_fill_memory PRIVATE markerfill_cli)
+target_link_libraries(markerfill_bench_fill_memory PRIVATE markerfill::app)
 target_compile_definitions(markerfill_bench_fill_memory PRIVATE
   MARKERFILL_PATH="$<TARGET_FILE:markerfill>"
   MARKERFILL_GEN_WIDE_CSV="${markerfill_SOURCE_DIR}/scripts/gen-wide-csv")

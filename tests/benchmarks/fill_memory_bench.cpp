@@ -2,8 +2,8 @@
 // scripts/gen-wide-csv (segments on random walks, a few interior gaps), the real markerfill
 // binary filling it offline (default flags, --max-memory-gib 0), its peak resident set size
 // (wait4 ru_maxrss, the figure /usr/bin/time -v reports as "Maximum resident set size") and
-// clients::estimate_fill_bytes side by side, with their ratio (estimate / peak) and the model
-// fit's path (pairwise moments or complete frames, clients::fit_uses_pairwise_moments).
+// app::estimate_fill_bytes side by side, with their ratio (estimate / peak) and the model
+// fit's path (pairwise moments or complete frames, app::fit_uses_pairwise_moments).
 //
 // Usage: markerfill_bench_fill_memory [--sizes MARKERSxFRAMES,...] [--dir DIR] [--keep]
 //   default sizes 50x4000,50x20000,200x2000,500x1000,500x40,1000x200,1000x40,2000x80,3000x40
@@ -21,7 +21,7 @@
 #include <string>
 #include <vector>
 
-#include "fill_limits.hpp"
+#include "markerfill/app/fill_limits.hpp"
 #include "markerfill/formats/trial_io.hpp"
 
 namespace {
@@ -127,10 +127,10 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s: %s\n", csv.c_str(), trial.error().message.c_str());
       return 1;
     }
-    const bool pairwise = markerfill::clients::fit_uses_pairwise_moments(
+    const bool pairwise = markerfill::app::fit_uses_pairwise_moments(
         trial->positions, markerfill::engine::ModelOptions{});
     const double estimate =
-        markerfill::clients::estimate_fill_bytes(size.frames, size.markers, pairwise);
+        markerfill::app::estimate_fill_bytes(size.frames, size.markers, pairwise);
     const char* fit = pairwise ? "pairwise" : "complete";
     if (fill.exit_code != 0) {
       std::printf("%8ld %7ld %9s %12.3f %10s %7s %9.1f  (exit %d)\n", size.markers, size.frames,

@@ -1,7 +1,5 @@
 # Tests for clients/.
-foreach(name gap_simulation evaluate_metrics evaluate fill_command)
-  markerfill_add_test(clients_${name}_test SOURCES ${name}_test.cpp LIBS markerfill_cli)
-endforeach()
+markerfill_add_test(clients_evaluate_test SOURCES evaluate_test.cpp LIBS markerfill_cli)
 # fill on C3D input, judged by the test-only reader in tests/formats.
 markerfill_add_test(clients_fill_c3d_test SOURCES fill_c3d_test.cpp LIBS markerfill_cli)
 target_include_directories(clients_fill_c3d_test PRIVATE ${CMAKE_SOURCE_DIR}/tests/formats)

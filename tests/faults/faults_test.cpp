@@ -19,9 +19,9 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "markerfill/keys/curve_keys.hpp"
 #include "markerfill/protocol/codec.hpp"
 #include "markerfill/protocol/topic.hpp"
-#include "markerfill/server/curve_keys.hpp"
 #include "test_support.hpp"
 
 namespace markerfill::server::test {
@@ -376,7 +376,7 @@ std::optional<CurveSetup> make_keys(const std::string& name) {
 }
 
 TEST(Faults, CurveAdmitsOnlyAllowedKeysAndCountsFailures) {
-  if (!curve_available()) GTEST_SKIP() << "libzmq without CURVE";
+  if (!keys::curve_available()) GTEST_SKIP() << "libzmq without CURVE";
   const std::optional<CurveSetup> keys = make_keys("curve");
   ASSERT_TRUE(keys);
   Daemon daemon({"--curve-key", (keys->dir / "server.key").string(), "--curve-allow",
@@ -418,7 +418,7 @@ TEST(Faults, CurveAdmitsOnlyAllowedKeysAndCountsFailures) {
 }
 
 TEST(Faults, CurveClientsReplayAndRecordWithKeys) {
-  if (!curve_available()) GTEST_SKIP() << "libzmq without CURVE";
+  if (!keys::curve_available()) GTEST_SKIP() << "libzmq without CURVE";
   const std::optional<CurveSetup> keys = make_keys("curve_cli");
   ASSERT_TRUE(keys);
   Daemon daemon({"--curve-key", (keys->dir / "server.key").string(), "--curve-allow",
@@ -449,7 +449,7 @@ TEST(Faults, CurveClientsReplayAndRecordWithKeys) {
 }
 
 TEST(Faults, AnotherPeerCannotFeedResetOrEndAStream) {
-  if (!curve_available()) GTEST_SKIP() << "libzmq without CURVE";
+  if (!keys::curve_available()) GTEST_SKIP() << "libzmq without CURVE";
   const std::optional<CurveSetup> keys = make_keys("owner");
   ASSERT_TRUE(keys);
   Daemon daemon({"--curve-key", (keys->dir / "server.key").string(), "--curve-allow",

@@ -36,7 +36,7 @@ else()
   message(STATUS "server: no python3 with numpy and zmq; Python daemon test not added")
 endif()
 
-# Hardening policies (sequence, plausibility, admission, endpoints, CURVE keys): issue 9.
+# Hardening policies (sequence, plausibility, admission, endpoints): issue 9.
 markerfill_add_test(server_hardening_tests
   SOURCES hardening_test.cpp
   LIBS markerfill::server markerfill::formats)

@@ -8,7 +8,7 @@
 
 #include "markerfill/engine/types.hpp"
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 // One artificial gap: `length_frames` frames of marker `marker` from row `start_frame`
 // (0-based rows of the trial, not the file's frame numbers).
@@ -41,4 +41,4 @@ void apply_occlusion(engine::FrameMatrix& positions, const std::vector<Occlusion
 [[nodiscard]] std::string describe_gap(const OcclusionGap& gap,
                                        const std::vector<std::string>& labels);
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

@@ -1,4 +1,4 @@
-#include "gap_simulation.hpp"
+#include "markerfill/app/gap_simulation.hpp"
 
 #include <gtest/gtest.h>
 
@@ -6,7 +6,7 @@
 #include <limits>
 #include <set>
 
-namespace markerfill::clients {
+namespace markerfill::app {
 namespace {
 
 using engine::FrameMatrix;
@@ -235,4 +235,4 @@ TEST(SimulateRepeat, SameRngStateGivesTheSameGaps) {
 }
 
 }  // namespace
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

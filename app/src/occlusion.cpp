@@ -1,11 +1,11 @@
-#include "occlusion.hpp"
+#include "markerfill/app/occlusion.hpp"
 
 #include <charconv>
 #include <limits>
 #include <optional>
 #include <random>
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 namespace {
 
@@ -166,4 +166,4 @@ std::string describe_gap(const OcclusionGap& gap, const std::vector<std::string>
          std::to_string(gap.length_frames) + ")";
 }
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

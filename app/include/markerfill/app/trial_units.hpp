@@ -5,7 +5,7 @@
 #include "markerfill/formats/result.hpp"
 #include "markerfill/formats/trial.hpp"
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 // The engine's defaults (σ_R, Q) are in millimetres. These convert a trial's positions to mm
 // and back, keeping the file's own unit on output.
@@ -17,5 +17,7 @@ struct UnitScale {
 
 // Fails for a unit we do not know (never guesses silently).
 formats::Result<UnitScale> unit_scale(const formats::Trial& trial, const std::string& path);
+// The same for positions in `units` ("" = mm assumed); `source` names them in the message.
+formats::Result<UnitScale> unit_scale(const std::string& units, const std::string& source);
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

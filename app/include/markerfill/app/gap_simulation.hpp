@@ -7,7 +7,7 @@
 
 #include "markerfill/engine/types.hpp"
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 // Deterministic, platform-independent random numbers for gap simulation (splitmix64; the
 // standard distributions are implementation-defined, so they are not used).
@@ -97,4 +97,4 @@ std::vector<PunchedTrial> simulate_repeat(const engine::FrameMatrix& frames,
                                           Eigen::Index margin_frames,
                                           std::size_t max_gaps_per_trial, GapRng& rng);
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

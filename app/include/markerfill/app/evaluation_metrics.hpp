@@ -4,7 +4,7 @@
 #include <cstdint>
 #include <vector>
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 // Summary of the errors of one method on one condition, in mm.
 struct ErrorSummary {
@@ -44,4 +44,4 @@ class ErrorAccumulator {
 // <= v (q in (0, 1]); 0 for no values. Sorts a copy.
 double nearest_rank_percentile(std::vector<double> values, double q);
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

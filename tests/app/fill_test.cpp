@@ -1,4 +1,4 @@
-#include "fill_command.hpp"
+#include "markerfill/app/fill.hpp"
 
 #include <gtest/gtest.h>
 
@@ -6,14 +6,17 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <functional>
 #include <new>
 #include <thread>
 
-#include "fill_limits.hpp"
+#include "markerfill/app/fill_limits.hpp"
+#include "markerfill/app/model_schedule.hpp"
+#include "markerfill/app/trial_units.hpp"
 #include "markerfill/formats/trial_io.hpp"
-#include "trial_units.hpp"
 
-namespace markerfill::clients {
+namespace markerfill::app {
 namespace {
 
 const std::filesystem::path tennis_nan =
@@ -30,18 +33,20 @@ engine::FrameMatrix load_mm(const std::filesystem::path& path, double& rate_hz) 
 
 // --method picks the offline predictor set: subspace is the single-predictor fill, the default
 // (fused) names what filled each sample and differs from it only on gap samples.
-TEST(FillCommand, MethodSelectsThePredictors) {
+TEST(Fill, MethodSelectsThePredictors) {
   double rate_hz = 0.0;
   const engine::FrameMatrix frames = load_mm(tennis_nan, rate_hz);
   ASSERT_GT(frames.rows(), 0);
-  FillArgs args;
-  engine::ModelOptions model;
-  ASSERT_TRUE(model_options_from(args, model));
+  FillRequest request;
+  Expected<FillPlan, Error> plan = request.validate();
+  ASSERT_TRUE(plan);
   engine::FillReport report;
-  const engine::FillResult fused = run_fill(frames, rate_hz, args, model, report, false);
+  const engine::FillResult fused = fill_frames(frames, rate_hz, *plan, report);
   EXPECT_GT(report.fused_gaps, 0);
-  args.method = "subspace";
-  const engine::FillResult subspace = run_fill(frames, rate_hz, args, model, report, false);
+  request.method = "subspace";
+  plan = request.validate();
+  ASSERT_TRUE(plan);
+  const engine::FillResult subspace = fill_frames(frames, rate_hz, *plan, report);
   EXPECT_EQ(report.fused_gaps, 0);
   const engine::FillResult reference =
       engine::fill_offline(frames, engine::FillOptions::subspace());
@@ -67,7 +72,7 @@ TEST(FillCommand, MethodSelectsThePredictors) {
 
 // The CLI's (and the Python binding's) thread runner: a std::bad_alloc in one task is
 // rethrown on the caller after the other tasks ran to the end (their threads joined).
-TEST(FillCommand, ThreadTaskRunnerJoinsThenRethrowsBadAlloc) {
+TEST(Fill, ThreadTaskRunnerJoinsThenRethrowsBadAlloc) {
   std::atomic<int> finished{0};
   const std::vector<std::function<void()>> tasks = {
       [&]() {
@@ -121,5 +126,100 @@ TEST(FillLimits, PairwiseFitIsDetectedAsTheEngineChoosesIt) {
   EXPECT_FALSE(fit_uses_pairwise_moments(frames, options));
 }
 
+// Every setting is checked in validate(), one line naming the flag; the defaults are valid and
+// the method names are the table's.
+TEST(FillRequest, ValidateRefusesEachBadSettingWithOneLine) {
+  ASSERT_TRUE(FillRequest{}.validate());
+  for (const std::string& name : fill_method_names()) {
+    FillRequest request;
+    request.method = name;
+    const Expected<FillPlan, Error> plan = request.validate();
+    ASSERT_TRUE(plan) << name;
+    EXPECT_EQ(plan->method, *fill_method_from_name(name));
+  }
+  EXPECT_EQ(fill_method_choices(), "subspace, relational, exemplar or fused");
+  struct Case {
+    std::function<void(FillRequest&)> set;
+    std::string flag;
+  };
+  const std::vector<Case> cases = {
+      {[](FillRequest& r) { r.method = "magic"; }, "--method"},
+      {[](FillRequest& r) { r.lag_frames = -1; }, "--lag"},
+      {[](FillRequest& r) { r.warmup_frames = 0; }, "--warmup"},
+      {[](FillRequest& r) { r.rank = 0; }, "--rank"},
+      {[](FillRequest& r) {
+         r.rank = 3;
+         r.tol = 0.01;
+       },
+       "--tol excludes --rank"},
+      {[](FillRequest& r) { r.sigma_r = 0.0; }, "--sigma-r"},
+      {[](FillRequest& r) { r.sigma_r = std::nan(""); }, "--sigma-r"},
+      {[](FillRequest& r) { r.training = "some"; }, "--training"},
+      {[](FillRequest& r) { r.process_noise = "cov"; }, "--process-noise"},
+      {[](FillRequest& r) { r.tol = 1.0; }, "--tol must be in (0, 1)"},
+      {[](FillRequest& r) { r.max_memory_gib = -1.0; }, "--max-memory-gib"},
+      {[](FillRequest& r) { r.model_schedule = "schedule.json"; }, "--model-schedule needs --lag"},
+  };
+  for (const Case& c : cases) {
+    FillRequest request;
+    c.set(request);
+    const Expected<FillPlan, Error> plan = request.validate();
+    ASSERT_FALSE(plan) << c.flag;
+    EXPECT_NE(plan.error().message.find(c.flag), std::string::npos) << plan.error().message;
+    EXPECT_EQ(plan.error().message.find('\n'), std::string::npos);
+  }
+}
+
+// The model schedule is read once, by validate(): a file that is not one is a usage error, a
+// good one lands in the plan.
+TEST(FillRequest, ValidateReadsTheModelScheduleOnce) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() /
+      ("markerfill_schedule_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
+  std::filesystem::create_directories(dir);
+  FillRequest request;
+  request.lag_frames = 30;
+  request.model_schedule = (dir / "bad.json").string();
+  {
+    std::ofstream bad(request.model_schedule);
+    bad << "{\"schedule\": [{\"version\": 1}]}";
+  }
+  Expected<FillPlan, Error> plan = request.validate();
+  ASSERT_FALSE(plan);
+  EXPECT_NE(plan.error().message.find("is not a model schedule"), std::string::npos);
+  request.model_schedule = (dir / "good.json").string();
+  {
+    std::ofstream good(request.model_schedule);
+    good << "{\"schedule\": [{\"version\": 1, \"first_frame\": 240, \"snapshot_frame\": "
+            "240}, {\"version\": 2, \"first_frame\": 600, \"snapshot_frame\": 590}]}";
+  }
+  plan = request.validate();
+  ASSERT_TRUE(plan) << plan.error().message;
+  ASSERT_EQ(plan->schedule.size(), 2u);
+  EXPECT_EQ(plan->schedule[1].version, 2u);
+  EXPECT_EQ(plan->schedule[1].first_frame, 600);
+  EXPECT_EQ(plan->schedule[1].snapshot_frame, 590);
+  std::filesystem::remove_all(dir);
+}
+
+// fill_positions: the same fill in another unit gives the same result in that unit.
+TEST(Fill, PositionsInMetresFillAsInMillimetres) {
+  double rate_hz = 0.0;
+  const engine::FrameMatrix frames = load_mm(tennis_nan, rate_hz);
+  ASSERT_GT(frames.rows(), 0);
+  Expected<FillPlan, Error> plan = FillRequest{}.validate();
+  ASSERT_TRUE(plan);
+  const Expected<ScaledFill, Error> mm = fill_positions(frames, rate_hz, "mm", *plan, "x");
+  const engine::FrameMatrix metres = frames / 1000.0;
+  const Expected<ScaledFill, Error> m = fill_positions(metres, rate_hz, "m", *plan, "x");
+  ASSERT_TRUE(mm && m);
+  EXPECT_EQ(mm->result.states, m->result.states);
+  const Eigen::ArrayXXd diff = (mm->result.positions / 1000.0 - m->result.positions).array();
+  EXPECT_LT(diff.isNaN().select(0.0, diff.abs()).maxCoeff(), 1e-9);
+  const Expected<ScaledFill, Error> bad = fill_positions(frames, rate_hz, "furlong", *plan, "x");
+  ASSERT_FALSE(bad);
+  EXPECT_NE(bad.error().message.find("x: unknown length unit 'furlong'"), std::string::npos);
+}
+
 }  // namespace
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

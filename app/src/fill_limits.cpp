@@ -1,9 +1,9 @@
-#include "fill_limits.hpp"
+#include "markerfill/app/fill_limits.hpp"
 
 #include <cstdio>
 #include <vector>
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 double estimate_fill_bytes(std::int64_t frames, std::int64_t markers, bool pairwise_fit) {
   const double d = 3.0 * static_cast<double>(markers);
@@ -52,4 +52,4 @@ Expected<void, Error> check_fill_size(std::int64_t frames, std::int64_t markers,
   return Error{std::string(line)};
 }
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

@@ -1,4 +1,4 @@
-#include "markerfill/server/curve_keys.hpp"
+#include "markerfill/keys/curve_keys.hpp"
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -9,7 +9,7 @@
 #include <cstring>
 #include <fstream>
 
-namespace markerfill::server {
+namespace markerfill::keys {
 namespace {
 
 constexpr std::size_t z85_key_chars = 40;
@@ -133,4 +133,4 @@ Expected<void, Error> write_key_pair(const std::string& name, const CurveKeyPair
   return written;
 }
 
-}  // namespace markerfill::server
+}  // namespace markerfill::keys

@@ -1,6 +1,7 @@
-#include "evaluate_methods.hpp"
+#include "markerfill/app/evaluation_methods.hpp"
 
-#include "fill_command.hpp"
+#include "markerfill/app/fill.hpp"
+#include "markerfill/app/fill_methods.hpp"
 #include "markerfill/engine/baselines/cv_kalman.hpp"
 #include "markerfill/engine/baselines/linear.hpp"
 #include "markerfill/engine/baselines/msvd.hpp"
@@ -8,7 +9,7 @@
 #include "markerfill/engine/offline_filler.hpp"
 #include "markerfill/engine/streaming_fill.hpp"
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 namespace {
 
@@ -74,12 +75,10 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
       options.run_tasks = thread_task_runner();
       return from_fill(engine::fill_offline(frames, options));
     };
-  } else if (name == "relational" || name == "exemplar" || name == "fused") {
+  } else if (const std::optional<engine::FillMethod> fill_method = fill_method_from_name(name)) {
+    // relational, exemplar, fused: the engine's fill with that method and default settings.
     method.has_sd = true;
-    const engine::FillMethod fill_method = name == "relational" ? engine::FillMethod::relational
-                                           : name == "exemplar" ? engine::FillMethod::exemplar
-                                                                : engine::FillMethod::fused;
-    method.run = [fill_method](const engine::FrameMatrix& frames, double) {
+    method.run = [fill_method = *fill_method](const engine::FrameMatrix& frames, double) {
       engine::FillOptions options;
       options.method = fill_method;
       options.run_tasks = thread_task_runner();
@@ -89,11 +88,9 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
     // Exactly `markerfill fill` with default settings (offline).
     method.has_sd = true;
     method.run = [](const engine::FrameMatrix& frames, double rate_hz) {
-      const FillArgs args;
-      engine::ModelOptions model;
-      (void)model_options_from(args, model);  // the default FillArgs are valid
+      static const FillPlan plan = FillRequest{}.validate().value();  // the defaults are valid
       engine::FillReport report;
-      return from_fill(run_fill(frames, rate_hz, args, model, report, false));
+      return from_fill(fill_frames(frames, rate_hz, plan, report));
     };
   } else if (const std::optional<double> lag_s = streaming_lag_s(name)) {
     method.has_sd = true;
@@ -110,4 +107,4 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
   return method;
 }
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

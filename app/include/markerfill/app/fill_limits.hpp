@@ -8,7 +8,7 @@
 #include "markerfill/engine/subspace_model.hpp"
 #include "markerfill/engine/types.hpp"
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 // `markerfill fill` refuses inputs whose estimated peak memory exceeds a cap (default 4 GiB,
 // --max-memory-gib overrides, 0 = no cap) instead of running out of memory. The estimate is
@@ -60,4 +60,4 @@ inline constexpr std::int64_t slow_fit_markers = 300;
 [[nodiscard]] Expected<void, Error> check_fill_size(std::int64_t frames, std::int64_t markers,
                                                     bool pairwise_fit, double max_memory_gib);
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

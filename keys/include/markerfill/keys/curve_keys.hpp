@@ -5,7 +5,7 @@
 
 #include "markerfill/common/expected.hpp"
 
-namespace markerfill::server {
+namespace markerfill::keys {
 
 // CURVE key files as `markerfill keygen NAME` writes them: `#` comment lines and one Z85 key
 // (40 characters) — NAME.key holds the secret key (mode 0600), NAME.pub the public key. An
@@ -41,4 +41,4 @@ struct CurveKeyPair {
 
 [[nodiscard]] bool is_z85_key(const std::string& text);
 
-}  // namespace markerfill::server
+}  // namespace markerfill::keys

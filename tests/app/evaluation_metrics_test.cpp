@@ -1,13 +1,13 @@
-#include "evaluate_metrics.hpp"
+#include "markerfill/app/evaluation_metrics.hpp"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <limits>
 
-#include "gap_simulation.hpp"
+#include "markerfill/app/gap_simulation.hpp"
 
-namespace markerfill::clients {
+namespace markerfill::app {
 namespace {
 
 constexpr double nan = std::numeric_limits<double>::quiet_NaN();
@@ -102,4 +102,4 @@ TEST(ErrorAccumulator, PropertiesOverRandomSamples) {
 }
 
 }  // namespace
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

@@ -1,11 +1,15 @@
-#include "trial_units.hpp"
+#include "markerfill/app/trial_units.hpp"
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 formats::Result<UnitScale> unit_scale(const formats::Trial& trial, const std::string& path) {
+  return unit_scale(trial.units, path);
+}
+
+formats::Result<UnitScale> unit_scale(const std::string& units, const std::string& path) {
   UnitScale scale;
-  scale.units = trial.units;
-  if (trial.units.empty()) {
+  scale.units = units;
+  if (units.empty()) {
     scale.units = "mm";
     scale.assumed = true;
   }
@@ -17,4 +21,4 @@ formats::Result<UnitScale> unit_scale(const formats::Trial& trial, const std::st
   return scale;
 }
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

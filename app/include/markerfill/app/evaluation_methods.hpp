@@ -7,7 +7,7 @@
 
 #include "markerfill/engine/types.hpp"
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 // What a gap filler returns for a punched trial, in mm.
 struct MethodOutput {
@@ -34,4 +34,4 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name);
 // The streaming lag in seconds of a stream-* method, std::nullopt for other names.
 std::optional<double> streaming_lag_s(const std::string& name);
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

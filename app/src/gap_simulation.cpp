@@ -1,9 +1,9 @@
-#include "gap_simulation.hpp"
+#include "markerfill/app/gap_simulation.hpp"
 
 #include <algorithm>
 #include <limits>
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 std::uint64_t GapRng::next() {
   // splitmix64 (Steele, Lea & Flood 2014).
@@ -163,4 +163,4 @@ std::vector<PunchedTrial> simulate_repeat(const engine::FrameMatrix& frames,
   return trials;
 }
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

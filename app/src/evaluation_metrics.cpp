@@ -1,10 +1,10 @@
-#include "evaluate_metrics.hpp"
+#include "markerfill/app/evaluation_metrics.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <numeric>
 
-namespace markerfill::clients {
+namespace markerfill::app {
 
 void ErrorAccumulator::add(const Eigen::Vector3d& truth_mm, const Eigen::Vector3d& estimate_mm,
                            double sd_mm) {
@@ -64,4 +64,4 @@ ErrorSummary ErrorAccumulator::summary() const {
   return s;
 }
 
-}  // namespace markerfill::clients
+}  // namespace markerfill::app

@@ -1,0 +1,85 @@
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "markerfill/app/fill_request.hpp"
+#include "markerfill/common/expected.hpp"
+#include "markerfill/engine/offline_filler.hpp"
+#include "markerfill/engine/streaming_fill.hpp"
+#include "markerfill/engine/streaming_filler.hpp"
+
+namespace markerfill::app {
+
+// Runs the engine's independent tasks on one std::thread each (the first on the caller's),
+// joining every thread before it rethrows a task's exception (engine::run_on_threads).
+engine::TaskRunner thread_task_runner();
+
+// The streaming settings of `fill --lag` (= markerfilld's for the stream), from the plan.
+[[nodiscard]] engine::StreamSettings stream_settings_from(const FillPlan& plan, double rate_hz);
+// The StreamingOptions `fill --lag` (and markerfilld) use for a stream of this rate.
+[[nodiscard]] engine::StreamingOptions streaming_options(const FillPlan& plan, double rate_hz);
+
+// Frames done of a total, while the streaming computation runs.
+using FillProgress = std::function<void(std::int64_t done, std::int64_t total)>;
+
+// The filler on a trial already in millimetres: offline, or the streaming computation when the
+// request has a lag. Returns the filled result (positions in mm).
+engine::FillResult fill_frames(const engine::FrameMatrix& frames_mm, double rate_hz,
+                               const FillPlan& plan, engine::FillReport& report,
+                               const FillProgress& progress = {});
+
+struct ScaledFill {
+  engine::FillResult result;  // positions and sd in the input's unit
+  engine::FillReport report;
+};
+
+// fill_frames on positions in `units` ("" = mm): scaled to mm, filled, scaled back. Fails for
+// an unknown unit (the message names `source`).
+[[nodiscard]] Expected<ScaledFill, Error> fill_positions(
+    const Eigen::Ref<const engine::FrameMatrix>& positions, double rate_hz,
+    const std::string& units, const FillPlan& plan, const std::string& source);
+
+// --- the fill of a file (`markerfill fill INPUT OUTPUT`) --------------------------------------
+
+struct FillFileRequest {
+  std::string input;
+  std::string output;
+  bool in_place = false;  // allow OUTPUT to be INPUT (replaced atomically)
+  std::string units;      // length unit of inputs that do not state one (CSV)
+  FillRequest fill;
+};
+
+// Why a file fill stopped: `usage` for a bad request (exit 2), `io` for what the files or the
+// machine refused (exit 1). The message is one line.
+struct FillFileError {
+  enum class Kind { usage, io } kind = Kind::io;
+  std::string message;
+};
+
+struct FillFileSummary {
+  std::int64_t frames = 0;
+  std::int64_t markers = 0;
+  engine::FillReport report;
+  std::string mode;  // "offline fused", "lag 30 frames"
+};
+
+// What the fill says while it runs (each may be empty).
+struct FillFileEvents {
+  std::function<void(const std::string& line)> warning;  // one line, no prefix
+  std::function<void(const std::string& line)> notice;   // informational (the CLI's -q drops it)
+  FillProgress progress;
+};
+
+// Reads, checks the size cap, fills and writes. An out-of-memory during the fill is an `io`
+// error naming the size and the estimate (the fill's buffers are freed by then).
+[[nodiscard]] Expected<FillFileSummary, FillFileError> fill_file(const FillFileRequest& request,
+                                                                 const FillFileEvents& events);
+
+// "N frames, M markers, F samples filled, U unfillable, rank R (source), offline fused", the
+// summary line's words before the time.
+[[nodiscard]] std::string summary_text(const FillFileSummary& summary);
+
+}  // namespace markerfill::app

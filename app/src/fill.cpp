@@ -1,0 +1,186 @@
+#include "markerfill/app/fill.hpp"
+
+#include <cstdio>
+#include <filesystem>
+#include <new>
+#include <utility>
+
+#include "markerfill/app/fill_limits.hpp"
+#include "markerfill/app/trial_units.hpp"
+#include "markerfill/formats/trial_io.hpp"
+
+namespace markerfill::app {
+
+engine::TaskRunner thread_task_runner() {
+  return engine::run_on_threads;
+}
+
+engine::StreamSettings stream_settings_from(const FillPlan& plan, double rate_hz) {
+  // Exactly markerfilld's settings for a stream of this rate (refits included).
+  const FillRequest& request = plan.request;
+  engine::StreamSettings settings;
+  settings.rate_hz = rate_hz;
+  settings.lag_frames = request.lag_frames.value_or(0);
+  if (request.warmup_frames) settings.warmup_frames = *request.warmup_frames;
+  settings.refit = !request.no_refit;
+  settings.model = plan.model;
+  settings.model_rank_given = request.tol.has_value() || request.rank.has_value();
+  settings.output.keep_observed = !request.model_estimate;
+  return settings;
+}
+
+engine::StreamingOptions streaming_options(const FillPlan& plan, double rate_hz) {
+  return engine::stream_settings(stream_settings_from(plan, rate_hz));
+}
+
+engine::FillResult fill_frames(const engine::FrameMatrix& frames_mm, double rate_hz,
+                               const FillPlan& plan, engine::FillReport& report,
+                               const FillProgress& progress) {
+  const FillRequest& request = plan.request;
+  if (!request.lag_frames) {
+    engine::FillOptions options;
+    options.model = plan.model;
+    options.output.keep_observed = !request.model_estimate;
+    options.method = plan.method;
+    if (request.rank || request.tol) options.tolerance_candidates.clear();
+    options.run_tasks = thread_task_runner();
+    return engine::fill_offline(frames_mm, options, &report);
+  }
+  engine::StreamProgress on_progress;
+  if (progress) {
+    on_progress = [&progress](Eigen::Index done, Eigen::Index total) { progress(done, total); };
+  }
+  engine::StreamingOptions options = streaming_options(plan, rate_hz);
+  options.forced_schedule = plan.schedule;
+  return engine::fill_streaming(frames_mm, options, &report, on_progress);
+}
+
+Expected<ScaledFill, Error> fill_positions(const Eigen::Ref<const engine::FrameMatrix>& positions,
+                                           double rate_hz, const std::string& units,
+                                           const FillPlan& plan, const std::string& source) {
+  const formats::Result<UnitScale> scale = unit_scale(units, source);
+  if (!scale) return Error{scale.error().message};
+  const engine::FrameMatrix frames_mm = positions * scale->mm_per_unit;
+  ScaledFill out;
+  out.result = fill_frames(frames_mm, rate_hz, plan, out.report);
+  out.result.positions /= scale->mm_per_unit;
+  out.result.sd /= scale->mm_per_unit;
+  return out;
+}
+
+namespace {
+
+// What the out-of-memory line says about the input (set once the input is read).
+struct FillSize {
+  std::int64_t frames = -1;
+  std::int64_t markers = -1;
+  bool pairwise_fit = true;
+};
+
+FillFileError usage_error(std::string message) {
+  return FillFileError{FillFileError::Kind::usage, std::move(message)};
+}
+FillFileError io_error(std::string message) {
+  return FillFileError{FillFileError::Kind::io, std::move(message)};
+}
+
+Expected<FillFileSummary, FillFileError> fill_file_sized(const FillFileRequest& request,
+                                                         const FillFileEvents& events,
+                                                         FillSize& size) {
+  Expected<FillPlan, Error> validated = request.fill.validate();
+  if (!validated) return usage_error(validated.error().message);
+  const FillPlan& plan = *validated;
+  if (std::error_code ec;
+      !request.in_place && std::filesystem::equivalent(request.input, request.output, ec)) {
+    return usage_error(request.output + " is the input file; pass --in-place to replace it");
+  }
+  formats::ReadOptions read_options;
+  read_options.fallback_units = request.units;
+  formats::Result<formats::Trial> read = formats::read_trial(request.input, read_options);
+  if (!read) return io_error(read.error().message);
+  formats::Trial trial = std::move(read).value();
+  formats::Result<UnitScale> scale = unit_scale(trial, request.input);
+  if (!scale) return io_error(scale.error().message);
+  if (scale->assumed) {
+    if (events.warning) {
+      events.warning(request.input + " states no length unit; assuming mm (use --units)");
+    }
+    trial.units = scale->units;
+  }
+
+  size = FillSize{trial.frame_count(), trial.marker_count(),
+                  fit_uses_pairwise_moments(trial.positions, plan.model)};
+  if (const auto too_large = check_fill_size(trial.frame_count(), trial.marker_count(),
+                                             size.pairwise_fit, request.fill.max_memory_gib);
+      !too_large) {
+    return io_error(request.input + ": " + too_large.error().message);
+  }
+  if (trial.marker_count() > slow_fit_markers && events.notice) {
+    events.notice(std::to_string(trial.marker_count()) +
+                  " markers: the model fit is O(markers^3) and may take minutes");
+  }
+  // Millimetre input is filled in place of a scaled copy (a trial-sized buffer less to touch).
+  const bool in_mm = scale->mm_per_unit == 1.0;
+  engine::FrameMatrix scaled;
+  if (!in_mm) scaled = trial.positions * scale->mm_per_unit;
+  FillFileSummary summary;
+  engine::FillResult result = fill_frames(in_mm ? trial.positions : scaled, trial.rate_hz, plan,
+                                          summary.report, events.progress);
+
+  if (in_mm) {
+    trial.positions = std::move(result.positions);
+    trial.sd = std::move(result.sd);
+  } else {
+    trial.positions = result.positions / scale->mm_per_unit;
+    trial.sd = result.sd / scale->mm_per_unit;
+  }
+  trial.states = std::move(result.states);
+  trial.predictors = std::move(result.predictors);
+  formats::Result<void> written = formats::write_trial(request.output, trial);
+  if (!written) return io_error(written.error().message);
+  summary.frames = trial.frame_count();
+  summary.markers = trial.marker_count();
+  summary.mode = request.fill.lag_frames
+                     ? "lag " + std::to_string(*request.fill.lag_frames) + " frames"
+                     : "offline " + request.fill.method;
+  return summary;
+}
+
+}  // namespace
+
+Expected<FillFileSummary, FillFileError> fill_file(const FillFileRequest& request,
+                                                   const FillFileEvents& events) {
+  FillSize size;
+  try {
+    return fill_file_sized(request, events, size);
+  } catch (const std::bad_alloc&) {
+    // The unwinding has freed the fill's buffers; the line is formatted in a fixed buffer.
+    char line[512];
+    if (size.frames >= 0) {
+      std::snprintf(line, sizeof line,
+                    "%s: %lld frames x %lld markers: out of memory (estimated %.1f GiB; "
+                    "--max-memory-gib sets the cap)",
+                    request.input.c_str(), static_cast<long long>(size.frames),
+                    static_cast<long long>(size.markers),
+                    estimate_fill_bytes(size.frames, size.markers, size.pairwise_fit) /
+                        (1024.0 * 1024.0 * 1024.0));
+    } else {
+      std::snprintf(line, sizeof line, "%s: out of memory reading the input",
+                    request.input.c_str());
+    }
+    return io_error(line);
+  }
+}
+
+std::string summary_text(const FillFileSummary& summary) {
+  const engine::FillReport& report = summary.report;
+  const std::string model_text = report.model ? "rank " + std::to_string(report.model->rank()) +
+                                                    " (" + report.model->training_source + ")"
+                                              : std::string("no model");
+  return std::to_string(summary.frames) + " frames, " + std::to_string(summary.markers) +
+         " markers, " + std::to_string(report.filled_samples) + " samples filled, " +
+         std::to_string(report.unfillable_samples) + " unfillable, " + model_text + ", " +
+         summary.mode;
+}
+
+}  // namespace markerfill::app
