@@ -90,7 +90,8 @@ std::optional<EvaluationMethod> make_evaluation_method(const std::string& name) 
     method.run = [](const engine::FrameMatrix& frames, double rate_hz) {
       static const FillPlan plan = FillRequest{}.validate().value();  // the defaults are valid
       engine::FillReport report;
-      return from_fill(fill_frames(frames, rate_hz, plan, report));
+      // The default plan has no gap cap, so the fill cannot fail for want of a rate.
+      return from_fill(fill_frames(frames, rate_hz, plan, report).value());
     };
   } else if (const std::optional<double> lag_s = streaming_lag_s(name)) {
     method.has_sd = true;

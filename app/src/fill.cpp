@@ -33,18 +33,26 @@ engine::StreamingOptions streaming_options(const FillPlan& plan, double rate_hz)
   return engine::stream_settings(stream_settings_from(plan, rate_hz));
 }
 
-engine::FillResult fill_frames(const engine::FrameMatrix& frames_mm, double rate_hz,
-                               const FillPlan& plan, engine::FillReport& report,
-                               const FillProgress& progress) {
+Expected<engine::FillResult, Error> fill_frames(const engine::FrameMatrix& frames_mm,
+                                                double rate_hz, const FillPlan& plan,
+                                                engine::FillReport& report,
+                                                const FillProgress& progress,
+                                                engine::GapPolicyCounts* policy_counts) {
   const FillRequest& request = plan.request;
   if (!request.lag_frames) {
+    const Expected<engine::GapPolicy, Error> policy = plan.gap_policy(rate_hz);
+    if (!policy) return policy.error();
     engine::FillOptions options;
     options.model = plan.model;
     options.output.keep_observed = !request.model_estimate;
     options.method = plan.method;
     if (request.rank || request.tol) options.tolerance_candidates.clear();
     options.run_tasks = thread_task_runner();
-    return engine::fill_offline(frames_mm, options, &report);
+    engine::FillResult result = engine::fill_offline(frames_mm, options, &report);
+    const engine::GapPolicyCounts counts =
+        engine::apply_gap_policy(frames_mm, *policy, result, &report);
+    if (policy_counts != nullptr) *policy_counts = counts;
+    return result;
   }
   engine::StreamProgress on_progress;
   if (progress) {
@@ -62,7 +70,10 @@ Expected<ScaledFill, Error> fill_positions(const Eigen::Ref<const engine::FrameM
   if (!scale) return Error{scale.error().message};
   const engine::FrameMatrix frames_mm = positions * scale->mm_per_unit;
   ScaledFill out;
-  out.result = fill_frames(frames_mm, rate_hz, plan, out.report);
+  Expected<engine::FillResult, Error> filled =
+      fill_frames(frames_mm, rate_hz, plan, out.report, {}, &out.gap_policy);
+  if (!filled) return filled.error();
+  out.result = std::move(filled).value();
   out.result.positions /= scale->mm_per_unit;
   out.result.sd /= scale->mm_per_unit;
   return out;
@@ -124,8 +135,11 @@ Expected<FillFileSummary, FillFileError> fill_file_sized(const FillFileRequest& 
   engine::FrameMatrix scaled;
   if (!in_mm) scaled = trial.positions * scale->mm_per_unit;
   FillFileSummary summary;
-  engine::FillResult result = fill_frames(in_mm ? trial.positions : scaled, trial.rate_hz, plan,
-                                          summary.report, events.progress);
+  Expected<engine::FillResult, Error> filled =
+      fill_frames(in_mm ? trial.positions : scaled, trial.rate_hz, plan, summary.report,
+                  events.progress, &summary.gap_policy);
+  if (!filled) return io_error(request.input + ": " + filled.error().message);
+  engine::FillResult result = std::move(filled).value();
 
   if (in_mm) {
     trial.positions = std::move(result.positions);
@@ -143,6 +157,8 @@ Expected<FillFileSummary, FillFileError> fill_file_sized(const FillFileRequest& 
   summary.mode = request.fill.lag_frames
                      ? "lag " + std::to_string(*request.fill.lag_frames) + " frames"
                      : "offline " + request.fill.method;
+  summary.gap_policy_text = plan.gap_policy_text();
+  summary.gap_policy_applies = plan.gap_policy_applies;
   return summary;
 }
 
@@ -177,10 +193,17 @@ std::string summary_text(const FillFileSummary& summary) {
   const std::string model_text = report.model ? "rank " + std::to_string(report.model->rank()) +
                                                     " (" + report.model->training_source + ")"
                                               : std::string("no model");
-  return std::to_string(summary.frames) + " frames, " + std::to_string(summary.markers) +
-         " markers, " + std::to_string(report.filled_samples) + " samples filled, " +
-         std::to_string(report.unfillable_samples) + " unfillable, " + model_text + ", " +
-         summary.mode;
+  std::string text = std::to_string(summary.frames) + " frames, " +
+                     std::to_string(summary.markers) + " markers, " +
+                     std::to_string(report.filled_samples) + " samples filled, " +
+                     std::to_string(report.unfillable_samples) + " unfillable, " + model_text +
+                     ", " + summary.mode;
+  if (!summary.gap_policy_applies) return text;
+  const engine::GapPolicyCounts& left = summary.gap_policy;
+  return text + ", " + summary.gap_policy_text + ", " + std::to_string(left.total()) +
+         " samples left missing (" + std::to_string(left.edge_gap_samples) + " in edge gaps, " +
+         std::to_string(left.long_gap_samples) + " in longer gaps, " +
+         std::to_string(left.empty_frame_samples) + " in frames with no marker seen)";
 }
 
 }  // namespace markerfill::app

@@ -1,5 +1,8 @@
 #include "markerfill/app/fill_request.hpp"
 
+#include <cmath>
+#include <cstdio>
+
 #include "markerfill/app/model_schedule.hpp"
 
 namespace markerfill::app {
@@ -32,6 +35,22 @@ Expected<FillPlan, Error> FillRequest::validate() const {
   if (training == "complete") plan.model.training = engine::TrainingFrames::complete_only;
   if (training == "all") plan.model.training = engine::TrainingFrames::all_frames;
   if (process_noise == "var") plan.model.process_noise = engine::ProcessNoise::diff_variance;
+  if (max_gap_s && !(*max_gap_s > 0.0 && *max_gap_s < 1e9)) {
+    return Error{"--max-gap must be a number of seconds > 0"};
+  }
+  if (edges) {
+    if (*edges == "fill") {
+      plan.edges = engine::EdgeGaps::fill;
+    } else if (*edges != "leave") {
+      return Error{"--edges must be fill or leave, not '" + *edges + "'"};
+    }
+  }
+  if (lag_frames && (max_gap_s || edges)) {
+    return Error{std::string(max_gap_s ? "--max-gap" : "--edges") +
+                 " applies to the offline fill; with --lag every gap is filled as markerfilld "
+                 "fills it"};
+  }
+  plan.gap_policy_applies = !lag_frames;
   if (!model_schedule.empty()) {
     if (!lag_frames) return Error{"--model-schedule needs --lag"};
     std::optional<std::vector<engine::ModelSpan>> spans = read_model_schedule(model_schedule);
@@ -42,6 +61,28 @@ Expected<FillPlan, Error> FillRequest::validate() const {
   }
   plan.request = *this;
   return plan;
+}
+
+Expected<engine::GapPolicy, Error> FillPlan::gap_policy(double rate_hz) const {
+  engine::GapPolicy policy;
+  policy.edges = edges;
+  if (request.max_gap_s) {
+    if (!(rate_hz > 0.0)) {
+      return Error{"--max-gap is in seconds and the frame rate is unknown"};
+    }
+    // A gap of n frames lasts n frame periods; the small slack keeps 0.5 s at 100 Hz = 50.
+    policy.max_gap_frames =
+        static_cast<std::int64_t>(std::floor(*request.max_gap_s * rate_hz + 1e-9));
+  }
+  return policy;
+}
+
+std::string FillPlan::gap_policy_text() const {
+  if (!gap_policy_applies) return "every gap filled";
+  char cap[64] = "none";
+  if (request.max_gap_s) std::snprintf(cap, sizeof cap, "%g s", *request.max_gap_s);
+  return std::string("edges ") + (edges == engine::EdgeGaps::fill ? "fill" : "leave") +
+         ", max gap " + cap;
 }
 
 }  // namespace markerfill::app

@@ -60,6 +60,14 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
                  "Write the model estimate for observed samples too (default: keep measured)");
   fill->add_option("--units", args.units,
                    "Length unit of inputs that do not state one (CSV): mm, cm or m (default mm)");
+  fill->add_option("--max-gap", args.request.max_gap_s,
+                   "Offline: gaps longer than this many seconds stay missing (counted in the "
+                   "summary line; default: no cap)")
+      ->check(CLI::PositiveNumber);
+  fill->add_option("--edges", args.request.edges,
+                   "Offline: gaps touching the start or end of the trial are filled "
+                   "(extrapolated) or left missing (default leave)")
+      ->check(CLI::IsMember({"fill", "leave"}));
   fill->add_flag("-q,--quiet", args.quiet, "No summary line");
   fill->add_flag("--in-place", args.in_place,
                  "Allow OUTPUT to be INPUT (written to a temporary file, then renamed over it)");

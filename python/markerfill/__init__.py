@@ -153,7 +153,9 @@ class FillResult:
     sd: (frames, markers) per-axis 1-sigma of filled samples, NaN elsewhere.
     predictors: (frames, markers) uint8 ``Predictor`` bits, or None when not recorded.
     report: rank, training_source, filled_samples, unfillable_samples, coasted_frames,
-    tolerance (as in the command line's summary line).
+    tolerance; the gap policy: edges ("leave" / "fill", None with lag), max_gap_s (None: no
+    cap), left_missing_samples, edge_gap_samples, long_gap_samples, empty_frame_samples (as in
+    the command line's summary line).
     """
 
     positions: np.ndarray
@@ -201,7 +203,8 @@ def fill(data: Union[Trial, np.ndarray], rate: Optional[float] = None, *,
          units: Optional[str] = None, method: Optional[str] = None, lag: Optional[int] = None,
          warmup: Optional[int] = None, tol: Optional[float] = None, rank: Optional[int] = None,
          sigma_r: float = 1e-3, training: str = "auto", process_noise: str = "std",
-         model_estimate: bool = False, no_refit: bool = False) -> FillResult:
+         model_estimate: bool = False, no_refit: bool = False,
+         max_gap_s: Optional[float] = None, edges: Optional[str] = None) -> FillResult:
     """Fills the gaps of a trial exactly as ``markerfill fill`` does.
 
     data: a Trial, or a (frames, markers, 3) array (NaN = missing) in ``units`` (default mm).
@@ -218,6 +221,13 @@ def fill(data: Union[Trial, np.ndarray], rate: Optional[float] = None, *,
       process_noise -- "std" or "var"
       model_estimate -- output the model estimate for observed samples too
       no_refit -- with lag: keep the warm-up model
+      max_gap_s -- offline: gaps longer than this many seconds stay missing (None: no cap)
+      edges    -- offline: "leave" (default) keeps gaps touching the trial's start or end
+                  missing, "fill" extrapolates them
+    Offline, frames where no marker is observed are never filled; every sample the gap policy
+    left missing has state MISSING and is counted in ``report`` (left_missing_samples =
+    edge_gap_samples + long_gap_samples + empty_frame_samples). With ``lag`` every gap is
+    filled as markerfilld fills it (max_gap_s / edges are refused).
     Returns a FillResult in the input's unit. The GIL is released while filling.
     Raises markerfill.Error with the command line's message for bad arguments.
     """
@@ -226,7 +236,8 @@ def fill(data: Union[Trial, np.ndarray], rate: Optional[float] = None, *,
         warnings.warn("the trial states no length unit; assuming mm (pass units=)",
                       stacklevel=2)
     out = _core.fill(positions, rate_hz, unit, lag, warmup, tol, rank, float(sigma_r), training,
-                     process_noise, bool(model_estimate), bool(no_refit), method or "")
+                     process_noise, bool(model_estimate), bool(no_refit), method or "",
+                     None if max_gap_s is None else float(max_gap_s), edges)
     return FillResult(**out)
 
 

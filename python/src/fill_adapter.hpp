@@ -27,6 +27,8 @@ double millimetres_per_unit_or_throw(const std::string& units, const std::string
 app::FillPlan fill_plan(std::optional<long> lag, std::optional<long> warmup,
                         std::optional<double> tol, std::optional<long> rank, double sigma_r,
                         const std::string& training, const std::string& process_noise,
-                        bool model_estimate, bool no_refit, const std::string& method);
+                        bool model_estimate, bool no_refit, const std::string& method,
+                        std::optional<double> max_gap_s = std::nullopt,
+                        std::optional<std::string> edges = std::nullopt);
 
 }  // namespace markerfill::python

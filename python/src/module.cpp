@@ -242,9 +242,11 @@ py::dict fill_array(const DoubleArray& positions, double rate_hz, const std::str
                     std::optional<long> lag, std::optional<long> warmup, std::optional<double> tol,
                     std::optional<long> rank, double sigma_r, const std::string& training,
                     const std::string& process_noise, bool model_estimate, bool no_refit,
-                    const std::string& method) {
-  const app::FillPlan plan = fill_plan(lag, warmup, tol, rank, sigma_r, training, process_noise,
-                                       model_estimate, no_refit, method);
+                    const std::string& method, std::optional<double> max_gap_s,
+                    std::optional<std::string> edges) {
+  const app::FillPlan plan =
+      fill_plan(lag, warmup, tol, rank, sigma_r, training, process_noise, model_estimate, no_refit,
+                method, max_gap_s, std::move(edges));
   check_positions_shape(positions);
   // Read in place: the only copy is the conversion to mm, as in `markerfill fill`.
   const Eigen::Map<const FrameMatrix> frames(positions.data(), positions.shape(0),
@@ -259,7 +261,20 @@ py::dict fill_array(const DoubleArray& positions, double rate_hz, const std::str
   const py::ssize_t t = result.frame_count();
   const py::ssize_t n = result.marker_count();
   py::dict d;
-  d["report"] = report_dict((*out)->report);
+  py::dict report = report_dict((*out)->report);
+  // The gap policy's choices and what it left missing, in the summary line's terms.
+  const engine::GapPolicyCounts& left = (*out)->gap_policy;
+  report["edges"] =
+      plan.gap_policy_applies
+          ? py::object(py::str(plan.edges == engine::EdgeGaps::fill ? "fill" : "leave"))
+          : py::object(py::none());
+  report["max_gap_s"] = plan.request.max_gap_s ? py::object(py::float_(*plan.request.max_gap_s))
+                                               : py::object(py::none());
+  report["left_missing_samples"] = left.total();
+  report["edge_gap_samples"] = left.edge_gap_samples;
+  report["long_gap_samples"] = left.long_gap_samples;
+  report["empty_frame_samples"] = left.empty_frame_samples;
+  d["report"] = report;
   d["predictors"] = bytes_array_or_none(std::move(result.predictors), {t, n});
   d["states"] = states_array(std::move(result.states), t, n);
   d["sd"] = matrix_array(std::move(result.sd));
@@ -504,7 +519,8 @@ PYBIND11_MODULE(_core, m) {
   m.def("fill", &fill_array, py::arg("positions"), py::arg("rate"), py::arg("units"),
         py::arg("lag"), py::arg("warmup"), py::arg("tol"), py::arg("rank"), py::arg("sigma_r"),
         py::arg("training"), py::arg("process_noise"), py::arg("model_estimate"),
-        py::arg("no_refit"), py::arg("method"));
+        py::arg("no_refit"), py::arg("method"), py::arg("max_gap_s") = py::none(),
+        py::arg("edges") = py::none());
 
   py::class_<StreamFrameView>(m, "StreamFrame",
                               "One output frame of StreamingFiller (live or smoothed).")

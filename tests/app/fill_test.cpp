@@ -38,15 +38,16 @@ TEST(Fill, MethodSelectsThePredictors) {
   const engine::FrameMatrix frames = load_mm(tennis_nan, rate_hz);
   ASSERT_GT(frames.rows(), 0);
   FillRequest request;
+  request.edges = "fill";  // every gap filled, as the engine alone fills them
   Expected<FillPlan, Error> plan = request.validate();
   ASSERT_TRUE(plan);
   engine::FillReport report;
-  const engine::FillResult fused = fill_frames(frames, rate_hz, *plan, report);
+  const engine::FillResult fused = fill_frames(frames, rate_hz, *plan, report).value();
   EXPECT_GT(report.fused_gaps, 0);
   request.method = "subspace";
   plan = request.validate();
   ASSERT_TRUE(plan);
-  const engine::FillResult subspace = fill_frames(frames, rate_hz, *plan, report);
+  const engine::FillResult subspace = fill_frames(frames, rate_hz, *plan, report).value();
   EXPECT_EQ(report.fused_gaps, 0);
   const engine::FillResult reference =
       engine::fill_offline(frames, engine::FillOptions::subspace());
@@ -219,6 +220,142 @@ TEST(Fill, PositionsInMetresFillAsInMillimetres) {
   const Expected<ScaledFill, Error> bad = fill_positions(frames, rate_hz, "furlong", *plan, "x");
   ASSERT_FALSE(bad);
   EXPECT_NE(bad.error().message.find("x: unknown length unit 'furlong'"), std::string::npos);
+}
+
+// --- the gap policy on real files -------------------------------------------------------------
+
+struct TempDir {
+  std::filesystem::path path =
+      std::filesystem::temp_directory_path() /
+      ("markerfill_app_fill_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()));
+  TempDir() { std::filesystem::create_directories(path); }
+  ~TempDir() { std::filesystem::remove_all(path); }
+};
+
+Expected<FillFileSummary, FillFileError> fill_to(const std::filesystem::path& input,
+                                                 const std::filesystem::path& output,
+                                                 const FillRequest& fill) {
+  FillFileRequest request;
+  request.input = input.string();
+  request.output = output.string();
+  request.fill = fill;
+  return fill_file(request, FillFileEvents{});
+}
+
+// btk_optitrack_mocap36 ends in frames where no marker is seen: whatever the edge setting,
+// none of them is written as a valid C3D point (they were a frozen pose before).
+TEST(FillFile, TrailingEmptyFramesOfOptitrackStayMissing) {
+  for (const std::filesystem::path& dir : {std::filesystem::path(MARKERFILL_TEST_DATA_DIR),
+                                           std::filesystem::path(MARKERFILL_SHARED_DATA_DIR)}) {
+    const std::filesystem::path path = dir / "btk_optitrack_mocap36.c3d";
+    if (!std::filesystem::exists(path)) continue;  // the shared folder is optional
+    SCOPED_TRACE(path.string());
+    const formats::Result<formats::Trial> input = formats::read_trial(path);
+    ASSERT_TRUE(input.ok());
+    const Eigen::Index frames = input->frame_count();
+    const Eigen::Index markers = input->marker_count();
+    Eigen::Index first_empty = frames;  // start of the trailing frames with no marker seen
+    while (first_empty > 0 && input->positions.row(first_empty - 1).array().isNaN().all()) {
+      --first_empty;
+    }
+    ASSERT_LT(first_empty, frames) << "the file is expected to end in empty frames";
+    for (const char* edges : {"leave", "fill"}) {
+      SCOPED_TRACE(edges);
+      TempDir dir_out;
+      FillRequest request;
+      request.edges = edges;
+      const Expected<FillFileSummary, FillFileError> summary =
+          fill_to(path, dir_out.path / "out.c3d", request);
+      ASSERT_TRUE(summary) << summary.error().message;
+      const formats::Result<formats::Trial> output = formats::read_trial(dir_out.path / "out.c3d");
+      ASSERT_TRUE(output.ok());
+      ASSERT_EQ(output->frame_count(), frames);
+      EXPECT_TRUE(output->positions.bottomRows(frames - first_empty).array().isNaN().all());
+      const std::int64_t trailing = static_cast<std::int64_t>(frames - first_empty) * markers;
+      const engine::GapPolicyCounts& left = summary->gap_policy;
+      if (std::string(edges) == "leave") {
+        EXPECT_GE(left.edge_gap_samples, trailing);
+      } else {
+        EXPECT_EQ(left.edge_gap_samples, 0);
+        EXPECT_GE(left.empty_frame_samples, trailing);
+      }
+      const std::string text = summary_text(*summary);
+      EXPECT_NE(text.find(std::string("edges ") + edges + ", max gap none, " +
+                          std::to_string(left.total()) + " samples left missing"),
+                std::string::npos)
+          << text;
+    }
+  }
+}
+
+// A cap on the bundled tennis serve (metres, gaps of several lengths): every longer gap stays
+// missing in the written file, the shorter interior ones are filled, and the states add up.
+TEST(FillFile, GapsOverTheCapStayMissingAndAreCounted) {
+  const formats::Result<formats::Trial> input = formats::read_trial(tennis_nan);
+  ASSERT_TRUE(input.ok());
+  const double max_gap_s = 0.1;
+  const auto cap_frames = static_cast<Eigen::Index>(std::floor(max_gap_s * input->rate_hz + 1e-9));
+  TempDir dir;
+  FillRequest request;
+  request.max_gap_s = max_gap_s;
+  const Expected<FillFileSummary, FillFileError> summary =
+      fill_to(tennis_nan, dir.path / "out.csv", request);
+  ASSERT_TRUE(summary) << summary.error().message;
+  const formats::Result<formats::Trial> output = formats::read_trial(dir.path / "out.csv");
+  ASSERT_TRUE(output.ok());
+  const Eigen::Index frames = input->frame_count();
+  const Eigen::Index markers = input->marker_count();
+  std::int64_t longer = 0, edge = 0, filled = 0;
+  for (Eigen::Index k = 0; k < markers; ++k) {
+    for (Eigen::Index t = 0; t < frames;) {
+      if (engine::marker_observed(input->positions, t, k)) {
+        ++t;
+        continue;
+      }
+      Eigen::Index end = t;
+      while (end < frames && !engine::marker_observed(input->positions, end, k)) ++end;
+      const bool at_edge = t == 0 || end == frames;
+      const bool keep_missing = at_edge || end - t > cap_frames;
+      for (Eigen::Index g = t; g < end; ++g) {
+        EXPECT_EQ(engine::marker_observed(output->positions, g, k), !keep_missing)
+            << "marker " << k << " frame " << g << " gap " << end - t;
+      }
+      (at_edge ? edge : keep_missing ? longer : filled) += end - t;
+      t = end;
+    }
+  }
+  EXPECT_GT(longer, 0);
+  EXPECT_GT(filled, 0);
+  EXPECT_EQ(summary->gap_policy.edge_gap_samples, edge);
+  EXPECT_EQ(summary->gap_policy.long_gap_samples, longer);
+  EXPECT_EQ(summary->report.filled_samples, filled);
+  EXPECT_EQ(summary->report.unfillable_samples, 0);
+  EXPECT_NE(summary_text(*summary).find("max gap 0.1 s"), std::string::npos);
+
+  // Without a rate the cap cannot be converted: refused before any fill.
+  const Expected<FillPlan, Error> plan = request.validate();
+  ASSERT_TRUE(plan);
+  EXPECT_FALSE(plan->gap_policy(0.0));
+}
+
+// The streaming computation is markerfilld's: no gap policy with a lag.
+TEST(FillRequest, GapPolicyIsRefusedWithALag) {
+  FillRequest request;
+  request.lag_frames = 10;
+  ASSERT_TRUE(request.validate());
+  EXPECT_FALSE(request.validate()->gap_policy_applies);
+  request.edges = "leave";
+  EXPECT_FALSE(request.validate());
+  request.edges.reset();
+  request.max_gap_s = 0.5;
+  EXPECT_FALSE(request.validate());
+  request.lag_frames.reset();
+  EXPECT_TRUE(request.validate());
+  request.edges = "sometimes";
+  EXPECT_FALSE(request.validate());
+  request.edges.reset();
+  request.max_gap_s = -1.0;
+  EXPECT_FALSE(request.validate());
 }
 
 }  // namespace

@@ -68,12 +68,14 @@ bool missing(const ManualC3d& c3d, std::size_t f, std::size_t p) {
          !std::isfinite(z) || (x == 0.0 && y == 0.0 && z == 0.0);
 }
 
+// Edge gaps filled too (--edges fill), so that extrapolated samples are carried through as well.
 int fill(const fs::path& input, const fs::path& output, bool in_place = false) {
   FillArgs args;
   args.input = input.string();
   args.output = output.string();
   args.quiet = true;
   args.in_place = in_place;
+  args.request.edges = "fill";
   return run_fill_command(args);
 }
 

@@ -4,7 +4,7 @@ add_subdirectory(baselines)
 foreach(name training_stats subspace_model kalman_filter rts_smoother fixed_lag_smoother
              offline_filler streaming_filler gap_refinement rigid_transform cubic_spline
              relational_predictor exemplar_predictor gap_fusion subspace_predictor
-             symmetric_eigen task_runner stream_refit)
+             symmetric_eigen task_runner stream_refit gap_policy)
   markerfill_add_test(engine_${name}_test SOURCES ${name}_test.cpp LIBS markerfill::engine)
 endforeach()
 markerfill_add_test(engine_causal_relational_test SOURCES causal_relational_test.cpp LIBS markerfill::engine)

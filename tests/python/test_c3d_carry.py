@@ -33,7 +33,8 @@ def test_trial_exposes_analog_events_and_parameters(data_dir):
 def test_write_of_a_filled_c3d_keeps_everything_else(tmp_path, data_dir, cli):
     source = data_dir / "c3dorg-sample01_Eb015pr.c3d"
     trial = markerfill.read(source)
-    filled = trial.with_fill(markerfill.fill(trial))
+    # edges="fill": the edge gaps too, so that every missing sample is rewritten.
+    filled = trial.with_fill(markerfill.fill(trial, edges="fill"))
     out = tmp_path / "filled.c3d"
     markerfill.write(out, filled)
     before, after = source.read_bytes(), out.read_bytes()
@@ -60,7 +61,7 @@ def test_write_of_a_filled_c3d_keeps_everything_else(tmp_path, data_dir, cli):
     np.testing.assert_array_equal(back.positions, filled.positions.astype(np.float32))
 
     # The command line writes the same file.
-    assert cli("fill", "-q", source, tmp_path / "cli.c3d").returncode == 0
+    assert cli("fill", "-q", "--edges", "fill", source, tmp_path / "cli.c3d").returncode == 0
     assert (tmp_path / "cli.c3d").read_bytes() == after
 
 

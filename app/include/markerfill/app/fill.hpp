@@ -25,15 +25,19 @@ engine::TaskRunner thread_task_runner();
 // Frames done of a total, while the streaming computation runs.
 using FillProgress = std::function<void(std::int64_t done, std::int64_t total)>;
 
-// The filler on a trial already in millimetres: offline, or the streaming computation when the
-// request has a lag. Returns the filled result (positions in mm).
-engine::FillResult fill_frames(const engine::FrameMatrix& frames_mm, double rate_hz,
-                               const FillPlan& plan, engine::FillReport& report,
-                               const FillProgress& progress = {});
+// The filler on a trial already in millimetres: offline (then the plan's gap policy, its
+// counts in `policy_counts` when given), or the streaming computation when the request has a
+// lag. Returns the filled result (positions in mm); fails only when the gap cap needs a rate
+// the trial does not have.
+[[nodiscard]] Expected<engine::FillResult, Error> fill_frames(
+    const engine::FrameMatrix& frames_mm, double rate_hz, const FillPlan& plan,
+    engine::FillReport& report, const FillProgress& progress = {},
+    engine::GapPolicyCounts* policy_counts = nullptr);
 
 struct ScaledFill {
   engine::FillResult result;  // positions and sd in the input's unit
   engine::FillReport report;
+  engine::GapPolicyCounts gap_policy;  // samples the gap policy left missing
 };
 
 // fill_frames on positions in `units` ("" = mm): scaled to mm, filled, scaled back. Fails for
@@ -63,7 +67,10 @@ struct FillFileSummary {
   std::int64_t frames = 0;
   std::int64_t markers = 0;
   engine::FillReport report;
-  std::string mode;  // "offline fused", "lag 30 frames"
+  engine::GapPolicyCounts gap_policy;  // samples the gap policy left missing
+  std::string mode;                    // "offline fused", "lag 30 frames"
+  std::string gap_policy_text;         // FillPlan::gap_policy_text
+  bool gap_policy_applies = true;      // false for the streaming computation
 };
 
 // What the fill says while it runs (each may be empty).
@@ -78,8 +85,10 @@ struct FillFileEvents {
 [[nodiscard]] Expected<FillFileSummary, FillFileError> fill_file(const FillFileRequest& request,
                                                                  const FillFileEvents& events);
 
-// "N frames, M markers, F samples filled, U unfillable, rank R (source), offline fused", the
-// summary line's words before the time.
+// "N frames, M markers, F samples filled, U unfillable, rank R (source), offline fused, edges
+// leave, max gap none, L samples left missing (E in edge gaps, G in longer gaps, Z in frames
+// with no marker seen)", the summary line's words before the time (the streaming computation
+// ends at its mode: it fills every gap).
 [[nodiscard]] std::string summary_text(const FillFileSummary& summary);
 
 }  // namespace markerfill::app

@@ -7,6 +7,7 @@
 #include "markerfill/app/fill_limits.hpp"
 #include "markerfill/app/fill_methods.hpp"
 #include "markerfill/common/expected.hpp"
+#include "markerfill/engine/gap_policy.hpp"
 #include "markerfill/engine/offline_filler.hpp"
 #include "markerfill/engine/streaming_fill.hpp"
 
@@ -29,6 +30,12 @@ struct FillRequest {
   bool no_refit = false;              // with lag: keep the warm-up model (markerfilld --no-refit)
   std::string model_schedule;         // with lag: replay this schedule (record --schedule-out)
   double max_memory_gib = default_fill_max_memory_gib;  // input size cap; 0 = none
+  // Gap policy of the offline fill (engine/gap_policy.hpp): gaps longer than this stay missing
+  // (unset: no cap), and gaps touching the trial's start or end are filled or left ("fill" |
+  // "leave", unset: leave). The streaming computation (lag) fills as markerfilld does: either
+  // set with a lag is refused.
+  std::optional<double> max_gap_s;
+  std::optional<std::string> edges;
 
   // The checks on every setting, in one place, and the schedule file read once. The error is
   // one line naming the flag (a usage error: the CLI exits 2).
@@ -41,6 +48,13 @@ struct FillPlan {
   engine::ModelOptions model;
   engine::FillMethod method = engine::FillMethod::fused;
   std::vector<engine::ModelSpan> schedule;  // the model schedule file's spans (with lag)
+  bool gap_policy_applies = true;           // offline: yes; the streaming computation: no
+  engine::EdgeGaps edges = engine::EdgeGaps::leave;
+
+  // The policy for a trial of this rate; fails when a gap cap is set and the rate is unknown.
+  [[nodiscard]] Expected<engine::GapPolicy, Error> gap_policy(double rate_hz) const;
+  // "edges leave, max gap none" / "edges fill, max gap 0.5 s": the choices, for summaries.
+  [[nodiscard]] std::string gap_policy_text() const;
 };
 
 }  // namespace markerfill::app
