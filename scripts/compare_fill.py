@@ -27,7 +27,8 @@ def read_trc(path):
 def main():
     labels, truth = read_trc(sys.argv[1])
     with open(sys.argv[2], newline="") as f:
-        reader = csv.DictReader(f)
+        # "# units: U" comment lines before the header are not rows.
+        reader = csv.DictReader(line for line in f if not line.startswith("#"))
         recorded = list(reader)
     errors = []
     for i, row in enumerate(recorded):

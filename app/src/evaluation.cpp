@@ -614,9 +614,11 @@ Expected<void, Error> write_plot(const EvaluationReport& report, const std::stri
 }
 
 Expected<EvaluationInput, Error> read_evaluation_trial(const std::string& path,
-                                                       const std::string& fallback_units) {
+                                                       const std::string& fallback_units,
+                                                       double fallback_rate_hz) {
   formats::ReadOptions read_options;
   read_options.fallback_units = fallback_units;
+  read_options.fallback_rate_hz = fallback_rate_hz;
   formats::Result<formats::Trial> read = formats::read_trial(path, read_options);
   if (!read) return Error{read.error().message};
   const formats::Result<UnitScale> scale = unit_scale(*read, path);

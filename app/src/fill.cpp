@@ -1,5 +1,6 @@
 #include "markerfill/app/fill.hpp"
 
+#include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <new>
@@ -88,6 +89,12 @@ struct FillSize {
   bool pairwise_fit = true;
 };
 
+bool writes_c3d(const std::string& path) {
+  std::string extension = std::filesystem::path(path).extension().string();
+  for (char& c : extension) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return extension == ".c3d";
+}
+
 FillFileError usage_error(std::string message) {
   return FillFileError{FillFileError::Kind::usage, std::move(message)};
 }
@@ -105,11 +112,19 @@ Expected<FillFileSummary, FillFileError> fill_file_sized(const FillFileRequest& 
       !request.in_place && std::filesystem::equivalent(request.input, request.output, ec)) {
     return usage_error(request.output + " is the input file; pass --in-place to replace it");
   }
+  if (request.rate_hz && !(*request.rate_hz > 0.0 && *request.rate_hz < 1e9)) {
+    return usage_error("--rate must be a number of frames per second > 0");
+  }
   formats::ReadOptions read_options;
   read_options.fallback_units = request.units;
+  read_options.fallback_rate_hz = request.rate_hz.value_or(0.0);
   formats::Result<formats::Trial> read = formats::read_trial(request.input, read_options);
   if (!read) return io_error(read.error().message);
   formats::Trial trial = std::move(read).value();
+  if (trial.rate_hz == 0.0 && writes_c3d(request.output)) {
+    return usage_error(request.input +
+                       " states no frame rate and a C3D needs one (give --rate HZ)");
+  }
   formats::Result<UnitScale> scale = unit_scale(trial, request.input);
   if (!scale) return io_error(scale.error().message);
   if (scale->assumed) {

@@ -42,6 +42,10 @@ CLI::App* add_evaluate_command(CLI::App& app, EvaluateArgs& args) {
                   "error there");
   cmd->add_option("--units", args.units,
                   "Length unit of inputs that do not state one (CSV): mm, cm or m (default mm)");
+  cmd->add_option("--rate", args.rate_hz,
+                  "Frame rate in Hz of inputs that do not state one (CSV; default: 120 Hz "
+                  "assumed, with a note)")
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("--no-timing", args.no_timing, "Leave wall times out (reproducible output)");
   cmd->add_flag("-q,--quiet", args.quiet, "No progress bar and no report on stdout");
   return cmd;
@@ -63,7 +67,8 @@ int run_evaluate_command(const EvaluateArgs& args) {
   }
   std::vector<app::EvaluationTrial> trials;
   for (const std::string& path : args.inputs) {
-    Expected<app::EvaluationInput, Error> input = app::read_evaluation_trial(path, args.units);
+    Expected<app::EvaluationInput, Error> input =
+        app::read_evaluation_trial(path, args.units, args.rate_hz);
     if (!input) {
       std::fprintf(stderr, "markerfill evaluate: %s\n", input.error().message.c_str());
       return 1;

@@ -20,6 +20,7 @@ struct EvaluateArgs {
   std::string json;
   std::string gaps_csv;  // one row per simulated gap
   std::string units;     // for files without units (CSV)
+  double rate_hz = 0.0;  // for files without a frame rate (CSV); 0 = none
   bool no_timing = false;
   bool quiet = false;
 };

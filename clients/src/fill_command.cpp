@@ -68,6 +68,10 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
                    "Offline: gaps touching the start or end of the trial are filled "
                    "(extrapolated) or left missing (default leave)")
       ->check(CLI::IsMember({"fill", "leave"}));
+  fill->add_option("--rate", args.rate_hz,
+                   "Frame rate in Hz of inputs that do not state one (CSV); never overrides a "
+                   "rate the file states")
+      ->check(CLI::PositiveNumber);
   fill->add_flag("-q,--quiet", args.quiet, "No summary line");
   fill->add_flag("--in-place", args.in_place,
                  "Allow OUTPUT to be INPUT (written to a temporary file, then renamed over it)");
@@ -92,6 +96,7 @@ int run_fill_command(const FillArgs& args) {
   request.output = args.output;
   request.in_place = args.in_place;
   request.units = args.units;
+  request.rate_hz = args.rate_hz;
   request.fill = args.request;
   const auto print = [](const std::string& line) {
     std::fprintf(stderr, "markerfill fill: %s\n", line.c_str());

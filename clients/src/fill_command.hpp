@@ -1,6 +1,7 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <optional>
 #include <string>
 
 #include "markerfill/app/fill_request.hpp"
@@ -11,7 +12,8 @@ namespace markerfill::clients {
 struct FillArgs {
   std::string input;
   std::string output;
-  std::string units;  // for files without units (CSV)
+  std::string units;              // for files without units (CSV)
+  std::optional<double> rate_hz;  // for files without a frame rate (CSV)
   bool quiet = false;
   bool in_place = false;  // allow OUTPUT to be INPUT (replaced atomically)
   app::FillRequest request;

@@ -533,6 +533,10 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
   if (!std::isfinite(trial.rate_hz) || trial.rate_hz < 0.0 || trial.rate_hz > FLT_MAX) {
     return io_error(name, "cannot write C3D: invalid rate");
   }
+  // Readers divide by POINT:RATE; a file without one cannot be used as a C3D.
+  if (trial.rate_hz == 0.0) {
+    return io_error(name, "cannot write C3D: the frame rate is unknown (POINT:RATE must be > 0)");
+  }
   for (const std::string& label : trial.labels) {
     if (label.size() > kMaxStringBytes) {
       return io_error(name, "cannot write C3D: label '" + label.substr(0, 40) +

@@ -301,9 +301,18 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   std::string_view line;
   bool have_line = false;
   std::size_t line_start = 0;
+  std::string stated_units;  // from a leading "# units: U" line (encode_csv writes one)
   while (true) {
     line_start = lines.position();
     if (!lines.next(line)) break;
+    if (!line.empty() && line.front() == '#') {
+      std::string_view comment = detail::trim(line.substr(1));
+      constexpr std::string_view key = "units:";
+      if (comment.size() >= key.size() && detail::iequals(comment.substr(0, key.size()), key)) {
+        stated_units = std::string(detail::trim(comment.substr(key.size())));
+      }
+      continue;
+    }
     if (!detail::is_blank(line)) {
       have_line = true;
       break;
@@ -432,7 +441,7 @@ Result<Trial> parse_csv_unchecked(std::string_view text, std::string_view name,
   if (trial.rate_hz == 0.0) {
     trial.rate_hz = options.fallback_rate_hz;
   }
-  trial.units = options.fallback_units;
+  trial.units = stated_units.empty() ? options.fallback_units : stated_units;
   if (!has_header) {
     trial.source_format = "CSV without header (3 columns per marker)";
   } else if (layout.time_column != kNone && trial.rate_hz == 0.0 && rows >= 2) {
@@ -529,7 +538,12 @@ Result<std::string> csv_header(const Trial& trial, std::string_view name) {
   if (trial.first_frame > std::numeric_limits<std::int64_t>::max() - trial.positions.rows()) {
     return io_error(name, "cannot write CSV: frame numbers overflow");
   }
-  std::string out = trial.rate_hz > 0.0 ? "frame,time" : "frame";
+  if (trial.units.find_first_of("\r\n") != std::string::npos) {
+    return io_error(name, "cannot write CSV: the unit contains a line break");
+  }
+  // The unit in a leading comment line, which read_csv honours (other readers skip '#' lines).
+  std::string out = trial.units.empty() ? std::string() : "# units: " + trial.units + "\n";
+  out += trial.rate_hz > 0.0 ? "frame,time" : "frame";
   for (const std::string& label : trial.labels) {
     out += ',' + label + "_x," + label + "_y," + label + "_z";
   }

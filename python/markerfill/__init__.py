@@ -192,11 +192,23 @@ def write(path: PathLike, trial: Trial) -> None:
                       trial.source_format, trial.c3d_source)
 
 
+# Largest |coordinate| below which an array without units= is taken for metres, not mm: a
+# capture volume in mm spans hundreds to thousands, one in metres a few units.
+_METRE_SCALE_LIMIT = 20.0
+
+
 def _positions_rate_units(data, rate, units) -> Tuple[np.ndarray, float, str]:
     if isinstance(data, Trial):
         return (data.positions, float(data.rate if rate is None else rate),
                 data.units if units is None else units)
-    return np.asarray(data), float(rate or 0.0), "mm" if units is None else units
+    positions = np.asarray(data)
+    if units is None and positions.dtype.kind in "fiu" and positions.size:
+        finite = np.abs(positions[np.isfinite(positions)])
+        largest = float(finite.max()) if finite.size else 0.0
+        if 0.0 < largest < _METRE_SCALE_LIMIT:
+            raise Error(f"positions look like metres (largest |coordinate| {largest:g}); pass "
+                        "units='m' (or units='mm' if they are millimetres)")
+    return positions, float(rate or 0.0), "mm" if units is None else units
 
 
 def fill(data: Union[Trial, np.ndarray], rate: Optional[float] = None, *,
@@ -207,7 +219,9 @@ def fill(data: Union[Trial, np.ndarray], rate: Optional[float] = None, *,
          max_gap_s: Optional[float] = None, edges: Optional[str] = None) -> FillResult:
     """Fills the gaps of a trial exactly as ``markerfill fill`` does.
 
-    data: a Trial, or a (frames, markers, 3) array (NaN = missing) in ``units`` (default mm).
+    data: a Trial, or a (frames, markers, 3) array (NaN = missing) in ``units`` (default mm;
+          an array without units= whose largest |coordinate| is below 20 is refused as
+          metre-scale: pass units='m', or units='mm' if it really is millimetres).
     rate: frames per second (default: the trial's; 0 = unknown, 120 Hz assumed by streaming).
     Keyword arguments are the command line's flags:
       method   -- the fill method (None: the command line's default)

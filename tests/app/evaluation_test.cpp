@@ -284,5 +284,19 @@ TEST(Evaluate, FusedBeatsThePublishedMethodOnLongGapsOfBundledTrials) {
   EXPECT_GE(within_2sd / samples, 0.85);
 }
 
+// evaluate --rate: the rate of a file that states none (the CSV has no time column), never
+// over one the file states.
+TEST(Evaluate, FallbackRateOnlyWhereTheFileHasNone) {
+  const Expected<EvaluationInput, Error> csv =
+      read_evaluation_trial((data_dir / "mogapfill_gait-raw.csv").string(), "", 60.0);
+  ASSERT_TRUE(csv) << csv.error().message;
+  EXPECT_EQ(csv->trial.rate_hz, 60.0);
+  EXPECT_TRUE(csv->units_assumed);
+  const Expected<EvaluationInput, Error> c3d = read_evaluation_trial(tennis.string(), "", 60.0);
+  ASSERT_TRUE(c3d);
+  EXPECT_EQ(c3d->trial.rate_hz, 50.0);
+  EXPECT_FALSE(c3d->units_assumed);
+}
+
 }  // namespace
 }  // namespace markerfill::app

@@ -358,5 +358,52 @@ TEST(FillRequest, GapPolicyIsRefusedWithALag) {
   EXPECT_FALSE(request.validate());
 }
 
+// --rate: a CSV without a time column gets the given rate (so a cap in seconds applies and a
+// C3D can be written); without it, C3D output is refused before the fill (exit 2).
+TEST(FillFile, RateForInputsThatStateNone) {
+  const std::filesystem::path csv =
+      std::filesystem::path(MARKERFILL_TEST_DATA_DIR) / "mogapfill_gait-raw.csv";
+  TempDir dir;
+  FillFileRequest request;
+  request.input = csv.string();
+  request.output = (dir.path / "out.c3d").string();
+  const Expected<FillFileSummary, FillFileError> refused = fill_file(request, FillFileEvents{});
+  ASSERT_FALSE(refused);
+  EXPECT_EQ(refused.error().kind, FillFileError::Kind::usage);
+  EXPECT_NE(refused.error().message.find("--rate"), std::string::npos);
+  EXPECT_FALSE(std::filesystem::exists(request.output));
+
+  request.rate_hz = 60.0;
+  request.fill.max_gap_s = 0.05;
+  const Expected<FillFileSummary, FillFileError> filled = fill_file(request, FillFileEvents{});
+  ASSERT_TRUE(filled) << filled.error().message;
+  const formats::Result<formats::Trial> back = formats::read_trial(request.output);
+  ASSERT_TRUE(back.ok());
+  EXPECT_EQ(back->rate_hz, 60.0);
+
+  request.rate_hz = -1.0;
+  const Expected<FillFileSummary, FillFileError> bad = fill_file(request, FillFileEvents{});
+  ASSERT_FALSE(bad);
+  EXPECT_EQ(bad.error().kind, FillFileError::Kind::usage);
+}
+
+// A filled metre trial written as CSV states its unit, and reads back in metres.
+TEST(FillFile, CsvOutputOfAMetreTrialReadsBackInMetres) {
+  TempDir dir;
+  FillFileRequest request;
+  request.input = tennis_nan.string();
+  request.output = (dir.path / "out.csv").string();
+  request.units = "mm";  // a fallback only: the file's own statement wins
+  ASSERT_TRUE(fill_file(request, FillFileEvents{}));
+  const formats::Result<formats::Trial> input = formats::read_trial(tennis_nan);
+  formats::ReadOptions options;
+  options.fallback_units = "mm";
+  const formats::Result<formats::Trial> back = formats::read_trial(request.output, options);
+  ASSERT_TRUE(input.ok() && back.ok());
+  EXPECT_EQ(back->units, "m");
+  const Eigen::ArrayXXd diff = (back->positions - input->positions).array();
+  EXPECT_LT(diff.isNaN().select(0.0, diff.abs()).maxCoeff(), 1e-12);
+}
+
 }  // namespace
 }  // namespace markerfill::app

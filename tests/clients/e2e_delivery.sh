@@ -90,7 +90,8 @@ for topic in live smoothed; do
   wait "${!pid_var}"
   rc=$?
   [[ $rc -eq 0 ]] || fail "markerfill record --topic $topic exited $rc"
-  rows=$(($(wc -l <"$work/recorded_$topic.csv") - 1))
+  rows=$(grep -cv '^#' "$work/recorded_$topic.csv")
+  rows=$((rows - 1))  # the header; "# units:" comment lines are not counted
   [[ $rows -eq $frames ]] || fail "$topic: $rows frames recorded, $frames sent"
   grep -q " 0 lost" "$work/record_$topic.log" || fail "$topic: record reports losses"
   grep -q "end of stream" "$work/record_$topic.log" || fail "$topic: no end of stream"

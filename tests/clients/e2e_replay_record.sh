@@ -86,8 +86,9 @@ recorded_path, reference_path, unit = sys.argv[1:4]
 scale = {"mm": 1.0, "cm": 10.0, "m": 1000.0}[unit]
 
 def table(path):
+    # "# units: U" comment lines (both files state their unit) are not part of the table.
     with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+        rows = [row for row in csv.reader(f) if not (row and row[0].startswith("#"))]
     return rows[0], rows[1:]
 
 rec_header, rec = table(recorded_path)

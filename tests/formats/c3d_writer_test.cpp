@@ -19,7 +19,9 @@ using engine::SampleState;
 using testing::bundled;
 using testing::matrices_match;
 
-std::vector<std::uint8_t> encode(const Trial& trial) {
+// Trials built without a rate get 100 Hz: a C3D needs one (RefusesATrialWithoutRate).
+std::vector<std::uint8_t> encode(Trial trial) {
+  if (trial.rate_hz == 0.0) trial.rate_hz = 100.0;
   Result<std::vector<std::uint8_t>> bytes = encode_c3d(trial, "out.c3d");
   EXPECT_TRUE(bytes.ok()) << bytes.error().message;
   return bytes.ok() ? std::move(bytes).value() : std::vector<std::uint8_t>{};
@@ -151,6 +153,7 @@ TEST(C3dWriter, ChoosesAStepThatFitsLargeResiduals) {
 TEST(C3dWriter, DefaultStepIsATenthOfAMillimetreInTheTrialUnit) {
   Trial trial;
   trial.labels = {"A"};
+  trial.rate_hz = 100.0;  // a C3D needs a rate
   trial.units = "m";
   trial.positions = engine::FrameMatrix::Constant(1, 3, 0.5);
   EXPECT_NEAR(decode(encode(trial)).residual_step, 1e-4, 1e-10);
@@ -231,11 +234,25 @@ TEST(C3dWriter, StatesDecideValidity) {
   EXPECT_TRUE(back.states.empty());  // C3D has no sample states
 }
 
+// Without a frame rate no C3D is written (its readers divide by POINT:RATE).
+TEST(C3dWriter, RefusesATrialWithoutRate) {
+  Trial trial;
+  trial.labels = {"A"};
+  trial.units = "mm";
+  trial.positions = engine::FrameMatrix::Constant(2, 3, 1.0);
+  const Result<std::vector<std::uint8_t>> bytes = encode_c3d(trial, "out.c3d");
+  ASSERT_FALSE(bytes.ok());
+  EXPECT_NE(bytes.error().message.find("frame rate is unknown"), std::string::npos);
+  trial.rate_hz = 50.0;
+  EXPECT_TRUE(encode_c3d(trial, "out.c3d").ok());
+}
+
 // A parameter holds at most 255 strings and 32000 bytes of them; the rest go to LABELS2, ...
 void expect_label_chunks(const std::vector<std::string>& labels,
                          const std::vector<std::size_t>& expected_counts) {
   Trial trial;
   trial.units = "mm";
+  trial.rate_hz = 100.0;  // a C3D needs a rate
   trial.labels = labels;
   trial.positions =
       engine::FrameMatrix::Constant(2, 3 * static_cast<std::ptrdiff_t>(labels.size()), 1.0);

@@ -65,6 +65,35 @@ TEST(CsvReader, FallbacksGiveUnitsAndRate) {
   EXPECT_EQ(trial->rate_hz, 50.0);
 }
 
+// The unit goes out in a "# units:" comment line and comes back from it, over any fallback: a
+// metre trial written as CSV reads back in metres (not as millimetres 1000x too small).
+TEST(CsvUnits, TheStatedUnitRoundTripsAndWinsOverTheFallback) {
+  const Result<Trial> c3d = read_c3d(bundled("ktk_derrick_tennis-serve-nan.c3d"));
+  ASSERT_TRUE(c3d.ok());
+  ASSERT_EQ(c3d->units, "m");
+  const Result<std::string> text = encode_csv(*c3d, "t.csv");
+  ASSERT_TRUE(text.ok());
+  EXPECT_EQ(text->rfind("# units: m\nframe,time,", 0), 0U) << text->substr(0, 40);
+  ReadOptions options;
+  options.fallback_units = "mm";
+  const Result<Trial> back = parse(*text, options);
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->units, "m");
+  EXPECT_TRUE(matrices_match(back->positions, c3d->positions));
+  // Without a stated unit nothing is written and the fallback applies, as before.
+  Trial unitless = *c3d;
+  unitless.units.clear();
+  const Result<std::string> plain = encode_csv(unitless, "t.csv");
+  ASSERT_TRUE(plain.ok());
+  EXPECT_EQ(plain->rfind("frame,time,", 0), 0U);
+  EXPECT_EQ(parse(*plain, options)->units, "mm");
+  // Other comment lines before the header are skipped; the key is case-insensitive.
+  const Result<Trial> commented = parse("# exported by hand\n#Units:  cm \nA_x,A_y,A_z\n1,2,3\n");
+  ASSERT_TRUE(commented.ok()) << commented.error().message;
+  EXPECT_EQ(commented->units, "cm");
+  EXPECT_EQ(commented->frame_count(), 1);
+}
+
 // MANIFEST: the CSV holds the 13 visible markers of sample03, equal to < 0.006 mm with the
 // same gap pattern.
 TEST(CsvReader, MoGapFillCsvMatchesTheC3dItCameFrom) {

@@ -1,6 +1,6 @@
 """The gap policy (max_gap_s=, edges=) in Python: the same samples as `markerfill fill
 --max-gap / --edges`, reported in the same terms, and never a valid sample where no marker is
-seen."""
+seen; an array without units= that looks like metres is refused."""
 
 import numpy as np
 import pytest
@@ -64,3 +64,16 @@ def test_policy_is_refused_with_a_lag(data_dir):
     with pytest.raises(markerfill.Error, match="--edges must be fill or leave"):
         markerfill.fill(trial, edges="both")
     assert markerfill.fill(trial, lag=10).report["edges"] is None
+
+
+def test_metre_scale_array_needs_units(data_dir):
+    trial = markerfill.read(data_dir / "ktk_derrick_tennis-serve-nan.c3d")
+    assert trial.units == "m"
+    with pytest.raises(markerfill.Error, match="units='m'"):
+        markerfill.fill(trial.positions.copy(), rate=trial.rate)
+    # Said explicitly, either unit is accepted; a Trial carries its own.
+    in_m = markerfill.fill(trial.positions.copy(), rate=trial.rate, units="m")
+    np.testing.assert_array_equal(in_m.positions, markerfill.fill(trial).positions)
+    markerfill.fill(trial.positions.copy(), rate=trial.rate, units="mm")
+    # A millimetre array passes without units=.
+    markerfill.fill(trial.positions * 1000.0, rate=trial.rate)

@@ -123,13 +123,13 @@ std::string json_report(const EvaluationReport& report, bool with_timing);
 // problem, or std::nullopt on success.
 Expected<void, Error> write_plot(const EvaluationReport& report, const std::string& png_path);
 
-// A recording read for evaluation, in mm; `fallback_units` for files that state no unit (the
-// trial's `units_assumed` says when mm was assumed).
+// A recording read for evaluation, in mm; `fallback_units` / `fallback_rate_hz` (0 = none) for
+// files that state no unit / rate (`units_assumed` says when mm was assumed).
 struct EvaluationInput {
   EvaluationTrial trial;
   bool units_assumed = false;
 };
 [[nodiscard]] Expected<EvaluationInput, Error> read_evaluation_trial(
-    const std::string& path, const std::string& fallback_units);
+    const std::string& path, const std::string& fallback_units, double fallback_rate_hz = 0.0);
 
 }  // namespace markerfill::app

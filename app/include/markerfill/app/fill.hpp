@@ -3,6 +3,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "markerfill/app/fill_request.hpp"
@@ -51,8 +52,9 @@ struct ScaledFill {
 struct FillFileRequest {
   std::string input;
   std::string output;
-  bool in_place = false;  // allow OUTPUT to be INPUT (replaced atomically)
-  std::string units;      // length unit of inputs that do not state one (CSV)
+  bool in_place = false;          // allow OUTPUT to be INPUT (replaced atomically)
+  std::string units;              // length unit of inputs that do not state one (CSV)
+  std::optional<double> rate_hz;  // frame rate of inputs that do not state one (CSV, some TRC)
   FillRequest fill;
 };
 

@@ -17,16 +17,18 @@ namespace markerfill::formats {
 //    e.g. "subspace+relational", empty for none) columns, which are read into Trial::states,
 //    Trial::sd and Trial::predictors;
 //  - without a header (the MoGapFill layout): 3·N numeric columns, markers named M1..MN.
-// A coordinate that is empty or NaN (any case) makes the sample missing. CSV carries no units
-// (ReadOptions::fallback_units applies). The rate is taken from a uniform `time` column when
-// there is one, else ReadOptions::fallback_rate_hz (0 = unknown). Trial::first_frame is the
-// first `frame` value (1 without a frame column). Rows with a different number of fields or
+// Lines starting with '#' before the header are comments; a comment "# units: U" states the
+// length unit (as encode_csv writes it), else ReadOptions::fallback_units applies. A coordinate
+// that is empty or NaN (any case) makes the sample missing. The rate is taken from a uniform `time`
+// column when there is one, else ReadOptions::fallback_rate_hz (0 = unknown). Trial::first_frame is
+// the first `frame` value (1 without a frame column). Rows with a different number of fields or
 // non-numeric fields are errors.
 Result<Trial> read_csv(const std::filesystem::path& path, const ReadOptions& options = {});
 Result<Trial> parse_csv(std::string_view text, std::string_view source_name,
                         const ReadOptions& options = {});
 
-// Writes the header layout: `frame`, `time` (only when rate_hz > 0, as i / rate_hz), the
+// Writes the header layout, after a "# units: U" comment line when the trial names its unit:
+// `frame`, `time` (only when rate_hz > 0, as i / rate_hz), the
 // coordinate columns, then `_state`, `_sd` and `_predictor` columns when the trial has states /
 // sd / predictors. Missing
 // values are written as NaN; numbers use the shortest text that reads back exactly. Labels
