@@ -64,6 +64,24 @@ Expected<engine::FillResult, Error> fill_frames(const engine::FrameMatrix& frame
   return engine::fill_streaming(frames_mm, options, &report, on_progress);
 }
 
+namespace {
+
+// Copies the observed samples of `input` into `result` bit for bit (after a unit round trip).
+void restore_observed(const Eigen::Ref<const engine::FrameMatrix>& input,
+                      engine::FillResult& result) {
+  const Eigen::Index markers = result.marker_count();
+  for (Eigen::Index t = 0; t < result.frame_count(); ++t) {
+    for (Eigen::Index k = 0; k < markers; ++k) {
+      if (result.states[static_cast<std::size_t>(t * markers + k)] ==
+          engine::SampleState::observed) {
+        result.positions.block<1, 3>(t, 3 * k) = input.block<1, 3>(t, 3 * k);
+      }
+    }
+  }
+}
+
+}  // namespace
+
 Expected<ScaledFill, Error> fill_positions(const Eigen::Ref<const engine::FrameMatrix>& positions,
                                            double rate_hz, const std::string& units,
                                            const FillPlan& plan, const std::string& source) {
@@ -77,6 +95,7 @@ Expected<ScaledFill, Error> fill_positions(const Eigen::Ref<const engine::FrameM
   out.result = std::move(filled).value();
   out.result.positions /= scale->mm_per_unit;
   out.result.sd /= scale->mm_per_unit;
+  if (!plan.request.model_estimate) restore_observed(positions, out.result);
   return out;
 }
 
@@ -160,7 +179,15 @@ Expected<FillFileSummary, FillFileError> fill_file_sized(const FillFileRequest& 
     trial.positions = std::move(result.positions);
     trial.sd = std::move(result.sd);
   } else {
-    trial.positions = result.positions / scale->mm_per_unit;
+    // Observed samples come back from the input itself: x * 1000 / 1000 can differ from x in
+    // the last digit.
+    if (!request.fill.model_estimate) {
+      result.positions /= scale->mm_per_unit;
+      restore_observed(trial.positions, result);
+      trial.positions = std::move(result.positions);
+    } else {
+      trial.positions = result.positions / scale->mm_per_unit;
+    }
     trial.sd = result.sd / scale->mm_per_unit;
   }
   trial.states = std::move(result.states);

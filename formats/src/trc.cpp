@@ -162,6 +162,8 @@ Result<Trial> parse_trc_unchecked(std::string_view text, std::string_view name,
                 text.size() / (3 * markers + 2) + 1});
   std::vector<double> values;
   values.reserve(row_estimate * 3 * markers);
+  std::vector<double> times;
+  times.reserve(row_estimate);
   std::int64_t first_frame = 1;
   std::size_t rows = 0;
   std::string_view line;
@@ -188,10 +190,15 @@ Result<Trial> parse_trc_unchecked(std::string_view text, std::string_view name,
       return io_error(name, at_line(line_number) + "frame number is not an integer: " +
                                 detail::quote_field(fields[0]));
     }
-    if (!detail::is_blank(fields[1]) && !detail::parse_double(fields[1])) {
+    const std::optional<double> time =
+        detail::is_blank(fields[1])
+            ? std::optional<double>(std::numeric_limits<double>::quiet_NaN())
+            : detail::parse_double(fields[1]);
+    if (!time) {
       return io_error(
           name, at_line(line_number) + "time is not a number: " + detail::quote_field(fields[1]));
     }
+    times.push_back(*time);
     if (rows == 0) {
       first_frame = *frame;
     }
@@ -231,6 +238,11 @@ Result<Trial> parse_trc_unchecked(std::string_view text, std::string_view name,
   }
   trial.units = header.units.empty() ? options.fallback_units : header.units;
   trial.source_format = describe(header);
+  if (std::any_of(times.begin(), times.end(), [](double t) { return !std::isnan(t); })) {
+    trial.time_s = std::move(times);
+  }
+  trial.trc_origin = Trial::TrcOrigin{header.camera_rate, header.orig_data_rate,
+                                      header.orig_start_frame, header.orig_frames};
   return trial;
 }
 
@@ -300,19 +312,21 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
   out +=
       "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\t"
       "OrigNumFrames\n";
+  // The input's own origin values where it gave them (a TRC read earlier), else this trial's.
+  const Trial::TrcOrigin& origin = trial.trc_origin;
   detail::append_double(out, trial.rate_hz);
   out += '\t';
-  detail::append_double(out, trial.rate_hz);
+  detail::append_double(out, origin.camera_rate_hz.value_or(trial.rate_hz));
   out += '\t';
   detail::append_integer(out, frames);
   out += '\t';
   detail::append_integer(out, markers);
   out += '\t' + trial.units + '\t';
-  detail::append_double(out, trial.rate_hz);
+  detail::append_double(out, origin.orig_data_rate_hz.value_or(trial.rate_hz));
   out += '\t';
-  detail::append_integer(out, trial.first_frame);
+  detail::append_integer(out, origin.orig_data_start_frame.value_or(trial.first_frame));
   out += '\t';
-  detail::append_integer(out, frames);
+  detail::append_integer(out, origin.orig_frame_count.value_or(frames));
   out += "\nFrame#\tTime";
   for (const std::string& label : trial.labels) {
     out += '\t' + label + "\t\t";
@@ -323,10 +337,14 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
     out += "\tX" + n + "\tY" + n + "\tZ" + n;
   }
   out += "\n\n";
+  const bool with_times = trial.time_s.size() == static_cast<std::size_t>(frames);
   for (std::ptrdiff_t f = 0; f < frames; ++f) {
     detail::append_integer(out, trial.first_frame + f);
     out += '\t';
-    if (trial.rate_hz > 0.0) {
+    if (with_times) {
+      const double time = trial.time_s[static_cast<std::size_t>(f)];
+      if (!std::isnan(time)) detail::append_double(out, time);
+    } else if (trial.rate_hz > 0.0) {
       detail::append_double(out, static_cast<double>(f) / trial.rate_hz);
     }
     for (std::ptrdiff_t m = 0; m < markers; ++m) {

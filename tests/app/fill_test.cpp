@@ -387,22 +387,61 @@ TEST(FillFile, RateForInputsThatStateNone) {
   EXPECT_EQ(bad.error().kind, FillFileError::Kind::usage);
 }
 
-// A filled metre trial written as CSV states its unit, and reads back in metres.
+// A filled metre trial written as CSV states its unit, and reads back in metres, its observed
+// samples exactly the input's numbers. The input is the tennis serve as a metre TRC with 6
+// decimals, as such files are written (x * 1000 / 1000 differs from x for some of those).
 TEST(FillFile, CsvOutputOfAMetreTrialReadsBackInMetres) {
   TempDir dir;
+  formats::Result<formats::Trial> c3d = formats::read_trial(tennis_nan);
+  ASSERT_TRUE(c3d.ok());
+  c3d->positions = (c3d->positions.array() * 1e6).round() / 1e6;
+  c3d->c3d_source.reset();
+  const std::filesystem::path trc = dir.path / "metres.trc";
+  ASSERT_TRUE(formats::write_trial(trc, *c3d).ok());
   FillFileRequest request;
-  request.input = tennis_nan.string();
+  request.input = trc.string();
   request.output = (dir.path / "out.csv").string();
   request.units = "mm";  // a fallback only: the file's own statement wins
   ASSERT_TRUE(fill_file(request, FillFileEvents{}));
-  const formats::Result<formats::Trial> input = formats::read_trial(tennis_nan);
+  const formats::Result<formats::Trial> input = formats::read_trial(trc);
   formats::ReadOptions options;
   options.fallback_units = "mm";
   const formats::Result<formats::Trial> back = formats::read_trial(request.output, options);
   ASSERT_TRUE(input.ok() && back.ok());
   EXPECT_EQ(back->units, "m");
-  const Eigen::ArrayXXd diff = (back->positions - input->positions).array();
-  EXPECT_LT(diff.isNaN().select(0.0, diff.abs()).maxCoeff(), 1e-12);
+  // Observed samples are the input's numbers exactly (not x * 1000 / 1000).
+  std::int64_t observed = 0;
+  for (Eigen::Index t = 0; t < input->frame_count(); ++t) {
+    for (Eigen::Index c = 0; c < input->positions.cols(); ++c) {
+      if (std::isnan(input->positions(t, c))) continue;
+      ++observed;
+      ASSERT_EQ(back->positions(t, c), input->positions(t, c)) << t << "," << c;
+    }
+  }
+  EXPECT_GT(observed, 0);
+}
+
+// A filled TRC keeps the input's Time column, header origin values and observed numbers.
+TEST(FillFile, TrcOutputKeepsTimeOriginAndObservedValues) {
+  const std::filesystem::path trc =
+      std::filesystem::path(MARKERFILL_TEST_DATA_DIR) / "btk_sprint-motion.trc";
+  TempDir dir;
+  FillFileRequest request;
+  request.input = trc.string();
+  request.output = (dir.path / "out.trc").string();
+  ASSERT_TRUE(fill_file(request, FillFileEvents{}));
+  const formats::Result<formats::Trial> before = formats::read_trial(trc);
+  const formats::Result<formats::Trial> after = formats::read_trial(request.output);
+  ASSERT_TRUE(before.ok() && after.ok());
+  ASSERT_EQ(after->time_s.size(), before->time_s.size());
+  EXPECT_EQ(after->time_s, before->time_s);
+  EXPECT_EQ(after->first_frame, before->first_frame);
+  EXPECT_EQ(after->trc_origin.orig_data_start_frame, before->trc_origin.orig_data_start_frame);
+  EXPECT_EQ(after->trc_origin.camera_rate_hz, before->trc_origin.camera_rate_hz);
+  EXPECT_EQ(after->trc_origin.orig_frame_count, before->trc_origin.orig_frame_count);
+  const Eigen::ArrayXXd a = before->positions.array();
+  const Eigen::ArrayXXd b = after->positions.array();
+  EXPECT_TRUE((a.isNaN() || a == b).all());
 }
 
 }  // namespace

@@ -41,6 +41,41 @@ std::string small_trc(const std::string& rows, int frames, const std::string& un
          rows;
 }
 
+// The Time column and the header's origin values come back as the file had them: a trial cut
+// from a longer capture (frames 57.., time from 0.56 s, camera at 200 Hz) keeps them.
+TEST(TrcWriter, KeepsTheTimeColumnAndTheOrigin) {
+  const std::string text =
+      "PathFileType\t4\t(X/Y/Z)\tcut.trc\n"
+      "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\t"
+      "OrigNumFrames\n"
+      "100\t200\t3\t1\tm\t200\t113\t5000\n"
+      "Frame#\tTime\tA\t\t\n"
+      "\t\tX1\tY1\tZ1\n"
+      "\n"
+      "57\t0.56\t0.1\t0.2\t0.3\n"
+      "58\t0.57\t0.1\t0.2\t0.3\n"
+      "59\t\t0.1\t0.2\t0.3\n";
+  const Result<Trial> trial = parse(text);
+  ASSERT_TRUE(trial.ok()) << trial.error().message;
+  ASSERT_EQ(trial->time_s.size(), 3U);
+  EXPECT_EQ(trial->time_s[0], 0.56);
+  EXPECT_TRUE(std::isnan(trial->time_s[2]));
+  EXPECT_EQ(trial->trc_origin.orig_data_start_frame, 113);
+  const Result<std::string> out = encode_trc(*trial, "cut.trc");
+  ASSERT_TRUE(out.ok());
+  EXPECT_NE(out->find("100\t200\t3\t1\tm\t200\t113\t5000\n"), std::string::npos) << *out;
+  EXPECT_NE(out->find("\n57\t0.56\t0.1\t0.2\t0.3\n58\t0.57\t"), std::string::npos) << *out;
+  EXPECT_NE(out->find("\n59\t\t0.1\t"), std::string::npos) << *out;
+  // A trial from elsewhere: time from the rate, origin from the trial itself.
+  Trial fresh = *trial;
+  fresh.time_s.clear();
+  fresh.trc_origin = {};
+  const Result<std::string> plain = encode_trc(fresh, "cut.trc");
+  ASSERT_TRUE(plain.ok());
+  EXPECT_NE(plain->find("100\t100\t3\t1\tm\t100\t57\t3\n"), std::string::npos) << *plain;
+  EXPECT_NE(plain->find("\n57\t0\t0.1\t"), std::string::npos) << *plain;
+}
+
 // Golden values: header and labels from the MANIFEST; spot coordinates copied from the text of
 // btk_sprint-motion.trc (lines 7, 400 and 794, which hold frames 1, 394 and 788).
 TEST(TrcReader, ReadsTheBundledSprintFile) {

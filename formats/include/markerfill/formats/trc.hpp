@@ -22,13 +22,16 @@ namespace markerfill::formats {
 // exactly 0,0,0 is missing (TRC convention for unseen markers). Extra empty fields at the end of
 // a row are ignored; any other field count, a non-numeric field or a frame count different
 // from NumFrames is an error. Units come from the header; Trial::first_frame from the first
-// row's frame number.
+// row's frame number; Trial::time_s from the Time column and Trial::trc_origin from the header
+// (written back by write_trc).
 Result<Trial> read_trc(const std::filesystem::path& path, const ReadOptions& options = {});
 Result<Trial> parse_trc(std::string_view text, std::string_view source_name,
                         const ReadOptions& options = {});
 
-// Writes the five header lines (PathFileType line names the file by `file_name`), a blank
-// line, then Frame# (first_frame + i), Time (i / rate_hz, empty when the rate is 0) and X Y Z
+// Writes the five header lines (PathFileType line names the file by `file_name`; CameraRate,
+// OrigDataRate, OrigDataStartFrame and OrigNumFrames from Trial::trc_origin where set), a blank
+// line, then Frame# (first_frame + i), Time (Trial::time_s when it has a value per frame, else
+// i / rate_hz, empty when the rate is 0) and X Y Z
 // per marker, missing samples as empty fields. Numbers use the shortest text that reads back
 // exactly. The trial must have units, and labels without tabs or line breaks.
 Result<void> write_trc(const std::filesystem::path& path, const Trial& trial);

@@ -38,6 +38,17 @@ struct Trial {
   // 3D and analog data). write_c3d carries it through and rewrites only the point samples that
   // changed (c3d_writer.hpp); null for trials from other formats.
   std::shared_ptr<const std::vector<std::uint8_t>> c3d_source;
+  // TRC input only: the Time column as the file gives it (seconds per frame; NaN where a row
+  // has none) and the header values write_trc writes back (CameraRate, OrigDataRate,
+  // OrigDataStartFrame, OrigNumFrames). Empty: writers use i / rate_hz and the trial's own.
+  std::vector<double> time_s;
+  struct TrcOrigin {
+    std::optional<double> camera_rate_hz;
+    std::optional<double> orig_data_rate_hz;
+    std::optional<std::int64_t> orig_data_start_frame;
+    std::optional<std::int64_t> orig_frame_count;
+  };
+  TrcOrigin trc_origin;
 
   [[nodiscard]] std::ptrdiff_t frame_count() const { return positions.rows(); }
   [[nodiscard]] std::ptrdiff_t marker_count() const {
