@@ -55,14 +55,20 @@ void DaemonWatch::take(const PublishedMessage& message) {
                       details["input_endpoint"].get<std::string>().ends_with(input_port_);
     if (ours) {
       connected_ = true;
+      if (status->session_id != 0) {
+        if (!first_session_) first_session_ = status->session_id;
+        if (session_ && *session_ != status->session_id) ++session_changes_;
+        session_ = status->session_id;
+      }
     } else {
       foreign_ = true;
     }
     return;
   }
   if (!connected_) return;
-  if (std::holds_alternative<protocol::EndOfStreamMessage>(*decoded)) {
-    end_seen_ = true;
+  if (const auto* eos = std::get_if<protocol::EndOfStreamMessage>(&*decoded)) {
+    // An end of stream of a session before a restart is not the end of what we sent last.
+    if (!session_ || eos->session_id == *session_) end_seen_ = true;
   } else if (const auto* status = std::get_if<protocol::StatusMessage>(&*decoded)) {
     if (status->stream == stream_ && status->details.is_object() &&
         status->details.contains("rejected") && status->details["rejected"].is_string()) {

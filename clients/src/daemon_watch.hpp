@@ -1,6 +1,7 @@
 #pragma once
 
 #include <chrono>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <zmq.hpp>
@@ -30,6 +31,11 @@ class DaemonWatch {
   void wait_for_end(std::chrono::milliseconds timeout);
   [[nodiscard]] const std::optional<std::string>& rejection() const { return rejection_; }
   [[nodiscard]] bool end_seen() const { return end_seen_; }
+  // Daemon sessions seen after the first (each a restart of the daemon we feed: what it had
+  // of our stream, its model and unpublished frames, is gone).
+  [[nodiscard]] std::uint64_t session_changes() const { return session_changes_; }
+  [[nodiscard]] std::optional<std::uint64_t> first_session() const { return first_session_; }
+  [[nodiscard]] std::optional<std::uint64_t> session() const { return session_; }
 
  private:
   void take(const PublishedMessage& message);
@@ -42,6 +48,9 @@ class DaemonWatch {
   bool connected_ = false;
   bool end_seen_ = false;
   bool foreign_ = false;  // the endpoint is another daemon's output
+  std::optional<std::uint64_t> first_session_;
+  std::optional<std::uint64_t> session_;
+  std::uint64_t session_changes_ = 0;
 };
 
 // The daemon's default output endpoint next to an input endpoint: tcp://HOST:PORT+1 (the

@@ -97,7 +97,7 @@ class RecordHandler final : public protocol::MessageHandler {
     if (done_receiving()) return;  // only waiting for metadata now
     if (frame.smoothed != smoothed_) return;
     session = frame.session_id;
-    sequence.observe(frame.session_id, frame.sequence);
+    sequence.observe(frame.session_id, frame.sequence, frame.source_frame);
     if (frame.capture_time_ns != 0) latency.record(unix_time_ns() - frame.capture_time_ns);
     versions_seen.insert(frame.metadata_version);
     frames.push_back(frame);
@@ -349,14 +349,15 @@ int run_record_command(const RecordArgs& args) {
     }
     std::fclose(file);
   }
+  const std::string sessions = describe_session_changes(handler.sequence.session_changes());
   if (!args.quiet) {
     long filled = 0;
     for (engine::SampleState s : trial.states) filled += s == engine::SampleState::filled;
     const protocol::MetadataMessage& model = latest_metadata ? *latest_metadata : *layout;
     std::fprintf(stderr,
                  "markerfill record: %zu frames of %s/%s to %s, %ld samples filled, model "
-                 "version %u (%s), %llu lost, %ld decode errors%s%s%s; latency capture to "
-                 "receipt %s\n",
+                 "version %u (%s), %llu lost, %ld decode errors%s%s%s%s; latency capture "
+                 "to receipt %s\n",
                  kept.size(), args.stream.c_str(), args.topic.c_str(), args.output.c_str(), filled,
                  model.model_version, protocol::to_string(model.model_state),
                  static_cast<unsigned long long>(handler.sequence.lost()), counters.decode_errors,
@@ -367,6 +368,7 @@ int run_record_command(const RecordArgs& args) {
                      : "",
                  ended ? ", end of stream" : (timed_out || stopped ? ", incomplete" : ""),
                  handler.ended_by_status ? " (from the daemon status)" : "",
+                 sessions.empty() ? "" : (", " + sessions).c_str(),
                  describe_latency(handler.latency).c_str());
   }
   if (timed_out) {
@@ -375,6 +377,15 @@ int run_record_command(const RecordArgs& args) {
                  "wrote the %zu frames received\n",
                  me, args.stream.c_str(), args.topic.c_str(), args.timeout_ms, kept.size());
     return 1;
+  }
+  if (!sessions.empty() && !args.allow_loss) {
+    // The model restarted with the daemon: the file holds two sessions' output.
+    std::fprintf(stderr,
+                 "%s: the daemon restarted during the recording: %s; %llu frames of %s/%s lost "
+                 "in all; the file has the %zu received (--allow-loss accepts this)\n",
+                 me, sessions.c_str(), static_cast<unsigned long long>(handler.sequence.lost()),
+                 args.stream.c_str(), args.topic.c_str(), kept.size());
+    return 3;
   }
   if (handler.sequence.lost() > 0 && !args.allow_loss) {
     std::fprintf(stderr,

@@ -273,6 +273,8 @@ int run_replay_command(const ReplayArgs& args) {
   std::vector<std::byte> frame_bytes;
   std::uint64_t sent = 0;
   std::int64_t last_source_frame = 0;
+  std::uint64_t restarts_seen = 0;
+  std::vector<std::uint64_t> restart_noticed_at;  // frames sent when each restart was seen
   long passes_done = 0;
   const double nan = std::numeric_limits<double>::quiet_NaN();
 
@@ -314,6 +316,20 @@ int run_replay_command(const ReplayArgs& args) {
       if (watch.connected() && sent % 32 == 1) {
         watch.poll();
         if (watch.rejection()) return rejected();
+        if (watch.session_changes() > restarts_seen) {
+          // The new daemon knows nothing of the stream: tell it at once, not at the period.
+          restarts_seen = watch.session_changes();
+          restart_noticed_at.push_back(sent);
+          if (!args.quiet) {
+            std::fprintf(stderr,
+                         "%s: the daemon restarted (session %016llx) while frame %llu was "
+                         "sent; metadata sent again\n",
+                         me, static_cast<unsigned long long>(watch.session().value_or(0)),
+                         static_cast<unsigned long long>(sent));
+          }
+          if (!sender.send(metadata_bytes)) return unreachable("metadata");
+          ++metadata_sent;
+        }
       }
       last_source_frame = frame.source_frame;
     }
@@ -352,6 +368,24 @@ int run_replay_command(const ReplayArgs& args) {
                  stream.c_str(), args.endpoint.c_str(), pacing->text.c_str(), metadata_sent,
                  gaps.size(), seconds, seconds > 0.0 ? static_cast<double>(sent) / seconds : 0.0,
                  was_interrupted ? ", interrupted" : "");
+  }
+  watch.poll();
+  if (watch.session_changes() > 0) {
+    // Frames the lost session had (its window, its queue, its model) were never published.
+    std::string noticed;
+    for (std::uint64_t at : restart_noticed_at) {
+      noticed += (noticed.empty() ? " after frame " : ", ") + std::to_string(at);
+    }
+    std::fprintf(stderr,
+                 "%s: the daemon at %s restarted %llu time%s during the replay of '%s' (session "
+                 "%016llx -> %016llx%s): frames it had of the lost session were never "
+                 "published\n",
+                 me, args.endpoint.c_str(),
+                 static_cast<unsigned long long>(watch.session_changes()),
+                 watch.session_changes() == 1 ? "" : "s", stream.c_str(),
+                 static_cast<unsigned long long>(watch.first_session().value_or(0)),
+                 static_cast<unsigned long long>(watch.session().value_or(0)), noticed.c_str());
+    return 3;
   }
   return 0;
 }

@@ -1,5 +1,6 @@
 #include "stream_support.hpp"
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <csignal>
@@ -128,13 +129,31 @@ Expected<void, Error> apply_curve_client(zmq::socket_t& socket, const CurveClien
   return {};
 }
 
-std::uint64_t SequenceTracker::observe(std::uint64_t session_id, std::uint64_t sequence) {
-  if (session_ != session_id) next_.reset();
-  session_ = session_id;
+std::uint64_t SequenceTracker::observe(std::uint64_t session_id, std::uint64_t sequence,
+                                       std::optional<std::int64_t> source_frame) {
   std::uint64_t skipped = 0;
+  if (session_ && *session_ != session_id) {
+    SessionChange change;
+    change.from_session = *session_;
+    change.to_session = session_id;
+    change.first_sequence = sequence;
+    change.last_source_frame = last_source_frame_;
+    change.first_source_frame = source_frame;
+    change.lost = sequence;
+    // A source frame number that went back (a looping producer) says nothing about the gap.
+    if (last_source_frame_ && source_frame && *source_frame > *last_source_frame_ + 1) {
+      change.lost = std::max(change.lost,
+                             static_cast<std::uint64_t>(*source_frame - *last_source_frame_ - 1));
+    }
+    skipped = change.lost;
+    session_changes_.push_back(change);
+    next_.reset();
+  }
+  session_ = session_id;
   if (next_ && sequence > *next_) skipped = sequence - *next_;
   lost_ += skipped;
   next_ = sequence + 1;
+  last_source_frame_ = source_frame;
   return skipped;
 }
 
@@ -144,6 +163,27 @@ std::uint64_t SequenceTracker::missing_through(std::uint64_t last_sequence) {
   lost_ += missing;
   next_ = last_sequence + 1;
   return missing;
+}
+
+std::string describe_session_changes(const std::vector<SessionChange>& changes) {
+  if (changes.empty()) return "";
+  std::string text = "daemon session changed " + std::to_string(changes.size()) +
+                     (changes.size() == 1 ? " time (" : " times (");
+  for (std::size_t i = 0; i < changes.size(); ++i) {
+    const SessionChange& c = changes[i];
+    char line[200];
+    std::snprintf(line, sizeof line, "%s%016llx -> %016llx at sequence %llu", i == 0 ? "" : "; ",
+                  static_cast<unsigned long long>(c.from_session),
+                  static_cast<unsigned long long>(c.to_session),
+                  static_cast<unsigned long long>(c.first_sequence));
+    text += line;
+    if (c.last_source_frame && c.first_source_frame) {
+      text += ", source frame " + std::to_string(*c.last_source_frame) + " -> " +
+              std::to_string(*c.first_source_frame);
+    }
+    text += ", " + std::to_string(c.lost) + " frames lost";
+  }
+  return text + ")";
 }
 
 std::string describe_latency(const protocol::LatencyHistogram& latency) {

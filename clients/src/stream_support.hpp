@@ -64,25 +64,47 @@ void add_curve_options(CLI::App& command, CurveClientArgs& args);
 [[nodiscard]] Expected<void, Error> apply_curve_client(zmq::socket_t& socket,
                                                        const CurveClientArgs& args);
 
+// A daemon session change seen by one subscriber (the daemon restarted, or another daemon took
+// its ports): its model and sequence numbers started over.
+struct SessionChange {
+  std::uint64_t from_session = 0;
+  std::uint64_t to_session = 0;
+  std::uint64_t first_sequence = 0;  // of the new session: frames 0 .. first - 1 never arrived
+  std::optional<std::int64_t> last_source_frame;   // producer frame of the last one received
+  std::optional<std::int64_t> first_source_frame;  // and of the first one of the new session
+  std::uint64_t lost = 0;                          // what the change cost (see observe)
+};
+
 // Frames lost on the way to one subscriber, from the daemon's output sequence numbers (one
 // counter per topic: live and smoothed frames of a stream each count 0, 1, 2, …). The first
-// frame seen starts the count (frames before a late join are not losses); a new session
-// (daemon restart) starts over.
+// frame seen starts the count (frames before a late join are not losses). A new session
+// (daemon restart) is a loss: the new session's first sequence, or the producer's source
+// frames skipped across the change when that is more (the old session's unpublished tail).
 class SequenceTracker {
  public:
   // Returns the frames skipped before this one (0 when it is the expected next frame).
-  std::uint64_t observe(std::uint64_t session_id, std::uint64_t sequence);
+  std::uint64_t observe(std::uint64_t session_id, std::uint64_t sequence,
+                        std::optional<std::int64_t> source_frame = std::nullopt);
   // Frames up to and including `last_sequence` that never arrived (end of stream known from a
   // status after its EndOfStream was lost); counted once.
   std::uint64_t missing_through(std::uint64_t last_sequence);
   [[nodiscard]] std::uint64_t lost() const { return lost_; }
   [[nodiscard]] std::optional<std::uint64_t> next() const { return next_; }
+  [[nodiscard]] const std::vector<SessionChange>& session_changes() const {
+    return session_changes_;
+  }
 
  private:
   std::optional<std::uint64_t> session_;
   std::optional<std::uint64_t> next_;
+  std::optional<std::int64_t> last_source_frame_;
   std::uint64_t lost_ = 0;
+  std::vector<SessionChange> session_changes_;
 };
+
+// "daemon session changed 2 times (a1b2… → c3d4… at source frame 812, 40 frames lost; …)",
+// "" when there was none.
+[[nodiscard]] std::string describe_session_changes(const std::vector<SessionChange>& changes);
 
 // "p50 0.412 ms, p99 0.930 ms, p99.9 1.204 ms, max 2.311 ms (n frames)" or "no samples".
 [[nodiscard]] std::string describe_latency(const protocol::LatencyHistogram& latency);

@@ -8,12 +8,23 @@ encoding is the C++ protocol library's, as `markerfill replay` sends it.
 from __future__ import annotations
 
 import time
-from typing import Iterable, Iterator, Optional, Sequence, Union
+from typing import Iterable, Iterator, NamedTuple, Optional, Sequence, Union
 
 import numpy as np
 
 from . import _core, wire
 from .wire import DecodeError, EndOfStream, Frame, MarkerState, Metadata, Status  # noqa: F401
+
+
+class SessionChange(NamedTuple):
+    """A daemon session change seen by a Subscriber on one frame topic."""
+    from_session: int
+    to_session: int
+    smoothed: bool
+    first_sequence: int       # of the new session: its frames 0 .. first - 1 never arrived
+    last_source_frame: int    # producer frame of the last frame of the old session received
+    first_source_frame: int   # and of the first frame of the new session
+    lost: int                 # what the change cost, counted in Subscriber.frames_lost
 
 
 class Subscriber:
@@ -33,6 +44,12 @@ class Subscriber:
     Undecodable messages are skipped (strict=True raises markerfill.wire.DecodeError).
     curve_server_key_file (the daemon's NAME.pub) with curve_key_file (our NAME.key, from
     `markerfill keygen`) connect with CURVE to a daemon started with --curve-key.
+
+    Losses, per frame topic (live and smoothed each count 0, 1, 2, ...): ``frames_lost`` is the
+    frames skipped in the daemon's sequence since the first frame seen. A daemon restart (a new
+    ``session_id``: its sequences start at 0 again) is a loss too: it counts the new session's
+    first sequence, or the producer's source frames skipped across the change when more, and is
+    listed in ``session_changes`` (``session_changed`` is True after one).
     """
 
     def __init__(self, endpoint: str, stream: str, kinds: Iterable[str] = ("live",), *,
@@ -53,6 +70,9 @@ class Subscriber:
         self.strict = strict
         self.metadata: Optional[Metadata] = None
         self.end: Optional[EndOfStream] = None
+        self.frames_lost = 0
+        self.session_changes: list = []  # SessionChange, in order
+        self._tracks: dict = {}  # smoothed flag -> [session, next sequence, last source frame]
         self._zmq = zmq
         self._context = context if context is not None else zmq.Context.instance()
         self._socket = self._context.socket(zmq.SUB)
@@ -86,11 +106,37 @@ class Subscriber:
                 if self.strict:
                     raise
                 continue
-            if isinstance(message, Metadata):
+            if isinstance(message, Frame):
+                self._observe(message)
+            elif isinstance(message, Metadata):
                 self.metadata = message
             elif isinstance(message, EndOfStream):
                 self.end = message
             return message
+
+    @property
+    def session_changed(self) -> bool:
+        """True once a frame of another daemon session than the first arrived."""
+        return bool(self.session_changes)
+
+    def _observe(self, frame: Frame) -> None:
+        track = self._tracks.get(frame.smoothed)
+        if track is None:
+            self._tracks[frame.smoothed] = [frame.session_id, frame.sequence + 1,
+                                            frame.source_frame]
+            return
+        session, expected, last_source = track
+        if frame.session_id != session:
+            lost = frame.sequence
+            if frame.source_frame > last_source + 1:  # not when a looping producer restarted
+                lost = max(lost, frame.source_frame - last_source - 1)
+            self.session_changes.append(SessionChange(session, frame.session_id, frame.smoothed,
+                                                      frame.sequence, last_source,
+                                                      frame.source_frame, lost))
+            self.frames_lost += lost
+        elif frame.sequence > expected:
+            self.frames_lost += frame.sequence - expected
+        track[:] = [frame.session_id, frame.sequence + 1, frame.source_frame]
 
     def __iter__(self) -> Iterator[Union[Frame, Metadata, EndOfStream, Status]]:
         while True:

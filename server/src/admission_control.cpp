@@ -63,6 +63,32 @@ Expected<void, Error> AdmissionControl::admit_metadata(std::string_view stream,
   return {};
 }
 
+bool AdmissionControl::allow_opening(const std::string& owner, std::int64_t now_ns) {
+  const double rate = config_.max_stream_opens_per_s;
+  if (rate <= 0.0) return true;
+  const double burst = std::max(1.0, rate);
+  // Full buckets say nothing: forget them so many short-lived peers cannot grow the map.
+  constexpr std::size_t max_buckets = 4096;
+  if (open_buckets_.size() >= max_buckets) {
+    std::erase_if(open_buckets_, [&](const auto& entry) {
+      return entry.second.tokens +
+                 static_cast<double>(now_ns - entry.second.updated_ns) * 1e-9 * rate >=
+             burst;
+    });
+  }
+  auto [it, inserted] = open_buckets_.try_emplace(owner, OpenBucket{burst, now_ns});
+  OpenBucket& bucket = it->second;
+  if (!inserted) {
+    const double elapsed_s =
+        static_cast<double>(std::max<std::int64_t>(0, now_ns - bucket.updated_ns)) * 1e-9;
+    bucket.tokens = std::min(burst, bucket.tokens + elapsed_s * rate);
+    bucket.updated_ns = now_ns;
+  }
+  if (bucket.tokens < 1.0) return false;
+  bucket.tokens -= 1.0;
+  return true;
+}
+
 bool AdmissionControl::may_feed(std::string_view stream, std::string_view owner) const {
   const auto it = streams_.find(stream);
   return it == streams_.end() || it->second.owner == owner;

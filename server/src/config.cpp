@@ -137,6 +137,9 @@ Expected<void, Error> validate(const Config& config) {
   // Above max_message_bytes it changes nothing: the decoder refuses those messages first.
   if (config.max_metadata_bytes < 256) return Error{"max_metadata_bytes must be >= 256"};
   if (config.max_streams_per_peer < 1) return Error{"max_streams_per_peer must be >= 1"};
+  if (!(config.max_stream_opens_per_s >= 0.0 && config.max_stream_opens_per_s <= 1e6)) {
+    return Error{"max_stream_opens_per_s must be in [0, 1000000] (0 = no limit)"};
+  }
   if (config.memory_budget_bytes < 0) return Error{"memory_budget_bytes must be >= 0 (0 = auto)"};
   if (config.stream_release_ms < 1 || config.stream_release_ms > max_interval_ms) {
     return Error{"stream_release_ms must be in [1, 86400000]"};
@@ -212,6 +215,8 @@ Expected<void, Error> apply_json(const nlohmann::json& json, Config& config) {
                        config.max_metadata_bytes);
     } else if (key == "max_streams_per_peer") {
       error = read_int(value, key, 0, 1'000'000, config.max_streams_per_peer);
+    } else if (key == "max_stream_opens_per_s") {
+      error = read_number(value, key, config.max_stream_opens_per_s);
     } else if (key == "memory_budget_bytes") {
       error = read_int(value, key, 0, std::numeric_limits<std::int64_t>::max(),
                        config.memory_budget_bytes);
@@ -317,6 +322,7 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   std::optional<double> max_marker_speed_m_s;
   std::optional<std::int64_t> max_metadata_bytes;
   std::optional<std::int64_t> max_streams_per_peer;
+  std::optional<double> max_stream_opens_per_s;
   std::optional<std::int64_t> memory_budget_bytes;
   std::optional<std::int64_t> stream_release_ms;
   std::optional<std::string> curve_key_file;
@@ -360,6 +366,8 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   app.add_option("--max-metadata-bytes", max_metadata_bytes, "Largest metadata message");
   app.add_option("--max-streams-per-peer", max_streams_per_peer,
                  "Most streams one producer (CURVE key, else address) may hold");
+  app.add_option("--max-stream-opens-per-s", max_stream_opens_per_s,
+                 "Stream openings one producer may make per second (0 = no limit; default 10)");
   app.add_option("--memory-budget-bytes", memory_budget_bytes,
                  "Estimated model memory of all streams (0 = half the physical memory)");
   app.add_option("--stream-release-ms", stream_release_ms,
@@ -423,6 +431,7 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   if (max_marker_speed_m_s) config.max_marker_speed_m_s = *max_marker_speed_m_s;
   if (max_metadata_bytes) config.max_metadata_bytes = *max_metadata_bytes;
   if (max_streams_per_peer) config.max_streams_per_peer = *max_streams_per_peer;
+  if (max_stream_opens_per_s) config.max_stream_opens_per_s = *max_stream_opens_per_s;
   if (memory_budget_bytes) config.memory_budget_bytes = *memory_budget_bytes;
   if (stream_release_ms) config.stream_release_ms = *stream_release_ms;
   if (curve_key_file) config.curve_key_file = *curve_key_file;

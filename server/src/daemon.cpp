@@ -18,6 +18,7 @@
 #include <functional>
 #include <future>
 #include <random>
+#include <thread>
 
 #include "markerfill/protocol/control.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
@@ -101,6 +102,15 @@ void keep_heap() {
 constexpr std::chrono::milliseconds max_poll_wait{50};
 constexpr int max_messages_per_wakeup = 256;  // bounds the time between timer checks
 constexpr std::size_t max_sinks = 16;
+// What one stream being built may hold of its input until it is ready (then it is refused
+// as opening_queue_full): more than a build takes at any realtime rate, bounded memory.
+constexpr std::size_t max_opening_queue_messages = 8192;
+constexpr std::size_t max_opening_queue_bytes = std::size_t{64} << 20;
+// Fillers of at most this many markers are built in place: their build is shorter than a
+// hand-off to the builder, and the stream is ready (or ended) before the next message.
+constexpr std::size_t max_inline_build_markers = 32;
+// At shutdown, builds still running get this long to finish so their queued input is processed.
+constexpr std::chrono::milliseconds shutdown_build_wait{2000};
 
 }  // namespace
 
@@ -177,14 +187,129 @@ void Daemon::count_rejected(const std::string& reason, std::string_view stream) 
 
 void Daemon::handle_input(const zmq::message_t& message) {
   ++counters_.messages_in;
-  received_ = Timestamp::now();
+  dispatch_input(message, Timestamp::now());
+}
+
+void Daemon::dispatch_input(const zmq::message_t& message, Timestamp received) {
+  received_ = received;
   protocol::DecodeOptions options;
   options.max_message_bytes = config_.max_message_bytes;
   current_message_ = &message;
-  protocol::dispatch(bytes_of(message), *this, input_frame_, options);
+  try {
+    protocol::dispatch(bytes_of(message), *this, input_frame_, options);
+  } catch (const std::exception& error) {
+    counters_.rejected.add("internal_error");
+    std::uint64_t suppressed = 0;
+    if (log_limiter_.allow("internal_error", steady_time_ns(), suppressed)) {
+      spdlog::error("internal error handling an input message: {} ({} more suppressed)",
+                    error.what(), suppressed);
+    }
+  }
+}
+
+void Daemon::queue_for_opening(Opening& opening, std::string_view stream) {
+  const std::size_t bytes = current_message_->size();
+  if (opening.queue.size() >= max_opening_queue_messages ||
+      opening.queued_bytes + bytes > max_opening_queue_bytes) {
+    ++counters_.openings.queue_full;
+    count_rejected("opening_queue_full", stream);
+    return;
+  }
+  QueuedInput& queued = opening.queue.emplace_back();
+  // zmq_msg_copy shares the content and keeps the peer properties (message_owner).
+  if (zmq_msg_copy(queued.message.handle(), const_cast<zmq_msg_t*>(current_message_->handle())) !=
+      0) {
+    opening.queue.pop_back();
+    ++counters_.openings.queue_full;
+    count_rejected("opening_queue_full", stream);
+    return;
+  }
+  queued.received = received_;
+  opening.queued_bytes += bytes;
+  ++counters_.openings.queued;
+}
+
+void Daemon::start_opening(std::string_view stream, const protocol::MetadataMessage& metadata) {
+  Opening opening;
+  opening.id = next_opening_id_++;
+  opening.metadata = metadata;
+  opening.started_steady_ns = received_.steady_ns;
+  StreamBuilder::Job job;
+  job.id = opening.id;
+  job.stream = std::string(stream);
+  job.coordinates = static_cast<Eigen::Index>(3 * metadata.marker_names.size());
+  job.options = stream_options(config_, metadata.rate_hz);
+  job.launcher = async_launcher();
+  ++counters_.openings.requested;
+  openings_.insert_or_assign(std::string(stream), std::move(opening));
+  builder_.submit(std::move(job));
+}
+
+void Daemon::drop_opening(std::string_view stream, const std::string& reason) {
+  const auto it = openings_.find(stream);
+  if (it == openings_.end()) return;
+  // Counted per message, as if each had been refused on arrival.
+  for (std::size_t i = 0; i < it->second.queue.size(); ++i) count_rejected(reason, stream);
+  openings_.erase(it);
+}
+
+void Daemon::collect_built() {
+  for (StreamBuilder::Built& built : builder_.take_done()) {
+    const auto it = openings_.find(built.stream);
+    if (it == openings_.end() || it->second.id != built.id) {
+      builder_.retire(std::move(built.filler));  // the stream went away meanwhile
+      continue;
+    }
+    Opening opening = std::move(it->second);
+    openings_.erase(it);
+    StreamProcessor* processor = find_stream(built.stream);
+    const std::int64_t now_ns = steady_time_ns();
+    counters_.openings.max_build_ns = std::max(counters_.openings.max_build_ns, built.build_ns);
+    if (!built.filler || processor == nullptr) {
+      ++counters_.openings.failed;
+      spdlog::error("stream {} could not be built: {}", built.stream,
+                    built.error.empty() ? "stream gone" : built.error);
+      count_rejected("stream_build_failed", built.stream);
+      publish_rejection_notice(fanout_, session_id_, built.stream, "stream_build_failed",
+                               wall_time_ns());
+      for (std::size_t i = 0; i < opening.queue.size(); ++i) {
+        count_rejected("stream_build_failed", built.stream);
+      }
+      admission_.release(built.stream);
+      ended_streams_.erase(built.stream);
+      if (const auto p = streams_.find(built.stream); p != streams_.end()) streams_.erase(p);
+      continue;
+    }
+    ++counters_.openings.built;
+    counters_.openings.max_wait_ns =
+        std::max(counters_.openings.max_wait_ns, now_ns - opening.started_steady_ns);
+    const bool new_stream = !processor->has_metadata();
+    processor->on_metadata(opening.metadata, std::move(built.filler));
+    spdlog::info("{} {}: {} markers at {} Hz (built in {:.1f} ms, {} messages queued meanwhile)",
+                 new_stream ? "new stream" : "stream reopened", built.stream,
+                 opening.metadata.marker_names.size(), opening.metadata.rate_hz,
+                 static_cast<double>(built.build_ns) / 1e6, opening.queue.size());
+    // In arrival order; a queued metadata that opens the stream again queues the rest anew.
+    for (QueuedInput& queued : opening.queue) dispatch_input(queued.message, queued.received);
+  }
 }
 
 bool Daemon::wants(const protocol::MessageHeader& header) {
+  if (header.type == protocol::MessageType::frame ||
+      header.type == protocol::MessageType::end_of_stream ||
+      header.type == protocol::MessageType::metadata) {
+    if (const auto opening = openings_.find(header.stream); opening != openings_.end()) {
+      if (!admission_.may_feed(header.stream, message_owner(*current_message_))) {
+        count_rejected("not_stream_owner", header.stream);
+        return false;
+      }
+      if (header.type == protocol::MessageType::frame) {
+        admission_.touch(header.stream, received_.steady_ns);
+      }
+      queue_for_opening(opening->second, header.stream);
+      return false;
+    }
+  }
   switch (header.type) {
     case protocol::MessageType::frame:
     case protocol::MessageType::end_of_stream:
@@ -244,9 +369,18 @@ void Daemon::on_metadata(const protocol::MessageHeader& header,
     reject_stream("too_many_streams");
     return;
   }
-  if (const auto reason = admission_.admit_metadata(
-          stream, std::string(message_owner(*current_message_)), metadata.marker_names.size(),
-          metadata.rate_hz, current_message_->size(), received_.steady_ns);
+  const std::string owner(message_owner(*current_message_));
+  // Opening a stream builds a filler, O(markers²) time and memory: rate-limited per peer.
+  const bool opening = processor == nullptr || processor->needs_new_filler(metadata);
+  if (opening && admission_.may_feed(stream, owner) &&
+      !admission_.allow_opening(owner, received_.steady_ns)) {
+    ++counters_.openings.rate_limited;
+    reject_stream("stream_open_rate");
+    return;
+  }
+  if (const auto reason =
+          admission_.admit_metadata(stream, owner, metadata.marker_names.size(), metadata.rate_hz,
+                                    current_message_->size(), received_.steady_ns);
       !reason) {
     reject_stream(reason.error().message);
     return;
@@ -263,10 +397,23 @@ void Daemon::on_metadata(const protocol::MessageHeader& header,
     }
     auto created = std::make_unique<StreamProcessor>(std::string(stream), session_id_, config_,
                                                      fanout_, async_launcher());
+    created->set_retire([this](std::unique_ptr<engine::StreamingFiller> filler) {
+      builder_.retire(std::move(filler));
+    });
     processor = created.get();
     streams_.emplace(std::string(stream), std::move(created));
-    spdlog::info("new stream {}: {} markers at {} Hz", stream, metadata.marker_names.size(),
-                 metadata.rate_hz);
+  }
+  if (opening && metadata.marker_names.size() > max_inline_build_markers) {
+    start_opening(stream, metadata);  // on_metadata once its filler is built
+    return;
+  }
+  if (opening) {
+    ++counters_.openings.requested;
+    ++counters_.openings.built;
+    if (!processor->has_metadata()) {
+      spdlog::info("new stream {}: {} markers at {} Hz", stream, metadata.marker_names.size(),
+                   metadata.rate_hz);
+    }
   }
   processor->on_metadata(metadata);
 }
@@ -346,6 +493,16 @@ void Daemon::publish_daemon_status(std::int64_t now_ns, std::string_view message
       {"rejected", counters_.rejected.to_json()},
       {"auth", curve_.to_json()},
       {"admission", admission_.to_json()},
+      {"openings",
+       {{"requested", counters_.openings.requested},
+        {"built", counters_.openings.built},
+        {"building", openings_.size()},
+        {"failed", counters_.openings.failed},
+        {"rate_limited", counters_.openings.rate_limited},
+        {"queued", counters_.openings.queued},
+        {"queue_full", counters_.openings.queue_full},
+        {"max_build_ns", counters_.openings.max_build_ns},
+        {"max_wait_ns", counters_.openings.max_wait_ns}}},
   };
   if (protocol::encode(status, buffer_).ok()) {
     (void)fanout_.publish(protocol::daemon_status_topic, buffer_);
@@ -401,6 +558,7 @@ int Daemon::run() {
     for (auto& [name, processor] : streams_) processor->on_tick(now_ns);
     for (const std::string& name : admission_.idle_streams(now_ns)) {
       spdlog::info("stream {} idle for {} ms: released", name, config_.stream_release_ms);
+      drop_opening(name, "stream_released");
       if (const auto it = streams_.find(name); it != streams_.end()) {
         it->second->flush();
         it->second->publish_status(wall_time_ns());
@@ -427,10 +585,12 @@ int Daemon::run() {
   const OutputSink::SubscribeHandler subscribed = [this](std::string_view prefix) {
     handle_subscription(prefix);
   };
-  // Item 0 is the input; then one per sink that has a socket.
+  // Item 0 is the input, 1 the stream builder; then one per sink that has a socket.
   std::vector<zmq_pollitem_t> items;
   std::vector<OutputSink*> polled;
   items.push_back({input_.handle(), 0, ZMQ_POLLIN, 0});
+  // Item 1: the builder's eventfd (a finished build); -1 is ignored by zmq_poll.
+  items.push_back({nullptr, builder_.event_fd(), ZMQ_POLLIN, 0});
   for (const auto& sink : sinks_) {
     if (zmq::socket_t* socket = sink->poll_socket();
         socket != nullptr && polled.size() < max_sinks) {
@@ -453,7 +613,10 @@ int Daemon::run() {
     try {
       zmq::poll(items.data(), items.size(), wait);
       for (std::size_t i = 0; i < polled.size(); ++i) {
-        if ((items[i + 1].revents & ZMQ_POLLIN) != 0) polled[i]->on_readable(subscribed);
+        if ((items[i + 2].revents & ZMQ_POLLIN) != 0) polled[i]->on_readable(subscribed);
+      }
+      if ((items[1].revents & ZMQ_POLLIN) != 0 || (items[1].fd < 0 && !openings_.empty())) {
+        collect_built();
       }
       if ((items[0].revents & ZMQ_POLLIN) != 0) {
         for (int i = 0; i < max_messages_per_wakeup && !stop_requested_.load(); ++i) {
@@ -465,16 +628,7 @@ int Daemon::run() {
             counters_.malformed.add("multipart");
             continue;
           }
-          try {
-            handle_input(message);
-          } catch (const std::exception& error) {
-            counters_.rejected.add("internal_error");
-            std::uint64_t suppressed = 0;
-            if (log_limiter_.allow("internal_error", steady_time_ns(), suppressed)) {
-              spdlog::error("internal error handling an input message: {} ({} more suppressed)",
-                            error.what(), suppressed);
-            }
-          }
+          handle_input(message);
         }
       }
     } catch (const zmq::error_t& error) {
@@ -489,6 +643,16 @@ int Daemon::run() {
 }
 
 void Daemon::shutdown() {
+  // Streams still being built: what they queued is processed if the build ends in time.
+  const SteadyClock::time_point build_deadline = SteadyClock::now() + shutdown_build_wait;
+  while (!openings_.empty() && SteadyClock::now() < build_deadline) {
+    collect_built();
+    if (!openings_.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  for (const auto& [name, opening] : openings_) {
+    spdlog::warn("stopped while stream {} was being built: {} queued messages not processed", name,
+                 opening.queue.size());
+  }
   const std::int64_t now_ns = wall_time_ns();
   for (auto& [name, processor] : streams_) {
     processor->flush();

@@ -68,15 +68,37 @@ StreamProcessor::StreamProcessor(std::string stream, std::uint64_t session_id, c
   out_frame_.session_id = session_id_;
 }
 
-void StreamProcessor::start_epoch() {
+StreamProcessor::~StreamProcessor() {
+  drop_filler();
+}
+
+void StreamProcessor::drop_filler() {
+  if (retire_ && filler_) {
+    retire_(std::move(filler_));
+  } else {
+    filler_.reset();
+  }
+}
+
+bool StreamProcessor::needs_new_filler(const protocol::MetadataMessage& metadata) const {
+  const bool same_model = metadata_ && metadata_->marker_names == metadata.marker_names &&
+                          metadata_->rate_hz == metadata.rate_hz;
+  return !same_model || !epoch_open_;
+}
+
+void StreamProcessor::start_epoch(std::unique_ptr<engine::StreamingFiller> prebuilt) {
   // Versions of the previous epoch (its models included) were all published before this.
   epoch_base_ = published_version_ + 1;
   model_version_ = 0;
   model_rank_ = 0;
   refits_ = 0;
   const auto coordinates = static_cast<Eigen::Index>(3 * metadata_->marker_names.size());
-  filler_ = std::make_unique<engine::StreamingFiller>(
-      coordinates, stream_options(config_, metadata_->rate_hz), launcher_);
+  if (prebuilt) {
+    filler_ = std::move(prebuilt);
+  } else {
+    filler_ = std::make_unique<engine::StreamingFiller>(
+        coordinates, stream_options(config_, metadata_->rate_hz), launcher_);
+  }
   plausibility_ = InputPlausibility(config_.max_marker_speed_m_s, metadata_->rate_hz,
                                     metadata_->marker_names.size());
   epoch_open_ = true;
@@ -85,21 +107,22 @@ void StreamProcessor::start_epoch() {
   ended_last_sequence_.reset();
 }
 
-void StreamProcessor::on_metadata(const protocol::MetadataMessage& metadata) {
+void StreamProcessor::on_metadata(const protocol::MetadataMessage& metadata,
+                                  std::unique_ptr<engine::StreamingFiller> prebuilt) {
   ++counters_.metadata_in;
   const bool same_model = metadata_ && metadata_->marker_names == metadata.marker_names &&
                           metadata_->rate_hz == metadata.rate_hz;
   if (!same_model && epoch_open_) {
     // The old model's window leaves before anything of the new marker set.
     flush();
-    filler_.reset();
+    drop_filler();
     epoch_open_ = false;
     ++counters_.marker_set_changes;
   }
   // The wire carries millimetres only (the decoder enforces units == "mm"), the engine's unit.
   metadata_ = metadata;
   if (!epoch_open_) {
-    start_epoch();
+    start_epoch(std::move(prebuilt));
     publish_metadata();
   }
 }
@@ -297,7 +320,7 @@ void StreamProcessor::on_end_of_stream(const protocol::EndOfStreamMessage& eos) 
   }
   publish_status(wall_time_ns());
   // The next frame (with or without new metadata) starts a new model.
-  filler_.reset();
+  drop_filler();
   epoch_open_ = false;
   sequence_tracker_.reset();
 }

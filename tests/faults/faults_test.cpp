@@ -9,18 +9,26 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
+#include <cctype>
+#include <cerrno>
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <mutex>
 #include <optional>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 #include <zmq.hpp>
 
 #include "markerfill/protocol/codec.hpp"
 #include "markerfill/protocol/topic.hpp"
+#include "markerfill/server/clock.hpp"
 #include "markerfill/server/curve_keys.hpp"
 #include "test_support.hpp"
 
@@ -115,13 +123,14 @@ Finished run(const std::string& program, const std::vector<std::string>& args,
   return wait_child(spawn(program, args, address_space_bytes), timeout);
 }
 
-// markerfilld on ephemeral loopback ports; SIGTERM on destruction.
+// markerfilld on ephemeral loopback ports (or the given ones); SIGTERM on destruction.
 class Daemon {
  public:
-  explicit Daemon(std::vector<std::string> args) {
+  explicit Daemon(std::vector<std::string> args, const std::string& input = "tcp://127.0.0.1:*",
+                  const std::string& output = "tcp://127.0.0.1:*") {
     const std::vector<std::string> base = {
-        "--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*", "--status-interval-ms",
-        "200",     "--warmup",          "30",       "--output-hwm",      "0"};
+        "--input", input,      "--output", output,         "--status-interval-ms",
+        "200",     "--warmup", "30",       "--output-hwm", "0"};
     args.insert(args.begin(), base.begin(), base.end());
     child_ = spawn(MARKERFILLD_PATH, args);
     log_ = read_until(child_.err_fd, "listening", 10s);
@@ -139,7 +148,27 @@ class Daemon {
   Finished stop() {
     stopped_ = true;
     kill(child_.pid, SIGTERM);
-    return wait_child(child_, 10s);
+    return finish();
+  }
+  // As a crash or the OOM killer would: no flush, no final status.
+  Finished kill9() {
+    stopped_ = true;
+    kill(child_.pid, SIGKILL);
+    return finish();
+  }
+  // Keeps reading the daemon's log from now on (kept for stop()), so a chatty daemon never
+  // blocks on a full stderr pipe.
+  void drain_log() {
+    drain_ = std::thread([this] {
+      char buffer[4096];
+      while (true) {
+        const ssize_t n = read(child_.err_fd, buffer, sizeof buffer);
+        if (n < 0 && errno == EINTR) continue;
+        if (n <= 0) return;  // the daemon exited
+        const std::lock_guard lock(drained_mutex_);
+        drained_.append(buffer, static_cast<std::size_t>(n));
+      }
+    });
   }
   [[nodiscard]] bool ok() const { return !input_.empty(); }
   [[nodiscard]] const std::string& input() const { return input_; }
@@ -147,7 +176,32 @@ class Daemon {
   [[nodiscard]] const std::string& log() const { return log_; }
 
  private:
+  Finished finish() {
+    if (!drain_.joinable()) return wait_child(child_, 10s);
+    Finished result;
+    int status = 0;
+    const auto deadline = SteadyClock::now() + 10s;
+    bool done = false;
+    while (!done && SteadyClock::now() < deadline) {
+      done = waitpid(child_.pid, &status, WNOHANG) == child_.pid;
+      if (!done) std::this_thread::sleep_for(20ms);
+    }
+    if (!done) {
+      kill(child_.pid, SIGKILL);
+      waitpid(child_.pid, &status, 0);
+    } else {
+      result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    }
+    drain_.join();
+    close(child_.err_fd);
+    result.err = drained_;
+    return result;
+  }
+
   Child child_;
+  std::thread drain_;
+  std::mutex drained_mutex_;
+  std::string drained_;
   bool stopped_ = false;
   std::string log_;
   std::string input_;
@@ -611,6 +665,244 @@ TEST(Faults, ReplayReportsTheDaemonsRejectionAndExitsNonZero) {
                             tight.input(), "--status-from", tight.output(), "--rate", "max"});
   EXPECT_EQ(budget.exit_code, 1) << budget.err;
   EXPECT_NE(budget.err.find("memory_budget"), std::string::npos) << budget.err;
+  fs::remove_all(dir);
+}
+
+// ---- 3a. stream openings do not stall other streams (issue 19 §1) ----------------------------
+
+// Capture → receipt latency (ns) and count of a victim stream's live frames.
+struct VictimRun {
+  std::vector<std::int64_t> latency_ns;
+  std::vector<std::uint64_t> sequences;
+};
+
+std::int64_t quantile(std::vector<std::int64_t> values, double q) {
+  if (values.empty()) return 0;
+  std::sort(values.begin(), values.end());
+  const auto i = static_cast<std::size_t>(q * static_cast<double>(values.size() - 1));
+  return values[i];
+}
+
+// A victim stream (10 markers, 200 Hz realtime, capture time stamped at send) runs while
+// another producer opens and ends `streams` streams of 512 markers, `rounds` times (metadata and
+// end of stream at once: the slots come back at once). The builds run off the socket thread:
+// the victim keeps its latency and loses nothing; each opening is counted in the status.
+// MARKERFILL_OPENING_STREAMS=63 runs the issue's scenario (about 3 GB of filler builds).
+TEST(Faults, OpeningLargeStreamsDoesNotStallAnotherStream) {
+  std::size_t streams = 16;
+  if (const char* env = std::getenv("MARKERFILL_OPENING_STREAMS")) {
+    streams = static_cast<std::size_t>(std::max(1L, std::atol(env)));
+  }
+  const int rounds = 2;
+  Daemon daemon({"--max-stream-opens-per-s", "0", "--max-streams-per-peer", "1000"});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  daemon.drain_log();  // the lines of 60+ openings
+  Session victim(daemon, {"victim/live"});
+  ASSERT_TRUE(victim.connected());
+  send(victim.push, metadata("victim", 10, 200.0));
+
+  constexpr std::uint64_t victim_frames = 1000;  // 5 s at 200 Hz
+  std::thread hog([&] {
+    zmq::context_t context;
+    zmq::socket_t push = make_socket(context, zmq::socket_type::push, std::nullopt);
+    push.set(zmq::sockopt::sndtimeo, 10000);
+    push.connect(daemon.input());
+    std::this_thread::sleep_for(500ms);  // the victim is flowing first
+    for (int round = 0; round < rounds; ++round) {
+      for (std::size_t i = 0; i < streams; ++i) {
+        const std::string name = "hog" + std::to_string(i);
+        send(push, metadata(name, 512, 100.0));
+        protocol::EndOfStreamMessage eos;
+        eos.stream = name;
+        send(push, eos);
+      }
+    }
+  });
+
+  // The receiver has the SUB socket to itself until it is joined.
+  VictimRun run;
+  std::thread receiver([&] {
+    const auto deadline = SteadyClock::now() + 60s;
+    while (run.sequences.size() < victim_frames && SteadyClock::now() < deadline) {
+      zmq_pollitem_t item{victim.sub.handle(), 0, ZMQ_POLLIN, 0};
+      zmq::poll(&item, 1, 100ms);
+      if ((item.revents & ZMQ_POLLIN) == 0) continue;
+      zmq::message_t topic;
+      zmq::message_t payload;
+      (void)victim.sub.recv(topic);
+      if (!topic.more()) continue;
+      (void)victim.sub.recv(payload);
+      const std::int64_t now_ns = wall_time_ns();
+      if (topic.to_string_view() != "victim/live") continue;
+      const protocol::DecodeResult<protocol::Message> decoded =
+          protocol::decode(std::span<const std::byte>(static_cast<const std::byte*>(payload.data()),
+                                                      payload.size()));
+      if (!decoded) continue;
+      const auto& f = std::get<protocol::FrameMessage>(*decoded);
+      run.latency_ns.push_back(now_ns - f.capture_time_ns);
+      run.sequences.push_back(f.sequence);
+    }
+  });
+  const SteadyClock::time_point start = SteadyClock::now();
+  for (std::uint64_t s = 0; s < victim_frames; ++s) {
+    std::this_thread::sleep_until(start + std::chrono::microseconds(5000 * s));
+    protocol::FrameMessage f = frame("victim", 10, s, static_cast<double>(s));
+    f.capture_time_ns = wall_time_ns();
+    send(victim.push, f);
+  }
+  hog.join();
+  receiver.join();
+
+  // Every victim frame, in order.
+  if (run.sequences.size() != victim_frames) {
+    const std::optional<nlohmann::json> status =
+        daemon_status(victim.push, victim.sub, victim.controls_sent);
+    ADD_FAILURE() << (status ? status->dump() : "no status");
+    const Finished stopped = daemon.stop();
+    ADD_FAILURE() << "daemon exit " << stopped.exit_code << ": "
+                  << stopped.err.substr(stopped.err.size() > 4000 ? stopped.err.size() - 4000 : 0);
+  }
+  ASSERT_EQ(run.sequences.size(), victim_frames);
+  for (std::uint64_t s = 0; s < victim_frames; ++s) ASSERT_EQ(run.sequences[s], s);
+  const std::int64_t p50 = quantile(run.latency_ns, 0.5);
+  const std::int64_t p99 = quantile(run.latency_ns, 0.99);
+  const std::int64_t max = quantile(run.latency_ns, 1.0);
+  std::printf(
+      "victim capture->receipt over %zu frames, %d x %zu openings of 512 markers: "
+      "p50 %.2f ms, p99 %.2f ms, max %.2f ms\n",
+      run.latency_ns.size(), rounds, streams, static_cast<double>(p50) / 1e6,
+      static_cast<double>(p99) / 1e6, static_cast<double>(max) / 1e6);
+  // Generous (a loaded 2-core machine): built on the socket thread it was seconds.
+  EXPECT_LT(p99, 1'000'000'000) << "victim p99 " << p99 << " ns";
+
+  // Every opening counted and built; nothing refused.
+  std::optional<nlohmann::json> status;
+  const auto built_deadline = SteadyClock::now() + 60s;
+  const std::uint64_t openings = 1 + static_cast<std::uint64_t>(rounds) * streams;
+  while (SteadyClock::now() < built_deadline) {
+    status = daemon_status(victim.push, victim.sub, victim.controls_sent);
+    if (status && (*status)["openings"]["built"].get<std::uint64_t>() >= openings) break;
+    std::this_thread::sleep_for(200ms);
+  }
+  ASSERT_TRUE(status);
+  const nlohmann::json& o = (*status)["openings"];
+  std::printf("openings: %s\n", o.dump().c_str());
+  EXPECT_EQ(o["requested"], openings) << o.dump();
+  EXPECT_EQ(o["built"], openings) << o.dump();
+  EXPECT_EQ(o["building"], 0) << o.dump();
+  EXPECT_EQ(o["queue_full"], 0) << o.dump();
+  EXPECT_GE(o["queued"].get<std::uint64_t>(), 1U) << "the hogs' end of stream waits for the build";
+  EXPECT_EQ(count(status, "rejected", "stream_ended"), 0U) << status->dump();
+  EXPECT_EQ(count(status, "rejected", "unknown_stream"), 0U) << status->dump();
+}
+
+// Frames that arrive while their stream is built are held, in order, and all processed once it
+// is ready; openings above the per-peer rate are refused (told on <stream>/status, counted).
+TEST(Faults, FramesQueuedDuringAnOpeningAreAllProcessedAndOpeningsAreRateLimited) {
+  // One opening in a burst, the next after 1000 s: "big" takes it.
+  Daemon daemon({"--max-stream-opens-per-s", "0.001"});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  Session session(daemon, {"big/", "r"});
+  ASSERT_TRUE(session.connected());
+  send(session.push, metadata("big", 300, 100.0));  // frames follow at once, before it is built
+  for (std::uint64_t s = 0; s < 200; ++s) {
+    send(session.push, frame("big", 300, s, static_cast<double>(s)));
+  }
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "big";
+  send(session.push, eos);
+  const StreamRun got = collect(session.sub, "big", 30s);
+  ASSERT_EQ(got.live_frames.size(), 200U);
+  for (std::uint64_t s = 0; s < 200; ++s) {
+    EXPECT_EQ(got.live_frames[s].source_frame, static_cast<std::int64_t>(s));
+  }
+  EXPECT_TRUE(got.eos);
+  for (int i = 0; i < 5; ++i) send(session.push, metadata("r" + std::to_string(i), 3));
+  std::size_t notices = 0;
+  const auto deadline = SteadyClock::now() + 5s;
+  while (notices < 5 && SteadyClock::now() < deadline) {
+    const std::optional<Got> notice = receive(session.sub, 500ms);
+    if (!notice || !notice->topic.starts_with("r")) continue;
+    if (const auto* st = std::get_if<protocol::StatusMessage>(&notice->message);
+        st != nullptr && st->details.value("rejected", "") == "stream_open_rate") {
+      ++notices;
+    }
+  }
+  EXPECT_EQ(notices, 5U);
+  const std::optional<nlohmann::json> status =
+      daemon_status(session.push, session.sub, session.controls_sent);
+  ASSERT_TRUE(status);
+  EXPECT_EQ(count(status, "rejected", "stream_open_rate"), 5U) << status->dump();
+  EXPECT_EQ((*status)["openings"]["rate_limited"], 5) << status->dump();
+  EXPECT_EQ((*status)["openings"]["requested"], 1) << status->dump();
+  EXPECT_EQ((*status)["openings"]["built"], 1) << status->dump();
+  EXPECT_GE((*status)["openings"]["queued"].get<std::uint64_t>(), 1U) << status->dump();
+}
+
+// ---- 3b. a daemon restart mid-stream (issue 19 §2) -------------------------------------------
+
+// The frames `markerfill record` reported lost in its summary line ("…, N lost, …").
+std::optional<std::uint64_t> reported_lost(const std::string& err) {
+  const std::size_t at = err.find(" lost, ");
+  if (at == std::string::npos) return std::nullopt;
+  std::size_t begin = at;
+  while (begin > 0 && std::isdigit(static_cast<unsigned char>(err[begin - 1])) != 0) --begin;
+  if (begin == at) return std::nullopt;
+  return std::stoull(err.substr(begin, at - begin));
+}
+
+// kill -9 of markerfilld while `replay` feeds it and two recorders record, and a new daemon on
+// the same ports 1 s later: the new session starts at sequence 0, which must not read as
+// "0 lost". Both recorders count the frames the restart cost and name the session change;
+// the strict one exits 3, the one with --allow-loss 0; replay exits 3 saying the daemon
+// restarted.
+TEST(Faults, DaemonRestartMidStreamIsCountedAndReportedByRecordAndReplay) {
+  const fs::path dir = scratch_dir("restart");
+  auto first = std::make_unique<Daemon>(std::vector<std::string>{});
+  ASSERT_TRUE(first->ok()) << first->log();
+  const std::string input = first->input();
+  const std::string output = first->output();
+  const std::string file = std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis;
+  const Child strict =
+      spawn(MARKERFILL_PATH, {"record", "--from", output, "--stream", "restart", "--out",
+                              (dir / "strict.csv").string(), "--timeout-ms", "20000"});
+  const Child tolerant =
+      spawn(MARKERFILL_PATH,
+            {"record", "--from", output, "--stream", "restart", "--topic", "smoothed", "--out",
+             (dir / "tolerant.csv").string(), "--timeout-ms", "20000", "--allow-loss"});
+  std::this_thread::sleep_for(1s);  // the subscriptions reach the daemon (slow joiner)
+  // Three passes at 200 Hz: long enough that the kill lands mid-stream.
+  const Child replay = spawn(
+      MARKERFILL_PATH, {"replay", file, "--to", input, "--status-from", output, "--stream",
+                        "restart", "--rate", "200", "--passes", "3", "--timeout-ms", "10000"});
+  std::this_thread::sleep_for(1500ms);
+  (void)first->kill9();
+  first.reset();
+  std::this_thread::sleep_for(1s);
+  Daemon second({}, input, output);
+  ASSERT_TRUE(second.ok()) << second.log();
+
+  const Finished replayed = wait_child(replay, 60s);
+  const Finished strict_run = wait_child(strict, 60s);
+  const Finished tolerant_run = wait_child(tolerant, 60s);
+  EXPECT_EQ(replayed.exit_code, 3) << replayed.err;
+  EXPECT_NE(replayed.err.find("restarted"), std::string::npos) << replayed.err;
+
+  EXPECT_EQ(strict_run.exit_code, 3) << strict_run.err;
+  EXPECT_NE(strict_run.err.find("the daemon restarted during the recording"), std::string::npos)
+      << strict_run.err;
+  EXPECT_NE(strict_run.err.find("daemon session changed 1 time"), std::string::npos)
+      << strict_run.err;
+  const std::optional<std::uint64_t> strict_lost = reported_lost(strict_run.err);
+  ASSERT_TRUE(strict_lost) << strict_run.err;
+  EXPECT_GT(*strict_lost, 0U) << strict_run.err;
+
+  EXPECT_EQ(tolerant_run.exit_code, 0) << tolerant_run.err;
+  EXPECT_NE(tolerant_run.err.find("daemon session changed 1 time"), std::string::npos)
+      << tolerant_run.err;
+  const std::optional<std::uint64_t> tolerant_lost = reported_lost(tolerant_run.err);
+  ASSERT_TRUE(tolerant_lost) << tolerant_run.err;
+  EXPECT_GT(*tolerant_lost, 0U) << tolerant_run.err;
   fs::remove_all(dir);
 }
 

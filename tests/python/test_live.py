@@ -88,6 +88,40 @@ def test_subscriber_yields_frames_with_labels_until_end_of_stream():
     pub.close()
 
 
+def test_subscriber_counts_sequence_gaps_and_a_session_change_as_losses():
+    pub, endpoint = bound(zmq.PUB)
+    subscriber = markerfill.Subscriber(endpoint, "walk", kinds=("live",), timeout_ms=5000)
+    meta = markerfill._core.encode_metadata("walk", 1, ["A"], 50.0, "test")
+    deadline = time.monotonic() + 10
+    while subscriber.metadata is None and time.monotonic() < deadline:
+        pub.send_multipart([b"walk/meta", meta])
+        subscriber.receive(timeout_ms=50)
+
+    def frame(session, sequence, source):
+        data = bytearray(markerfill._core.encode_frame("walk", sequence, source, 5, 1,
+                                                       np.zeros((1, 3))))
+        offset = wire.body_offset_for(len("walk"))  # session_id leads the frame body
+        data[offset:offset + 8] = session.to_bytes(8, "little")
+        return bytes(data)
+
+    # Session 7: 0..4 with 2 missing; session 9 (a restart) starts at 0, the producer 4 ahead.
+    for sequence, source in [(0, 1), (1, 2), (3, 4), (4, 5)]:
+        pub.send_multipart([b"walk/live", frame(7, sequence, source)])
+    for sequence, source in [(0, 10), (1, 11)]:
+        pub.send_multipart([b"walk/live", frame(9, sequence, source)])
+    pub.send_multipart([b"walk/eos", markerfill._core.encode_end_of_stream("walk", 2, 11)])
+    got = list(subscriber)
+    assert [(f.session_id, f.sequence) for f in got] == [(7, 0), (7, 1), (7, 3), (7, 4), (9, 0),
+                                                          (9, 1)]
+    assert subscriber.session_changed
+    change, = subscriber.session_changes
+    assert (change.from_session, change.to_session, change.first_sequence) == (7, 9, 0)
+    assert (change.last_source_frame, change.first_source_frame, change.lost) == (5, 10, 4)
+    assert subscriber.frames_lost == 1 + 4
+    subscriber.close()
+    pub.close()
+
+
 DAEMON = os.environ.get("MARKERFILL_DAEMON")
 
 
@@ -176,3 +210,62 @@ def test_curve_keys_let_the_owner_in_and_keep_a_stranger_out(cli, tmp_path, data
     assert leaked == []
     with pytest.raises(ValueError):
         markerfill.Subscriber("tcp://127.0.0.1:1", "x", curve_key_file=alice["curve_key_file"])
+
+
+@pytest.mark.skipif(not DAEMON or not os.path.exists(DAEMON), reason="MARKERFILL_DAEMON not set")
+def test_subscriber_reports_a_daemon_killed_and_restarted_on_the_same_ports(tmp_path):
+    import threading
+
+    def start(input_endpoint, output_endpoint, name):
+        log = open(tmp_path / name, "w+")
+        daemon = subprocess.Popen([DAEMON, "--input", input_endpoint, "--output",
+                                   output_endpoint, "--warmup", "30"],
+                                  stdout=log, stderr=subprocess.STDOUT)
+        return daemon, wait_for_endpoints(daemon, log)
+
+    first, (input_endpoint, output_endpoint) = start("tcp://127.0.0.1:*", "tcp://127.0.0.1:*",
+                                                     "first.log")
+    second = None
+    labels = ["A", "B", "C"]
+    subscriber = markerfill.Subscriber(output_endpoint, "py_restart", kinds=("live",),
+                                       timeout_ms=20000)
+    time.sleep(1.0)  # let the subscription reach the daemon (ZeroMQ slow joiner)
+    failures = []
+
+    def produce():
+        try:
+            with markerfill.Producer(input_endpoint, "py_restart", labels, 200.0,
+                                     metadata_period_s=0.2, timeout_ms=10000) as producer:
+                start_s = time.monotonic()
+                for t in range(800):  # 4 s at 200 Hz
+                    time.sleep(max(0.0, start_s + t / 200.0 - time.monotonic()))
+                    producer.send(np.array([[100.0 + t, 0, 1000], [0, 200.0, 1000],
+                                            [0, 0, 1300.0 + t]]))
+        except Exception as error:  # noqa: BLE001  (reported by the test thread)
+            failures.append(error)
+
+    producer_thread = threading.Thread(target=produce)
+    producer_thread.start()
+    try:
+        time.sleep(1.5)
+        first.kill()  # SIGKILL: no flush, no final status
+        first.wait(timeout=10)
+        time.sleep(1.0)
+        second, _ = start(input_endpoint, output_endpoint, "second.log")
+        received = [f for f in subscriber]
+        producer_thread.join(timeout=60)
+    finally:
+        subscriber.close()
+        for daemon in (first, second):
+            if daemon is not None and daemon.poll() is None:
+                daemon.terminate()
+                daemon.wait(timeout=30)
+    assert not failures, failures
+    assert subscriber.end is not None, "no end of stream from the restarted daemon"
+    assert subscriber.session_changed
+    assert len(subscriber.session_changes) == 1
+    change = subscriber.session_changes[0]
+    assert change.from_session != change.to_session and change.lost > 0
+    assert subscriber.frames_lost >= change.lost
+    assert len(received) + subscriber.frames_lost >= 800 - 5, (len(received),
+                                                             subscriber.frames_lost)

@@ -38,6 +38,9 @@ class AdmissionControl {
                                                      const std::string& owner, std::size_t markers,
                                                      double rate_hz, std::size_t message_bytes,
                                                      std::int64_t now_ns);
+  // A stream opening (a new filler) by `owner` now: true when its rate allows (a token bucket
+  // of max_stream_opens_per_s, as many in a burst; 0 = no limit), and the opening is counted.
+  [[nodiscard]] bool allow_opening(const std::string& owner, std::int64_t now_ns);
   // Frames and end-of-stream: only the owner of a known stream may send them.
   [[nodiscard]] bool may_feed(std::string_view stream, std::string_view owner) const;
   [[nodiscard]] bool admitted(std::string_view stream) const { return streams_.contains(stream); }
@@ -65,6 +68,11 @@ class AdmissionControl {
   std::int64_t reserved_bytes_ = 0;
   std::map<std::string, Entry, std::less<>> streams_;
   std::map<std::string, std::int64_t, std::less<>> streams_per_owner_;
+  struct OpenBucket {
+    double tokens = 0.0;
+    std::int64_t updated_ns = 0;
+  };
+  std::map<std::string, OpenBucket, std::less<>> open_buckets_;
 };
 
 // Tells `stream`'s subscribers that its metadata was refused: a Status on <stream>/status with

@@ -56,6 +56,10 @@ struct Config {
   // stream_release_ms is flushed and its slot freed (end-of-stream frees it at once).
   std::int64_t max_metadata_bytes = 64 * 1024;
   std::int64_t max_streams_per_peer = 64;
+  // Stream openings (metadata that needs a new filler: a new stream, a new run, another marker
+  // set) one peer may make per second, as many at once; more are rejected stream_open_rate.
+  // 0 = no limit.
+  double max_stream_opens_per_s = 10.0;
   std::int64_t memory_budget_bytes = 0;
   std::int64_t stream_release_ms = 30'000;
   // CURVE (see CurveServer): the daemon's secret key file and the authorised client public

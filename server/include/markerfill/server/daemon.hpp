@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
 #include <optional>
@@ -22,21 +23,37 @@
 #include "markerfill/server/log_limiter.hpp"
 #include "markerfill/server/output_sink.hpp"
 #include "markerfill/server/publisher.hpp"
+#include "markerfill/server/stream_builder.hpp"
 #include "markerfill/server/stream_processor.hpp"
 #include "markerfill/server/xpub_sink.hpp"
 
 namespace markerfill::server {
 
+// Stream openings: each metadata that needs a new filler (a new stream, a new run after an
+// end of stream, another marker set) is built off the socket thread (StreamBuilder).
+struct OpeningCounters {
+  std::uint64_t requested = 0;     // openings admitted and sent to the builder
+  std::uint64_t built = 0;         // ready, the stream's queued input processed
+  std::uint64_t failed = 0;        // the build failed (stream_build_failed)
+  std::uint64_t rate_limited = 0;  // refused: the peer opened too many too fast
+  std::uint64_t queued = 0;        // input messages held while their stream was being built
+  std::uint64_t queue_full = 0;    // refused: the opening's queue was full
+  std::int64_t max_build_ns = 0;   // longest build
+  std::int64_t max_wait_ns = 0;    // longest metadata receipt → stream ready
+};
+
 struct DaemonCounters {
   std::uint64_t messages_in = 0;
   std::uint64_t controls = 0;
+  OpeningCounters openings;
   CounterMap malformed;  // every undecodable input message, by DecodeError
   CounterMap rejected;   // decodable but not acceptable, by reason
 };
 
 // markerfilld: a PULL input socket, one StreamProcessor per stream, output sinks (the XPUB
 // topics by default; more may be attached), asio signals and timers; everything on the
-// thread that calls run(). Model refits run on worker threads (the RefitLauncher).
+// thread that calls run(). Model refits run on worker threads (the RefitLauncher), new
+// streams' fillers are built on the StreamBuilder's thread.
 class Daemon final : private protocol::MessageHandler {
  public:
   explicit Daemon(Config config);
@@ -81,7 +98,27 @@ class Daemon final : private protocol::MessageHandler {
                   protocol::ControlMessage& control) override;
   void on_malformed(const protocol::MessageHeader* header, protocol::DecodeError error) override;
 
+  // A stream being opened: its metadata and what arrived for it since, in order.
+  struct QueuedInput {
+    zmq::message_t message;  // shares the received message (and its peer metadata)
+    Timestamp received;
+  };
+  struct Opening {
+    std::uint64_t id = 0;
+    protocol::MetadataMessage metadata;
+    std::deque<QueuedInput> queue;
+    std::size_t queued_bytes = 0;
+    std::int64_t started_steady_ns = 0;
+  };
+
   void handle_input(const zmq::message_t& message);
+  // Dispatches one input message received at `received`; an exception is counted, not thrown.
+  void dispatch_input(const zmq::message_t& message, Timestamp received);
+  void start_opening(std::string_view stream, const protocol::MetadataMessage& metadata);
+  void queue_for_opening(Opening& opening, std::string_view stream);
+  // Installs every filler the builder finished and processes what was queued for its stream.
+  void collect_built();
+  void drop_opening(std::string_view stream, const std::string& reason);
   void handle_subscription(std::string_view prefix);
   void count_malformed(protocol::DecodeError error, std::string_view stream);
   void count_rejected(const std::string& reason, std::string_view stream);
@@ -105,6 +142,9 @@ class Daemon final : private protocol::MessageHandler {
   std::int64_t started_steady_ns_ = 0;
   Timestamp received_;  // of the input message being dispatched
 
+  StreamBuilder builder_;  // before streams_: their fillers are retired to it
+  std::map<std::string, Opening, std::less<>> openings_;
+  std::uint64_t next_opening_id_ = 1;
   std::map<std::string, std::unique_ptr<StreamProcessor>, std::less<>> streams_;
   // Streams whose end of stream arrived (steady ns of its receipt); erased after
   // stream_release_ms or when a new stream needs the room.

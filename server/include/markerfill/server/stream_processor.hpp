@@ -4,6 +4,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -57,10 +58,22 @@ class StreamProcessor {
  public:
   StreamProcessor(std::string stream, std::uint64_t session_id, const Config& config,
                   Publisher& publisher, engine::RefitLauncher launcher = {});
+  ~StreamProcessor();
+  StreamProcessor(const StreamProcessor&) = delete;
+  StreamProcessor& operator=(const StreamProcessor&) = delete;
 
   // Producer metadata. A changed marker set (or rate) flushes the current model's window and
-  // starts a new model and output metadata version.
-  void on_metadata(const protocol::MetadataMessage& metadata);
+  // starts a new model and output metadata version. `prebuilt`: the new model's filler, built
+  // elsewhere for this metadata (see needs_new_filler); null builds it here.
+  void on_metadata(const protocol::MetadataMessage& metadata,
+                   std::unique_ptr<engine::StreamingFiller> prebuilt = nullptr);
+  // True when on_metadata(metadata) would build a new filler (a new stream, a new run after
+  // an end of stream, another marker set or rate).
+  [[nodiscard]] bool needs_new_filler(const protocol::MetadataMessage& metadata) const;
+  // Where fillers the stream is done with go (destroyed there); unset: destroyed in place.
+  void set_retire(std::function<void(std::unique_ptr<engine::StreamingFiller>)> retire) {
+    retire_ = std::move(retire);
+  }
   // A decoded producer frame (normalised in place); publishes one live frame and every
   // smoothed frame that became final.
   void on_frame(protocol::FrameMessage& frame, Timestamp received);
@@ -102,7 +115,8 @@ class StreamProcessor {
     std::vector<std::uint32_t> rejected_markers;
   };
 
-  void start_epoch();
+  void start_epoch(std::unique_ptr<engine::StreamingFiller> prebuilt = nullptr);
+  void drop_filler();
   bool check_sequence(std::uint64_t sequence);
   void reject_frame(const std::string& reason);
   void publish_frame(const engine::StreamFrame& out, const FrameInfo& info, bool smoothed);
@@ -117,6 +131,7 @@ class StreamProcessor {
   const Config& config_;
   Publisher& publisher_;
   engine::RefitLauncher launcher_;
+  std::function<void(std::unique_ptr<engine::StreamingFiller>)> retire_;
 
   std::optional<protocol::MetadataMessage> metadata_;  // the producer's latest
   std::unique_ptr<engine::StreamingFiller> filler_;
