@@ -7,6 +7,7 @@ markerfill_add_test(server_tests
     test_support.cpp
     config_test.cpp
     stream_processor_test.cpp
+    stream_builder_test.cpp
     daemon_end_to_end_test.cpp
     daemon_hostile_input_test.cpp
     daemon_process_test.cpp

@@ -37,10 +37,10 @@ TEST(ServerConfig, OutputHighWaterMarkHoldsTheWarmupBurstAtTheMaximumRate) {
 }
 
 TEST(ServerConfig, FlagsOverrideDefaults) {
-  const CommandLine line =
-      parse({"--input", "tcp://127.0.0.1:7000", "--output", "tcp://127.0.0.1:7001", "--lag", "12",
-             "--warmup", "90", "--idle-timeout-ms", "250", "--output-hwm", "5", "--log-level",
-             "debug", "--no-refit", "--max-message-bytes", "1000"});
+  const CommandLine line = parse(
+      {"--input", "tcp://127.0.0.1:7000", "--output", "tcp://127.0.0.1:7001", "--lag", "12",
+       "--warmup", "90", "--idle-timeout-ms", "250", "--output-hwm", "5", "--log-level", "debug",
+       "--no-refit", "--max-message-bytes", "1000", "--max-stream-opens-per-s", "2.5"});
   ASSERT_FALSE(line.exit_code) << line.message;
   EXPECT_EQ(line.config.input_endpoint, "tcp://127.0.0.1:7000");
   EXPECT_EQ(line.config.output_endpoint, "tcp://127.0.0.1:7001");
@@ -51,6 +51,7 @@ TEST(ServerConfig, FlagsOverrideDefaults) {
   EXPECT_EQ(line.config.log_level, "debug");
   EXPECT_FALSE(line.config.refit);
   EXPECT_EQ(line.config.max_message_bytes, 1000U);
+  EXPECT_DOUBLE_EQ(line.config.max_stream_opens_per_s, 2.5);
 }
 
 TEST(ServerConfig, JsonKeysApplyAndUnknownOnesFail) {
@@ -58,8 +59,10 @@ TEST(ServerConfig, JsonKeysApplyAndUnknownOnesFail) {
   const nlohmann::json json = {{"lag_frames", 20},
                                {"warmup_frames", nullptr},
                                {"model", {{"tol", 0.01}, {"rank", 8}}},
-                               {"output_hwm", 3}};
+                               {"output_hwm", 3},
+                               {"max_stream_opens_per_s", 0}};
   ASSERT_TRUE(apply_json(json, config));
+  EXPECT_EQ(config.max_stream_opens_per_s, 0.0);
   EXPECT_EQ(config.lag_frames, 20);
   EXPECT_FALSE(config.warmup_frames);
   EXPECT_EQ(config.model.rank, 8);
@@ -80,6 +83,7 @@ TEST(ServerConfig, InvalidValuesAreRejectedWithExitCode2) {
            {"--input", "tcp://127.0.0.1:7000", "--output", "tcp://127.0.0.1:7000"},
            {"--max-message-bytes", "10"},
            {"--output-hwm", "-3"},
+           {"--max-stream-opens-per-s", "-1"},
            {"--lag", "x"},
            {"--no-such-flag"},
            {"--config", "/nonexistent/markerfilld.json"}}) {
