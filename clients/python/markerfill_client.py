@@ -518,6 +518,50 @@ def subscribe(endpoint: str, stream: str, kinds: Iterable[str] = ("live",), *,
         socket.close(linger=0)
 
 
+@dataclasses.dataclass
+class SessionChange:
+    """A daemon session change seen on one frame topic (the daemon restarted)."""
+    from_session: int
+    to_session: int
+    smoothed: bool
+    first_sequence: int       # of the new session: its frames 0 .. first - 1 never arrived
+    last_source_frame: int    # producer frame of the last frame of the old session received
+    first_source_frame: int   # and of the first frame of the new session
+    lost: int                 # what the change cost
+
+
+class LossCounter:
+    """Frames lost on the way to one subscriber, per frame topic (live and smoothed each count
+    0, 1, 2, ...), from the first frame seen. A new session_id (a daemon restart: sequences
+    start at 0 again) costs the new session's first sequence, or the producer's source frames
+    skipped across the change when that is more (protocol/README.md §12)."""
+
+    def __init__(self) -> None:
+        self.frames_lost = 0
+        self.session_changes: list = []
+        self._tracks: dict = {}  # smoothed -> (session, next sequence, last source frame)
+
+    def observe(self, frame: Frame) -> Optional[SessionChange]:
+        """Counts one frame; returns the SessionChange it revealed, if any."""
+        track = self._tracks.get(frame.smoothed)
+        self._tracks[frame.smoothed] = (frame.session_id, frame.sequence + 1, frame.source_frame)
+        if track is None:
+            return None
+        session, expected, last_source = track
+        if frame.session_id != session:
+            lost = frame.sequence
+            if frame.source_frame > last_source + 1:  # not when a looping producer restarted
+                lost = max(lost, frame.source_frame - last_source - 1)
+            change = SessionChange(session, frame.session_id, frame.smoothed, frame.sequence,
+                                   last_source, frame.source_frame, lost)
+            self.session_changes.append(change)
+            self.frames_lost += lost
+            return change
+        if frame.sequence > expected:
+            self.frames_lost += frame.sequence - expected
+        return None
+
+
 def format_frame(topic_text: str, frame: Frame) -> str:
     counts = np.bincount(frame.states, minlength=len(MarkerState))
     summary = " ".join(f"{MarkerState(i).name.lower()}={int(n)}" for i, n in enumerate(counts) if n)
@@ -552,12 +596,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.error(str(error))
 
     frames = 0
+    losses = LossCounter()
     try:
         for topic_text, message in subscribe(args.endpoint, args.stream, kinds,
                                              timeout_ms=args.timeout_ms,
                                              curve_server_key_file=args.curve_server,
                                              curve_key_file=args.curve_key):
             if isinstance(message, Frame):
+                change = losses.observe(message)
+                if change is not None:
+                    print(f"# daemon session changed {change.from_session:016x} -> "
+                          f"{change.to_session:016x} (restarted): {change.lost} frames lost",
+                          file=sys.stderr, flush=True)
                 print(format_frame(topic_text, message), flush=True)
                 frames += 1
                 if args.count and frames >= args.count:
@@ -575,6 +625,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 print(f"{topic_text} {message}", flush=True)
     except KeyboardInterrupt:
         pass
+    if losses.frames_lost:
+        print(f"# {losses.frames_lost} frames lost ({len(losses.session_changes)} daemon "
+              f"session changes)", file=sys.stderr, flush=True)
     return 0
 
 

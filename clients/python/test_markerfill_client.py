@@ -132,6 +132,34 @@ class ExampleFrameTest(unittest.TestCase):
         self.assertIsInstance(mc.decode(data, max_message_bytes=len(data)), mc.Frame)
 
 
+def _frame(session, sequence, source, smoothed=False):
+    return mc.Frame("walk", smoothed, session, sequence, source, 0, 0, 0, 1,
+                    np.zeros((1, 3)), np.zeros(1, dtype=np.uint8), None)
+
+
+class LossCounterTest(unittest.TestCase):
+    def test_gaps_per_topic_and_a_session_change(self):
+        losses = mc.LossCounter()
+        for sequence, source in [(0, 1), (1, 2), (3, 4)]:  # 2 missing
+            self.assertIsNone(losses.observe(_frame(7, sequence, source)))
+        self.assertIsNone(losses.observe(_frame(7, 0, 1, smoothed=True)))  # its own count
+        self.assertEqual(losses.frames_lost, 1)
+        # A restart: the new session starts at 0; the producer went on from 4 to 9.
+        change = losses.observe(_frame(8, 0, 9))
+        self.assertEqual((change.from_session, change.to_session, change.first_sequence), (7, 8, 0))
+        self.assertEqual((change.last_source_frame, change.first_source_frame, change.lost),
+                         (4, 9, 4))
+        self.assertEqual(losses.frames_lost, 5)
+        # The first sequence counts when it is more than the source gap (a late join).
+        change = losses.observe(_frame(9, 12, 10))
+        self.assertEqual(change.lost, 12)
+        # A looping producer's source frames restart: only the sequence counts.
+        change = losses.observe(_frame(10, 0, 1))
+        self.assertEqual(change.lost, 0)
+        self.assertEqual(len(losses.session_changes), 3)
+        self.assertEqual(losses.frames_lost, 17)
+
+
 class RandomBytesTest(unittest.TestCase):
     def test_garbage_and_flips_raise_only_decode_error(self):
         rng = np.random.default_rng(1)

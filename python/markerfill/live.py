@@ -8,23 +8,13 @@ encoding is the C++ protocol library's, as `markerfill replay` sends it.
 from __future__ import annotations
 
 import time
-from typing import Iterable, Iterator, NamedTuple, Optional, Sequence, Union
+from typing import Iterable, Iterator, Optional, Sequence, Union
 
 import numpy as np
 
 from . import _core, wire
-from .wire import DecodeError, EndOfStream, Frame, MarkerState, Metadata, Status  # noqa: F401
-
-
-class SessionChange(NamedTuple):
-    """A daemon session change seen by a Subscriber on one frame topic."""
-    from_session: int
-    to_session: int
-    smoothed: bool
-    first_sequence: int       # of the new session: its frames 0 .. first - 1 never arrived
-    last_source_frame: int    # producer frame of the last frame of the old session received
-    first_source_frame: int   # and of the first frame of the new session
-    lost: int                 # what the change cost, counted in Subscriber.frames_lost
+from .wire import (DecodeError, EndOfStream, Frame, MarkerState, Metadata,  # noqa: F401
+                   SessionChange, Status)
 
 
 class Subscriber:
@@ -70,9 +60,7 @@ class Subscriber:
         self.strict = strict
         self.metadata: Optional[Metadata] = None
         self.end: Optional[EndOfStream] = None
-        self.frames_lost = 0
-        self.session_changes: list = []  # SessionChange, in order
-        self._tracks: dict = {}  # smoothed flag -> [session, next sequence, last source frame]
+        self._losses = wire.LossCounter()
         self._zmq = zmq
         self._context = context if context is not None else zmq.Context.instance()
         self._socket = self._context.socket(zmq.SUB)
@@ -107,7 +95,7 @@ class Subscriber:
                     raise
                 continue
             if isinstance(message, Frame):
-                self._observe(message)
+                self._losses.observe(message)
             elif isinstance(message, Metadata):
                 self.metadata = message
             elif isinstance(message, EndOfStream):
@@ -115,28 +103,19 @@ class Subscriber:
             return message
 
     @property
+    def frames_lost(self) -> int:
+        """Frames skipped in the daemon's sequence, a daemon restart included."""
+        return self._losses.frames_lost
+
+    @property
+    def session_changes(self) -> list:
+        """markerfill.wire.SessionChange of each daemon restart seen, in order."""
+        return self._losses.session_changes
+
+    @property
     def session_changed(self) -> bool:
         """True once a frame of another daemon session than the first arrived."""
-        return bool(self.session_changes)
-
-    def _observe(self, frame: Frame) -> None:
-        track = self._tracks.get(frame.smoothed)
-        if track is None:
-            self._tracks[frame.smoothed] = [frame.session_id, frame.sequence + 1,
-                                            frame.source_frame]
-            return
-        session, expected, last_source = track
-        if frame.session_id != session:
-            lost = frame.sequence
-            if frame.source_frame > last_source + 1:  # not when a looping producer restarted
-                lost = max(lost, frame.source_frame - last_source - 1)
-            self.session_changes.append(SessionChange(session, frame.session_id, frame.smoothed,
-                                                      frame.sequence, last_source,
-                                                      frame.source_frame, lost))
-            self.frames_lost += lost
-        elif frame.sequence > expected:
-            self.frames_lost += frame.sequence - expected
-        track[:] = [frame.session_id, frame.sequence + 1, frame.source_frame]
+        return bool(self._losses.session_changes)
 
     def __iter__(self) -> Iterator[Union[Frame, Metadata, EndOfStream, Status]]:
         while True:
