@@ -245,14 +245,6 @@ void Daemon::start_opening(std::string_view stream, const protocol::MetadataMess
   builder_.submit(std::move(job));
 }
 
-void Daemon::drop_opening(std::string_view stream, const std::string& reason) {
-  const auto it = openings_.find(stream);
-  if (it == openings_.end()) return;
-  // Counted per message, as if each had been refused on arrival.
-  for (std::size_t i = 0; i < it->second.queue.size(); ++i) count_rejected(reason, stream);
-  openings_.erase(it);
-}
-
 void Daemon::collect_built() {
   for (StreamBuilder::Built& built : builder_.take_done()) {
     const auto it = openings_.find(built.stream);
@@ -557,8 +549,12 @@ int Daemon::run() {
     const std::int64_t now_ns = steady_time_ns();
     for (auto& [name, processor] : streams_) processor->on_tick(now_ns);
     for (const std::string& name : admission_.idle_streams(now_ns)) {
+      // Waiting for its build is not idleness: its input is held for it.
+      if (openings_.contains(name)) {
+        admission_.touch(name, now_ns);
+        continue;
+      }
       spdlog::info("stream {} idle for {} ms: released", name, config_.stream_release_ms);
-      drop_opening(name, "stream_released");
       if (const auto it = streams_.find(name); it != streams_.end()) {
         it->second->flush();
         it->second->publish_status(wall_time_ns());

@@ -689,7 +689,11 @@ std::int64_t quantile(std::vector<std::int64_t> values, double q) {
 // the victim keeps its latency and loses nothing; each opening is counted in the status.
 // MARKERFILL_OPENING_STREAMS=63 runs the scenario (about 3 GB of filler builds).
 TEST(Faults, OpeningLargeStreamsDoesNotStallAnotherStream) {
+#if defined(MARKERFILL_SANITIZED)
+  std::size_t streams = 4;  // each build is many times slower under a sanitizer
+#else
   std::size_t streams = 16;
+#endif
   if (const char* env = std::getenv("MARKERFILL_OPENING_STREAMS")) {
     streams = static_cast<std::size_t>(std::max(1L, std::atol(env)));
   }
@@ -777,7 +781,7 @@ TEST(Faults, OpeningLargeStreamsDoesNotStallAnotherStream) {
 
   // Every opening counted and built; nothing refused.
   std::optional<nlohmann::json> status;
-  const auto built_deadline = SteadyClock::now() + 60s;
+  const auto built_deadline = SteadyClock::now() + 90s;
   const std::uint64_t openings = 1 + static_cast<std::uint64_t>(rounds) * streams;
   while (SteadyClock::now() < built_deadline) {
     status = daemon_status(victim.push, victim.sub, victim.controls_sent);
@@ -871,10 +875,10 @@ TEST(Faults, DaemonRestartMidStreamIsCountedAndReportedByRecordAndReplay) {
             {"record", "--from", output, "--stream", "restart", "--topic", "smoothed", "--out",
              (dir / "tolerant.csv").string(), "--timeout-ms", "20000", "--allow-loss"});
   std::this_thread::sleep_for(1s);  // the subscriptions reach the daemon (slow joiner)
-  // Three passes at 200 Hz: long enough that the kill lands mid-stream.
-  const Child replay = spawn(
-      MARKERFILL_PATH, {"replay", file, "--to", input, "--status-from", output, "--stream",
-                        "restart", "--rate", "200", "--passes", "3", "--timeout-ms", "10000"});
+  // 1 092 frames at 100 Hz: the kill lands mid-stream (also at sanitizer speed).
+  const Child replay =
+      spawn(MARKERFILL_PATH, {"replay", file, "--to", input, "--status-from", output, "--stream",
+                              "restart", "--rate", "100", "--timeout-ms", "10000"});
   std::this_thread::sleep_for(1500ms);
   (void)first->kill9();
   first.reset();

@@ -118,7 +118,6 @@ class Daemon final : private protocol::MessageHandler {
   void queue_for_opening(Opening& opening, std::string_view stream);
   // Installs every filler the builder finished and processes what was queued for its stream.
   void collect_built();
-  void drop_opening(std::string_view stream, const std::string& reason);
   void handle_subscription(std::string_view prefix);
   void count_malformed(protocol::DecodeError error, std::string_view stream);
   void count_rejected(const std::string& reason, std::string_view stream);
