@@ -710,6 +710,7 @@ TEST(Faults, OpeningLargeStreamsDoesNotStallAnotherStream) {
     zmq::context_t context;
     zmq::socket_t push = make_socket(context, zmq::socket_type::push, std::nullopt);
     push.set(zmq::sockopt::sndtimeo, 10000);
+    push.set(zmq::sockopt::linger, 10000);  // what is still queued leaves before the close
     push.connect(daemon.input());
     std::this_thread::sleep_for(500ms);  // the victim is flowing first
     for (int round = 0; round < rounds; ++round) {
@@ -791,7 +792,7 @@ TEST(Faults, OpeningLargeStreamsDoesNotStallAnotherStream) {
   ASSERT_TRUE(status);
   const nlohmann::json& o = (*status)["openings"];
   std::printf("openings: %s\n", o.dump().c_str());
-  EXPECT_EQ(o["requested"], openings) << o.dump();
+  EXPECT_EQ(o["requested"], openings) << status->dump();
   EXPECT_EQ(o["built"], openings) << o.dump();
   EXPECT_EQ(o["building"], 0) << o.dump();
   EXPECT_EQ(o["queue_full"], 0) << o.dump();
