@@ -14,6 +14,7 @@
 #include "markerfill/formats/trial_io.hpp"
 #include "markerfill/protocol/codec.hpp"
 #include "record_command.hpp"
+#include "stream_support.hpp"
 #include "stream_test_support.hpp"
 
 namespace markerfill::clients {
@@ -393,6 +394,36 @@ TEST(StreamRecord, UsageErrorsAreExitTwo) {
   args.stream = "a/b";
   args.output = "x.csv";
   EXPECT_EQ(run_record_command(args), 2);
+}
+
+// A daemon restart: the new session's sequences start at 0 again; what it cost is the new
+// session's first sequence or the producer's source frames skipped, whichever is more.
+TEST(StreamRecord, SessionChangeIsCountedAsLoss) {
+  SequenceTracker tracker;
+  EXPECT_EQ(tracker.observe(7, 0, 1), 0U);
+  EXPECT_EQ(tracker.observe(7, 1, 2), 0U);
+  EXPECT_EQ(tracker.observe(7, 3, 4), 1U);  // a gap
+  EXPECT_EQ(tracker.observe(8, 0, 9), 4U);  // restart: source 5..8 never arrived
+  EXPECT_EQ(tracker.observe(8, 1, 10), 0U);
+  EXPECT_EQ(tracker.observe(9, 12, 11), 12U);           // joined the new session late: its 0..11
+  EXPECT_EQ(tracker.observe(10, 0, 1), 0U);             // a looping producer: the source went back
+  EXPECT_EQ(tracker.observe(11, 2, std::nullopt), 2U);  // no source frame: the sequence
+  EXPECT_EQ(tracker.lost(), 1U + 4U + 12U + 0U + 2U);
+  ASSERT_EQ(tracker.session_changes().size(), 4U);
+  const SessionChange& first = tracker.session_changes()[0];
+  EXPECT_EQ(first.from_session, 7U);
+  EXPECT_EQ(first.to_session, 8U);
+  EXPECT_EQ(first.first_sequence, 0U);
+  EXPECT_EQ(first.last_source_frame, 4);
+  EXPECT_EQ(first.first_source_frame, 9);
+  EXPECT_EQ(first.lost, 4U);
+  const std::string text = describe_session_changes(tracker.session_changes());
+  EXPECT_NE(text.find("daemon session changed 4 times"), std::string::npos) << text;
+  EXPECT_NE(text.find("0000000000000007 -> 0000000000000008 at sequence 0, source frame 4 -> 9, "
+                      "4 frames lost"),
+            std::string::npos)
+      << text;
+  EXPECT_EQ(describe_session_changes({}), "");
 }
 
 TEST(StreamRecord, WireStateMapping) {
