@@ -283,6 +283,7 @@ void Daemon::collect_built() {
                  static_cast<double>(built.build_ns) / 1e6, opening.queue.size());
     // In arrival order; a queued metadata that opens the stream again queues the rest anew.
     for (QueuedInput& queued : opening.queue) dispatch_input(queued.message, queued.received);
+    if (StreamProcessor* ready = find_stream(built.stream)) ready->mark_active(steady_time_ns());
   }
 }
 

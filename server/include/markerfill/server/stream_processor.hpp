@@ -85,6 +85,8 @@ class StreamProcessor {
   void on_tick(std::int64_t now_steady_ns);
   // Publishes every pending smoothed frame (smoothed with the data there is).
   void flush();
+  // The idle timeout counts from now: input held while the stream was built is not old.
+  void mark_active(std::int64_t now_steady_ns) { last_frame_steady_ns_ = now_steady_ns; }
 
   void publish_metadata();
   void publish_status(std::int64_t now_ns);
