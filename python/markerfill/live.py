@@ -13,7 +13,8 @@ from typing import Iterable, Iterator, Optional, Sequence, Union
 import numpy as np
 
 from . import _core, wire
-from .wire import DecodeError, EndOfStream, Frame, MarkerState, Metadata, Status  # noqa: F401
+from .wire import (DecodeError, EndOfStream, Frame, MarkerState, Metadata,  # noqa: F401
+                   SessionChange, Status)
 
 
 class Subscriber:
@@ -33,6 +34,12 @@ class Subscriber:
     Undecodable messages are skipped (strict=True raises markerfill.wire.DecodeError).
     curve_server_key_file (the daemon's NAME.pub) with curve_key_file (our NAME.key, from
     `markerfill keygen`) connect with CURVE to a daemon started with --curve-key.
+
+    Losses, per frame topic (live and smoothed each count 0, 1, 2, ...): ``frames_lost`` is the
+    frames skipped in the daemon's sequence since the first frame seen. A daemon restart (a new
+    ``session_id``: its sequences start at 0 again) is a loss too: it counts the new session's
+    first sequence, or the producer's source frames skipped across the change when more, and is
+    listed in ``session_changes`` (``session_changed`` is True after one).
     """
 
     def __init__(self, endpoint: str, stream: str, kinds: Iterable[str] = ("live",), *,
@@ -53,6 +60,7 @@ class Subscriber:
         self.strict = strict
         self.metadata: Optional[Metadata] = None
         self.end: Optional[EndOfStream] = None
+        self._losses = wire.LossCounter()
         self._zmq = zmq
         self._context = context if context is not None else zmq.Context.instance()
         self._socket = self._context.socket(zmq.SUB)
@@ -86,11 +94,28 @@ class Subscriber:
                 if self.strict:
                     raise
                 continue
-            if isinstance(message, Metadata):
+            if isinstance(message, Frame):
+                self._losses.observe(message)
+            elif isinstance(message, Metadata):
                 self.metadata = message
             elif isinstance(message, EndOfStream):
                 self.end = message
             return message
+
+    @property
+    def frames_lost(self) -> int:
+        """Frames skipped in the daemon's sequence, a daemon restart included."""
+        return self._losses.frames_lost
+
+    @property
+    def session_changes(self) -> list:
+        """markerfill.wire.SessionChange of each daemon restart seen, in order."""
+        return self._losses.session_changes
+
+    @property
+    def session_changed(self) -> bool:
+        """True once a frame of another daemon session than the first arrived."""
+        return bool(self._losses.session_changes)
 
     def __iter__(self) -> Iterator[Union[Frame, Metadata, EndOfStream, Status]]:
         while True:
