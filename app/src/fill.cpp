@@ -48,7 +48,7 @@ Expected<engine::FillResult, Error> fill_frames(const engine::FrameMatrix& frame
     options.output.keep_observed = !request.model_estimate;
     options.method = plan.method;
     if (request.rank || request.tol) options.tolerance_candidates.clear();
-    options.run_tasks = thread_task_runner();
+    if (plan.parallel) options.run_tasks = thread_task_runner();
     engine::FillResult result = engine::fill_offline(frames_mm, options, &report);
     const engine::GapPolicyCounts counts =
         engine::apply_gap_policy(frames_mm, *policy, result, &report);
@@ -126,7 +126,8 @@ Expected<FillFileSummary, FillFileError> fill_file_sized(const FillFileRequest& 
                                                          FillSize& size) {
   Expected<FillPlan, Error> validated = request.fill.validate();
   if (!validated) return usage_error(validated.error().message);
-  const FillPlan& plan = *validated;
+  FillPlan& plan = *validated;
+  plan.parallel = request.parallel;
   if (std::error_code ec;
       !request.in_place && std::filesystem::equivalent(request.input, request.output, ec)) {
     return usage_error(request.output + " is the input file; pass --in-place to replace it");

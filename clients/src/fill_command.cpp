@@ -6,6 +6,7 @@
 #include <malloc.h>
 #endif
 
+#include "markerfill/app/batch.hpp"
 #include "markerfill/app/fill.hpp"
 #include "progress.hpp"
 
@@ -13,9 +14,31 @@ namespace markerfill::clients {
 
 CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
   CLI::App* fill = app.add_subcommand(
-      "fill", "Fill gaps in a C3D/TRC/CSV recording (formats by file extension).");
-  fill->add_option("input", args.input, "Input recording (.c3d, .trc, .csv)")->required();
-  fill->add_option("output", args.output, "Output recording (.c3d, .trc, .csv)")->required();
+      "fill",
+      "Fill gaps in a C3D/TRC/CSV recording (formats by file extension), or with --batch in "
+      "every recording of a manifest.");
+  fill->add_option("input", args.input, "Input recording (.c3d, .trc, .csv)");
+  fill->add_option("output", args.output, "Output recording (.c3d, .trc, .csv)");
+  CLI::Option* batch = fill->add_option(
+      "--batch", args.batch,
+      "Fill many trials: MANIFEST is a file of input paths (one a line, relative to its "
+      "folder) or a folder of .c3d/.trc/.csv files; needs --out-dir (docs/batch.md)");
+  fill->add_option("--out-dir", args.out_dir,
+                   "With --batch: the folder of the outputs and of markerfill-batch.json")
+      ->needs(batch);
+  fill->add_option("--out-ext", args.out_ext,
+                   "With --batch: the outputs' extension (default: the input's)")
+      ->needs(batch);
+  fill->add_option("--jobs", args.jobs,
+                   "With --batch: trials filled at once (default: the core count; each on one "
+                   "thread when more than one)")
+      ->check(CLI::PositiveNumber)
+      ->needs(batch);
+  fill->add_option("--shard", args.shard,
+                   "With --batch: fill the I-th (0-based) of N interleaved slices of the sorted "
+                   "manifest; default from SLURM_ARRAY_TASK_* or JOB_COMPLETION_INDEX with "
+                   "MARKERFILL_SHARD_COUNT")
+      ->needs(batch);
   fill->add_option("--method", args.request.method,
                    "Offline gap predictor: fused (per gap the best of subspace smoother, "
                    "relational fill, spline, exemplar or their mix, by leave-out error), "
@@ -82,6 +105,62 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
   return fill;
 }
 
+namespace {
+
+int run_batch(const FillArgs& args) {
+  const auto print = [](const std::string& line) {
+    std::fprintf(stderr, "markerfill fill: %s\n", line.c_str());
+  };
+  if (!args.input.empty() || args.in_place) {
+    print("--batch takes no INPUT OUTPUT and no --in-place");
+    return 2;
+  }
+  app::BatchRequest request;
+  request.manifest = args.batch;
+  request.out_dir = args.out_dir;
+  request.out_ext = args.out_ext;
+  request.jobs = args.jobs;
+  request.units = args.units;
+  request.rate_hz = args.rate_hz;
+  request.fill = args.request;
+  if (!args.shard.empty()) {
+    const Expected<app::Shard, Error> shard = app::parse_shard(args.shard);
+    if (!shard) {
+      print(shard.error().message);
+      return 2;
+    }
+    request.shard = *shard;
+  } else {
+    const Expected<std::optional<app::Shard>, Error> shard =
+        app::shard_from_env(app::process_env());
+    if (!shard) {
+      print(shard.error().message);
+      return 2;
+    }
+    if (*shard) request.shard = **shard;
+  }
+  Progress progress("batch", 0);
+  app::BatchEvents events;
+  events.warning = print;
+  events.finished = [&](const app::BatchTrial& trial, std::int64_t done, std::int64_t total) {
+    if (trial.status == app::BatchTrial::Status::failed) {
+      progress.finish();
+      print("failed: " + trial.error);
+    }
+    if (!args.quiet) progress.update(done, total);
+  };
+  const Expected<app::BatchSummary, app::BatchError> summary = app::fill_batch(request, events);
+  progress.finish();
+  if (!summary) {
+    print(summary.error().message);
+    return summary.error().kind == app::FillFileError::Kind::usage ? 2 : 1;
+  }
+  if (!args.quiet) std::fputs(app::batch_table(*summary).c_str(), stderr);
+  return summary->count(app::BatchTrial::Status::failed) > 0 ? 1 : 0;
+}
+
+}  // namespace
+
 int run_fill_command(const FillArgs& args) {
   const auto start = std::chrono::steady_clock::now();
 #ifdef __GLIBC__
@@ -91,6 +170,11 @@ int run_fill_command(const FillArgs& args) {
   mallopt(M_MMAP_THRESHOLD, 256 << 20);
   mallopt(M_TRIM_THRESHOLD, 512 << 20);
 #endif
+  if (!args.batch.empty()) return run_batch(args);
+  if (args.input.empty() || args.output.empty()) {
+    std::fprintf(stderr, "markerfill fill: give INPUT OUTPUT, or --batch MANIFEST --out-dir DIR\n");
+    return 2;
+  }
   app::FillFileRequest request;
   request.input = args.input;
   request.output = args.output;

@@ -3,6 +3,8 @@ markerfill_add_test(clients_evaluate_test SOURCES evaluate_test.cpp LIBS markerf
 # fill on C3D input, judged by the test-only reader in tests/formats.
 markerfill_add_test(clients_fill_c3d_test SOURCES fill_c3d_test.cpp LIBS markerfill_cli)
 target_include_directories(clients_fill_c3d_test PRIVATE ${CMAKE_SOURCE_DIR}/tests/formats)
+# fill --batch: exit codes and the shard from the environment, over real files.
+markerfill_add_test(clients_fill_batch_test SOURCES fill_batch_test.cpp LIBS markerfill_cli)
 
 # markerfill replay / record / tail against real loopback sockets.
 find_package(cppzmq REQUIRED)

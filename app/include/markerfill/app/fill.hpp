@@ -56,6 +56,7 @@ struct FillFileRequest {
   std::string units;              // length unit of inputs that do not state one (CSV)
   std::optional<double> rate_hz;  // frame rate of inputs that do not state one (CSV, some TRC)
   FillRequest fill;
+  bool parallel = true;  // the fill's independent parts on threads of their own (else one)
 };
 
 // Why a file fill stopped: `usage` for a bad request (exit 2), `io` for what the files or the

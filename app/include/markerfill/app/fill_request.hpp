@@ -50,6 +50,7 @@ struct FillPlan {
   std::vector<engine::ModelSpan> schedule;  // the model schedule file's spans (with lag)
   bool gap_policy_applies = true;           // offline: yes; the streaming computation: no
   engine::EdgeGaps edges = engine::EdgeGaps::leave;
+  bool parallel = true;  // offline: the fill's independent parts on threads (else the caller's)
 
   // The policy for a trial of this rate; fails when a gap cap is set and the rate is unknown.
   [[nodiscard]] Expected<engine::GapPolicy, Error> gap_policy(double rate_hz) const;
