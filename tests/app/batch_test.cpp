@@ -253,15 +253,44 @@ TEST(Batch, CorruptTrialFailsAloneAndTheReportSaysWhy) {
 // single-threaded fill in the pool.
 TEST(Batch, SameBytesAsOneByOneFill) {
   BatchFixture batch = make_batch("bytes", false);
+  fs::create_directories(batch.dir / "single");
   ASSERT_TRUE(fill_batch(batch.request, {}).ok());
   for (const std::string& file : bundled) {
     FillFileRequest single;
     single.input = (batch.inputs / file).string();
-    single.output = (batch.dir / ("single-" + file)).string();
+    single.output = (batch.dir / "single" / file).string();  // a TRC header names its file
     ASSERT_TRUE(fill_file(single, {}).ok());
-    EXPECT_EQ(read_text(single.output), read_text(batch.out / file)) << file;
+    EXPECT_TRUE(read_text(single.output) == read_text(batch.out / file)) << file;
   }
   fs::remove_all(batch.dir);
+}
+
+// The shared recordings (skipped when absent): the pool of 2 gives the bytes of one-by-one fills.
+TEST(Batch, SharedRecordingsSameBytesAsOneByOne) {
+  const fs::path shared(MARKERFILL_SHARED_DATA_DIR);
+  if (!fs::is_directory(shared)) GTEST_SKIP() << shared << " is absent";
+  const fs::path dir = scratch("shared");
+  BatchRequest request;
+  request.manifest = shared.string();
+  request.out_dir = (dir / "out").string();
+  request.jobs = 2;
+  request.rate_hz = 100.0;  // the CSV files state none
+  fs::create_directories(dir / "single");
+  const Expected<BatchSummary, BatchError> summary = fill_batch(request, {});
+  ASSERT_TRUE(summary.ok()) << summary.error().message;
+  ASSERT_GT(summary->trials.size(), 10U);
+  for (const BatchTrial& trial : summary->trials) {
+    ASSERT_EQ(trial.status, BatchTrial::Status::ok) << trial.input << ": " << trial.error;
+    FillFileRequest single;
+    single.input = trial.input;
+    // The same file name: a TRC header names its file.
+    single.output = (dir / "single" / fs::path(trial.output).filename()).string();
+    single.rate_hz = 100.0;
+    ASSERT_TRUE(fill_file(single, {}).ok()) << trial.input;
+    EXPECT_TRUE(read_text(single.output) == read_text(trial.output)) << trial.input;
+    fs::remove(single.output);
+  }
+  fs::remove_all(dir);
 }
 
 TEST(Batch, RerunSkipsTouchedInputRefillsChangedOptionsRefillAll) {
