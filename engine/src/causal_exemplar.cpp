@@ -216,10 +216,14 @@ void CausalExemplar::observe(const FramePtr& frame_ptr, const CausalRelational& 
     if (gap_ptr->ready && usable(*gap_ptr, frame)) due.emplace_back(gap_ptr->last_query, j);
   }
   std::sort(due.begin(), due.end());
+  int queries = 0;
   for (std::size_t n = 0; n < due.size(); ++n) {
     const Eigen::Index j = due[n].second;
     GapState& gap = *gaps_.at(j);
-    const bool query = static_cast<int>(n) < options_.estimates_per_push;
+    const bool stale =
+        !gap.have_local || t - gap.last_query >= options_.estimate_stride_frames;
+    const bool query = stale && queries < options_.estimates_per_push;
+    if (query) ++queries;
     if (!query && !gap.have_local) continue;
     const RigidTransform motion = fit_shape(gap.shape, frame, gap.frame_set);
     if (query) {

@@ -24,6 +24,10 @@ StreamingOptions stream_settings(const StreamSettings& settings) {
   options.first_fit_delay_frames = std::max<Eigen::Index>(0, std::lround(0.1 * rate));
   options.exemplar.offset_decay_frames = 2.0 * rate;
   options.exemplar.min_stream_frames = std::lround(10.0 * rate);
+  options.exemplar.estimate_stride_frames = std::max<Eigen::Index>(1, std::lround(rate / 80.0));
+  // Library rows for new gaps: a budget per second of stream, so a frame's share shrinks with
+  // the rate (docs/streaming.md).
+  options.exemplar.rows_per_push = std::max<Eigen::Index>(64, std::lround(30000.0 / rate));
   options.model = settings.model;
   // The per-frame cost is O(d³) whenever the set of missing markers changes (and, with the
   // smoother composing, on every frame near a gap), so the rank is capped by a compute budget

@@ -20,7 +20,7 @@ struct CausalExemplarOptions {
   // The library holds every stride-th frame of the stream so far; when it is full the stride
   // doubles and every other frame is dropped, so it spans the whole session in bounded memory
   // (the frames themselves: library_frames × 3N doubles).
-  Eigen::Index library_frames = 1024;
+  Eigen::Index library_frames = 512;
   // A gap is served once its library (frames where the marker and its neighbours are seen) has
   // this many frames: earlier in a session the causal relational fill serves alone.
   Eigen::Index min_library_rows = 120;
@@ -32,8 +32,12 @@ struct CausalExemplarOptions {
   // and nearest-pose estimates per pushed frame: bounds the cost of a frame where many markers
   // go missing at once. A missing marker not estimated in a frame carries its last local
   // position, moved by that frame's rigid motion.
-  Eigen::Index rows_per_push = 256;
+  Eigen::Index rows_per_push = 128;
   int estimates_per_push = 8;
+  // A gap is estimated again once this many frames have passed since its last estimate (the
+  // local position varies slowly; the rigid motion is applied at every frame). stream_settings:
+  // about 80 estimates per second.
+  Eigen::Index estimate_stride_frames = 1;
   // The offset of the estimate at the marker's last sighting is carried into the gap with weight
   // exp(−age / offset_decay_frames) (0: kept whole). stream_settings sets it to 2 s of frames.
   double offset_decay_frames = 240.0;
