@@ -220,8 +220,7 @@ void CausalExemplar::observe(const FramePtr& frame_ptr, const CausalRelational& 
   for (std::size_t n = 0; n < due.size(); ++n) {
     const Eigen::Index j = due[n].second;
     GapState& gap = *gaps_.at(j);
-    const bool stale =
-        !gap.have_local || t - gap.last_query >= options_.estimate_stride_frames;
+    const bool stale = !gap.have_local || t - gap.last_query >= options_.estimate_stride_frames;
     const bool query = stale && queries < options_.estimates_per_push;
     if (query) ++queries;
     if (!query && !gap.have_local) continue;
