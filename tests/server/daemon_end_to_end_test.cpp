@@ -77,7 +77,9 @@ TEST(DaemonEndToEnd, TennisServeMatchesStreamingFillerWithDefaultSettings) {
   std::printf("late swaps %lld, model %s\n", static_cast<long long>(late_swaps),
               got.status.back().details["model"].dump().c_str());
   const ReferenceRun reference = run_reference(recording->frames_mm, options);
-  ASSERT_GT(reference.live.back().model_version, 2U) << "several refits expected";
+  // At least one refit swap is covered; how many fits finish before the stream ends depends on
+  // the machine (a sanitizer build on a loaded machine finishes fewer).
+  ASSERT_GE(reference.live.back().model_version, 2U) << "a refit swap expected";
 
   ASSERT_TRUE(got.eos);
   EXPECT_EQ(got.eos->frame_count, static_cast<std::uint64_t>(T));
