@@ -112,24 +112,16 @@ int run_bridge_osc_command(const BridgeOscArgs& args) {
 
   install_interrupt_handlers();
   zmq::context_t context(1);
-  zmq::socket_t socket(context, zmq::socket_type::sub);
-  socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
-  socket.set(zmq::sockopt::linger, 0);
-  if (const auto error = apply_curve_client(socket, args.curve); !error) {
-    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
-    return 2;
-  }
-  try {
-    socket.connect(args.endpoint);
-  } catch (const zmq::error_t& e) {
-    std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
-    return 2;
-  }
   const std::string frame_topic = protocol::topic(
       args.stream, args.live ? protocol::TopicKind::live : protocol::TopicKind::smoothed);
   const std::string meta_topic = protocol::topic(args.stream, protocol::TopicKind::meta);
-  socket.set(zmq::sockopt::subscribe, frame_topic);
-  socket.set(zmq::sockopt::subscribe, meta_topic);
+  Expected<zmq::socket_t, Error> opened = open_subscriber(
+      context, args.endpoint, args.curve, {frame_topic, meta_topic}, SubscriberQueue::bounded);
+  if (!opened) {
+    std::fprintf(stderr, "%s: %s\n", me, opened.error().message.c_str());
+    return 2;
+  }
+  zmq::socket_t& socket = *opened;
 
   // Addresses per metadata version (frames name the version their markers follow).
   std::map<std::uint32_t, std::vector<std::string>> addresses;

@@ -23,22 +23,17 @@ DaemonWatch::DaemonWatch(zmq::context_t& context, const std::string& endpoint,
                          const CurveClientArgs& curve)
     : stream_(stream), input_port_(tcp_port_suffix(input_endpoint)) {
   if (endpoint.empty()) return;
-  try {
-    zmq::socket_t socket(context, zmq::socket_type::sub);
-    socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
-    socket.set(zmq::sockopt::linger, 0);
-    if (const auto error = apply_curve_client(socket, curve); !error) {
-      setup_error_ = error.error().message;
-      return;
-    }
-    socket.connect(endpoint);
-    socket.set(zmq::sockopt::subscribe, protocol::topic(stream, protocol::TopicKind::status));
-    socket.set(zmq::sockopt::subscribe, protocol::topic(stream, protocol::TopicKind::eos));
-    socket.set(zmq::sockopt::subscribe, std::string(protocol::daemon_status_topic));
-    socket_.emplace(std::move(socket));
-  } catch (const zmq::error_t& e) {
-    setup_error_ = "cannot watch '" + endpoint + "': " + e.what();
+  Expected<zmq::socket_t, Error> opened =
+      open_subscriber(context, endpoint, curve,
+                      {protocol::topic(stream, protocol::TopicKind::status),
+                       protocol::topic(stream, protocol::TopicKind::eos),
+                       std::string(protocol::daemon_status_topic)},
+                      SubscriberQueue::bounded, "watch");
+  if (!opened) {
+    setup_error_ = opened.error().message;
+    return;
   }
+  socket_.emplace(std::move(*opened));
 }
 
 void DaemonWatch::take(const PublishedMessage& message) {

@@ -237,22 +237,15 @@ int run_record_command(const RecordArgs& args) {
 
   install_interrupt_handlers();
   zmq::context_t context(1);
-  zmq::socket_t socket(context, zmq::socket_type::sub);
-  socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
-  socket.set(zmq::sockopt::linger, 0);
   // The daemon may publish faster than we write; do not drop on a slow disk.
-  socket.set(zmq::sockopt::rcvhwm, 0);
-  if (const auto error = apply_curve_client(socket, args.curve); !error) {
-    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
+  Expected<zmq::socket_t, Error> opened = open_subscriber(
+      context, args.endpoint, args.curve, {protocol::stream_subscription_prefix(args.stream)},
+      SubscriberQueue::unbounded);
+  if (!opened) {
+    std::fprintf(stderr, "%s: %s\n", me, opened.error().message.c_str());
     return 2;
   }
-  try {
-    socket.connect(args.endpoint);
-  } catch (const zmq::error_t& e) {
-    std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
-    return 2;
-  }
-  socket.set(zmq::sockopt::subscribe, protocol::stream_subscription_prefix(args.stream));
+  zmq::socket_t& socket = *opened;
 
   using Clock = std::chrono::steady_clock;
   const auto timeout = std::chrono::milliseconds(args.timeout_ms);

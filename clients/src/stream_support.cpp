@@ -129,6 +129,24 @@ Expected<void, Error> apply_curve_client(zmq::socket_t& socket, const CurveClien
   return {};
 }
 
+Expected<zmq::socket_t, Error> open_subscriber(zmq::context_t& context, const std::string& endpoint,
+                                               const CurveClientArgs& curve,
+                                               const std::vector<std::string>& subscriptions,
+                                               SubscriberQueue queue, const std::string& action) {
+  try {
+    zmq::socket_t socket(context, zmq::socket_type::sub);
+    socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
+    socket.set(zmq::sockopt::linger, 0);
+    if (queue == SubscriberQueue::unbounded) socket.set(zmq::sockopt::rcvhwm, 0);
+    if (const auto error = apply_curve_client(socket, curve); !error) return error.error();
+    socket.connect(endpoint);
+    for (const std::string& prefix : subscriptions) socket.set(zmq::sockopt::subscribe, prefix);
+    return socket;
+  } catch (const zmq::error_t& e) {
+    return Error{"cannot " + action + " '" + endpoint + "': " + e.what()};
+  }
+}
+
 std::uint64_t SequenceTracker::observe(std::uint64_t session_id, std::uint64_t sequence,
                                        std::optional<std::int64_t> source_frame) {
   std::uint64_t skipped = 0;

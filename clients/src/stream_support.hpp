@@ -64,6 +64,20 @@ void add_curve_options(CLI::App& command, CurveClientArgs& args);
 [[nodiscard]] Expected<void, Error> apply_curve_client(zmq::socket_t& socket,
                                                        const CurveClientArgs& args);
 
+// How open_subscriber queues what arrives.
+enum class SubscriberQueue {
+  bounded,    // ZeroMQ's default receive high-water mark
+  unbounded,  // queue here rather than lose at the daemon (a slow disk or terminal)
+};
+
+// A SUB socket for receive_published: the receive slice, no linger, CURVE when `curve` is set,
+// connected to `endpoint` and subscribed to every prefix of `subscriptions`. The error is one
+// line: the CURVE key problem, or "cannot <action> '<endpoint>': <reason>".
+[[nodiscard]] Expected<zmq::socket_t, Error> open_subscriber(
+    zmq::context_t& context, const std::string& endpoint, const CurveClientArgs& curve,
+    const std::vector<std::string>& subscriptions, SubscriberQueue queue,
+    const std::string& action = "connect to");
+
 // A daemon session change seen by one subscriber (the daemon restarted, or another daemon took
 // its ports): its model and sequence numbers started over.
 struct SessionChange {

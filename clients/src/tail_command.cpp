@@ -159,24 +159,16 @@ int run_tail_command(const TailArgs& args, std::FILE* out) {
   }
   install_interrupt_handlers();
   zmq::context_t context(1);
-  zmq::socket_t socket(context, zmq::socket_type::sub);
-  socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
-  socket.set(zmq::sockopt::linger, 0);
-  if (const auto error = apply_curve_client(socket, args.curve); !error) {
-    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
-    return 2;
-  }
   // A slow terminal must not turn into lost frames: queue here, not at the daemon.
-  socket.set(zmq::sockopt::rcvhwm, 0);
-  try {
-    socket.connect(args.endpoint);
-  } catch (const zmq::error_t& e) {
-    std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
+  Expected<zmq::socket_t, Error> opened = open_subscriber(
+      context, args.endpoint, args.curve,
+      {args.stream.empty() ? std::string() : protocol::stream_subscription_prefix(args.stream)},
+      SubscriberQueue::unbounded);
+  if (!opened) {
+    std::fprintf(stderr, "%s: %s\n", me, opened.error().message.c_str());
     return 2;
   }
-  socket.set(zmq::sockopt::subscribe, args.stream.empty()
-                                          ? std::string()
-                                          : protocol::stream_subscription_prefix(args.stream));
+  zmq::socket_t& socket = *opened;
 
   using Clock = std::chrono::steady_clock;
   long messages = 0;

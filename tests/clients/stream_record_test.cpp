@@ -427,6 +427,44 @@ TEST(StreamRecord, SessionChangeIsCountedAsLoss) {
   EXPECT_EQ(describe_session_changes({}), "");
 }
 
+// The one SUB set-up of record, tail, bridge osc and replay's watch: subscribed to exactly its
+// prefixes, and every failure one line.
+TEST(StreamRecord, OpenSubscriberSubscribesItsPrefixesAndFailsWithOneLine) {
+  FakeDaemon daemon;
+  zmq::context_t context(1);
+  Expected<zmq::socket_t, Error> opened =
+      open_subscriber(context, daemon.endpoint, {}, {"a/live", "b/"}, SubscriberQueue::unbounded);
+  ASSERT_TRUE(opened.ok());
+  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "a/live"));
+  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "b/"));
+  for (const char* topic : {"c/live", "a/smoothed", "b/meta", "a/live"}) {
+    testing::publish_raw(daemon.xpub, topic, std::vector<std::byte>(3, std::byte{1}));
+  }
+  std::vector<std::string> topics;
+  PublishedMessage message;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(2);
+  while (receive_published(*opened, deadline, message) == ReceiveOutcome::message) {
+    topics.push_back(message.topic);
+  }
+  EXPECT_EQ(topics, (std::vector<std::string>{"b/meta", "a/live"}));
+
+  const auto error_of = [&](const std::string& endpoint, const CurveClientArgs& curve,
+                            const std::string& action) {
+    Expected<zmq::socket_t, Error> failed =
+        action.empty()
+            ? open_subscriber(context, endpoint, curve, {""}, SubscriberQueue::bounded)
+            : open_subscriber(context, endpoint, curve, {""}, SubscriberQueue::bounded, action);
+    return failed ? std::string("opened") : failed.error().message;
+  };
+  EXPECT_EQ(error_of("nowhere", {}, "").rfind("cannot connect to 'nowhere': ", 0), 0U);
+  EXPECT_EQ(error_of("nowhere", {}, "watch").rfind("cannot watch 'nowhere': ", 0), 0U);
+  EXPECT_EQ(error_of(daemon.endpoint, {"srv.pub", ""}, ""),
+            "--curve-server and --curve-key go together");
+  for (const std::string& text : {error_of("nowhere", {}, ""), error_of("x", {"a", ""}, "")}) {
+    EXPECT_EQ(text.find('\n'), std::string::npos) << text;
+  }
+}
+
 TEST(StreamRecord, WireStateMapping) {
   using engine::SampleState;
   EXPECT_EQ(sample_state_from_wire(MarkerState::observed, true), SampleState::observed);
