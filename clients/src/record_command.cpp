@@ -1,14 +1,20 @@
 #include "record_command.hpp"
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <map>
+#include <memory>
 #include <set>
+#include <span>
+#include <utility>
 #include <vector>
 #include <zmq.hpp>
 
+#include "markerfill/formats/csv.hpp"
 #include "markerfill/formats/trial_io.hpp"
 #include "markerfill/protocol/dispatch.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
@@ -81,6 +87,8 @@ struct Counters {
 // What record keeps of the messages of one stream and topic.
 class RecordHandler final : public protocol::MessageHandler {
  public:
+  using VersionKey = std::pair<std::uint64_t, std::uint32_t>;  // session, metadata version
+
   RecordHandler(const RecordArgs& args, protocol::TopicKind wanted)
       : args_(args), smoothed_(wanted == protocol::TopicKind::smoothed) {}
 
@@ -102,13 +110,14 @@ class RecordHandler final : public protocol::MessageHandler {
     session = frame.session_id;
     sequence.observe(frame.session_id, frame.sequence, frame.source_frame);
     if (frame.capture_time_ns != 0) latency.record(unix_time_ns() - frame.capture_time_ns);
-    versions_seen.insert(frame.metadata_version);
+    versions_seen.insert({frame.session_id, frame.metadata_version});
     frames.push_back(frame);
   }
   void on_metadata(const protocol::MessageHeader& /*header*/,
                    protocol::MetadataMessage& decoded) override {
     latest_metadata = decoded;
-    metadata[decoded.metadata_version] = std::move(decoded);
+    const VersionKey key{decoded.session_id, decoded.metadata_version};
+    metadata[key] = std::move(decoded);
   }
   void on_end_of_stream(const protocol::MessageHeader& /*header*/,
                         protocol::EndOfStreamMessage& /*eos*/) override {
@@ -155,16 +164,33 @@ class RecordHandler final : public protocol::MessageHandler {
     return ended || (args_.frames && static_cast<long>(frames.size()) >= *args_.frames);
   }
   [[nodiscard]] bool have_all_metadata() const {
-    for (std::uint32_t version : versions_seen) {
-      if (metadata.find(version) == metadata.end()) return false;
+    for (const VersionKey& key : versions_seen) {
+      if (metadata_of(key.first, key.second) == nullptr) return false;
     }
     return true;
   }
 
-  std::map<std::uint32_t, protocol::MetadataMessage> metadata;  // by metadata_version
+  // The metadata a frame's markers follow. A version whose own metadata was lost (the daemon
+  // republishes only its newest) is known from a later one of the same marker set: the daemon
+  // numbers the models of one marker set base, base + 1, …, and metadata version V with model
+  // version M says V - M .. V are all that marker set's.
+  [[nodiscard]] const protocol::MetadataMessage* metadata_of(std::uint64_t session_id,
+                                                             std::uint32_t version) const {
+    // The first known version from `version` on: if its marker set starts after `version`,
+    // so do those of every later one.
+    const auto it = metadata.lower_bound({session_id, version});
+    if (it == metadata.end() || it->first.first != session_id) return nullptr;
+    const protocol::MetadataMessage& m = it->second;
+    if (m.metadata_version == version) return &m;
+    const bool same_set =
+        m.model_version <= m.metadata_version && m.metadata_version - m.model_version <= version;
+    return same_set ? &m : nullptr;
+  }
+
+  std::map<VersionKey, protocol::MetadataMessage> metadata;
   std::vector<protocol::FrameMessage> frames;
   std::optional<protocol::MetadataMessage> latest_metadata;
-  std::set<std::uint32_t> versions_seen;  // metadata versions the kept frames refer to
+  std::set<VersionKey> versions_seen;  // metadata versions the kept frames refer to
   Counters counters;
   SequenceTracker sequence;
   protocol::LatencyHistogram latency;  // capture → receipt here
@@ -180,14 +206,15 @@ class RecordHandler final : public protocol::MessageHandler {
   const std::string* topic_ = nullptr;
 };
 
-// The trial of the kept frames, all following `metadata` (same marker names).
-formats::Trial build_trial(const std::vector<protocol::FrameMessage>& frames,
-                           const protocol::MetadataMessage& metadata) {
+// The trial of the kept frames, all following `metadata` (same marker names); its frames are
+// numbered from `first_frame`.
+formats::Trial build_trial(std::span<const protocol::FrameMessage* const> frames,
+                           const protocol::MetadataMessage& metadata, std::int64_t first_frame) {
   formats::Trial trial;
   trial.labels = metadata.marker_names;
   trial.rate_hz = metadata.rate_hz;
   trial.units = std::string(protocol::wire_length_unit);
-  trial.first_frame = frames.empty() ? 1 : frames.front().source_frame;
+  trial.first_frame = first_frame;
   const std::ptrdiff_t rows = static_cast<std::ptrdiff_t>(frames.size());
   const std::ptrdiff_t markers = trial.marker_count();
   const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -196,7 +223,7 @@ formats::Trial build_trial(const std::vector<protocol::FrameMessage>& frames,
   trial.states.resize(static_cast<std::size_t>(rows * markers));
   trial.predictors.assign(static_cast<std::size_t>(rows * markers), 0);
   for (std::ptrdiff_t f = 0; f < rows; ++f) {
-    const protocol::FrameMessage& frame = frames[static_cast<std::size_t>(f)];
+    const protocol::FrameMessage& frame = *frames[static_cast<std::size_t>(f)];
     for (std::ptrdiff_t m = 0; m < markers; ++m) {
       const std::size_t i = static_cast<std::size_t>(m);
       bool finite = true;
@@ -213,6 +240,81 @@ formats::Trial build_trial(const std::vector<protocol::FrameMessage>& frames,
   }
   return trial;
 }
+
+struct FileCloser {
+  void operator()(std::FILE* file) const { std::fclose(file); }
+};
+
+// The recording on disk as it arrives: the kept frames as markerfill CSV in
+// "<out>.recording.csv", flushed after every batch, so that a crash, a full disk or a failing
+// final write loses nothing that was received. A CSV output is this file, renamed at the end.
+class Journal {
+ public:
+  explicit Journal(std::string path) : path_(std::move(path)) {}
+  Journal(const Journal&) = delete;
+  Journal& operator=(const Journal&) = delete;
+  ~Journal() {
+    file_.reset();
+    if (!keep_) std::remove(path_.c_str());
+  }
+
+  // Creates the file: the check that the output's directory exists and takes files.
+  [[nodiscard]] Expected<void, Error> open() {
+    errno = 0;
+    file_.reset(std::fopen(path_.c_str(), "wb"));
+    if (!file_) return Error{"cannot create " + path_ + ": " + std::strerror(errno)};
+    return {};
+  }
+
+  // Appends `frames` (rows rows() .. of the recording, following `layout`), flushed.
+  [[nodiscard]] Expected<void, Error> append(std::span<const protocol::FrameMessage* const> frames,
+                                             const protocol::MetadataMessage& layout,
+                                             std::int64_t first_frame) {
+    if (frames.empty() && header_written_) return {};
+    const formats::Trial rows = build_trial(frames, layout, first_frame);
+    text_.clear();
+    if (!header_written_) {
+      formats::Result<std::string> header = formats::encode_csv_header(rows, path_);
+      if (!header) return Error{header.error().message};
+      text_ = std::move(header).value();
+    }
+    formats::encode_csv_rows(rows, rows_, text_);
+    errno = 0;
+    if (std::fwrite(text_.data(), 1, text_.size(), file_.get()) != text_.size() ||
+        std::fflush(file_.get()) != 0) {
+      return Error{"writing " + path_ + " failed after " + std::to_string(rows_) +
+                   " frames: " + std::strerror(errno)};
+    }
+    header_written_ = true;
+    rows_ += static_cast<std::int64_t>(frames.size());
+    return {};
+  }
+
+  // Closes the file and renames it to `path` (a CSV output).
+  [[nodiscard]] Expected<void, Error> finish_as(const std::string& path) {
+    errno = 0;
+    if (std::fclose(file_.release()) != 0) {
+      return Error{"closing " + path_ + " failed: " + std::strerror(errno)};
+    }
+    std::error_code ec;
+    std::filesystem::rename(path_, path, ec);
+    if (ec) return Error{"cannot rename " + path_ + " to " + path + ": " + ec.message()};
+    keep_ = true;  // it is the output now
+    return {};
+  }
+
+  void keep() { keep_ = true; }
+  [[nodiscard]] const std::string& path() const { return path_; }
+  [[nodiscard]] std::int64_t rows() const { return rows_; }
+
+ private:
+  std::string path_;
+  std::unique_ptr<std::FILE, FileCloser> file_;
+  std::string text_;
+  bool header_written_ = false;
+  bool keep_ = false;
+  std::int64_t rows_ = 0;
+};
 
 }  // namespace
 
@@ -235,6 +337,30 @@ int run_record_command(const RecordArgs& args) {
     return 2;
   }
 
+  // The output is checked before anything is recorded: a mistyped path or an unwritable
+  // directory must not cost a take.
+  std::error_code ec;
+  if (std::filesystem::is_directory(args.output, ec)) {
+    std::fprintf(stderr, "%s: %s is a directory, not a file\n", me, args.output.c_str());
+    return 1;
+  }
+  Journal journal(args.output + ".recording.csv");
+  if (const Expected<void, Error> opened = journal.open(); !opened) {
+    std::fprintf(stderr, "%s: cannot write %s: %s\n", me, args.output.c_str(),
+                 opened.error().message.c_str());
+    return 1;
+  }
+  std::unique_ptr<std::FILE, FileCloser> schedule_file;
+  if (!args.schedule_out.empty()) {
+    errno = 0;
+    schedule_file.reset(std::fopen(args.schedule_out.c_str(), "w"));
+    if (!schedule_file) {
+      std::fprintf(stderr, "%s: cannot write %s: %s\n", me, args.schedule_out.c_str(),
+                   std::strerror(errno));
+      return 1;
+    }
+  }
+
   install_interrupt_handlers();
   zmq::context_t context(1);
   // The daemon may publish faster than we write; do not drop on a slow disk.
@@ -254,6 +380,42 @@ int run_record_command(const RecordArgs& args) {
   bool stopped = false;
   PublishedMessage message;
   protocol::FrameMessage frame;
+  std::vector<protocol::FrameMessage>& frames = handler.frames;
+  Counters& counters = handler.counters;
+  // Frames go to the journal in order as soon as the metadata they follow is known; the
+  // recording's marker set is the first frame's, frames of another one cannot join the file.
+  std::size_t journaled = 0;  // frames[0 .. journaled) are in the journal or dropped
+  std::optional<protocol::MetadataMessage> layout;
+  std::int64_t first_frame = 1;
+  std::vector<std::size_t> kept;  // indices into frames
+  std::vector<const protocol::FrameMessage*> batch;
+  const auto journal_ready = [&]() -> Expected<void, Error> {
+    batch.clear();
+    for (; journaled < frames.size(); ++journaled) {
+      const protocol::FrameMessage& f = frames[journaled];
+      const protocol::MetadataMessage* m = handler.metadata_of(f.session_id, f.metadata_version);
+      if (m == nullptr) break;
+      if (!layout) {
+        layout = *m;
+        first_frame = f.source_frame;
+      }
+      if (m->marker_names == layout->marker_names &&
+          f.marker_count() == layout->marker_names.size()) {
+        kept.push_back(journaled);
+        batch.push_back(&f);
+      } else {
+        ++counters.frames_other_markers;
+      }
+    }
+    if (batch.empty()) return {};
+    return journal.append(batch, *layout, first_frame);
+  };
+  const auto journal_failed = [&](const Error& error) {
+    journal.keep();
+    std::fprintf(stderr, "%s: %s; stopped (the frames before it are in %s)\n", me,
+                 error.message.c_str(), journal.path().c_str());
+    return 1;
+  };
   // Only frames (and the end of the stream) are progress: the daemon's periodic status and
   // metadata keep arriving from a stream that has stopped delivering.
   Clock::time_point last_progress = Clock::now();
@@ -279,11 +441,16 @@ int run_record_command(const RecordArgs& args) {
     if (handler.frames.size() != frames_before || handler.ended != ended_before) {
       last_progress = Clock::now();
     }
+    if (const Expected<void, Error> written = journal_ready(); !written) {
+      return journal_failed(written.error());
+    }
   }
-  std::vector<protocol::FrameMessage>& frames = handler.frames;
-  const std::map<std::uint32_t, protocol::MetadataMessage>& metadata = handler.metadata;
+  if (const Expected<void, Error> written = journal_ready(); !written) {
+    return journal_failed(written.error());
+  }
+  // Frames whose metadata never arrived cannot be labelled.
+  counters.frames_other_markers += static_cast<long>(frames.size() - journaled);
   const std::optional<protocol::MetadataMessage>& latest_metadata = handler.latest_metadata;
-  Counters& counters = handler.counters;
   const bool ended = handler.ended;
 
   if (frames.empty()) {
@@ -296,54 +463,46 @@ int run_record_command(const RecordArgs& args) {
       std::fprintf(stderr, "%s: interrupted before any frame arrived\n", me);
       return 1;
     }
+    layout = latest_metadata;
   }
-  // Labels come from the metadata of the first frame; frames that follow another marker set
-  // cannot go into the same file.
-  const protocol::MetadataMessage* layout = nullptr;
-  if (!frames.empty()) {
-    auto found = metadata.find(frames.front().metadata_version);
-    if (found != metadata.end()) layout = &found->second;
-  } else if (latest_metadata) {
-    layout = &*latest_metadata;
-  }
-  if (layout == nullptr) {
+  if (!layout) {
     std::fprintf(stderr,
                  "%s: no metadata for stream '%s' arrived within %ld ms; cannot label %zu "
                  "frames\n",
                  me, args.stream.c_str(), args.timeout_ms, frames.size());
     return 1;
   }
-  std::vector<protocol::FrameMessage> kept;
-  kept.reserve(frames.size());
-  for (protocol::FrameMessage& f : frames) {
-    auto found = metadata.find(f.metadata_version);
-    const bool same_layout = found != metadata.end() &&
-                             found->second.marker_names == layout->marker_names &&
-                             f.marker_count() == layout->marker_names.size();
-    if (same_layout) {
-      kept.push_back(std::move(f));
-    } else {
-      ++counters.frames_other_markers;
-    }
-  }
 
-  formats::Trial trial = build_trial(kept, *layout);
-  formats::Result<void> written = formats::write_trial(args.output, trial);
-  if (!written) {
-    std::fprintf(stderr, "%s: %s\n", me, written.error().message.c_str());
+  std::vector<const protocol::FrameMessage*> kept_frames;
+  kept_frames.reserve(kept.size());
+  for (std::size_t i : kept) kept_frames.push_back(&frames[i]);
+  const formats::Trial trial = build_trial(kept_frames, *layout, first_frame);
+  const auto final_write_failed = [&](const std::string& error) {
+    journal.keep();
+    std::fprintf(stderr, "%s: %s; the %zu frames received are in %s\n", me, error.c_str(),
+                 kept.size(), journal.path().c_str());
     return 1;
+  };
+  if (formats::format_from_extension(args.output) == formats::FileFormat::csv) {
+    // The journal is the CSV (its header written now when no frame came).
+    if (const Expected<void, Error> header = journal.append({}, *layout, first_frame); !header) {
+      return final_write_failed(header.error().message);
+    }
+    if (const Expected<void, Error> renamed = journal.finish_as(args.output); !renamed) {
+      return final_write_failed(renamed.error().message);
+    }
+  } else if (formats::Result<void> written = formats::write_trial(args.output, trial); !written) {
+    return final_write_failed(written.error().message);
   }
-  if (!args.schedule_out.empty()) {
+  if (schedule_file) {
     nlohmann::json spans = nlohmann::json::array();
     for (const auto& [version, span] : handler.schedule) spans.push_back(span);
     const nlohmann::json out = {{"late_swaps", handler.late_swaps}, {"schedule", spans}};
-    std::FILE* file = std::fopen(args.schedule_out.c_str(), "w");
-    if (file == nullptr || std::fputs((out.dump(1) + "\n").c_str(), file) < 0) {
-      if (file != nullptr) std::fclose(file);
+    const bool put = std::fputs((out.dump(1) + "\n").c_str(), schedule_file.get()) >= 0;
+    if (std::fclose(schedule_file.release()) != 0 || !put) {
       std::fprintf(stderr, "%s: cannot write %s\n", me, args.schedule_out.c_str());
       return 1;
     }
-    std::fclose(file);
   }
   const std::string sessions = describe_session_changes(handler.sequence.session_changes());
   if (!args.quiet) {

@@ -39,6 +39,9 @@ CLI::App* add_record_command(CLI::App& app, RecordArgs& args);
 // Frames lost on the way (gaps in the daemon's output sequence) are reported and, unless
 // allow_loss, make the exit code 3 (the file is still written). The summary line gives the
 // end-to-end latency (capture_time_ns → receipt here, wall clocks of one machine).
+// The output is checked at the start: "<output>.recording.csv" is created before connecting and
+// every kept frame appended to it as it arrives; a CSV output is that file renamed at the end,
+// for other formats it is removed once the output is written (kept, and named, when that fails).
 // Exit codes: 0; 1 (timeout, unwritable file, marker set unusable); 2 (usage); 3 (frames lost).
 int run_record_command(const RecordArgs& args);
 

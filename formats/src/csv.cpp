@@ -477,18 +477,20 @@ Result<Trial> read_csv(const std::filesystem::path& path, const ReadOptions& opt
 
 namespace {
 
-// Appends rows [first, last) of `trial` (columns as in the header of encode_csv_unchecked).
-void encode_rows(const Trial& trial, std::ptrdiff_t first, std::ptrdiff_t last, std::string& out) {
+// Appends rows [first, last) of `trial` (columns as in the header of encode_csv_unchecked),
+// numbered as rows index_offset + f of the whole recording.
+void encode_rows(const Trial& trial, std::ptrdiff_t first, std::ptrdiff_t last, std::string& out,
+                 std::ptrdiff_t index_offset = 0) {
   const std::ptrdiff_t markers = trial.marker_count();
   const bool with_time = trial.rate_hz > 0.0;
   const bool with_states = !trial.states.empty();
   const bool with_sd = trial.sd.size() != 0;
   const bool with_predictors = !trial.predictors.empty();
   for (std::ptrdiff_t f = first; f < last; ++f) {
-    detail::append_integer(out, trial.first_frame + f);
+    detail::append_integer(out, trial.first_frame + index_offset + f);
     if (with_time) {
       out += ',';
-      detail::append_double(out, static_cast<double>(f) / trial.rate_hz);
+      detail::append_double(out, static_cast<double>(index_offset + f) / trial.rate_hz);
     }
     for (std::ptrdiff_t m = 0; m < markers; ++m) {
       const bool present = engine::marker_observed(trial.positions, f, m);
@@ -627,6 +629,18 @@ Result<std::string> encode_csv(const Trial& trial, std::string_view source_name)
   } catch (const std::exception& e) {
     return io_error(source_name, std::string("unexpected error: ") + e.what());
   }
+}
+
+Result<std::string> encode_csv_header(const Trial& layout, std::string_view name) {
+  try {
+    return csv_header(layout, name);
+  } catch (const std::bad_alloc&) {
+    return io_error(name, "out of memory while encoding CSV");
+  }
+}
+
+void encode_csv_rows(const Trial& rows, std::ptrdiff_t index_offset, std::string& out) {
+  encode_rows(rows, 0, rows.positions.rows(), out, index_offset);
 }
 
 Result<void> write_csv(const std::filesystem::path& path, const Trial& trial) {

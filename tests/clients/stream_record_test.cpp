@@ -397,6 +397,240 @@ TEST(StreamRecord, UsageErrorsAreExitTwo) {
   EXPECT_EQ(run_record_command(args), 2);
 }
 
+// Lines of a text file ("" when it cannot be read).
+std::vector<std::string> file_lines(const std::filesystem::path& path) {
+  std::vector<std::string> lines;
+  std::FILE* file = std::fopen(path.string().c_str(), "r");
+  if (file == nullptr) return lines;
+  std::string line;
+  for (int c = std::fgetc(file); c != EOF; c = std::fgetc(file)) {
+    if (c == '\n') {
+      lines.push_back(line);
+      line.clear();
+    } else {
+      line += static_cast<char>(c);
+    }
+  }
+  std::fclose(file);
+  return lines;
+}
+
+// A mistyped path or an unwritable directory is found before the take, not after it.
+TEST(StreamRecord, UnwritableOutputFailsAtStartWithOneLine) {
+  testing::TempDir dir;
+  FakeDaemon daemon;
+  for (const std::string& output :
+       {dir.file("no_such_dir/take.c3d").string(), dir.file("").string()}) {
+    RecordArgs args;
+    args.endpoint = daemon.endpoint;
+    args.stream = "take";
+    args.output = output;
+    args.timeout_ms = 20000;
+    int code = -1;
+    const auto start = std::chrono::steady_clock::now();
+    const std::vector<std::string> lines =
+        testing::stderr_lines_of([&] { code = run_record_command(args); });
+    EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(2));
+    if (output.back() == '/') {
+      EXPECT_EQ(code, 2);  // no file name, so no format
+      continue;
+    }
+    EXPECT_EQ(code, 1);
+    ASSERT_EQ(lines.size(), 1U);
+    EXPECT_NE(lines[0].find("cannot write " + output), std::string::npos) << lines[0];
+    EXPECT_NE(lines[0].find("No such file or directory"), std::string::npos) << lines[0];
+  }
+  RecordArgs args;
+  args.endpoint = daemon.endpoint;
+  args.stream = "take";
+  args.output = dir.file("take.csv").string();
+  args.schedule_out = dir.file("no_such_dir/schedule.json").string();
+  int code = -1;
+  const std::vector<std::string> lines =
+      testing::stderr_lines_of([&] { code = run_record_command(args); });
+  EXPECT_EQ(code, 1);
+  ASSERT_EQ(lines.size(), 1U);
+  EXPECT_NE(lines[0].find("cannot write " + args.schedule_out), std::string::npos) << lines[0];
+  EXPECT_FALSE(std::filesystem::exists(args.output + ".recording.csv"));
+}
+
+// What arrived is on disk while the recording goes on; at the end the CSV output is that file.
+TEST(StreamRecord, FramesAreOnDiskAsTheyArrive) {
+  for (const char* extension : {".csv", ".c3d"}) {
+    SCOPED_TRACE(extension);
+    testing::TempDir dir;
+    FakeDaemon daemon;
+    RecordArgs args;
+    args.endpoint = daemon.endpoint;
+    args.stream = "disk";
+    args.output = dir.file(std::string("disk") + extension).string();
+    args.quiet = true;
+    const std::filesystem::path journal = args.output + ".recording.csv";
+    int code = -1;
+    std::thread recorder([&] { code = run_record_command(args); });
+    ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "disk/"));
+    const protocol::MetadataMessage metadata = metadata_for("disk", 3);
+    testing::publish(daemon.xpub, metadata);
+    std::mt19937 rng(5);
+    std::vector<protocol::FrameMessage> sent;
+    for (std::uint64_t s = 0; s < 10; ++s) {
+      sent.push_back(output_frame("disk", s, 3, false, rng));
+      testing::publish(daemon.xpub, sent.back());
+    }
+    // "# units: mm", the header, 10 rows.
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    while (file_lines(journal).size() < 12 && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    EXPECT_EQ(file_lines(journal).size(), 12U);
+    EXPECT_FALSE(std::filesystem::exists(args.output));
+    expect_recording(journal, sent, metadata);
+    protocol::EndOfStreamMessage end;
+    end.stream = "disk";
+    end.session_id = 99;
+    end.frame_count = 10;
+    testing::publish(daemon.xpub, end);
+    recorder.join();
+    EXPECT_EQ(code, 0);
+    EXPECT_FALSE(std::filesystem::exists(journal));
+    formats::Result<formats::Trial> read = formats::read_trial(args.output);
+    ASSERT_TRUE(read.ok()) << read.error().message;
+    EXPECT_EQ(read->frame_count(), 10);
+    if (std::string(extension) == ".csv") expect_recording(args.output, sent, metadata);
+  }
+}
+
+// A disk that fills during the take stops record at once, saying where the frames are.
+TEST(StreamRecord, AFullDiskStopsTheRecordingAtOnceWithOneLine) {
+  if (!std::filesystem::exists("/dev/full")) GTEST_SKIP() << "no /dev/full";
+  testing::TempDir dir;
+  FakeDaemon daemon;
+  RecordArgs args;
+  args.endpoint = daemon.endpoint;
+  args.stream = "full";
+  args.output = dir.file("full.trc").string();
+  args.timeout_ms = 20000;
+  std::filesystem::create_symlink("/dev/full", args.output + ".recording.csv");
+  int code = -1;
+  std::vector<std::string> lines;
+  std::thread recorder(
+      [&] { lines = testing::stderr_lines_of([&] { code = run_record_command(args); }); });
+  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "full/"));
+  const auto start = std::chrono::steady_clock::now();
+  testing::publish(daemon.xpub, metadata_for("full", 2));
+  std::mt19937 rng(2);
+  testing::publish(daemon.xpub, output_frame("full", 0, 2, false, rng));
+  recorder.join();
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(5));
+  EXPECT_EQ(code, 1);
+  ASSERT_EQ(lines.size(), 1U);
+  EXPECT_NE(lines[0].find("No space left on device"), std::string::npos) << lines[0];
+  EXPECT_NE(lines[0].find("full.trc.recording.csv"), std::string::npos) << lines[0];
+  EXPECT_FALSE(std::filesystem::exists(args.output));
+}
+
+// The final file cannot be written: the frames are still in the journal, and record says so.
+TEST(StreamRecord, AFailedFinalWriteKeepsTheJournal) {
+  testing::TempDir dir;
+  FakeDaemon daemon;
+  RecordArgs args;
+  args.endpoint = daemon.endpoint;
+  args.stream = "last";
+  args.output = dir.file("last.c3d").string();
+  args.frames = 7;
+  // write_trial writes "<out>.partial" first: a directory there makes it fail.
+  std::filesystem::create_directory(args.output + ".partial");
+  int code = -1;
+  std::vector<std::string> lines;
+  std::thread recorder(
+      [&] { lines = testing::stderr_lines_of([&] { code = run_record_command(args); }); });
+  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "last/"));
+  const protocol::MetadataMessage metadata = metadata_for("last", 2);
+  testing::publish(daemon.xpub, metadata);
+  std::mt19937 rng(4);
+  std::vector<protocol::FrameMessage> sent;
+  for (std::uint64_t s = 0; s < 7; ++s) {
+    sent.push_back(output_frame("last", s, 2, true, rng));
+    sent.back().smoothed = false;
+    testing::publish(daemon.xpub, sent.back());
+  }
+  recorder.join();
+  EXPECT_EQ(code, 1);
+  EXPECT_TRUE(
+      any_line_has(lines, "the 7 frames received are in " + args.output + ".recording.csv"));
+  expect_recording(args.output + ".recording.csv", sent, metadata);
+}
+
+// Frames lost across a model refit take the refit's metadata with them; the daemon republishes
+// only its newest version. The frames of the version in between follow the same marker set
+// (the newest metadata's model range says so): record keeps them and exits 3 at once.
+TEST(StreamRecord, LossAcrossARefitKeepsTheFramesAndExitsThreeAtOnce) {
+  testing::TempDir dir;
+  FakeDaemon daemon;
+  RecordArgs args;
+  args.endpoint = daemon.endpoint;
+  args.stream = "refit";
+  args.output = dir.file("refit.csv").string();
+  args.timeout_ms = 20000;
+  int code = -1;
+  std::vector<std::string> lines;
+  std::thread recorder(
+      [&] { lines = testing::stderr_lines_of([&] { code = run_record_command(args); }); });
+  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "refit/"));
+  // One marker set from version 5 (model 0) on: versions 7 .. 9 are models 2 .. 4.
+  const auto metadata_of_model = [](std::uint32_t model) {
+    protocol::MetadataMessage m = metadata_for("refit", 2, 5 + model);
+    m.model_version = model;
+    return m;
+  };
+  testing::publish(daemon.xpub, metadata_of_model(2));
+  std::mt19937 rng(6);
+  std::vector<protocol::FrameMessage> received;
+  for (std::uint64_t s = 0; s < 20; ++s) {
+    protocol::FrameMessage frame = output_frame("refit", s, 2, false, rng);
+    frame.metadata_version = s < 5 ? 7 : (s < 15 ? 8 : 9);
+    if (s >= 5 && s < 8) continue;  // lost, and with them version 8's metadata
+    if (s == 15) testing::publish(daemon.xpub, metadata_of_model(4));
+    testing::publish(daemon.xpub, frame);
+    received.push_back(frame);
+  }
+  protocol::EndOfStreamMessage end;
+  end.stream = "refit";
+  end.session_id = 99;
+  end.frame_count = 20;
+  const auto start = std::chrono::steady_clock::now();
+  testing::publish(daemon.xpub, end);
+  recorder.join();
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(5));
+  EXPECT_EQ(code, 3);
+  EXPECT_TRUE(any_line_has(lines, "3 frames of refit/live were lost")) << lines[0];
+  EXPECT_FALSE(any_line_has(lines, "another marker set"));
+  expect_recording(args.output, received, metadata_of_model(4));
+
+  // A later marker set's metadata (its models start after the frame's version) says nothing
+  // about the frame: it is not labelled with it.
+  testing::TempDir dir2;
+  args.output = dir2.file("other.csv").string();
+  args.timeout_ms = 600;
+  code = -1;
+  std::thread second(
+      [&] { lines = testing::stderr_lines_of([&] { code = run_record_command(args); }); });
+  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "refit/"));
+  testing::publish(daemon.xpub, metadata_of_model(2));  // version 7
+  for (std::uint64_t s = 0; s < 3; ++s) {
+    protocol::FrameMessage frame = output_frame("refit", s, 2, false, rng);
+    frame.metadata_version = s == 0 ? 7 : 8;  // 8: a new marker set's first model
+    testing::publish(daemon.xpub, frame);
+  }
+  protocol::MetadataMessage other = metadata_for("refit", 3, 9);
+  other.model_version = 1;  // versions 8 .. 9
+  testing::publish(daemon.xpub, other);
+  testing::publish(daemon.xpub, end);
+  second.join();
+  EXPECT_EQ(code, 0);
+  EXPECT_TRUE(any_line_has(lines, "2 frames with another marker set dropped"));
+}
+
 // A daemon restart: the new session's sequences start at 0 again; what it cost is the new
 // session's first sequence or the producer's source frames skipped, whichever is more.
 TEST(StreamRecord, SessionChangeIsCountedAsLoss) {

@@ -206,6 +206,53 @@ TEST(CsvWriter, WritesColumnsInOrderWithStatesAndSdLast) {
             "4,0.25,NaN,NaN,NaN,-4.5,5,6,unfillable,coasted,NaN,1.25\n");
 }
 
+// A file written as its frames arrive (record): header, then rows in pieces of any size,
+// is byte for byte the file encode_csv writes of the whole.
+TEST(CsvWriter, HeaderAndRowsInPiecesEqualTheWholeEncoding) {
+  std::mt19937 rng(19);
+  for (int round = 0; round < 20; ++round) {
+    Trial trial;
+    const std::ptrdiff_t markers = 1 + static_cast<std::ptrdiff_t>(rng() % 4);
+    const std::ptrdiff_t frames = static_cast<std::ptrdiff_t>(rng() % 40);
+    for (std::ptrdiff_t m = 0; m < markers; ++m) {
+      trial.labels.emplace_back(1, static_cast<char>('A' + m));
+    }
+    trial.rate_hz = round % 3 == 0 ? 0.0 : 120.0;
+    trial.units = "mm";
+    trial.first_frame = static_cast<std::int64_t>(rng() % 1000);
+    std::uniform_real_distribution<double> value(-2000.0, 2000.0);
+    trial.positions.resize(frames, 3 * markers);
+    for (std::ptrdiff_t f = 0; f < frames; ++f) {
+      for (std::ptrdiff_t c = 0; c < 3 * markers; ++c) {
+        trial.positions(f, c) = rng() % 7 == 0 ? std::nan("") : value(rng);
+      }
+    }
+    const auto count = static_cast<std::size_t>(frames * markers);
+    for (std::size_t i = 0; i < count; ++i) {
+      trial.states.push_back(rng() % 2 == 0 ? SampleState::observed : SampleState::filled);
+      trial.predictors.push_back(static_cast<std::uint8_t>(rng() % 2));
+    }
+    trial.sd.setConstant(frames, markers, 0.5);
+    Result<std::string> whole = encode_csv(trial, "w.csv");
+    ASSERT_TRUE(whole.ok()) << whole.error().message;
+    Result<std::string> pieces = encode_csv_header(trial, "w.csv");
+    ASSERT_TRUE(pieces.ok()) << pieces.error().message;
+    for (std::ptrdiff_t begin = 0; begin < frames;) {
+      const std::ptrdiff_t n = std::min<std::ptrdiff_t>(frames - begin, 1 + rng() % 9);
+      Trial part = trial;
+      part.positions = trial.positions.middleRows(begin, n);
+      part.sd = trial.sd.middleRows(begin, n);
+      const auto first = static_cast<std::ptrdiff_t>(begin * markers);
+      part.states.assign(trial.states.begin() + first, trial.states.begin() + first + n * markers);
+      part.predictors.assign(trial.predictors.begin() + first,
+                             trial.predictors.begin() + first + n * markers);
+      encode_csv_rows(part, begin, pieces.value());
+      begin += n;
+    }
+    EXPECT_EQ(pieces.value(), whole.value()) << "round " << round;
+  }
+}
+
 // The predictor column names what filled each sample; it reads back to the same bits, and
 // files without it (written before it existed) still read, with no predictors.
 TEST(CsvWriter, WritesAndReadsThePredictorColumn) {

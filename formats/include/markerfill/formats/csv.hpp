@@ -36,4 +36,12 @@ Result<Trial> parse_csv(std::string_view text, std::string_view source_name,
 Result<void> write_csv(const std::filesystem::path& path, const Trial& trial);
 Result<std::string> encode_csv(const Trial& trial, std::string_view source_name);
 
+// encode_csv in pieces, for a file written as its frames arrive: the header of `layout` (its
+// columns follow from the labels, rate, units and which of states / sd / predictors it has),
+// then the rows of trials with the same columns, each numbered from `index_offset` (its row f
+// is row index_offset + f of the whole: frame first_frame + index_offset + f, time from it).
+// The concatenation equals encode_csv of the whole trial. Rows throw only std::bad_alloc.
+Result<std::string> encode_csv_header(const Trial& layout, std::string_view name);
+void encode_csv_rows(const Trial& rows, std::ptrdiff_t index_offset, std::string& out);
+
 }  // namespace markerfill::formats
