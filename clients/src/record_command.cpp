@@ -494,9 +494,17 @@ int run_record_command(const RecordArgs& args) {
   } else if (formats::Result<void> written = formats::write_trial(args.output, trial); !written) {
     return final_write_failed(written.error().message);
   }
+  std::vector<std::uint32_t> schedule_missing;  // versions between the first and last seen
   if (schedule_file) {
     nlohmann::json spans = nlohmann::json::array();
-    for (const auto& [version, span] : handler.schedule) spans.push_back(span);
+    std::optional<std::uint32_t> previous;
+    for (const auto& [version, span] : handler.schedule) {
+      for (std::uint32_t v = previous.value_or(version - 1) + 1; v < version; ++v) {
+        schedule_missing.push_back(v);
+      }
+      previous = version;
+      spans.push_back(span);
+    }
     const nlohmann::json out = {{"late_swaps", handler.late_swaps}, {"schedule", spans}};
     const bool put = std::fputs((out.dump(1) + "\n").c_str(), schedule_file.get()) >= 0;
     if (std::fclose(schedule_file.release()) != 0 || !put) {
@@ -525,6 +533,17 @@ int run_record_command(const RecordArgs& args) {
                  handler.ended_by_status ? " (from the daemon status)" : "",
                  sessions.empty() ? "" : (", " + sessions).c_str(),
                  describe_latency(handler.latency).c_str());
+  }
+  if (!schedule_missing.empty()) {
+    std::string versions;
+    for (std::uint32_t v : schedule_missing) {
+      versions += (versions.empty() ? "" : ",") + std::to_string(v);
+    }
+    std::fprintf(stderr,
+                 "%s: the model schedule in %s is incomplete (versions %s never reported); "
+                 "fill --model-schedule cannot reproduce the run from it\n",
+                 me, args.schedule_out.c_str(), versions.c_str());
+    return 1;
   }
   if (timed_out) {
     std::fprintf(stderr,

@@ -92,6 +92,7 @@ void StreamProcessor::start_epoch(std::unique_ptr<engine::StreamingFiller> prebu
   model_version_ = 0;
   model_rank_ = 0;
   refits_ = 0;
+  schedule_sent_ = 0;
   const auto coordinates = static_cast<Eigen::Index>(3 * metadata_->marker_names.size());
   if (prebuilt) {
     filler_ = std::move(prebuilt);
@@ -407,7 +408,7 @@ nlohmann::json StreamProcessor::details() const {
     // null until the engine reports late swaps (then 0 = the frame-count schedule was kept).
     const std::optional<std::int64_t> late = late_swaps_of(*filler_);
     details["late_swaps"] = late ? nlohmann::json(*late) : nlohmann::json();
-    details["model"]["schedule"] = model_schedule_of(*filler_, 32);
+    details["model"]["schedule"] = model_schedule_of(*filler_, 32, schedule_sent_);
   }
   return details;
 }
@@ -429,7 +430,11 @@ protocol::StatusMessage StreamProcessor::status(std::int64_t now_ns) const {
 
 void StreamProcessor::publish_status(std::int64_t now_ns) {
   if (protocol::encode(status(now_ns), buffer_).ok()) {
-    if (!send(TopicKind::status)) ++counters_.other_dropped;
+    if (send(TopicKind::status)) {
+      if (filler_) schedule_sent_ = model_schedule_size_of(*filler_);
+    } else {
+      ++counters_.other_dropped;
+    }
   }
 }
 

@@ -38,8 +38,10 @@ fail() {
 # Refits are on (the default) in both the daemon and `fill --lag`: they run on a worker thread
 # in the daemon; a fit not done at its swap frame is postponed (never_block), and the schedule
 # record saves (--schedule-out) lets `fill --lag --model-schedule` reproduce the run exactly.
+# One status a minute: every model swap of the run falls between the first status and the
+# end-of-stream ones, so the schedule is complete only if a status skips none of them.
 "$markerfilld" --input 'tcp://127.0.0.1:*' --output 'tcp://127.0.0.1:*' --lag "$lag" \
-  --warmup "$warmup" >"$work/daemon.log" 2>&1 &
+  --warmup "$warmup" --status-interval-ms 60000 >"$work/daemon.log" 2>&1 &
 daemon_pid=$!
 input_ep=""
 output_ep=""

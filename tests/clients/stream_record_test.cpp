@@ -631,6 +631,58 @@ TEST(StreamRecord, LossAcrossARefitKeepsTheFramesAndExitsThreeAtOnce) {
   EXPECT_TRUE(any_line_has(lines, "2 frames with another marker set dropped"));
 }
 
+// A schedule with a hole (statuses that skipped a model version) cannot reproduce the run:
+// record says which versions are missing and exits 1; a complete one is written whole.
+TEST(StreamRecord, AnIncompleteModelScheduleIsExitOneNamingTheVersions) {
+  for (const bool complete : {true, false}) {
+    testing::TempDir dir;
+    FakeDaemon daemon;
+    RecordArgs args;
+    args.endpoint = daemon.endpoint;
+    args.stream = "sched";
+    args.output = dir.file("sched.csv").string();
+    args.schedule_out = dir.file("schedule.json").string();
+    args.frames = 3;
+    int code = -1;
+    std::vector<std::string> lines;
+    std::thread recorder(
+        [&] { lines = testing::stderr_lines_of([&] { code = run_record_command(args); }); });
+    ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "sched/"));
+    testing::publish(daemon.xpub, metadata_for("sched", 2));
+    std::mt19937 rng(8);
+    testing::publish(daemon.xpub, output_frame("sched", 0, 2, false, rng));
+    const auto status_with = [](std::vector<std::uint32_t> versions) {
+      protocol::StatusMessage status;
+      status.stream = "sched";
+      status.session_id = 99;
+      status.time_ns = 1;
+      nlohmann::json spans = nlohmann::json::array();
+      for (std::uint32_t v : versions) {
+        spans.push_back({{"version", v}, {"first_frame", 10 * v}, {"snapshot_frame", 10 * v - 5}});
+      }
+      status.details = {{"late_swaps", 1}, {"model", {{"schedule", spans}}}};
+      return status;
+    };
+    testing::publish(daemon.xpub, status_with({1, 2, 3}));
+    testing::publish(daemon.xpub, status_with(complete ? std::vector<std::uint32_t>{3, 4, 5, 6}
+                                                       : std::vector<std::uint32_t>{5, 6}));
+    testing::publish(daemon.xpub, output_frame("sched", 1, 2, false, rng));
+    testing::publish(daemon.xpub, output_frame("sched", 2, 2, false, rng));
+    recorder.join();
+    std::string text;
+    for (const std::string& line : file_lines(args.schedule_out)) text += line;
+    const nlohmann::json written = nlohmann::json::parse(text, nullptr, false);
+    ASSERT_TRUE(written.is_object());
+    EXPECT_EQ(written["schedule"].size(), complete ? 6U : 5U);
+    if (complete) {
+      EXPECT_EQ(code, 0);
+    } else {
+      EXPECT_EQ(code, 1);
+      EXPECT_TRUE(any_line_has(lines, "incomplete (versions 4 never reported)"));
+    }
+  }
+}
+
 // A daemon restart: the new session's sequences start at 0 again; what it cost is the new
 // session's first sequence or the producer's source frames skipped, whichever is more.
 TEST(StreamRecord, SessionChangeIsCountedAsLoss) {

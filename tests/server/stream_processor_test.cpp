@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
 #include <random>
 
 #include "markerfill/protocol/codec.hpp"
@@ -180,6 +181,47 @@ TEST(StreamProcessor, SourceRestartIsCountedAndAccepted) {
   EXPECT_EQ(c.sequence_gaps, 1U);
   EXPECT_EQ(c.frames_lost, 3U);
   EXPECT_EQ(c.frames_accepted, 7U);
+}
+
+// The status carries the model schedule entries no earlier status carried, not only the newest
+// 32: a subscriber that gets every status has the whole schedule however many swaps happen
+// between two statuses (a replay at --rate max).
+TEST(StreamProcessor, EveryStatusCarriesTheScheduleEntriesNotSentBefore) {
+  Config config;
+  config.warmup_frames = 20;
+  config.lag_frames = 4;
+  RecordingPublisher publisher;
+  StreamProcessor processor("s", 1, config, publisher);
+  processor.on_metadata(metadata_for(3, 50.0));
+  std::mt19937_64 rng(3);
+  std::map<std::uint32_t, nlohmann::json> seen;  // version -> span, over every status
+  std::size_t largest = 0;
+  std::int64_t t = 0;
+  for (int round = 0; round < 3; ++round) {
+    for (int i = 0; i < 3000; ++i, ++t) {
+      protocol::FrameMessage f = synthetic_frame(3, t, rng, 0.05);
+      processor.on_frame(f, Timestamp{1, 1});
+    }
+    publisher.messages.clear();
+    processor.publish_status(1);
+    ASSERT_EQ(publisher.messages.size(), 1U);
+    const auto& status = std::get<protocol::StatusMessage>(publisher.messages[0].second);
+    const nlohmann::json& spans = status.details["model"]["schedule"];
+    largest = std::max(largest, spans.size());
+    for (const nlohmann::json& span : spans) seen[span["version"].get<std::uint32_t>()] = span;
+  }
+  const std::uint32_t refits = processor.status(1).details["model"]["refits"].get<std::uint32_t>();
+  ASSERT_GT(largest, 32U) << "too few swaps between statuses to test anything";
+  // Versions 1 .. newest, each once, none missing.
+  ASSERT_FALSE(seen.empty());
+  EXPECT_EQ(seen.begin()->first, 1U);
+  EXPECT_EQ(seen.size(), static_cast<std::size_t>(seen.rbegin()->first));
+  EXPECT_GE(seen.size(), refits);
+  // A status with nothing new still carries the newest entries.
+  publisher.messages.clear();
+  processor.publish_status(2);
+  const auto& again = std::get<protocol::StatusMessage>(publisher.messages.at(0).second);
+  EXPECT_EQ(again.details["model"]["schedule"].size(), std::min<std::size_t>(32, seen.size()));
 }
 
 }  // namespace

@@ -144,6 +144,7 @@ class StreamProcessor {
   std::uint32_t model_version_ = 0;  // newest model version seen in this epoch
   std::int64_t model_rank_ = 0;      // of the newest model (kept after end of stream)
   std::uint32_t refits_ = 0;
+  std::size_t schedule_sent_ = 0;        // model schedule entries of this model a status carried
   std::uint32_t published_version_ = 0;  // newest metadata_version published (0 = none)
   bool epoch_open_ = false;
 
