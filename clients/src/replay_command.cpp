@@ -118,7 +118,8 @@ CLI::App* add_replay_command(CLI::App& app, ReplayArgs& args) {
   replay->add_flag("-q,--quiet", args.quiet, "No occlusion report or summary line");
   replay->add_option("--status-from", args.status_from,
                      "The daemon's output endpoint, watched for a rejection of the stream (exit "
-                     "1) and its end-of-stream (default: --to's tcp port + 1; none = off)");
+                     "1) and its end-of-stream (default: --to's tcp port + 1; exit 1 when no "
+                     "daemon status comes from it; none = send unchecked)");
   add_curve_options(*replay, args.curve);
   return replay;
 }
@@ -230,11 +231,20 @@ int run_replay_command(const ReplayArgs& args) {
     std::fprintf(stderr, "%s: %s\n", me, watch.setup_error()->c_str());
     return 2;
   }
-  if (!watch_endpoint.empty() &&
-      !watch.wait_connected(std::chrono::milliseconds(watch_explicit ? timeout_ms : 500)) &&
-      watch_explicit && !args.quiet) {
-    std::fprintf(stderr, "%s: no status from %s; the stream's acceptance is not checked\n", me,
-                 watch_endpoint.c_str());
+  // Unwatched, a stream the daemon refused would end in exit 0: only "none" sends unchecked.
+  if (args.status_from != "none") {
+    const bool watching =
+        !watch_endpoint.empty() &&
+        watch.wait_connected(std::chrono::milliseconds(watch_explicit ? timeout_ms : 1000));
+    if (!watching) {
+      std::fprintf(stderr,
+                   "%s: no daemon status from %s, so whether the daemon accepts stream '%s' "
+                   "cannot be checked; give --status-from with the daemon's output endpoint "
+                   "(or none to send unchecked)\n",
+                   me, watch_endpoint.empty() ? "the endpoint next to --to" : watch_endpoint.c_str(),
+                   stream.c_str());
+      return 1;
+    }
   }
   auto rejected = [&]() {
     std::fprintf(stderr, "%s: the daemon rejected stream '%s': %s\n", me, stream.c_str(),

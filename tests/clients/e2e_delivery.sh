@@ -84,7 +84,7 @@ done
 sleep 1  # ZeroMQ slow joiner: let both subscriptions reach the daemon
 
 timeout 150 "$markerfill" replay "$work/rig.csv" --to "$input_ep" --stream "$stream" --rate 1000 \
-  --units mm >"$work/replay.log" 2>&1 || fail "markerfill replay failed"
+  --status-from "$output_ep" --units mm >"$work/replay.log" 2>&1 || fail "markerfill replay failed"
 for topic in live smoothed; do
   pid_var="record_${topic}_pid"
   wait "${!pid_var}"

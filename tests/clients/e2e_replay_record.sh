@@ -67,7 +67,7 @@ record_pid=$!
 sleep 1
 
 timeout 120 "$markerfill" replay "$input" --to "$input_ep" --stream "$stream" --rate max \
-  >"$work/replay.log" 2>&1 || fail "markerfill replay failed"
+  --status-from "$output_ep" >"$work/replay.log" 2>&1 || fail "markerfill replay failed"
 wait "$record_pid"
 record_rc=$?
 record_pid=""

@@ -34,6 +34,7 @@ Received replay_into_pull(ReplayArgs args) {
   pull.set(zmq::sockopt::linger, 0);
   args.endpoint = testing::bind_loopback(pull);
   args.quiet = true;
+  args.status_from = "none";  // a bare PULL socket publishes no daemon status
   Received received;
   std::thread sender([&] { received.exit_code = run_replay_command(args); });
   while (true) {
@@ -245,6 +246,7 @@ TEST(StreamReplay, OcclusionPunchesGapsIntoTheSentFrames) {
     pull.set(zmq::sockopt::rcvtimeo, 20000);
     pull.set(zmq::sockopt::linger, 0);
     args.endpoint = testing::bind_loopback(pull);
+    args.status_from = "none";
     std::thread sender([&] { code = run_replay_command(args); });
     while (true) {
       zmq::message_t part;
@@ -282,12 +284,48 @@ TEST(StreamReplay, UnreachableDaemonIsExitOne) {
   args.endpoint = endpoint;
   args.rate = "max";
   args.timeout_ms = 300;
+  args.status_from = "none";
   int code = -1;
   const std::vector<std::string> lines =
       testing::stderr_lines_of([&] { code = run_replay_command(args); });
   EXPECT_EQ(code, 1);
   ASSERT_EQ(lines.size(), 1u);
   EXPECT_NE(lines[0].find("accepted no metadata"), std::string::npos) << lines[0];
+}
+
+// Without a daemon status to watch, a stream the daemon refused would end in exit 0: replay
+// refuses to send unchecked unless told (--status-from none), whatever the endpoints.
+TEST(StreamReplay, NoDaemonStatusToWatchIsExitOneBeforeSending) {
+  testing::TempDir dir;
+  const std::filesystem::path input = dir.file("unwatched.csv");
+  ASSERT_TRUE(formats::write_trial(input, synthetic_trial(2, 3, 1)).ok());
+  zmq::context_t context(1);
+  zmq::socket_t pull(context, zmq::socket_type::pull);
+  pull.set(zmq::sockopt::rcvtimeo, 200);
+  pull.set(zmq::sockopt::linger, 0);
+  const std::string endpoint = testing::bind_loopback(pull);
+  zmq::socket_t silent(context, zmq::socket_type::xpub);  // an output with no daemon behind it
+  silent.set(zmq::sockopt::linger, 0);
+  const std::string output = testing::bind_loopback(silent);
+  for (const std::string& status_from : {std::string(), output, std::string("ipc-less")}) {
+    ReplayArgs args;
+    args.input = input.string();
+    args.units = "cm";
+    args.endpoint = endpoint;
+    args.rate = "max";
+    args.timeout_ms = 300;
+    args.status_from = status_from == "ipc-less" ? std::string() : status_from;
+    if (status_from == "ipc-less") args.endpoint = "ipc:///nonexistent/markerfill-test";
+    int code = -1;
+    const std::vector<std::string> lines =
+        testing::stderr_lines_of([&] { code = run_replay_command(args); });
+    EXPECT_EQ(code, 1) << status_from;
+    ASSERT_EQ(lines.size(), 1U) << status_from;
+    EXPECT_NE(lines[0].find("no daemon status from"), std::string::npos) << lines[0];
+    EXPECT_NE(lines[0].find("--status-from"), std::string::npos) << lines[0];
+  }
+  zmq::message_t message;
+  EXPECT_FALSE(pull.recv(message, zmq::recv_flags::none)) << "nothing is sent unchecked";
 }
 
 TEST(StreamReplay, MissingFileIsExitOne) {

@@ -119,10 +119,10 @@ await waitFor('the page to connect its WebSocket', async () => (await stats()).c
 // Three markers disappear for the last 392 frames (of 1092, 50 Hz) and stay hidden to the end,
 // so the final frame on screen has them filled. 250 Hz: the replay takes 4.4 s.
 const occlude = 'Derrick:RELB:700:392,Derrick:RFIN:700:392,Derrick:LKNE:800:292';
-const replayArgs = (ep) => ['replay', input, '--to', ep, '--stream', 'tennis', '--rate', '250',
-                            '--occlude', occlude];
+const replayArgs = (d) => ['replay', input, '--to', d.input, '--status-from', d.output,
+                           '--stream', 'tennis', '--rate', '250', '--occlude', occlude];
 await sleep(500);  // let the viewer's subscription reach the daemon
-let replay = start('replay', markerfill, replayArgs(daemon.input));
+let replay = start('replay', markerfill, replayArgs(daemon));
 if ((await exited(replay)) !== 0) await fail('markerfill replay failed');
 await waitFor('filled markers on the page', async () => {
   const s = await stats();
@@ -206,7 +206,7 @@ await sleep(300);
 daemon = await startDaemon('daemon2', daemon.input, daemon.output);
 await sleep(800);  // ZeroMQ reconnect interval (100 ms by default) and subscription
 const before = await stats();
-replay = start('replay2', markerfill, replayArgs(daemon.input));
+replay = start('replay2', markerfill, replayArgs(daemon));
 if ((await exited(replay)) !== 0) await fail('markerfill replay after the restart failed');
 await waitFor('frames of the second session', async () => {
   const s = await stats();

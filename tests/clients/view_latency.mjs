@@ -55,7 +55,7 @@ async function run(condition, index) {
     browser.page = page;
   }
   await sleep(500);
-  const replay = start(`replay${index}`, markerfill, ['replay', input, '--to', inEp, '--rate', rate]);
+  const replay = start(`replay${index}`, markerfill, ['replay', input, '--to', inEp, '--status-from', outEp, '--rate', rate]);
   await exited(replay);
   await sleep(500);
   if (browser) {
