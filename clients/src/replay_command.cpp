@@ -241,7 +241,8 @@ int run_replay_command(const ReplayArgs& args) {
                    "%s: no daemon status from %s, so whether the daemon accepts stream '%s' "
                    "cannot be checked; give --status-from with the daemon's output endpoint "
                    "(or none to send unchecked)\n",
-                   me, watch_endpoint.empty() ? "the endpoint next to --to" : watch_endpoint.c_str(),
+                   me,
+                   watch_endpoint.empty() ? "the endpoint next to --to" : watch_endpoint.c_str(),
                    stream.c_str());
       return 1;
     }
