@@ -484,6 +484,8 @@ void Daemon::publish_daemon_status(std::int64_t now_ns, std::string_view message
       {"outputs", outputs},
       {"malformed", counters_.malformed.to_json()},
       {"rejected", counters_.rejected.to_json()},
+      {"input_queue",
+       {{"depth", counters_.input_queue_depth}, {"max_depth", counters_.input_queue_max_depth}}},
       {"auth", curve_.to_json()},
       {"admission", admission_.to_json()},
       {"openings",
@@ -540,6 +542,7 @@ int Daemon::run() {
         for (auto& [name, processor] : streams_) processor->publish_status(now_ns);
         publish_daemon_status(now_ns, "");
         log_status();
+        counters_.input_queue_max_depth = counters_.input_queue_depth;
       }));
   timers.push_back(std::make_unique<PeriodicTimer>(
       io, std::chrono::milliseconds(config_.metadata_interval_ms), [this] {
@@ -617,7 +620,12 @@ int Daemon::run() {
       }
       if ((items[0].revents & ZMQ_POLLIN) != 0) {
         for (int i = 0; i < max_messages_per_wakeup && !stop_requested_.load(); ++i) {
-          if (!input_.recv(message, zmq::recv_flags::dontwait)) break;
+          if (!input_.recv(message, zmq::recv_flags::dontwait)) {
+            counters_.input_queue_depth = 0;
+            break;
+          }
+          counters_.input_queue_max_depth =
+              std::max(counters_.input_queue_max_depth, ++counters_.input_queue_depth);
           if (message.more()) {  // the protocol is single-part: drop every part, count once
             while (message.more() && input_.recv(message, zmq::recv_flags::none)) {
             }

@@ -1,5 +1,6 @@
 #include "markerfill/server/stream_processor.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <utility>
@@ -146,6 +147,10 @@ bool StreamProcessor::check_sequence(std::uint64_t sequence) {
 void StreamProcessor::on_frame(protocol::FrameMessage& frame, Timestamp received) {
   ++counters_.frames_in;
   last_frame_steady_ns_ = received.steady_ns;
+  // Receipt latency starts at our socket; this age shows the time spent queued before it.
+  if (frame.capture_time_ns > 0) {
+    receipt_age_.record(std::max<std::int64_t>(0, received.wall_ns - frame.capture_time_ns));
+  }
   if (!metadata_) {
     reject_frame("no_metadata");
     return;
@@ -390,7 +395,10 @@ nlohmann::json StreamProcessor::details() const {
       {"model", model},
       {"metadata_version", std::max(published_version_, epoch_base_)},
       {"pending_smoothed", pending_.size()},
-      {"latency", {{"live", live_latency_.to_json()}, {"smoothed", smoothed_latency_.to_json()}}},
+      {"latency",
+       {{"live", live_latency_.to_json()},
+        {"smoothed", smoothed_latency_.to_json()},
+        {"capture_to_receipt", receipt_age_.to_json()}}},
       {"next_sequence", output_sequence_},
   };
   if (ended_frame_count_) {

@@ -163,5 +163,41 @@ TEST(DaemonHostileInput, BadMessagesAreCountedAndValidFramesStillFilled) {
   EXPECT_EQ(daemon.daemon().streams().count("huge"), 0U);
 }
 
+// Input the daemon has not read yet is invisible to its latency figures (they start at
+// receipt); the status says how far behind the input it is: here 5 000 messages queued before
+// it starts reading.
+TEST(DaemonHostileInput, AnInputBacklogShowsAsInputQueueDepthInTheStatus) {
+  Config config = loopback_config();
+  config.status_interval_ms = 100;
+  Daemon daemon(config);
+  ASSERT_TRUE(daemon.bind().ok());
+  zmq::context_t context;
+  Subscriber subscriber(context, daemon.output_endpoint(), {});
+  Producer producer(context, daemon.input_endpoint());
+  protocol::EndOfStreamMessage end;
+  end.stream = "nobody";  // each one a cheap unknown_stream rejection
+  const std::vector<std::byte> bytes = encoded(end);
+  for (int i = 0; i < 5000; ++i) producer.send_bytes(bytes);
+  std::this_thread::sleep_for(500ms);  // into the daemon's input queue
+  std::thread runner([&] { daemon.run(); });
+  std::uint64_t max_depth = 0;
+  std::uint64_t last_depth = 1;
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  while ((max_depth < 4000 || last_depth != 0) && std::chrono::steady_clock::now() < deadline) {
+    const std::optional<Received> received = subscriber.receive(200ms);
+    if (!received || received->topic != protocol::daemon_status_topic) continue;
+    const auto* status = std::get_if<protocol::StatusMessage>(&received->message);
+    if (status == nullptr || !status->details.contains("input_queue")) continue;
+    const nlohmann::json& queue = status->details["input_queue"];
+    max_depth = std::max(max_depth, queue["max_depth"].get<std::uint64_t>());
+    last_depth = queue["depth"].get<std::uint64_t>();
+  }
+  daemon.request_stop();
+  runner.join();
+  EXPECT_GE(max_depth, 4000U);
+  EXPECT_EQ(last_depth, 0U) << "drained, the queue is empty again";
+  EXPECT_EQ(daemon.counters().rejected.get("unknown_stream"), 5000U);
+}
+
 }  // namespace
 }  // namespace markerfill::server::test

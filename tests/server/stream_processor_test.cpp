@@ -224,5 +224,32 @@ TEST(StreamProcessor, EveryStatusCarriesTheScheduleEntriesNotSentBefore) {
   EXPECT_EQ(again.details["model"]["schedule"].size(), std::min<std::size_t>(32, seen.size()));
 }
 
+// The latency figures start at receipt; the capture → receipt age is what shows an input
+// backlog (frames that waited in the socket before the daemon read them).
+TEST(StreamProcessor, StatusReportsTheCaptureToReceiptAge) {
+  Config config;
+  config.warmup_frames = 10;
+  RecordingPublisher publisher;
+  StreamProcessor processor("s", 1, config, publisher);
+  processor.on_metadata(metadata_for(3, 50.0));
+  std::mt19937_64 rng(4);
+  const std::int64_t capture0 = 1'700'000'000'000'000'000;
+  for (std::int64_t t = 0; t < 100; ++t) {
+    protocol::FrameMessage f = synthetic_frame(3, t, rng, 0.0);
+    f.capture_time_ns = capture0 + t * 20'000'000;
+    // Read 1.5 s after capture: behind by that much.
+    processor.on_frame(f, Timestamp{f.capture_time_ns + 1'500'000'000, steady_time_ns()});
+  }
+  protocol::FrameMessage unstamped = synthetic_frame(3, 100, rng, 0.0);  // no capture time
+  processor.on_frame(unstamped, Timestamp{capture0, steady_time_ns()});
+  const nlohmann::json age = processor.status(1).details["latency"]["capture_to_receipt"];
+  EXPECT_EQ(age["count"].get<std::uint64_t>(), 100U);
+  const double p50 = age["p50_ns"].get<double>();
+  EXPECT_GT(p50, 1.3e9);
+  EXPECT_LT(p50, 1.7e9);
+  // The receipt → publish latency knows nothing of it.
+  EXPECT_LT(processor.status(1).details["latency"]["live"]["p50_ns"].get<double>(), 1e9);
+}
+
 }  // namespace
 }  // namespace markerfill::server

@@ -48,6 +48,11 @@ struct DaemonCounters {
   OpeningCounters openings;
   CounterMap malformed;  // every undecodable input message, by DecodeError
   CounterMap rejected;   // decodable but not acceptable, by reason
+  // Input messages read since the input socket was last found empty: how far behind the input
+  // the daemon is, in messages (ZeroMQ does not tell its queue length); its largest value
+  // since the last periodic status.
+  std::uint64_t input_queue_depth = 0;
+  std::uint64_t input_queue_max_depth = 0;
 };
 
 // markerfilld: a PULL input socket, one StreamProcessor per stream, output sinks (the XPUB

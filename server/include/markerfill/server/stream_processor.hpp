@@ -167,6 +167,7 @@ class StreamProcessor {
   std::vector<std::uint32_t> rejected_scratch_;
 
   StreamCounters counters_;
+  protocol::LatencyHistogram receipt_age_;  // producer capture → our receipt (input backlog)
   protocol::LatencyHistogram live_latency_;
   protocol::LatencyHistogram smoothed_latency_;
 };
