@@ -455,8 +455,9 @@ int run_record_command(const RecordArgs& args) {
 
   if (frames.empty()) {
     if (timed_out) {
-      std::fprintf(stderr, "%s: no frames of stream '%s' on %s/%s within %ld ms\n", me,
-                   args.stream.c_str(), args.endpoint.c_str(), args.topic.c_str(), args.timeout_ms);
+      std::fprintf(stderr, "%s: no frames of stream '%s' on %s/%s within %ld ms%s\n", me,
+                   args.stream.c_str(), args.endpoint.c_str(), args.topic.c_str(), args.timeout_ms,
+                   curve_silence_hint(args.curve).c_str());
       return 1;
     }
     if (stopped) {

@@ -240,10 +240,10 @@ int run_replay_command(const ReplayArgs& args) {
       std::fprintf(stderr,
                    "%s: no daemon status from %s, so whether the daemon accepts stream '%s' "
                    "cannot be checked; give --status-from with the daemon's output endpoint "
-                   "(or none to send unchecked)\n",
+                   "(or none to send unchecked)%s\n",
                    me,
                    watch_endpoint.empty() ? "the endpoint next to --to" : watch_endpoint.c_str(),
-                   stream.c_str());
+                   stream.c_str(), curve_silence_hint(args.curve).c_str());
       return 1;
     }
   }
@@ -258,8 +258,9 @@ int run_replay_command(const ReplayArgs& args) {
     if (interrupted()) {
       std::fprintf(stderr, "%s: interrupted while sending %s\n", me, what);
     } else {
-      std::fprintf(stderr, "%s: daemon at %s accepted no %s for %ld ms\n", me,
-                   args.endpoint.c_str(), what, args.timeout_ms);
+      std::fprintf(stderr, "%s: daemon at %s accepted no %s for %ld ms%s\n", me,
+                   args.endpoint.c_str(), what, args.timeout_ms,
+                   curve_silence_hint(args.curve).c_str());
     }
     socket.set(zmq::sockopt::linger, 0);
     return 1;

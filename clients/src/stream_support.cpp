@@ -147,6 +147,12 @@ Expected<zmq::socket_t, Error> open_subscriber(zmq::context_t& context, const st
   }
 }
 
+std::string curve_silence_hint(const CurveClientArgs& args) {
+  if (args.server_public_file.empty()) return "";
+  return " (with CURVE this may be authentication: check that " + args.server_public_file +
+         " is the daemon's public key and that ours is in its allowed keys)";
+}
+
 std::uint64_t SequenceTracker::observe(std::uint64_t session_id, std::uint64_t sequence,
                                        std::optional<std::int64_t> source_frame) {
   std::uint64_t skipped = 0;

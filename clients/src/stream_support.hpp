@@ -78,6 +78,10 @@ enum class SubscriberQueue {
     const std::vector<std::string>& subscriptions, SubscriberQueue queue,
     const std::string& action = "connect to");
 
+// What a client that heard nothing adds to its timeout line when it uses CURVE: a daemon that
+// refuses our key (or whose key we have wrong) looks exactly like a silent one. "" without CURVE.
+[[nodiscard]] std::string curve_silence_hint(const CurveClientArgs& args);
+
 // A daemon session change seen by one subscriber (the daemon restarted, or another daemon took
 // its ports): its model and sequence numbers started over.
 struct SessionChange {

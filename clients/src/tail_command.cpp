@@ -183,8 +183,8 @@ int run_tail_command(const TailArgs& args, std::FILE* out) {
     const ReceiveOutcome outcome = receive_published(socket, deadline, message);
     if (outcome == ReceiveOutcome::interrupted) break;
     if (outcome == ReceiveOutcome::timed_out) {
-      std::fprintf(stderr, "%s: no frame from %s for %ld ms\n", me, args.endpoint.c_str(),
-                   *args.timeout_ms);
+      std::fprintf(stderr, "%s: no frame from %s for %ld ms%s\n", me, args.endpoint.c_str(),
+                   *args.timeout_ms, curve_silence_hint(args.curve).c_str());
       exit_code = 1;
       break;
     }

@@ -12,6 +12,7 @@
 #include <zmq.hpp>
 
 #include "markerfill/formats/trial_io.hpp"
+#include "markerfill/keys/curve_keys.hpp"
 #include "markerfill/protocol/codec.hpp"
 #include "record_command.hpp"
 #include "stream_support.hpp"
@@ -681,6 +682,37 @@ TEST(StreamRecord, AnIncompleteModelScheduleIsExitOneNamingTheVersions) {
       EXPECT_TRUE(any_line_has(lines, "incomplete (versions 4 never reported)"));
     }
   }
+}
+
+// A CURVE client the daemon refuses hears nothing, like one of a silent daemon: the timeout
+// line says authentication may be the cause (and only with CURVE).
+TEST(StreamRecord, SilenceUnderCurveNamesAuthenticationAsAPossibleCause) {
+  if (!keys::curve_available()) GTEST_SKIP() << "libzmq without CURVE";
+  testing::TempDir dir;
+  FakeDaemon daemon;  // plain: the CURVE handshake never completes
+  const std::string server = dir.file("srv").string();
+  const std::string client = dir.file("cli").string();
+  for (const std::string& name : {server, client}) {
+    const Expected<keys::CurveKeyPair, Error> pair = keys::generate_key_pair();
+    ASSERT_TRUE(pair.ok());
+    ASSERT_TRUE(keys::write_key_pair(name, *pair, false).ok());
+  }
+  for (const bool curve : {false, true}) {
+    RecordArgs args;
+    args.endpoint = daemon.endpoint;
+    args.stream = "auth";
+    args.output = dir.file("auth.csv").string();
+    args.timeout_ms = 300;
+    if (curve) args.curve = {server + ".pub", client + ".key"};
+    int code = -1;
+    const std::vector<std::string> lines =
+        testing::stderr_lines_of([&] { code = run_record_command(args); });
+    EXPECT_EQ(code, 1);
+    ASSERT_EQ(lines.size(), 1U);
+    EXPECT_NE(lines[0].find("no frames"), std::string::npos) << lines[0];
+    EXPECT_EQ(lines[0].find("authentication") != std::string::npos, curve) << lines[0];
+  }
+  EXPECT_EQ(curve_silence_hint({}), "");
 }
 
 // A daemon restart: the new session's sequences start at 0 again; what it cost is the new
