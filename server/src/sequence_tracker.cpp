@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <limits>
+#include <utility>
 
 namespace markerfill::server {
 namespace {
@@ -61,17 +62,34 @@ SequenceVerdict SequenceTracker::observe(std::uint64_t sequence) {
   // restart frame was a stray, so judge this one against the previous run.
   const bool just_restarted = previous_valid_;
   previous_valid_ = false;
+  const std::uint64_t unconfirmed_lost = std::exchange(unconfirmed_lost_, 0);
   if (just_restarted && sequence != newest_ + 1 && sequence > previous_newest_ &&
       sequence - previous_newest_ <= forward_window_) {
     start_ = previous_start_;
     newest_ = previous_newest_;
     seen_mask_ = previous_mask_;
+  } else if (unconfirmed_lost > 0 && sequence > newest_) {
+    // The run goes on from the jump: it was a real gap.
+    saturating_add(counters_.gaps, 1);
+    saturating_add(counters_.frames_lost, unconfirmed_lost);
   }
   if (sequence > newest_) {
     const std::uint64_t ahead = sequence - newest_;  // ≥ 1, no overflow
     if (ahead > forward_window_) {
       restart_at(sequence);
       return SequenceVerdict::restart;
+    }
+    if (ahead > confirmed_gap_frames) {
+      // A long jump may be one stray frame: its frames count as lost only once the next frame
+      // continues from it; a next frame that continues the run before it takes that run back.
+      previous_valid_ = true;
+      previous_start_ = start_;
+      previous_newest_ = newest_;
+      previous_mask_ = seen_mask_;
+      unconfirmed_lost_ = ahead - 1;
+      seen_mask_ = ahead >= 64 ? 1 : (seen_mask_ << ahead) | 1;
+      newest_ = sequence;
+      return SequenceVerdict::gap;
     }
     seen_mask_ = ahead >= 64 ? 1 : (seen_mask_ << ahead) | 1;
     newest_ = sequence;

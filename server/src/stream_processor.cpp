@@ -202,6 +202,7 @@ void StreamProcessor::on_frame(protocol::FrameMessage& frame, Timestamp received
   FrameInfo& info = pending_.emplace_back();
   info.index = filler_->frames_pushed();
   info.sequence = output_sequence_++;
+  ++run_frames_published_;
   info.source_frame = frame.source_frame;
   info.capture_time_ns = frame.capture_time_ns;
   info.receive_time_ns = received.wall_ns;
@@ -330,6 +331,9 @@ void StreamProcessor::on_end_of_stream(const protocol::EndOfStreamMessage& eos) 
   protocol::EndOfStreamMessage out = eos;
   out.stream = stream_;
   out.session_id = session_id_;
+  // Subscribers check what they got against what we published, not what the producer sent.
+  out.frame_count = run_frames_published_;
+  run_frames_published_ = 0;
   if (protocol::encode(out, buffer_).ok()) {
     if (!send(TopicKind::eos)) ++counters_.other_dropped;
   }

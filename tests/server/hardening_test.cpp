@@ -98,6 +98,32 @@ TEST(SequenceTracker, NoSingleFrameCanPoisonTheStream) {
   }
 }
 
+// One stray frame far ahead (within the forward window) is not thousands of lost frames: the
+// next frame goes back to the run and nothing is counted lost. A real long gap (the run goes
+// on from the jump) is counted, once the next frame confirms it.
+TEST(SequenceTracker, AStrayFrameFarAheadAddsNothingToFramesLostARealGapDoes) {
+  SequenceTracker stray;
+  for (std::uint64_t s = 0; s < 100; ++s) EXPECT_TRUE(accepted(stray.observe(s)));
+  EXPECT_TRUE(accepted(stray.observe(9'100)));
+  for (std::uint64_t s = 100; s < 200; ++s) {
+    EXPECT_EQ(stray.observe(s), SequenceVerdict::in_order) << s;
+  }
+  EXPECT_EQ(stray.counters().frames_lost, 0U);
+  EXPECT_EQ(stray.counters().gaps, 0U);
+  EXPECT_EQ(stray.counters().restarts, 0U);
+
+  SequenceTracker real;
+  for (std::uint64_t s = 0; s < 100; ++s) (void)real.observe(s);
+  EXPECT_EQ(real.observe(9'100), SequenceVerdict::gap);
+  EXPECT_EQ(real.counters().frames_lost, 0U);  // not yet known
+  EXPECT_EQ(real.observe(9'101), SequenceVerdict::in_order);
+  EXPECT_EQ(real.counters().frames_lost, 9'000U);
+  EXPECT_EQ(real.counters().gaps, 1U);
+  // Short gaps count at once.
+  EXPECT_EQ(real.observe(9'110), SequenceVerdict::gap);
+  EXPECT_EQ(real.counters().frames_lost, 9'008U);
+}
+
 TEST(SequenceTracker, CountersNeverWrap) {
   // Law: for random sequences, each counter is monotone except frames_lost, which only goes
   // down by one per reordered frame, and it never exceeds gaps × forward window.

@@ -108,7 +108,7 @@ TEST(StreamProcessor, EveryInputFrameGivesOneLiveAndOneSmoothedFrameInOrder) {
           EXPECT_LE(next_smoothed, next_live);
         }
       } else if (const auto* e = std::get_if<protocol::EndOfStreamMessage>(&message)) {
-        EXPECT_EQ(e->frame_count, 7U);
+        EXPECT_EQ(e->frame_count, static_cast<std::uint64_t>(frames));  // published, not sent
         EXPECT_EQ(e->last_source_frame, 9);
         EXPECT_EQ(e->session_id, 42U);
         saw_eos = true;
@@ -249,6 +249,39 @@ TEST(StreamProcessor, StatusReportsTheCaptureToReceiptAge) {
   EXPECT_LT(p50, 1.7e9);
   // The receipt → publish latency knows nothing of it.
   EXPECT_LT(processor.status(1).details["latency"]["live"]["p50_ns"].get<double>(), 1e9);
+}
+
+// The EndOfStream the daemon forwards counts the frames it published in the run (rejected and
+// duplicate input frames are not among them), not the producer's count.
+TEST(StreamProcessor, ForwardedEndOfStreamCountsThePublishedFrames) {
+  Config config;
+  config.warmup_frames = 10;
+  RecordingPublisher publisher;
+  StreamProcessor processor("s", 1, config, publisher);
+  for (int run = 0; run < 2; ++run) {
+    processor.on_metadata(metadata_for(3, 50.0));
+    std::mt19937_64 rng(5);
+    for (std::int64_t t : {0, 1, 2, 2, 3, 4, 4, 5}) {  // two duplicates
+      protocol::FrameMessage f = synthetic_frame(3, t, rng, 0.0);
+      processor.on_frame(f, Timestamp{1, 1});
+    }
+    protocol::FrameMessage short_frame = synthetic_frame(2, 6, rng, 0.0);  // wrong marker count
+    processor.on_frame(short_frame, Timestamp{1, 1});
+    publisher.messages.clear();
+    protocol::EndOfStreamMessage eos;
+    eos.stream = "s";
+    eos.frame_count = 9;
+    eos.last_source_frame = 6;
+    processor.on_end_of_stream(eos);
+    std::optional<std::uint64_t> forwarded;
+    for (const auto& [topic, message] : publisher.messages) {
+      if (const auto* end = std::get_if<protocol::EndOfStreamMessage>(&message)) {
+        forwarded = end->frame_count;
+      }
+    }
+    ASSERT_TRUE(forwarded) << "run " << run;
+    EXPECT_EQ(*forwarded, 6U) << "run " << run;  // per run, not since the stream began
+  }
 }
 
 }  // namespace

@@ -36,6 +36,8 @@ class SequenceTracker {
   // reorder_window ≤ 63 (a bit mask of the sequences seen behind the newest one).
   static constexpr std::uint64_t default_reorder_window = 5;
   static constexpr std::uint64_t default_forward_window = 10'000;
+  // Jumps ahead by more than this count as lost only when the next frame confirms them.
+  static constexpr std::uint64_t confirmed_gap_frames = 64;
 
   explicit SequenceTracker(std::uint64_t reorder_window = default_reorder_window,
                            std::uint64_t forward_window = default_forward_window);
@@ -45,6 +47,7 @@ class SequenceTracker {
   void reset() {
     started_ = false;
     previous_valid_ = false;
+    unconfirmed_lost_ = 0;
   }
 
   [[nodiscard]] const SequenceCounters& counters() const { return counters_; }
@@ -67,6 +70,7 @@ class SequenceTracker {
   std::uint64_t previous_start_ = 0;
   std::uint64_t previous_newest_ = 0;
   std::uint64_t previous_mask_ = 0;
+  std::uint64_t unconfirmed_lost_ = 0;  // frames a long jump skipped, until the next frame
   SequenceCounters counters_;
 };
 

@@ -152,6 +152,7 @@ class StreamProcessor {
   SequenceVerdict last_sequence_verdict_ = SequenceVerdict::first;
   InputPlausibility plausibility_;  // zero positions and jumps (policy in its header)
   std::uint64_t output_sequence_ = 0;
+  std::uint64_t run_frames_published_ = 0;  // frames published since the last EndOfStream
   // Set by an end of stream until the next epoch: its frame count and the output sequence of
   // its last frame, repeated in every status so a subscriber that lost the EndOfStream
   // message still learns where the stream ended.
