@@ -29,6 +29,8 @@ const char* to_string(SequenceVerdict verdict) {
       return "reordered";
     case SequenceVerdict::duplicate:
       return "duplicate";
+    case SequenceVerdict::late:
+      return "late";
   }
   return "unknown";
 }
@@ -63,6 +65,7 @@ SequenceVerdict SequenceTracker::observe(std::uint64_t sequence) {
   const bool just_restarted = previous_valid_;
   previous_valid_ = false;
   const std::uint64_t unconfirmed_lost = std::exchange(unconfirmed_lost_, 0);
+  const bool after_late = std::exchange(late_candidate_valid_, false);
   if (just_restarted && sequence != newest_ + 1 && sequence > previous_newest_ &&
       sequence - previous_newest_ <= forward_window_) {
     start_ = previous_start_;
@@ -99,10 +102,22 @@ SequenceVerdict SequenceTracker::observe(std::uint64_t sequence) {
     return SequenceVerdict::gap;
   }
   const std::uint64_t behind = newest_ - sequence;  // 0 = the newest again
-  // Out of the window, or a producer starting over from 0 (even after only a few frames).
-  if (behind > reorder_window_ || (sequence == 0 && behind > 0 && start_ == 0)) {
+  // A producer starting over from 0 (even after only a few frames).
+  if (sequence == 0 && behind > 0 && start_ == 0) {
     restart_at(sequence);
     return SequenceVerdict::restart;
+  }
+  // Out of the window: a frame that late would go out of order, unless the producer restarted
+  // there (its next frame follows it).
+  if (behind > reorder_window_) {
+    if (after_late && sequence == late_candidate_ + 1) {
+      restart_at(sequence);
+      return SequenceVerdict::restart;
+    }
+    late_candidate_valid_ = true;
+    late_candidate_ = sequence;
+    saturating_add(counters_.late, 1);
+    return SequenceVerdict::late;
   }
   const std::uint64_t bit = std::uint64_t{1} << behind;
   if ((seen_mask_ & bit) != 0) {

@@ -141,6 +141,7 @@ bool StreamProcessor::check_sequence(std::uint64_t sequence) {
   counters_.duplicates = c.duplicates;
   counters_.reordered = c.reordered;
   counters_.source_restarts = c.restarts;
+  counters_.late = c.late;
   return accepted(last_sequence_verdict_);
 }
 
@@ -392,6 +393,7 @@ nlohmann::json StreamProcessor::details() const {
         {"duplicates", c.duplicates},
         {"reordered", c.reordered},
         {"restarts", c.source_restarts},
+        {"late", c.late},
         {"stale_metadata_version", c.stale_metadata_version}}},
       {"malformed", c.malformed.to_json()},
       {"rejected_frames", c.rejected_frames.to_json()},

@@ -153,8 +153,30 @@ TEST(SequenceTracker, RestartAtZeroAndOutOfWindowJumpsAreRestarts) {
   EXPECT_EQ(tracker.observe(5), SequenceVerdict::gap);
   EXPECT_EQ(tracker.counters().frames_lost, 3U);
   EXPECT_EQ(tracker.observe(5 + 10'001), SequenceVerdict::restart);
-  EXPECT_EQ(tracker.observe(3), SequenceVerdict::restart);  // far behind: a new producer run
+  // Far behind: dropped (it would go out of order), unless the next frame follows it (a new
+  // producer run starting there).
+  EXPECT_EQ(tracker.observe(3), SequenceVerdict::late);
+  EXPECT_EQ(tracker.observe(4), SequenceVerdict::restart);
+  EXPECT_EQ(tracker.observe(5), SequenceVerdict::in_order);
   EXPECT_EQ(tracker.counters().frames_lost, 3U);
+  EXPECT_EQ(tracker.counters().late, 1U);
+}
+
+// A frame more than the reorder window late is dropped and counted, not taken for a restart
+// that would publish it out of order; the run goes on as if it never came.
+TEST(SequenceTracker, AFrameFarLateIsDroppedNotARestart) {
+  SequenceTracker tracker;
+  for (std::uint64_t s = 0; s < 50; ++s) (void)tracker.observe(s);
+  for (std::uint64_t late : {40, 30, 10}) {
+    EXPECT_EQ(tracker.observe(late), SequenceVerdict::late) << late;
+  }
+  for (std::uint64_t s = 50; s < 60; ++s) {
+    EXPECT_EQ(tracker.observe(s), SequenceVerdict::in_order) << s;
+  }
+  EXPECT_EQ(tracker.counters().late, 3U);
+  EXPECT_EQ(tracker.counters().restarts, 0U);
+  EXPECT_EQ(tracker.counters().frames_lost, 0U);
+  EXPECT_FALSE(accepted(SequenceVerdict::late));
 }
 
 // ---- InputPlausibility -----------------------------------------------------------------

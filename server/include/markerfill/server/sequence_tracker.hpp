@@ -12,11 +12,13 @@ enum class SequenceVerdict : std::uint8_t {
   restart,    // out of window (either way) or back to 0: a discontinuity, accepted
   reordered,  // late, within reorder_window, not seen before: dropped (the filter is causal)
   duplicate,  // within reorder_window and already seen: dropped
+  late,       // behind by more than reorder_window: dropped, unless the next frame follows it
 };
 
 [[nodiscard]] const char* to_string(SequenceVerdict verdict);
 [[nodiscard]] constexpr bool accepted(SequenceVerdict verdict) {
-  return verdict != SequenceVerdict::reordered && verdict != SequenceVerdict::duplicate;
+  return verdict != SequenceVerdict::reordered && verdict != SequenceVerdict::duplicate &&
+         verdict != SequenceVerdict::late;
 }
 
 // Counts of the verdicts; every counter saturates at UINT64_MAX instead of wrapping.
@@ -26,6 +28,7 @@ struct SequenceCounters {
   std::uint64_t duplicates = 0;
   std::uint64_t reordered = 0;
   std::uint64_t restarts = 0;
+  std::uint64_t late = 0;  // behind the reorder window and not followed: dropped
 };
 
 // The sequence policy of protocol/README.md ("Sequence numbers"). One frame can neither
@@ -48,6 +51,7 @@ class SequenceTracker {
     started_ = false;
     previous_valid_ = false;
     unconfirmed_lost_ = 0;
+    late_candidate_valid_ = false;
   }
 
   [[nodiscard]] const SequenceCounters& counters() const { return counters_; }
@@ -71,6 +75,8 @@ class SequenceTracker {
   std::uint64_t previous_newest_ = 0;
   std::uint64_t previous_mask_ = 0;
   std::uint64_t unconfirmed_lost_ = 0;  // frames a long jump skipped, until the next frame
+  bool late_candidate_valid_ = false;   // the previous frame was dropped as late:
+  std::uint64_t late_candidate_ = 0;    // a producer restart there if the next one follows it
   SequenceCounters counters_;
 };
 

@@ -45,6 +45,7 @@ struct StreamCounters {
   std::uint64_t duplicates = 0;              // a sequence seen already: dropped
   std::uint64_t reordered = 0;               // late within the reorder window: dropped
   std::uint64_t source_restarts = 0;         // back to 0 or out-of-window jump: accepted
+  std::uint64_t late = 0;                    // behind the reorder window: dropped
   std::uint64_t stale_metadata_version = 0;  // frame names another metadata_version: accepted
   CounterMap malformed;         // DecodeError names, for messages whose header named us
   CounterMap rejected_frames;   // frames not pushed, by reason
