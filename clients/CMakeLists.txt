@@ -12,7 +12,8 @@ add_library(markerfill_cli STATIC ${MARKERFILL_CLI_SOURCES})
 target_include_directories(markerfill_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 # The use cases (fill, evaluate) are markerfill::app; the commands parse flags and print.
 target_link_libraries(markerfill_cli PUBLIC markerfill::app markerfill::engine markerfill::formats
-                                            markerfill::protocol markerfill::keys markerfill::bridges
+                                            markerfill::protocol markerfill::redis markerfill::keys
+                                            markerfill::bridges
                                             PkgConfig::LIBLO CLI11::CLI11 cppzmq
                                             Boost::headers Threads::Threads)
 # `markerfill view` serves the page and three.js from here unless --web-root says otherwise.

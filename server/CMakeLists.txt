@@ -11,7 +11,7 @@ add_library(markerfill_server STATIC ${MARKERFILL_SERVER_SOURCES})
 add_library(markerfill::server ALIAS markerfill_server)
 target_include_directories(markerfill_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(markerfill_server
-  PUBLIC markerfill::engine markerfill::protocol cppzmq nlohmann_json::nlohmann_json
+  PUBLIC markerfill::engine markerfill::protocol markerfill::redis cppzmq nlohmann_json::nlohmann_json
          Threads::Threads
   PRIVATE markerfill::keys Boost::headers spdlog::spdlog CLI11::CLI11)
 markerfill_configure_target(markerfill_server)

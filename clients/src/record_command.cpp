@@ -15,6 +15,7 @@
 #include "markerfill/protocol/metadata.hpp"
 #include "markerfill/protocol/status.hpp"
 #include "markerfill/protocol/topic.hpp"
+#include "redis_streams.hpp"
 #include "stream_support.hpp"
 
 namespace markerfill::clients {
@@ -45,7 +46,10 @@ engine::SampleState sample_state_from_wire(protocol::MarkerState state, bool has
 CLI::App* add_record_command(CLI::App& app, RecordArgs& args) {
   CLI::App* record = app.add_subcommand(
       "record", "Record one stream published by markerfilld to a C3D/TRC/CSV file.");
-  record->add_option("--from", args.endpoint, "The daemon's output endpoint")->required();
+  record
+      ->add_option("--from", args.endpoint,
+                   "The daemon's output endpoint, or a fleet's Redis, redis://HOST:PORT")
+      ->required();
   record->add_option("--stream", args.stream, "Stream to record")->required();
   record->add_option("--out", args.output, "Output recording (.c3d, .trc, .csv)")->required();
   record->add_option("--topic", args.topic, "live (causal filter) or smoothed (fixed-lag)")
@@ -246,13 +250,25 @@ int run_record_command(const RecordArgs& args) {
     std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
     return 2;
   }
-  try {
-    socket.connect(args.endpoint);
-  } catch (const zmq::error_t& e) {
-    std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
-    return 2;
+  // redis://HOST:PORT: the fleet's output streams instead of a daemon's XPUB.
+  std::optional<RedisSubscription> redis;
+  if (redis::is_redis_url(args.endpoint)) {
+    Expected<RedisSubscription, Error> opened =
+        RedisSubscription::open(args.endpoint, args.stream, *wanted);
+    if (!opened) {
+      std::fprintf(stderr, "%s: %s\n", me, opened.error().message.c_str());
+      return 1;
+    }
+    redis.emplace(std::move(opened).value());
+  } else {
+    try {
+      socket.connect(args.endpoint);
+    } catch (const zmq::error_t& e) {
+      std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
+      return 2;
+    }
+    socket.set(zmq::sockopt::subscribe, protocol::stream_subscription_prefix(args.stream));
   }
-  socket.set(zmq::sockopt::subscribe, protocol::stream_subscription_prefix(args.stream));
 
   using Clock = std::chrono::steady_clock;
   const auto timeout = std::chrono::milliseconds(args.timeout_ms);
@@ -266,7 +282,9 @@ int run_record_command(const RecordArgs& args) {
   Clock::time_point last_progress = Clock::now();
 
   while (!(handler.done_receiving() && handler.have_all_metadata())) {
-    const ReceiveOutcome outcome = receive_published(socket, last_progress + timeout, message);
+    const ReceiveOutcome outcome =
+        redis ? redis->receive(last_progress + timeout, message)
+              : receive_published(socket, last_progress + timeout, message);
     if (outcome == ReceiveOutcome::timed_out) {
       timed_out = true;
       break;

@@ -17,6 +17,7 @@
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/frame.hpp"
 #include "markerfill/protocol/metadata.hpp"
+#include "redis_streams.hpp"
 #include "stream_support.hpp"
 
 namespace markerfill::clients {
@@ -85,7 +86,9 @@ CLI::App* add_replay_command(CLI::App& app, ReplayArgs& args) {
       "replay", "Stream a C3D/TRC/CSV recording frame by frame to markerfilld (ZeroMQ PUSH).");
   replay->add_option("input", args.input, "Recording to replay (.c3d, .trc, .csv)")->required();
   replay
-      ->add_option("--to", args.endpoint, "The daemon's input endpoint, e.g. tcp://127.0.0.1:5555")
+      ->add_option("--to", args.endpoint,
+                   "The daemon's input endpoint, e.g. tcp://127.0.0.1:5555, or a fleet's Redis, "
+                   "redis://HOST:PORT")
       ->required();
   replay->add_option("--stream", args.stream, "Stream name (default: the file name stem)");
   replay
@@ -198,6 +201,20 @@ int run_replay_command(const ReplayArgs& args) {
     return 1;
   }
 
+  if (redis::is_redis_url(args.endpoint)) {
+    return replay_to_redis({.url = args.endpoint,
+                            .stream = stream,
+                            .metadata = metadata,
+                            .positions_mm = std::move(positions_mm),
+                            .first_frame = trial.first_frame,
+                            .rate_hz = pacing->rate_hz,
+                            .pacing_text = pacing->text,
+                            .passes = args.passes.value_or(args.loop ? 0L : 1L),
+                            .metadata_period_s = args.metadata_period_s,
+                            .timeout_ms = args.timeout_ms,
+                            .max_len = 0,
+                            .quiet = args.quiet});
+  }
   install_interrupt_handlers();
   zmq::context_t context(1);
   zmq::socket_t socket(context, zmq::socket_type::push);

@@ -10,6 +10,7 @@
 
 #include "markerfill/engine/streaming_fill.hpp"
 #include "markerfill/protocol/header.hpp"
+#include "markerfill/redis/redis_client.hpp"
 #include "markerfill/server/endpoint.hpp"
 
 namespace markerfill::server {
@@ -144,6 +145,13 @@ Expected<void, Error> validate(const Config& config) {
   if (config.stream_release_ms < 1 || config.stream_release_ms > max_interval_ms) {
     return Error{"stream_release_ms must be in [1, 86400000]"};
   }
+  if (!config.redis_url.empty()) {
+    if (const auto url = redis::parse_redis_url(config.redis_url); !url) return url.error();
+  }
+  if (config.lease_ms < 50 || config.lease_ms > max_interval_ms) {
+    return Error{"lease_ms must be in [50, 86400000]"};
+  }
+  if (config.redis_max_len < 1) return Error{"redis_max_len must be >= 1"};
   static const char* const levels[] = {"trace", "debug",    "info", "warn",
                                        "error", "critical", "off"};
   bool level_ok = false;
@@ -234,6 +242,14 @@ Expected<void, Error> apply_json(const nlohmann::json& json, Config& config) {
       }
     } else if (key == "log_level") {
       error = read_string(value, key, config.log_level);
+    } else if (key == "redis_url") {
+      error = read_string(value, key, config.redis_url);
+    } else if (key == "worker_name") {
+      error = read_string(value, key, config.worker_name);
+    } else if (key == "lease_ms") {
+      error = read_int(value, key, 50, max_interval_ms, config.lease_ms);
+    } else if (key == "redis_max_len") {
+      error = read_int(value, key, 1, std::int64_t{1} << 40, config.redis_max_len);
     } else {
       error = "unknown key " + key;
     }
@@ -328,6 +344,10 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   std::optional<std::string> curve_key_file;
   std::optional<std::string> curve_allow_file;
   bool insecure = false;
+  std::optional<std::string> redis_url;
+  std::optional<std::string> worker_name;
+  std::optional<std::int64_t> lease_ms;
+  std::optional<std::int64_t> redis_max_len;
   std::optional<double> tol;
   std::optional<std::int64_t> rank;
   std::optional<double> sigma_r;
@@ -377,6 +397,12 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   app.add_option("--curve-allow", curve_allow_file,
                  "CURVE: authorised client public keys, one Z85 key per line");
   app.add_flag("--insecure", insecure, "Allow a non-loopback bind without CURVE");
+  app.add_option("--redis", redis_url,
+                 "Be a worker of the fleet on this Redis, redis://HOST:PORT (docs/fleet.md)");
+  app.add_option("--worker-name", worker_name, "Fleet worker name (default host-pid-random)");
+  app.add_option("--lease-ms", lease_ms, "Fleet: lease of a stream, ms (default 500)");
+  app.add_option("--redis-max-len", redis_max_len,
+                 "Fleet: MAXLEN ~ of the output streams, entries (default 144000)");
 
   try {
     app.parse(argc, argv);
@@ -437,6 +463,10 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   if (curve_key_file) config.curve_key_file = *curve_key_file;
   if (curve_allow_file) config.curve_allow_file = *curve_allow_file;
   if (insecure) config.insecure = true;
+  if (redis_url) config.redis_url = *redis_url;
+  if (worker_name) config.worker_name = *worker_name;
+  if (lease_ms) config.lease_ms = *lease_ms;
+  if (redis_max_len) config.redis_max_len = *redis_max_len;
 
   if (const auto error = validate(config); !error) {
     result.exit_code = 2;

@@ -27,6 +27,7 @@
 #include "markerfill/protocol/status.hpp"
 #include "markerfill/protocol/topic.hpp"
 #include "markerfill/server/clock.hpp"
+#include "markerfill/server/redis_worker.hpp"
 
 namespace markerfill::server {
 namespace {
@@ -677,6 +678,7 @@ int daemon_main(int argc, const char* const* argv) {
   logger->flush_on(spdlog::level::trace);
   spdlog::set_default_logger(logger);
 
+  if (!command_line.config.redis_url.empty()) return redis_worker_main(command_line.config);
   Daemon daemon(command_line.config);
   if (const auto error = daemon.bind(); !error) {
     std::fprintf(stderr, "markerfilld: %s\n", error.error().message.c_str());

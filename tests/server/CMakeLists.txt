@@ -16,6 +16,14 @@ target_compile_definitions(server_tests PRIVATE
   MARKERFILLD_PATH="$<TARGET_FILE:markerfilld>")
 add_dependencies(server_tests markerfilld)
 
+# markerfilld --redis against a real redis-server (skipped when it is not installed).
+markerfill_add_test(server_fleet_tests
+  SOURCES test_support.cpp redis_fleet_test.cpp
+  LIBS markerfill::server markerfill::formats markerfill::redis cppzmq)
+target_compile_definitions(server_fleet_tests PRIVATE
+  MARKERFILLD_PATH="$<TARGET_FILE:markerfilld>" MARKERFILL_CLI_PATH="$<TARGET_FILE:markerfill>")
+add_dependencies(server_fleet_tests markerfilld markerfill)
+
 # The Python client against the real daemon. Needs numpy and pyzmq (python3-numpy,
 # python3-zmq); MARKERFILL_PYTHON3 is found by tests/protocol.
 set(_server_python "")

@@ -67,6 +67,14 @@ struct Config {
   std::string curve_key_file;
   std::string curve_allow_file;
   bool insecure = false;
+  // Fleet mode (docs/fleet.md): redis://HOST:PORT makes this daemon a worker on Redis Streams
+  // instead of binding the ZeroMQ endpoints. Its name in the fleet ("" = host-pid-random), the
+  // lease of a stream (another worker takes it this long after we die) and the MAXLEN ~ of
+  // the output streams (default 10 min at 240 Hz).
+  std::string redis_url;
+  std::string worker_name;
+  std::int64_t lease_ms = 500;
+  std::int64_t redis_max_len = 144'000;
   std::string log_level = "info";  // trace, debug, info, warn, error, critical, off
   bool handle_signals = true;      // SIGINT/SIGTERM stop the daemon (off for in-process tests)
 };
