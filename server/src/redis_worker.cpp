@@ -597,7 +597,7 @@ bool RedisWorker::read_and_process() {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
     return true;
   }
-  std::vector<std::string> args = {"XREAD", "COUNT", "256", "BLOCK", "20", "STREAMS"};
+  std::vector<std::string> args = {"XREAD", "COUNT", "64", "BLOCK", "20", "STREAMS"};
   for (const auto& [stream, owned] : owned_) args.push_back(redis::input_key(stream));
   for (const auto& [stream, owned] : owned_) args.push_back(owned->read_from);
   const std::vector<std::string_view> views(args.begin(), args.end());
@@ -613,9 +613,16 @@ bool RedisWorker::read_and_process() {
   }
   for (const auto& [key, entries] : redis::parse_xread(*reply)) {
     const std::string stream = key.substr(redis::input_key("").size());
-    auto it = owned_.find(stream);
-    if (it == owned_.end()) continue;
-    for (const redis::StreamEntry& entry : entries) process_entry(*it->second, entry);
+    for (const redis::StreamEntry& entry : entries) {
+      // A long catch-up must not let the leases lapse.
+      if (steady_time_ns() >= next_renew_ns_) {
+        next_renew_ns_ = steady_time_ns() + lease_ms_ * 200'000;
+        if (!flush_outputs() || !renew_leases()) return false;
+      }
+      auto it = owned_.find(stream);
+      if (it == owned_.end()) break;
+      process_entry(*it->second, entry);
+    }
   }
   return flush_outputs();
 }
@@ -635,6 +642,7 @@ int RedisWorker::run() {
     const std::int64_t now = steady_time_ns();
     if (now >= next_maintain_ns_) {
       next_maintain_ns_ = now + maintain_period_ns;
+      next_renew_ns_ = next_maintain_ns_;
       maintain();
       if (!client_) continue;
     }

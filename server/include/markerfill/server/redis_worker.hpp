@@ -78,6 +78,7 @@ class RedisWorker final {
   FleetCounters counters_;
   std::int64_t lease_ms_;
   std::int64_t next_maintain_ns_ = 0;
+  std::int64_t next_renew_ns_ = 0;  // leases are renewed this often, also within a batch
   std::int64_t next_release_ns_ = 0;
   std::int64_t disconnected_since_ns_ = 0;
   std::int64_t backoff_ms_ = 50;
