@@ -58,3 +58,11 @@ target_compile_definitions(markerfill_bench_fill_memory PRIVATE
   MARKERFILL_GEN_WIDE_CSV="${markerfill_SOURCE_DIR}/scripts/gen-wide-csv")
 markerfill_configure_target(markerfill_bench_fill_memory)
 add_dependencies(markerfill_bench_fill_memory markerfill)
+
+# markerfilld --redis (one worker) beside markerfilld over ZeroMQ, 1/10/50 streams at 240 Hz.
+add_executable(markerfill_bench_fleet fleet_bench.cpp)
+target_link_libraries(markerfill_bench_fleet PRIVATE markerfill_bench_data markerfill::protocol
+                                                     markerfill::redis markerfill::server)
+target_compile_definitions(markerfill_bench_fleet PRIVATE MARKERFILLD_PATH="$<TARGET_FILE:markerfilld>")
+add_dependencies(markerfill_bench_fleet markerfilld)
+markerfill_configure_target(markerfill_bench_fleet)
