@@ -11,6 +11,7 @@
 #include "bridge_osc_command.hpp"
 #include "evaluate_command.hpp"
 #include "fill_command.hpp"
+#include "fleet_status_command.hpp"
 #include "info_command.hpp"
 #include "keygen_command.hpp"
 #include "record_command.hpp"
@@ -41,6 +42,8 @@ int run(int argc, char** argv) {
   CLI::App* tail = markerfill::clients::add_tail_command(app, tail_args);
   markerfill::clients::KeygenArgs keygen_args;
   CLI::App* keygen = markerfill::clients::add_keygen_command(app, keygen_args);
+  markerfill::clients::FleetStatusArgs fleet_status_args;
+  CLI::App* fleet_status = markerfill::clients::add_fleet_status_command(app, fleet_status_args);
   markerfill::clients::ViewArgs view_args;
   CLI::App* view = markerfill::clients::add_view_command(app, view_args);
   CLI::App* bridge =
@@ -71,6 +74,9 @@ int run(int argc, char** argv) {
   if (record->parsed()) return markerfill::clients::run_record_command(record_args);
   if (tail->parsed()) return markerfill::clients::run_tail_command(tail_args);
   if (keygen->parsed()) return markerfill::clients::run_keygen_command(keygen_args);
+  if (fleet_status->parsed()) {
+    return markerfill::clients::run_fleet_status_command(fleet_status_args);
+  }
   if (view->parsed()) return markerfill::clients::run_view_command(view_args);
   if (bridge_natnet->parsed()) {
     return markerfill::clients::run_bridge_natnet_command(bridge_natnet_args);

@@ -219,7 +219,9 @@ Result run_zmq(const std::string& markerfilld, std::size_t streams, const engine
   result.expected = streams * static_cast<std::uint64_t>(frames);
   const std::string input = "tcp://127.0.0.1:" + std::to_string(free_port());
   const std::string output = "tcp://127.0.0.1:" + std::to_string(free_port());
-  const pid_t daemon = spawn({markerfilld, "--input", input, "--output", output});
+  // All producers share one address: lift the per-peer opening rate limit.
+  const pid_t daemon =
+      spawn({markerfilld, "--input", input, "--output", output, "--max-stream-opens-per-s", "0"});
   zmq::context_t context;
   zmq::socket_t sub(context, zmq::socket_type::sub);
   sub.set(zmq::sockopt::rcvhwm, 0);

@@ -23,6 +23,9 @@ markerfill_add_test(server_fleet_tests
 target_compile_definitions(server_fleet_tests PRIVATE
   MARKERFILLD_PATH="$<TARGET_FILE:markerfilld>" MARKERFILL_CLI_PATH="$<TARGET_FILE:markerfill>")
 add_dependencies(server_fleet_tests markerfilld markerfill)
+if(MARKERFILL_SANITIZE OR MARKERFILL_TSAN)
+  target_compile_definitions(server_fleet_tests PRIVATE MARKERFILL_SANITIZED=1)
+endif()
 
 # The Python client against the real daemon. Needs numpy and pyzmq (python3-numpy,
 # python3-zmq); MARKERFILL_PYTHON3 is found by tests/protocol.

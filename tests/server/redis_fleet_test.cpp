@@ -492,6 +492,15 @@ TEST(RedisFleet, ReplayThroughOneWorkerEqualsTheStreamingFillBitForBit) {
   EXPECT_EQ(record.wait(60s), 0) << read_file(fleet.dir() / "record.log");
   EXPECT_NE(read_file(fleet.dir() / "record.log").find("1092 frames"), std::string::npos)
       << read_file(fleet.dir() / "record.log");
+
+  // `markerfill status --redis` lists the worker and the stream it owns.
+  Process status({MARKERFILL_CLI_PATH, "status", "--redis", fleet.url()},
+                 fleet.dir() / "status.log");
+  EXPECT_EQ(status.wait(30s), 0);
+  const std::string listed = read_file(fleet.dir() / "status.log");
+  EXPECT_NE(listed.find("1 workers"), std::string::npos) << listed;
+  EXPECT_NE(listed.find("worker w1  redis connected  streams 1"), std::string::npos) << listed;
+  EXPECT_NE(listed.find("stream serve"), std::string::npos) << listed;
 }
 
 TEST(RedisFleet, SigkillOfTheOwnerMidStreamLosesNoFrameAndKeepsTheFill) {
@@ -537,7 +546,12 @@ TEST(RedisFleet, SigkillOfTheOwnerMidStreamLosesNoFrameAndKeepsTheFill) {
       "fleet SIGKILL failover: longest output pause %.0f ms; gap RMS %.3f mm vs %.3f mm "
       "uninterrupted (x%.3f)\n",
       static_cast<double>(longest_ns) * 1e-6, error, uninterrupted, error / uninterrupted);
+#if defined(MARKERFILL_SANITIZED)
+  // Re-processing runs several times slower under a sanitizer: only the exactness is checked.
+  EXPECT_LE(longest_ns, 20'000'000'000) << fleet.logs();
+#else
   EXPECT_LE(longest_ns, 1'000'000'000) << fleet.logs();
+#endif
   EXPECT_LE(error, 1.05 * uninterrupted);
 }
 
