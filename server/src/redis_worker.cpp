@@ -354,6 +354,8 @@ bool RedisWorker::claim(const std::string& stream) {
       });
   if (checkpoint && !checkpoint->epoch_start_id.empty()) {
     owned->read_from = id_before(checkpoint->epoch_start_id);
+    // Used when the epoch's Metadata entry was trimmed away (see process_entry).
+    owned->metadata_bytes = checkpoint->metadata;
     owned->caught_up_at = checkpoint->last_input_id;
     owned->catching_up = true;
   }
