@@ -449,6 +449,23 @@ TEST(RedisFleet, UnreachableRedisAtStartExitsOneWithOneLine) {
   fs::remove(log);
 }
 
+TEST(RedisFleet, BadFleetSettingsExitTwoWithOneLine) {
+  const fs::path log = fs::temp_directory_path() / ("mf-badfleet-" + std::to_string(getpid()));
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"--redis", "http://127.0.0.1:6379"},
+        std::vector<std::string>{"--redis", "redis://127.0.0.1:70000"},
+        std::vector<std::string>{"--redis", "redis://127.0.0.1:6379", "--lease-ms", "10"}}) {
+    fs::remove(log);
+    std::vector<std::string> command = {MARKERFILLD_PATH};
+    command.insert(command.end(), args.begin(), args.end());
+    Process worker(command, log);
+    EXPECT_EQ(worker.wait(10s), 2) << args[1];
+    const std::string text = read_file(log);
+    EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 1) << text;
+  }
+  fs::remove(log);
+}
+
 TEST(RedisFleet, ReplayThroughOneWorkerEqualsTheStreamingFillBitForBit) {
   SKIP_WITHOUT_REDIS();
   Fleet fleet("equal");
