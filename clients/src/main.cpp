@@ -15,6 +15,7 @@
 #include "keygen_command.hpp"
 #include "record_command.hpp"
 #include "replay_command.hpp"
+#include "serve_qtm_command.hpp"
 #include "tail_command.hpp"
 #include "view_command.hpp"
 
@@ -51,6 +52,11 @@ int run(int argc, char** argv) {
       markerfill::clients::add_bridge_natnet_command(*bridge, bridge_natnet_args);
   markerfill::clients::BridgeOscArgs bridge_osc_args;
   CLI::App* bridge_osc = markerfill::clients::add_bridge_osc_command(*bridge, bridge_osc_args);
+  CLI::App* serve = app.add_subcommand(
+      "serve", "Serve markerfilld's filled stream to capture-system clients (QTM RT)");
+  serve->require_subcommand(1);
+  markerfill::clients::ServeQtmArgs serve_qtm_args;
+  CLI::App* serve_qtm = markerfill::clients::add_serve_qtm_command(*serve, serve_qtm_args);
 
   try {
     app.parse(argc, argv);
@@ -76,6 +82,7 @@ int run(int argc, char** argv) {
     return markerfill::clients::run_bridge_natnet_command(bridge_natnet_args);
   }
   if (bridge_osc->parsed()) return markerfill::clients::run_bridge_osc_command(bridge_osc_args);
+  if (serve_qtm->parsed()) return markerfill::clients::run_serve_qtm_command(serve_qtm_args);
   return 2;
 }
 

@@ -1,5 +1,5 @@
 # libFuzzer targets (MARKERFILL_FUZZ=ON, clang): protocol decoders, the C3D/TRC/CSV
-# readers and the NatNet decoders. scripts/fuzz builds and runs them; CI runs each for a few seconds.
+# readers and the NatNet and Qualisys RT decoders. scripts/fuzz builds and runs them; CI runs each for a few seconds.
 foreach(name protocol c3d trc csv)
   add_executable(fuzz_${name} fuzz_${name}.cpp)
   target_link_libraries(fuzz_${name} PRIVATE markerfill::protocol markerfill::formats)
@@ -8,8 +8,10 @@ foreach(name protocol c3d trc csv)
   target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
 endforeach()
 
-add_executable(fuzz_natnet fuzz_natnet.cpp)
-target_link_libraries(fuzz_natnet PRIVATE markerfill::bridges)
-markerfill_configure_target(fuzz_natnet)
-target_compile_options(fuzz_natnet PRIVATE -fsanitize=fuzzer)
-target_link_options(fuzz_natnet PRIVATE -fsanitize=fuzzer)
+foreach(name natnet qtm)
+  add_executable(fuzz_${name} fuzz_${name}.cpp)
+  target_link_libraries(fuzz_${name} PRIVATE markerfill::bridges)
+  markerfill_configure_target(fuzz_${name})
+  target_compile_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
+  target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
+endforeach()
