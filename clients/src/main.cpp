@@ -9,6 +9,7 @@
 
 #include "bridge_natnet_command.hpp"
 #include "bridge_osc_command.hpp"
+#include "bridge_qtm_command.hpp"
 #include "evaluate_command.hpp"
 #include "fill_command.hpp"
 #include "info_command.hpp"
@@ -44,14 +45,16 @@ int run(int argc, char** argv) {
   CLI::App* keygen = markerfill::clients::add_keygen_command(app, keygen_args);
   markerfill::clients::ViewArgs view_args;
   CLI::App* view = markerfill::clients::add_view_command(app, view_args);
-  CLI::App* bridge =
-      app.add_subcommand("bridge", "Connect a capture system to markerfilld (NatNet in, OSC out)");
+  CLI::App* bridge = app.add_subcommand(
+      "bridge", "Connect a capture system to markerfilld (NatNet and QTM in, OSC out)");
   bridge->require_subcommand(1);
   markerfill::clients::BridgeNatNetArgs bridge_natnet_args;
   CLI::App* bridge_natnet =
       markerfill::clients::add_bridge_natnet_command(*bridge, bridge_natnet_args);
   markerfill::clients::BridgeOscArgs bridge_osc_args;
   CLI::App* bridge_osc = markerfill::clients::add_bridge_osc_command(*bridge, bridge_osc_args);
+  markerfill::clients::BridgeQtmArgs bridge_qtm_args;
+  CLI::App* bridge_qtm = markerfill::clients::add_bridge_qtm_command(*bridge, bridge_qtm_args);
   CLI::App* serve = app.add_subcommand(
       "serve", "Serve markerfilld's filled stream to capture-system clients (QTM RT)");
   serve->require_subcommand(1);
@@ -82,6 +85,7 @@ int run(int argc, char** argv) {
     return markerfill::clients::run_bridge_natnet_command(bridge_natnet_args);
   }
   if (bridge_osc->parsed()) return markerfill::clients::run_bridge_osc_command(bridge_osc_args);
+  if (bridge_qtm->parsed()) return markerfill::clients::run_bridge_qtm_command(bridge_qtm_args);
   if (serve_qtm->parsed()) return markerfill::clients::run_serve_qtm_command(serve_qtm_args);
   return 2;
 }

@@ -99,6 +99,37 @@ TEST(QtmProtocol, DataPacketWith3D3DResAnd3DNoLabels) {
     append_u32(expected, static_cast<std::uint32_t>(k + 1));
   }
   EXPECT_EQ(out, expected);
+
+  // The hand-built bytes decode (as bridge qtm reads QTM) to the same frame.
+  const auto packet = next_packet(expected, 1U << 20);
+  ASSERT_TRUE(packet && packet->has_value());
+  const Result<DecodedFrame> decoded = decode_data(**packet);
+  ASSERT_TRUE(decoded);
+  EXPECT_EQ(decoded->timestamp_us, 0x0102030405060708ULL);
+  EXPECT_EQ(decoded->frame_number, 4242u);
+  EXPECT_TRUE(decoded->has_3d);
+  EXPECT_TRUE(decoded->has_residual);
+  ASSERT_EQ(decoded->xyz_mm.size(), 6u);
+  EXPECT_EQ(decoded->xyz_mm[0], 1.5F);
+  EXPECT_EQ(decoded->xyz_mm[2], 3.25F);
+  EXPECT_TRUE(std::isnan(decoded->xyz_mm[3]));
+  EXPECT_EQ(decoded->residual_mm[0], 0.125F);
+  // A component whose marker count runs past its size is refused.
+  std::vector<std::byte> bad = expected;
+  bad[24 + 8] = std::byte{3};  // the 3D component claims 3 markers in room for 2
+  EXPECT_FALSE(decode_data(**next_packet(bad, 1U << 20)));
+}
+
+TEST(QtmProtocol, DecodesEventPackets) {
+  const std::vector<std::byte> wire = bytes({9, 0, 0, 0, 6, 0, 0, 0, 3});
+  const auto started = next_packet(wire, 64);
+  ASSERT_TRUE(started && started->has_value());
+  const Result<Event> event = decode_event(**started);
+  ASSERT_TRUE(event);
+  EXPECT_EQ(*event, Event::capture_started);
+  EXPECT_FALSE(decode_event(**next_packet(bytes({9, 0, 0, 0, 6, 0, 0, 0, 0}), 64)));
+  EXPECT_FALSE(decode_event(**next_packet(bytes({10, 0, 0, 0, 6, 0, 0, 0, 3, 3}), 64)));
+  EXPECT_FALSE(decode_event(**next_packet(bytes({9, 0, 0, 0, 1, 0, 0, 0, 3}), 64)));
 }
 
 TEST(QtmProtocol, NextPacketWaitsForWholePacketsAndRejectsBadSizes) {

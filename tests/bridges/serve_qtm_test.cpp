@@ -369,6 +369,134 @@ TEST_F(ServeQtm, ClientDisconnectsMidStreamAndReconnects) {
       frames, false);
 }
 
+std::optional<protocol::Message> pull_next(zmq::socket_t& pull) {
+  zmq::message_t m;
+  if (!pull.recv(m, zmq::recv_flags::none)) return std::nullopt;
+  const std::span<const std::byte> bytes(static_cast<const std::byte*>(m.data()), m.size());
+  protocol::DecodeResult<protocol::Message> decoded = protocol::decode(bytes);
+  if (!decoded) return std::nullopt;
+  return std::move(*decoded);
+}
+
+// markerfill bridge qtm against markerfill serve qtm (itself checked by Qualisys' SDKs above):
+// the frames a daemon served reach the bridge's daemon input as observed samples (positions to
+// 1e-3 mm, NaN -> missing, frame numbers), an end of stream ends the bridge's run, serve qtm
+// restarting is survived by reconnecting, and new labels make a new Metadata.
+TEST(BridgeQtm, StreamsServeQtmFramesReconnectsAndFollowsLabelChanges) {
+  const std::optional<Recording> first =
+      server::test::load_recording("ktk_derrick_tennis-serve-nan.c3d", 300);
+  ASSERT_TRUE(first);
+  Recording second = *first;
+  second.frames_mm = first->frames_mm.topRows(200);
+  for (std::string& name : second.names) name = "renamed_" + name;
+  server::test::DaemonThread daemon(server::test::loopback_config());
+  ASSERT_TRUE(daemon.ok());
+  zmq::context_t context(1);
+  server::test::Subscriber subscriber(context, daemon.output(), std::vector<std::string>{"src/"});
+  ASSERT_TRUE(subscriber.wait_until_connected(5s));
+  zmq::socket_t pull(context, zmq::socket_type::pull);
+  pull.set(zmq::sockopt::rcvtimeo, 200);
+  pull.bind("tcp://127.0.0.1:*");
+  const std::string pull_endpoint = pull.get(zmq::sockopt::last_endpoint);
+
+  const int port = free_tcp_port();
+  const std::string base = testing::TempDir() + "bridge_qtm_" + std::to_string(getpid());
+  auto start_serve = [&](const std::string& file) {
+    const pid_t pid =
+        spawn({MARKERFILL_PATH, "serve", "qtm", "--from", daemon.output(), "--stream", "src",
+               "--bind", "127.0.0.1", "--port", std::to_string(port), "--status-period", "0"},
+              file);
+    EXPECT_TRUE(wait_for_text(file, "serving", 1, 10s)) << read_file(file);
+    std::this_thread::sleep_for(700ms);  // the subscription reaches the daemon
+    return pid;
+  };
+  const pid_t serve1 = start_serve(base + ".serve1");
+  const std::string bridge_file = base + ".bridge";
+  const pid_t bridge = spawn(
+      {MARKERFILL_PATH, "bridge", "qtm", "--host", "127.0.0.1", "--port", std::to_string(port - 1),
+       "--to", pull_endpoint, "--stream", "br", "--max-backoff", "0.5", "--status-period", "0"},
+      bridge_file);
+  ASSERT_TRUE(wait_for_text(bridge_file, "connected to QTM", 1, 10s)) << read_file(bridge_file);
+
+  server::test::Producer producer(context, daemon.input());
+  auto play = [&](const Recording& r, std::uint32_t version) {
+    producer.send_metadata("src", r, version);
+    std::this_thread::sleep_for(500ms);  // the bridge re-reads the parameters
+    for (std::ptrdiff_t t = 0; t < r.frames_mm.rows(); ++t) {
+      producer.send_frame("src", r, t, static_cast<std::uint64_t>(t), version);
+      std::this_thread::sleep_for(2ms);
+    }
+    producer.send_end("src", static_cast<std::uint64_t>(r.frames_mm.rows()),
+                      r.first_frame + r.frames_mm.rows() - 1);
+    return server::test::collect_until_eos(subscriber, "src", 5s, std::chrono::seconds(60));
+  };
+  // What the bridge sent, until its end of stream.
+  struct Run {
+    std::vector<protocol::MetadataMessage> metadata;
+    std::vector<protocol::FrameMessage> frames;
+    bool ended = false;
+  };
+  auto collect_run = [&]() {
+    Run run;
+    const auto deadline = std::chrono::steady_clock::now() + 30s;
+    while (!run.ended && std::chrono::steady_clock::now() < deadline) {
+      std::optional<protocol::Message> m = pull_next(pull);
+      if (!m) continue;
+      if (auto* meta = std::get_if<protocol::MetadataMessage>(&*m)) run.metadata.push_back(*meta);
+      if (auto* f = std::get_if<protocol::FrameMessage>(&*m)) run.frames.push_back(*f);
+      if (std::holds_alternative<protocol::EndOfStreamMessage>(*m)) run.ended = true;
+    }
+    return run;
+  };
+  auto expect_run = [&](const Run& run, const server::test::Collected& served, const Recording& r) {
+    ASSERT_TRUE(run.ended) << read_file(bridge_file);
+    ASSERT_FALSE(run.metadata.empty());
+    EXPECT_EQ(run.metadata.front().marker_names, r.names);
+    EXPECT_EQ(run.metadata.front().rate_hz, std::round(r.rate_hz));
+    ASSERT_EQ(run.frames.size(), served.smoothed.size()) << read_file(bridge_file);
+    for (std::size_t i = 0; i < run.frames.size(); ++i) {
+      const protocol::FrameMessage& b = run.frames[i];
+      const protocol::FrameMessage& s = served.smoothed[i];
+      EXPECT_EQ(b.sequence, i);
+      EXPECT_EQ(b.source_frame, s.source_frame);
+      EXPECT_EQ(b.metadata_version, run.metadata.front().metadata_version);
+      ASSERT_EQ(b.marker_count(), s.marker_count());
+      for (std::size_t k = 0; k < b.marker_count(); ++k) {
+        const bool finite = std::isfinite(s.positions_mm[3 * k]);
+        EXPECT_EQ(b.states[k],
+                  finite ? protocol::MarkerState::observed : protocol::MarkerState::missing);
+        for (std::size_t a = 0; a < 3 && finite; ++a) {
+          EXPECT_NEAR(b.positions_mm[3 * k + a], s.positions_mm[3 * k + a], 1e-3);
+        }
+      }
+    }
+  };
+
+  const server::test::Collected served1 = play(*first, 1);
+  const Run run1 = collect_run();
+  expect_run(run1, served1, *first);
+
+  // serve qtm restarts: the bridge reconnects; the new labels come as a new Metadata.
+  kill(serve1, SIGINT);
+  EXPECT_EQ(wait_exit(serve1, 10s), 0);
+  const pid_t serve2 = start_serve(base + ".serve2");
+  ASSERT_TRUE(wait_for_text(bridge_file, "connected to QTM", 2, 10s)) << read_file(bridge_file);
+  const server::test::Collected served2 = play(second, 2);
+  const Run run2 = collect_run();
+  expect_run(run2, served2, second);
+  ASSERT_FALSE(run2.metadata.empty());
+  EXPECT_GT(run2.metadata.front().metadata_version, run1.metadata.front().metadata_version);
+
+  kill(bridge, SIGINT);
+  EXPECT_EQ(wait_exit(bridge, 10s), 0) << read_file(bridge_file);
+  kill(serve2, SIGINT);
+  EXPECT_EQ(wait_exit(serve2, 10s), 0);
+  std::printf("%s", read_file(bridge_file).c_str());
+  for (const char* suffix : {".serve1", ".serve2", ".bridge"}) {
+    std::remove((base + suffix).c_str());
+  }
+}
+
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return std::nan("");
   std::sort(v.begin(), v.end());
