@@ -337,7 +337,7 @@ class ServeQtm : public testing::Test {
       std::size_t at = 0;
       while (at < got.smoothed.size() && got.smoothed[at].source_frame != first_after) ++at;
       ASSERT_LT(at, got.smoothed.size()) << s.name;
-      EXPECT_GT(at, out.disconnect_index) << s.name;
+      EXPECT_GE(at, out.disconnect_index) << s.name;  // nothing repeated (none lost if equal)
       for (std::size_t t = out.disconnect_index; t < out.frames.size(); ++t, ++at) {
         ASSERT_LT(at, got.smoothed.size());
         expect_frame(out.frames[t], got.smoothed[at], s.residual, s.name);
