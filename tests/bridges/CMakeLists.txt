@@ -60,3 +60,6 @@ add_dependencies(bridges_serve_qtm_test markerfill)
 if(TARGET qtm_sdk_client)
   add_dependencies(bridges_serve_qtm_test qtm_sdk_client)
 endif()
+
+# The QTM RT server behind serve qtm, in process over loopback: slow clients, stream rates.
+markerfill_add_test(bridges_qtm_server_test SOURCES qtm_server_test.cpp LIBS markerfill_cli)
