@@ -92,6 +92,116 @@ std::shared_ptr<const QtmFrame> big_frame(std::uint32_t number, std::size_t mark
   return f;
 }
 
+// The next packet on `fd` within about a second, whole (header included).
+std::optional<std::vector<std::byte>> next_packet_on(int fd, std::vector<std::byte>& pending) {
+  const auto deadline = std::chrono::steady_clock::now() + 2s;
+  while (std::chrono::steady_clock::now() < deadline) {
+    const auto next = qtm::next_packet(pending, 1U << 22);
+    if (next && next->has_value()) {
+      const std::size_t size = (*next)->size_bytes;
+      std::vector<std::byte> packet(pending.begin(), pending.begin() + static_cast<long>(size));
+      pending.erase(pending.begin(), pending.begin() + static_cast<long>(size));
+      return packet;
+    }
+    std::byte chunk[65536];
+    const ssize_t n = recv(fd, chunk, sizeof chunk, 0);
+    if (n == 0) return std::nullopt;
+    if (n > 0) pending.insert(pending.end(), chunk, chunk + n);
+  }
+  return std::nullopt;
+}
+
+qtm::Packet as_packet(const std::vector<std::byte>& bytes) {
+  return **qtm::next_packet(bytes, 1U << 22);
+}
+
+TEST(QtmServer, AnswersStateParametersCurrentFrameAndQuit) {
+  QtmServer server(QtmServerOptions{});
+  ASSERT_TRUE(server.start("127.0.0.1", 0));
+  const int fd = connect_to(server.port());
+  ASSERT_GE(fd, 0);
+  std::vector<std::byte> pending;
+  auto expect_text = [&](qtm::PacketType type, const std::string& text) {
+    const auto p = next_packet_on(fd, pending);
+    ASSERT_TRUE(p);
+    EXPECT_EQ(as_packet(*p).type, type);
+    EXPECT_EQ(*qtm::packet_text(as_packet(*p)), text);
+  };
+  auto expect_event = [&](qtm::Event event) {
+    const auto p = next_packet_on(fd, pending);
+    ASSERT_TRUE(p);
+    const auto e = qtm::decode_event(as_packet(*p));
+    ASSERT_TRUE(e);
+    EXPECT_EQ(*e, event);
+  };
+  expect_text(qtm::PacketType::command, "QTM RT Interface connected");
+  ASSERT_TRUE(send_command(fd, "GetState"));
+  expect_event(qtm::Event::connected);
+  ASSERT_TRUE(send_command(fd, "GetCurrentFrame 3D"));
+  {
+    const auto p = next_packet_on(fd, pending);
+    ASSERT_TRUE(p);
+    EXPECT_EQ(as_packet(*p).type, qtm::PacketType::no_more_data);
+  }
+  server.publish_parameters({"a", "b"}, 100.0);
+  expect_event(qtm::Event::capture_started);
+  server.publish_frame(big_frame(77, 2));
+  std::this_thread::sleep_for(100ms);
+  ASSERT_TRUE(send_command(fd, "GetCurrentFrame 3DRes"));
+  {
+    const auto p = next_packet_on(fd, pending);
+    ASSERT_TRUE(p);
+    const auto f = qtm::decode_data(as_packet(*p));
+    ASSERT_TRUE(f);
+    EXPECT_EQ(f->frame_number, 77u);
+    EXPECT_TRUE(f->has_residual);
+    EXPECT_EQ(f->xyz_mm, std::vector<float>(6, 77.0F));
+  }
+  ASSERT_TRUE(send_command(fd, "GetParameters 3D"));
+  {
+    const auto p = next_packet_on(fd, pending);
+    ASSERT_TRUE(p);
+    const auto parameters = qtm::parse_parameters_xml(*qtm::packet_text(as_packet(*p)));
+    ASSERT_TRUE(parameters);
+    EXPECT_EQ(parameters->labels, (std::vector<std::string>{"a", "b"}));
+  }
+  ASSERT_TRUE(send_command(fd, "StreamFrames AllFrames 6D"));
+  expect_text(qtm::PacketType::error, "Component 6D is not available");
+  ASSERT_TRUE(send_command(fd, "ByteOrder"));
+  expect_text(qtm::PacketType::command, "Byte order is little endian");
+  server.publish_end();
+  expect_event(qtm::Event::capture_stopped);
+  ASSERT_TRUE(send_command(fd, "Quit"));
+  expect_text(qtm::PacketType::command, "Bye bye");
+  EXPECT_FALSE(next_packet_on(fd, pending));  // closed by the server
+  close(fd);
+  server.stop();
+  EXPECT_EQ(server.counters().commands_refused.load(), 1u);
+}
+
+TEST(QtmServer, AMalformedPacketIsAnsweredAndTheConnectionClosed) {
+  QtmServer server(QtmServerOptions{});
+  ASSERT_TRUE(server.start("127.0.0.1", 0));
+  const int fd = connect_to(server.port());
+  ASSERT_GE(fd, 0);
+  std::vector<std::byte> pending;
+  ASSERT_TRUE(next_packet_on(fd, pending));  // the greeting
+  const std::uint32_t bogus[2] = {3, 1};     // a size below the header
+  ASSERT_EQ(send(fd, bogus, sizeof bogus, 0), static_cast<ssize_t>(sizeof bogus));
+  const auto p = next_packet_on(fd, pending);
+  ASSERT_TRUE(p);
+  EXPECT_EQ(as_packet(*p).type, qtm::PacketType::error);
+  EXPECT_FALSE(next_packet_on(fd, pending));
+  close(fd);
+  // The server still accepts clients.
+  const int again = connect_to(server.port());
+  ASSERT_GE(again, 0);
+  EXPECT_TRUE(next_packet_on(again, pending));
+  close(again);
+  server.stop();
+  EXPECT_EQ(server.counters().malformed.load(), 1u);
+}
+
 TEST(QtmServer, ASilentClientLosesFramesWithoutDelayingAReadingOne) {
   QtmServerOptions options;
   options.queue_frames = 4;
