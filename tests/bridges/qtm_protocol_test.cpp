@@ -275,11 +275,12 @@ TEST(QtmProtocol, DataRoundTripsForRandomFrames) {
     const bool positions = (components & (component_3d | component_3d_residual)) != 0;
     EXPECT_EQ(decoded->has_3d, (components & component_3d) != 0);
     EXPECT_EQ(decoded->has_residual, (components & component_3d_residual) != 0);
-    if (!positions) continue;
-    ASSERT_EQ(decoded->xyz_mm.size(), xyz.size());
-    EXPECT_EQ(std::memcmp(decoded->xyz_mm.data(), xyz.data(), 4 * xyz.size()), 0);
-    if (decoded->has_residual) {
-      EXPECT_EQ(std::memcmp(decoded->residual_mm.data(), residual.data(), 4 * markers), 0);
+    if (positions && markers > 0) {
+      ASSERT_EQ(decoded->xyz_mm.size(), xyz.size());
+      EXPECT_EQ(std::memcmp(decoded->xyz_mm.data(), xyz.data(), 4 * xyz.size()), 0);
+      if (decoded->has_residual) {
+        EXPECT_EQ(std::memcmp(decoded->residual_mm.data(), residual.data(), 4 * markers), 0);
+      }
     }
     // Every truncation of the payload is an error, not a crash.
     for (std::size_t cut = 8; cut < out.size(); cut += 1 + out.size() / 16) {

@@ -109,10 +109,15 @@ int free_tcp_port() {
   return ntohs(a.sin_port);
 }
 
+// Debian's python3 when present (qtm_rt needs nothing beyond its standard library).
+std::string python3() {
+  return std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+}
+
 bool have_python_sdk() {
   if (!std::filesystem::exists(peers + "/qualisys_python_sdk/qtm_rt")) return false;
-  const std::string probe =
-      "PYTHONPATH=" + peers + "/qualisys_python_sdk python3 -c 'import qtm_rt' >/dev/null 2>&1";
+  const std::string probe = "PYTHONPATH=" + peers + "/qualisys_python_sdk " + python3() +
+                            " -c 'import qtm_rt' >/dev/null 2>&1";
   return std::system(probe.c_str()) == 0;
 }
 
@@ -257,7 +262,7 @@ class ServeQtm : public testing::Test {
       const std::string file = base + "." + s.name;
       std::vector<std::string> args;
       if (s.python) {
-        args = {"python3", python_client, "127.0.0.1", std::to_string(port)};
+        args = {python3(), python_client, "127.0.0.1", std::to_string(port)};
       } else {
         args = {sdk_client, "127.0.0.1", std::to_string(port - 1)};  // the SDK adds 1
       }
