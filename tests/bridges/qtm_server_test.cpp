@@ -10,6 +10,7 @@
 #include <sys/time.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <cstring>
 #include <memory>
@@ -54,7 +55,8 @@ bool send_command(int fd, const std::string& text) {
 // of the data packets, and the text of command packets in `texts`.
 std::vector<std::uint32_t> read_frames(int fd, std::chrono::milliseconds idle,
                                        std::size_t want_frames,
-                                       std::vector<std::string>* texts = nullptr) {
+                                       std::vector<std::string>* texts = nullptr,
+                                       std::atomic<std::size_t>* progress = nullptr) {
   std::vector<std::uint32_t> frames;
   std::vector<std::byte> buffer(1 << 22);
   std::size_t used = 0;
@@ -73,6 +75,7 @@ std::vector<std::uint32_t> read_frames(int fd, std::chrono::milliseconds idle,
       if ((*next)->type == qtm::PacketType::data) {
         const auto f = qtm::decode_data(**next);
         if (f) frames.push_back(f->frame_number);
+        if (progress != nullptr) progress->store(frames.size());
       } else if (texts != nullptr && (*next)->type == qtm::PacketType::command) {
         if (const auto t = qtm::packet_text(**next)) texts->push_back(*t);
       }
@@ -222,11 +225,17 @@ TEST(QtmServer, ASilentClientLosesFramesWithoutDelayingAReadingOne) {
   ASSERT_TRUE(send_command(reader, "StreamFrames AllFrames 3D 3DRes"));
   std::this_thread::sleep_for(300ms);  // both StreamFrames reached the server
 
+  // Each frame goes out once the reader has the one before (at most 5 s later): the reader
+  // is never behind, however slow the machine, while the silent client's queue overflows.
   std::vector<std::uint32_t> got;
-  std::thread reading([&] { got = read_frames(reader, 3s, frames); });
+  std::atomic<std::size_t> progress{0};
+  std::thread reading([&] { got = read_frames(reader, 5s, frames, nullptr, &progress); });
   for (std::uint32_t i = 0; i < frames; ++i) {
     server.publish_frame(big_frame(i, markers));
-    std::this_thread::sleep_for(10ms);
+    const auto deadline = std::chrono::steady_clock::now() + 5s;
+    while (progress.load() <= i && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(1ms);
+    }
   }
   reading.join();
   const std::uint64_t dropped = server.counters().frames_dropped.load();

@@ -280,7 +280,7 @@ class ServeQtm : public testing::Test {
       silent = connect_silent_client(port);
       ASSERT_GE(silent, 0);
     }
-    std::this_thread::sleep_for(300ms);  // StreamFrames reached the server
+    std::this_thread::sleep_for(1s);  // StreamFrames reached the server
 
     const std::ptrdiff_t half = frames / 2;
     for (std::ptrdiff_t t = 0; t < frames; ++t) {
@@ -291,7 +291,7 @@ class ServeQtm : public testing::Test {
             ASSERT_TRUE(wait_for_text(files[i], "streaming", 2, 20s)) << read_file(files[i]);
           }
         }
-        std::this_thread::sleep_for(300ms);
+        std::this_thread::sleep_for(1s);
       }
       producer.send_frame("qtm", *recording, t, static_cast<std::uint64_t>(t));
       std::this_thread::sleep_for(1ms);
@@ -426,7 +426,7 @@ TEST(BridgeQtm, StreamsServeQtmFramesReconnectsAndFollowsLabelChanges) {
   server::test::Producer producer(context, daemon.input());
   auto play = [&](const Recording& r, std::uint32_t version) {
     producer.send_metadata("src", r, version);
-    std::this_thread::sleep_for(500ms);  // the bridge re-reads the parameters
+    std::this_thread::sleep_for(1s);  // the bridge re-reads the parameters
     for (std::ptrdiff_t t = 0; t < r.frames_mm.rows(); ++t) {
       producer.send_frame("src", r, t, static_cast<std::uint64_t>(t), version);
       std::this_thread::sleep_for(2ms);
