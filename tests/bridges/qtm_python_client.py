@@ -1,7 +1,8 @@
 """A QTM client built on Qualisys' own Python SDK (qtm_rt, ../shared/peers/qualisys_python_sdk
 on PYTHONPATH), for the serve qtm tests: connects, reads the General and 3D parameters,
 streams frames and prints what the SDK decoded, one line each:
-  frequency F / labels N / label NAME / streaming / frame NUMBER x y z [residual] ...
+  state S / byteorder TEXT / frequency F / labels N / label NAME / streaming /
+  frame NUMBER x y z [residual] ...
 Usage: qtm_python_client.py HOST PORT FRAMES 3d|3dres [RECONNECT_AFTER]
 """
 import asyncio
@@ -20,6 +21,9 @@ async def start(host, port, component, queue):
     if connection is None:
         print("error connect", flush=True)
         sys.exit(1)
+    state = await connection.get_state()
+    print("state %d" % state.value)
+    print("byteorder %s" % (await connection.byte_order()).decode())
     general = ET.fromstring(await connection.get_parameters(parameters=["general"]))
     print("frequency %s" % general.find("./General/Frequency").text)
     three_d = ET.fromstring(await connection.get_parameters(parameters=["3d"]))

@@ -125,6 +125,8 @@ bool have_python_sdk() {
 struct ClientOutput {
   std::vector<std::string> labels;
   std::vector<std::string> frequencies;
+  std::vector<std::string> states;      // GetState answers (qtm_rt client only)
+  std::vector<std::string> byte_order;  // ByteOrder answers (qtm_rt client only)
   std::size_t streaming = 0;
   struct Frame {
     std::int64_t number = 0;
@@ -148,6 +150,12 @@ ClientOutput parse_client(const std::string& text) {
       std::string f;
       words >> f;
       out.frequencies.push_back(f);
+    } else if (head == "state") {
+      std::string v;
+      words >> v;
+      out.states.push_back(v);
+    } else if (head == "byteorder") {
+      out.byte_order.push_back(line.substr(10));
     } else if (head == "streaming") {
       ++out.streaming;
     } else if (head == "disconnecting") {
@@ -325,6 +333,14 @@ class ServeQtm : public testing::Test {
       char rate[32];
       std::snprintf(rate, sizeof rate, "%.0f", std::round(recording->rate_hz));
       for (const std::string& f : out.frequencies) EXPECT_EQ(f, rate) << s.name;
+      if (s.python) {
+        // Connected after the stream's metadata: capture started (event 3).
+        ASSERT_EQ(out.states.size(), connects) << s.name << "\n" << text;
+        for (const std::string& v : out.states) EXPECT_EQ(v, "3") << s.name;
+        for (const std::string& b : out.byte_order) {
+          EXPECT_EQ(b, "Byte order is little endian") << s.name;
+        }
+      }
       ASSERT_EQ(out.frames.size(), static_cast<std::size_t>(s.frames)) << s.name << "\n" << text;
       if (s.reconnect_after <= 0) {
         for (std::size_t t = 0; t < out.frames.size(); ++t) {
