@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
 #include <random>
 
 #include "test_support.hpp"
@@ -18,6 +19,7 @@ TEST(FormatFromExtension, IgnoresLetterCase) {
   EXPECT_EQ(format_from_extension("run.Trc"), FileFormat::trc);
   EXPECT_EQ(format_from_extension("gait-raw.c3d.csv"), FileFormat::csv);
   EXPECT_FALSE(format_from_extension("notes.txt").has_value());
+  EXPECT_EQ(format_from_extension("walk.TSV"), FileFormat::qtm_tsv);
   EXPECT_FALSE(format_from_extension("c3d").has_value());
   EXPECT_STREQ(to_string(FileFormat::trc), "TRC");
 }
@@ -37,13 +39,19 @@ TEST(ReadTrial, DispatchesOnTheExtension) {
 }
 
 TEST(ReadTrial, UnknownExtensionIsAnErrorValue) {
-  Result<Trial> read = read_trial("session/notes.txt");
+  testing::TempDir dir;
+  const std::filesystem::path notes = dir.path() / "notes.txt";
+  { std::ofstream(notes) << "1,2,3\n"; }  // no format's signature
+  Result<Trial> read = read_trial(notes);
   ASSERT_FALSE(read.ok());
   EXPECT_EQ(read.error().message,
-            "session/notes.txt: unknown file extension '.txt' (expected .c3d, .trc or .csv)");
-  Result<Trial> none = read_trial("README");
+            notes.string() + ": unknown file extension '.txt' (expected .c3d, .trc, .csv or .tsv)");
+  const std::filesystem::path readme = dir.path() / "README";
+  { std::ofstream(readme) << "hello\n"; }
+  Result<Trial> none = read_trial(readme);
   ASSERT_FALSE(none.ok());
-  EXPECT_EQ(none.error().message, "README: no file extension (expected .c3d, .trc or .csv)");
+  EXPECT_EQ(none.error().message,
+            readme.string() + ": no file extension (expected .c3d, .trc, .csv or .tsv)");
 }
 
 TEST(ReadTrial, MissingFileIsAnErrorValue) {
