@@ -23,3 +23,23 @@ markerfill_configure_target(markerfill_cli)
 add_executable(markerfill src/main.cpp)
 target_link_libraries(markerfill PRIVATE markerfill_cli)
 markerfill_configure_target(markerfill)
+
+# `cmake --install`: the tool, and the viewer's page with the three.js module trees it loads
+# (scripts/install-deps puts them in clients/web/node_modules) under share/markerfill/web, where
+# an installed markerfill looks for them (../share/markerfill/web next to its bin/).
+include(GNUInstallDirs)
+install(TARGETS markerfill RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+set(_markerfill_web_dest ${CMAKE_INSTALL_DATADIR}/markerfill/web)
+install(FILES web/index.html web/viewer.js web/style.css DESTINATION ${_markerfill_web_dest})
+set(_markerfill_three ${CMAKE_CURRENT_SOURCE_DIR}/web/node_modules/three)
+if(EXISTS ${_markerfill_three}/build/three.module.js)
+  install(DIRECTORY ${_markerfill_three}/build DESTINATION ${_markerfill_web_dest}/node_modules/three
+          PATTERN "*.cjs" EXCLUDE)
+  install(DIRECTORY ${_markerfill_three}/examples/jsm
+          DESTINATION ${_markerfill_web_dest}/node_modules/three/examples)
+  install(FILES ${_markerfill_three}/LICENSE ${_markerfill_three}/package.json
+          DESTINATION ${_markerfill_web_dest}/node_modules/three)
+else()
+  message(STATUS "clients: no three.js in clients/web/node_modules (scripts/install-deps); "
+                 "`cmake --install` installs the viewer page without it")
+endif()

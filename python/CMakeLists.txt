@@ -37,6 +37,7 @@ set_target_properties(markerfill_python_core PROPERTIES
   CXX_VISIBILITY_PRESET hidden
   VISIBILITY_INLINES_HIDDEN ON)
 target_include_directories(markerfill_python_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_compile_definitions(markerfill_python_core PRIVATE MARKERFILL_VERSION="${PROJECT_VERSION}")
 target_link_libraries(markerfill_python_core PRIVATE markerfill::app markerfill::protocol)
 markerfill_configure_target(markerfill_python_core)
 

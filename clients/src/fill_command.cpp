@@ -15,10 +15,11 @@ namespace markerfill::clients {
 CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
   CLI::App* fill = app.add_subcommand(
       "fill",
-      "Fill gaps in a C3D/TRC/CSV recording (formats by file extension), or with --batch in "
+      "Fill gaps in a C3D/TRC/CSV recording or a Nexus CSV / QTM TSV / Motive CSV export "
+      "(format by content, else extension; docs/formats.md), or with --batch in "
       "every recording of a manifest.");
-  fill->add_option("input", args.input, "Input recording (.c3d, .trc, .csv)");
-  fill->add_option("output", args.output, "Output recording (.c3d, .trc, .csv)");
+  fill->add_option("input", args.input, "Input recording (.c3d, .trc, .csv, .tsv)");
+  fill->add_option("output", args.output, "Output recording (.c3d, .trc, .csv, .tsv)");
   CLI::Option* batch = fill->add_option(
       "--batch", args.batch,
       "Fill many trials: MANIFEST is a file of input paths (one a line, relative to its "

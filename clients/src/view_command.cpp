@@ -19,6 +19,22 @@
 #endif
 
 namespace markerfill::clients {
+namespace {
+
+// An installed markerfill (bin/markerfill) serves the page from ../share/markerfill/web; a
+// build-tree one from the source tree it was built from.
+std::filesystem::path default_web_root() {
+  std::error_code error;
+  const std::filesystem::path self = std::filesystem::read_symlink("/proc/self/exe", error);
+  if (!error) {
+    const std::filesystem::path installed =
+        self.parent_path().parent_path() / "share" / "markerfill" / "web";
+    if (std::filesystem::exists(installed / "index.html", error)) return installed;
+  }
+  return std::filesystem::path(MARKERFILL_WEB_ROOT);
+}
+
+}  // namespace
 
 CLI::App* add_view_command(CLI::App& app, ViewArgs& args) {
   CLI::App* view =
@@ -33,8 +49,8 @@ CLI::App* add_view_command(CLI::App& app, ViewArgs& args) {
   view->add_option("--http", args.http, "Address:port the page is served on (port 0: any)")
       ->capture_default_str();
   view->add_option("--web-root", args.web_root,
-                   "Folder with index.html and node_modules/three (default: the source tree's "
-                   "clients/web)");
+                   "Folder with index.html and node_modules/three (default: share/markerfill/web "
+                   "next to an installed markerfill, else the source tree's clients/web)");
   view->add_option("--units", args.units, "Length unit of files that state none (CSV)");
   view->add_option("--max-rate", args.max_rate_hz, "Frames per second sent to the browser")
       ->capture_default_str()
@@ -72,7 +88,7 @@ int run_view_command(const ViewArgs& args) {
   const std::string address = args.http.substr(0, colon);
 
   const std::filesystem::path web_root =
-      std::filesystem::path(args.web_root.empty() ? MARKERFILL_WEB_ROOT : args.web_root.c_str());
+      args.web_root.empty() ? default_web_root() : std::filesystem::path(args.web_root);
   if (!std::filesystem::exists(web_root / "index.html")) {
     std::fprintf(stderr, "%s: no index.html in web root '%s' (use --web-root)\n", me,
                  web_root.string().c_str());

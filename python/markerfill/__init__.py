@@ -13,13 +13,16 @@ Frame by frame (as ``markerfill fill --lag``): ``StreamingFiller``. Live streams
 ``Subscriber`` and ``Producer`` (ZeroMQ, needs python3-zmq); the wire decoder is
 ``markerfill.wire``.
 
-Errors raise ``markerfill.Error`` (a ValueError) with the command line's one-line message.
+Errors raise ``markerfill.Error`` (a ValueError) with the command line's one-line message,
+the flags it names spelled as this package's arguments; a missing input file raises
+FileNotFoundError.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import errno
 import os
 import warnings
 from typing import Iterable, List, Optional, Sequence, Tuple, Union
@@ -28,6 +31,8 @@ import numpy as np
 
 from . import _core
 from ._core import Error, StreamFrame
+
+__version__: str = _core.__version__
 
 __all__ = [
     "Error", "State", "Predictor", "Trial", "FillResult", "StreamFrame", "StreamingFiller",
@@ -38,13 +43,16 @@ PathLike = Union[str, "os.PathLike[str]"]
 
 
 class State(enum.IntEnum):
-    """What the filler did with one marker sample (values of ``states`` arrays, as in files)."""
+    """What the filler did with one marker sample: the values of every ``states`` array of
+    this package (``fill``, ``StreamingFiller``, files, and the frames ``Subscriber`` yields)."""
 
     OBSERVED = 0    # measured; position passed through unchanged
     FILLED = 1      # missing in the input, estimated by the model
     COASTED = 2     # missing, and no marker was observed in the frame: model prediction
     UNFILLABLE = 3  # the model has no information on this marker (position NaN)
     MISSING = 4     # missing and not estimated (streaming: no model yet)
+    REJECTED = 5    # live: the daemon rejected the input sample as implausible; position estimated
+    SOURCE_FILLED = 6  # live: estimated by the capture system itself (e.g. Motive's solver)
 
 
 class Predictor(enum.IntFlag):
@@ -172,20 +180,27 @@ class FillResult:
 
 
 def read(path: PathLike, units: Optional[str] = None) -> Trial:
-    """Reads a C3D, TRC or CSV file (format by extension) into a Trial.
+    """Reads a C3D, TRC or CSV file, or a lab export (Vicon Nexus trajectory CSV, Qualisys QTM
+    TSV, OptiTrack Motive CSV; docs/formats.md), into a Trial: the format by content, else by
+    extension.
 
     Positions stay in the file's own unit (``trial.units``). ``units`` names the unit for files
-    that state none (CSV); it never converts. Raises markerfill.Error on a bad file.
+    that state none (CSV); it never converts. Raises FileNotFoundError when ``path`` does not
+    exist, markerfill.Error on a bad file.
     """
-    fields = _core.read_trial(os.fspath(path), units or "")
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), path)
+    fields = _core.read_trial(path, units or "")
     return Trial(**fields)
 
 
 def write(path: PathLike, trial: Trial) -> None:
-    """Writes ``trial`` as C3D, TRC or CSV (by extension), states and sd included where the
-    format holds them. A trial read from C3D (``c3d_source``) is written to C3D as that file
-    with only the changed point samples rewritten (analog data, events, parameters kept). Raises markerfill.Error when the fields do not fit together or the file
-    cannot be written."""
+    """Writes ``trial`` as C3D, TRC, CSV or QTM TSV (by extension; a trial read from a Nexus
+    CSV goes to .csv as Nexus CSV), states and sd included where the format holds them. A trial read from C3D (``c3d_source``) is written to C3D as that file
+    with only the changed point samples rewritten (analog data, events, parameters kept).
+    Raises markerfill.Error when the fields do not fit together or the file cannot be
+    written."""
     _core.write_trial(os.fspath(path), list(trial.labels), float(trial.rate), trial.units,
                       int(trial.first_frame), trial.positions, trial.states, trial.sd,
                       trial.residuals, float(trial.residual_step), list(trial.descriptions),

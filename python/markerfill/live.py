@@ -7,6 +7,7 @@ encoding is the C++ protocol library's, as `markerfill replay` sends it.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Iterable, Iterator, Optional, Sequence, Union
 
@@ -17,20 +18,60 @@ from .wire import (DecodeError, EndOfStream, Frame, MarkerState, Metadata,  # no
                    SessionChange, Status)
 
 
+def _state_table() -> np.ndarray:
+    from . import State  # the package's one sample-state enum
+
+    table = np.full(256, State.MISSING, dtype=np.uint8)  # unknown values: no usable sample
+    table[wire.MarkerState.UNSET] = State.MISSING
+    table[wire.MarkerState.OBSERVED] = State.OBSERVED
+    table[wire.MarkerState.MISSING] = State.MISSING
+    table[wire.MarkerState.FILLED_LIVE] = State.FILLED  # Frame.smoothed tells live from smoothed
+    table[wire.MarkerState.FILLED_SMOOTHED] = State.FILLED
+    table[wire.MarkerState.UNFILLABLE] = State.UNFILLABLE
+    table[wire.MarkerState.INPUT_REJECTED] = State.REJECTED
+    table[wire.MarkerState.SOURCE_FILLED] = State.SOURCE_FILLED
+    return table
+
+
+_STATE_FROM_WIRE: Optional[np.ndarray] = None
+
+# How long a Subscriber that learnt the end from a status waits for the EndOfStream behind it.
+_END_OF_STREAM_GRACE_S = 1.0
+
+
+def states_from_wire(states: np.ndarray) -> np.ndarray:
+    """markerfill.State values (uint8) of an array of wire MarkerState values."""
+    global _STATE_FROM_WIRE
+    if _STATE_FROM_WIRE is None:
+        _STATE_FROM_WIRE = _state_table()
+    return _STATE_FROM_WIRE[np.asarray(states, dtype=np.uint8)]
+
+
 class Subscriber:
     """Frames of one stream as markerfilld publishes them.
 
         with markerfill.Subscriber("tcp://127.0.0.1:5556", "walk", kinds=("smoothed",)) as sub:
             for frame in sub:                  # markerfill.wire.Frame
                 frame.positions_mm             # (markers, 3) float64, NaN = no estimate
-                frame.states, frame.sd_mm      # (markers,) uint8 MarkerState, float32 or None
+                frame.states, frame.sd_mm      # (markers,) uint8 markerfill.State, float32 or None
                 sub.labels                     # marker names of the latest Metadata
 
+    Frame states are ``markerfill.State`` values, as ``fill`` returns them (FILLED for a live
+    or a smoothed estimate: ``frame.smoothed`` tells which); ``frame.wire_states`` keeps the
+    wire's MarkerState values (protocol/README.md).
+
     kinds: topic kinds to yield: "live", "smoothed", "meta", "status", "eos" (and
-    "daemon_status"). Metadata is always subscribed to (for ``labels``); End of stream too
-    when ``until_eos`` (iteration then stops at the stream's end). Only Frames are yielded
+    "daemon_status"). Metadata is always subscribed to (for ``labels``); End of stream and the
+    stream status too when ``until_eos``: iteration then stops at the EndOfStream, or, when that
+    message was lost, at the next stream status that reports the end (``end_of_stream`` in its
+    details); frames lost at the end are counted from its ``last_sequence``. A status reporting
+    an end before any frame arrived is a previous run's and is ignored. Only Frames are yielded
     unless ``messages=True`` (then every message of the requested kinds is).
-    timeout_ms: stop after this long without a message (None = wait for ever).
+    timeout_ms: stop after this long without a message (None = wait for ever; the daemon
+    publishes a stream status every second, so a stream that ended is noticed either way).
+    ``ended_by`` says what ended iteration: "eos", "status", "timeout" or None.
+    The receive high-water mark is 0 (no limit), as protocol/README.md asks of subscribers: a
+    burst waits in this process instead of being dropped by the daemon.
     Undecodable messages are skipped (strict=True raises markerfill.wire.DecodeError).
     curve_server_key_file (the daemon's NAME.pub) with curve_key_file (our NAME.key, from
     `markerfill keygen`) connect with CURVE to a daemon started with --curve-key.
@@ -60,13 +101,16 @@ class Subscriber:
         self.strict = strict
         self.metadata: Optional[Metadata] = None
         self.end: Optional[EndOfStream] = None
+        self.ended_by: Optional[str] = None
         self._losses = wire.LossCounter()
+        self._last_sequence: dict = {}  # smoothed -> (session, last sequence received)
         self._zmq = zmq
         self._context = context if context is not None else zmq.Context.instance()
         self._socket = self._context.socket(zmq.SUB)
         self._socket.setsockopt(zmq.LINGER, 0)
+        self._socket.setsockopt(zmq.RCVHWM, 0)
         wire.apply_curve_client(self._socket, curve_server_key_file, curve_key_file)
-        subscribed = set(self.kinds) | {"meta"} | ({"eos"} if until_eos else set())
+        subscribed = set(self.kinds) | {"meta"} | ({"eos", "status"} if until_eos else set())
         for kind in sorted(subscribed):
             self._socket.setsockopt(zmq.SUBSCRIBE, wire.topic(stream, kind).encode("ascii"))
         self._socket.connect(endpoint)
@@ -96,11 +140,35 @@ class Subscriber:
                 continue
             if isinstance(message, Frame):
                 self._losses.observe(message)
+                self._last_sequence[message.smoothed] = (message.session_id, message.sequence)
+                wire_states = message.states
+                message = dataclasses.replace(message, states=states_from_wire(wire_states))
+                message.wire_states = wire_states
             elif isinstance(message, Metadata):
                 self.metadata = message
             elif isinstance(message, EndOfStream):
                 self.end = message
             return message
+
+    def _status_end(self, status: Status) -> bool:
+        """True when ``status`` reports the end of the stream whose frames we received; counts
+        the frames lost after the last one received."""
+        if status.stream != self.stream or not isinstance(status.details, dict):
+            return False
+        end = status.details.get("end_of_stream")
+        if not isinstance(end, dict) or not self._last_sequence:
+            return False
+        last = end.get("last_sequence")
+        for session, sequence in self._last_sequence.values():
+            if session != status.session_id:
+                return False  # another daemon session's run
+            if isinstance(last, int) and last < sequence:
+                return False  # an earlier run's end: frames after it already arrived
+        if isinstance(last, int):
+            for session, sequence in self._last_sequence.values():
+                self._losses.frames_lost += last - sequence
+        self._last_sequence = {}
+        return True
 
     @property
     def frames_lost(self) -> int:
@@ -118,14 +186,33 @@ class Subscriber:
         return bool(self._losses.session_changes)
 
     def __iter__(self) -> Iterator[Union[Frame, Metadata, EndOfStream, Status]]:
+        self.ended_by = None
         while True:
             message = self.receive(self.timeout_ms)
             if message is None:
+                self.ended_by = "timeout"
                 return
             kind = wire.publish_kind(message)
             if kind in self.kinds and (self.messages or isinstance(message, Frame)):
                 yield message
-            if isinstance(message, EndOfStream) and self.until_eos:
+            if not self.until_eos:
+                continue
+            if isinstance(message, EndOfStream):
+                self._last_sequence = {}
+                self.ended_by = "eos"
+                return
+            if isinstance(message, Status) and self._status_end(message):
+                # The daemon publishes that status just before the EndOfStream too: give the
+                # EndOfStream a moment to arrive, so ``end`` is set when it was not lost.
+                self.ended_by = "status"
+                deadline = time.monotonic() + _END_OF_STREAM_GRACE_S
+                while (left := deadline - time.monotonic()) > 0:
+                    late = self.receive(max(1, int(left * 1000)))
+                    if late is None:
+                        break
+                    if isinstance(late, EndOfStream):
+                        self.ended_by = "eos"
+                        break
                 return
 
     def close(self) -> None:

@@ -11,11 +11,16 @@
 // cannot drift apart.
 namespace markerfill::python {
 
+// The CLI's one-line message with each command-line flag it names ("--max-gap") spelled as the
+// Python argument of the same meaning ("max_gap_s"), so Python users read their own names.
+std::string python_message(const std::string& cli_message);
+
 // A bad argument or a failed read / write; `what()` is the CLI's one-line message without the
-// "markerfill fill: " prefix. Raised in Python as markerfill.Error (a ValueError).
+// "markerfill fill: " prefix, flags named as Python arguments. Raised as markerfill.Error (a
+// ValueError).
 class Error : public std::runtime_error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit Error(const std::string& message) : std::runtime_error(python_message(message)) {}
 };
 
 // Millimetres per unit of `units` ("" = mm assumed, as the CLI does for CSV files); throws

@@ -25,6 +25,7 @@
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/frame.hpp"
 #include "markerfill/protocol/metadata.hpp"
+#include "markerfill/protocol/status.hpp"
 
 namespace py = pybind11;
 
@@ -452,7 +453,7 @@ py::bytes encoded(const Message& message) {
 
 py::bytes encode_frame(const std::string& stream, std::uint64_t sequence, std::int64_t source_frame,
                        std::int64_t capture_time_ns, std::uint32_t metadata_version,
-                       const DoubleArray& positions_mm) {
+                       const DoubleArray& positions_mm, const py::object& states) {
   if (positions_mm.ndim() != 2 || positions_mm.shape(1) != 3) {
     throw Error("frame must be a (markers, 3) array, got shape " + shape_text(positions_mm));
   }
@@ -473,6 +474,13 @@ py::bytes encode_frame(const std::string& stream, std::uint64_t sequence, std::i
     frame.states[m] = observed ? protocol::MarkerState::observed : protocol::MarkerState::missing;
     for (std::size_t axis = 0; axis < 3; ++axis) {
       frame.positions_mm[3 * m + axis] = observed ? xyz[axis] : nan;
+    }
+  }
+  if (!states.is_none()) {  // wire MarkerState values, as the daemon's output frames carry
+    const std::vector<std::uint8_t> given = py::cast<std::vector<std::uint8_t>>(states);
+    if (given.size() != markers) throw Error("states must have one value per marker");
+    for (std::size_t m = 0; m < markers; ++m) {
+      frame.states[m] = static_cast<protocol::MarkerState>(given[m]);
     }
   }
   return encoded(frame);
@@ -499,6 +507,17 @@ py::bytes encode_end_of_stream(const std::string& stream, std::uint64_t frame_co
   return encoded(end);
 }
 
+py::bytes encode_status(const std::string& stream, std::uint64_t session_id,
+                        const std::string& message, const std::string& details_json) {
+  protocol::StatusMessage status;
+  status.stream = stream;
+  status.session_id = session_id;
+  status.message = message;
+  status.details = nlohmann::json::parse(details_json, nullptr, false);
+  if (!status.details.is_object()) throw Error("details must be a JSON object");
+  return encoded(status);
+}
+
 }  // namespace
 }  // namespace markerfill::python
 
@@ -506,6 +525,7 @@ PYBIND11_MODULE(_core, m) {
   using namespace markerfill::python;
   m.doc() = "markerfill's C++ core; use the functions of the markerfill package.";
   py::register_exception<Error>(m, "Error", PyExc_ValueError);
+  m.attr("__version__") = MARKERFILL_VERSION;
 
   m.def("read_trial", &read_trial, py::arg("path"), py::arg("fallback_units") = "");
   m.def("write_trial", &write_trial, py::arg("path"), py::arg("labels"), py::arg("rate"),
@@ -564,9 +584,11 @@ PYBIND11_MODULE(_core, m) {
 
   m.def("encode_frame", &encode_frame, py::arg("stream"), py::arg("sequence"),
         py::arg("source_frame"), py::arg("capture_time_ns"), py::arg("metadata_version"),
-        py::arg("positions_mm"));
+        py::arg("positions_mm"), py::arg("states") = py::none());
   m.def("encode_metadata", &encode_metadata, py::arg("stream"), py::arg("metadata_version"),
         py::arg("marker_names"), py::arg("rate"), py::arg("source"));
   m.def("encode_end_of_stream", &encode_end_of_stream, py::arg("stream"), py::arg("frame_count"),
         py::arg("last_source_frame"));
+  m.def("encode_status", &encode_status, py::arg("stream"), py::arg("session_id"),
+        py::arg("message"), py::arg("details_json"));
 }

@@ -16,13 +16,24 @@ add_test(NAME python_package
          COMMAND ${MARKERFILL_PYTHON3} -B -m pytest -q -rs -p no:cacheprovider
                  ${CMAKE_CURRENT_SOURCE_DIR})
 set_tests_properties(python_package PROPERTIES
-  ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;MARKERFILL_CLI=$<TARGET_FILE:markerfill>;MARKERFILL_DAEMON=${_python_daemon};MARKERFILL_TEST_DATA_DIR=${MARKERFILL_TEST_DATA_DIR};MARKERFILL_PYTEST_MIN_PASSED=32"
+  ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;MARKERFILL_CLI=$<TARGET_FILE:markerfill>;MARKERFILL_DAEMON=${_python_daemon};MARKERFILL_TEST_DATA_DIR=${MARKERFILL_TEST_DATA_DIR};MARKERFILL_PYTEST_MIN_PASSED=59"
   TIMEOUT 900)
 
-# The installed package works outside the build tree.
+# `cmake --install --prefix`: the installed programs, viewer page and package work outside the
+# build tree.
 add_test(NAME python_install
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install_test.sh ${CMAKE_BINARY_DIR}
-                 ${MARKERFILL_PYTHON3} ${MARKERFILL_PYTHON_INSTALL_DIR} ${CMAKE_INSTALL_PREFIX}
+                 ${MARKERFILL_PYTHON3} ${MARKERFILL_PYTHON_INSTALL_DIR}
                  ${MARKERFILL_TEST_DATA_DIR}/c3dorg-sample01_Eb015pr.c3d
-                 ${CMAKE_CURRENT_BINARY_DIR}/install_stage)
+                 ${CMAKE_CURRENT_BINARY_DIR}/install_stage ${PROJECT_VERSION})
 set_tests_properties(python_install PROPERTIES TIMEOUT 300)
+
+# `pip install ./python` into a venv, offline. Its CMake build folder is the one setup.py uses by
+# default, <source>/build-pip, kept between runs: beside build/, so ccache (base dir: the
+# source's parent, scripts/build) serves the objects the main build compiled.
+add_test(NAME python_pip_install
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/pip_install_test.sh ${PROJECT_SOURCE_DIR}
+                 ${MARKERFILL_PYTHON3} ${MARKERFILL_TEST_DATA_DIR}/c3dorg-sample01_Eb015pr.c3d
+                 ${CMAKE_CURRENT_BINARY_DIR}/pip_stage ${PROJECT_SOURCE_DIR}/build-pip
+                 ${PROJECT_VERSION})
+set_tests_properties(python_pip_install PROPERTIES TIMEOUT 1200)

@@ -57,11 +57,11 @@ def test_empty_trailing_frames_stay_missing(data_dir):
 
 def test_policy_is_refused_with_a_lag(data_dir):
     trial = markerfill.read(data_dir / "c3dorg-sample01_Eb015pr.c3d")
-    with pytest.raises(markerfill.Error, match="--edges"):
+    with pytest.raises(markerfill.Error, match="^edges applies"):
         markerfill.fill(trial, lag=10, edges="leave")
-    with pytest.raises(markerfill.Error, match="--max-gap"):
+    with pytest.raises(markerfill.Error, match="^max_gap_s applies"):
         markerfill.fill(trial, lag=10, max_gap_s=0.5)
-    with pytest.raises(markerfill.Error, match="--edges must be fill or leave"):
+    with pytest.raises(markerfill.Error, match="^edges must be fill or leave"):
         markerfill.fill(trial, edges="both")
     assert markerfill.fill(trial, lag=10).report["edges"] is None
 

@@ -1,6 +1,7 @@
 """markerfill.Producer and markerfill.Subscriber over real loopback ZeroMQ sockets: against
 plain pyzmq peers, and end to end through markerfilld (when MARKERFILL_DAEMON is set)."""
 
+import json
 import os
 import re
 import subprocess
@@ -122,6 +123,78 @@ def test_subscriber_counts_sequence_gaps_and_a_session_change_as_losses():
     pub.close()
 
 
+def wait_joined(pub, subscriber, stream="walk"):
+    meta = markerfill._core.encode_metadata(stream, 1, ["A", "B", "C", "D"], 50.0, "test")
+    deadline = time.monotonic() + 10
+    while subscriber.metadata is None and time.monotonic() < deadline:
+        pub.send_multipart([f"{stream}/meta".encode(), meta])
+        subscriber.receive(timeout_ms=50)
+    assert subscriber.metadata is not None
+
+
+def test_subscriber_frames_carry_the_state_values_of_fill():
+    pub, endpoint = bound(zmq.PUB)
+    subscriber = markerfill.Subscriber(endpoint, "walk", kinds=("live",), timeout_ms=5000)
+    assert subscriber._socket.getsockopt(zmq.RCVHWM) == 0  # protocol/README.md, delivery policy
+    wait_joined(pub, subscriber)
+    wire_states = [wire.MarkerState.OBSERVED, wire.MarkerState.FILLED_LIVE,
+                   wire.MarkerState.MISSING, wire.MarkerState.UNFILLABLE]
+    positions = np.array([[1.0, 2, 3], [4, 5, 6], [np.nan] * 3, [np.nan] * 3])
+    data = markerfill._core.encode_frame("walk", 0, 1, 5, 1, positions, states=wire_states)
+    assert list(wire.decode(data).states) == wire_states  # the wire keeps its own values
+    pub.send_multipart([b"walk/live", data])
+    pub.send_multipart([b"walk/eos", markerfill._core.encode_end_of_stream("walk", 1, 1)])
+    got = list(subscriber)
+    assert len(got) == 1
+    states = got[0].states
+    assert list(states) == [markerfill.State.OBSERVED, markerfill.State.FILLED,
+                            markerfill.State.MISSING, markerfill.State.UNFILLABLE]
+    assert (states == markerfill.State.FILLED).sum() == 1  # not the observed sample
+    assert list(got[0].wire_states) == wire_states
+    assert subscriber.ended_by == "eos"
+    subscriber.close()
+    pub.close()
+
+
+def test_subscriber_ends_at_the_status_that_reports_a_lost_end_of_stream():
+    pub, endpoint = bound(zmq.PUB)
+    subscriber = markerfill.Subscriber(endpoint, "walk", kinds=("live",), timeout_ms=5000)
+    wait_joined(pub, subscriber)
+    end = json.dumps({"end_of_stream": {"frame_count": 5, "last_sequence": 4}})
+    # A previous run's end, before any frame of this one: not this stream's end.
+    pub.send_multipart([b"walk/status", markerfill._core.encode_status("walk", 0, "", end)])
+    for sequence in range(3):
+        pub.send_multipart([b"walk/live", markerfill._core.encode_frame(
+            "walk", sequence, sequence + 1, 5, 1, np.zeros((4, 3)))])
+    pub.send_multipart([b"walk/status", markerfill._core.encode_status(
+        "walk", 0, "", json.dumps({"next_sequence": 3}))])
+    # Frames 3 and 4 and the EndOfStream are lost; the next status reports the end.
+    pub.send_multipart([b"walk/status", markerfill._core.encode_status("walk", 0, "", end)])
+    started = time.monotonic()
+    got = list(subscriber)
+    assert time.monotonic() - started < 4.0  # not the 5 s timeout
+    assert [f.sequence for f in got] == [0, 1, 2]
+    assert subscriber.ended_by == "status"
+    assert subscriber.frames_lost == 2
+    assert subscriber.end is None
+    subscriber.close()
+    pub.close()
+
+
+def test_subscriber_without_until_eos_waits_for_its_timeout():
+    pub, endpoint = bound(zmq.PUB)
+    subscriber = markerfill.Subscriber(endpoint, "walk", kinds=("live",), timeout_ms=300,
+                                       until_eos=False)
+    wait_joined(pub, subscriber)
+    pub.send_multipart([b"walk/live", markerfill._core.encode_frame(
+        "walk", 0, 1, 5, 1, np.zeros((4, 3)))])
+    pub.send_multipart([b"walk/eos", markerfill._core.encode_end_of_stream("walk", 1, 1)])
+    assert len(list(subscriber)) == 1
+    assert subscriber.ended_by == "timeout"
+    subscriber.close()
+    pub.close()
+
+
 DAEMON = os.environ.get("MARKERFILL_DAEMON")
 
 
@@ -167,9 +240,9 @@ def test_producer_to_daemon_to_subscriber_equals_fill_lag(tmp_path, data_dir):
     positions_mm = np.stack([received[t].positions_mm for t in range(trial.frame_count)])
     np.testing.assert_allclose(positions_mm, expected.positions * 1000.0, rtol=0, atol=1e-6)
     filled = np.stack([received[t].states for t in range(trial.frame_count)])
-    assert ((filled == wire.MarkerState.FILLED_SMOOTHED)
+    assert ((filled == markerfill.State.FILLED)
             == np.isin(expected.states, [markerfill.State.FILLED, markerfill.State.COASTED])).all()
-    assert (filled == wire.MarkerState.FILLED_SMOOTHED).sum() > 0
+    assert (filled == markerfill.State.FILLED).sum() > 0
 
 
 @pytest.mark.skipif(not DAEMON or not os.path.exists(DAEMON), reason="MARKERFILL_DAEMON not set")
