@@ -46,7 +46,7 @@ std::optional<long> parse_count(const std::string& text) {
 
 bool is_trial_file(const fs::path& path) {
   const std::string extension = lower(path.extension().string());
-  return extension == ".c3d" || extension == ".trc" || extension == ".csv";
+  return extension == ".c3d" || extension == ".trc" || extension == ".csv" || extension == ".tsv";
 }
 
 BatchError usage(std::string message) {

@@ -23,7 +23,7 @@ CLI::App* add_fill_command(CLI::App& app, FillArgs& args) {
   CLI::Option* batch = fill->add_option(
       "--batch", args.batch,
       "Fill many trials: MANIFEST is a file of input paths (one a line, relative to its "
-      "folder) or a folder of .c3d/.trc/.csv files; needs --out-dir (docs/batch.md)");
+      "folder) or a folder of .c3d/.trc/.csv/.tsv files; needs --out-dir (docs/batch.md)");
   fill->add_option("--out-dir", args.out_dir,
                    "With --batch: the folder of the outputs and of markerfill-batch.json")
       ->needs(batch);

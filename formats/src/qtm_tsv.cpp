@@ -166,11 +166,13 @@ Result<std::string> encode_qtm_tsv(const Trial& trial, std::string_view source_n
   if (const Expected<void, Error> shape = check_shape(trial); !shape) {
     return io_error(source_name, "cannot write QTM TSV: " + shape.error().message);
   }
+  // QTM's 3D TSV holds millimetres: positions in another known unit are converted.
   const std::optional<double> mm = millimetres_per_unit(trial.units);
-  if (!trial.units.empty() && (!mm || *mm != 1.0)) {
-    return io_error(source_name, "cannot write QTM TSV: positions are in " +
-                                     detail::quote_field(trial.units) + ", QTM's TSV holds mm");
+  if (!trial.units.empty() && !mm) {
+    return io_error(source_name, "cannot write QTM TSV: unknown length unit " +
+                                     detail::quote_field(trial.units) + " (QTM's TSV holds mm)");
   }
+  const double scale = mm.value_or(1.0);
   if (!(trial.rate_hz > 0.0) || !std::isfinite(trial.rate_hz)) {
     return io_error(source_name, "cannot write QTM TSV: the trial states no frame rate");
   }
@@ -202,7 +204,7 @@ Result<std::string> encode_qtm_tsv(const Trial& trial, std::string_view source_n
       const bool present = engine::marker_observed(trial.positions, f, m);
       for (int axis = 0; axis < 3; ++axis) {
         out += '\t';
-        if (present) detail::append_double(out, trial.positions(f, 3 * m + axis));
+        if (present) detail::append_double(out, trial.positions(f, 3 * m + axis) * scale);
       }
     }
     out += '\n';

@@ -184,7 +184,11 @@ TEST(QtmTsv, WritesTheDocumentedLayoutAndReadsItBack) {
   Result<Trial> back = parse_qtm_tsv(*text, "out.tsv");
   ASSERT_TRUE(back.ok());
   EXPECT_TRUE(testing::matrices_match(back->positions, trial.positions, 0.0));
-  trial.units = "m";
+  trial.units = "m";  // QTM holds mm: converted
+  Result<Trial> from_metres = parse_qtm_tsv(*encode_qtm_tsv(trial, "out.tsv"), "out.tsv");
+  ASSERT_TRUE(from_metres.ok());
+  EXPECT_EQ(from_metres->positions(1, 3), 100000.0);
+  trial.units = "furlong";
   EXPECT_FALSE(encode_qtm_tsv(trial, "out.tsv").ok());
 }
 

@@ -1,6 +1,6 @@
-# libFuzzer targets (MARKERFILL_FUZZ=ON, clang): protocol decoders, the C3D/TRC/CSV
+# libFuzzer targets (MARKERFILL_FUZZ=ON, clang): protocol decoders, the C3D/TRC/CSV and lab-export
 # readers and the NatNet decoders. scripts/fuzz builds and runs them; CI runs each for a few seconds.
-foreach(name protocol c3d trc csv)
+foreach(name protocol c3d trc csv lab_exports)
   add_executable(fuzz_${name} fuzz_${name}.cpp)
   target_link_libraries(fuzz_${name} PRIVATE markerfill::protocol markerfill::formats)
   markerfill_configure_target(fuzz_${name})

@@ -17,7 +17,7 @@ namespace markerfill::app {
 
 // The trials of a manifest: a text file with one input path per line (blank lines and lines
 // starting with '#' skipped; relative paths are taken from the manifest's folder), or a folder
-// (its .c3d/.trc/.csv files, not its subfolders). Sorted by path, duplicates dropped.
+// (its .c3d/.trc/.csv/.tsv files, not its subfolders). Sorted by path, duplicates dropped.
 [[nodiscard]] Expected<std::vector<std::string>, Error> read_manifest(
     const std::filesystem::path& manifest);
 

@@ -43,7 +43,7 @@ Result<std::string> encode_nexus_csv(const Trial& trial, std::string_view source
 Result<Trial> parse_qtm_tsv(std::string_view text, std::string_view source_name,
                             const ReadOptions& options = {});
 // Writes the header (FILE_VERSION 2.0.0 ... MARKER_NAMES), the column header and rows with
-// missing samples as empty cells; positions in Trial::units, which must be mm (or unnamed).
+// missing samples as empty cells; positions converted to mm from Trial::units (unnamed: mm).
 Result<std::string> encode_qtm_tsv(const Trial& trial, std::string_view source_name);
 
 // OptiTrack Motive CSV export (format 1.2x): a first line of "key,value" pairs (Format Version,
