@@ -67,7 +67,7 @@ CLI::App* add_bridge_osc_command(CLI::App& bridge, BridgeOscArgs& args) {
   cmd->add_option("--from", args.endpoint,
                   "The daemon's output endpoint, e.g. tcp://127.0.0.1:5556")
       ->required();
-  cmd->add_option("--stream", args.stream, "Stream name")->required();
+  cmd->add_option("--stream", args.stream, "Stream name")->required()->check(stream_name_check());
   cmd->add_option("--to", args.to, "The OSC receiver, udp://HOST:PORT")->required();
   cmd->add_flag("--live", args.live,
                 "Send the causal filter's frames (lowest latency) instead of the smoothed ones");
@@ -84,11 +84,6 @@ CLI::App* add_bridge_osc_command(CLI::App& bridge, BridgeOscArgs& args) {
 }
 
 int run_bridge_osc_command(const BridgeOscArgs& args) {
-  if (!protocol::is_valid_stream_name(args.stream)) {
-    std::fprintf(stderr, "%s: stream name '%s' is not 1..64 characters of [A-Za-z0-9_.-]\n", me,
-                 args.stream.c_str());
-    return 2;
-  }
   const std::string scheme = "udp://";
   const std::size_t colon = args.to.rfind(':');
   if (args.to.rfind(scheme, 0) != 0 || colon == std::string::npos || colon <= scheme.size() ||

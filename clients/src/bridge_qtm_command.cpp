@@ -200,7 +200,7 @@ CLI::App* add_bridge_qtm_command(CLI::App& bridge, BridgeQtmArgs& args) {
       ->check(CLI::Range(0, 65534));
   cmd->add_option("--to", args.endpoint, "The daemon's input endpoint, e.g. tcp://127.0.0.1:5555")
       ->required();
-  cmd->add_option("--stream", args.stream, "Stream name")->required();
+  cmd->add_option("--stream", args.stream, "Stream name")->required()->check(stream_name_check());
   cmd->add_option("--component", args.component, "3D component to stream")
       ->capture_default_str()
       ->check(CLI::IsMember({"3d", "3dres"}));
@@ -228,28 +228,16 @@ CLI::App* add_bridge_qtm_command(CLI::App& bridge, BridgeQtmArgs& args) {
 }
 
 int run_bridge_qtm_command(const BridgeQtmArgs& args) {
-  if (!protocol::is_valid_stream_name(args.stream)) {
-    std::fprintf(stderr, "%s: stream name '%s' is not 1..64 characters of [A-Za-z0-9_.-]\n", me,
-                 args.stream.c_str());
-    return 2;
-  }
   install_interrupt_handlers();
   zmq::context_t context(1);
-  zmq::socket_t push(context, zmq::socket_type::push);
   const int timeout_ms = static_cast<int>(std::min<long>(args.timeout_ms, 1L << 30));
-  push.set(zmq::sockopt::sndhwm, 1000);
-  push.set(zmq::sockopt::immediate, 1);
-  push.set(zmq::sockopt::linger, timeout_ms);
-  if (const auto error = apply_curve_client(push, args.curve); !error) {
-    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
+  Expected<zmq::socket_t, Error> pusher =
+      open_pusher(context, args.endpoint, args.curve, 1000, timeout_ms);
+  if (!pusher) {
+    std::fprintf(stderr, "%s: %s\n", me, pusher.error().message.c_str());
     return 2;
   }
-  try {
-    push.connect(args.endpoint);
-  } catch (const zmq::error_t& e) {
-    std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
-    return 2;
-  }
+  zmq::socket_t& push = *pusher;
 
   Counters counters;
   auto status = [&](const char* when) {

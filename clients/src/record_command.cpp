@@ -56,7 +56,9 @@ CLI::App* add_record_command(CLI::App& app, RecordArgs& args) {
       ->add_option("--from", args.endpoint,
                    "The daemon's output endpoint, or a fleet's Redis, redis://HOST:PORT")
       ->required();
-  record->add_option("--stream", args.stream, "Stream to record")->required();
+  record->add_option("--stream", args.stream, "Stream to record")
+      ->required()
+      ->check(stream_name_check());
   record->add_option("--out", args.output, "Output recording (.c3d, .trc, .csv)")->required();
   record->add_option("--topic", args.topic, "live (causal filter) or smoothed (fixed-lag)")
       ->capture_default_str()
@@ -324,11 +326,6 @@ class Journal {
 
 int run_record_command(const RecordArgs& args) {
   const char* const me = "markerfill record";
-  if (!protocol::is_valid_stream_name(args.stream)) {
-    std::fprintf(stderr, "%s: stream name '%s' is not 1..64 characters of [A-Za-z0-9_.-]\n", me,
-                 args.stream.c_str());
-    return 2;
-  }
   if (!formats::format_from_extension(args.output)) {
     std::fprintf(stderr, "%s: %s: unknown output format (use .c3d, .trc or .csv)\n", me,
                  args.output.c_str());

@@ -218,25 +218,16 @@ int run_replay_command(const ReplayArgs& args) {
   }
   install_interrupt_handlers();
   zmq::context_t context(1);
-  zmq::socket_t socket(context, zmq::socket_type::push);
   const int timeout_ms = static_cast<int>(std::min<long>(args.timeout_ms, 1L << 30));
-  socket.set(zmq::sockopt::sndhwm, send_high_water_mark);
-  // Queue nothing before the connection exists, so the first send doubles as "is the daemon
-  // there" and a send timeout means it is not, or has stopped reading.
-  socket.set(zmq::sockopt::immediate, 1);
-  socket.set(zmq::sockopt::sndtimeo, timeout_ms);
-  // Give queued frames and the EndOfStream time to leave after close.
-  socket.set(zmq::sockopt::linger, timeout_ms);
-  if (const auto error = apply_curve_client(socket, args.curve); !error) {
-    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
+  // A send timeout means the daemon is not there or has stopped reading; queued frames and the
+  // EndOfStream get the same time to leave after close.
+  Expected<zmq::socket_t, Error> pusher =
+      open_pusher(context, args.endpoint, args.curve, send_high_water_mark, timeout_ms, timeout_ms);
+  if (!pusher) {
+    std::fprintf(stderr, "%s: %s\n", me, pusher.error().message.c_str());
     return 2;
   }
-  try {
-    socket.connect(args.endpoint);
-  } catch (const zmq::error_t& e) {
-    std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
-    return 2;
-  }
+  zmq::socket_t& socket = *pusher;
   // Watching the daemon's output tells us when it refuses the stream (rate_too_high, …).
   const bool watch_explicit = !args.status_from.empty() && args.status_from != "none";
   const std::string watch_endpoint =

@@ -43,7 +43,7 @@ CLI::App* add_serve_qtm_command(CLI::App& serve, ServeQtmArgs& args) {
   cmd->add_option("--from", args.endpoint,
                   "The daemon's output endpoint, e.g. tcp://127.0.0.1:5556")
       ->required();
-  cmd->add_option("--stream", args.stream, "Stream name")->required();
+  cmd->add_option("--stream", args.stream, "Stream name")->required()->check(stream_name_check());
   cmd->add_option("--port", args.port, "TCP port QTM clients connect to (little endian)")
       ->capture_default_str()
       ->check(CLI::Range(0, 65535));
@@ -71,31 +71,20 @@ CLI::App* add_serve_qtm_command(CLI::App& serve, ServeQtmArgs& args) {
 }
 
 int run_serve_qtm_command(const ServeQtmArgs& args) {
-  if (!protocol::is_valid_stream_name(args.stream)) {
-    std::fprintf(stderr, "%s: stream name '%s' is not 1..64 characters of [A-Za-z0-9_.-]\n", me,
-                 args.stream.c_str());
-    return 2;
-  }
   install_interrupt_handlers();
   zmq::context_t context(1);
-  zmq::socket_t socket(context, zmq::socket_type::sub);
-  socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
-  socket.set(zmq::sockopt::linger, 0);
-  if (const auto error = apply_curve_client(socket, args.curve); !error) {
-    std::fprintf(stderr, "%s: %s\n", me, error.error().message.c_str());
-    return 2;
-  }
-  try {
-    socket.connect(args.endpoint);
-  } catch (const zmq::error_t& e) {
-    std::fprintf(stderr, "%s: cannot connect to '%s': %s\n", me, args.endpoint.c_str(), e.what());
-    return 2;
-  }
   const std::string frame_topic = protocol::topic(
       args.stream, args.live ? protocol::TopicKind::live : protocol::TopicKind::smoothed);
-  socket.set(zmq::sockopt::subscribe, frame_topic);
-  socket.set(zmq::sockopt::subscribe, protocol::topic(args.stream, protocol::TopicKind::meta));
-  socket.set(zmq::sockopt::subscribe, protocol::topic(args.stream, protocol::TopicKind::eos));
+  Expected<zmq::socket_t, Error> opened =
+      open_subscriber(context, args.endpoint, args.curve,
+                      {frame_topic, protocol::topic(args.stream, protocol::TopicKind::meta),
+                       protocol::topic(args.stream, protocol::TopicKind::eos)},
+                      SubscriberQueue::bounded);
+  if (!opened) {
+    std::fprintf(stderr, "%s: %s\n", me, opened.error().message.c_str());
+    return 2;
+  }
+  zmq::socket_t& socket = *opened;
 
   QtmServerOptions options;
   options.axis_upwards = args.axis_upwards;

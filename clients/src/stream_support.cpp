@@ -8,6 +8,7 @@
 #include <variant>
 
 #include "markerfill/keys/curve_keys.hpp"
+#include "markerfill/protocol/header.hpp"
 
 namespace markerfill::clients {
 
@@ -98,6 +99,16 @@ ReceiveOutcome receive_published(zmq::socket_t& socket,
   return parts == 2 ? ReceiveOutcome::message : ReceiveOutcome::malformed;
 }
 
+CLI::Validator stream_name_check() {
+  return CLI::Validator(
+      [](std::string& name) -> std::string {
+        return protocol::is_valid_stream_name(name)
+                   ? std::string()
+                   : "stream name '" + name + "' is not 1..64 characters of [A-Za-z0-9_.-]";
+      },
+      "STREAM", "stream name");
+}
+
 void add_curve_options(CLI::App& command, CurveClientArgs& args) {
   command.add_option("--curve-server", args.server_public_file,
                      "CURVE: the daemon's public key file (NAME.pub from markerfill keygen)");
@@ -144,6 +155,23 @@ Expected<zmq::socket_t, Error> open_subscriber(zmq::context_t& context, const st
     return socket;
   } catch (const zmq::error_t& e) {
     return Error{"cannot " + action + " '" + endpoint + "': " + e.what()};
+  }
+}
+
+Expected<zmq::socket_t, Error> open_pusher(zmq::context_t& context, const std::string& endpoint,
+                                           const CurveClientArgs& curve, int send_hwm,
+                                           int linger_ms, int send_timeout_ms) {
+  try {
+    zmq::socket_t socket(context, zmq::socket_type::push);
+    socket.set(zmq::sockopt::sndhwm, send_hwm);
+    socket.set(zmq::sockopt::immediate, 1);
+    socket.set(zmq::sockopt::sndtimeo, send_timeout_ms);
+    socket.set(zmq::sockopt::linger, linger_ms);
+    if (const auto error = apply_curve_client(socket, curve); !error) return error.error();
+    socket.connect(endpoint);
+    return socket;
+  } catch (const zmq::error_t& e) {
+    return Error{"cannot connect to '" + endpoint + "': " + e.what()};
   }
 }
 

@@ -59,6 +59,10 @@ struct CurveClientArgs {
 // Adds --curve-server and --curve-key to a subcommand.
 void add_curve_options(CLI::App& command, CurveClientArgs& args);
 
+// The CLI11 check of a --stream value (protocol::is_valid_stream_name), one wording for every
+// command.
+[[nodiscard]] CLI::Validator stream_name_check();
+
 // Makes `socket` a CURVE client when args are set (before connect); an error line if the key
 // files are unusable or only one of the two was given.
 [[nodiscard]] Expected<void, Error> apply_curve_client(zmq::socket_t& socket,
@@ -77,6 +81,16 @@ enum class SubscriberQueue {
     zmq::context_t& context, const std::string& endpoint, const CurveClientArgs& curve,
     const std::vector<std::string>& subscriptions, SubscriberQueue queue,
     const std::string& action = "connect to");
+
+// A PUSH socket to a daemon's input: at most `send_hwm` queued, nothing queued before the
+// connection exists (so a send that times out means the daemon is not there or stopped
+// reading), `linger_ms` for what is queued at close, sends waiting at most `send_timeout_ms`
+// (-1: as long as it takes), CURVE when `curve` is set. The error is one line, as
+// open_subscriber's.
+[[nodiscard]] Expected<zmq::socket_t, Error> open_pusher(zmq::context_t& context,
+                                                         const std::string& endpoint,
+                                                         const CurveClientArgs& curve, int send_hwm,
+                                                         int linger_ms, int send_timeout_ms = -1);
 
 // What a client that heard nothing adds to its timeout line when it uses CURVE: a daemon that
 // refuses our key (or whose key we have wrong) looks exactly like a silent one. "" without CURVE.

@@ -20,7 +20,8 @@ CLI::App* add_tail_command(CLI::App& app, TailArgs& args) {
   CLI::App* tail =
       app.add_subcommand("tail", "Print what markerfilld publishes, one line per message.");
   tail->add_option("--from", args.endpoint, "The daemon's output endpoint")->required();
-  tail->add_option("--stream", args.stream, "Only this stream (default: all, and daemon status)");
+  tail->add_option("--stream", args.stream, "Only this stream (default: all, and daemon status)")
+      ->check(stream_name_check());
   tail->add_option("--frames", args.frames, "Stop after this many frames")
       ->check(CLI::PositiveNumber);
   tail->add_option("--timeout-ms", args.timeout_ms,
@@ -152,11 +153,6 @@ class TailPrinter final : public protocol::MessageHandler {
 
 int run_tail_command(const TailArgs& args, std::FILE* out) {
   const char* const me = "markerfill tail";
-  if (!args.stream.empty() && !protocol::is_valid_stream_name(args.stream)) {
-    std::fprintf(stderr, "%s: stream name '%s' is not 1..64 characters of [A-Za-z0-9_.-]\n", me,
-                 args.stream.c_str());
-    return 2;
-  }
   install_interrupt_handlers();
   zmq::context_t context(1);
   // A slow terminal must not turn into lost frames: queue here, not at the daemon.

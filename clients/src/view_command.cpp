@@ -42,7 +42,8 @@ CLI::App* add_view_command(CLI::App& app, ViewArgs& args) {
   view->add_option("file", args.input, "A C3D / TRC / CSV file to inspect (filled or not)");
   view->add_option("--from", args.endpoint, "The daemon's output endpoint, to watch live");
   view->add_option("--stream", args.stream,
-                   "Stream to show (default: the one that is sending frames)");
+                   "Stream to show (default: the one that is sending frames)")
+      ->check(stream_name_check());
   view->add_option("--topic", args.topic, "live (causal filter) or smoothed (fixed-lag)")
       ->capture_default_str()
       ->check(CLI::IsMember({"live", "smoothed"}));
@@ -63,11 +64,6 @@ int run_view_command(const ViewArgs& args) {
   const char* const me = "markerfill view";
   if (args.input.empty() == args.endpoint.empty()) {
     std::fprintf(stderr, "%s: give either a FILE or --from ENDPOINT\n", me);
-    return 2;
-  }
-  if (!args.stream.empty() && !protocol::is_valid_stream_name(args.stream)) {
-    std::fprintf(stderr, "%s: stream name '%s' is not 1..64 characters of [A-Za-z0-9_.-]\n", me,
-                 args.stream.c_str());
     return 2;
   }
   const std::size_t colon = args.http.rfind(':');

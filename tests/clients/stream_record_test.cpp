@@ -391,11 +391,13 @@ TEST(StreamRecord, UsageErrorsAreExitTwo) {
     EXPECT_EQ(code, 2);
     EXPECT_EQ(lines.size(), 1u);
   }
+  // A bad stream name is refused by the command line parser (exit 2 in main).
+  CLI::App app;
   RecordArgs args;
-  args.endpoint = "tcp://127.0.0.1:1";
-  args.stream = "a/b";
-  args.output = "x.csv";
-  EXPECT_EQ(run_record_command(args), 2);
+  add_record_command(app, args);
+  EXPECT_THROW(app.parse(std::vector<std::string>{"x.csv", "--out", "a/b", "--stream",
+                                                  "tcp://127.0.0.1:1", "--from", "record"}),
+               CLI::ValidationError);
 }
 
 // Lines of a text file ("" when it cannot be read).

@@ -530,7 +530,7 @@ TEST(RedisFleet, SigkillOfTheOwnerMidStreamLosesNoFrameAndKeepsTheFill) {
   ASSERT_GT(g.gaps.size(), 0U);
   std::atomic<std::ptrdiff_t> progress{0};
   std::vector<std::string> ids;
-  std::thread producer(
+  std::jthread producer(
       [&] { ids = produce(fleet.port(), "capture", g.input, rate_hz, &progress); });
 
   // Mid-stream (after the warm-up and a few refits), kill whoever owns it.
@@ -578,7 +578,9 @@ TEST(RedisFleet, TenStreamsBalanceOverThreeWorkersAndSigtermHandsOver) {
   ASSERT_TRUE(fleet.start_redis());
   fleet.start_worker("w1");
   fleet.start_worker("w2");
-  const double rate_hz = 240.0;
+  // 100 Hz: the 1 092 frames last 11 s, time for the balancing below before the handover even
+  // on a loaded machine.
+  const double rate_hz = 100.0;
   std::optional<Recording> recording = load_recording(tennis, 1092);
   ASSERT_TRUE(recording);
   recording->rate_hz = rate_hz;
@@ -586,7 +588,8 @@ TEST(RedisFleet, TenStreamsBalanceOverThreeWorkersAndSigtermHandsOver) {
   for (int s = 0; s < 10; ++s) streams.push_back("stage" + std::to_string(s));
   std::vector<std::vector<std::string>> ids(streams.size());
   std::atomic<std::ptrdiff_t> progress{0};
-  std::vector<std::thread> producers;
+  // jthread: a failed assertion below returns with the producers joined, not terminated.
+  std::vector<std::jthread> producers;
   for (std::size_t s = 0; s < streams.size(); ++s) {
     producers.emplace_back([&, s] {
       ids[s] = produce(fleet.port(), streams[s], *recording, rate_hz, s == 0 ? &progress : nullptr);
@@ -618,7 +621,7 @@ TEST(RedisFleet, TenStreamsBalanceOverThreeWorkersAndSigtermHandsOver) {
   fleet.worker("w1").signal(SIGTERM);
   EXPECT_EQ(fleet.worker("w1").wait(10s), 0);
   EXPECT_NE(read_file(fleet.log_of("w1")).find("handed over"), std::string::npos);
-  for (std::thread& producer : producers) producer.join();
+  for (std::jthread& producer : producers) producer.join();
   ASSERT_TRUE(wait_for_end(fleet.port(), streams, 180s)) << fleet.logs();
   by_worker = counts();
   EXPECT_EQ(by_worker.count("w1"), 0U);
@@ -637,7 +640,7 @@ TEST(RedisFleet, RedisRestartMidRunIsRetriedWithBackoffAndLosesNothing) {
   const GappedRecording g = gapped(1092, rate_hz);
   std::atomic<std::ptrdiff_t> progress{0};
   std::vector<std::string> ids;
-  std::thread producer([&] { ids = produce(fleet.port(), "cam", g.input, rate_hz, &progress); });
+  std::jthread producer([&] { ids = produce(fleet.port(), "cam", g.input, rate_hz, &progress); });
   while (progress.load() < 500) std::this_thread::sleep_for(5ms);
   fleet.stop_redis();
   std::this_thread::sleep_for(1500ms);
