@@ -574,6 +574,12 @@ TEST(RedisFleet, SigkillOfTheOwnerMidStreamLosesNoFrameAndKeepsTheFill) {
 
 TEST(RedisFleet, TenStreamsBalanceOverThreeWorkersAndSigtermHandsOver) {
   SKIP_WITHOUT_REDIS();
+#if defined(MARKERFILL_SANITIZED)
+  // Ten real-time streams whose fits the workers wait for: at sanitizer speed they cannot keep
+  // up (the fits alone take minutes) and the leases lapse. The same lease, checkpoint and
+  // takeover code runs under the sanitizer in the one-stream tests above and below.
+  GTEST_SKIP() << "a real-time load test, not run in sanitizer builds";
+#endif
   Fleet fleet("balance");
   ASSERT_TRUE(fleet.start_redis());
   fleet.start_worker("w1");
