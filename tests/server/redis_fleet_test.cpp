@@ -616,8 +616,18 @@ TEST(RedisFleet, TenStreamsBalanceOverThreeWorkersAndSigtermHandsOver) {
   ASSERT_EQ(owners(*client, streams).size(), streams.size()) << fleet.logs();
   // A third worker joins and takes its share; then no one holds more than ceil(10/3) + 1.
   fleet.start_worker("w3");
+  // Claims race at start and streams are handed over one at a time: the rule holds once the
+  // fleet has settled, which it must within the deadline.
+  auto settled = [&] {
+    std::map<std::string, int> c = counts();
+    if (c["w3"] < 2) return false;
+    for (const auto& [worker, count] : c) {
+      if (count > 5) return false;
+    }
+    return true;
+  };
   deadline = SteadyClock::now() + 20s;
-  while (counts()["w3"] < 2 && SteadyClock::now() < deadline) std::this_thread::sleep_for(20ms);
+  while (!settled() && SteadyClock::now() < deadline) std::this_thread::sleep_for(20ms);
   std::map<std::string, int> by_worker = counts();
   EXPECT_GE(by_worker["w3"], 2) << fleet.logs();
   for (const auto& [worker, count] : by_worker) EXPECT_LE(count, 5) << worker;
