@@ -495,6 +495,7 @@ def subscribe(endpoint: str, stream: str, kinds: Iterable[str] = ("live",), *,
         # Queue a burst here rather than in the daemon, whose per-subscriber pipe is bounded
         # (protocol/README.md §7, delivery policy).
         socket.setsockopt(zmq.RCVHWM, 0)
+        socket.setsockopt(zmq.RECONNECT_IVL, 5)  # protocol/README.md §7
         socket.connect(endpoint)
         for kind in kinds:
             socket.setsockopt(zmq.SUBSCRIBE, topic(stream, kind).encode("ascii"))

@@ -146,6 +146,9 @@ Expected<zmq::socket_t, Error> open_subscriber(zmq::context_t& context, const st
                                                SubscriberQueue queue, const std::string& action) {
   try {
     zmq::socket_t socket(context, zmq::socket_type::sub);
+    // A subscriber started before the daemon listens retries its connection; at ZeroMQ's
+    // default 100 ms a producer sending at full speed can be done before it is connected.
+    socket.set(zmq::sockopt::reconnect_ivl, subscriber_reconnect_ms);
     socket.set(zmq::sockopt::rcvtimeo, receive_slice_ms);
     socket.set(zmq::sockopt::linger, 0);
     if (queue == SubscriberQueue::unbounded) socket.set(zmq::sockopt::rcvhwm, 0);

@@ -49,6 +49,7 @@ ReceiveOutcome receive_published(zmq::socket_t& socket,
 
 // Receive slice for ZMQ_RCVTIMEO on sockets used with receive_published.
 inline constexpr int receive_slice_ms = 100;
+inline constexpr int subscriber_reconnect_ms = 5;  // see open_subscriber
 
 // CURVE client settings of a command that connects to markerfilld (both or neither).
 struct CurveClientArgs {

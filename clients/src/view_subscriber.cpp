@@ -59,6 +59,7 @@ int ViewSubscriber::run() {
   const char* const me = "markerfill view";
   zmq::context_t context(1);
   zmq::socket_t socket(context, zmq::socket_type::sub);
+  socket.set(zmq::sockopt::reconnect_ivl, subscriber_reconnect_ms);
   socket.set(zmq::sockopt::rcvtimeo, view_receive_slice_ms);
   socket.set(zmq::sockopt::linger, 0);
   if (const auto error = apply_curve_client(socket, options_.curve); !error) {

@@ -109,6 +109,9 @@ class Subscriber:
         self._socket = self._context.socket(zmq.SUB)
         self._socket.setsockopt(zmq.LINGER, 0)
         self._socket.setsockopt(zmq.RCVHWM, 0)
+        # Started before the daemon listens, retry the connection soon (ZeroMQ's default 100 ms
+        # can miss a whole fast stream), protocol/README.md §7.
+        self._socket.setsockopt(zmq.RECONNECT_IVL, 5)
         wire.apply_curve_client(self._socket, curve_server_key_file, curve_key_file)
         subscribed = set(self.kinds) | {"meta"} | ({"eos", "status"} if until_eos else set())
         for kind in sorted(subscribed):
