@@ -424,10 +424,8 @@ int run_bridge_natnet_command(const BridgeNatNetArgs& args) {
   Clock::time_point definitions_asked{};
   const auto metadata_period = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(args.metadata_period_s));
-  const auto status_period = std::chrono::duration_cast<Clock::duration>(
-      std::chrono::duration<double>(args.status_period_s));
   Clock::time_point next_metadata = Clock::now() + metadata_period;
-  Clock::time_point next_status = Clock::now() + status_period;
+  StatusTicker status_ticker(args.status_period_s);
   Clock::time_point next_keep_alive = Clock::now() + std::chrono::seconds(1);
   const std::uint64_t definitions_before = counters.definitions;
   std::uint64_t definitions_seen = definitions_before;
@@ -566,9 +564,8 @@ int run_bridge_natnet_command(const BridgeNatNetArgs& args) {
       data.send_to(keep_alive, server_command);
       next_keep_alive = now + std::chrono::seconds(1);
     }
-    if (args.status_period_s > 0.0 && now >= next_status && !args.quiet) {
+    if (!args.quiet && status_ticker.due(now)) {
       print_status(counters, "");
-      while (next_status <= now) next_status += status_period;
     }
   }
 

@@ -138,17 +138,14 @@ int run_bridge_osc_command(const BridgeOscArgs& args) {
                  static_cast<unsigned long long>(without_metadata));
   };
 
-  const auto status_period = std::chrono::duration_cast<Clock::duration>(
-      std::chrono::duration<double>(args.status_period_s));
-  Clock::time_point next_status = Clock::now() + status_period;
+  StatusTicker status_ticker(args.status_period_s);
   PublishedMessage message;
   while (!args.max_frames || bundles_sent < static_cast<std::uint64_t>(*args.max_frames)) {
     const ReceiveOutcome outcome = receive_published(
         socket, Clock::now() + std::chrono::milliseconds(receive_slice_ms), message);
     if (outcome == ReceiveOutcome::interrupted) break;
-    if (args.status_period_s > 0.0 && !args.quiet && Clock::now() >= next_status) {
+    if (!args.quiet && status_ticker.due(Clock::now())) {
       status("");
-      while (next_status <= Clock::now()) next_status += status_period;
     }
     if (outcome != ReceiveOutcome::message) continue;
     protocol::DecodeResult<protocol::Message> decoded = protocol::decode(message.payload);

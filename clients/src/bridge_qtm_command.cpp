@@ -324,11 +324,9 @@ int run_bridge_qtm_command(const BridgeQtmArgs& args) {
 
   const std::string stream_command =
       "StreamFrames AllFrames " + std::string(args.component == "3dres" ? "3DRes" : "3D");
-  const auto status_period = std::chrono::duration_cast<Clock::duration>(
-      std::chrono::duration<double>(args.status_period_s));
   const auto metadata_period = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(args.metadata_period_s));
-  Clock::time_point next_status = Clock::now() + status_period;
+  StatusTicker status_ticker(args.status_period_s);
   double backoff_s = 0.25;
   bool reported_down = false;
   bool done = false;
@@ -435,9 +433,8 @@ int run_bridge_qtm_command(const BridgeQtmArgs& args) {
 
     while (!interrupted()) {
       const Clock::time_point now = Clock::now();
-      if (args.status_period_s > 0.0 && !args.quiet && now >= next_status) {
+      if (!args.quiet && status_ticker.due(now)) {
         status("");
-        while (next_status <= now) next_status += status_period;
       }
       // A run is announced with its first frame; afterwards Metadata is repeated periodically.
       if (have_metadata && metadata_announced && now >= next_metadata) {

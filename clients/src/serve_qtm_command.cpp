@@ -119,17 +119,14 @@ int run_serve_qtm_command(const ServeQtmArgs& args) {
                  n(c.clients_stalled.load()), n(undecodable), n(without_metadata));
   };
 
-  const auto status_period = std::chrono::duration_cast<Clock::duration>(
-      std::chrono::duration<double>(args.status_period_s));
-  Clock::time_point next_status = Clock::now() + status_period;
+  StatusTicker status_ticker(args.status_period_s);
   PublishedMessage message;
   while (true) {
     const ReceiveOutcome outcome = receive_published(
         socket, Clock::now() + std::chrono::milliseconds(receive_slice_ms), message);
     if (outcome == ReceiveOutcome::interrupted) break;
-    if (args.status_period_s > 0.0 && !args.quiet && Clock::now() >= next_status) {
+    if (!args.quiet && status_ticker.due(Clock::now())) {
       status("");
-      while (next_status <= Clock::now()) next_status += status_period;
     }
     if (outcome != ReceiveOutcome::message) continue;
     protocol::DecodeResult<protocol::Message> decoded = protocol::decode(message.payload);

@@ -99,6 +99,17 @@ ReceiveOutcome receive_published(zmq::socket_t& socket,
   return parts == 2 ? ReceiveOutcome::message : ReceiveOutcome::malformed;
 }
 
+StatusTicker::StatusTicker(double period_s)
+    : period_(std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+          std::chrono::duration<double>(std::max(period_s, 0.0)))),
+      next_(std::chrono::steady_clock::now() + period_) {}
+
+bool StatusTicker::due(std::chrono::steady_clock::time_point now) {
+  if (period_ <= std::chrono::steady_clock::duration::zero() || now < next_) return false;
+  while (next_ <= now) next_ += period_;
+  return true;
+}
+
 CLI::Validator stream_name_check() {
   return CLI::Validator(
       [](std::string& name) -> std::string {

@@ -60,6 +60,18 @@ struct CurveClientArgs {
 // Adds --curve-server and --curve-key to a subcommand.
 void add_curve_options(CLI::App& command, CurveClientArgs& args);
 
+// When a command's periodic status line is due: once per `period_s` of the steady clock, the
+// first one period after construction; never when the period is not positive.
+class StatusTicker {
+ public:
+  explicit StatusTicker(double period_s);
+  [[nodiscard]] bool due(std::chrono::steady_clock::time_point now);
+
+ private:
+  std::chrono::steady_clock::duration period_;
+  std::chrono::steady_clock::time_point next_;
+};
+
 // The CLI11 check of a --stream value (protocol::is_valid_stream_name), one wording for every
 // command.
 [[nodiscard]] CLI::Validator stream_name_check();

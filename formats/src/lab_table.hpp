@@ -4,6 +4,8 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <exception>
+#include <new>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -41,6 +43,19 @@ Result<TableRows> parse_table(std::string_view text, std::size_t offset, std::si
 
 // Moves parsed rows into `trial.positions` (labels already set).
 void store_rows(TableRows&& rows, Trial& trial);
+
+// Runs a reader on untrusted text: an allocation failure or any other exception becomes one
+// IoError naming `what` ("the Nexus CSV"), never an exception out of the reader.
+template <typename Parse>
+Result<Trial> parse_guarded(std::string_view source_name, std::string_view what, Parse&& parse) {
+  try {
+    return parse();
+  } catch (const std::bad_alloc&) {
+    return io_error(source_name, "out of memory while reading " + std::string(what));
+  } catch (const std::exception& e) {
+    return io_error(source_name, std::string("unexpected error: ") + e.what());
+  }
+}
 
 // Uniform rate of a time column (0 when not uniform or fewer than two rows).
 double uniform_rate(const std::vector<double>& times);

@@ -120,13 +120,8 @@ Result<Trial> parse_unchecked(std::string_view text, std::string_view name,
 
 Result<Trial> parse_motive_csv(std::string_view text, std::string_view source_name,
                                const ReadOptions& options) {
-  try {
-    return parse_unchecked(text, source_name, options);
-  } catch (const std::bad_alloc&) {
-    return io_error(source_name, "out of memory while reading the Motive CSV");
-  } catch (const std::exception& e) {
-    return io_error(source_name, std::string("unexpected error: ") + e.what());
-  }
+  return detail::parse_guarded(source_name, "the Motive CSV",
+                               [&] { return parse_unchecked(text, source_name, options); });
 }
 
 }  // namespace markerfill::formats

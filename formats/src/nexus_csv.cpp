@@ -124,13 +124,8 @@ Result<Trial> parse_unchecked(std::string_view text, std::string_view name,
 
 Result<Trial> parse_nexus_csv(std::string_view text, std::string_view source_name,
                               const ReadOptions& options) {
-  try {
-    return parse_unchecked(text, source_name, options);
-  } catch (const std::bad_alloc&) {
-    return io_error(source_name, "out of memory while reading the Nexus CSV");
-  } catch (const std::exception& e) {
-    return io_error(source_name, std::string("unexpected error: ") + e.what());
-  }
+  return detail::parse_guarded(source_name, "the Nexus CSV",
+                               [&] { return parse_unchecked(text, source_name, options); });
 }
 
 Result<std::string> encode_nexus_csv(const Trial& trial, std::string_view source_name) {
