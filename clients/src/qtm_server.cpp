@@ -9,6 +9,8 @@
 #include <deque>
 #include <optional>
 
+#include "tcp_listen.hpp"
+
 namespace markerfill::clients {
 
 namespace asio = boost::asio;
@@ -301,17 +303,8 @@ QtmServer::~QtmServer() {
 }
 
 Expected<void, Error> QtmServer::start(const std::string& address, std::uint16_t port) {
-  boost::system::error_code error;
-  const asio::ip::address ip = asio::ip::make_address(address, error);
-  if (error) return Error{"'" + address + "' is not an IP address"};
-  const tcp::endpoint endpoint(ip, port);
-  acceptor_.open(endpoint.protocol(), error);
-  if (!error) acceptor_.set_option(asio::socket_base::reuse_address(true), error);
-  if (!error) acceptor_.bind(endpoint, error);
-  if (!error) acceptor_.listen(asio::socket_base::max_listen_connections, error);
-  if (error) {
-    return Error{"cannot listen on " + address + ":" + std::to_string(port) + ": " +
-                 error.message()};
+  if (Expected<void, Error> listening = listen_tcp(acceptor_, address, port); !listening) {
+    return listening.error();
   }
   port_ = acceptor_.local_endpoint().port();
   accept_next();

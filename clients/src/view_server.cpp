@@ -9,6 +9,8 @@
 #include <sstream>
 #include <utility>
 
+#include "tcp_listen.hpp"
+
 namespace markerfill::clients {
 
 namespace asio = boost::asio;
@@ -250,17 +252,8 @@ ViewServer::~ViewServer() {
 }
 
 Expected<void, Error> ViewServer::start(const std::string& address, std::uint16_t port) {
-  beast::error_code error;
-  const asio::ip::address ip = asio::ip::make_address(address, error);
-  if (error) return Error{"'" + address + "' is not an IP address"};
-  const tcp::endpoint endpoint(ip, port);
-  acceptor_.open(endpoint.protocol(), error);
-  if (!error) acceptor_.set_option(asio::socket_base::reuse_address(true), error);
-  if (!error) acceptor_.bind(endpoint, error);
-  if (!error) acceptor_.listen(asio::socket_base::max_listen_connections, error);
-  if (error) {
-    return Error{"cannot listen on " + address + ":" + std::to_string(port) + ": " +
-                 error.message()};
+  if (Expected<void, Error> listening = listen_tcp(acceptor_, address, port); !listening) {
+    return listening.error();
   }
   port_ = acceptor_.local_endpoint().port();
   accept_next();
