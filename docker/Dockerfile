@@ -40,10 +40,10 @@ RUN scripts/build -DMARKERFILL_BUILD_BENCHMARKS=OFF -DMARKERFILL_BUILD_TESTS=ON 
 
 FROM debian:12-slim AS runtime
 # Shared libraries (Eigen, Boost.Asio, cppzmq, CLI11 and nlohmann_json are header-only) and the
-# Python package's interpreter, numpy and pyzmq.
+# Python package's interpreter, numpy, pyzmq and redis-py (for redis:// endpoints).
 RUN apt-get update \
  && apt-get install -y --no-install-recommends libzmq5 libspdlog1.10 libfmt9 liblo7 \
-      python3 python3-numpy python3-zmq \
+      libhiredis0.14 python3 python3-numpy python3-zmq python3-redis \
  && rm -rf /var/lib/apt/lists/* \
  && useradd --system --uid 10001 --user-group --home-dir /nonexistent --shell /usr/sbin/nologin markerfill \
  && mkdir -p /data /etc/markerfill/keys \

@@ -10,8 +10,8 @@ The same C++ code as the ``markerfill`` command line (``markerfill fill``, ``eva
     markerfill.write("filled.c3d", trial.with_fill(result))
 
 Frame by frame (as ``markerfill fill --lag``): ``StreamingFiller``. Live streams of the daemon:
-``Subscriber`` and ``Producer`` (ZeroMQ, needs python3-zmq); the wire decoder is
-``markerfill.wire``.
+``Subscriber`` and ``Producer`` (ZeroMQ, needs python3-zmq; or a fleet's Redis, redis://,
+needs python3-redis); the wire decoder is ``markerfill.wire``.
 
 Errors raise ``markerfill.Error`` (a ValueError) with the command line's one-line message,
 the flags it names spelled as this package's arguments; a missing input file raises

@@ -1,5 +1,5 @@
-"""Live streams over ZeroMQ (python3-zmq): Subscriber reads what markerfilld publishes,
-Producer pushes frames from your own capture code to its input.
+"""Live streams over ZeroMQ (python3-zmq) or a fleet's Redis (python3-redis): Subscriber reads
+what markerfilld publishes, Producer pushes frames from your own capture code to its input.
 
 Decoding is markerfill.wire (the same module as clients/python/markerfill_client.py);
 encoding is the C++ protocol library's, as `markerfill replay` sends it.
@@ -7,7 +7,9 @@ encoding is the C++ protocol library's, as `markerfill replay` sends it.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import math
 import time
 from typing import Iterable, Iterator, Optional, Sequence, Union
 
@@ -37,6 +39,146 @@ _STATE_FROM_WIRE: Optional[np.ndarray] = None
 
 # How long a Subscriber that learnt the end from a status waits for the EndOfStream behind it.
 _END_OF_STREAM_GRACE_S = 1.0
+
+# A fleet's keys (protocol/README.md §13, redis/include/markerfill/redis/fleet.hpp).
+_REDIS_STREAMS_KEY = "markerfill:streams"
+_REDIS_FIELD = b"m"
+# An XREAD BLOCK waits at most this long, so a lost connection or Ctrl-C is noticed.
+_REDIS_BLOCK_SLICE_MS = 500
+
+
+def is_redis_url(endpoint: str) -> bool:
+    """True for a fleet's Redis, ``redis://HOST[:PORT]``."""
+    return isinstance(endpoint, str) and endpoint.startswith("redis://")
+
+
+def parse_redis_url(url: str):
+    """(host, port) of ``redis://HOST[:PORT]`` (port 6379 by default); ValueError otherwise."""
+    rest = url[len("redis://"):] if is_redis_url(url) else None
+    if rest:
+        rest = rest.rstrip("/")
+        host, sep, port_text = rest.rpartition(":")
+        if not sep:
+            host, port_text = rest, "6379"
+        if host.startswith("[") and host.endswith("]"):
+            host = host[1:-1]
+        if host and port_text.isdigit() and 0 < int(port_text) < 65536:
+            return host, int(port_text)
+    raise ValueError(f"not a Redis URL (redis://HOST:PORT): {url!r}")
+
+
+def _redis_client(url: str, socket_timeout_s: float):
+    try:
+        import redis
+    except ImportError:
+        raise ImportError("a redis:// endpoint needs the redis package "
+                          "(apt-get install python3-redis)") from None
+    host, port = parse_redis_url(url)
+    return redis, redis.Redis(host=host, port=port, socket_connect_timeout=1.0,
+                              socket_timeout=socket_timeout_s)
+
+
+class _ZmqInput:
+    """A SUB socket on markerfilld's output: (topic, payload) per message."""
+
+    def __init__(self, endpoint, stream, subscribed, context, curve_server_key_file,
+                 curve_key_file):
+        import zmq
+
+        self._zmq = zmq
+        self._context = context if context is not None else zmq.Context.instance()
+        self._socket = self._context.socket(zmq.SUB)
+        self._socket.setsockopt(zmq.LINGER, 0)
+        self._socket.setsockopt(zmq.RCVHWM, 0)
+        # Started before the daemon listens, retry the connection soon (ZeroMQ's default 100 ms
+        # can miss a whole fast stream), protocol/README.md §7.
+        self._socket.setsockopt(zmq.RECONNECT_IVL, 5)
+        wire.apply_curve_client(self._socket, curve_server_key_file, curve_key_file)
+        for kind in sorted(subscribed):
+            self._socket.setsockopt(zmq.SUBSCRIBE, wire.topic(stream, kind).encode("ascii"))
+        self._socket.connect(endpoint)
+
+    def next(self, timeout_ms):
+        """[topic, payload] (the message parts as received), or None after timeout_ms."""
+        if timeout_ms is not None and not self._socket.poll(timeout_ms, self._zmq.POLLIN):
+            return None
+        return self._socket.recv_multipart()
+
+    def close(self):
+        self._socket.close(linger=0)
+
+
+class _RedisInput:
+    """XREAD of a fleet's output streams (docs/fleet.md): the Metadata stream and one stream per
+    frame topic, from ``start_id`` on (a durable log: a late or reconnecting reader resumes where
+    it stopped). The EndOfStream is on every frame stream; it is passed on once, when every
+    subscribed frame stream has delivered it."""
+
+    def __init__(self, url, stream, frame_kinds, start_id):
+        self._redis, self._client = _redis_client(url, 2.0 + _REDIS_BLOCK_SLICE_MS / 1000.0)
+        self.url = url
+        self._meta_key = f"markerfill:out:{stream}:meta"
+        self._frame_keys = [f"markerfill:out:{stream}:{kind}" for kind in frame_kinds]
+        self._ids = {key: start_id for key in [self._meta_key, *self._frame_keys]}
+        self._ready = collections.deque()
+        self._ends_seen = set()
+        self.reconnects = 0
+        self._connected = True
+
+    def _fetch(self, block_ms):
+        try:
+            reply = self._client.xread(self._ids, count=1024, block=max(1, block_ms))
+        except (self._redis.ConnectionError, self._redis.TimeoutError):
+            if self._connected:
+                self.reconnects += 1
+            self._connected = False
+            time.sleep(min(block_ms, 200) / 1000.0)  # redis-py reconnects on the next command
+            return
+        self._connected = True
+        entries = []
+        for key, items in reply or []:
+            key = key.decode() if isinstance(key, bytes) else key
+            for entry_id, fields in items:
+                entry_id = entry_id.decode() if isinstance(entry_id, bytes) else entry_id
+                self._ids[key] = entry_id
+                payload = fields.get(_REDIS_FIELD)
+                if payload is not None:
+                    entries.append((key != self._meta_key, _stream_id(entry_id), key, payload))
+        # Metadata first: a frame never names a model version published after it.
+        entries.sort(key=lambda e: (e[0], e[1]))
+        for _, _, key, payload in entries:
+            if self._is_end(payload):
+                self._ends_seen.add(key)
+                if not self._ends_seen.issuperset(self._frame_keys):
+                    continue
+                self._ends_seen = set()
+            self._ready.append([None, payload])
+
+    @staticmethod
+    def _is_end(payload):
+        try:
+            return wire.peek_header(payload).type == wire.MessageType.END_OF_STREAM
+        except DecodeError:
+            return False
+
+    def next(self, timeout_ms):
+        deadline = None if timeout_ms is None else time.monotonic() + timeout_ms / 1000.0
+        while not self._ready:
+            left_ms = _REDIS_BLOCK_SLICE_MS
+            if deadline is not None:
+                left_ms = min(left_ms, int((deadline - time.monotonic()) * 1000))
+                if left_ms <= 0:
+                    return None
+            self._fetch(left_ms)
+        return self._ready.popleft()
+
+    def close(self):
+        self._client.close()
+
+
+def _stream_id(text):
+    ms, _, seq = text.partition("-")
+    return (int(ms), int(seq or 0))
 
 
 def states_from_wire(states: np.ndarray) -> np.ndarray:
@@ -87,9 +229,7 @@ class Subscriber:
                  until_eos: bool = True, timeout_ms: Optional[int] = None,
                  messages: bool = False, strict: bool = False, context=None,
                  curve_server_key_file: Optional[str] = None,
-                 curve_key_file: Optional[str] = None):
-        import zmq
-
+                 curve_key_file: Optional[str] = None, start_id: str = "0-0"):
         self.endpoint = endpoint
         self.stream = stream
         self.kinds = tuple(kinds)
@@ -104,19 +244,21 @@ class Subscriber:
         self.ended_by: Optional[str] = None
         self._losses = wire.LossCounter()
         self._last_sequence: dict = {}  # smoothed -> (session, last sequence received)
-        self._zmq = zmq
-        self._context = context if context is not None else zmq.Context.instance()
-        self._socket = self._context.socket(zmq.SUB)
-        self._socket.setsockopt(zmq.LINGER, 0)
-        self._socket.setsockopt(zmq.RCVHWM, 0)
-        # Started before the daemon listens, retry the connection soon (ZeroMQ's default 100 ms
-        # can miss a whole fast stream), protocol/README.md §7.
-        self._socket.setsockopt(zmq.RECONNECT_IVL, 5)
-        wire.apply_curve_client(self._socket, curve_server_key_file, curve_key_file)
-        subscribed = set(self.kinds) | {"meta"} | ({"eos", "status"} if until_eos else set())
-        for kind in sorted(subscribed):
-            self._socket.setsockopt(zmq.SUBSCRIBE, wire.topic(stream, kind).encode("ascii"))
-        self._socket.connect(endpoint)
+        if is_redis_url(endpoint):
+            unsupported = [k for k in self.kinds if k not in ("live", "smoothed", "meta", "eos")]
+            if unsupported:
+                raise ValueError(f"kinds {unsupported} are not on a fleet's Redis (its status: "
+                                 "`markerfill status --redis URL`)")
+            if curve_server_key_file or curve_key_file:
+                raise ValueError("CURVE keys are for ZeroMQ endpoints, not redis://")
+            frame_kinds = [k for k in ("live", "smoothed") if k in self.kinds]
+            if not frame_kinds and (until_eos or "eos" in self.kinds):
+                frame_kinds = ["live"]  # the EndOfStream is on the frame streams
+            self._input = _RedisInput(endpoint, stream, frame_kinds, start_id)
+        else:
+            subscribed = set(self.kinds) | {"meta"} | ({"eos", "status"} if until_eos else set())
+            self._input = _ZmqInput(endpoint, stream, subscribed, context,
+                                    curve_server_key_file, curve_key_file)
 
     @property
     def labels(self) -> Optional[list]:
@@ -126,17 +268,23 @@ class Subscriber:
     def receive(self, timeout_ms: Optional[int] = None):
         """The next decoded message of this stream (any subscribed kind), or None on timeout."""
         while True:
-            if timeout_ms is not None and not self._socket.poll(timeout_ms, self._zmq.POLLIN):
+            parts = self._input.next(timeout_ms)
+            if parts is None:
                 return None
-            parts = self._socket.recv_multipart()
             try:
                 if len(parts) != 2:
                     raise DecodeError("bad_length", f"{len(parts)} message parts, expected 2")
-                topic_text = parts[0].decode("ascii", "replace")
                 message = wire.decode(parts[1])
-                parsed = wire.parse_topic(topic_text)
-                if parsed is None or parsed != (message.stream, wire.publish_kind(message)):
-                    raise DecodeError("bad_name", f"topic {topic_text!r} disagrees with payload")
+                if parts[0] is None:  # Redis: one key per stream and topic, no topic part
+                    if message.stream != self.stream:
+                        raise DecodeError("bad_name", f"stream {message.stream!r} on the "
+                                          f"stream {self.stream!r}'s key")
+                else:
+                    topic_text = parts[0].decode("ascii", "replace")
+                    parsed = wire.parse_topic(topic_text)
+                    if parsed is None or parsed != (message.stream, wire.publish_kind(message)):
+                        raise DecodeError("bad_name",
+                                          f"topic {topic_text!r} disagrees with payload")
             except DecodeError:
                 if self.strict:
                     raise
@@ -218,8 +366,13 @@ class Subscriber:
                         break
                 return
 
+    @property
+    def reconnects(self) -> int:
+        """Times the connection to a fleet's Redis was lost (and resumed); 0 for ZeroMQ."""
+        return getattr(self._input, "reconnects", 0)
+
     def close(self) -> None:
-        self._socket.close(linger=0)
+        self._input.close()
 
     def __enter__(self) -> "Subscriber":
         return self
@@ -240,15 +393,18 @@ class Producer:
     A marker with any non-finite coordinate is sent as missing. Positions are converted from
     ``units`` to the wire's millimetres. ``send`` blocks while the daemon's queue is full and
     raises TimeoutError after ``timeout_ms`` without progress. CURVE keys as for Subscriber.
+
+    A fleet's Redis (``redis://HOST:PORT``, docs/fleet.md) takes each message as one entry of
+    ``markerfill:in:<stream>`` (``XADD MAXLEN ~ redis_max_len``, default 10 min of frames), as
+    ``markerfill replay --to redis://`` does; a lost connection is retried until ``timeout_ms``.
     """
 
     def __init__(self, endpoint: str, stream: str, labels: Sequence[str], rate: float, *,
                  units: str = "mm", source: str = "markerfill python", timeout_ms: int = 5000,
                  metadata_period_s: float = 1.0, context=None,
                  curve_server_key_file: Optional[str] = None,
-                 curve_key_file: Optional[str] = None):
-        import zmq
-
+                 curve_key_file: Optional[str] = None,
+                 redis_max_len: Optional[int] = None):
         if not wire.is_valid_stream_name(stream):
             raise ValueError(f"invalid stream name {stream!r}")
         self.stream = stream
@@ -263,21 +419,20 @@ class Producer:
         self.frames_sent = 0
         self._last_source_frame = 0
         self._closed = False
-        self._zmq = zmq
-        self._context = context if context is not None else zmq.Context.instance()
-        self._socket = self._context.socket(zmq.PUSH)
-        self._socket.setsockopt(zmq.SNDHWM, 1000)
-        self._socket.setsockopt(zmq.IMMEDIATE, 1)
-        self._socket.setsockopt(zmq.SNDTIMEO, int(timeout_ms))
-        self._socket.setsockopt(zmq.LINGER, int(timeout_ms))
-        wire.apply_curve_client(self._socket, curve_server_key_file, curve_key_file)
-        self._socket.connect(endpoint)
+        if is_redis_url(endpoint):
+            if curve_server_key_file or curve_key_file:
+                raise ValueError("CURVE keys are for ZeroMQ endpoints, not redis://")
+            max_len = (int(redis_max_len) if redis_max_len is not None
+                       else math.ceil(max(self.rate, 1.0) * 600.0))
+            if max_len <= 0:
+                raise ValueError("redis_max_len must be positive")
+            self._output = _RedisOutput(endpoint, stream, max_len, timeout_ms)
+        else:
+            self._output = _ZmqOutput(endpoint, context, timeout_ms, curve_server_key_file,
+                                      curve_key_file)
 
     def _send(self, data: bytes, what: str) -> None:
-        try:
-            self._socket.send(data)
-        except self._zmq.Again:
-            raise TimeoutError(f"the daemon accepted no {what}") from None
+        self._output.send(data, what)
 
     def send(self, positions: np.ndarray, source_frame: Optional[int] = None,
              capture_time_ns: Optional[int] = None) -> None:
@@ -309,10 +464,79 @@ class Producer:
                 self._send(_core.encode_end_of_stream(self.stream, self.frames_sent,
                                                       self._last_source_frame), "end-of-stream")
         finally:
-            self._socket.close()
+            self._output.close()
+
+    @property
+    def reconnects(self) -> int:
+        """Times the connection to a fleet's Redis was lost and made again; 0 for ZeroMQ."""
+        return getattr(self._output, "reconnects", 0)
 
     def __enter__(self) -> "Producer":
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class _ZmqOutput:
+    """A PUSH socket to markerfilld's input."""
+
+    def __init__(self, endpoint, context, timeout_ms, curve_server_key_file, curve_key_file):
+        import zmq
+
+        self._zmq = zmq
+        self._context = context if context is not None else zmq.Context.instance()
+        self._socket = self._context.socket(zmq.PUSH)
+        self._socket.setsockopt(zmq.SNDHWM, 1000)
+        self._socket.setsockopt(zmq.IMMEDIATE, 1)
+        self._socket.setsockopt(zmq.SNDTIMEO, int(timeout_ms))
+        self._socket.setsockopt(zmq.LINGER, int(timeout_ms))
+        wire.apply_curve_client(self._socket, curve_server_key_file, curve_key_file)
+        self._socket.connect(endpoint)
+
+    def send(self, data, what):
+        try:
+            self._socket.send(data)
+        except self._zmq.Again:
+            raise TimeoutError(f"the daemon accepted no {what}") from None
+
+    def close(self):
+        self._socket.close()
+
+
+class _RedisOutput:
+    """XADD of each message to a fleet's input stream; the stream named in markerfill:streams."""
+
+    def __init__(self, url, stream, max_len, timeout_ms):
+        self._redis, self._client = _redis_client(url, max(0.1, timeout_ms / 1000.0))
+        self.url = url
+        self._stream = stream
+        self._key = f"markerfill:in:{stream}"
+        self._max_len = max_len
+        self._timeout_s = timeout_ms / 1000.0
+        self._announced = False
+        self.reconnects = 0
+
+    def send(self, data, what):
+        give_up = time.monotonic() + self._timeout_s
+        backoff_s = 0.05
+        while True:
+            try:
+                if not self._announced:
+                    self._client.sadd(_REDIS_STREAMS_KEY, self._stream)
+                    self._announced = True
+                self._client.xadd(self._key, {_REDIS_FIELD: data}, maxlen=self._max_len,
+                                  approximate=True)
+                return
+            except (self._redis.ConnectionError, self._redis.TimeoutError) as error:
+                # An XADD whose reply was lost may have landed: the worker drops the repeat by
+                # its sequence (docs/fleet.md), as for `markerfill replay --to redis://`.
+                if time.monotonic() >= give_up:
+                    raise TimeoutError(f"Redis at {self.url} accepted no {what}: {error}") from None
+                self.reconnects += 1
+                self._announced = False
+                time.sleep(backoff_s)
+                backoff_s = min(backoff_s * 2, 1.0)
+
+    def close(self):
+        self._client.close()

@@ -135,7 +135,7 @@ def wait_joined(pub, subscriber, stream="walk"):
 def test_subscriber_frames_carry_the_state_values_of_fill():
     pub, endpoint = bound(zmq.PUB)
     subscriber = markerfill.Subscriber(endpoint, "walk", kinds=("live",), timeout_ms=5000)
-    assert subscriber._socket.getsockopt(zmq.RCVHWM) == 0  # protocol/README.md, delivery policy
+    assert subscriber._input._socket.getsockopt(zmq.RCVHWM) == 0  # protocol/README.md, delivery policy
     wait_joined(pub, subscriber)
     wire_states = [wire.MarkerState.OBSERVED, wire.MarkerState.FILLED_LIVE,
                    wire.MarkerState.MISSING, wire.MarkerState.UNFILLABLE]
