@@ -23,6 +23,7 @@ markerfill_configure_target(markerfill_cli)
 
 add_executable(markerfill src/main.cpp)
 target_link_libraries(markerfill PRIVATE markerfill_cli)
+target_compile_definitions(markerfill PRIVATE MARKERFILL_VERSION="${PROJECT_VERSION}")
 markerfill_configure_target(markerfill)
 
 # `cmake --install`: the tool, and the viewer's page with the three.js module trees it loads

@@ -14,6 +14,7 @@ target_link_libraries(markerfill_server
   PUBLIC markerfill::engine markerfill::protocol markerfill::redis cppzmq nlohmann_json::nlohmann_json
          Threads::Threads
   PRIVATE markerfill::keys Boost::headers spdlog::spdlog CLI11::CLI11)
+target_compile_definitions(markerfill_server PRIVATE MARKERFILL_VERSION="${PROJECT_VERSION}")
 markerfill_configure_target(markerfill_server)
 
 add_executable(markerfilld src/main.cpp)

@@ -28,7 +28,7 @@ int run(int argc, char** argv) {
       "markerfill: fill gaps in optical motion-capture marker data "
       "(Burke & Lasenby 2016 low-dimensional Kalman smoothing)"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "markerfill 0.1.0");
+  app.set_version_flag("--version", "markerfill " MARKERFILL_VERSION);
 
   markerfill::clients::FillArgs fill_args;
   CLI::App* fill = markerfill::clients::add_fill_command(app, fill_args);

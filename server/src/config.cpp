@@ -319,6 +319,7 @@ int output_hwm_messages(const Config& config) {
 CommandLine parse_command_line(int argc, const char* const* argv) {
   CommandLine result;
   CLI::App app{"markerfilld: live gap filling of motion-capture marker streams", "markerfilld"};
+  app.set_version_flag("--version", "markerfilld " MARKERFILL_VERSION);
   std::optional<std::string> config_path;
   std::optional<std::string> input;
   std::optional<std::string> output;
@@ -409,6 +410,10 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   } catch (const CLI::CallForHelp&) {
     result.exit_code = 0;
     result.message = app.help();
+    return result;
+  } catch (const CLI::CallForVersion& version) {
+    result.exit_code = 0;
+    result.message = version.what();
     return result;
   } catch (const CLI::ParseError& error) {
     result.exit_code = 2;

@@ -19,6 +19,25 @@ for program in markerfill markerfilld; do
   help=$("$prefix/bin/$program" --help) || fail "$program --help failed"
   grep -qi "usage" <<<"$help" || fail "$program --help printed no usage"
 done
+for program in markerfill markerfilld; do
+  [ "$("$prefix/bin/$program" --version)" = "$program $version" ] || fail "$program --version"
+done
+# Manual pages, when the build made them (help2man installed: cmake/ManPages.cmake).
+if [ -f "$build/man/markerfill.1" ]; then
+  man1="$prefix/share/man/man1"
+  for page in markerfilld markerfill markerfill-fill markerfill-evaluate markerfill-replay \
+              markerfill-record markerfill-view markerfill-bridge-natnet markerfill-serve-qtm; do
+    test -s "$man1/$page.1" || fail "no manual page $man1/$page.1"
+  done
+  grep -qF '\-\-max\-gap' "$man1/markerfill-fill.1" || fail "markerfill-fill.1 has no --max-gap"
+  grep -qF 'markerfill-fill \- ' "$man1/markerfill-fill.1" || fail "markerfill-fill.1 NAME"
+  if command -v man >/dev/null; then
+    rendered=$(MANWIDTH=100 man -l "$man1/markerfill-fill.1" 2>/dev/null)
+    grep -q "SYNOPSIS" <<<"$rendered" || fail "markerfill-fill.1 does not render"
+    grep -q "markerfill fill \[OPTIONS\]" <<<"$rendered" || fail "markerfill-fill.1 synopsis"
+  fi
+  echo "manual pages installed in $man1"
+fi
 "$prefix/bin/markerfill" fill "$data" filled.csv -q || fail "installed markerfill fill failed"
 test -s filled.csv || fail "installed markerfill fill wrote nothing"
 
