@@ -24,7 +24,9 @@ function(markerfill_man_page page target name)
   endif()
   add_custom_command(
     OUTPUT ${_man_dir}/${page}.1
-    COMMAND ${MARKERFILL_HELP2MAN} --no-info --no-discard-stderr --section=1
+    # (a sanitizer build's programs print their help as well; a leak report would not be help)
+    COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=0
+            ${MARKERFILL_HELP2MAN} --no-info --no-discard-stderr --section=1
             --include=${_include} --help-option=${_help_option} --version-option=--version
             --output=${_man_dir}/${page}.1 $<TARGET_FILE:${target}>
     DEPENDS ${target} ${_include}
