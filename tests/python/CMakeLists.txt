@@ -16,7 +16,7 @@ add_test(NAME python_package
          COMMAND ${MARKERFILL_PYTHON3} -B -m pytest -q -rs -p no:cacheprovider
                  ${CMAKE_CURRENT_SOURCE_DIR})
 set_tests_properties(python_package PROPERTIES
-  ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;MARKERFILL_CLI=$<TARGET_FILE:markerfill>;MARKERFILL_DAEMON=${_python_daemon};MARKERFILL_TEST_DATA_DIR=${MARKERFILL_TEST_DATA_DIR};MARKERFILL_PYTEST_MIN_PASSED=64"
+  ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;MARKERFILL_CLI=$<TARGET_FILE:markerfill>;MARKERFILL_DAEMON=${_python_daemon};MARKERFILL_TEST_DATA_DIR=${MARKERFILL_TEST_DATA_DIR};MARKERFILL_PYTEST_MIN_PASSED=65"
   TIMEOUT 900)
 
 # `cmake --install --prefix`: the installed programs, viewer page and package work outside the

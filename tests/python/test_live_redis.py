@@ -191,3 +191,32 @@ def test_subscriber_resumes_after_a_redis_restart_with_nothing_lost_or_repeated(
         subscriber.close()
         stop(worker)
     assert [f.source_frame for f in frames] == list(range(1, trial.frame_count + 1))
+
+
+@needs_fleet
+def test_an_ended_stream_frees_its_keys_after_the_release_period(tmp_path, data_dir,
+                                                                 redis_server):
+    # Input and checkpoint go, the lease is released, the outputs stay for late readers a while.
+    release_ms = 300
+    trial = markerfill.read(data_dir / "ktk_derrick_tennis-serve-nan.c3d")
+    worker = start_worker(redis_server.url, tmp_path, "--stream-release-ms", release_ms)
+    client = redis.Redis(port=redis_server.port)
+    try:
+        with markerfill.Producer(redis_server.url, "py_end", trial.labels, trial.rate,
+                                 units=trial.units) as producer:
+            for frame in trial.positions[:300]:
+                producer.send(frame)
+        deadline = time.monotonic() + 60
+        while client.exists("markerfill:in:py_end") and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not client.exists("markerfill:in:py_end", "markerfill:ckpt:py_end",
+                                 "markerfill:owner:py_end")
+        assert b"py_end" not in client.smembers("markerfill:streams")
+        for kind in ("live", "smoothed", "meta"):
+            ttl_ms = client.pttl(f"markerfill:out:py_end:{kind}")
+            assert 0 < ttl_ms <= 20 * release_ms, kind
+        with markerfill.Subscriber(redis_server.url, "py_end", kinds=("smoothed",),
+                                   timeout_ms=10000) as late:
+            assert len(list(late)) == 300 and late.ended_by == "eos"
+    finally:
+        stop(worker)
