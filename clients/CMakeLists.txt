@@ -31,7 +31,7 @@ markerfill_configure_target(markerfill)
 include(GNUInstallDirs)
 install(TARGETS markerfill RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 set(_markerfill_web_dest ${CMAKE_INSTALL_DATADIR}/markerfill/web)
-install(FILES web/index.html web/viewer.js web/style.css DESTINATION ${_markerfill_web_dest})
+install(FILES web/index.html web/viewer.js web/sticks.js web/style.css DESTINATION ${_markerfill_web_dest})
 set(_markerfill_three ${CMAKE_CURRENT_SOURCE_DIR}/web/node_modules/three)
 if(EXISTS ${_markerfill_three}/build/three.module.js)
   install(DIRECTORY ${_markerfill_three}/build DESTINATION ${_markerfill_web_dest}/node_modules/three

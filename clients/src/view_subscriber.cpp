@@ -16,6 +16,7 @@
 #include "markerfill/protocol/metadata.hpp"
 #include "markerfill/protocol/status.hpp"
 #include "stream_support.hpp"
+#include "view_runs.hpp"
 #include "view_wire.hpp"
 
 namespace markerfill::clients {
@@ -38,8 +39,9 @@ struct ModelReadiness {
   std::map<std::uint32_t, bool> ready_by_version;
 };
 
-nlohmann::json metadata_json(const protocol::MetadataMessage& meta) {
+nlohmann::json metadata_json(const protocol::MetadataMessage& meta, std::uint32_t run) {
   return {{"type", "meta"},
+          {"run", run},
           {"stream", meta.stream},
           {"session_id", std::to_string(meta.session_id)},
           {"metadata_version", meta.metadata_version},
@@ -104,6 +106,7 @@ int ViewSubscriber::run() {
   protocol::FrameMessage frame;
   std::string encoded;
   std::map<std::string, ModelReadiness> readiness;
+  ViewRunTracker runs;
   while (true) {
     const ReceiveOutcome outcome = receive_published(
         socket, Clock::now() + std::chrono::milliseconds(view_receive_slice_ms), message);
@@ -148,7 +151,9 @@ int ViewSubscriber::run() {
           if (r.ready_by_version.size() > remembered_versions) {
             r.ready_by_version.erase(r.ready_by_version.begin());
           }
-          server_.publish_text("meta:" + meta->stream, metadata_json(*meta).dump());
+          const std::uint32_t run =
+              runs.observe(meta->stream, meta->session_id, meta->metadata_version);
+          server_.publish_text("meta:" + meta->stream, metadata_json(*meta, run).dump());
         } else {
           ++decode_errors;
         }
@@ -158,6 +163,7 @@ int ViewSubscriber::run() {
         if (status) {
           const nlohmann::json json = {{"type", "status"},
                                        {"stream", status->stream},
+                                       {"run", runs.current(status->stream)},
                                        {"session_id", std::to_string(status->session_id)},
                                        {"time_ns", status->time_ns},
                                        {"message", status->message},
@@ -170,8 +176,12 @@ int ViewSubscriber::run() {
         const protocol::DecodeResult<protocol::EndOfStreamMessage> end =
             protocol::decode_end_of_stream(bytes);
         if (end) {
-          const nlohmann::json json = {
-              {"type", "eos"}, {"stream", end->stream}, {"frame_count", end->frame_count}};
+          const nlohmann::json json = {{"type", "eos"},
+                                       {"stream", end->stream},
+                                       {"run", runs.end(end->stream)},
+                                       {"session_id", std::to_string(end->session_id)},
+                                       {"frame_count", end->frame_count},
+                                       {"last_source_frame", end->last_source_frame}};
           server_.publish_text("eos:" + end->stream, json.dump());
         }
       }
@@ -181,6 +191,8 @@ int ViewSubscriber::run() {
       if (protocol::decode_frame_into(pending, frame)) {
         ViewFrameExtras extras;
         extras.frames_skipped = skipped;
+        extras.run = static_cast<std::uint16_t>(
+            runs.observe(frame.stream, frame.session_id, frame.metadata_version));
         if (const auto r = readiness.find(frame.stream);
             r != readiness.end() && r->second.session_id == frame.session_id) {
           const auto v = r->second.ready_by_version.find(frame.metadata_version);

@@ -79,7 +79,7 @@ void encode_view_frame(const protocol::FrameMessage& frame, const ViewFrameExtra
   out.reserve(view_frame_header_bytes + 18 * n + 4);
   put<std::uint8_t>(out, view_kind_frame);
   put<std::uint8_t>(out, flags);
-  put<std::uint16_t>(out, 0);
+  put<std::uint16_t>(out, extras.run);
   put<std::uint32_t>(out, static_cast<std::uint32_t>(n));
   put<std::uint32_t>(out, frame.metadata_version);
   put<std::uint32_t>(out, extras.frames_skipped);

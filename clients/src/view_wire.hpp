@@ -36,6 +36,7 @@ struct ViewFrameExtras {
   std::uint32_t frames_skipped = 0;  // frames of this stream not sent since the previous one
   double latency_ms = 0.0;           // capture -> received by the viewer; NaN when unknown
   bool warming_up = false;           // the frame's Metadata says the model is not ready yet
+  std::uint16_t run = 0;             // ViewRunTracker's run of the frame, modulo 2^16
 };
 
 // Per-frame flags derived from the states (warming up, coasted).

@@ -2,6 +2,7 @@
 // draws what arrives. Message formats: clients/web/README.md (binary frames and trials, JSON text).
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { deriveSticks } from './sticks.js';
 
 // Wire marker states (protocol/README.md §3) plus 7 = coasted (file view only).
 const STATE = { unset: 0, observed: 1, missing: 2, filled_live: 3, filled_smoothed: 4,
@@ -19,7 +20,10 @@ const COLOURS = {
   spline: colour('--spline'), local: colour('--local'),
 };
 const MARKER_RADIUS_MM = 16;  // drawn size, a little larger than real markers to be seen
-const MAX_TAGS = 16;
+const MAX_TAGS = 16;      // labels of filled markers shown at once (all labels: every drawn one)
+const LIVE_HISTORY = 600;  // live frames kept for stepping back while paused
+const STICK_LIVE_FRAMES = 120;  // live frames the sticks are derived from (2 s at 60 per second)
+const FOLLOW_TAU_S = 0.25;      // time constant of the camera following the subject
 
 const $ = (id) => document.getElementById(id);
 
@@ -31,6 +35,8 @@ const stats = {
   unfillable: 0, halos: 0, warming_up_frames: 0, coasted_frames: 0, frames_with_filled: 0,
   sessions_seen: 0, renders: 0, trail_segments: 0, filled_color: '#' + COLOURS.filled.getHexString(),
   observed_color: '#' + COLOURS.observed.getHexString(),
+  run: 0, ended: false, paused: false, shown_source_frame: null, live_buffered: 0,
+  sticks: 0, sticks_drawn: 0, tags: 0, warmup_models: [],
 };
 window.markerfillStats = stats;
 
@@ -147,6 +153,157 @@ function updateTrails() {
   stats.trail_segments = v / 2;
 }
 
+// ---------------------------------------------------------------- options (legend checkboxes)
+const options = { sticks: true, allLabels: false, axes: true };
+for (const [id, key] of [['opt-sticks', 'sticks'], ['opt-labels', 'allLabels'], ['opt-axes', 'axes']]) {
+  const box = $(id);
+  box.checked = options[key];
+  box.addEventListener('change', () => { options[key] = box.checked; redraw(); });
+}
+function setOption(key, value) {
+  options[key] = value;
+  $({ sticks: 'opt-sticks', allLabels: 'opt-labels', axes: 'opt-axes' }[key]).checked = value;
+  redraw();
+}
+function redraw() {
+  for (const tag of gizmoLabels) tag.hidden = !options.axes;
+  if (current) { updateSticks(); updateTags(); }
+}
+
+// ---------------------------------------------------------------- sticks
+// Derived in the page (sticks.js), not in `markerfill view`: the file view has the whole trial
+// here anyway, and live the page sees enough frames; one implementation serves both modes
+// and the wire format stays as it is.
+let sticks = [];  // [[i, j], …] marker index pairs
+let stickLines = null;
+let stickCapacity = 0;
+const stickColour = new THREE.Color(0x8fa3bf);
+let visibleMarkers = new Uint8Array(0);  // of the frame shown: drawn (1) or not (0)
+
+function setSticks(pairs) {
+  sticks = pairs;
+  stats.sticks = pairs.length;
+  redraw();
+}
+
+function updateSticks() {
+  if (!current) return;
+  if (!stickLines || stickCapacity < 2 * sticks.length) {
+    if (stickLines) { scene.remove(stickLines); stickLines.geometry.dispose(); }
+    stickCapacity = Math.max(2 * sticks.length, 2);
+    const g = new THREE.BufferGeometry();
+    g.setAttribute('position', new THREE.BufferAttribute(new Float32Array(3 * stickCapacity), 3).setUsage(THREE.DynamicDrawUsage));
+    stickLines = new THREE.LineSegments(g, new THREE.LineBasicMaterial({ color: stickColour, transparent: true, opacity: 0.7 }));
+    stickLines.frustumCulled = false;
+    scene.add(stickLines);
+  }
+  const pos = stickLines.geometry.attributes.position.array;
+  const p = current.positions;
+  let v = 0;
+  if (options.sticks) {
+    for (const [i, j] of sticks) {
+      if (i >= current.n || j >= current.n || !visibleMarkers[i] || !visibleMarkers[j]) continue;
+      pos.set(p.subarray(3 * i, 3 * i + 3), 3 * v);
+      pos.set(p.subarray(3 * j, 3 * j + 3), 3 * v + 3);
+      v += 2;
+    }
+  }
+  stickLines.visible = options.sticks;
+  stickLines.geometry.setDrawRange(0, v);
+  stickLines.geometry.attributes.position.needsUpdate = true;
+  stats.sticks_drawn = v / 2;
+}
+
+// Live: the first STICK_LIVE_FRAMES frames of each run with markers observed, then once.
+let stickKey = '';
+let stickSamples = [];
+function collectLiveSticks(f) {
+  const key = `${stats.stream}|${stats.session_id}|${stats.run}|${labelKey}`;
+  if (key !== stickKey) {
+    // The same marker set keeps its sticks until the new run's are derived.
+    const sameMarkers = stickKey.split('|').slice(3).join('|') === labelKey;
+    stickKey = key;
+    stickSamples = [];
+    if (!sameMarkers) setSticks([]);
+  }
+  if (!stickSamples || stickSamples.length >= STICK_LIVE_FRAMES) return;
+  let observed = 0;
+  for (let i = 0; i < f.n; i++) observed += f.states[i] === STATE.observed;
+  if (observed < 2) return;
+  if (stickSamples.length && stickSamples[0].n !== f.n) stickSamples = [];
+  stickSamples.push(f);
+  if (stickSamples.length === STICK_LIVE_FRAMES) deriveLiveSticks();
+}
+function deriveLiveSticks() {
+  if (!stickSamples || stickSamples.length < 10) return;
+  const n = stickSamples[0].n, frames = stickSamples.length;
+  const positions = new Float32Array(3 * n * frames), states = new Uint8Array(n * frames);
+  stickSamples.forEach((f, t) => { positions.set(f.positions, 3 * n * t); states.set(f.states, n * t); });
+  stickSamples = null;  // once per run
+  setSticks(deriveSticks(positions, n, frames, states));
+}
+
+// ---------------------------------------------------------------- axes gizmo
+// A corner view of the x / y / z axes turned like the scene, so the data's up axis points up.
+const GIZMO_PX = 96;
+const GIZMO_MARGIN_PX = 14;
+const gizmoScene = new THREE.Scene();
+const gizmoCamera = new THREE.OrthographicCamera(-1.5, 1.5, 1.5, -1.5, 0.1, 10);
+const AXIS_COLOURS = [0xff5a5f, 0x4cd97b, 0x4f8dff];
+{
+  const shaft = new THREE.CylinderGeometry(0.045, 0.045, 1, 10).translate(0, 0.5, 0);
+  const head = new THREE.ConeGeometry(0.12, 0.3, 14).translate(0, 1.05, 0);
+  for (let a = 0; a < 3; a++) {
+    const material = new THREE.MeshBasicMaterial({ color: AXIS_COLOURS[a] });
+    const axis = new THREE.Group();
+    axis.add(new THREE.Mesh(shaft, material), new THREE.Mesh(head, material));
+    if (a === 0) axis.rotation.z = -Math.PI / 2;  // +Y → +X
+    if (a === 2) axis.rotation.x = Math.PI / 2;   // +Y → +Z
+    gizmoScene.add(axis);
+  }
+}
+const gizmoLabels = ['x', 'y', 'z'].map((name, a) => {
+  const tag = document.createElement('div');
+  tag.className = 'gizmo-label';
+  tag.id = `gizmo-${name}`;
+  tag.textContent = name.toUpperCase();
+  tag.style.color = `#${AXIS_COLOURS[a].toString(16).padStart(6, '0')}`;
+  document.body.appendChild(tag);
+  return tag;
+});
+
+// Page pixel position of a point of the gizmo scene.
+function gizmoPixel(point) {
+  const v = point.clone().project(gizmoCamera);
+  const left = window.innerWidth - GIZMO_MARGIN_PX - GIZMO_PX, top = window.innerHeight - GIZMO_MARGIN_PX - GIZMO_PX;
+  return { x: left + (v.x * 0.5 + 0.5) * GIZMO_PX, y: top + (-v.y * 0.5 + 0.5) * GIZMO_PX };
+}
+
+function renderGizmo() {
+  if (!options.axes) return;
+  const direction = camera.position.clone().sub(controls.target).normalize();
+  gizmoCamera.position.copy(direction).multiplyScalar(4);
+  gizmoCamera.up.copy(camera.up);
+  gizmoCamera.lookAt(0, 0, 0);
+  gizmoCamera.updateMatrixWorld();
+  const size = new THREE.Vector2();
+  renderer.getSize(size);
+  renderer.autoClear = false;
+  renderer.clearDepth();
+  renderer.setScissorTest(true);
+  renderer.setScissor(size.x - GIZMO_MARGIN_PX - GIZMO_PX, GIZMO_MARGIN_PX, GIZMO_PX, GIZMO_PX);
+  renderer.setViewport(size.x - GIZMO_MARGIN_PX - GIZMO_PX, GIZMO_MARGIN_PX, GIZMO_PX, GIZMO_PX);
+  renderer.render(gizmoScene, gizmoCamera);
+  renderer.setScissorTest(false);
+  renderer.setViewport(0, 0, size.x, size.y);
+  renderer.autoClear = true;
+  for (let a = 0; a < 3; a++) {
+    const at = gizmoPixel(new THREE.Vector3().setComponent(a, 1.42));
+    gizmoLabels[a].style.left = `${at.x}px`;
+    gizmoLabels[a].style.top = `${at.y}px`;
+  }
+}
+
 function resize() {
   const w = window.innerWidth, h = window.innerHeight;
   renderer.setSize(w, h, false);
@@ -229,18 +386,21 @@ function show(frame) {
   if (!fitted) fitCamera(positions, n);
   let drawn = 0, observed = 0, filled = 0, coasted = 0, rejected = 0, missing = 0, unfillable = 0, haloCount = 0;
   const centroid = new THREE.Vector3();
+  if (visibleMarkers.length !== n) visibleMarkers = new Uint8Array(n);
   for (let i = 0; i < n; i++) {
     const x = positions[3 * i], y = positions[3 * i + 1], z = positions[3 * i + 2];
     const s = states ? states[i] : (Number.isFinite(x) ? STATE.observed : STATE.missing);
     if (s === STATE.missing) missing++;
     if (s === STATE.unfillable) unfillable++;
     const finite = Number.isFinite(x) && Number.isFinite(y) && Number.isFinite(z);
+    visibleMarkers[i] = 0;
     if (!finite || s === STATE.missing || s === STATE.unfillable) {
       markers.setMatrixAt(i, zeroMatrix);
       halos.setMatrixAt(i, zeroMatrix);
       continue;
     }
     drawn++;
+    visibleMarkers[i] = 1;
     centroid.x += x; centroid.y += y; centroid.z += z;
     if (s === STATE.observed) observed++;
     else if (s === STATE.input_rejected) rejected++;
@@ -281,21 +441,14 @@ function show(frame) {
   $('badge-warmup').hidden = !(flags & FLAG.warming_up);
   $('badge-coasted').hidden = !(flags & FLAG.coasted);
   $('legend-predictors').hidden = !predictors;
-  if (!frame.fromTrial) {
-    const rate = (stats.stream && metas.get(stats.stream) && metas.get(stats.stream).rate_hz) || 100;
-    trailHistory.push({ positions: Float32Array.from(positions), states: states ? Uint8Array.from(states) : null,
-                        source_frame: frame.source_frame });
-    while (trailHistory.length > TRAIL_FRAMES ||
-           (trailHistory.length && !(frame.source_frame - trailHistory[0].source_frame <= TRAIL_S * rate))) {
-      trailHistory.shift();
-    }
-  }
   updateTrails();
+  updateSticks();
   $('st-markers').textContent = `${observed} observed · ${filled} filled` + (missing + unfillable ? ` · ${missing + unfillable} none` : '');
   updateTags();
 }
 
-// Labels next to the filled markers (hover shows any marker's).
+// Labels next to the filled markers, or next to every drawn one with the "all labels" option
+// (hover shows any marker's).
 const tagPool = [];
 function updateTags() {
   const host = $('labels');
@@ -303,13 +456,16 @@ function updateTags() {
   if (current) {
     const { n, positions, states } = current;
     const v = new THREE.Vector3();
-    for (let i = 0; i < n && used < MAX_TAGS; i++) {
+    const limit = options.allLabels ? n : MAX_TAGS;
+    for (let i = 0; i < n && used < limit; i++) {
       const s = states ? states[i] : STATE.observed;
-      if (!isFilled(s) || !Number.isFinite(positions[3 * i])) continue;
+      const wanted = options.allLabels ? visibleMarkers[i] === 1 : isFilled(s);
+      if (!wanted || !Number.isFinite(positions[3 * i])) continue;
       v.set(positions[3 * i], positions[3 * i + 1], positions[3 * i + 2]).project(camera);
       if (v.z > 1) continue;
       let tag = tagPool[used];
-      if (!tag) { tag = document.createElement('div'); tag.className = 'tag'; host.appendChild(tag); tagPool.push(tag); }
+      if (!tag) { tag = document.createElement('div'); host.appendChild(tag); tagPool.push(tag); }
+      tag.className = isFilled(s) ? 'tag' : 'tag plain';
       tag.hidden = false;
       tag.textContent = labels[i] || `M${i + 1}`;
       tag.style.left = `${(v.x * 0.5 + 0.5) * window.innerWidth}px`;
@@ -318,6 +474,7 @@ function updateTags() {
     }
   }
   for (let i = used; i < tagPool.length; i++) tagPool[i].hidden = true;
+  stats.tags = used;
 }
 
 // ---------------------------------------------------------------- hover
@@ -373,6 +530,26 @@ function describe(i) {
 window.markerfillDebug = {
   describe,
   markers: () => (current ? Array.from({ length: current.n }, (_, i) => describe(i)) : []),
+  sticks: () => sticks.map(([i, j]) => [labels[i] || `M${i + 1}`, labels[j] || `M${j + 1}`]),
+  setOption,
+  step: (delta) => step(delta),
+  togglePause: () => togglePlay(),
+  // The axes gizmo: page pixels of its origin and of each axis' label, and whether it is shown.
+  gizmo: () => ({
+    visible: options.axes, up_axis: upAxis, origin: gizmoPixel(new THREE.Vector3()),
+    axes: gizmoLabels.map((t) => ({ x: parseFloat(t.style.left), y: parseFloat(t.style.top), hidden: t.hidden })),
+  }),
+  camera: () => ({ target: controls.target.toArray(), follow: followTarget.toArray(), position: camera.position.toArray() }),
+  centroid: () => {
+    const c = [0, 0, 0];
+    let k = 0;
+    for (let i = 0; current && i < current.n; i++) {
+      if (!visibleMarkers[i]) continue;
+      for (let a = 0; a < 3; a++) c[a] += current.positions[3 * i + a];
+      k++;
+    }
+    return k ? c.map((v) => v / k) : null;
+  },
   // Page pixel coordinates of a point in mm.
   project: ([x, y, z]) => {
     const v = new THREE.Vector3(x, y, z).project(camera);
@@ -393,7 +570,7 @@ function decodeFrame(buffer) {
   if (flags & FLAG.has_sd) { sd = new Float32Array(buffer, off, n); off += 4 * n; }
   if (flags & FLAG.has_predictors) { predictors = new Uint8Array(buffer, off, n); off += n; }
   return {
-    n, flags, positions, states, sd, predictors,
+    n, flags, positions, states, sd, predictors, run16: dv.getUint16(2, true),
     metadata_version: dv.getUint32(8, true), skipped: dv.getUint32(12, true),
     sequence: dv.getFloat64(16, true), source_frame: dv.getFloat64(24, true),
     latency_ms: dv.getFloat64(32, true), daemon_ms: dv.getFloat64(40, true),
@@ -420,7 +597,31 @@ const metas = new Map();   // stream -> meta message
 const statuses = new Map();
 let viewerStatus = null;
 let displayTimes = [];
-let ended = false;
+// Runs of the followed stream (markerfill view numbers them: README.md in this folder): the
+// newest seen per stream, and the end of stream per stream with the run it ended.
+const runs = new Map();
+const endsOfStream = new Map();
+const liveHistory = [];  // frames received, oldest first (the newest LIVE_HISTORY)
+let liveIndex = -1;      // while paused: the index in liveHistory of the frame shown
+let paused = false;
+
+function noteRun(stream, run) {
+  if (!stream || !Number.isInteger(run)) return;
+  if (!(runs.get(stream) >= run)) runs.set(stream, run);
+  if (stream === stats.stream) stats.run = runs.get(stream);
+}
+const currentRun = (stream) => runs.get(stream) || 0;
+
+// The stream ended when its newest run is the one its end of stream ended; a late frame of
+// that run does not change it, the next run's first Metadata or frame does.
+function updateEnded() {
+  const stream = stats.stream;
+  const eos = stream ? endsOfStream.get(stream) : null;
+  const wasEnded = stats.ended;
+  stats.ended = !!eos && eos.run >= currentRun(stream);
+  $('badge-ended').hidden = !stats.ended;
+  if (stats.ended && !wasEnded && stickSamples) deriveLiveSticks();
+}
 
 function setLabels(names) {
   const key = names.join('\u0000');
@@ -431,18 +632,59 @@ function onFrame(f) {
   stats.frames++;
   stats.last_sequence = f.sequence;
   stats.last_source_frame = f.source_frame;
+  // The run modulo 2^16 on the wire: the nearest run to the newest one seen.
+  const newest = currentRun(stats.stream);
+  let run = newest - (newest & 0xffff) + f.run16;
+  if (run < newest - 0x8000) run += 0x10000;
+  f.run = run;
+  noteRun(stats.stream, run);
+  updateEnded();
   const meta = stats.stream ? metas.get(stats.stream) : null;
   if (meta && meta.marker_names.length === f.n) setLabels(meta.marker_names);
   else if (labels.length !== f.n) setLabels(Array.from({ length: f.n }, (_, i) => `M${i + 1}`));
-  ended = false;
-  $('badge-ended').hidden = true;
-  show(f);
+  collectLiveSticks(f);
+  liveHistory.push(f);
+  if (liveHistory.length > LIVE_HISTORY) {
+    liveHistory.shift();
+    if (paused) liveIndex = Math.max(0, liveIndex - 1);
+  }
+  stats.live_buffered = liveHistory.length;
   const now = performance.now();
   displayTimes.push(now);
   while (displayTimes.length && displayTimes[0] < now - 2000) displayTimes.shift();
-  $('frame-line').textContent = `frame ${f.source_frame} · seq ${f.sequence}`;
+  if (paused) { updateLiveReadout(); return; }
+  showLive(liveHistory.length - 1);
   $('st-e2e').textContent = Number.isFinite(f.latency_ms) ? `${f.latency_ms.toFixed(1)} ms` : '–';
+}
+
+// Shows liveHistory[k], with the trail of the frames before it.
+function showLive(k) {
+  const f = liveHistory[k];
+  if (!f) return;
+  const meta = stats.stream ? metas.get(stats.stream) : null;
+  const rate = (meta && meta.rate_hz) || 100;
+  trailHistory.length = 0;
+  for (let j = k; j >= 0 && trailHistory.length < TRAIL_FRAMES; j--) {
+    const h = liveHistory[j];
+    if (h.n !== f.n || !(f.source_frame - h.source_frame <= TRAIL_S * rate) || h.source_frame > f.source_frame) break;
+    trailHistory.unshift(h);
+  }
+  show(f);
+  stats.shown_source_frame = f.source_frame;
+  if (f.flags & FLAG.warming_up) {
+    // What the panel said during warm-up (the browser test checks it is this run's state).
+    const model = $('st-model').textContent;
+    if (!stats.warmup_models.includes(model)) stats.warmup_models.push(model);
+  }
+  $('frame-line').textContent = `frame ${f.source_frame} · seq ${f.sequence}`;
   $('badge-topic').textContent = (f.flags & FLAG.smoothed) ? 'smoothed' : 'live';
+  updateLiveReadout();
+}
+
+function updateLiveReadout() {
+  if (stats.mode === 'file') return;
+  const behind = paused ? liveHistory.length - 1 - liveIndex : 0;
+  $('time-readout').textContent = paused ? (behind ? `paused · −${behind}` : 'paused') : 'live';
 }
 
 function fmtNs(ns) {
@@ -457,7 +699,9 @@ function refreshStatus() {
   }
   const stream = stats.stream;
   const meta = stream ? metas.get(stream) : null;
-  const st = stream ? statuses.get(stream) : null;
+  let st = stream ? statuses.get(stream) : null;
+  // A status of an earlier run or daemon session says nothing about this run.
+  if (st && (st.run < currentRun(stream) || (meta && st.session_id !== meta.session_id))) st = null;
   const d = st ? st.details : null;
   const rate = (d && d.rate_hz) || (meta && meta.rate_hz);
   $('st-rate').textContent = rate ? `${Number(rate).toFixed(0)} Hz` : '–';
@@ -466,16 +710,23 @@ function refreshStatus() {
   $('st-display').textContent = `${(displayTimes.length / 2).toFixed(0)} fps`;
   const lat = d && d.latency && d.latency.live;
   $('st-p99').textContent = lat ? fmtNs(lat.p99_ns) : '–';
-  const model = d ? d.model : (meta ? meta.model : null);
+  // The newer of the two: Metadata announces a model first, the status then adds its rank.
+  const fromStatus = d && d.model;
+  const fromMeta = meta && meta.run >= currentRun(stream) ? meta.model : null;
+  const model = fromStatus && !(fromMeta && fromMeta.version > fromStatus.version) ? fromStatus : fromMeta;
   if (model) {
     const rank = model.rank !== undefined ? ` · rank ${model.rank}` : '';
     $('st-model').textContent = `${model.state} v${model.version}${rank}`;
+  } else {
+    $('st-model').textContent = '–';
   }
   if (d) {
     const dr = d.dropped || {};
     const lost = (d.sequence && d.sequence.frames_lost) || 0;
     const total = (dr.live || 0) + (dr.smoothed || 0) + (dr.other || 0);
     $('st-losses').textContent = `${total} dropped · ${lost} lost`;
+  } else {
+    $('st-losses').textContent = '–';
   }
   if (viewerStatus) {
     $('st-viewer').textContent = `${viewerStatus.frames_received - viewerStatus.frames_displayed} decimated · ` +
@@ -489,8 +740,11 @@ function onText(msg) {
     case 'hello':
       hello = msg;
       stats.mode = msg.mode;
-      $('timeline').hidden = msg.mode !== 'file';
+      $('timeline').hidden = false;
       document.body.classList.toggle('file-mode', msg.mode === 'file');
+      document.body.classList.toggle('live-mode', msg.mode !== 'file');
+      $('play').textContent = msg.mode === 'file' ? (playing ? '❚❚' : '▶') : (paused ? '▶' : '❚❚');
+      updateLiveReadout();
       if (msg.mode === 'file') {
         $('source').textContent = msg.file;
         setLabels(msg.marker_names);
@@ -505,24 +759,34 @@ function onText(msg) {
       const previous = metas.get(msg.stream);
       if (!previous || previous.session_id !== msg.session_id) stats.sessions_seen++;
       metas.set(msg.stream, msg);
+      noteRun(msg.stream, msg.run);
       if (!stats.stream || (hello && !hello.stream && metas.size === 1)) stats.stream = msg.stream;
       if (msg.stream === stats.stream) {
         stats.session_id = msg.session_id;
+        stats.run = currentRun(msg.stream);
         if (current && msg.marker_names.length === current.n) setLabels(msg.marker_names);
         $('source').textContent = `${msg.stream} ← ${hello ? hello.endpoint : ''}`;
       }
+      updateEnded();
+      refreshStatus();
       break;
     }
     case 'status':
       stats.status++;
       statuses.set(msg.stream, msg);
+      refreshStatus();
       break;
     case 'eos':
-      if (msg.stream === stats.stream) { ended = true; $('badge-ended').hidden = false; }
+      endsOfStream.set(msg.stream, msg);
+      updateEnded();
       break;
     case 'viewer':
       viewerStatus = msg;
-      if (msg.stream) stats.stream = msg.stream;
+      if (msg.stream && msg.stream !== stats.stream) {
+        stats.stream = msg.stream;
+        stats.run = currentRun(msg.stream);
+        updateEnded();
+      }
       break;
   }
 }
@@ -567,6 +831,8 @@ function showTrialFrame(t) {
 
 function onTrial(buffer) {
   trial = decodeTrial(buffer);
+  sticks = deriveSticks(trial.positions, trial.n, trial.frames, trial.states);
+  stats.sticks = sticks.length;
   $('slider').max = String(Math.max(trial.frames - 1, 0));
   $('badge-topic').textContent = trial.states ? 'filled file' : 'raw file';
   playhead = 0;
@@ -582,11 +848,48 @@ function onTrial(buffer) {
 
 $('slider').addEventListener('input', (e) => { playhead = Number(e.target.value); showTrialFrame(playhead); });
 $('play').addEventListener('click', () => togglePlay());
-window.addEventListener('keydown', (e) => { if (e.code === 'Space' && trial) { e.preventDefault(); togglePlay(); } });
+$('step-back').addEventListener('click', () => step(-1));
+$('step-forward').addEventListener('click', () => step(1));
+window.addEventListener('keydown', (e) => {
+  if (e.target instanceof HTMLInputElement && e.target.type !== 'range' && e.target.type !== 'checkbox') return;
+  if (e.code === 'Space') { e.preventDefault(); togglePlay(); }
+  else if (e.code === 'ArrowLeft' || e.code === 'ArrowRight') { e.preventDefault(); step(e.code === 'ArrowLeft' ? -1 : 1); }
+  else if (e.key === 's' || e.key === 'S') setOption('sticks', !options.sticks);
+  else if (e.key === 'l' || e.key === 'L') setOption('allLabels', !options.allLabels);
+  else if (e.key === 'a' || e.key === 'A') setOption('axes', !options.axes);
+});
+
+// Play / pause: the trial's playback in file mode; live, whether new frames are shown (they
+// are still received and kept, LIVE_HISTORY of them, to step through).
 function togglePlay() {
-  playing = !playing;
-  $('play').textContent = playing ? '❚❚' : '▶';
-  lastTick = performance.now();
+  if (stats.mode === 'file') {
+    if (!trial) return;
+    playing = !playing;
+    $('play').textContent = playing ? '❚❚' : '▶';
+    lastTick = performance.now();
+    return;
+  }
+  paused = !paused;
+  stats.paused = paused;
+  $('play').textContent = paused ? '▶' : '❚❚';
+  if (paused) liveIndex = liveHistory.length - 1;
+  else showLive(liveHistory.length - 1);
+  updateLiveReadout();
+}
+
+// One frame back (-1) or forward (+1); pauses first.
+function step(delta) {
+  if (stats.mode === 'file') {
+    if (!trial) return;
+    if (playing) togglePlay();
+    playhead = Math.min(Math.max(Math.floor(playhead) + delta, 0), trial.frames - 1);
+    showTrialFrame(playhead);
+    return;
+  }
+  if (!liveHistory.length) return;
+  if (!paused) togglePlay();
+  liveIndex = Math.min(Math.max(liveIndex + delta, 0), liveHistory.length - 1);
+  showLive(liveIndex);
 }
 
 function tickPlayback(now) {
@@ -624,17 +927,22 @@ function connect() {
 connect();
 
 // ---------------------------------------------------------------- render loop
+let lastRender = 0;
 function animate(now) {
   requestAnimationFrame(animate);
   tickPlayback(now);
+  const dt = lastRender ? Math.min((now - lastRender) / 1000, 1) : 0;
+  lastRender = now;
   if (current) {
-    // Follow the subject so a walking trial stays in view.
-    const delta = followTarget.clone().sub(controls.target).multiplyScalar(0.05);
+    // Follow the subject so a walking trial stays in view; by time, not per rendered frame, so
+    // a slow (software) renderer follows as fast.
+    const delta = followTarget.clone().sub(controls.target).multiplyScalar(1 - Math.exp(-dt / FOLLOW_TAU_S));
     controls.target.add(delta);
     camera.position.add(delta);
   }
   controls.update();
   renderer.render(scene, camera);
+  renderGizmo();
   updateTags();
   updateHover();
   stats.renders++;

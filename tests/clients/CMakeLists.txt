@@ -29,7 +29,7 @@ set_tests_properties(clients_e2e_replay_record PROPERTIES SKIP_RETURN_CODE 77 TI
 # markerfill view: the binary message encoding, the HTTP / WebSocket server over loopback, and
 # the page in headless Chromium against a real daemon (skipped, exit 77, without Chromium,
 # node or puppeteer-core).
-foreach(name view_wire view_server)
+foreach(name view_wire view_runs view_server)
   markerfill_add_test(clients_${name}_test SOURCES ${name}_test.cpp LIBS markerfill_cli)
 endforeach()
 find_program(MARKERFILL_NODE node)
@@ -39,8 +39,12 @@ if(MARKERFILL_NODE)
                    $<TARGET_FILE:markerfill> ${MARKERFILL_E2E_DAEMON}
                    ${MARKERFILL_TEST_DATA_DIR}/ktk_derrick_tennis-serve.c3d
                    ${PROJECT_SOURCE_DIR}/clients/web ${CMAKE_CURRENT_BINARY_DIR}/view_browser)
-  set_tests_properties(clients_view_browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 90
+  set_tests_properties(clients_view_browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180
                        LABELS browser)
+  # The page's sticks (clients/web/sticks.js) on random rigid bodies; node only, no browser.
+  add_test(NAME clients_view_sticks
+           COMMAND ${MARKERFILL_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/view_sticks_test.mjs
+                   ${PROJECT_SOURCE_DIR}/clients/web)
 endif()
 # Delivery with default daemon settings: a 1 000 Hz, 50-marker replay reaches a live and a
 # smoothed recorder without a lost frame (warm-up burst included).

@@ -3,7 +3,11 @@
 // complete recording with occluded markers. Checks that markers render, that an occluded marker
 // is drawn as filled (colour, halo, label), that the screenshot is not blank, and that the page
 // keeps going when the daemon is killed and restarted on the same port; then `markerfill view
-// FILE` on a CSV written by `markerfill fill`.
+// FILE` on a CSV written by `markerfill fill`. Also: sticks derived from the data and their
+// toggle, all labels on a toggle, the axes gizmo with the data's up axis up, the "stream
+// ended" badge staying after the stream's last frames, pause / step live and in a file, the
+// status panel showing the new run's (and the new session's) model during its warm-up, and the
+// camera following the subject through a file.
 //
 // Usage: node view_browser_test.mjs MARKERFILL MARKERFILLD INPUT WEB_DIR WORK_DIR [SCREENSHOT]
 // Exit 77 (ctest SKIP_RETURN_CODE) when the daemon, Chromium or puppeteer-core is missing.
@@ -47,7 +51,7 @@ async function cleanup() {
 }
 async function fail(message) {
   console.log(`FAIL: ${message}`);
-  for (const name of ['daemon', 'daemon2', 'view', 'replay', 'replay2', 'fill', 'fileview']) {
+  for (const name of ['daemon', 'daemon2', 'view', 'replay', 'replay1b', 'replay2', 'fill', 'fileview', 'trcview']) {
     const text = readLog(name);
     if (text) console.log(`--- ${name} log\n${text.split('\n').slice(-15).join('\n')}`);
   }
@@ -80,6 +84,42 @@ async function startDaemon(name, inputEp, outputEp) {
     return readLog(name).match(/listening input=(\S+) output=(\S+)/);
   }, 10000);
   return { child, input: line[1], output: line[2] };
+}
+
+// Sticks join markers of one body segment: the head's four among themselves, none from a hand
+// to a foot, none across the body between hand and hand.
+async function checkSticks(where, names) {
+  if (names.length < 20) await fail(`${where}: only ${names.length} sticks`);
+  const has = (a, b) => names.includes(`${a}-${b}`) || names.includes(`${b}-${a}`);
+  const head = ['LFHD', 'RFHD', 'LBHD', 'RBHD'];
+  let headSticks = 0;
+  for (const a of head) for (const b of head) if (a < b && has(a, b)) headSticks++;
+  if (headSticks < 3) await fail(`${where}: the head's markers have ${headSticks} sticks among them`);
+  const hand = /^(L|R)(FIN|WRA|WRB)$/, foot = /^(L|R)(TOE|HEE|ANK)$/;
+  for (const s of names) {
+    const [a, b] = s.split('-');
+    if ((hand.test(a) && foot.test(b)) || (foot.test(a) && hand.test(b))) await fail(`${where}: stick ${s} joins a hand and a foot`);
+    if (hand.test(a) && hand.test(b) && a[0] !== b[0]) await fail(`${where}: stick ${s} joins the two hands`);
+  }
+}
+// The gizmo's label of the up axis sits above its origin, the other two not.
+async function checkGizmo(where, upAxis) {
+  const renders = (await stats()).renders;
+  await waitFor(`${where}: the gizmo redrawn`, async () => (await stats()).renders >= renders + 2, 10000);
+  const g = await page.evaluate(() => window.markerfillDebug.gizmo());
+  if (!g.visible || g.up_axis !== upAxis) await fail(`${where}: gizmo ${JSON.stringify(g)}, expected up axis ${upAxis}`);
+  const rise = g.axes.map((a) => g.origin.y - a.y);
+  if (!(rise[upAxis] > 25) || rise.some((r, a) => a !== upAxis && r > 25) || g.axes.some((a) => a.hidden)) {
+    await fail(`${where}: the gizmo does not show axis ${'xyz'[upAxis]} up (${JSON.stringify(g)})`);
+  }
+}
+// During a new run's warm-up the panel shows that run's model, never the previous run's last.
+async function checkWarmupPanel(what, previous) {
+  const seen = (await stats()).warmup_models;
+  console.log(`panel during the warm-up of ${what}: ${JSON.stringify(seen)} (before: '${previous}')`);
+  if (!seen.length) await fail(`${what}: no warm-up frame was shown`);
+  if (seen.includes(previous)) await fail(`${what}: the panel showed the previous run's model '${previous}' during the warm-up`);
+  if (!seen.some((m) => m.startsWith('collecting'))) await fail(`${what}: the panel never said 'collecting' during the warm-up`);
 }
 
 // Ephemeral loopback ports first; the restart reuses them.
@@ -158,12 +198,16 @@ if (p99 === '–' || !model.startsWith('ready')) await fail(`status panel incomp
 
 // Hover the filled marker: the tooltip names it.
 const relb = drawn.find((d) => d.label === 'Derrick:RELB');
-const screen = await page.evaluate((p) => window.markerfillDebug.project(p), relb.position_mm);
-await page.mouse.move(screen.x, screen.y);
 // The tooltip follows on the next rendered frame (software WebGL on a busy machine can take
-// a second).
+// a second); the marker is projected again each time, as the camera may still be following
+// the subject.
 const tooltipText = () => page.evaluate(() => { const t = document.getElementById('tooltip'); return t.hidden ? '' : t.textContent; });
-await waitFor('the tooltip of the hovered filled marker', async () => (await tooltipText()).includes('Derrick:RELB'), 10000);
+await waitFor('the tooltip of the hovered filled marker', async () => {
+  const screen = await page.evaluate((p) => window.markerfillDebug.project(p), relb.position_mm);
+  await page.mouse.move(screen.x, screen.y);
+  await sleep(200);
+  return (await tooltipText()).includes('Derrick:RELB');
+}, 10000);
 await page.mouse.move(5, 795);
 await sleep(100);
 
@@ -183,6 +227,9 @@ const pixels = await page.evaluate(async (b64, filledHex, observedHex) => {
   const near = (i, [r, gg, b], tol) => Math.abs(data[i] - r) + Math.abs(data[i + 1] - gg) + Math.abs(data[i + 2] - b) < tol;
   const [f, o] = [rgb(filledHex), rgb(observedHex)];
   let filled = 0, observed = 0, distinct = new Set();
+  // The axes gizmo's corner (GIZMO_PX 96, margin 14 in viewer.js): its red, green, blue.
+  const axisPixels = [0, 0, 0];
+  const axis = [[0xff, 0x5a, 0x5f], [0x4c, 0xd9, 0x7b], [0x4f, 0x8d, 0xff]];
   const bg = [data[0], data[1], data[2]];
   let nonBackground = 0;
   for (let i = 0; i < data.length; i += 4) {
@@ -190,13 +237,90 @@ const pixels = await page.evaluate(async (b64, filledHex, observedHex) => {
     if (near(i, o, 120)) observed++;
     if (!near(i, bg, 30)) nonBackground++;
     if (i % 64 === 0) distinct.add((data[i] >> 4) << 8 | (data[i + 1] >> 4) << 4 | (data[i + 2] >> 4));
+    const x = (i / 4) % c.width, y = Math.floor(i / 4 / c.width);
+    if (x >= c.width - 110 && y >= c.height - 110) for (let a = 0; a < 3; a++) axisPixels[a] += near(i, axis[a], 60);
   }
-  return { width: c.width, height: c.height, filled, observed, nonBackground, distinct: distinct.size };
+  return { width: c.width, height: c.height, filled, observed, nonBackground, distinct: distinct.size, axisPixels };
 }, png, first.filled_color, first.observed_color);
 console.log('screenshot pixels:', JSON.stringify(pixels));
 if (pixels.nonBackground < 20000 || pixels.distinct < 20) await fail('the screenshot is (nearly) blank');
 if (pixels.filled < 100) await fail('no filled-colour pixels in the screenshot');
 if (pixels.observed < 500) await fail('no observed-colour pixels in the screenshot');
+if (Math.min(...pixels.axisPixels) < 30) await fail(`the axes gizmo is not drawn in its corner (${pixels.axisPixels})`);
+
+// The "stream ended" badge: the end of stream reaches the page before the last frames (the
+// viewer sends at most 60 frames a second); it must stay after them.
+await waitFor('the stream-ended badge', async () => (await stats()).ended, 5000);
+await sleep(1000);
+const endState = await page.evaluate(() => ({ ...window.markerfillStats, hidden: document.getElementById('badge-ended').hidden }));
+if (!endState.ended || endState.hidden) await fail('the stream-ended badge did not stay after the last frames');
+if (endState.shown_source_frame !== 1092) await fail(`the last frame shown is ${endState.shown_source_frame}, not 1092`);
+
+// Sticks: derived from the live frames, between markers of one segment; the toggle hides them.
+const liveSticks = await page.evaluate(() => window.markerfillDebug.sticks());
+const stickNames = liveSticks.map(([a, b]) => `${a.replace('Derrick:', '')}-${b.replace('Derrick:', '')}`);
+console.log(`live sticks (${liveSticks.length}): ${stickNames.join(' ')}`);
+await checkSticks('live', stickNames);
+if (!(endState.sticks_drawn > 20)) await fail(`only ${endState.sticks_drawn} sticks drawn`);
+await page.click('#opt-sticks');
+await waitFor('the sticks hidden', async () => (await stats()).sticks_drawn === 0, 3000);
+await page.click('#opt-sticks');
+await waitFor('the sticks back', async () => (await stats()).sticks_drawn > 20, 3000);
+
+// All labels on the toggle, the filled markers' only without.
+await page.click('#opt-labels');
+const allTags = await waitFor('a label on every marker', async () => {
+  const s = await stats();
+  return s.tags === s.drawn ? s : null;
+}, 3000);
+if (allTags.tags < 36) await fail(`all labels: ${allTags.tags} labels`);
+await page.click('#opt-labels');
+await waitFor('the filled markers\' labels only', async () => (await stats()).tags === 3, 3000);
+
+// The axes gizmo: Z up for this C3D (the vertical axis), its toggle.
+await checkGizmo('live', 2);
+await page.click('#opt-axes');
+if (!(await page.evaluate(() => window.markerfillDebug.gizmo().axes.every((a) => a.hidden)))) await fail('the axes toggle left the labels shown');
+await page.click('#opt-axes');
+
+// The next run on the same daemon (same session): the badge goes, the panel shows this run's
+// model during its warm-up (not the last run's), and live pause / step.
+const lastModel = await page.evaluate(() => document.getElementById('st-model').textContent);
+await page.evaluate(() => { window.markerfillStats.warmup_models = []; });
+const beforeB = await stats();
+replay = start('replay1b', markerfill, replayArgs(daemon));
+await waitFor('the next run on the page', async () => {
+  const s = await stats();
+  return s.run > beforeB.run && s.frames > beforeB.frames + 30 && s.shown_source_frame > 30 ? s : null;
+}, 10000);
+if (await page.evaluate(() => !document.getElementById('badge-ended').hidden)) await fail('the stream-ended badge still shows during the next run');
+await page.click('#play');
+const p0 = await stats();
+await sleep(500);
+const p1 = await stats();
+if (!p1.paused) await fail('pause did not pause');
+if (!(p1.frames > p0.frames)) await fail('no frames arrived while paused');
+if (p1.shown_source_frame !== p0.shown_source_frame) await fail(`the frame shown changed while paused (${p0.shown_source_frame} → ${p1.shown_source_frame})`);
+await page.click('#step-back');
+const b1 = await stats();
+if (!(b1.shown_source_frame < p1.shown_source_frame)) await fail(`step back showed ${b1.shown_source_frame} after ${p1.shown_source_frame}`);
+await page.click('#step-forward');
+if ((await stats()).shown_source_frame !== p1.shown_source_frame) await fail('step forward did not return to the frame');
+await page.keyboard.press('ArrowLeft');
+const back1 = (await stats()).shown_source_frame;
+await page.keyboard.press('ArrowLeft');
+const back2 = (await stats()).shown_source_frame;
+if (back1 !== b1.shown_source_frame || !(back2 < back1)) {
+  await fail(`two steps back with the arrow key: frames ${back1}, ${back2} after ${p1.shown_source_frame}`);
+}
+await page.click('#play');
+await waitFor('live frames again after resuming', async () => {
+  const s = await stats();
+  return !s.paused && s.shown_source_frame > p1.shown_source_frame + 20;
+}, 10000);
+if ((await exited(replay)) !== 0) await fail('the second replay on the same daemon failed');
+await waitFor('the stream-ended badge after the next run', async () => (await stats()).ended, 10000);
+await checkWarmupPanel('the next run', lastModel);
 
 // Kill the daemon; restart it on the same ports; replay again. The page keeps its WebSocket
 // (the viewer's ZeroMQ socket reconnects) and its counters advance under a new session.
@@ -205,6 +329,8 @@ await exited(daemon.child);
 await sleep(300);
 daemon = await startDaemon('daemon2', daemon.input, daemon.output);
 await sleep(800);  // ZeroMQ reconnect interval (100 ms by default) and subscription
+const beforeModel = await page.evaluate(() => document.getElementById('st-model').textContent);
+await page.evaluate(() => { window.markerfillStats.warmup_models = []; });
 const before = await stats();
 replay = start('replay2', markerfill, replayArgs(daemon));
 if ((await exited(replay)) !== 0) await fail('markerfill replay after the restart failed');
@@ -216,6 +342,7 @@ const after = await stats();
 console.log('after restart:', JSON.stringify(after));
 if (!after.connected || after.ws_opens !== 1) await fail(`the page lost its connection (ws_opens ${after.ws_opens})`);
 if (after.session_id === first.session_id) await fail('no new session id after the restart');
+await checkWarmupPanel('the restarted daemon', beforeModel);
 if (pageErrors.length) await fail(`page errors: ${pageErrors.join(' | ')}`);
 
 // `markerfill view FILE` on a CSV written by `markerfill fill` (states and sd columns, metres):
@@ -249,6 +376,48 @@ await page.evaluate(() => {
 });
 const readout = await page.evaluate(() => document.getElementById('time-readout').textContent);
 if (readout !== '1 / 1092') await fail(`file view: the slider shows '${readout}'`);
+await page.click('#step-forward');
+const stepped = await page.evaluate(() => document.getElementById('time-readout').textContent);
+if (stepped !== '2 / 1092') await fail(`file view: step forward shows '${stepped}'`);
+
+// Sticks of the whole trial; the gizmo; the camera following the subject.
+const fileSticks = (await page.evaluate(() => window.markerfillDebug.sticks()))
+  .map(([a, b]) => `${a.replace('Derrick:', '')}-${b.replace('Derrick:', '')}`);
+console.log(`file sticks (${fileSticks.length}): ${fileSticks.join(' ')}`);
+await checkSticks('file view', fileSticks);
+await checkGizmo('file view', 2);
+const follow = async (frame) => {
+  await page.evaluate((f) => {
+    const slider = document.getElementById('slider');
+    slider.value = String(f);
+    slider.dispatchEvent(new Event('input'));
+  }, frame);
+  await sleep(1500);
+  return page.evaluate(() => ({ ...window.markerfillDebug.camera(), centroid: window.markerfillDebug.centroid() }));
+};
+const dist = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+const atStart = await follow(0);
+const atEnd = await follow(1091);
+console.log(`camera target at frame 1 ${atStart.target.map(Math.round)}, at frame 1092 ${atEnd.target.map(Math.round)}`);
+if (dist(atStart.centroid, atEnd.centroid) < 200) await fail('file view: the subject does not move enough to check the camera');
+for (const [name, at] of [['first', atStart], ['last', atEnd]]) {
+  if (dist(at.target, at.centroid) > 50) await fail(`file view: the camera does not follow the subject at the ${name} frame (${dist(at.target, at.centroid).toFixed(0)} mm away)`);
+}
+
+// A Y-up file (OpenSim's TRC, from ../shared/data when it is there): the gizmo shows Y up.
+const trc = path.resolve(path.dirname(input), '../../../shared/data/opensim_gait2392_subject01-walk1.trc');
+if (!fs.existsSync(trc)) {
+  console.log(`(no ${trc}: the Y-up check is skipped)`);
+} else {
+  const trcView = start('trcview', markerfill, ['view', trc, '--http', '127.0.0.1:0']);
+  const trcUrl = (await waitFor('the TRC viewer URL', () => {
+    if (trcView.exitCode !== null) fail(`markerfill view TRC exited ${trcView.exitCode}`);
+    return readLog('trcview').match(/serving (http:\/\/\S+)/);
+  }, 10000))[1];
+  await page.goto(trcUrl, { waitUntil: 'load' });
+  await waitFor('the TRC trial on the page', async () => (await stats()).trial_frames > 0, 10000);
+  await checkGizmo('TRC view', 1);
+}
 if (pageErrors.length) await fail(`page errors: ${pageErrors.join(' | ')}`);
 console.log('PASS');
 await cleanup();

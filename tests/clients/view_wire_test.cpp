@@ -41,12 +41,13 @@ TEST(ViewWire, FrameFieldsAtTheirOffsets) {
   const protocol::FrameMessage f = frame_of(
       {MarkerState::observed, MarkerState::filled_smoothed, MarkerState::unfillable}, true);
   std::string out;
-  encode_view_frame(f, {.frames_skipped = 7, .latency_ms = 2.5}, {1, 2, 0}, out);
+  encode_view_frame(f, {.frames_skipped = 7, .latency_ms = 2.5, .run = 513}, {1, 2, 0}, out);
   const std::size_t n = 3;
   // 48 header + 36 positions + 3 states + 1 pad + 12 sd + 3 predictors.
   ASSERT_EQ(out.size(), 48 + 12 * n + 4 + 4 * n + n);
   EXPECT_EQ(at<std::uint8_t>(out, 0), view_kind_frame);
   EXPECT_EQ(at<std::uint8_t>(out, 1), view_flag_has_sd | view_flag_has_predictors);
+  EXPECT_EQ(at<std::uint16_t>(out, 2), 513u);
   EXPECT_EQ(at<std::uint32_t>(out, 4), n);
   EXPECT_EQ(at<std::uint32_t>(out, 8), 3u);
   EXPECT_EQ(at<std::uint32_t>(out, 12), 7u);
