@@ -138,6 +138,8 @@ Expected<FillFileSummary, FillFileError> fill_file_sized(const FillFileRequest& 
   formats::ReadOptions read_options;
   read_options.fallback_units = request.units;
   read_options.fallback_rate_hz = request.rate_hz.value_or(0.0);
+  if (events.stage)
+    events.stage("reading " + std::filesystem::path(request.input).filename().string());
   formats::Result<formats::Trial> read = formats::read_trial(request.input, read_options);
   if (!read) return io_error(read.error().message);
   formats::Trial trial = std::move(read).value();
@@ -170,6 +172,12 @@ Expected<FillFileSummary, FillFileError> fill_file_sized(const FillFileRequest& 
   engine::FrameMatrix scaled;
   if (!in_mm) scaled = trial.positions * scale->mm_per_unit;
   FillFileSummary summary;
+  if (events.stage) {
+    events.stage(
+        "filling " + std::to_string(trial.frame_count()) + " frames x " +
+        std::to_string(trial.marker_count()) + " markers" +
+        (request.fill.lag_frames ? std::string() : " (offline " + request.fill.method + ")"));
+  }
   Expected<engine::FillResult, Error> filled =
       fill_frames(in_mm ? trial.positions : scaled, trial.rate_hz, plan, summary.report,
                   events.progress, &summary.gap_policy);
@@ -193,6 +201,8 @@ Expected<FillFileSummary, FillFileError> fill_file_sized(const FillFileRequest& 
   }
   trial.states = std::move(result.states);
   trial.predictors = std::move(result.predictors);
+  if (events.stage)
+    events.stage("writing " + std::filesystem::path(request.output).filename().string());
   formats::Result<void> written = formats::write_trial(request.output, trial);
   if (!written) return io_error(written.error().message);
   summary.frames = trial.frame_count();

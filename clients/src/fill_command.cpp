@@ -140,13 +140,12 @@ int run_batch(const FillArgs& args) {
     }
     if (*shard) request.shard = **shard;
   }
-  Progress progress("batch", 0);
+  Progress progress("batch", 0, "trials");
   app::BatchEvents events;
   events.warning = print;
   events.finished = [&](const app::BatchTrial& trial, std::int64_t done, std::int64_t total) {
     if (trial.status == app::BatchTrial::Status::failed) {
-      progress.finish();
-      print("failed: " + trial.error);
+      progress.print_line("markerfill fill: failed: " + trial.error);
     }
     if (!args.quiet) progress.update(done, total);
   };
@@ -183,17 +182,19 @@ int run_fill_command(const FillArgs& args) {
   request.units = args.units;
   request.rate_hz = args.rate_hz;
   request.fill = args.request;
-  const auto print = [](const std::string& line) {
-    std::fprintf(stderr, "markerfill fill: %s\n", line.c_str());
+  // -q: no progress either (it is drawn only when stderr is a terminal).
+  Progress progress("markerfill fill", 0, "frames");
+  const auto print = [&progress](const std::string& line) {
+    progress.print_line("markerfill fill: " + line);
   };
   app::FillFileEvents events;
   events.warning = print;
   if (!args.quiet) events.notice = print;
-  Progress progress("fill", 0);
   if (!args.quiet) {
     events.progress = [&progress](std::int64_t done, std::int64_t total) {
       progress.update(done, total);
     };
+    events.stage = [&progress](const std::string& step) { progress.stage(step); };
   }
   const Expected<app::FillFileSummary, app::FillFileError> filled = app::fill_file(request, events);
   progress.finish();

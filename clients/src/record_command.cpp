@@ -8,6 +8,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <optional>
 #include <set>
 #include <span>
 #include <utility>
@@ -21,6 +22,7 @@
 #include "markerfill/protocol/metadata.hpp"
 #include "markerfill/protocol/status.hpp"
 #include "markerfill/protocol/topic.hpp"
+#include "progress.hpp"
 #include "redis_streams.hpp"
 #include "stream_support.hpp"
 
@@ -424,7 +426,11 @@ int run_record_command(const RecordArgs& args) {
     if (batch.empty()) return {};
     return journal.append(batch, *layout, first_frame);
   };
+  // Frames received (of --frames when given); drawn only on a terminal.
+  std::optional<Progress> progress;
+  if (!args.quiet) progress.emplace("markerfill record", args.frames.value_or(0), "frames");
   const auto journal_failed = [&](const Error& error) {
+    if (progress) progress->finish();
     journal.keep();
     std::fprintf(stderr, "%s: %s; stopped (the frames before it are in %s)\n", me,
                  error.message.c_str(), journal.path().c_str());
@@ -456,11 +462,13 @@ int run_record_command(const RecordArgs& args) {
     protocol::dispatch(message.payload, handler, frame);
     if (handler.frames.size() != frames_before || handler.ended != ended_before) {
       last_progress = Clock::now();
+      if (progress) progress->update(static_cast<std::int64_t>(handler.frames.size()));
     }
     if (const Expected<void, Error> written = journal_ready(); !written) {
       return journal_failed(written.error());
     }
   }
+  if (progress) progress->finish();
   if (const Expected<void, Error> written = journal_ready(); !written) {
     return journal_failed(written.error());
   }

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <optional>
 #include <thread>
 #include <variant>
 #include <vector>
@@ -17,6 +18,7 @@
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/frame.hpp"
 #include "markerfill/protocol/metadata.hpp"
+#include "progress.hpp"
 #include "redis_streams.hpp"
 #include "stream_support.hpp"
 
@@ -255,7 +257,10 @@ int run_replay_command(const ReplayArgs& args) {
       return 1;
     }
   }
+  // Frames sent of all passes (a count without end with --loop); drawn only on a terminal.
+  std::optional<Progress> progress;
   auto rejected = [&]() {
+    if (progress) progress->finish();
     std::fprintf(stderr, "%s: the daemon rejected stream '%s': %s\n", me, stream.c_str(),
                  watch.rejection()->c_str());
     socket.set(zmq::sockopt::linger, 0);
@@ -263,6 +268,7 @@ int run_replay_command(const ReplayArgs& args) {
   };
   Sender sender(socket, args.timeout_ms);
   auto unreachable = [&](const char* what) {
+    if (progress) progress->finish();
     if (interrupted()) {
       std::fprintf(stderr, "%s: interrupted while sending %s\n", me, what);
     } else {
@@ -298,6 +304,7 @@ int run_replay_command(const ReplayArgs& args) {
   std::vector<std::uint64_t> restart_noticed_at;  // frames sent when each restart was seen
   long passes_done = 0;
   const double nan = std::numeric_limits<double>::quiet_NaN();
+  if (!args.quiet) progress.emplace("markerfill replay", max_passes * frame_count, "frames");
 
   while (!interrupted() && (max_passes == 0 || passes_done < max_passes) && frame_count > 0) {
     for (std::ptrdiff_t t = 0; t < frame_count && !interrupted(); ++t) {
@@ -326,6 +333,7 @@ int run_replay_command(const ReplayArgs& args) {
       frame.source_frame = trial.first_frame + t;
       frame.capture_time_ns = unix_time_ns();
       if (protocol::EncodeStatus status = protocol::encode(frame, frame_bytes); !status) {
+        if (progress) progress->finish();
         std::fprintf(stderr, "%s: cannot encode frame %lld: %s\n", me,
                      static_cast<long long>(frame.source_frame),
                      protocol::to_string(status.error()));
@@ -334,6 +342,7 @@ int run_replay_command(const ReplayArgs& args) {
       }
       if (!sender.send(frame_bytes)) return unreachable("frame");
       ++sent;
+      if (progress) progress->update(static_cast<std::int64_t>(sent));
       if (watch.connected() && sent % 32 == 1) {
         watch.poll();
         if (watch.rejection()) return rejected();
@@ -341,12 +350,14 @@ int run_replay_command(const ReplayArgs& args) {
           // The new daemon knows nothing of the stream: tell it at once, not at the period.
           restarts_seen = watch.session_changes();
           restart_noticed_at.push_back(sent);
-          if (!args.quiet) {
-            std::fprintf(stderr,
-                         "%s: the daemon restarted (session %016llx) while frame %llu was "
-                         "sent; metadata sent again\n",
-                         me, static_cast<unsigned long long>(watch.session().value_or(0)),
-                         static_cast<unsigned long long>(sent));
+          if (progress) {
+            char line[256];
+            std::snprintf(line, sizeof line,
+                          "%s: the daemon restarted (session %016llx) while frame %llu was "
+                          "sent; metadata sent again",
+                          me, static_cast<unsigned long long>(watch.session().value_or(0)),
+                          static_cast<unsigned long long>(sent));
+            progress->print_line(line);
           }
           if (!sender.send(metadata_bytes)) return unreachable("metadata");
           ++metadata_sent;
@@ -357,6 +368,7 @@ int run_replay_command(const ReplayArgs& args) {
     ++passes_done;
   }
 
+  if (progress) progress->finish();
   protocol::EndOfStreamMessage end;
   end.stream = stream;
   end.frame_count = sent;

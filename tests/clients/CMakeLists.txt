@@ -46,6 +46,17 @@ if(MARKERFILL_NODE)
            COMMAND ${MARKERFILL_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/view_sticks_test.mjs
                    ${PROJECT_SOURCE_DIR}/clients/web)
 endif()
+# Progress lines of fill (offline), replay and record on a pseudo-terminal, none when piped or
+# with -q (python3's pty; replay / record skipped, exit 77, without the daemon).
+find_program(MARKERFILL_PYTHON3_TTY python3)
+if(MARKERFILL_PYTHON3_TTY)
+  add_test(NAME clients_progress_tty
+           COMMAND ${MARKERFILL_PYTHON3_TTY} -B ${CMAKE_CURRENT_SOURCE_DIR}/progress_tty_test.py
+                   $<TARGET_FILE:markerfill> ${MARKERFILL_E2E_DAEMON}
+                   ${MARKERFILL_TEST_DATA_DIR}/ktk_derrick_tennis-serve.c3d
+                   ${CMAKE_CURRENT_BINARY_DIR}/progress_tty)
+  set_tests_properties(clients_progress_tty PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240)
+endif()
 # Delivery with default daemon settings: a 1 000 Hz, 50-marker replay reaches a live and a
 # smoothed recorder without a lost frame (warm-up burst included).
 add_test(NAME clients_e2e_delivery

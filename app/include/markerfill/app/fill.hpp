@@ -80,7 +80,10 @@ struct FillFileSummary {
 struct FillFileEvents {
   std::function<void(const std::string& line)> warning;  // one line, no prefix
   std::function<void(const std::string& line)> notice;   // informational (the CLI's -q drops it)
-  FillProgress progress;
+  FillProgress progress;  // frames done (the streaming computation only)
+  // The step starting now: "reading", "filling", "writing" (the offline fill reports no
+  // frames done, so this is its progress).
+  std::function<void(const std::string& step)> stage;
 };
 
 // Reads, checks the size cap, fills and writes. An out-of-memory during the fill is an `io`
