@@ -6,6 +6,9 @@ target_include_directories(clients_fill_c3d_test PRIVATE ${CMAKE_SOURCE_DIR}/tes
 # fill --batch: exit codes and the shard from the environment, over real files.
 markerfill_add_test(clients_fill_batch_test SOURCES fill_batch_test.cpp LIBS markerfill_cli)
 
+# The progress line on a pseudo-terminal (its thread; under TSan too).
+markerfill_add_test(clients_progress_test SOURCES progress_test.cpp LIBS markerfill_cli)
+
 # markerfill replay / record / tail against real loopback sockets.
 find_package(cppzmq REQUIRED)
 foreach(name stream_occlusion stream_replay stream_record stream_tail)
