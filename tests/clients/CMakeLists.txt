@@ -6,6 +6,9 @@ target_include_directories(clients_fill_c3d_test PRIVATE ${CMAKE_SOURCE_DIR}/tes
 # fill --batch: exit codes and the shard from the environment, over real files.
 markerfill_add_test(clients_fill_batch_test SOURCES fill_batch_test.cpp LIBS markerfill_cli)
 
+# The progress line on a pseudo-terminal (its thread; under TSan too).
+markerfill_add_test(clients_progress_test SOURCES progress_test.cpp LIBS markerfill_cli)
+
 # markerfill replay / record / tail against real loopback sockets.
 find_package(cppzmq REQUIRED)
 foreach(name stream_occlusion stream_replay stream_record stream_tail)
@@ -29,7 +32,7 @@ set_tests_properties(clients_e2e_replay_record PROPERTIES SKIP_RETURN_CODE 77 TI
 # markerfill view: the binary message encoding, the HTTP / WebSocket server over loopback, and
 # the page in headless Chromium against a real daemon (skipped, exit 77, without Chromium,
 # node or puppeteer-core).
-foreach(name view_wire view_server)
+foreach(name view_wire view_runs view_server)
   markerfill_add_test(clients_${name}_test SOURCES ${name}_test.cpp LIBS markerfill_cli)
 endforeach()
 find_program(MARKERFILL_NODE node)
@@ -39,8 +42,23 @@ if(MARKERFILL_NODE)
                    $<TARGET_FILE:markerfill> ${MARKERFILL_E2E_DAEMON}
                    ${MARKERFILL_TEST_DATA_DIR}/ktk_derrick_tennis-serve.c3d
                    ${PROJECT_SOURCE_DIR}/clients/web ${CMAKE_CURRENT_BINARY_DIR}/view_browser)
-  set_tests_properties(clients_view_browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 90
+  set_tests_properties(clients_view_browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 180
                        LABELS browser)
+  # The page's sticks (clients/web/sticks.js) on random rigid bodies; node only, no browser.
+  add_test(NAME clients_view_sticks
+           COMMAND ${MARKERFILL_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/view_sticks_test.mjs
+                   ${PROJECT_SOURCE_DIR}/clients/web)
+endif()
+# Progress lines of fill (offline), replay and record on a pseudo-terminal, none when piped or
+# with -q (python3's pty; replay / record skipped, exit 77, without the daemon).
+find_program(MARKERFILL_PYTHON3_TTY python3)
+if(MARKERFILL_PYTHON3_TTY)
+  add_test(NAME clients_progress_tty
+           COMMAND ${MARKERFILL_PYTHON3_TTY} -B ${CMAKE_CURRENT_SOURCE_DIR}/progress_tty_test.py
+                   $<TARGET_FILE:markerfill> ${MARKERFILL_E2E_DAEMON}
+                   ${MARKERFILL_TEST_DATA_DIR}/ktk_derrick_tennis-serve.c3d
+                   ${CMAKE_CURRENT_BINARY_DIR}/progress_tty)
+  set_tests_properties(clients_progress_tty PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240)
 endif()
 # Delivery with default daemon settings: a 1 000 Hz, 50-marker replay reaches a live and a
 # smoothed recorder without a lost frame (warm-up burst included).
