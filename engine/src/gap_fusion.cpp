@@ -178,16 +178,15 @@ double prior_factor(PredictorBits bit, const FusionOptions& options) {
 }
 
 // No leave-out evidence for the gap: the first of FusionOptions::prior_order that serves it.
-// Its 1σ: its own spread × prior_sd_scale, raised to its error implied by the predictors'
-// disagreement on the gap where three or more serve it. std::nullopt when the choice is the
-// subspace smoother (the filler keeps its estimate and calibrates its 1σ) or nothing in the order
-// serves.
+// Its 1σ² is prior_disagreement_factor × its mean per-axis squared distance from the nearest
+// other predictor serving the gap (the predictors' own spreads under-state errors that are far
+// from them, and their spreads vary less than their errors), or its own spread ×
+// prior_sd_scale where nothing else serves. std::nullopt when the choice is the subspace
+// smoother (the filler keeps its estimate and calibrates its 1σ) or nothing in the order serves.
 std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predictors,
                                      const std::vector<std::optional<GapPrediction>>& real,
                                      const std::vector<std::size_t>& serving,
                                      const FusionOptions& options) {
-  const bool disagreement = options.disagreement_evidence && serving.size() >= 3;
-  const Vector v = disagreement ? disagreement_variances(real, serving) : Vector();
   // Choosing by the disagreement alone was measured worse than this order (docs/).
   std::optional<std::size_t> chosen;
   for (const PredictorBits bit : options.prior_order) {
@@ -203,11 +202,25 @@ std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predict
   FusedGap out;
   out.positions = real[i]->positions;
   out.predictors = bit;
-  double sd_mse = options.prior_sd_scale * options.prior_sd_scale * real[i]->variance.mean();
-  if (disagreement) sd_mse = std::max(sd_mse, v(static_cast<Eigen::Index>(*chosen)));
+  std::optional<double> nearest;
+  for (std::size_t x : serving) {
+    if (x == i) continue;
+    const double d = mean_axis_squared_distance(real[i]->positions, real[x]->positions);
+    if (std::isfinite(d) && (!nearest || d < *nearest)) nearest = d;
+  }
+  const double sd_mse =
+      nearest ? options.prior_disagreement_factor * *nearest
+              : options.prior_sd_scale * options.prior_sd_scale * real[i]->variance.mean();
   out.sd = Vector::Constant(gap.length_frames, std::sqrt(sd_mse));
   if (options.bridge_shape) bridge_shape(out.sd);
   return out;
+}
+
+double exponent_of(PredictorBits bit, const FusionOptions& options) {
+  for (const auto& [b, e] : options.sd_length_exponent) {
+    if (b == bit) return e;
+  }
+  return 1.0;
 }
 
 }  // namespace
@@ -259,21 +272,33 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     const PredictorBits bit = predictors[i]->bit();
     return bit == predictor_relational || bit == predictor_spline ? ratio * ratio : ratio;
   };
+  // The same scaling for the reported 1σ, by the exponents fitted on held-out trials.
+  const auto sd_length_scale = [&](const Gap& q, std::size_t i) {
+    const double ratio = std::max(
+        1.0, static_cast<double>(gap.length_frames) / static_cast<double>(q.length_frames));
+    return std::pow(ratio, exponent_of(predictors[i]->bit(), options));
+  };
   // Each predictor is measured on every pseudo gap it served (few pseudo gaps fit in a short
   // trial: none is thrown away because another predictor could not serve it).
   std::vector<double> mse(P, 0.0);
+  std::vector<double> sd_mse_of(P, 0.0);  // the same, scaled by sd_length_scale
   std::vector<double> measured_count(P, 0.0);
   for (std::size_t i : serving) {
     double sse = 0.0;
+    double sd_sse = 0.0;
     double coordinates = 0.0;
     for (std::size_t q = 0; q < Q; ++q) {
       if (!simulated[i][q]) continue;
-      sse += length_scale(pseudo[q], i) *
-             (simulated[i][q]->positions - truth_block(pseudo[q])).squaredNorm();
+      const double squared = (simulated[i][q]->positions - truth_block(pseudo[q])).squaredNorm();
+      sse += length_scale(pseudo[q], i) * squared;
+      sd_sse += sd_length_scale(pseudo[q], i) * squared;
       coordinates += 3.0 * static_cast<double>(pseudo[q].length_frames);
       measured_count[i] += 1.0;
     }
-    if (coordinates > 0.0) mse[i] = sse / coordinates;
+    if (coordinates > 0.0) {
+      mse[i] = sse / coordinates;
+      sd_mse_of[i] = sd_sse / coordinates;
+    }
   }
   std::erase_if(serving, [&](std::size_t i) { return measured_count[i] == 0.0; });
   if (serving.empty()) return prior_choice(gap, predictors, real, serving_all, options);
@@ -295,6 +320,8 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
       const std::size_t i = serving[x];
       mse[i] = (measured_count[i] * mse[i] + v(static_cast<Eigen::Index>(x))) /
                (measured_count[i] + 1.0);
+      sd_mse_of[i] = (measured_count[i] * sd_mse_of[i] + v(static_cast<Eigen::Index>(x))) /
+                     (measured_count[i] + 1.0);
     }
   }
   // The choice and the mix weights use the evidence times each predictor's prior factor (few
@@ -309,6 +336,7 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   }
   FusedGap out;
   double chosen_mse = mse[best];
+  double chosen_sd_mse = sd_mse_of[best];
   out.positions = real[best]->positions;
   out.predictors = predictors[best]->bit();
   if (serving.size() > 1 && !usable.empty()) {
@@ -322,18 +350,24 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     }
     for (std::size_t i : serving) weight[i] /= total;
     double sse = 0.0;
+    double sd_sse = 0.0;
     for (std::size_t q : usable) {
       GapPositions mix = GapPositions::Zero(pseudo[q].length_frames, 3);
       double scale = 0.0;
+      double sd_scale = 0.0;
       for (std::size_t i : serving) {
         mix += weight[i] * simulated[i][q]->positions;
         scale += weight[i] * length_scale(pseudo[q], i);
+        sd_scale += weight[i] * sd_length_scale(pseudo[q], i);
       }
-      sse += scale * (mix - truth_block(pseudo[q])).squaredNorm();
+      const double squared = (mix - truth_block(pseudo[q])).squaredNorm();
+      sse += scale * squared;
+      sd_sse += sd_scale * squared;
     }
     const double mix_mse = sse / coordinates;
     if (!(chosen_mse < options.clear_win_ratio * mix_mse)) {
       chosen_mse = mix_mse;
+      chosen_sd_mse = sd_sse / coordinates;
       out.positions.setZero(gap.length_frames, 3);
       out.predictors = predictor_none;
       for (std::size_t i : serving) {
@@ -348,14 +382,19 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   out.shortened = shortened;
   // Pseudo gaps can be unlike the gap itself; then the predictors disagree on it by more than
   // their measured errors allow. For independent errors E|c − p_i|²/3 = v_c + v_i (per axis),
-  // so v_c ≈ D_i² − v_i with D_i² the mean per-axis squared distance of the choice c from
-  // predictor i over the gap and v_i its measured MSE: the 1σ is raised to the largest such
-  // estimate when that exceeds the measured one (the method-of-moments bound the stream uses).
-  double sd_mse = chosen_mse;
+  // so D_i² − v_i estimates v_c without bias, with D_i² the mean per-axis squared distance of
+  // the choice c from predictor i over the gap and v_i its measured MSE: the 1σ is raised to
+  // the mean of these estimates over the other predictors when that exceeds the measured one
+  // (their maximum, used before, is biased upwards and over-covered those gaps).
+  double sd_mse = chosen_sd_mse;
+  double raise_sum = 0.0;
+  double raise_count = 0.0;
   for (std::size_t i : serving) {
-    sd_mse =
-        std::max(sd_mse, mean_axis_squared_distance(out.positions, real[i]->positions) - mse[i]);
+    if (out.predictors == predictors[i]->bit()) continue;  // the choice itself
+    raise_sum += mean_axis_squared_distance(out.positions, real[i]->positions) - sd_mse_of[i];
+    raise_count += 1.0;
   }
+  if (raise_count > 0.0) sd_mse = std::max(sd_mse, raise_sum / raise_count);
   out.sd = Vector::Constant(gap.length_frames, options.sd_scale * std::sqrt(sd_mse));
   if (options.bridge_shape) bridge_shape(out.sd);
   return out;

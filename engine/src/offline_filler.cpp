@@ -180,10 +180,9 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
       const Eigen::Index u = gap.start_frame + i;
       const std::size_t at = static_cast<std::size_t>(u * N + gap.marker);
       result.positions.row(u).segment<3>(3 * gap.marker) = fused->positions.row(i);
-      // Evidence from shortened pseudo gaps only ever widens the smoother's own 1σ.
-      const double own_sd = result.sd(u, gap.marker);
-      result.sd(u, gap.marker) =
-          fused->shortened && std::isfinite(own_sd) ? std::max(own_sd, fused->sd(i)) : fused->sd(i);
+      // The fused 1σ replaces the smoother's own also where the evidence is shortened pseudo
+      // gaps: flooring it at the smoother's 1σ over-covered those gaps (the choice is rarely it).
+      result.sd(u, gap.marker) = fused->sd(i);
       result.predictors[at] = fused->predictors;
       if (result.states[at] != SampleState::filled && result.states[at] != SampleState::coasted) {
         result.states[at] = SampleState::filled;

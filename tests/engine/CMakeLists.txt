@@ -12,3 +12,6 @@ markerfill_add_test(engine_streaming_schedule_test SOURCES streaming_schedule_te
 # Streaming accuracy targets on the bundled recordings (reads C3D through formats/).
 markerfill_add_test(engine_streaming_accuracy_test SOURCES streaming_accuracy_test.cpp
                     LIBS markerfill::engine markerfill::formats)
+# The calibration of the reported 1σ (synthetic Gaussian errors and a bundled recording).
+markerfill_add_test(engine_sd_calibration_test SOURCES sd_calibration_test.cpp
+                    LIBS markerfill::engine markerfill::formats)

@@ -22,9 +22,17 @@ struct FusionOptions {
   // than the trial's own model. Placed round robin, nearest first, across the gaps.
   double max_hidden_fraction = 0.3;
   // Multiplies the measured error (raised where the predictors disagree on the gap, see
-  // fuse_gap) to give the reported 1σ. Below 1 because the raise is conservative: measured on
-  // the 9 shared trials it gave the pooled coverage nearest 68 / 95 % (docs/accuracy-fusion.md).
+  // fuse_gap) to give the reported 1σ; calibrated on held-out trials, not the shared test set
+  // (docs/accuracy-fusion.md, "Coverage of the reported sd").
   double sd_scale = 0.9;
+  // For the reported 1σ only (the choice keeps the growth laws of fuse_gap): a shortened pseudo
+  // gap's squared error is scaled to the gap's length by (length / its length)^exponent, the
+  // exponent fitted per predictor on the held-out trials (median over gaps, every gap measured on
+  // half- and quarter-length pseudo gaps against its own error). Predictors not listed: 1.
+  std::vector<std::pair<PredictorBits, double>> sd_length_exponent{{predictor_subspace, 0.9},
+                                                                   {predictor_relational, 0.1},
+                                                                   {predictor_spline, 2.0},
+                                                                   {predictor_exemplar, 0.3}};
   // Gaps with no leave-out evidence (trial edges, no room for a pseudo gap) keep the subspace
   // estimate; their 1σ is multiplied by the trial's median ratio of measured error to the
   // subspace 1σ over the gaps that were measured (when there is one).
@@ -39,10 +47,13 @@ struct FusionOptions {
   // With no leave-out evidence at all (no room even for a shortened pseudo gap), the first of
   // these that serves the gap fills it (the pooled ranking on the shared trials and on short
   // trials, docs/accuracy-fusion.md); the subspace smoother's estimate is kept where it is the
-  // choice. Otherwise the 1σ is the choice's own spread × prior_sd_scale, raised to its error
-  // implied by the predictors' disagreement on the gap where three or more serve it.
+  // choice. Otherwise the 1σ² is prior_disagreement_factor × the mean per-axis squared distance
+  // of the choice from the nearest other predictor serving the gap (calibrated on held-out
+  // trials with every gap forced onto this path), or, where no other predictor serves, the
+  // choice's own spread × prior_sd_scale.
   std::vector<PredictorBits> prior_order{predictor_exemplar, predictor_relational,
                                          predictor_subspace};
+  double prior_disagreement_factor = 0.3;
   double prior_sd_scale = 4.0;
   // With three or more predictors serving a gap, their disagreement on it adds an estimate of
   // each one's error there to the leave-out evidence (see fuse_gap).
@@ -86,9 +97,10 @@ struct FusedGap {
 // each single predictor and the inverse-variance mix (weights 1 / measured MSE) of all that
 // serve the gap; the best single one is used when it clearly wins (clear_win_ratio), else the
 // mix. The
-// reported 1σ is sd_scale × that measured per-axis RMS error, raised to the error the
-// predictors' disagreement on the gap itself implies when that is larger (shaped over the gap,
-// see FusionOptions::bridge_shape). std::nullopt when no predictor
+// reported 1σ is sd_scale × that measured per-axis RMS error (shortened pseudo gaps scaled by
+// FusionOptions::sd_length_exponent), raised to the mean error the predictors' disagreement on
+// the gap itself implies when that is larger (shaped over the gap, see
+// FusionOptions::bridge_shape). std::nullopt when no predictor
 // serves the gap or none has a pseudo gap to be measured on.
 std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
                                  const FrameMatrix& truth, const PredictorSet& predictors,
