@@ -180,8 +180,8 @@ double prior_factor(PredictorBits bit, const FusionOptions& options) {
 // No leave-out evidence for the gap: the first of FusionOptions::prior_order that serves it.
 // Its 1σ² is prior_disagreement_factor × its mean per-axis squared distance from the nearest
 // other predictor serving the gap (the predictors' own spreads under-state errors that are far
-// from them, and their spreads vary less than their errors), or its own spread ×
-// prior_sd_scale where nothing else serves. std::nullopt when the choice is the subspace
+// from them, and their spreads vary less than their errors), at least its own spread; or its own
+// spread × prior_sd_scale² where nothing else serves. std::nullopt when the choice is the subspace
 // smoother (the filler keeps its estimate and calibrates its 1σ) or nothing in the order serves.
 std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predictors,
                                      const std::vector<std::optional<GapPrediction>>& real,
@@ -208,9 +208,10 @@ std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predict
     const double d = mean_axis_squared_distance(real[i]->positions, real[x]->positions);
     if (std::isfinite(d) && (!nearest || d < *nearest)) nearest = d;
   }
-  const double sd_mse =
-      nearest ? options.prior_disagreement_factor * *nearest
-              : options.prior_sd_scale * options.prior_sd_scale * real[i]->variance.mean();
+  // Never below its own spread: predictors that coincide on the gap still share its error.
+  const double spread = real[i]->variance.mean();
+  const double sd_mse = nearest ? std::max(options.prior_disagreement_factor * *nearest, spread)
+                                : options.prior_sd_scale * options.prior_sd_scale * spread;
   out.sd = Vector::Constant(gap.length_frames, std::sqrt(sd_mse));
   if (options.bridge_shape) bridge_shape(out.sd);
   return out;

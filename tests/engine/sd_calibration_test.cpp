@@ -143,6 +143,55 @@ TEST(SdCalibration, ShortenedPseudoGapsScaleByTheLengthExponent) {
   EXPECT_LT(flat.within_2sd, bridge.within_2sd - 0.05);
 }
 
+// The truth plus `offset` in every coordinate, with its own variance `spread`.
+class OffsetPredictor final : public GapPredictor {
+ public:
+  OffsetPredictor(const FrameMatrix& truth, double offset, double spread, PredictorBits bit)
+      : truth_(truth), offset_(offset), spread_(spread), bit_(bit) {}
+  [[nodiscard]] PredictorBits bit() const override { return bit_; }
+  [[nodiscard]] std::optional<GapPrediction> predict(const Gap& gap) const override {
+    GapPrediction p;
+    p.positions = truth_.block(gap.start_frame, 3 * gap.marker, gap.length_frames, 3);
+    p.positions.array() += offset_;
+    p.variance = Vector::Constant(gap.length_frames, spread_);
+    return p;
+  }
+
+ private:
+  const FrameMatrix& truth_;
+  double offset_;
+  double spread_;
+  PredictorBits bit_;
+};
+
+// Law: with no pseudo gap the prior order's choice (the exemplar) reports 1σ² =
+// prior_disagreement_factor × its squared distance from the nearest other predictor, never
+// below its own spread, and prior_sd_scale² × its spread when nothing else serves.
+TEST(SdCalibration, NoPseudoGapSdFollowsTheNearestDisagreement) {
+  const FrameMatrix truth = testing::low_rank_motion(200, 4, 2, 0.0, 3);
+  const Gap gap{1, 50, 40};
+  const FusionOptions options;
+  const auto sd_rms = [&](const FusedGap& f) {
+    return std::sqrt(f.sd.squaredNorm() / static_cast<double>(f.sd.size()));
+  };
+  for (double c : {0.0, 1.0, 10.0}) {
+    PredictorSet set;
+    set.push_back(std::make_unique<OffsetPredictor>(truth, 0.0, 0.04, predictor_exemplar));
+    set.push_back(std::make_unique<OffsetPredictor>(truth, c, 1.0, predictor_relational));
+    set.push_back(std::make_unique<OffsetPredictor>(truth, 3.0 * c, 1.0, predictor_subspace));
+    const std::optional<FusedGap> f = fuse_gap(gap, {}, truth, set, set, options);
+    ASSERT_TRUE(f.has_value());
+    EXPECT_EQ(f->predictors, predictor_exemplar);
+    const double expected = std::sqrt(std::max(options.prior_disagreement_factor * c * c, 0.04));
+    EXPECT_NEAR(sd_rms(*f), expected, 1e-9) << "c " << c;
+  }
+  PredictorSet alone;
+  alone.push_back(std::make_unique<OffsetPredictor>(truth, 0.0, 0.04, predictor_exemplar));
+  const std::optional<FusedGap> f = fuse_gap(gap, {}, truth, alone, alone, options);
+  ASSERT_TRUE(f.has_value());
+  EXPECT_NEAR(sd_rms(*f), options.prior_sd_scale * 0.2, 1e-9);
+}
+
 FrameMatrix bundled_trial(const char* name) {
   const std::filesystem::path path = std::filesystem::path(MARKERFILL_TEST_DATA_DIR) / name;
   formats::Result<formats::Trial> trial = formats::read_trial(path.string());

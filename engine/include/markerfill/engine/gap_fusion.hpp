@@ -49,8 +49,8 @@ struct FusionOptions {
   // trials, docs/accuracy-fusion.md); the subspace smoother's estimate is kept where it is the
   // choice. Otherwise the 1σ² is prior_disagreement_factor × the mean per-axis squared distance
   // of the choice from the nearest other predictor serving the gap (calibrated on held-out
-  // trials with every gap forced onto this path), or, where no other predictor serves, the
-  // choice's own spread × prior_sd_scale.
+  // trials with every gap forced onto this path; at least the choice's own spread), or, where no
+  // other predictor serves, the choice's own spread × prior_sd_scale².
   std::vector<PredictorBits> prior_order{predictor_exemplar, predictor_relational,
                                          predictor_subspace};
   double prior_disagreement_factor = 0.3;
