@@ -10,14 +10,14 @@ const STATE = { unset: 0, observed: 1, missing: 2, filled_live: 3, filled_smooth
 const STATE_NAME = ['unset', 'observed', 'missing', 'filled (live)', 'filled (smoothed)',
                     'unfillable', 'input rejected', 'coasted'];
 const FLAG = { has_sd: 1, smoothed: 2, has_predictors: 4, warming_up: 8, coasted: 16, has_states: 32 };
-const PREDICTOR = [[1, 'subspace'], [2, 'relational'], [4, 'spline'], [8, 'local'], [16, 'exemplar']];
+const PREDICTOR = [[1, 'subspace'], [2, 'relational'], [4, 'spline'], [8, 'local']];
 
 const css = getComputedStyle(document.documentElement);
 const colour = (name) => new THREE.Color(css.getPropertyValue(name).trim());
 const COLOURS = {
   observed: colour('--observed'), filled: colour('--filled'), coasted: colour('--coasted'),
   rejected: colour('--rejected'), subspace: colour('--subspace'), relational: colour('--relational'),
-  spline: colour('--spline'), local: colour('--local'), exemplar: colour('--exemplar'),
+  spline: colour('--spline'), local: colour('--local'),
 };
 const MARKER_RADIUS_MM = 16;  // drawn size, a little larger than real markers to be seen
 const MAX_TAGS = 16;      // labels of filled markers shown at once (all labels: every drawn one)
