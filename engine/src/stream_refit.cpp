@@ -8,6 +8,8 @@
 namespace markerfill::engine {
 namespace {
 
+thread_local const std::atomic<bool>* refit_cancel_flag = nullptr;
+
 bool seen(const Vector& frame, Eigen::Index k) {
   return std::isfinite(frame(3 * k)) && std::isfinite(frame(3 * k + 1)) &&
          std::isfinite(frame(3 * k + 2));
@@ -91,6 +93,19 @@ std::optional<SubspaceModel> fit(const RefitJob& job, const std::vector<SharedFr
 
 }  // namespace
 
+ScopedRefitCancel::ScopedRefitCancel(const std::atomic<bool>* cancel)
+    : previous_(refit_cancel_flag) {
+  refit_cancel_flag = cancel;
+}
+
+ScopedRefitCancel::~ScopedRefitCancel() {
+  refit_cancel_flag = previous_;
+}
+
+bool refit_cancelled() {
+  return refit_cancel_flag != nullptr && refit_cancel_flag->load(std::memory_order_relaxed);
+}
+
 const FilterStep& ModelTrack::step(const Vector& frame) {
   std::vector<std::uint8_t> mask = observation_mask(*model, frame);
   FilterStep s = filter->step(frame, mask);
@@ -159,6 +174,7 @@ void ModelTrack::pop() {
 }
 
 bool run_refit(RefitJob& job) {
+  if (refit_cancelled()) return false;
   // Held-out split: the first model holds out the last quarter of the warm-up, a refit the
   // frames since the previous snapshot (never seen by any model yet).
   const std::size_t n = job.new_frames.size();
@@ -175,6 +191,7 @@ bool run_refit(RefitJob& job) {
                                 job.new_frames.end());
   if (!held.empty()) {
     const std::optional<SubspaceModel> trial = fit(job, job.new_frames, held_from, options);
+    if (refit_cancelled()) return false;
     if (trial) {
       std::vector<Eigen::Index> ranks;
       std::vector<double> tols;
@@ -199,9 +216,14 @@ bool run_refit(RefitJob& job) {
     }
   }
   if (job.stats) {
-    for (const SharedFrame& f : job.new_frames) job.stats->add(*f);
+    // O(D²) per frame: thousands of frames of a large marker set take seconds.
+    for (const SharedFrame& f : job.new_frames) {
+      if (refit_cancelled()) return false;
+      job.stats->add(*f);
+    }
   }
   if (choose) options.tol = chosen_tol;
+  if (refit_cancelled()) return false;
   std::optional<SubspaceModel> model = fit(job, job.new_frames, n, options);
   // Released now, on the job's thread and before it waits for new frames: often the last
   // references to thousands of frames, whose release took the filler's thread 2.2 ms at a
@@ -209,7 +231,7 @@ bool run_refit(RefitJob& job) {
   // 240 Hz × 200).
   std::vector<SharedFrame>().swap(job.new_frames);
   std::vector<SharedFrame>().swap(held);
-  if (!model) return false;
+  if (!model || refit_cancelled()) return false;
 
   ModelTrack track;
   track.model = std::make_shared<SubspaceModel>(std::move(*model));
@@ -223,7 +245,10 @@ bool run_refit(RefitJob& job) {
       std::isfinite(error_variance)
           ? error_variance
           : std::max(track.model->sigma_r, track.model->residual_variance.mean());
-  for (const SharedFrame& f : job.window) track.step(*f);
+  for (const SharedFrame& f : job.window) {
+    if (refit_cancelled()) return false;
+    track.step(*f);
+  }
   if (job.inbox) {
     // Woken once per inbox_batch_frames frames; the last batch ends at filter_through, so the
     // job is done as soon as that frame has come (and been filtered).
@@ -233,6 +258,7 @@ bool run_refit(RefitJob& job) {
       const SharedFrame f =
           job.inbox->wait_for(static_cast<std::size_t>(index - job.snapshot_index - 1),
                               static_cast<std::size_t>(wake_at - job.snapshot_index - 1));
+      if (refit_cancelled()) return false;
       if (!f) break;
       track.catch_up(*f);
     }

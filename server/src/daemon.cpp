@@ -3,7 +3,6 @@
 #include <malloc.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
-#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -16,7 +15,6 @@
 #include <csignal>
 #include <cstdio>
 #include <functional>
-#include <future>
 #include <random>
 #include <thread>
 
@@ -39,28 +37,6 @@ std::uint64_t make_session_id() {
   std::uint64_t id = 0;
   while (id == 0) id = (std::uint64_t{device()} << 32) ^ std::uint64_t{device()};
   return id;
-}
-
-// Fits run on their own thread. Refits at a lower scheduling priority (nice +10: on a busy
-// machine the socket thread wins the cores, and a refit that is late only postpones its swap).
-// The first fit of each filler (each copy of the launcher; a filler makes it first) keeps the
-// daemon's priority: until it lands there is no subspace fill at all, and at nice +10 beside a
-// saturated socket thread it took longer than a 20 000-frame max-rate run
-// (markerfill_bench_daemon, "max rate, 50 markers": model v1 only at end of stream).
-engine::RefitLauncher async_launcher() {
-  return [first = true](std::function<std::optional<engine::SubspaceModel>()> fit) mutable {
-    const int nice = first ? 0 : 10;
-    first = false;
-    try {
-      return std::async(std::launch::async, [fit = std::move(fit), nice]() {
-        if (nice != 0) (void)setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), nice);
-        return fit();
-      });
-    } catch (const std::system_error&) {
-      // No thread available: the filler runs the fit inline when it needs the result.
-      return std::async(std::launch::deferred, std::move(fit));
-    }
-  };
 }
 
 // A timer re-armed after each expiry; its next expiry bounds the poll timeout.
@@ -102,6 +78,9 @@ void keep_heap() {
 
 constexpr std::chrono::milliseconds max_poll_wait{50};
 constexpr int max_messages_per_wakeup = 256;  // bounds the time between timer checks
+// So does this, for large streams (256 frames of 512 markers took 0.6 s): a signal and the
+// timers are handled between batches.
+constexpr std::chrono::milliseconds max_work_per_wakeup{20};
 constexpr std::size_t max_sinks = 16;
 // What one stream being built may hold of its input until it is ready (then it is refused
 // as opening_queue_full): more than a build takes at any realtime rate, bounded memory.
@@ -112,6 +91,11 @@ constexpr std::size_t max_opening_queue_bytes = std::size_t{64} << 20;
 constexpr std::size_t max_inline_build_markers = 32;
 // At shutdown, builds still running get this long to finish so their queued input is processed.
 constexpr std::chrono::milliseconds shutdown_build_wait{2000};
+// At shutdown, the input already queued is processed for at most this long (what is left then
+// is counted and logged): the exit stays under a second.
+constexpr std::chrono::milliseconds shutdown_drain_wait{600};
+// The input is drained once no message came for this long.
+constexpr std::chrono::milliseconds shutdown_quiet{10};
 
 }  // namespace
 
@@ -129,7 +113,7 @@ Daemon::Daemon(Config config)
 }
 
 Daemon::~Daemon() {
-  streams_.clear();  // waits for refits still running
+  streams_.clear();  // fits still running are not waited for (FitLauncher)
 }
 
 void Daemon::attach(std::unique_ptr<OutputSink> sink) {
@@ -240,7 +224,7 @@ void Daemon::start_opening(std::string_view stream, const protocol::MetadataMess
   job.stream = std::string(stream);
   job.coordinates = static_cast<Eigen::Index>(3 * metadata.marker_names.size());
   job.options = stream_options(config_, metadata.rate_hz);
-  job.launcher = async_launcher();
+  job.launcher = fits_.launcher();
   ++counters_.openings.requested;
   openings_.insert_or_assign(std::string(stream), std::move(opening));
   builder_.submit(std::move(job));
@@ -390,7 +374,7 @@ void Daemon::on_metadata(const protocol::MessageHeader& header,
       ended_streams_.erase(ended_streams_.begin());
     }
     auto created = std::make_unique<StreamProcessor>(std::string(stream), session_id_, config_,
-                                                     fanout_, async_launcher());
+                                                     fanout_, fits_.launcher());
     created->set_retire([this](std::unique_ptr<engine::StreamingFiller> filler) {
       builder_.retire(std::move(filler));
     });
@@ -599,7 +583,6 @@ int Daemon::run() {
       polled.push_back(sink.get());
     }
   }
-  zmq::message_t message;
   bool fatal = false;
   while (!stop_requested_.load()) {
     io.poll();
@@ -619,24 +602,7 @@ int Daemon::run() {
       if ((items[1].revents & ZMQ_POLLIN) != 0 || (items[1].fd < 0 && !openings_.empty())) {
         collect_built();
       }
-      if ((items[0].revents & ZMQ_POLLIN) != 0) {
-        for (int i = 0; i < max_messages_per_wakeup && !stop_requested_.load(); ++i) {
-          if (!input_.recv(message, zmq::recv_flags::dontwait)) {
-            counters_.input_queue_depth = 0;
-            break;
-          }
-          counters_.input_queue_max_depth =
-              std::max(counters_.input_queue_max_depth, ++counters_.input_queue_depth);
-          if (message.more()) {  // the protocol is single-part: drop every part, count once
-            while (message.more() && input_.recv(message, zmq::recv_flags::none)) {
-            }
-            ++counters_.messages_in;
-            counters_.malformed.add("multipart");
-            continue;
-          }
-          handle_input(message);
-        }
-      }
+      if ((items[0].revents & ZMQ_POLLIN) != 0) (void)receive_input(max_messages_per_wakeup, true);
     } catch (const zmq::error_t& error) {
       if (error.num() == EINTR) continue;
       spdlog::critical("socket error: {}", error.what());
@@ -644,11 +610,71 @@ int Daemon::run() {
       break;
     }
   }
-  shutdown();
+  shutdown(fatal);
   return fatal ? 1 : 0;
 }
 
-void Daemon::shutdown() {
+int Daemon::receive_input(int max_messages, bool until_stop) {
+  zmq::message_t message;
+  int received = 0;
+  const SteadyClock::time_point until = SteadyClock::now() + max_work_per_wakeup;
+  for (; received < max_messages && !(until_stop && stop_requested_.load()); ++received) {
+    if (received > 0 && SteadyClock::now() >= until) break;
+    if (!input_.recv(message, zmq::recv_flags::dontwait)) {
+      counters_.input_queue_depth = 0;
+      break;
+    }
+    counters_.input_queue_max_depth =
+        std::max(counters_.input_queue_max_depth, ++counters_.input_queue_depth);
+    if (message.more()) {  // the protocol is single-part: drop every part, count once
+      while (message.more() && input_.recv(message, zmq::recv_flags::none)) {
+      }
+      ++counters_.messages_in;
+      counters_.malformed.add("multipart");
+      continue;
+    }
+    handle_input(message);
+  }
+  return received;
+}
+
+void Daemon::drain_input() {
+  // Every fit gives up now: none holds up the frames below, the final flush or the exit.
+  fits_.cancel_all();
+  const SteadyClock::time_point deadline = SteadyClock::now() + shutdown_drain_wait;
+  std::uint64_t processed = 0;
+  try {
+    while (SteadyClock::now() < deadline) {
+      if (!openings_.empty()) collect_built();
+      zmq_pollitem_t item{input_.handle(), 0, ZMQ_POLLIN, 0};
+      if (zmq::poll(&item, 1, shutdown_quiet) == 0) {
+        if (openings_.empty()) break;
+        continue;  // a build may still hand over its queued input
+      }
+      processed += static_cast<std::uint64_t>(receive_input(max_messages_per_wakeup, false));
+    }
+    // Counted, not processed: a producer still sending must not hold up the exit either.
+    std::uint64_t left = 0;
+    zmq::message_t message;
+    const SteadyClock::time_point count_deadline = SteadyClock::now() + shutdown_quiet;
+    while (SteadyClock::now() < count_deadline && input_.recv(message, zmq::recv_flags::dontwait)) {
+      if (!message.more()) ++left;
+    }
+    if (left > 0) {
+      counters_.rejected.add("shutdown", left);
+      spdlog::warn("stopped with {} input messages not processed ({} processed at shutdown)", left,
+                   processed);
+    } else if (processed > 0) {
+      spdlog::info("processed the {} input messages queued at shutdown", processed);
+    }
+  } catch (const zmq::error_t& error) {
+    spdlog::error("socket error while draining the input at shutdown: {}", error.what());
+  }
+}
+
+void Daemon::shutdown(bool fatal) {
+  if (!fatal) drain_input();
+  fits_.cancel_all();
   // Streams still being built: what they queued is processed if the build ends in time.
   const SteadyClock::time_point build_deadline = SteadyClock::now() + shutdown_build_wait;
   while (!openings_.empty() && SteadyClock::now() < build_deadline) {

@@ -911,6 +911,70 @@ TEST(Faults, DaemonRestartMidStreamIsCountedAndReportedByRecordAndReplay) {
   fs::remove_all(dir);
 }
 
+// ---- 3c. SIGTERM during a fit (issue 19 §7) ---------------------------------------------------
+
+// SIGTERM while the first model of a 512-marker stream is being fitted (an eigen-decomposition
+// of 1 536 coordinates, seconds under a sanitizer) and while frames are still queued on the
+// input: the fit is cancelled, every frame that reached the daemon is processed and published,
+// and the daemon exits within the bound.
+TEST(Faults, SigtermDuringA512MarkerFitPublishesEveryQueuedFrameAndExitsPromptly) {
+  constexpr std::size_t markers = 512;
+  // 150 frames queued at the signal (as in the issue: 145); fewer where each takes longer.
+#if defined(MARKERFILL_SANITIZED)
+  constexpr std::uint64_t frames = 110;
+#else
+  constexpr std::uint64_t frames = 210;
+#endif
+  Daemon daemon({});  // warm-up 30 frames
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  daemon.drain_log();
+  Session session(daemon, {"wide/live", "wide/status"});
+  session.sub.set(zmq::sockopt::rcvhwm, 0);  // everything published is kept for the count below
+  ASSERT_TRUE(session.connected());
+  send(session.push, metadata("wide", markers, 100.0));
+  constexpr std::uint64_t before_fit = 60;  // the fit starts at frame 29
+  for (std::uint64_t s = 0; s < before_fit; ++s) {
+    send(session.push, frame("wide", markers, s, static_cast<double>(s)));
+  }
+  std::vector<std::uint64_t> live;
+  std::optional<nlohmann::json> last_status;
+  auto take = [&](const Got& got) {
+    if (got.topic == "wide/live") {
+      live.push_back(std::get<protocol::FrameMessage>(got.message).sequence);
+    } else if (got.topic == "wide/status") {
+      last_status = std::get<protocol::StatusMessage>(got.message).details;
+    }
+  };
+  const auto started = SteadyClock::now();
+  while (live.size() < 40 && SteadyClock::now() - started < 30s) {
+    if (std::optional<Got> got = receive(session.sub, 100ms)) take(*got);
+  }
+  ASSERT_GE(live.size(), 40U) << "the daemon did not start publishing";
+  // The rest in a burst: on the daemon's input queue within milliseconds (loopback, 12 kB
+  // each), processed in hundreds.
+  for (std::uint64_t s = before_fit; s < frames; ++s) {
+    send(session.push, frame("wide", markers, s, static_cast<double>(s)));
+  }
+  std::this_thread::sleep_for(50ms);
+  const auto signalled = SteadyClock::now();
+  const Finished stopped = daemon.stop();
+  const auto exit_ms =
+      std::chrono::duration_cast<std::chrono::milliseconds>(SteadyClock::now() - signalled);
+  EXPECT_EQ(stopped.exit_code, 0) << stopped.err;
+  while (std::optional<Got> got = receive(session.sub, 500ms)) take(*got);
+  std::printf("SIGTERM during a %zu-marker fit: exit after %lld ms, %zu of %llu frames out\n",
+              markers, static_cast<long long>(exit_ms.count()), live.size(),
+              static_cast<unsigned long long>(frames));
+  EXPECT_EQ(live.size(), frames) << stopped.err.substr(
+      stopped.err.size() > 3000 ? stopped.err.size() - 3000 : 0);
+  for (std::size_t i = 0; i < live.size(); ++i) ASSERT_EQ(live[i], i);
+  // The README promises under 1 s; the bound leaves room for a sanitizer build and a loaded
+  // machine (uncancelled, the fit alone held the exit for 2.5 s in a Release build).
+  EXPECT_LT(exit_ms.count(), 1500) << stopped.err;
+  ASSERT_TRUE(last_status) << "no final status";
+  EXPECT_EQ((*last_status)["frames_in"], frames) << last_status->dump();
+}
+
 // ---- 4. input plausibility --------------------------------------------------------------------
 
 TEST(Faults, ZeroPositionAndOneMetreJumpAreInputRejected) {

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -99,10 +100,27 @@ struct RefitJob {
   std::optional<ModelTrack> track;  // set when a model was fitted
 };
 
+// Cancellation of the fits run on this thread (markerfilld sets the flag at shutdown, so that
+// no fit holds up its exit): while a scope is alive, run_refit checks its flag between its
+// stages and gives up (no model) once it is set. One eigen-decomposition is not interrupted.
+class ScopedRefitCancel {
+ public:
+  explicit ScopedRefitCancel(const std::atomic<bool>* cancel);
+  ~ScopedRefitCancel();
+  ScopedRefitCancel(const ScopedRefitCancel&) = delete;
+  ScopedRefitCancel& operator=(const ScopedRefitCancel&) = delete;
+
+ private:
+  const std::atomic<bool>* previous_;
+};
+
+// Whether the flag of the innermost ScopedRefitCancel on this thread is set.
+[[nodiscard]] bool refit_cancelled();
+
 // Fits the job's model: a held-out fit (before the newest frames) chooses the rank tolerance
 // among the candidates by the leave-one-marker-out error on those frames, and measures that
 // error; the final model learns from every frame; the window is filtered with it.
-// Returns whether a model was fitted.
+// Returns whether a model was fitted (false when cancelled).
 bool run_refit(RefitJob& job);
 
 }  // namespace markerfill::engine

@@ -20,6 +20,7 @@
 #include "markerfill/server/config.hpp"
 #include "markerfill/server/counter_map.hpp"
 #include "markerfill/server/curve_server.hpp"
+#include "markerfill/server/fit_launcher.hpp"
 #include "markerfill/server/log_limiter.hpp"
 #include "markerfill/server/output_sink.hpp"
 #include "markerfill/server/publisher.hpp"
@@ -129,7 +130,12 @@ class Daemon final : private protocol::MessageHandler {
   StreamProcessor* find_stream(std::string_view stream);
   void publish_daemon_status(std::int64_t now_ns, std::string_view message);
   void log_status() const;
-  void shutdown();
+  // Receives and handles at most `max_messages` queued input messages (fewer once a stop is
+  // requested, with `until_stop`); returns how many.
+  int receive_input(int max_messages, bool until_stop);
+  // At shutdown: cancels the fits and processes the input already queued (bounded in time).
+  void drain_input();
+  void shutdown(bool fatal);
 
   Config config_;
   std::uint64_t session_id_;
@@ -146,6 +152,7 @@ class Daemon final : private protocol::MessageHandler {
   std::int64_t started_steady_ns_ = 0;
   Timestamp received_;  // of the input message being dispatched
 
+  FitLauncher fits_;       // before the fillers, whose launchers refer to it
   StreamBuilder builder_;  // before streams_: their fillers are retired to it
   std::map<std::string, Opening, std::less<>> openings_;
   std::uint64_t next_opening_id_ = 1;
