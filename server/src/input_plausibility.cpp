@@ -1,5 +1,6 @@
 #include "markerfill/server/input_plausibility.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -17,9 +18,11 @@ InputPlausibility::InputPlausibility(double max_speed_m_s, double rate_hz, std::
       rate_hz_(rate_hz),
       tracks_(markers) {}
 
-double InputPlausibility::max_step_mm(std::int64_t frames) const {
+double InputPlausibility::max_step_mm(std::int64_t frames, double speed_mm_s) const {
   if (!(max_speed_mm_s_ > 0.0 && rate_hz_ > 0.0)) return std::numeric_limits<double>::infinity();
-  return max_speed_mm_s_ * static_cast<double>(frames) / rate_hz_ + slack_mm;
+  const double t_s = static_cast<double>(frames) / rate_hz_;
+  const double accelerated = speed_mm_s * t_s + 0.5 * 1000.0 * max_accel_m_s2 * t_s * t_s;
+  return std::min(max_speed_mm_s_ * t_s, accelerated) + slack_mm;
 }
 
 void InputPlausibility::judge(engine::Vector& input_mm, bool discontinuity,
@@ -46,15 +49,26 @@ void InputPlausibility::judge(engine::Vector& input_mm, bool discontinuity,
       continue;
     }
     Track& track = tracks_[k];
-    bool plausible = track.reference_frame < 0 ||
-                     distance_mm(p, track.reference) <= max_step_mm(frame - track.reference_frame);
-    if (!plausible && track.candidate_frame == frame - 1 &&
-        distance_mm(p, track.candidate) <= max_step_mm(1)) {
-      plausible = true;  // two consecutive frames agree: the marker really is here now
+    const std::int64_t since = frame - track.reference_frame;
+    const double moved_mm = track.reference_frame < 0 ? 0.0 : distance_mm(p, track.reference);
+    // Unknown speed (one accepted position): only the speed bound applies.
+    const double speed_before = track.speed_mm_s < 0.0 ? max_speed_mm_s_ : track.speed_mm_s;
+    bool plausible = track.reference_frame < 0 || moved_mm <= max_step_mm(since, speed_before);
+    double speed_mm_s =
+        track.reference_frame < 0
+            ? -1.0
+            : moved_mm * rate_hz_ / static_cast<double>(std::max<std::int64_t>(since, 1));
+    if (!plausible && track.candidate_frame == frame - 1) {
+      const double from_candidate_mm = distance_mm(p, track.candidate);
+      if (from_candidate_mm <= max_step_mm(1, 0.0)) {
+        plausible = true;  // two consecutive frames agree: the marker really is here now
+        speed_mm_s = from_candidate_mm * rate_hz_;
+      }
     }
     if (plausible) {
       for (int c = 0; c < 3; ++c) track.reference[c] = p[c];
       track.reference_frame = frame;
+      track.speed_mm_s = std::isfinite(speed_mm_s) ? speed_mm_s : -1.0;
       track.candidate_frame = -1;
     } else {
       for (int c = 0; c < 3; ++c) track.candidate[c] = p[c];

@@ -1004,6 +1004,48 @@ TEST(Faults, ZeroPositionAndOneMetreJumpAreInputRejected) {
   EXPECT_EQ((*got.details)["rejected_samples"]["implausible_jump"], 1);
 }
 
+// Issue 19 §7: the jump test is a speed over the time since the marker's last accepted position
+// that a marker reaches only by accelerating. At 50 Hz a 1 m one-frame jump (which the per-frame
+// bound, 50 m/s × 20 ms + 20 mm, let through) and at 100 Hz four 0.5 m steps (which carried a
+// marker 2 m in 4 frames) are input_rejected, and the marker is accepted again where it is.
+TEST(Faults, JumpsAreJudgedByTheTimeSinceTheLastAcceptedPositionAt50And100Hz) {
+  Daemon daemon({});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  Session s50(daemon, {"j50/"});
+  Session s100(daemon, {"j100/"});
+  ASSERT_TRUE(s50.connected());
+  ASSERT_TRUE(s100.connected());
+  send(s50.push, metadata("j50", 4, 50.0));
+  send(s100.push, metadata("j100", 4, 100.0));
+  for (std::uint64_t s = 0; s < 100; ++s) {
+    protocol::FrameMessage f50 = frame("j50", 4, s, static_cast<double>(s));
+    if (s == 60) f50.positions_mm[3] += 1000.0;  // marker 1: 1 m in one frame
+    send(s50.push, f50);
+    protocol::FrameMessage f100 = frame("j100", 4, s, static_cast<double>(s));
+    if (s >= 60 && s < 64) f100.positions_mm[3] += 500.0 * static_cast<double>(s - 59);
+    send(s100.push, f100);
+  }
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "j50";
+  send(s50.push, eos);
+  eos.stream = "j100";
+  send(s100.push, eos);
+  const StreamRun at50 = collect(s50.sub, "j50", 20s);
+  ASSERT_EQ(at50.live_frames.size(), 100U);
+  EXPECT_EQ(at50.live_frames[60].states[1], protocol::MarkerState::input_rejected);
+  EXPECT_EQ(at50.live_frames[61].states[1], protocol::MarkerState::observed);
+  ASSERT_TRUE(at50.details);
+  EXPECT_EQ((*at50.details)["rejected_samples"]["implausible_jump"], 1) << at50.details->dump();
+  const StreamRun at100 = collect(s100.sub, "j100", 20s);
+  ASSERT_EQ(at100.live_frames.size(), 100U);
+  for (std::size_t s = 60; s < 64; ++s) {
+    EXPECT_EQ(at100.live_frames[s].states[1], protocol::MarkerState::input_rejected) << s;
+  }
+  EXPECT_EQ(at100.live_frames[64].states[1], protocol::MarkerState::observed);
+  ASSERT_TRUE(at100.details);
+  EXPECT_EQ((*at100.details)["rejected_samples"]["implausible_jump"], 4) << at100.details->dump();
+}
+
 // ---- 5-7. single-part input, config checks, CLI limits ----------------------------------------
 
 TEST(Faults, MultipartInputIsMalformedAndTheDaemonGoesOn) {

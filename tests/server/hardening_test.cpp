@@ -221,8 +221,14 @@ TEST(InputPlausibility, OneFrameSpikeIsRejectedAndARealRelocationCostsOneFrame) 
 
 TEST(InputPlausibility, AllowanceGrowsWithTheFramesSinceTheLastAcceptedSample) {
   InputPlausibility policy(10.0, 100.0, 1);
-  EXPECT_NEAR(policy.max_step_mm(1), 100.0 + InputPlausibility::slack_mm, 1e-9);
-  EXPECT_NEAR(policy.max_step_mm(10), 1000.0 + InputPlausibility::slack_mm, 1e-9);
+  // From rest, the acceleration bound: a t² / 2 (2 000 m/s², 10 ms: 100 mm) ...
+  EXPECT_NEAR(policy.max_step_mm(1, 0.0), 100.0 + InputPlausibility::slack_mm, 1e-9);
+  // ... and never beyond the speed bound (10 m/s × 0.1 s), however fast the marker was.
+  EXPECT_NEAR(policy.max_step_mm(10, 0.0), 1000.0 + InputPlausibility::slack_mm, 1e-9);
+  EXPECT_NEAR(policy.max_step_mm(1, 5000.0), 100.0 + InputPlausibility::slack_mm, 1e-9);
+  // At 2 m/s: v t + a t² / 2 = 20 mm + 100 mm.
+  InputPlausibility fast(50.0, 100.0, 1);
+  EXPECT_NEAR(fast.max_step_mm(1, 2000.0), 120.0 + InputPlausibility::slack_mm, 1e-9);
   std::vector<std::uint32_t> rejected;
   CounterMap counts;
   engine::Vector v = frame_of({0.5, 0.5, 0.5});
@@ -234,6 +240,57 @@ TEST(InputPlausibility, AllowanceGrowsWithTheFramesSinceTheLastAcceptedSample) {
   engine::Vector later = frame_of({900.0, 0.5, 0.5});  // 900 mm after 10 frames: plausible
   policy.judge(later, false, rejected, counts);
   EXPECT_TRUE(rejected.empty());
+}
+
+// Issue 19 §7: at 50 Hz the per-frame speed bound alone (50 m/s × 20 ms + 20 mm) let a 1 m
+// one-frame jump through as observed.
+TEST(InputPlausibility, OneMetreOneFrameJumpAt50HzIsRejected) {
+  InputPlausibility policy(InputPlausibility::default_max_speed_m_s, 50.0, 1);
+  std::vector<std::uint32_t> rejected;
+  CounterMap counts;
+  auto judge = [&](double x) {
+    engine::Vector v = frame_of({x, 200.0, 900.0});
+    rejected.clear();
+    policy.judge(v, false, rejected, counts);
+    return rejected.empty();
+  };
+  for (int t = 0; t < 10; ++t) EXPECT_TRUE(judge(100.0 + 10.0 * t));  // 0.5 m/s
+  EXPECT_FALSE(judge(1190.0));  // 1 m beyond where it was headed, in one frame
+  EXPECT_TRUE(judge(200.0));    // back where it should be: the reference did not move
+  EXPECT_EQ(counts.get("implausible_jump"), 1U);
+}
+
+// Issue 19 §7: at 100 Hz 0.5 m steps (each within 50 m/s × 10 ms + 20 mm of the last accepted
+// position) carried a marker 2 m in 4 frames.
+TEST(InputPlausibility, HalfMetreStepsAt100HzDoNotCarryAMarkerAway) {
+  InputPlausibility policy(InputPlausibility::default_max_speed_m_s, 100.0, 1);
+  std::vector<std::uint32_t> rejected;
+  CounterMap counts;
+  auto judge = [&](double x) {
+    engine::Vector v = frame_of({x, 200.0, 900.0});
+    rejected.clear();
+    policy.judge(v, false, rejected, counts);
+    return rejected.empty();
+  };
+  for (int t = 0; t < 10; ++t) EXPECT_TRUE(judge(100.0 + 5.0 * t));  // 0.5 m/s
+  for (int step = 1; step <= 4; ++step) {
+    EXPECT_FALSE(judge(145.0 + 500.0 * step)) << "step " << step;
+  }
+  EXPECT_EQ(counts.get("implausible_jump"), 4U);
+  EXPECT_TRUE(judge(195.0));  // the marker where it really is: accepted
+  // A marker that really moves at 20 m/s (0.2 m per frame) passes, also after a short gap.
+  InputPlausibility fast(InputPlausibility::default_max_speed_m_s, 100.0, 1);
+  CounterMap fast_counts;
+  double x = 0.0;
+  double speed_mm_frame = 0.0;
+  for (int t = 0; t < 40; ++t) {
+    speed_mm_frame = std::min(200.0, speed_mm_frame + 100.0);  // 1 000 m/s² up to 20 m/s
+    x += speed_mm_frame;
+    engine::Vector v = frame_of({x, 200.0, 900.0});
+    if (t == 20 || t == 21) v.setConstant(std::nan(""));  // two frames missing
+    fast.judge(v, false, rejected, fast_counts);
+  }
+  EXPECT_EQ(fast_counts.get("implausible_jump"), 0U);
 }
 
 TEST(InputPlausibility, RejectsNothingOnTheBundledRecordingsAtTheDefaultSpeed) {
