@@ -33,7 +33,12 @@ std::int64_t AdmissionControl::estimate_stream_bytes(const Config& config, std::
   const double gaps =
       std::min(static_cast<double>(exemplar.max_gaps), static_cast<double>(markers));
   const double rows = library * (3.0 * exemplar.describing_markers + 3.0);
-  const double bytes = 8.0 * (4.0 * d * d + 2.0 * warmup * d + library * d + gaps * rows) +
+  // D² terms: the filler's moment statistics (4 D²) and a fit's working set beside them (the
+  // first fit's own statistics, the moments' copies, the covariance and its reduction: 7 D²),
+  // which the daemon's heap keeps at its high-water mark (keep_heap). Measured against the
+  // daemon's resident growth per stream: markerfill_bench_daemon_memory.
+  constexpr double d2_doubles = 11.0;
+  const double bytes = 8.0 * (d2_doubles * d * d + 2.0 * warmup * d + library * d + gaps * rows) +
                        64.0 * library + double{1 << 20};
   const double cap = static_cast<double>(std::numeric_limits<std::int64_t>::max() / 2);
   return static_cast<std::int64_t>(std::min(bytes, cap));

@@ -66,3 +66,13 @@ target_link_libraries(markerfill_bench_fleet PRIVATE markerfill_bench_data marke
 target_compile_definitions(markerfill_bench_fleet PRIVATE MARKERFILLD_PATH="$<TARGET_FILE:markerfilld>")
 add_dependencies(markerfill_bench_fleet markerfilld)
 markerfill_configure_target(markerfill_bench_fleet)
+
+# Per-stream memory estimate of markerfilld (AdmissionControl::estimate_stream_bytes) against
+# the real daemon's resident memory growth per stream, 50..512 markers (a printed harness).
+find_package(cppzmq REQUIRED)
+add_executable(markerfill_bench_daemon_memory daemon_memory_bench.cpp)
+target_link_libraries(markerfill_bench_daemon_memory PRIVATE markerfill::server cppzmq)
+target_compile_definitions(markerfill_bench_daemon_memory PRIVATE
+  MARKERFILLD_PATH="$<TARGET_FILE:markerfilld>")
+markerfill_configure_target(markerfill_bench_daemon_memory)
+add_dependencies(markerfill_bench_daemon_memory markerfilld)

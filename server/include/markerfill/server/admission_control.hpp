@@ -22,9 +22,9 @@ class AdmissionControl {
  public:
   explicit AdmissionControl(const Config& config);
 
-  // Estimated bytes of one stream's model: the refit statistics and the fit's working copies
-  // are O(D²) for D = 3·markers (4 D×D double matrices), plus two copies of the warm-up
-  // buffer (warmup frames × D doubles) and a fixed 1 MiB.
+  // Estimated peak bytes of one stream, fits included: the refit statistics and a fit's working
+  // set are O(D²) for D = 3·markers (11 D×D double matrices), plus two copies of the warm-up
+  // buffer (warmup frames × D doubles), the nearest-pose library and its open gaps, and 1 MiB.
   [[nodiscard]] static std::int64_t estimate_stream_bytes(const Config& config, std::size_t markers,
                                                           double rate_hz);
   // Half the machine's physical memory (sysconf), or 4 GiB when it cannot be read.
