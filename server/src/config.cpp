@@ -142,6 +142,9 @@ Expected<void, Error> validate(const Config& config) {
     return Error{"max_stream_opens_per_s must be in [0, 1000000] (0 = no limit)"};
   }
   if (config.memory_budget_bytes < 0) return Error{"memory_budget_bytes must be >= 0 (0 = auto)"};
+  if (config.output_queue_budget_bytes < 0) {
+    return Error{"output_queue_budget_bytes must be >= 0 (0 = no total cap)"};
+  }
   if (config.stream_release_ms < 1 || config.stream_release_ms > max_interval_ms) {
     return Error{"stream_release_ms must be in [1, 86400000]"};
   }
@@ -228,6 +231,9 @@ Expected<void, Error> apply_json(const nlohmann::json& json, Config& config) {
     } else if (key == "memory_budget_bytes") {
       error = read_int(value, key, 0, std::numeric_limits<std::int64_t>::max(),
                        config.memory_budget_bytes);
+    } else if (key == "output_queue_budget_bytes") {
+      error = read_int(value, key, 0, std::numeric_limits<std::int64_t>::max(),
+                       config.output_queue_budget_bytes);
     } else if (key == "stream_release_ms") {
       error = read_int(value, key, 0, max_interval_ms, config.stream_release_ms);
     } else if (key == "curve_key_file") {
@@ -340,6 +346,7 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   std::optional<std::int64_t> max_streams_per_peer;
   std::optional<double> max_stream_opens_per_s;
   std::optional<std::int64_t> memory_budget_bytes;
+  std::optional<std::int64_t> output_queue_budget_bytes;
   std::optional<std::int64_t> stream_release_ms;
   std::optional<std::string> curve_key_file;
   std::optional<std::string> curve_allow_file;
@@ -388,6 +395,8 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
                  "Most streams one producer (CURVE key, else address) may hold");
   app.add_option("--max-stream-opens-per-s", max_stream_opens_per_s,
                  "Stream openings one producer may make per second (0 = no limit; default 10)");
+  app.add_option("--output-queue-budget-bytes", output_queue_budget_bytes,
+                 "Total output queue of stalled subscribers, bytes; past it the largest is cut");
   app.add_option("--memory-budget-bytes", memory_budget_bytes,
                  "Estimated model memory of all streams (0 = half the physical memory)");
   app.add_option("--stream-release-ms", stream_release_ms,
@@ -459,6 +468,7 @@ CommandLine parse_command_line(int argc, const char* const* argv) {
   if (max_streams_per_peer) config.max_streams_per_peer = *max_streams_per_peer;
   if (max_stream_opens_per_s) config.max_stream_opens_per_s = *max_stream_opens_per_s;
   if (memory_budget_bytes) config.memory_budget_bytes = *memory_budget_bytes;
+  if (output_queue_budget_bytes) config.output_queue_budget_bytes = *output_queue_budget_bytes;
   if (stream_release_ms) config.stream_release_ms = *stream_release_ms;
   if (curve_key_file) config.curve_key_file = *curve_key_file;
   if (curve_allow_file) config.curve_allow_file = *curve_allow_file;

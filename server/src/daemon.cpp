@@ -107,7 +107,8 @@ Daemon::Daemon(Config config)
       admission_(config_) {
   keep_heap();
   spdlog::set_level(spdlog::level::from_str(config_.log_level));
-  auto xpub = std::make_unique<XpubSink>(context_, output_hwm_messages(config_));
+  auto xpub = std::make_unique<XpubSink>(context_, output_hwm_messages(config_),
+                                         config_.output_queue_budget_bytes);
   xpub_ = xpub.get();
   attach(std::move(xpub));
 }
@@ -536,6 +537,7 @@ int Daemon::run() {
   const std::int64_t tick_ms = std::clamp<std::int64_t>(config_.idle_timeout_ms / 4, 1, 100);
   timers.push_back(std::make_unique<PeriodicTimer>(io, std::chrono::milliseconds(tick_ms), [this] {
     const std::int64_t now_ns = steady_time_ns();
+    xpub_->check_queues();
     for (auto& [name, processor] : streams_) processor->on_tick(now_ns);
     for (const std::string& name : admission_.idle_streams(now_ns)) {
       // Waiting for its build is not idleness: its input is held for it.

@@ -975,6 +975,56 @@ TEST(Faults, SigtermDuringA512MarkerFitPublishesEveryQueuedFrameAndExitsPromptly
   EXPECT_EQ((*last_status)["frames_in"], frames) << last_status->dump();
 }
 
+// ---- 3d. output-queue budget (issue 19 §4) ----------------------------------------------------
+
+// Two subscribers that stop reading hold the stream's output in their queues; past the total
+// budget the one holding the most is cut (counted, logged, in the status), the daemon and a
+// subscriber that keeps up go on, losing nothing.
+TEST(Faults, StalledSubscribersAreCutPastTheOutputQueueBudget) {
+  constexpr std::size_t markers = 100;
+  constexpr std::uint64_t frames = 5000;  // about 25 MB of live + smoothed per subscriber
+  Daemon daemon({"--output-queue-budget-bytes", "2000000"});  // and no per-subscriber HWM
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  daemon.drain_log();
+  Session healthy(daemon, {"q/live", "q/status", "q/eos"});
+  healthy.sub.set(zmq::sockopt::rcvhwm, 0);
+  ASSERT_TRUE(healthy.connected());
+  zmq::context_t context;
+  std::vector<zmq::socket_t> stalled;
+  for (int i = 0; i < 2; ++i) {
+    zmq::socket_t& sub = stalled.emplace_back(context, zmq::socket_type::sub);
+    sub.set(zmq::sockopt::linger, 0);
+    sub.set(zmq::sockopt::rcvhwm, 1);  // never read: the queue is on the daemon's side
+    sub.set(zmq::sockopt::rcvbuf, 4096);
+    sub.set(zmq::sockopt::subscribe, "q/");
+    sub.connect(daemon.output());
+  }
+  std::this_thread::sleep_for(500ms);  // their subscriptions reach the daemon
+  send(healthy.push, metadata("q", markers, 100.0));
+  for (std::uint64_t s = 0; s < frames; ++s) {
+    send(healthy.push, frame("q", markers, s, static_cast<double>(s)));
+    if (s % 500 == 499) std::this_thread::sleep_for(150ms);  // the budget is checked meanwhile
+  }
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "q";
+  send(healthy.push, eos);
+  const StreamRun got = collect(healthy.sub, "q", 60s);
+  EXPECT_EQ(got.live_frames.size(), frames);
+  for (std::size_t i = 0; i < got.live_frames.size(); ++i) {
+    ASSERT_EQ(got.live_frames[i].sequence, i);
+  }
+  const std::optional<nlohmann::json> status =
+      daemon_status(healthy.push, healthy.sub, healthy.controls_sent);
+  ASSERT_TRUE(status);
+  const nlohmann::json& xpub = (*status)["outputs"][0];
+  std::printf("output: %s\n", xpub.dump().c_str());
+  EXPECT_GE(xpub["subscribers_cut"].get<std::uint64_t>(), 1U) << xpub.dump();
+  EXPECT_EQ(xpub["queue_budget_bytes"], 2000000) << xpub.dump();
+  const Finished stopped = daemon.stop();
+  EXPECT_EQ(stopped.exit_code, 0);
+  EXPECT_NE(stopped.err.find("output queue budget"), std::string::npos) << stopped.err;
+}
+
 // ---- 4. input plausibility --------------------------------------------------------------------
 
 TEST(Faults, ZeroPositionAndOneMetreJumpAreInputRejected) {

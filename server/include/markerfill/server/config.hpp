@@ -61,6 +61,10 @@ struct Config {
   // 0 = no limit.
   double max_stream_opens_per_s = 10.0;
   std::int64_t memory_budget_bytes = 0;
+  // Total bytes stalled subscribers may hold in their output queues (estimated per peer, see
+  // XpubSink); past it the subscriber holding the most is disconnected (counted, logged).
+  // 0 = no total cap (each still bounded by output_hwm).
+  std::int64_t output_queue_budget_bytes = std::int64_t{256} << 20;
   std::int64_t stream_release_ms = 30'000;
   // CURVE (see CurveServer): the daemon's secret key file and the authorised client public
   // keys, one per line; both or neither. Without them a non-loopback bind needs `insecure`.
