@@ -911,6 +911,120 @@ TEST(Faults, DaemonRestartMidStreamIsCountedAndReportedByRecordAndReplay) {
   fs::remove_all(dir);
 }
 
+// ---- 3c. SIGTERM during a fit (issue 19 §7) ---------------------------------------------------
+
+// SIGTERM while the first model of a 512-marker stream is being fitted (an eigen-decomposition
+// of 1 536 coordinates, seconds under a sanitizer) and while frames are still queued on the
+// input: the fit is cancelled, every frame that reached the daemon is processed and published,
+// and the daemon exits within the bound.
+TEST(Faults, SigtermDuringA512MarkerFitPublishesEveryQueuedFrameAndExitsPromptly) {
+  constexpr std::size_t markers = 512;
+  // 150 frames queued at the signal (as in the issue: 145); fewer where each takes longer.
+#if defined(MARKERFILL_SANITIZED)
+  constexpr std::uint64_t frames = 110;
+#else
+  constexpr std::uint64_t frames = 210;
+#endif
+  Daemon daemon({});  // warm-up 30 frames
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  daemon.drain_log();
+  Session session(daemon, {"wide/live", "wide/status"});
+  session.sub.set(zmq::sockopt::rcvhwm, 0);  // everything published is kept for the count below
+  ASSERT_TRUE(session.connected());
+  send(session.push, metadata("wide", markers, 100.0));
+  constexpr std::uint64_t before_fit = 60;  // the fit starts at frame 29
+  for (std::uint64_t s = 0; s < before_fit; ++s) {
+    send(session.push, frame("wide", markers, s, static_cast<double>(s)));
+  }
+  std::vector<std::uint64_t> live;
+  std::optional<nlohmann::json> last_status;
+  auto take = [&](const Got& got) {
+    if (got.topic == "wide/live") {
+      live.push_back(std::get<protocol::FrameMessage>(got.message).sequence);
+    } else if (got.topic == "wide/status") {
+      last_status = std::get<protocol::StatusMessage>(got.message).details;
+    }
+  };
+  const auto started = SteadyClock::now();
+  while (live.size() < 40 && SteadyClock::now() - started < 30s) {
+    if (std::optional<Got> got = receive(session.sub, 100ms)) take(*got);
+  }
+  ASSERT_GE(live.size(), 40U) << "the daemon did not start publishing";
+  // The rest in a burst: on the daemon's input queue within milliseconds (loopback, 12 kB
+  // each), processed in hundreds.
+  for (std::uint64_t s = before_fit; s < frames; ++s) {
+    send(session.push, frame("wide", markers, s, static_cast<double>(s)));
+  }
+  std::this_thread::sleep_for(50ms);
+  const auto signalled = SteadyClock::now();
+  const Finished stopped = daemon.stop();
+  const auto exit_ms =
+      std::chrono::duration_cast<std::chrono::milliseconds>(SteadyClock::now() - signalled);
+  EXPECT_EQ(stopped.exit_code, 0) << stopped.err;
+  while (std::optional<Got> got = receive(session.sub, 500ms)) take(*got);
+  std::printf("SIGTERM during a %zu-marker fit: exit after %lld ms, %zu of %llu frames out\n",
+              markers, static_cast<long long>(exit_ms.count()), live.size(),
+              static_cast<unsigned long long>(frames));
+  EXPECT_EQ(live.size(), frames) << stopped.err.substr(
+      stopped.err.size() > 3000 ? stopped.err.size() - 3000 : 0);
+  for (std::size_t i = 0; i < live.size(); ++i) ASSERT_EQ(live[i], i);
+  // The README promises under 1 s; the bound leaves room for a sanitizer build and a loaded
+  // machine (uncancelled, the fit alone held the exit for 2.5 s in a Release build).
+  EXPECT_LT(exit_ms.count(), 1500) << stopped.err;
+  ASSERT_TRUE(last_status) << "no final status";
+  EXPECT_EQ((*last_status)["frames_in"], frames) << last_status->dump();
+}
+
+// ---- 3d. output-queue budget (issue 19 §4) ----------------------------------------------------
+
+// Two subscribers that stop reading hold the stream's output in their queues; past the total
+// budget the one holding the most is cut (counted, logged, in the status), the daemon and a
+// subscriber that keeps up go on, losing nothing.
+TEST(Faults, StalledSubscribersAreCutPastTheOutputQueueBudget) {
+  constexpr std::size_t markers = 100;
+  constexpr std::uint64_t frames = 5000;  // about 25 MB of live + smoothed per subscriber
+  Daemon daemon({"--output-queue-budget-bytes", "2000000"});  // and no per-subscriber HWM
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  daemon.drain_log();
+  Session healthy(daemon, {"q/live", "q/status", "q/eos"});
+  healthy.sub.set(zmq::sockopt::rcvhwm, 0);
+  ASSERT_TRUE(healthy.connected());
+  zmq::context_t context;
+  std::vector<zmq::socket_t> stalled;
+  for (int i = 0; i < 2; ++i) {
+    zmq::socket_t& sub = stalled.emplace_back(context, zmq::socket_type::sub);
+    sub.set(zmq::sockopt::linger, 0);
+    sub.set(zmq::sockopt::rcvhwm, 1);  // never read: the queue is on the daemon's side
+    sub.set(zmq::sockopt::rcvbuf, 4096);
+    sub.set(zmq::sockopt::subscribe, "q/");
+    sub.connect(daemon.output());
+  }
+  std::this_thread::sleep_for(500ms);  // their subscriptions reach the daemon
+  send(healthy.push, metadata("q", markers, 100.0));
+  for (std::uint64_t s = 0; s < frames; ++s) {
+    send(healthy.push, frame("q", markers, s, static_cast<double>(s)));
+    if (s % 500 == 499) std::this_thread::sleep_for(150ms);  // the budget is checked meanwhile
+  }
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "q";
+  send(healthy.push, eos);
+  const StreamRun got = collect(healthy.sub, "q", 60s);
+  EXPECT_EQ(got.live_frames.size(), frames);
+  for (std::size_t i = 0; i < got.live_frames.size(); ++i) {
+    ASSERT_EQ(got.live_frames[i].sequence, i);
+  }
+  const std::optional<nlohmann::json> status =
+      daemon_status(healthy.push, healthy.sub, healthy.controls_sent);
+  ASSERT_TRUE(status);
+  const nlohmann::json& xpub = (*status)["outputs"][0];
+  std::printf("output: %s\n", xpub.dump().c_str());
+  EXPECT_GE(xpub["subscribers_cut"].get<std::uint64_t>(), 1U) << xpub.dump();
+  EXPECT_EQ(xpub["queue_budget_bytes"], 2000000) << xpub.dump();
+  const Finished stopped = daemon.stop();
+  EXPECT_EQ(stopped.exit_code, 0);
+  EXPECT_NE(stopped.err.find("output queue budget"), std::string::npos) << stopped.err;
+}
+
 // ---- 4. input plausibility --------------------------------------------------------------------
 
 TEST(Faults, ZeroPositionAndOneMetreJumpAreInputRejected) {
@@ -938,6 +1052,48 @@ TEST(Faults, ZeroPositionAndOneMetreJumpAreInputRejected) {
   ASSERT_TRUE(got.details);
   EXPECT_EQ((*got.details)["rejected_samples"]["zero_position"], 1);
   EXPECT_EQ((*got.details)["rejected_samples"]["implausible_jump"], 1);
+}
+
+// Issue 19 §7: the jump test is a speed over the time since the marker's last accepted position
+// that a marker reaches only by accelerating. At 50 Hz a 1 m one-frame jump (which the per-frame
+// bound, 50 m/s × 20 ms + 20 mm, let through) and at 100 Hz four 0.5 m steps (which carried a
+// marker 2 m in 4 frames) are input_rejected, and the marker is accepted again where it is.
+TEST(Faults, JumpsAreJudgedByTheTimeSinceTheLastAcceptedPositionAt50And100Hz) {
+  Daemon daemon({});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  Session s50(daemon, {"j50/"});
+  Session s100(daemon, {"j100/"});
+  ASSERT_TRUE(s50.connected());
+  ASSERT_TRUE(s100.connected());
+  send(s50.push, metadata("j50", 4, 50.0));
+  send(s100.push, metadata("j100", 4, 100.0));
+  for (std::uint64_t s = 0; s < 100; ++s) {
+    protocol::FrameMessage f50 = frame("j50", 4, s, static_cast<double>(s));
+    if (s == 60) f50.positions_mm[3] += 1000.0;  // marker 1: 1 m in one frame
+    send(s50.push, f50);
+    protocol::FrameMessage f100 = frame("j100", 4, s, static_cast<double>(s));
+    if (s >= 60 && s < 64) f100.positions_mm[3] += 500.0 * static_cast<double>(s - 59);
+    send(s100.push, f100);
+  }
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "j50";
+  send(s50.push, eos);
+  eos.stream = "j100";
+  send(s100.push, eos);
+  const StreamRun at50 = collect(s50.sub, "j50", 20s);
+  ASSERT_EQ(at50.live_frames.size(), 100U);
+  EXPECT_EQ(at50.live_frames[60].states[1], protocol::MarkerState::input_rejected);
+  EXPECT_EQ(at50.live_frames[61].states[1], protocol::MarkerState::observed);
+  ASSERT_TRUE(at50.details);
+  EXPECT_EQ((*at50.details)["rejected_samples"]["implausible_jump"], 1) << at50.details->dump();
+  const StreamRun at100 = collect(s100.sub, "j100", 20s);
+  ASSERT_EQ(at100.live_frames.size(), 100U);
+  for (std::size_t s = 60; s < 64; ++s) {
+    EXPECT_EQ(at100.live_frames[s].states[1], protocol::MarkerState::input_rejected) << s;
+  }
+  EXPECT_EQ(at100.live_frames[64].states[1], protocol::MarkerState::observed);
+  ASSERT_TRUE(at100.details);
+  EXPECT_EQ((*at100.details)["rejected_samples"]["implausible_jump"], 4) << at100.details->dump();
 }
 
 // ---- 5-7. single-part input, config checks, CLI limits ----------------------------------------
