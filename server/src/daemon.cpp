@@ -77,6 +77,10 @@ void keep_heap() {
 }
 
 constexpr std::chrono::milliseconds max_poll_wait{50};
+// Input waits this long after the daemon starts listening, so that subscribers started with it
+// (reconnecting every 5 ms, or ZeroMQ's default 100 ms) are subscribed before the first output:
+// PUB/SUB cannot deliver what was published before a subscription arrived.
+constexpr std::chrono::milliseconds subscriber_join_window{250};
 constexpr int max_messages_per_wakeup = 256;  // bounds the time between timer checks
 // So does this, for large streams (256 frames of 512 markers took 0.6 s): a signal and the
 // timers are handled between batches.
@@ -586,11 +590,21 @@ int Daemon::run() {
     }
   }
   bool fatal = false;
+  const SteadyClock::time_point input_from = SteadyClock::now() + subscriber_join_window;
+  items[0].events = 0;  // the input queues in its socket until input_from
   while (!stop_requested_.load()) {
     io.poll();
     if (stop_requested_.load()) break;
     auto wait = max_poll_wait;
     const SteadyClock::time_point now = SteadyClock::now();
+    if (items[0].events == 0) {
+      if (now >= input_from) {
+        items[0].events = ZMQ_POLLIN;
+      } else {
+        wait = std::min(wait, std::chrono::duration_cast<std::chrono::milliseconds>(
+                                  input_from - now + std::chrono::microseconds(999)));
+      }
+    }
     for (const auto& timer : timers) {
       const auto until = std::chrono::duration_cast<std::chrono::milliseconds>(
           timer->expiry() - now + std::chrono::microseconds(999));

@@ -29,6 +29,15 @@ add_test(NAME clients_e2e_replay_record
                  ${CMAKE_CURRENT_BINARY_DIR}/e2e_replay_record)
 set_tests_properties(clients_e2e_replay_record PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 
+# Daemon, recorder and replay started at once: the recorder must get every frame.
+add_test(NAME clients_e2e_start_together
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/e2e_start_together.sh $<TARGET_FILE:markerfill>
+                 ${MARKERFILL_E2E_DAEMON}
+                 ${MARKERFILL_TEST_DATA_DIR}/ktk_derrick_tennis-serve-nan.c3d 1092
+                 ${CMAKE_CURRENT_BINARY_DIR}/e2e_start_together)
+set_tests_properties(clients_e2e_start_together PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300
+                     LABELS faults)
+
 # markerfill view: the binary message encoding, the HTTP / WebSocket server over loopback, and
 # the page in headless Chromium against a real daemon (skipped, exit 77, without Chromium,
 # node or puppeteer-core).
