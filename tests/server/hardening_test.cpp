@@ -242,18 +242,20 @@ TEST(InputPlausibility, AllowanceGrowsWithTheFramesSinceTheLastAcceptedSample) {
   EXPECT_TRUE(rejected.empty());
 }
 
+// One frame with the marker at x (y, z fixed) judged by policy: true when accepted.
+bool accepted_at(InputPlausibility& policy, double x, CounterMap& counts) {
+  engine::Vector v = frame_of({x, 200.0, 900.0});
+  std::vector<std::uint32_t> rejected;
+  policy.judge(v, false, rejected, counts);
+  return rejected.empty();
+}
+
 // Issue 19 §7: at 50 Hz the per-frame speed bound alone (50 m/s × 20 ms + 20 mm) let a 1 m
 // one-frame jump through as observed.
 TEST(InputPlausibility, OneMetreOneFrameJumpAt50HzIsRejected) {
   InputPlausibility policy(InputPlausibility::default_max_speed_m_s, 50.0, 1);
-  std::vector<std::uint32_t> rejected;
   CounterMap counts;
-  auto judge = [&](double x) {
-    engine::Vector v = frame_of({x, 200.0, 900.0});
-    rejected.clear();
-    policy.judge(v, false, rejected, counts);
-    return rejected.empty();
-  };
+  auto judge = [&](double x) { return accepted_at(policy, x, counts); };
   for (int t = 0; t < 10; ++t) EXPECT_TRUE(judge(100.0 + 10.0 * t));  // 0.5 m/s
   EXPECT_FALSE(judge(1190.0));  // 1 m beyond where it was headed, in one frame
   EXPECT_TRUE(judge(200.0));    // back where it should be: the reference did not move
@@ -264,14 +266,8 @@ TEST(InputPlausibility, OneMetreOneFrameJumpAt50HzIsRejected) {
 // position) carried a marker 2 m in 4 frames.
 TEST(InputPlausibility, HalfMetreStepsAt100HzDoNotCarryAMarkerAway) {
   InputPlausibility policy(InputPlausibility::default_max_speed_m_s, 100.0, 1);
-  std::vector<std::uint32_t> rejected;
   CounterMap counts;
-  auto judge = [&](double x) {
-    engine::Vector v = frame_of({x, 200.0, 900.0});
-    rejected.clear();
-    policy.judge(v, false, rejected, counts);
-    return rejected.empty();
-  };
+  auto judge = [&](double x) { return accepted_at(policy, x, counts); };
   for (int t = 0; t < 10; ++t) EXPECT_TRUE(judge(100.0 + 5.0 * t));  // 0.5 m/s
   for (int step = 1; step <= 4; ++step) {
     EXPECT_FALSE(judge(145.0 + 500.0 * step)) << "step " << step;
@@ -281,6 +277,7 @@ TEST(InputPlausibility, HalfMetreStepsAt100HzDoNotCarryAMarkerAway) {
   // A marker that really moves at 20 m/s (0.2 m per frame) passes, also after a short gap.
   InputPlausibility fast(InputPlausibility::default_max_speed_m_s, 100.0, 1);
   CounterMap fast_counts;
+  std::vector<std::uint32_t> rejected;
   double x = 0.0;
   double speed_mm_frame = 0.0;
   for (int t = 0; t < 40; ++t) {
