@@ -968,9 +968,15 @@ TEST(Faults, SigtermDuringA512MarkerFitPublishesEveryQueuedFrameAndExitsPromptly
   EXPECT_EQ(live.size(), frames) << stopped.err.substr(
       stopped.err.size() > 3000 ? stopped.err.size() - 3000 : 0);
   for (std::size_t i = 0; i < live.size(); ++i) ASSERT_EQ(live[i], i);
-  // The README promises under 1 s; the bound leaves room for a sanitizer build and a loaded
-  // machine (uncancelled, the fit alone held the exit for 2.5 s in a Release build).
-  EXPECT_LT(exit_ms.count(), 1500) << stopped.err;
+    // The README promises under 1 s; the bound leaves room for a loaded machine (uncancelled, the
+    // fit alone held the exit for 2.5 s in a Release build, many times that under a sanitizer).
+    // Under TSan the process teardown alone took about 1.1 s after the daemon's "stopped".
+#if defined(MARKERFILL_SANITIZED)
+  constexpr long long exit_bound_ms = 2500;
+#else
+  constexpr long long exit_bound_ms = 1500;
+#endif
+  EXPECT_LT(exit_ms.count(), exit_bound_ms) << stopped.err;
   ASSERT_TRUE(last_status) << "no final status";
   EXPECT_EQ((*last_status)["frames_in"], frames) << last_status->dump();
 }
