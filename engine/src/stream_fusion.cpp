@@ -137,7 +137,7 @@ void StreamFusion::fuse(const Vector& frame, const Vector& relational,
       // Weighted by 4 × its neighbours' spread: its disagreement with the relational fill
       // (whose own variance is calibrated on pseudo gaps of observed markers) attributes to it
       // errors that are the relational fill's, and weighting by it lost on long trials
-      // (docs/streaming.md); the reported sd is the measured one.
+      // (docs/streaming.md, "Choices measured and rejected"); the reported sd is the measured one.
       variance[2] = 4.0 * exemplar_spread[ks];
       reported[2] = exemplar_variance(k, exemplar_spread[ks]);
       // Its spread does not grow with the gap's age as its error does: no narrower than the

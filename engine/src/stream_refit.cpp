@@ -226,9 +226,8 @@ bool run_refit(RefitJob& job) {
   if (refit_cancelled()) return false;
   std::optional<SubspaceModel> model = fit(job, job.new_frames, n, options);
   // Released now, on the job's thread and before it waits for new frames: often the last
-  // references to thousands of frames, whose release took the filler's thread 2.2 ms at a
-  // 200-marker swap and, at the job's end, stalled it as long (markerfill_bench_daemon, paced
-  // 240 Hz × 200).
+  // references to thousands of frames, whose release would otherwise stall the filler's thread
+  // at a swap or at the job's end (docs/streaming.md, "Daemon end to end").
   std::vector<SharedFrame>().swap(job.new_frames);
   std::vector<SharedFrame>().swap(held);
   if (!model || refit_cancelled()) return false;

@@ -26,14 +26,14 @@ StreamingOptions stream_settings(const StreamSettings& settings) {
   options.exemplar.min_stream_frames = std::lround(10.0 * rate);
   options.exemplar.estimate_stride_frames = std::max<Eigen::Index>(1, std::lround(rate / 80.0));
   // Library rows for new gaps: a budget per second of stream, so a frame's share shrinks with
-  // the rate (docs/streaming.md).
+  // the rate (docs/streaming.md, "Causal relational and exemplar fills").
   options.exemplar.rows_per_push = std::max<Eigen::Index>(64, std::lround(30000.0 / rate));
   options.model = settings.model;
   // The per-frame cost is O(d³) whenever the set of missing markers changes (and, with the
   // smoother composing, on every frame near a gap), so the rank is capped by a compute budget
   // per second of stream, d³ · rate ≤ 2.7·10⁷: d ≤ 30 at 1 000 Hz, 48 at 240 Hz, 60 at 120 Hz,
-  // and never above 100. Measured (markerfill_bench_daemon, paced 1 000 Hz × 50 markers): the
-  // tolerance rule chose d = 52 there and the socket thread needed 0.8 ms per frame.
+  // and never above 100; uncapped, a 1 000 Hz stream's step took most of its frame period
+  // (docs/streaming.md, "Engine step").
   if (options.model.max_rank == 0) {
     options.model.max_rank = std::min<Eigen::Index>(
         100, static_cast<Eigen::Index>(std::floor(std::cbrt(2.7e7 / rate) + 1e-9)));

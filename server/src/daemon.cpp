@@ -68,9 +68,9 @@ std::span<const std::byte> bytes_of(const zmq::message_t& message) {
 
 // The per-frame filter and smoother work allocates and frees blocks of tens to hundreds of kB
 // (d × d and D × d matrices); with glibc's defaults each such block at the top of the heap is
-// returned to the kernel on free and faulted in again on the next frame (measured: a third of
-// the socket thread's time in page faults and sysmalloc at 200 markers). The daemon keeps its
-// heap instead: memory stays at its high-water mark, which is bounded.
+// returned to the kernel on free and faulted in again on the next frame (docs/streaming.md,
+// "Daemon end to end"). The daemon keeps its heap instead: memory stays at its high-water mark,
+// which is bounded.
 void keep_heap() {
   (void)mallopt(M_MMAP_THRESHOLD, 32 << 20);
   (void)mallopt(M_TRIM_THRESHOLD, 256 << 20);
@@ -82,8 +82,8 @@ constexpr std::chrono::milliseconds max_poll_wait{50};
 // PUB/SUB cannot deliver what was published before a subscription arrived.
 constexpr std::chrono::milliseconds subscriber_join_window{250};
 constexpr int max_messages_per_wakeup = 256;  // bounds the time between timer checks
-// So does this, for large streams (256 frames of 512 markers took 0.6 s): a signal and the
-// timers are handled between batches.
+// So does this, for large streams (a full batch of hundreds of markers lasts far longer than a
+// poll period): a signal and the timers are handled between batches.
 constexpr std::chrono::milliseconds max_work_per_wakeup{20};
 constexpr std::size_t max_sinks = 16;
 // What one stream being built may hold of its input until it is ready (then it is refused

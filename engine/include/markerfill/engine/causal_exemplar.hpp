@@ -26,7 +26,7 @@ struct CausalExemplarOptions {
   Eigen::Index min_library_rows = 120;
   // ... and once the stream is this many frames old (stream_settings: 10 s): with a few seconds
   // of library the nearest poses are not near, and the fusion trusted them too much there
-  // (docs/streaming.md).
+  // (docs/streaming.md, "Choices measured and rejected").
   Eigen::Index min_stream_frames = 1200;
   // Library rows (a rigid fit and M local positions each) prepared per pushed frame over all gaps,
   // and nearest-pose estimates per pushed frame: bounds the cost of a frame where many markers

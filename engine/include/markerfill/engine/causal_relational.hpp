@@ -13,8 +13,8 @@ struct CausalRelationalOptions {
   int neighbours = 4;  // markers in the rigid fit (≥ 3: rotation and translation)
   int pseudo_gaps_per_frame = 2;
   // Also fuse the marker's own held position (measured per marker). Off: on the shared trials
-  // it did not help a subject standing still and misled once the motion started (figures in
-  // docs/streaming.md).
+  // it did not help a subject standing still and misled once the motion started
+  // (docs/streaming.md, "Choices measured and rejected").
   bool hold = false;
   // The pairwise distance statistics are updated every stats_stride frames, with exponential
   // forgetting (weight `forgetting` per update, 1/n while fewer updates than 1/forgetting).
@@ -27,7 +27,7 @@ struct CausalRelationalOptions {
   // many sightings next to that end (within 2× as many frames), each carried to the end frame
   // by the neighbours' rigid motion: it averages out the marker noise and the neighbours' in the
   // reference frame (1: the end frame alone, the default: 8 made the early-session gaps of the
-  // streaming accuracy harness worse, docs/streaming.md).
+  // streaming accuracy harness worse, docs/streaming.md, "Choices measured and rejected").
   int anchor_frames = 1;
   // Frames after a sample that the caller may ask about (the smoothing lag): kept in the
   // history for the backward fill.
@@ -43,8 +43,8 @@ struct CausalRelationalOptions {
 // predicted from a frame `age` frames back as if it had been missing since (a pseudo-gap), and
 // the per-axis squared error is averaged per age bucket. The reported variance is that mean
 // times a calibration factor from the quantiles of the recent standardized pseudo-gap errors,
-// so that about 68 % fall within 1σ and 95 % within 2σ (the mean squared error alone covered
-// 80–95 % within 1σ on some trials and 43–60 % on others).
+// so that about 68 % fall within 1σ and 95 % within 2σ (the mean squared error alone was too
+// wide on some trials and too narrow on others).
 //
 // For the smoothed topic, estimate_backward() fills a sample from the next sighting of the
 // marker when it is in the frames observed so far (at most lookahead_frames ahead), and

@@ -24,8 +24,7 @@ struct RefineOptions {
   int boundary_frames = 3;
   double slope_damping_frames = 10.0;  // slope weight = min(1, this / gap length)
   // Longest gap blended with the spline. The spline's error estimate is unreliable for long
-  // gaps (measured: blending 1 s gaps of a 250 Hz sprint doubled the error), so long gaps keep
-  // the subspace estimate.
+  // gaps (blending them made the fill worse), so long gaps keep the subspace estimate.
   Eigen::Index max_spline_gap_frames = 30;
   unsigned seed = 1;  // for the simulated spline gaps (deterministic)
 };
@@ -65,7 +64,7 @@ double select_tolerance(const FrameMatrix& frames, const ModelOptions& options,
 // the estimate actually used is added in quadrature: em²/3 per axis for the subspace estimate,
 // em²·es²/(em² + es²)/3 for a spline blend (the inverse-variance combination). The filter's
 // covariance alone describes its belief given the model, not the model's own error for a
-// missing marker, and covered only 10–40 % of true positions within 1σ.
+// missing marker, and covered far fewer than 68 % of true positions within 1σ.
 void refine_gaps(const FrameMatrix& frames, const FrameMatrix& model_estimate,
                  const Vector& model_error, const std::vector<SampleState>& states,
                  const RefineOptions& options, FrameMatrix& positions, FrameMatrix* sd = nullptr);

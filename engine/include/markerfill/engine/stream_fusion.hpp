@@ -14,8 +14,8 @@ namespace markerfill::engine {
 //
 // The subspace's own measured error (held-out frames of its fit) says how well the model
 // explains frames like the ones it learned; early in a session, or when the motion changes, it
-// was measured far smaller than the real error in gaps (streaming accuracy harness: 1σ
-// coverage 1–10 %). Its error is therefore also measured on the stream, from the disagreement
+// can be far smaller than the real error in gaps (docs/streaming.md, "Causal relational and
+// exemplar fills"). Its error is therefore also measured on the stream, from the disagreement
 // of the two predictors where both estimate the same missing sample: E|s − r|²/3 = v_s + v_r
 // per axis when their errors are independent, and v_r is measured by the relational fill's
 // pseudo-gaps, so v_s ≥ mean(|s − r|²/3 − v_r) (method of moments). The excess is averaged

@@ -41,8 +41,7 @@ struct StreamingOptions {
   Eigen::Index refit_delay_frames = 0;
   // A refit costs O(D³) (eigen-decomposition) plus filtering the window; with this set,
   // interval and delay grow with (coordinates / 150)³ for streams of more than 50 markers, so
-  // the refit work per frame stays bounded (measured: 200 markers refitted every 0.25 s ran
-  // at 156 frames/s end to end).
+  // the refit work per frame stays bounded (docs/streaming.md, "Choices measured and rejected").
   bool scale_refit_with_size = true;
   // Residual test: ρ = mean squared residual of the observed coordinates after the update
   // (the part of the frame the subspace cannot explain), scaled by the training residual
@@ -50,18 +49,17 @@ struct StreamingOptions {
   // missing markers of that frame are filled by the local predictor instead (0 = off).
   // Relative to the recent median because the training residual understates the residual
   // of new frames for high ranks. The local predictor is far worse than a mediocre subspace
-  // fit (measured on hdm05 with 1 s gaps: an absolute threshold of 25 fired on 4 % of frames
-  // and made the error 5× worse; 25 × median still 4×), so the default only catches gross
-  // failures: at 400 it fired on none of the hdm05 / camargo / tennis test gaps.
+  // fit, so the default only catches gross failures (docs/streaming.md, "Choices measured and
+  // rejected").
   double residual_test_threshold = 400.0;
   // The first model is fitted through the RefitLauncher (off the caller's thread in
   // markerfilld) from the warm-up frames; its result is taken this many frames after the end
   // of the warm-up.
   Eigen::Index first_fit_delay_frames = 12;
   // EM passes of the first fit when the warm-up has too few complete frames (at most
-  // model.em_iterations). EM on a warm-up of a few hundred frames converges slowly (200
-  // markers, 2 % gaps: the fill still moves 0.4 mm RMS per pass after 30 passes); most of its
-  // gain is in the first passes, and the refits replace the model from the pairwise moments.
+  // model.em_iterations). EM on a warm-up of a few hundred frames converges slowly
+  // (docs/streaming.md, "Model fits"); most of its gain is in the first passes, and the refits
+  // replace the model from the pairwise moments.
   int first_fit_em_iterations = 5;
   // A new model first filters the frames that arrived after its snapshot, at most this many
   // per pushed frame besides the new one (so a swap never costs more than a few filter steps);

@@ -31,9 +31,9 @@ std::vector<std::pair<Eigen::Index, Eigen::Index>> smoothing_windows(const Frame
 // prior. A frame with every active marker observed pins the state to within σ_R of the data
 // wherever the random walk's Q is much larger than σ_R, so what the full pass carries into a
 // window through `margin_frames` such frames is negligible (only components that barely move
-// keep a longer memory; with 8 frames the fill is within 1e-6 mm of the full pass on the
-// synthetic tests and 2e-11 mm on the speed trial of docs/accuracy-fusion.md, 3 frames gave
-// 1e-3 mm). Outside the windows the result is the data (states observed / unfillable, sd NaN).
+// keep a longer memory; the margin that makes the windowed fill equal the full pass is in
+// docs/accuracy-fusion.md, "Design"). Outside the windows the result is the data (states
+// observed / unfillable, sd NaN).
 // Needs output.keep_observed (else the whole trial is smoothed). The windows are independent
 // and are smoothed through `runner` (run_indexed).
 class SubspacePredictor final : public GapPredictor {

@@ -12,8 +12,8 @@ namespace markerfill::engine {
 // eigenvalue from it; leading_vectors(k) then computes just k vectors: inverse iteration on the
 // tridiagonal matrix with re-orthogonalisation inside clusters of close eigenvalues, a
 // Rayleigh–Ritz step, the back-transformation (O(n²·k)). The full QR solver, which accumulates
-// all n vectors (≈ 7× the tridiagonal reduction at n = 600), is used for n ≤ small_matrix and
-// whenever a computed vector fails its residual check.
+// all n vectors (several times the cost of the reduction alone: docs/streaming.md, "Model
+// fits"), is used for n ≤ small_matrix and whenever a computed vector fails its residual check.
 class SymmetricEigen {
  public:
   // Below this size the full solver is used: a few ms, and models of up to 64 markers stay
