@@ -2,13 +2,14 @@
 // memory budget admits by) against the resident memory a stream really costs: for each size a
 // fresh markerfilld (default settings) gets K streams of synthetic 100 Hz frames (smooth motion,
 // rolling gaps) through the first model and, where the schedule reaches one within the run, a
-// refit; the daemon's resident set (VmRSS) and peak (VmHWM, /proc/PID/status) growth over its
-// idle baseline, divided by K, printed beside the estimate with their ratio (estimate / peak).
-// The input is paced (at the stream's rate, small high-water marks) so that queued messages
-// do not count.
+// refit, then past the age where the nearest-pose predictor serves gaps, ending with a burst of
+// as many gaps at once as it gives libraries (the estimate's worst case); the daemon's resident set
+// (VmRSS) and peak (VmHWM, /proc/PID/status) growth over its idle baseline, divided by K, printed
+// beside the estimate with their ratio (estimate / peak). The input is paced (at the stream's rate,
+// small high-water marks) so that queued messages do not count.
 //
 // Usage: markerfill_bench_daemon_memory [--sizes 50,100,200,350,512] [--streams K]
-//   default sizes 50,100,200,350,512 with K = 2 (about 30 s on two cores).
+//   default sizes 50,100,200,350,512 with K = 2 (about 90 s on two cores).
 //   MARKERFILL_BENCH_LOG=1 prints each daemon's log.
 #include <fcntl.h>
 #include <poll.h>
@@ -146,8 +147,9 @@ bool send(zmq::socket_t& push, const protocol::Message& message, std::vector<std
       .has_value();
 }
 
-// Marker k at a smooth path of its own; every 7th marker in turn missing for 40 frames.
-protocol::FrameMessage frame(const std::string& stream, long markers, std::uint64_t t) {
+// Marker k at a smooth path of its own; every 7th marker in turn missing for 20 of 40 frames, and
+// the first `burst` markers missing at once.
+protocol::FrameMessage frame(const std::string& stream, long markers, std::uint64_t t, long burst) {
   protocol::FrameMessage f;
   f.stream = stream;
   f.sequence = t;
@@ -156,7 +158,7 @@ protocol::FrameMessage frame(const std::string& stream, long markers, std::uint6
   const double time = static_cast<double>(t) / rate_hz;
   for (long k = 0; k < markers; ++k) {
     const double kk = static_cast<double>(k);
-    const bool gap = (k % 7) == static_cast<long>((t / 40) % 7) && (t % 40) < 20;
+    const bool gap = k < burst || ((k % 7) == static_cast<long>((t / 40) % 7) && (t % 40) < 20);
     const double nan = std::nan("");
     f.positions_mm.push_back(gap ? nan : 100.0 * std::sin(kk) + 300.0 * std::sin(time + kk / 9.0));
     f.positions_mm.push_back(gap ? nan : 100.0 * std::cos(kk) + 200.0 * std::cos(1.3 * time));
@@ -195,8 +197,8 @@ int main(int argc, char** argv) {
   std::printf("# markerfilld (default settings), %d streams per size at %.0f Hz, paced input\n",
               streams, rate_hz);
   std::printf("# growth = /proc/PID/status over the idle daemon, per stream\n");
-  std::printf("%8s %7s %7s %13s %14s %14s %7s\n", "markers", "frames", "refits", "estimate_MiB",
-              "rss_growth_MiB", "peak_growth_MiB", "ratio");
+  std::printf("%8s %7s %7s %6s %13s %14s %14s %7s\n", "markers", "frames", "refits", "burst",
+              "estimate_MiB", "rss_growth_MiB", "peak_growth_MiB", "ratio");
   const markerfill::server::Config defaults;
   for (const long markers : sizes) {
     // The schedule as the daemon's filler has it (the refit interval grows with the size).
@@ -208,9 +210,20 @@ int main(int argc, char** argv) {
         options.warmup_frames + options.first_fit_delay_frames + options.lag_frames;
     const bool refit_in_run =
         options.refit_interval_frames > 0 && options.refit_interval_frames <= 1500;
-    const std::int64_t frames =
+    const std::int64_t model_frames =
         first_model + 50 +
         (refit_in_run ? options.refit_interval_frames + options.refit_delay_frames + 8 : 0);
+    // The burst: once gaps get nearest-pose libraries, as many gaps at once as the estimate
+    // counts, leaving markers to describe them, and long enough for every library to be filled
+    // (rows_per_push rows per frame over all gaps).
+    const std::int64_t burst_start =
+        std::max(model_frames, options.exemplar.min_stream_frames + 20);
+    const long burst_markers =
+        std::min<long>(options.exemplar.max_gaps,
+                       std::max<long>(0, markers - 2 * options.exemplar.describing_markers));
+    const std::int64_t burst_frames =
+        20 + burst_markers * options.exemplar.library_frames / options.exemplar.rows_per_push;
+    const std::int64_t frames = burst_start + burst_frames;
 
     DaemonProcess daemon({"--input-hwm", "64", "--status-interval-ms", "200", "--log-level", "info",
                           "--max-stream-opens-per-s", "0"});
@@ -255,7 +268,8 @@ int main(int argc, char** argv) {
       std::this_thread::sleep_until(
           start + std::chrono::microseconds(static_cast<std::int64_t>(1e6 * t / rate_hz)));
       for (const std::string& name : names) {
-        if (!send(push, frame(name, markers, static_cast<std::uint64_t>(t)), buffer)) {
+        const long burst = t >= burst_start ? burst_markers : 0;
+        if (!send(push, frame(name, markers, static_cast<std::uint64_t>(t), burst), buffer)) {
           const std::string log = daemon.log();
           std::fprintf(stderr, "%ld markers: the daemon stopped reading: %s\n", markers,
                        log.substr(log.size() > 2000 ? log.size() - 2000 : 0).c_str());
@@ -316,9 +330,9 @@ int main(int argc, char** argv) {
     const double peak_growth = (peak - baseline_rss) / streams;
     std::uint32_t refits = 0;
     for (const StreamState& s : state) refits += s.refits;
-    std::printf("%8ld %7lld %7u %13.1f %14.1f %14.1f %7.2f\n", markers,
-                static_cast<long long>(frames), refits, estimate / mib, rss_growth / mib,
-                peak_growth / mib, estimate / peak_growth);
+    std::printf("%8ld %7lld %7u %6ld %13.1f %14.1f %14.1f %7.2f\n", markers,
+                static_cast<long long>(frames), refits, burst_markers, estimate / mib,
+                rss_growth / mib, peak_growth / mib, estimate / peak_growth);
     std::fflush(stdout);
     if (std::getenv("MARKERFILL_BENCH_LOG") != nullptr)
       std::fprintf(stderr, "%s\n", daemon.log().c_str());
