@@ -128,15 +128,7 @@ std::int64_t CaptureClock::capture_time_ns(const FrameOfData& frame, std::int64_
   } else {
     return receive_unix_ns;
   }
-  const bool clock_jumped = anchored_ && (transmit_ns < last_transmit_ns_ ||
-                                          transmit_ns - last_transmit_ns_ > 10'000'000'000LL);
-  if (!anchored_ || clock_jumped || transmit_ns + offset_ns_ > receive_unix_ns) {
-    offset_ns_ = receive_unix_ns - transmit_ns;
-    anchored_ = true;
-    ++anchors_;
-  }
-  last_transmit_ns_ = transmit_ns;
-  return exposure_ns + offset_ns_;
+  return clock_.capture_time_ns(exposure_ns, transmit_ns, receive_unix_ns);
 }
 
 }  // namespace markerfill::bridges::natnet

@@ -18,6 +18,7 @@
 #include <zmq.hpp>
 
 #include "markerfill/bridges/qtm_protocol.hpp"
+#include "markerfill/bridges/source_clock.hpp"
 #include "markerfill/protocol/codec.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/frame.hpp"
@@ -260,6 +261,7 @@ int run_bridge_qtm_command(const BridgeQtmArgs& args) {
   bool first_metadata = true;
   std::uint64_t run_sent = 0;
   std::int64_t last_source_frame = 0;
+  bridges::SourceClock capture_clock;  // QTM's frame timestamps (µs) as our capture times
 
   auto send_bytes = [&](const std::vector<std::byte>& bytes, bool wait) {
     push.set(zmq::sockopt::sndtimeo, wait ? timeout_ms : 0);
@@ -485,7 +487,13 @@ int run_bridge_qtm_command(const BridgeQtmArgs& args) {
         }
         out.sequence = run_sent;
         out.source_frame = frame->frame_number;
-        out.capture_time_ns = unix_time_ns();
+        const std::int64_t received_ns = unix_time_ns();
+        out.capture_time_ns =
+            frame->timestamp_us < (std::uint64_t{1} << 53)
+                ? capture_clock.capture_time_ns(
+                      static_cast<std::int64_t>(frame->timestamp_us) * 1000,
+                      static_cast<std::int64_t>(frame->timestamp_us) * 1000, received_ns)
+                : received_ns;
         out.metadata_version = metadata.metadata_version;
         out.positions_mm.resize(3 * markers);
         out.states.resize(markers);

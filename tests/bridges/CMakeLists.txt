@@ -23,6 +23,10 @@ target_include_directories(bridges_osc_test PRIVATE ${CMAKE_SOURCE_DIR}/tests/se
 target_compile_definitions(bridges_osc_test PRIVATE MARKERFILL_PATH="$<TARGET_FILE:markerfill>")
 add_dependencies(bridges_osc_test markerfill)
 
+# A capture system's clock as our capture time (NatNet and QTM bridges).
+markerfill_add_test(bridges_source_clock_test SOURCES source_clock_test.cpp
+                    LIBS markerfill::bridges)
+
 # Qualisys RT codec: golden byte layouts from the protocol description, round-trip properties.
 markerfill_add_test(bridges_qtm_protocol_test SOURCES qtm_protocol_test.cpp
                     LIBS markerfill::bridges)

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "markerfill/bridges/natnet_decoder.hpp"
+#include "markerfill/bridges/source_clock.hpp"
 #include "markerfill/protocol/frame.hpp"
 
 namespace markerfill::bridges::natnet {
@@ -50,24 +51,20 @@ struct FrameTally {
 FrameTally to_protocol_frame(const FrameOfData& frame, const LabelTable& table,
                              SourceFilledPolicy policy, protocol::FrameMessage& out);
 
-// Server clock ticks as our capture time (Unix ns). The first frame ties the server's transmit
-// tick to our receive time; later capture times follow the server clock, so network jitter
-// does not reach them. Re-anchored when the server clock jumps (a restarted server) or the
-// fixed offset would put a capture after its receipt.
+// Server clock ticks as our capture time (Unix ns), through a SourceClock: the mid-exposure
+// tick, anchored by the transmit tick (NatNet 3.0 and later), else the frame's timestamp; a
+// frame with neither gets its receive time.
 class CaptureClock {
  public:
   explicit CaptureClock(std::uint64_t ticks_per_second) : hz_(ticks_per_second) {}
   // Capture time of `frame` received at `receive_unix_ns`.
   std::int64_t capture_time_ns(const FrameOfData& frame, std::int64_t receive_unix_ns);
-  [[nodiscard]] std::uint64_t anchors() const { return anchors_; }
+  [[nodiscard]] std::uint64_t anchors() const { return clock_.anchors(); }
 
  private:
   [[nodiscard]] std::int64_t ticks_to_ns(std::uint64_t ticks) const;
   std::uint64_t hz_;
-  bool anchored_ = false;
-  std::int64_t offset_ns_ = 0;
-  std::int64_t last_transmit_ns_ = 0;
-  std::uint64_t anchors_ = 0;
+  SourceClock clock_;
 };
 
 }  // namespace markerfill::bridges::natnet
