@@ -16,6 +16,7 @@ function(markerfill_add_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
+add_subdirectory(support)
 add_subdirectory(engine)
 add_subdirectory(formats)
 add_subdirectory(protocol)

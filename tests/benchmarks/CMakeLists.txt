@@ -62,7 +62,8 @@ add_dependencies(markerfill_bench_fill_memory markerfill)
 # markerfilld --redis (one worker) beside markerfilld over ZeroMQ, 1/10/50 streams at 240 Hz.
 add_executable(markerfill_bench_fleet fleet_bench.cpp)
 target_link_libraries(markerfill_bench_fleet PRIVATE markerfill_bench_data markerfill::protocol
-                                                     markerfill::redis markerfill::server)
+                                                     markerfill::redis markerfill::server
+                                                     markerfill_test_child_process)
 target_compile_definitions(markerfill_bench_fleet PRIVATE MARKERFILLD_PATH="$<TARGET_FILE:markerfilld>")
 add_dependencies(markerfill_bench_fleet markerfilld)
 markerfill_configure_target(markerfill_bench_fleet)
@@ -71,7 +72,8 @@ markerfill_configure_target(markerfill_bench_fleet)
 # the real daemon's resident memory growth per stream, 50..512 markers (a printed harness).
 find_package(cppzmq REQUIRED)
 add_executable(markerfill_bench_daemon_memory daemon_memory_bench.cpp)
-target_link_libraries(markerfill_bench_daemon_memory PRIVATE markerfill::server cppzmq)
+target_link_libraries(markerfill_bench_daemon_memory PRIVATE markerfill::server cppzmq
+                                                             markerfill_test_child_process)
 target_compile_definitions(markerfill_bench_daemon_memory PRIVATE
   MARKERFILLD_PATH="$<TARGET_FILE:markerfilld>")
 markerfill_configure_target(markerfill_bench_daemon_memory)

@@ -30,6 +30,7 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "child_process.hpp"
 #include "markerfill/engine/streaming_filler.hpp"
 #include "markerfill/protocol/codec.hpp"
 #include "markerfill/protocol/topic.hpp"
@@ -70,24 +71,14 @@ double proc_status_bytes(pid_t pid, const std::string& field) {
 class DaemonProcess {
  public:
   explicit DaemonProcess(const std::vector<std::string>& extra) {
-    int err_pipe[2];
-    if (pipe(err_pipe) != 0) return;
-    std::vector<std::string> storage = {MARKERFILLD_PATH, "--input", "tcp://127.0.0.1:*",
-                                        "--output", "tcp://127.0.0.1:*"};
-    storage.insert(storage.end(), extra.begin(), extra.end());
-    std::vector<char*> argv;
-    for (std::string& a : storage) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(err_pipe[1], STDERR_FILENO);
-      close(err_pipe[0]);
-      close(err_pipe[1]);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-    close(err_pipe[1]);
-    reader_ = std::thread([this, fd = err_pipe[0]] {
+    std::vector<std::string> argv = {MARKERFILLD_PATH, "--input", "tcp://127.0.0.1:*", "--output",
+                                     "tcp://127.0.0.1:*"};
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    markerfill::test::SpawnOptions options;
+    options.err = markerfill::test::ChildOutput::pipe;
+    child_ = markerfill::test::ChildProcess(argv, options);
+    if (!child_.running()) return;
+    reader_ = std::thread([this, fd = child_.err_fd()] {
       char buffer[4096];
       while (true) {
         const ssize_t n = read(fd, buffer, sizeof buffer);
@@ -95,7 +86,6 @@ class DaemonProcess {
         const std::lock_guard lock(mutex_);
         log_.append(buffer, static_cast<std::size_t>(n));
       }
-      close(fd);
     });
     const auto deadline = SteadyClock::now() + 10s;
     while (SteadyClock::now() < deadline) {
@@ -114,17 +104,14 @@ class DaemonProcess {
     }
   }
   ~DaemonProcess() {
-    if (pid_ > 0) {
-      kill(pid_, SIGTERM);
-      int status = 0;
-      waitpid(pid_, &status, 0);
-    }
-    if (reader_.joinable()) reader_.join();
+    child_.signal(SIGTERM);
+    child_.wait_or_kill(30s);
+    if (reader_.joinable()) reader_.join();  // the pipe ends with the child
   }
   DaemonProcess(const DaemonProcess&) = delete;
   DaemonProcess& operator=(const DaemonProcess&) = delete;
 
-  [[nodiscard]] pid_t pid() const { return pid_; }
+  [[nodiscard]] pid_t pid() const { return child_.pid(); }
   [[nodiscard]] const std::string& input() const { return input_; }
   [[nodiscard]] const std::string& output() const { return output_; }
   std::string log() {
@@ -133,7 +120,7 @@ class DaemonProcess {
   }
 
  private:
-  pid_t pid_ = -1;
+  markerfill::test::ChildProcess child_;
   std::thread reader_;
   std::mutex mutex_;
   std::string log_;

@@ -21,6 +21,7 @@
 #include <zmq.hpp>
 
 #include "bench_data.hpp"
+#include "child_process.hpp"
 #include "markerfill/protocol/codec.hpp"
 #include "markerfill/protocol/frame.hpp"
 #include "markerfill/protocol/latency_histogram.hpp"
@@ -40,35 +41,16 @@ std::int64_t wall_ns() {
       .count();
 }
 
-int free_port() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t length = sizeof address;
-  bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address);
-  getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length);
-  close(fd);
-  return ntohs(address.sin_port);
+// A program (on PATH unless it has a '/') with its output to /dev/null.
+markerfill::test::ChildProcess spawn(const std::vector<std::string>& args) {
+  markerfill::test::SpawnOptions quiet;
+  quiet.out = quiet.err = markerfill::test::ChildOutput::null;
+  return markerfill::test::ChildProcess(args, quiet);
 }
 
-pid_t spawn(std::vector<std::string> args) {
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t pid = fork();
-  if (pid == 0) {
-    std::freopen("/dev/null", "w", stdout);
-    std::freopen("/dev/null", "w", stderr);
-    execvp(argv[0], argv.data());
-    _exit(127);
-  }
-  return pid;
-}
-
-void stop(pid_t pid) {
-  kill(pid, SIGTERM);
-  waitpid(pid, nullptr, 0);
+void stop(markerfill::test::ChildProcess& child) {
+  child.signal(SIGTERM);
+  child.wait_or_kill(std::chrono::seconds(30));
 }
 
 struct Result {
@@ -141,8 +123,8 @@ Result run_redis(const std::string& markerfilld, std::size_t streams,
                  const engine::FrameMatrix& data, std::int64_t frames) {
   Result result;
   result.expected = streams * static_cast<std::uint64_t>(frames);
-  const int port = free_port();
-  const pid_t server =
+  const int port = markerfill::test::free_tcp_port();
+  markerfill::test::ChildProcess server =
       spawn({"redis-server", "--port", std::to_string(port), "--save", "", "--appendonly", "no"});
   const redis::RedisEndpoint endpoint{"127.0.0.1", port};
   std::optional<redis::RedisClient> probe;
@@ -153,8 +135,9 @@ Result run_redis(const std::string& markerfilld, std::size_t streams,
     else
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  const pid_t worker = spawn({markerfilld, "--redis", "redis://127.0.0.1:" + std::to_string(port),
-                              "--worker-name", "bench"});
+  markerfill::test::ChildProcess worker =
+      spawn({markerfilld, "--redis", "redis://127.0.0.1:" + std::to_string(port), "--worker-name",
+             "bench"});
   for (int i = 0; i < 200; ++i) {
     auto r = probe->command({"EXISTS", redis::status_key("bench")});
     if (r && r->integer == 1) break;
@@ -217,10 +200,10 @@ Result run_zmq(const std::string& markerfilld, std::size_t streams, const engine
                std::int64_t frames) {
   Result result;
   result.expected = streams * static_cast<std::uint64_t>(frames);
-  const std::string input = "tcp://127.0.0.1:" + std::to_string(free_port());
-  const std::string output = "tcp://127.0.0.1:" + std::to_string(free_port());
+  const std::string input = "tcp://127.0.0.1:" + std::to_string(markerfill::test::free_tcp_port());
+  const std::string output = "tcp://127.0.0.1:" + std::to_string(markerfill::test::free_tcp_port());
   // All producers share one address: lift the per-peer opening rate limit.
-  const pid_t daemon =
+  markerfill::test::ChildProcess daemon =
       spawn({markerfilld, "--input", input, "--output", output, "--max-stream-opens-per-s", "0"});
   zmq::context_t context;
   zmq::socket_t sub(context, zmq::socket_type::sub);

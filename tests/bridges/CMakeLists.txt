@@ -18,7 +18,7 @@ add_dependencies(bridges_natnet_e2e_test markerfill)
 # markerfill bridge osc with liblo's oscdump (liblo-tools) as the receiver; skipped without it.
 markerfill_add_test(bridges_osc_test SOURCES bridge_osc_test.cpp
                                              ${CMAKE_SOURCE_DIR}/tests/server/test_support.cpp
-                    LIBS markerfill::server markerfill::formats cppzmq)
+                    LIBS markerfill::server markerfill::formats markerfill_test_child_process cppzmq)
 target_include_directories(bridges_osc_test PRIVATE ${CMAKE_SOURCE_DIR}/tests/server)
 target_compile_definitions(bridges_osc_test PRIVATE MARKERFILL_PATH="$<TARGET_FILE:markerfill>")
 add_dependencies(bridges_osc_test markerfill)

@@ -20,6 +20,7 @@
 #include <thread>
 #include <vector>
 
+#include "child_process.hpp"
 #include "test_support.hpp"
 
 namespace markerfill::bridges {
@@ -27,56 +28,12 @@ namespace {
 
 using namespace std::chrono_literals;
 
-pid_t spawn(const std::string& program, const std::vector<std::string>& args,
-            const std::string& out_file) {
-  std::vector<std::string> storage = args;
-  storage.insert(storage.begin(), program);
-  std::vector<char*> argv;
-  for (std::string& a : storage) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t pid = fork();
-  if (pid == 0) {
-    const int fd = open(out_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(fd, STDOUT_FILENO);
-    dup2(fd, STDERR_FILENO);
-    close(fd);
-    execvp(argv[0], argv.data());
-    _exit(127);
-  }
-  return pid;
-}
-
-int wait_exit(pid_t pid, std::chrono::milliseconds timeout) {
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  int status = 0;
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (waitpid(pid, &status, WNOHANG) == pid) {
-      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    std::this_thread::sleep_for(10ms);
-  }
-  kill(pid, SIGKILL);
-  waitpid(pid, &status, 0);
-  return -1;
-}
-
-int free_udp_port() {
-  const int fd = socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
-  socklen_t length = sizeof a;
-  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &length);
-  close(fd);
-  return ntohs(a.sin_port);
-}
-
-std::string read_file(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
+// `program` (on PATH unless it has a '/') with stdout and stderr to `out_file`.
+test::ChildProcess spawn(const std::string& program, const std::vector<std::string>& args,
+                         const std::string& out_file) {
+  std::vector<std::string> argv = args;
+  argv.insert(argv.begin(), program);
+  return test::ChildProcess(argv, test::SpawnOptions::to_file(out_file));
 }
 
 bool have_oscdump() {
@@ -142,12 +99,12 @@ TEST(BridgeOsc, OscdumpReceivesOneBundlePerDaemonFrame) {
   server::test::Subscriber subscriber(context, daemon.output(), std::vector<std::string>{"osc/"});
   ASSERT_TRUE(subscriber.wait_until_connected(5s));
 
-  const int port = free_udp_port();
+  const int port = test::free_udp_port();
   const std::string dump_file = testing::TempDir() + "oscdump_" + std::to_string(getpid());
   const std::string bridge_file = dump_file + ".bridge";
-  const pid_t dump = spawn("oscdump", {"-L", std::to_string(port)}, dump_file);
+  test::ChildProcess dump = spawn("oscdump", {"-L", std::to_string(port)}, dump_file);
   std::this_thread::sleep_for(300ms);
-  const pid_t bridge =
+  test::ChildProcess bridge =
       spawn(MARKERFILL_PATH,
             {"bridge", "osc", "--from", daemon.output(), "--stream", "osc", "--to",
              "udp://127.0.0.1:" + std::to_string(port), "--live", "--status-period", "0"},
@@ -166,15 +123,15 @@ TEST(BridgeOsc, OscdumpReceivesOneBundlePerDaemonFrame) {
       server::test::collect_until_eos(subscriber, "osc", 3s, std::chrono::seconds(20));
   ASSERT_EQ(got.live.size(), static_cast<std::size_t>(frames));
   std::this_thread::sleep_for(500ms);
-  kill(bridge, SIGINT);
-  EXPECT_EQ(wait_exit(bridge, 10s), 0) << read_file(bridge_file);
+  bridge.signal(SIGINT);
+  EXPECT_EQ(bridge.wait_or_kill(10s), 0) << test::read_file(bridge_file);
   std::this_thread::sleep_for(200ms);
-  kill(dump, SIGTERM);
-  wait_exit(dump, 5s);
+  dump.signal(SIGTERM);
+  dump.wait_or_kill(5s);
 
-  const std::vector<DumpedMessage> dumped = parse_oscdump(read_file(dump_file));
+  const std::vector<DumpedMessage> dumped = parse_oscdump(test::read_file(dump_file));
   std::remove(dump_file.c_str());
-  const std::string bridge_err = read_file(bridge_file);
+  const std::string bridge_err = test::read_file(bridge_file);
   std::remove(bridge_file.c_str());
   // Per frame: the frame message and one message per marker, sharing the bundle's timetag.
   ASSERT_EQ(dumped.size(), static_cast<std::size_t>(frames) * 4) << bridge_err;
@@ -217,12 +174,13 @@ TEST(BridgeOsc, OscdumpReceivesOneBundlePerDaemonFrame) {
 
 TEST(BridgeOsc, BadReceiverIsAUsageError) {
   const std::string out = testing::TempDir() + "osc_usage_" + std::to_string(getpid());
-  const pid_t p = spawn(
+  test::ChildProcess p = spawn(
       MARKERFILL_PATH,
       {"bridge", "osc", "--from", "tcp://127.0.0.1:9", "--stream", "s", "--to", "127.0.0.1:9000"},
       out);
-  EXPECT_EQ(wait_exit(p, 10s), 2);
-  EXPECT_NE(read_file(out).find("is not udp://HOST:PORT"), std::string::npos) << read_file(out);
+  EXPECT_EQ(p.wait_or_kill(10s), 2);
+  EXPECT_NE(test::read_file(out).find("is not udp://HOST:PORT"), std::string::npos)
+      << test::read_file(out);
   std::remove(out.c_str());
 }
 

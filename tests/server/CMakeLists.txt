@@ -11,7 +11,7 @@ markerfill_add_test(server_tests
     daemon_end_to_end_test.cpp
     daemon_hostile_input_test.cpp
     daemon_process_test.cpp
-  LIBS markerfill::server markerfill::formats cppzmq)
+  LIBS markerfill::server markerfill::formats markerfill_test_child_process cppzmq)
 target_compile_definitions(server_tests PRIVATE
   MARKERFILLD_PATH="$<TARGET_FILE:markerfilld>")
 add_dependencies(server_tests markerfilld)
@@ -19,7 +19,8 @@ add_dependencies(server_tests markerfilld)
 # markerfilld --redis against a real redis-server (skipped when it is not installed).
 markerfill_add_test(server_fleet_tests
   SOURCES test_support.cpp redis_fleet_test.cpp
-  LIBS markerfill::server markerfill::formats markerfill::redis cppzmq)
+  LIBS markerfill::server markerfill::formats markerfill::redis markerfill_test_child_process
+       cppzmq)
 target_compile_definitions(server_fleet_tests PRIVATE
   MARKERFILLD_PATH="$<TARGET_FILE:markerfilld>" MARKERFILL_CLI_PATH="$<TARGET_FILE:markerfill>")
 add_dependencies(server_fleet_tests markerfilld markerfill)

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "child_process.hpp"
 #include "test_support.hpp"
 
 namespace markerfill::server::test {
@@ -17,85 +18,16 @@ namespace {
 
 using namespace std::chrono_literals;
 using SteadyClock = std::chrono::steady_clock;
+using markerfill::test::ChildProcess;
+using markerfill::test::read_all;
+using markerfill::test::read_line;
+using markerfill::test::SpawnOptions;
 
-struct Child {
-  pid_t pid = -1;
-  int out_fd = -1;
-  int err_fd = -1;
-};
-
-Child spawn(const std::vector<std::string>& args) {
-  int out_pipe[2];
-  int err_pipe[2];
-  if (pipe(out_pipe) != 0 || pipe(err_pipe) != 0) return {};
-  std::vector<char*> argv;
-  std::vector<std::string> storage = args;
-  storage.insert(storage.begin(), MARKERFILLD_PATH);
-  for (std::string& a : storage) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t pid = fork();
-  if (pid == 0) {
-    dup2(out_pipe[1], STDOUT_FILENO);
-    dup2(err_pipe[1], STDERR_FILENO);
-    close(out_pipe[0]);
-    close(err_pipe[0]);
-    close(out_pipe[1]);
-    close(err_pipe[1]);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  close(out_pipe[1]);
-  close(err_pipe[1]);
-  return Child{pid, out_pipe[0], err_pipe[0]};
-}
-
-// One line (without '\n') within the timeout, or what arrived until then.
-std::string read_line(int fd, std::chrono::milliseconds timeout) {
-  std::string line;
-  const auto deadline = SteadyClock::now() + timeout;
-  while (SteadyClock::now() < deadline) {
-    pollfd p{fd, POLLIN, 0};
-    const auto left =
-        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - SteadyClock::now());
-    if (poll(&p, 1, static_cast<int>(std::max<std::int64_t>(left.count(), 1))) <= 0) break;
-    char c = 0;
-    if (read(fd, &c, 1) != 1) break;
-    if (c == '\n') break;
-    line.push_back(c);
-  }
-  return line;
-}
-
-// Everything until end of file (the child exited), bounded by the timeout.
-std::string read_all(int fd, std::chrono::milliseconds timeout) {
-  std::string text;
-  const auto deadline = SteadyClock::now() + timeout;
-  char buffer[4096];
-  while (SteadyClock::now() < deadline) {
-    pollfd p{fd, POLLIN, 0};
-    if (poll(&p, 1, 50) <= 0) continue;
-    const ssize_t n = read(fd, buffer, sizeof buffer);
-    if (n <= 0) break;
-    text.append(buffer, static_cast<std::size_t>(n));
-  }
-  return text;
-}
-
-// Exit status, or -1 (after SIGKILL) when the child did not exit in time.
-int wait_exit(pid_t pid, std::chrono::milliseconds timeout, std::chrono::milliseconds* took) {
-  const auto start = SteadyClock::now();
-  while (SteadyClock::now() - start < timeout) {
-    int status = 0;
-    if (waitpid(pid, &status, WNOHANG) == pid) {
-      if (took)
-        *took = std::chrono::duration_cast<std::chrono::milliseconds>(SteadyClock::now() - start);
-      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    std::this_thread::sleep_for(2ms);
-  }
-  kill(pid, SIGKILL);
-  waitpid(pid, nullptr, 0);
-  return -1;
+// markerfilld with its stdout and stderr on pipes.
+ChildProcess spawn(const std::vector<std::string>& args) {
+  std::vector<std::string> argv = args;
+  argv.insert(argv.begin(), MARKERFILLD_PATH);
+  return ChildProcess(argv, SpawnOptions::pipes());
 }
 
 struct RunResult {
@@ -105,14 +37,12 @@ struct RunResult {
 };
 
 RunResult run(const std::vector<std::string>& args) {
-  Child child = spawn(args);
+  ChildProcess child = spawn(args);
   RunResult result;
-  if (child.pid < 0) return result;
-  result.out = read_all(child.out_fd, 5000ms);
-  result.err = read_all(child.err_fd, 5000ms);
-  result.exit_code = wait_exit(child.pid, 5000ms, nullptr);
-  close(child.out_fd);
-  close(child.err_fd);
+  if (!child.running()) return result;
+  result.out = read_all(child.out_fd(), 5000ms);
+  result.err = read_all(child.err_fd(), 5000ms);
+  result.exit_code = child.wait_or_kill(5000ms);
   return result;
 }
 
@@ -131,9 +61,9 @@ struct Endpoints {
 
 // "... listening input=<endpoint> output=<endpoint> session=..." (no std::regex: GCC 12
 // -Wmaybe-uninitialized false positive inside <regex> under the sanitizers).
-Endpoints read_endpoints(const Child& child) {
+Endpoints read_endpoints(const ChildProcess& child) {
   Endpoints out;
-  out.first_line = read_line(child.err_fd, 10s);
+  out.first_line = read_line(child.err_fd(), 10s);
   auto field = [&out](const std::string& key) {
     const std::size_t at = out.first_line.find(key);
     if (at == std::string::npos) return std::string();
@@ -158,12 +88,12 @@ TEST(DaemonProcess, SigtermMidStreamPublishesEverySmoothedFrameAndExitsZeroWithi
   const std::optional<Recording> recording =
       load_recording("ktk_derrick_tennis-serve-nan.c3d", 300);
   ASSERT_TRUE(recording);
-  Child child = spawn({"--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*",
-                       "--status-interval-ms", "60000"});
-  ASSERT_GT(child.pid, 0);
+  ChildProcess child = spawn({"--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*",
+                              "--status-interval-ms", "60000"});
+  ASSERT_TRUE(child.running());
   const Endpoints endpoints = read_endpoints(child);
   if (endpoints.input.empty() || endpoints.output.empty()) {
-    wait_exit(child.pid, 10ms, nullptr);
+    child.wait_or_kill(10ms);
     FAIL() << "first log line: " << endpoints.first_line;
   }
   const std::string& input = endpoints.input;
@@ -194,10 +124,12 @@ TEST(DaemonProcess, SigtermMidStreamPublishesEverySmoothedFrameAndExitsZeroWithi
   ASSERT_EQ(live, T);
   ASSERT_LT(smoothed.size(), T) << "the fixed lag holds frames back until the signal";
 
-  ASSERT_EQ(kill(child.pid, SIGTERM), 0);
-  std::chrono::milliseconds took{0};
-  const int code = wait_exit(child.pid, 3000ms, &took);
-  const std::string log = read_all(child.err_fd, 1000ms);
+  const auto signalled = SteadyClock::now();
+  child.signal(SIGTERM);
+  const int code = child.wait_or_kill(3000ms);
+  const auto took =
+      std::chrono::duration_cast<std::chrono::milliseconds>(SteadyClock::now() - signalled);
+  const std::string log = read_all(child.err_fd(), 1000ms);
   EXPECT_EQ(code, 0) << log;
   EXPECT_LT(took.count(), 1000);
   while (std::optional<Received> r = subscriber.receive(500ms)) {
@@ -208,8 +140,6 @@ TEST(DaemonProcess, SigtermMidStreamPublishesEverySmoothedFrameAndExitsZeroWithi
   ASSERT_EQ(smoothed.size(), T);
   for (std::uint64_t t = 0; t < T; ++t) EXPECT_EQ(smoothed[t], t);
   EXPECT_NE(log.find("stopped"), std::string::npos) << log;
-  close(child.out_fd);
-  close(child.err_fd);
 }
 
 TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
@@ -221,14 +151,14 @@ TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
   // between passes, loses frames on a loaded machine (seen with 2 000 in CI). No periodic status:
   // nobody reads the daemon's log pipe during the test. No refits: delivery is what is tested, and
   // refits at max rate would make the run long.
-  Child child = spawn({"--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*",
-                       "--output-hwm", "5000", "--status-interval-ms", "60000", "--no-refit"});
-  ASSERT_GT(child.pid, 0);
-  close(child.out_fd);
+  ChildProcess child =
+      spawn({"--input", "tcp://127.0.0.1:*", "--output", "tcp://127.0.0.1:*", "--output-hwm",
+             "5000", "--status-interval-ms", "60000", "--no-refit"});
+  ASSERT_TRUE(child.running());
   zmq::context_t context;
   const Endpoints endpoints = read_endpoints(child);
   if (endpoints.input.empty() || endpoints.output.empty()) {
-    wait_exit(child.pid, 10ms, nullptr);
+    child.wait_or_kill(10ms);
     FAIL() << "first log line: " << endpoints.first_line;
   }
   Subscriber healthy(context, endpoints.output, {"stall/"});
@@ -271,7 +201,7 @@ TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
       if (!r) break;
       take(*r);
     }
-    if (pass == 0) rss_after_first_pass = resident_bytes(child.pid);
+    if (pass == 0) rss_after_first_pass = resident_bytes(child.pid());
   }
   const std::uint64_t total = passes * rows;
   producer.send_end("stall", total, 0);
@@ -282,7 +212,7 @@ TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
     take(*r);
     eos = std::holds_alternative<protocol::EndOfStreamMessage>(r->message);
   }
-  const std::int64_t rss_end = resident_bytes(child.pid);
+  const std::int64_t rss_end = resident_bytes(child.pid());
   EXPECT_TRUE(eos);
   EXPECT_EQ(live, total);
   EXPECT_EQ(smoothed, total);
@@ -297,9 +227,8 @@ TEST(DaemonProcess, StalledSubscriberIsIsolatedAndDaemonMemoryStaysBounded) {
 #else
   (void)rss_end;
 #endif
-  kill(child.pid, SIGTERM);
-  EXPECT_EQ(wait_exit(child.pid, 3000ms, nullptr), 0);
-  close(child.err_fd);
+  child.signal(SIGTERM);
+  EXPECT_EQ(child.wait_or_kill(3000ms), 0);
 }
 
 std::size_t lines(const std::string& text) {

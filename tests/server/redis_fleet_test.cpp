@@ -19,6 +19,7 @@
 #include <sstream>
 #include <thread>
 
+#include "child_process.hpp"
 #include "markerfill/protocol/codec.hpp"
 #include "markerfill/redis/fleet.hpp"
 #include "markerfill/redis/redis_client.hpp"
@@ -30,6 +31,10 @@ namespace {
 using namespace std::chrono_literals;
 using SteadyClock = std::chrono::steady_clock;
 namespace fs = std::filesystem;
+using markerfill::test::ChildProcess;
+using markerfill::test::free_tcp_port;
+using markerfill::test::read_file;
+using markerfill::test::SpawnOptions;
 
 const std::string tennis = "ktk_derrick_tennis-serve.c3d";  // complete: the truth of the gaps
 
@@ -41,80 +46,9 @@ std::string find_redis_server() {
   return {};
 }
 
-int free_port() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  address.sin_port = 0;
-  socklen_t length = sizeof address;
-  if (bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 ||
-      getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length) != 0) {
-    close(fd);
-    return 0;
-  }
-  close(fd);
-  return ntohs(address.sin_port);
-}
-
-// A child process with stdout and stderr to `log`; SIGKILLed on destruction if still running.
-class Process {
- public:
-  Process() = default;
-  Process(const std::vector<std::string>& args, const fs::path& log) {
-    std::vector<std::string> storage = args;
-    std::vector<char*> argv;
-    for (std::string& a : storage) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    pid_ = fork();
-    if (pid_ == 0) {
-      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-      dup2(fd, STDOUT_FILENO);
-      dup2(fd, STDERR_FILENO);
-      close(fd);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-  }
-  Process(Process&& other) noexcept : pid_(std::exchange(other.pid_, -1)) {}
-  Process& operator=(Process&& other) noexcept {
-    std::swap(pid_, other.pid_);
-    return *this;
-  }
-  ~Process() {
-    if (pid_ > 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-  }
-  void signal(int number) const {
-    if (pid_ > 0) kill(pid_, number);
-  }
-  // Exit code (or 128 + signal), std::nullopt when still running after the timeout.
-  std::optional<int> wait(std::chrono::milliseconds timeout) {
-    const auto deadline = SteadyClock::now() + timeout;
-    while (pid_ > 0) {
-      int status = 0;
-      if (waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-      }
-      if (SteadyClock::now() >= deadline) return std::nullopt;
-      std::this_thread::sleep_for(10ms);
-    }
-    return std::nullopt;
-  }
-  [[nodiscard]] bool running() const { return pid_ > 0; }
-
- private:
-  pid_t pid_ = -1;
-};
-
-std::string read_file(const fs::path& path) {
-  std::ifstream in(path);
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
+// A child process with stdout and stderr appended to `log`; killed on destruction if running.
+ChildProcess start(const std::vector<std::string>& args, const fs::path& log) {
+  return ChildProcess(args, SpawnOptions::to_file(log.string(), true));
 }
 
 std::optional<redis::RedisClient> connect_to(int port, std::chrono::milliseconds timeout) {
@@ -138,11 +72,11 @@ class Fleet {
       : dir_(fs::temp_directory_path() / ("mf-fleet-" + name + "-" + std::to_string(getpid()))) {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
-    port_ = free_port();
+    port_ = free_tcp_port();
   }
   ~Fleet() {
     workers_.clear();
-    redis_ = Process();
+    redis_ = ChildProcess();
     fs::remove_all(dir_);
   }
   // durable: an append-only file in the scratch directory, so a restart keeps the streams.
@@ -161,7 +95,7 @@ class Fleet {
     } else {
       args.insert(args.end(), {"--appendonly", "no"});
     }
-    redis_ = Process(args, dir_ / "redis.log");
+    redis_ = start(args, dir_ / "redis.log");
     std::optional<redis::RedisClient> client = connect_to(port_, 10s);
     return client.has_value();
   }
@@ -169,15 +103,15 @@ class Fleet {
     redis_.signal(SIGTERM);
     redis_.wait(10s);
   }
-  Process& start_worker(const std::string& name) {
-    workers_[name] = Process({MARKERFILLD_PATH, "--redis", url(), "--worker-name", name,
-                              "--log-level", "info", "--stream-release-ms", "600000",
-                              // The recording is sent 4.8x faster than captured: no jump test.
-                              "--max-marker-speed-m-s", "0"},
-                             log_of(name));
+  ChildProcess& start_worker(const std::string& name) {
+    workers_[name] = start({MARKERFILLD_PATH, "--redis", url(), "--worker-name", name,
+                            "--log-level", "info", "--stream-release-ms", "600000",
+                            // The recording is sent 4.8x faster than captured: no jump test.
+                            "--max-marker-speed-m-s", "0"},
+                           log_of(name));
     return workers_[name];
   }
-  Process& worker(const std::string& name) { return workers_.at(name); }
+  ChildProcess& worker(const std::string& name) { return workers_.at(name); }
   [[nodiscard]] fs::path log_of(const std::string& name) const { return dir_ / (name + ".log"); }
   [[nodiscard]] std::string url() const { return "redis://127.0.0.1:" + std::to_string(port_); }
   [[nodiscard]] int port() const { return port_; }
@@ -192,8 +126,8 @@ class Fleet {
  private:
   fs::path dir_;
   int port_ = 0;
-  Process redis_;
-  std::map<std::string, Process> workers_;
+  ChildProcess redis_;
+  std::map<std::string, ChildProcess> workers_;
 };
 
 // The recording with gaps as the producer sends it, and the truth of the gaps.
@@ -440,10 +374,10 @@ TEST(RedisUrl, ParsesHostAndPortAndRefusesTheRest) {
 TEST(RedisFleet, UnreachableRedisAtStartExitsOneWithOneLine) {
   const fs::path log = fs::temp_directory_path() / ("mf-unreachable-" + std::to_string(getpid()));
   fs::remove(log);
-  Process worker({MARKERFILLD_PATH, "--redis", "redis://127.0.0.1:" + std::to_string(free_port())},
-                 log);
+  ChildProcess worker = start(
+      {MARKERFILLD_PATH, "--redis", "redis://127.0.0.1:" + std::to_string(free_tcp_port())}, log);
   EXPECT_EQ(worker.wait(10s), 1);
-  const std::string text = read_file(log);
+  const std::string text = read_file(log.string());
   EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 1) << text;
   EXPECT_NE(text.find("cannot reach Redis"), std::string::npos) << text;
   fs::remove(log);
@@ -458,9 +392,9 @@ TEST(RedisFleet, BadFleetSettingsExitTwoWithOneLine) {
     fs::remove(log);
     std::vector<std::string> command = {MARKERFILLD_PATH};
     command.insert(command.end(), args.begin(), args.end());
-    Process worker(command, log);
+    ChildProcess worker = start(command, log);
     EXPECT_EQ(worker.wait(10s), 2) << args[1];
-    const std::string text = read_file(log);
+    const std::string text = read_file(log.string());
     EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 1) << text;
   }
   fs::remove(log);
@@ -473,9 +407,9 @@ TEST(RedisFleet, ReplayThroughOneWorkerEqualsTheStreamingFillBitForBit) {
   fleet.start_worker("w1");
   const std::string file =
       std::string(MARKERFILL_TEST_DATA_DIR) + "/ktk_derrick_tennis-serve-nan.c3d";
-  Process replay({MARKERFILL_CLI_PATH, "replay", file, "--to", fleet.url(), "--stream", "serve",
-                  "--rate", "max", "-q"},
-                 fleet.dir() / "replay.log");
+  ChildProcess replay = start({MARKERFILL_CLI_PATH, "replay", file, "--to", fleet.url(), "--stream",
+                               "serve", "--rate", "max", "-q"},
+                              fleet.dir() / "replay.log");
   ASSERT_EQ(replay.wait(60s), 0) << read_file(fleet.dir() / "replay.log");
   ASSERT_TRUE(wait_for_end(fleet.port(), {"serve"}, 120s)) << fleet.logs();
 
@@ -503,16 +437,17 @@ TEST(RedisFleet, ReplayThroughOneWorkerEqualsTheStreamingFillBitForBit) {
 
   // And `markerfill record --from redis://` reads the same stream to a file.
   const fs::path out = fleet.dir() / "serve.trc";
-  Process record({MARKERFILL_CLI_PATH, "record", "--from", fleet.url(), "--stream", "serve",
-                  "--topic", "smoothed", "--out", out.string(), "--timeout-ms", "20000"},
-                 fleet.dir() / "record.log");
+  ChildProcess record =
+      start({MARKERFILL_CLI_PATH, "record", "--from", fleet.url(), "--stream", "serve", "--topic",
+             "smoothed", "--out", out.string(), "--timeout-ms", "20000"},
+            fleet.dir() / "record.log");
   EXPECT_EQ(record.wait(60s), 0) << read_file(fleet.dir() / "record.log");
   EXPECT_NE(read_file(fleet.dir() / "record.log").find("1092 frames"), std::string::npos)
       << read_file(fleet.dir() / "record.log");
 
   // `markerfill status --redis` lists the worker and the stream it owns.
-  Process status({MARKERFILL_CLI_PATH, "status", "--redis", fleet.url()},
-                 fleet.dir() / "status.log");
+  ChildProcess status =
+      start({MARKERFILL_CLI_PATH, "status", "--redis", fleet.url()}, fleet.dir() / "status.log");
   EXPECT_EQ(status.wait(30s), 0);
   const std::string listed = read_file(fleet.dir() / "status.log");
   EXPECT_NE(listed.find("1 workers"), std::string::npos) << listed;
