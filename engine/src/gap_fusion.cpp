@@ -177,7 +177,23 @@ double prior_factor(PredictorBits bit, const FusionOptions& options) {
   return 1.0;
 }
 
-// No leave-out evidence for the gap: the first of FusionOptions::prior_order that serves it.
+PredictorBits bit_of(PriorCandidate candidate) {
+  switch (candidate) {
+    case PriorCandidate::exemplar:
+      return predictor_exemplar;
+    case PriorCandidate::relational:
+      return predictor_relational;
+    case PriorCandidate::spline:
+      return predictor_spline;
+    case PriorCandidate::subspace:
+    case PriorCandidate::published:
+      break;
+  }
+  return predictor_subspace;
+}
+
+// No leave-out evidence for the gap: the first of FusionOptions::prior_order that serves it
+// (`published` is asked only when its turn comes: it runs the published fill on first use).
 // Its 1σ² is prior_disagreement_factor × its mean per-axis squared distance from the nearest
 // other predictor serving the gap (the predictors' own spreads under-state errors that are far
 // from them, and their spreads vary less than their errors), at least its own spread; or its own
@@ -186,30 +202,37 @@ double prior_factor(PredictorBits bit, const FusionOptions& options) {
 std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predictors,
                                      const std::vector<std::optional<GapPrediction>>& real,
                                      const std::vector<std::size_t>& serving,
-                                     const FusionOptions& options) {
+                                     const FusionOptions& options, const GapPredictor* published) {
   // Choosing by the disagreement alone was measured worse than this order (docs/).
-  std::optional<std::size_t> chosen;
-  for (const PredictorBits bit : options.prior_order) {
+  std::optional<GapPrediction> from_published;
+  std::optional<std::size_t> chosen;  // index into `predictors` when not the published method
+  for (const PriorCandidate candidate : options.prior_order) {
+    if (candidate == PriorCandidate::published) {
+      if (published == nullptr) continue;
+      from_published = published->predict(gap);
+      if (from_published) break;
+      continue;
+    }
+    const PredictorBits bit = bit_of(candidate);
     for (std::size_t x = 0; x < serving.size() && !chosen; ++x) {
-      if (predictors[serving[x]]->bit() == bit) chosen = x;
+      if (predictors[serving[x]]->bit() == bit) chosen = serving[x];
     }
     if (chosen) break;
   }
-  if (!chosen) return std::nullopt;
-  const std::size_t i = serving[*chosen];
-  const PredictorBits bit = predictors[i]->bit();
-  if (bit == predictor_subspace) return std::nullopt;
+  if (!chosen && !from_published) return std::nullopt;
+  if (chosen && predictors[*chosen]->bit() == predictor_subspace) return std::nullopt;
+  const GapPrediction& choice = chosen ? *real[*chosen] : *from_published;
   FusedGap out;
-  out.positions = real[i]->positions;
-  out.predictors = bit;
+  out.positions = choice.positions;
+  out.predictors = chosen ? predictors[*chosen]->bit() : published->bit();
   std::optional<double> nearest;
   for (std::size_t x : serving) {
-    if (x == i) continue;
-    const double d = mean_axis_squared_distance(real[i]->positions, real[x]->positions);
+    if (chosen && x == *chosen) continue;
+    const double d = mean_axis_squared_distance(choice.positions, real[x]->positions);
     if (std::isfinite(d) && (!nearest || d < *nearest)) nearest = d;
   }
   // Never below its own spread: predictors that coincide on the gap still share its error.
-  const double spread = real[i]->variance.mean();
+  const double spread = choice.variance.mean();
   const double sd_mse = nearest ? std::max(options.prior_disagreement_factor * *nearest, spread)
                                 : options.prior_sd_scale * options.prior_sd_scale * spread;
   out.sd = Vector::Constant(gap.length_frames, std::sqrt(sd_mse));
@@ -229,7 +252,7 @@ double exponent_of(PredictorBits bit, const FusionOptions& options) {
 std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
                                  const FrameMatrix& truth, const PredictorSet& predictors,
                                  const PredictorSet& pseudo_predictors,
-                                 const FusionOptions& options) {
+                                 const FusionOptions& options, const GapPredictor* published) {
   const std::size_t P = predictors.size();
   std::vector<std::optional<GapPrediction>> real(P);
   std::vector<std::size_t> serving;
@@ -241,8 +264,8 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     real[i] = predictors[i]->predict(gap);
     if (real[i]) serving.push_back(i);
   }
-  if (serving.empty()) return std::nullopt;
-  if (pseudo.empty()) return prior_choice(gap, predictors, real, serving, options);
+  if (serving.empty() && published == nullptr) return std::nullopt;
+  if (pseudo.empty()) return prior_choice(gap, predictors, real, serving, options, published);
   const bool shortened = std::any_of(pseudo.begin(), pseudo.end(), [&](const Gap& q) {
     return q.length_frames < gap.length_frames;
   });
@@ -302,7 +325,9 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     }
   }
   std::erase_if(serving, [&](std::size_t i) { return measured_count[i] == 0.0; });
-  if (serving.empty()) return prior_choice(gap, predictors, real, serving_all, options);
+  if (serving.empty()) {
+    return prior_choice(gap, predictors, real, serving_all, options, published);
+  }
   // The mix is measured on the pseudo gaps every candidate served.
   std::vector<std::size_t> usable;
   for (std::size_t q = 0; q < Q; ++q) {

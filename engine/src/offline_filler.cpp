@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "markerfill/engine/kalman_filter.hpp"
+#include "markerfill/engine/published_predictor.hpp"
 #include "markerfill/engine/relational_predictor.hpp"
 #include "markerfill/engine/rts_smoother.hpp"
 #include "markerfill/engine/spline_predictor.hpp"
@@ -160,8 +161,14 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
   std::vector<std::uint8_t> measured(gaps.size(), 0);
   // Gaps are fused independently (the predictors are const); the results are applied in order.
   std::vector<std::optional<FusedGap>> fused_gaps(gaps.size());
+  // The published method is a candidate of gaps without leave-out evidence (fused only); it runs
+  // on the first such gap it is asked about, so trials without one do not pay for it.
+  std::optional<PublishedPredictor> published;
+  if (pseudo_subspace) published.emplace(frames, options.output);
+  const GapPredictor* published_ptr = published ? &*published : nullptr;
   run_indexed(options.run_tasks, gaps.size(), [&](std::size_t g) {
-    fused_gaps[g] = fuse_gap(gaps[g], plan.pseudo[g], frames, set, pseudo_set, options.fusion);
+    fused_gaps[g] =
+        fuse_gap(gaps[g], plan.pseudo[g], frames, set, pseudo_set, options.fusion, published_ptr);
   });
   for (std::size_t g = 0; g < gaps.size(); ++g) {
     const Gap& gap = gaps[g];

@@ -15,3 +15,6 @@ markerfill_add_test(engine_streaming_accuracy_test SOURCES streaming_accuracy_te
 # The calibration of the reported 1σ (synthetic Gaussian errors and a bundled recording).
 markerfill_add_test(engine_sd_calibration_test SOURCES sd_calibration_test.cpp
                     LIBS markerfill::engine markerfill::formats)
+# The published method as the fill of gaps without leave-out evidence (a bundled recording).
+markerfill_add_test(engine_published_predictor_test SOURCES published_predictor_test.cpp
+                    LIBS markerfill::engine markerfill::formats)

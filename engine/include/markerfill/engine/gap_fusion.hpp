@@ -8,6 +8,10 @@
 
 namespace markerfill::engine {
 
+// A candidate of the fill of a gap without leave-out evidence (FusionOptions::prior_order): one
+// of the fused predictors, or the published method.
+enum class PriorCandidate : std::uint8_t { exemplar, published, relational, subspace, spline };
+
 struct FusionOptions {
   // Leave-out simulations per gap: stretches of the same length, nearest first, alternating
   // after / before the gap, spaced max(2, length / 4) frames apart.
@@ -45,14 +49,16 @@ struct FusionOptions {
   // of the inverse-variance mix's; otherwise the mix (a hedge against a lucky leave-out).
   double clear_win_ratio = 0.7;
   // With no leave-out evidence at all (no room even for a shortened pseudo gap), the first of
-  // these that serves the gap fills it (the pooled ranking on the shared trials and on short
-  // trials, docs/accuracy-fusion.md); the subspace smoother's estimate is kept where it is the
-  // choice. Otherwise the 1σ² is prior_disagreement_factor × the mean per-axis squared distance
-  // of the choice from the nearest other predictor serving the gap (calibrated on held-out
-  // trials with every gap forced onto this path; at least the choice's own spread), or, where no
-  // other predictor serves, the choice's own spread × prior_sd_scale².
-  std::vector<PredictorBits> prior_order{predictor_exemplar, predictor_relational,
-                                         predictor_subspace};
+  // these that serves the gap fills it (measured on the first 2.2 s of the shared trials, and the
+  // pooled ranking on the whole trials, docs/accuracy-fusion.md "Short trials"); the subspace
+  // smoother's estimate is kept where it is the choice. `published` is the paper's method
+  // (PublishedPredictor, passed to fuse_gap; skipped when none is). Otherwise the 1σ² is
+  // prior_disagreement_factor × the mean per-axis squared distance of the choice from the
+  // nearest other predictor serving the gap (calibrated on held-out trials with every gap forced
+  // onto this path; at least the choice's own spread), or, where no other predictor serves, the
+  // choice's own spread × prior_sd_scale².
+  std::vector<PriorCandidate> prior_order{PriorCandidate::exemplar, PriorCandidate::published,
+                                          PriorCandidate::relational, PriorCandidate::subspace};
   double prior_disagreement_factor = 0.3;
   double prior_sd_scale = 4.0;
   // With three or more predictors serving a gap, their disagreement on it adds an estimate of
@@ -100,11 +106,14 @@ struct FusedGap {
 // reported 1σ is sd_scale × that measured per-axis RMS error (shortened pseudo gaps scaled by
 // FusionOptions::sd_length_exponent), raised to the mean error the predictors' disagreement on
 // the gap itself implies when that is larger (shaped over the gap, see
-// FusionOptions::bridge_shape). std::nullopt when no predictor
-// serves the gap or none has a pseudo gap to be measured on.
+// FusionOptions::bridge_shape). Without evidence, FusionOptions::prior_order chooses, where
+// `published` (the published method, may be null) is asked only when its turn comes.
+// std::nullopt when no predictor serves the gap, or the prior order keeps the subspace
+// smoother.
 std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
                                  const FrameMatrix& truth, const PredictorSet& predictors,
                                  const PredictorSet& pseudo_predictors,
-                                 const FusionOptions& options);
+                                 const FusionOptions& options,
+                                 const GapPredictor* published = nullptr);
 
 }  // namespace markerfill::engine

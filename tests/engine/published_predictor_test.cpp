@@ -1,0 +1,146 @@
+// The published method as a candidate of gaps without leave-out evidence
+// (FusionOptions::prior_order, docs/accuracy-fusion.md "Short trials").
+#include "markerfill/engine/published_predictor.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "markerfill/engine/gap_fusion.hpp"
+#include "markerfill/engine/offline_filler.hpp"
+#include "markerfill/formats/trial_io.hpp"
+#include "synthetic.hpp"
+
+namespace markerfill::engine {
+namespace {
+
+// The truth plus a fixed offset in every coordinate, for any gap.
+class OffsetPredictor final : public GapPredictor {
+ public:
+  OffsetPredictor(const FrameMatrix& truth, double offset, PredictorBits bit)
+      : truth_(truth), offset_(offset), bit_(bit) {}
+  [[nodiscard]] PredictorBits bit() const override { return bit_; }
+  [[nodiscard]] std::optional<GapPrediction> predict(const Gap& gap) const override {
+    GapPrediction p;
+    p.positions = truth_.block(gap.start_frame, 3 * gap.marker, gap.length_frames, 3);
+    p.positions.array() += offset_;
+    p.variance = Vector::Constant(gap.length_frames, 1.0);
+    return p;
+  }
+
+ private:
+  const FrameMatrix& truth_;
+  double offset_;
+  PredictorBits bit_;
+};
+
+FrameMatrix bundled_trial(const char* name) {
+  const std::filesystem::path path = std::filesystem::path(MARKERFILL_TEST_DATA_DIR) / name;
+  formats::Result<formats::Trial> trial = formats::read_trial(path.string());
+  if (!trial) return {};
+  const double mm = formats::millimetres_per_unit(trial.value().units).value_or(1.0);
+  return trial.value().positions * mm;
+}
+
+// The predictor gives the published fill's own samples, and runs it only when first asked.
+TEST(PublishedPredictor, PredictsThePublishedFillOnFirstUse) {
+  const FrameMatrix truth = testing::low_rank_motion(400, 8, 3, 0.2, 5);
+  FrameMatrix y = truth;
+  const Gap gap{2, 150, 60};
+  testing::punch_gap(y, gap.marker, gap.start_frame, gap.length_frames);
+  const PublishedPredictor published(y, OutputOptions{});
+  EXPECT_FALSE(published.ran());
+  const std::optional<GapPrediction> p = published.predict(gap);
+  EXPECT_TRUE(published.ran());
+  ASSERT_TRUE(p.has_value());
+  const FillResult reference = fill_offline(y, FillOptions::published());
+  for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
+    for (int axis = 0; axis < 3; ++axis) {
+      EXPECT_EQ(p->positions(i, axis),
+                reference.positions(gap.start_frame + i, 3 * gap.marker + axis));
+    }
+    const double sd = reference.sd(gap.start_frame + i, gap.marker);
+    EXPECT_EQ(p->variance(i), sd * sd);
+  }
+  // An observed stretch is no gap of the published fill.
+  EXPECT_FALSE(published.predict(Gap{3, 150, 60}).has_value());
+}
+
+// Law: without leave-out evidence the published method is asked only when the exemplar cannot
+// serve the gap; then it fills the gap ahead of the relational fill and our smoother.
+TEST(PublishedPredictor, FillsGapsWithoutEvidenceThatTheExemplarCannotServe) {
+  const FrameMatrix truth = testing::low_rank_motion(300, 6, 3, 0.2, 7);
+  FrameMatrix y = truth;
+  const Gap gap{1, 100, 80};
+  testing::punch_gap(y, gap.marker, gap.start_frame, gap.length_frames);
+  const FusionOptions options;
+  {
+    PredictorSet set;
+    set.push_back(std::make_unique<OffsetPredictor>(truth, 5.0, predictor_subspace));
+    set.push_back(std::make_unique<OffsetPredictor>(truth, 2.0, predictor_relational));
+    set.push_back(std::make_unique<OffsetPredictor>(truth, 1.0, predictor_exemplar));
+    const PublishedPredictor published(y, OutputOptions{});
+    const std::optional<FusedGap> f = fuse_gap(gap, {}, truth, set, set, options, &published);
+    ASSERT_TRUE(f.has_value());
+    EXPECT_EQ(f->predictors, predictor_exemplar);
+    EXPECT_FALSE(published.ran());
+  }
+  PredictorSet set;
+  set.push_back(std::make_unique<OffsetPredictor>(truth, 5.0, predictor_subspace));
+  set.push_back(std::make_unique<OffsetPredictor>(truth, 2.0, predictor_relational));
+  const PublishedPredictor published(y, OutputOptions{});
+  const std::optional<FusedGap> f = fuse_gap(gap, {}, truth, set, set, options, &published);
+  ASSERT_TRUE(f.has_value());
+  EXPECT_TRUE(published.ran());
+  EXPECT_EQ(f->predictors, predictor_subspace);
+  const std::optional<GapPrediction> p = published.predict(gap);
+  ASSERT_TRUE(p.has_value());
+  EXPECT_EQ(f->positions, p->positions);
+  // Its 1σ² follows the prior path's law: 0.3 × the squared distance to the nearest other
+  // predictor (the relational fill), at least its own spread.
+  const double nearest = (p->positions - (set[1]->predict(gap)->positions)).squaredNorm() /
+                         (3.0 * static_cast<double>(gap.length_frames));
+  const double expected =
+      std::sqrt(std::max(options.prior_disagreement_factor * nearest, p->variance.mean()));
+  EXPECT_NEAR(std::sqrt(f->sd.squaredNorm() / static_cast<double>(f->sd.size())), expected,
+              1e-9 * expected);
+  // Without the published method in the order, the relational fill is next.
+  FusionOptions without = options;
+  std::erase(without.prior_order, PriorCandidate::published);
+  const std::optional<FusedGap> r = fuse_gap(gap, {}, truth, set, set, without, &published);
+  ASSERT_TRUE(r.has_value());
+  EXPECT_EQ(r->predictors, predictor_relational);
+}
+
+// A 2 s gap in a 2.2 s recording (tennis serve, 50 Hz: 10 frames of the marker left, too few
+// for any pseudo gap or the exemplar's library): the default fill is the published method's, bit
+// for bit, on the gap.
+TEST(PublishedPredictor, ShortTrialGapIsFilledByThePublishedMethod) {
+  const FrameMatrix whole = bundled_trial("ktk_derrick_tennis-serve.c3d");
+  ASSERT_GT(whole.rows(), 110);
+  const Eigen::Index N = whole.cols() / 3;
+  int checked = 0;
+  for (Eigen::Index marker : {Eigen::Index{3}, Eigen::Index{12}, Eigen::Index{25}}) {
+    FrameMatrix y = whole.topRows(110);
+    if (marker >= N) continue;
+    testing::punch_gap(y, marker, 5, 100);
+    const FillResult ours = fill_offline(y, FillOptions{});
+    const FillResult published = fill_offline(y, FillOptions::published());
+    for (Eigen::Index t = 5; t < 105; ++t) {
+      const std::size_t at = static_cast<std::size_t>(t * N + marker);
+      ASSERT_EQ(ours.predictors[at], predictor_subspace) << "marker " << marker;
+      ASSERT_EQ(published.states[at], SampleState::filled);
+      for (int axis = 0; axis < 3; ++axis) {
+        ASSERT_EQ(ours.positions(t, 3 * marker + axis), published.positions(t, 3 * marker + axis))
+            << "marker " << marker << " frame " << t;
+      }
+      ASSERT_TRUE(std::isfinite(ours.sd(t, marker)));
+    }
+    ++checked;
+  }
+  EXPECT_EQ(checked, 3);
+}
+
+}  // namespace
+}  // namespace markerfill::engine
