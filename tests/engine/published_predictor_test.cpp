@@ -127,6 +127,12 @@ TEST(PublishedPredictor, ShortTrialGapIsFilledByThePublishedMethod) {
     testing::punch_gap(y, marker, 5, 100);
     const FillResult ours = fill_offline(y, FillOptions{});
     const FillResult published = fill_offline(y, FillOptions::published());
+    // Without the published method in the order the relational fill takes the gap.
+    FillOptions without;
+    std::erase(without.fusion.prior_order, PriorCandidate::published);
+    const FillResult relational = fill_offline(y, without);
+    EXPECT_EQ(relational.predictors[static_cast<std::size_t>(50 * N + marker)],
+              predictor_relational);
     for (Eigen::Index t = 5; t < 105; ++t) {
       const std::size_t at = static_cast<std::size_t>(t * N + marker);
       ASSERT_EQ(ours.predictors[at], predictor_subspace) << "marker " << marker;
