@@ -202,7 +202,8 @@ PredictorBits bit_of(PriorCandidate candidate) {
 std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predictors,
                                      const std::vector<std::optional<GapPrediction>>& real,
                                      const std::vector<std::size_t>& serving,
-                                     const FusionOptions& options, const GapPredictor* published) {
+                                     const FusionOptions& options, const GapPredictor* published,
+                                     const ProxyEvidence* proxy) {
   // Choosing by the disagreement alone was measured worse than this order (docs/).
   std::optional<GapPrediction> from_published;
   std::optional<std::size_t> chosen;  // index into `predictors` when not the published method
@@ -220,6 +221,18 @@ std::optional<FusedGap> prior_choice(const Gap& gap, const PredictorSet& predict
     if (chosen) break;
   }
   if (!chosen && !from_published) return std::nullopt;
+  // The published method against the relational fill, on the gap's frames of other markers.
+  if (from_published && proxy != nullptr && *proxy) {
+    for (std::size_t x : serving) {
+      if (predictors[x]->bit() != predictor_relational) continue;
+      const std::optional<ProxyErrors> e = (*proxy)(gap);
+      if (e && e->proxies > 0 && e->relational < e->published) {
+        chosen = x;
+        from_published.reset();
+      }
+      break;
+    }
+  }
   if (chosen && predictors[*chosen]->bit() == predictor_subspace) return std::nullopt;
   const GapPrediction& choice = chosen ? *real[*chosen] : *from_published;
   FusedGap out;
@@ -252,7 +265,8 @@ double exponent_of(PredictorBits bit, const FusionOptions& options) {
 std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
                                  const FrameMatrix& truth, const PredictorSet& predictors,
                                  const PredictorSet& pseudo_predictors,
-                                 const FusionOptions& options, const GapPredictor* published) {
+                                 const FusionOptions& options, const GapPredictor* published,
+                                 const ProxyEvidence* proxy) {
   const std::size_t P = predictors.size();
   std::vector<std::optional<GapPrediction>> real(P);
   std::vector<std::size_t> serving;
@@ -265,7 +279,8 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
     if (real[i]) serving.push_back(i);
   }
   if (serving.empty() && published == nullptr) return std::nullopt;
-  if (pseudo.empty()) return prior_choice(gap, predictors, real, serving, options, published);
+  if (pseudo.empty())
+    return prior_choice(gap, predictors, real, serving, options, published, proxy);
   const bool shortened = std::any_of(pseudo.begin(), pseudo.end(), [&](const Gap& q) {
     return q.length_frames < gap.length_frames;
   });
@@ -326,7 +341,7 @@ std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
   }
   std::erase_if(serving, [&](std::size_t i) { return measured_count[i] == 0.0; });
   if (serving.empty()) {
-    return prior_choice(gap, predictors, real, serving_all, options, published);
+    return prior_choice(gap, predictors, real, serving_all, options, published, proxy);
   }
   // The mix is measured on the pseudo gaps every candidate served.
   std::vector<std::size_t> usable;

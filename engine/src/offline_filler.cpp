@@ -126,6 +126,51 @@ FusionInputs prepare_fusion(const FrameMatrix& frames, const SubspaceModel& wide
   return in;
 }
 
+// ProxyEvidence for `gap`: its frames hidden on up to FusionOptions::proxy_markers other markers
+// observed through them and on both sides (evenly spread over the eligible markers), one at a
+// time; the published method and the relational fill are each measured on that copy.
+std::optional<ProxyErrors> proxy_errors(const FrameMatrix& frames, const Gap& gap,
+                                        const FillOptions& options) {
+  const Eigen::Index N = frames.cols() / 3;
+  if (!gap.interior(frames.rows())) return std::nullopt;
+  std::vector<Eigen::Index> eligible;
+  for (Eigen::Index k = 0; k < N; ++k) {
+    bool seen = k != gap.marker;
+    for (Eigen::Index u = gap.start_frame - 1; u <= gap.end_frame() && seen; ++u) {
+      seen = marker_observed(frames, u, k);
+    }
+    if (seen) eligible.push_back(k);
+  }
+  const std::size_t wanted =
+      std::min(eligible.size(), static_cast<std::size_t>(options.fusion.proxy_markers));
+  if (wanted == 0) return std::nullopt;
+  ProxyErrors out;
+  FillOptions published_options = FillOptions::published();
+  published_options.output = options.output;
+  for (std::size_t p = 0; p < wanted; ++p) {
+    const Eigen::Index k = eligible[p * eligible.size() / wanted];
+    FrameMatrix copy = frames;
+    copy.block(gap.start_frame, 3 * k, gap.length_frames, 3).setConstant(std::nan(""));
+    const Gap q{k, gap.start_frame, gap.length_frames};
+    const FillResult published = fill_offline(copy, published_options);
+    const std::optional<GapPrediction> relational =
+        RelationalPredictor(copy, options.relational).predict(q);
+    bool served = relational.has_value();
+    for (Eigen::Index u = q.start_frame; u < q.end_frame() && served; ++u) {
+      const SampleState s = published.states[static_cast<std::size_t>(u * N + k)];
+      served = s == SampleState::filled || s == SampleState::coasted;
+    }
+    if (!served) continue;
+    const GapPositions truth = frames.block(q.start_frame, 3 * k, q.length_frames, 3);
+    out.published +=
+        (published.positions.block(q.start_frame, 3 * k, q.length_frames, 3) - truth).squaredNorm();
+    out.relational += (relational->positions - truth).squaredNorm();
+    ++out.proxies;
+  }
+  if (out.proxies == 0) return std::nullopt;
+  return out;
+}
+
 FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const SubspaceModel>& model,
                       const Vector& model_error, const FusionInputs& in, const FillOptions& options,
                       FillReport* report) {
@@ -166,9 +211,10 @@ FillResult fill_fused(const FrameMatrix& frames, const std::shared_ptr<const Sub
   std::optional<PublishedPredictor> published;
   if (pseudo_subspace) published.emplace(frames, options.output);
   const GapPredictor* published_ptr = published ? &*published : nullptr;
+  const ProxyEvidence proxy = [&](const Gap& gap) { return proxy_errors(frames, gap, options); };
   run_indexed(options.run_tasks, gaps.size(), [&](std::size_t g) {
-    fused_gaps[g] =
-        fuse_gap(gaps[g], plan.pseudo[g], frames, set, pseudo_set, options.fusion, published_ptr);
+    fused_gaps[g] = fuse_gap(gaps[g], plan.pseudo[g], frames, set, pseudo_set, options.fusion,
+                             published_ptr, options.fusion.proxy_markers > 0 ? &proxy : nullptr);
   });
   for (std::size_t g = 0; g < gaps.size(); ++g) {
     const Gap& gap = gaps[g];

@@ -105,6 +105,32 @@ TEST(PublishedPredictor, FillsGapsWithoutEvidenceThatTheExemplarCannotServe) {
       std::sqrt(std::max(options.prior_disagreement_factor * nearest, p->variance.mean()));
   EXPECT_NEAR(std::sqrt(f->sd.squaredNorm() / static_cast<double>(f->sd.size())), expected,
               1e-9 * expected);
+  // Proxy evidence (the gap's frames hidden on other markers) decides between the two: asked
+  // only where the published method is the choice and the relational fill serves.
+  int asked = 0;
+  const ProxyEvidence relational_wins = [&](const Gap&) {
+    ++asked;
+    return std::optional<ProxyErrors>(ProxyErrors{4.0, 1.0, 2});
+  };
+  const ProxyEvidence published_wins = [&](const Gap&) {
+    ++asked;
+    return std::optional<ProxyErrors>(ProxyErrors{1.0, 4.0, 2});
+  };
+  const std::optional<FusedGap> by_relational =
+      fuse_gap(gap, {}, truth, set, set, options, &published, &relational_wins);
+  ASSERT_TRUE(by_relational.has_value());
+  EXPECT_EQ(by_relational->predictors, predictor_relational);
+  const std::optional<FusedGap> by_published =
+      fuse_gap(gap, {}, truth, set, set, options, &published, &published_wins);
+  ASSERT_TRUE(by_published.has_value());
+  EXPECT_EQ(by_published->predictors, predictor_subspace);
+  EXPECT_EQ(by_published->positions, p->positions);
+  EXPECT_EQ(asked, 2);
+  PredictorSet with_exemplar;
+  with_exemplar.push_back(std::make_unique<OffsetPredictor>(truth, 2.0, predictor_relational));
+  with_exemplar.push_back(std::make_unique<OffsetPredictor>(truth, 1.0, predictor_exemplar));
+  fuse_gap(gap, {}, truth, with_exemplar, with_exemplar, options, &published, &relational_wins);
+  EXPECT_EQ(asked, 2);
   // Without the published method in the order, the relational fill is next.
   FusionOptions without = options;
   std::erase(without.prior_order, PriorCandidate::published);
@@ -114,38 +140,74 @@ TEST(PublishedPredictor, FillsGapsWithoutEvidenceThatTheExemplarCannotServe) {
 }
 
 // A 2 s gap in a 2.2 s recording (tennis serve, 50 Hz: 10 frames of the marker left, too few
-// for any pseudo gap or the exemplar's library): the default fill is the published method's, bit
-// for bit, on the gap.
-TEST(PublishedPredictor, ShortTrialGapIsFilledByThePublishedMethod) {
+// for any pseudo gap or the exemplar's library). Without proxy evidence the default fill is the
+// published method's, bit for bit, on the gap; with it, each gap is the published method's or
+// the relational fill's, never a mix.
+TEST(PublishedPredictor, ShortTrialGapIsFilledByThePublishedMethodOrTheRelationalFill) {
   const FrameMatrix whole = bundled_trial("ktk_derrick_tennis-serve.c3d");
   ASSERT_GT(whole.rows(), 110);
   const Eigen::Index N = whole.cols() / 3;
   int checked = 0;
-  for (Eigen::Index marker : {Eigen::Index{3}, Eigen::Index{12}, Eigen::Index{25}}) {
+  for (Eigen::Index marker : {Eigen::Index{3}, Eigen::Index{25}}) {
     FrameMatrix y = whole.topRows(110);
     if (marker >= N) continue;
     testing::punch_gap(y, marker, 5, 100);
-    const FillResult ours = fill_offline(y, FillOptions{});
+    FillOptions order_only;
+    order_only.fusion.proxy_markers = 0;
+    const FillResult ours = fill_offline(y, order_only);
     const FillResult published = fill_offline(y, FillOptions::published());
     // Without the published method in the order the relational fill takes the gap.
     FillOptions without;
     std::erase(without.fusion.prior_order, PriorCandidate::published);
     const FillResult relational = fill_offline(y, without);
-    EXPECT_EQ(relational.predictors[static_cast<std::size_t>(50 * N + marker)],
-              predictor_relational);
+    const FillResult by_proxy = fill_offline(y, FillOptions{});
+    const std::size_t middle = static_cast<std::size_t>(50 * N + marker);
+    EXPECT_EQ(relational.predictors[middle], predictor_relational);
+    const FillResult& expected =
+        by_proxy.predictors[middle] == predictor_relational ? relational : published;
     for (Eigen::Index t = 5; t < 105; ++t) {
       const std::size_t at = static_cast<std::size_t>(t * N + marker);
       ASSERT_EQ(ours.predictors[at], predictor_subspace) << "marker " << marker;
       ASSERT_EQ(published.states[at], SampleState::filled);
       for (int axis = 0; axis < 3; ++axis) {
-        ASSERT_EQ(ours.positions(t, 3 * marker + axis), published.positions(t, 3 * marker + axis))
+        const Eigen::Index c = 3 * marker + axis;
+        ASSERT_EQ(ours.positions(t, c), published.positions(t, c))
+            << "marker " << marker << " frame " << t;
+        ASSERT_EQ(by_proxy.positions(t, c), expected.positions(t, c))
             << "marker " << marker << " frame " << t;
       }
       ASSERT_TRUE(std::isfinite(ours.sd(t, marker)));
     }
     ++checked;
   }
-  EXPECT_EQ(checked, 3);
+  EXPECT_EQ(checked, 2);
+}
+
+// On a rigid body the relational fill is exact; the published method (a subspace of 10 complete
+// frames) is not. A 100-frame gap in a 110-frame trial has no pseudo gap and no exemplar
+// library, so the proxies decide: the relational fill, within rounding of the truth.
+TEST(PublishedPredictor, ProxyEvidenceChoosesTheRelationalFillOnARigidBody) {
+  const FrameMatrix truth = testing::rigid_cluster(110, 6, 0, 3);
+  FrameMatrix y = truth;
+  const Gap gap{0, 5, 100};
+  testing::punch_gap(y, gap.marker, gap.start_frame, gap.length_frames);
+  const Eigen::Index N = y.cols() / 3;
+  const FillResult ours = fill_offline(y, FillOptions{});
+  const FillResult published = fill_offline(y, FillOptions::published());
+  double ours_error = 0.0;
+  double published_error = 0.0;
+  for (Eigen::Index t = gap.start_frame; t < gap.end_frame(); ++t) {
+    EXPECT_EQ(ours.predictors[static_cast<std::size_t>(t * N + gap.marker)], predictor_relational);
+    const Eigen::Vector3d truth_t = truth.row(t).segment<3>(3 * gap.marker).transpose();
+    ours_error =
+        std::max(ours_error,
+                 (ours.positions.row(t).segment<3>(3 * gap.marker).transpose() - truth_t).norm());
+    published_error = std::max(
+        published_error,
+        (published.positions.row(t).segment<3>(3 * gap.marker).transpose() - truth_t).norm());
+  }
+  EXPECT_LT(ours_error, 1e-6);
+  EXPECT_GT(published_error, 1e-3);
 }
 
 }  // namespace

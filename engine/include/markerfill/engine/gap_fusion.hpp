@@ -1,5 +1,6 @@
 #pragma once
 
+#include <functional>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -59,6 +60,12 @@ struct FusionOptions {
   // choice's own spread × prior_sd_scale².
   std::vector<PriorCandidate> prior_order{PriorCandidate::exemplar, PriorCandidate::published,
                                           PriorCandidate::relational, PriorCandidate::subspace};
+  // Where the published method would fill such a gap and the relational fill serves it too, the
+  // gap's frames are hidden on up to this many other markers observed through them (proxies,
+  // one at a time), both are measured there, and the one with the smaller summed error fills the
+  // gap: on the first 2.2 s of the shared trials each is the better one on about half of them
+  // (4 proxies misled on one hdm05 gap, 8 did not; docs/accuracy-fusion.md). 0: the order alone.
+  int proxy_markers = 8;
   double prior_disagreement_factor = 0.3;
   double prior_sd_scale = 4.0;
   // With three or more predictors serving a gap, their disagreement on it adds an estimate of
@@ -89,6 +96,15 @@ struct LeaveOutPlan {
 LeaveOutPlan plan_leave_out(const FrameMatrix& frames, const std::vector<Gap>& gaps,
                             const FusionOptions& options);
 
+// The published method's and the relational fill's summed squared errors over a gap's frames
+// hidden on other markers (FusionOptions::proxy_markers); std::nullopt where no proxy fits.
+struct ProxyErrors {
+  double published = 0.0;
+  double relational = 0.0;
+  int proxies = 0;
+};
+using ProxyEvidence = std::function<std::optional<ProxyErrors>(const Gap&)>;
+
 struct FusedGap {
   GapPositions positions;                    // length × 3
   Vector sd;                                 // length: per-axis 1σ from the measured error
@@ -107,13 +123,15 @@ struct FusedGap {
 // FusionOptions::sd_length_exponent), raised to the mean error the predictors' disagreement on
 // the gap itself implies when that is larger (shaped over the gap, see
 // FusionOptions::bridge_shape). Without evidence, FusionOptions::prior_order chooses, where
-// `published` (the published method, may be null) is asked only when its turn comes.
+// `published` (the published method, may be null) is asked only when its turn comes; `proxy`
+// (may be null) then decides between it and the relational fill.
 // std::nullopt when no predictor serves the gap, or the prior order keeps the subspace
 // smoother.
 std::optional<FusedGap> fuse_gap(const Gap& gap, const std::vector<Gap>& pseudo,
                                  const FrameMatrix& truth, const PredictorSet& predictors,
                                  const PredictorSet& pseudo_predictors,
                                  const FusionOptions& options,
-                                 const GapPredictor* published = nullptr);
+                                 const GapPredictor* published = nullptr,
+                                 const ProxyEvidence* proxy = nullptr);
 
 }  // namespace markerfill::engine
