@@ -140,9 +140,9 @@ TEST(PublishedPredictor, FillsGapsWithoutEvidenceThatTheExemplarCannotServe) {
 }
 
 // A 2 s gap in a 2.2 s recording (tennis serve, 50 Hz: 10 frames of the marker left, too few
-// for any pseudo gap or the exemplar's library). Without proxy evidence the default fill is the
-// published method's, bit for bit, on the gap; with it, each gap is the published method's or
-// the relational fill's, never a mix.
+// for any pseudo gap or the exemplar's library). The default fill is the published method's, bit
+// for bit, on the gap; with proxy evidence, each gap is the published method's or the relational
+// fill's, never a mix.
 TEST(PublishedPredictor, ShortTrialGapIsFilledByThePublishedMethodOrTheRelationalFill) {
   const FrameMatrix whole = bundled_trial("ktk_derrick_tennis-serve.c3d");
   ASSERT_GT(whole.rows(), 110);
@@ -152,15 +152,15 @@ TEST(PublishedPredictor, ShortTrialGapIsFilledByThePublishedMethodOrTheRelationa
     FrameMatrix y = whole.topRows(110);
     if (marker >= N) continue;
     testing::punch_gap(y, marker, 5, 100);
-    FillOptions order_only;
-    order_only.fusion.proxy_markers = 0;
-    const FillResult ours = fill_offline(y, order_only);
+    const FillResult ours = fill_offline(y, FillOptions{});
     const FillResult published = fill_offline(y, FillOptions::published());
     // Without the published method in the order the relational fill takes the gap.
     FillOptions without;
     std::erase(without.fusion.prior_order, PriorCandidate::published);
     const FillResult relational = fill_offline(y, without);
-    const FillResult by_proxy = fill_offline(y, FillOptions{});
+    FillOptions with_proxies;
+    with_proxies.fusion.proxy_markers = 8;
+    const FillResult by_proxy = fill_offline(y, with_proxies);
     const std::size_t middle = static_cast<std::size_t>(50 * N + marker);
     EXPECT_EQ(relational.predictors[middle], predictor_relational);
     const FillResult& expected =
@@ -185,14 +185,17 @@ TEST(PublishedPredictor, ShortTrialGapIsFilledByThePublishedMethodOrTheRelationa
 
 // On a rigid body the relational fill is exact; the published method (a subspace of 10 complete
 // frames) is not. A 100-frame gap in a 110-frame trial has no pseudo gap and no exemplar
-// library, so the proxies decide: the relational fill, within rounding of the truth.
+// library, so the proxies (when enabled) decide: the relational fill, within rounding of the
+// truth.
 TEST(PublishedPredictor, ProxyEvidenceChoosesTheRelationalFillOnARigidBody) {
   const FrameMatrix truth = testing::rigid_cluster(110, 6, 0, 3);
   FrameMatrix y = truth;
   const Gap gap{0, 5, 100};
   testing::punch_gap(y, gap.marker, gap.start_frame, gap.length_frames);
   const Eigen::Index N = y.cols() / 3;
-  const FillResult ours = fill_offline(y, FillOptions{});
+  FillOptions with_proxies;
+  with_proxies.fusion.proxy_markers = 8;
+  const FillResult ours = fill_offline(y, with_proxies);
   const FillResult published = fill_offline(y, FillOptions::published());
   double ours_error = 0.0;
   double published_error = 0.0;

@@ -61,11 +61,11 @@ struct FusionOptions {
   std::vector<PriorCandidate> prior_order{PriorCandidate::exemplar, PriorCandidate::published,
                                           PriorCandidate::relational, PriorCandidate::subspace};
   // Where the published method would fill such a gap and the relational fill serves it too, the
-  // gap's frames are hidden on up to this many other markers observed through them (proxies,
-  // one at a time), both are measured there, and the one with the smaller summed error fills the
-  // gap: on the first 2.2 s of the shared trials each is the better one on about half of them
-  // (4 proxies misled on one hdm05 gap, 8 did not; docs/accuracy-fusion.md). 0: the order alone.
-  int proxy_markers = 8;
+  // gap's frames can be hidden on up to this many other markers observed through them (proxies,
+  // one at a time), both measured there, and the one with the smaller summed error fill the gap.
+  // Off by default: better pooled, but it chose the relational fill where the published method
+  // was better often enough to lose to it on a held-out trial (docs/accuracy-fusion.md).
+  int proxy_markers = 0;
   double prior_disagreement_factor = 0.3;
   double prior_sd_scale = 4.0;
   // With three or more predictors serving a gap, their disagreement on it adds an estimate of
