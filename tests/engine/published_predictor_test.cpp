@@ -9,6 +9,7 @@
 
 #include "markerfill/engine/gap_fusion.hpp"
 #include "markerfill/engine/offline_filler.hpp"
+#include "markerfill/engine/task_runner.hpp"
 #include "markerfill/formats/trial_io.hpp"
 #include "synthetic.hpp"
 
@@ -181,6 +182,32 @@ TEST(PublishedPredictor, ShortTrialGapIsFilledByThePublishedMethodOrTheRelationa
     ++checked;
   }
   EXPECT_EQ(checked, 2);
+}
+
+// Gaps fused on threads that reach the published method together share its one run (built on
+// first use under std::call_once): the threaded fill equals the serial one bit for bit.
+TEST(PublishedPredictor, ThreadedFillEqualsTheSerialOne) {
+  const FrameMatrix whole = bundled_trial("ktk_derrick_tennis-serve.c3d");
+  ASSERT_GT(whole.rows(), 110);
+  FrameMatrix y = whole.topRows(110);
+  for (Eigen::Index marker : {Eigen::Index{3}, Eigen::Index{12}, Eigen::Index{25}}) {
+    testing::punch_gap(y, marker, 5, 100);
+  }
+  const FillResult serial = fill_offline(y, FillOptions{});
+  FillOptions threaded;
+  threaded.run_tasks = run_on_threads;
+  const FillResult parallel = fill_offline(y, threaded);
+  EXPECT_EQ(serial.predictors, parallel.predictors);
+  EXPECT_EQ(serial.states, parallel.states);
+  for (Eigen::Index t = 0; t < y.rows(); ++t) {
+    for (Eigen::Index c = 0; c < y.cols(); ++c) {
+      const double a = serial.positions(t, c);
+      const double b = parallel.positions(t, c);
+      ASSERT_TRUE((std::isnan(a) && std::isnan(b)) || a == b) << "frame " << t << " col " << c;
+    }
+  }
+  EXPECT_EQ(serial.predictors[static_cast<std::size_t>(50 * (y.cols() / 3) + 12)],
+            predictor_subspace);
 }
 
 // On a rigid body the relational fill is exact; the published method (a subspace of 10 complete
