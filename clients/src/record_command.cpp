@@ -1,10 +1,13 @@
 #include "record_command.hpp"
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <deque>
+#include <filesystem>
 #include <limits>
 #include <map>
 #include <memory>
@@ -17,6 +20,7 @@
 
 #include "markerfill/formats/csv.hpp"
 #include "markerfill/formats/trial_io.hpp"
+#include "markerfill/formats/trial_writer.hpp"
 #include "markerfill/protocol/dispatch.hpp"
 #include "markerfill/protocol/end_of_stream.hpp"
 #include "markerfill/protocol/metadata.hpp"
@@ -119,7 +123,8 @@ class RecordHandler final : public protocol::MessageHandler {
     sequence.observe(frame.session_id, frame.sequence, frame.source_frame);
     if (frame.capture_time_ns != 0) latency.record(unix_time_ns() - frame.capture_time_ns);
     versions_seen.insert({frame.session_id, frame.metadata_version});
-    frames.push_back(frame);
+    pending.push_back(frame);
+    ++received;
   }
   void on_metadata(const protocol::MessageHeader& /*header*/,
                    protocol::MetadataMessage& decoded) override {
@@ -135,8 +140,8 @@ class RecordHandler final : public protocol::MessageHandler {
   // when the EndOfStream message itself was lost, and so are lost frames at the very end.
   void on_status(const protocol::MessageHeader& /*header*/,
                  protocol::StatusMessage& status) override {
-    if (!frames.empty() && status.session_id == session) remember_schedule(status.details);
-    if (frames.empty() || status.session_id != session || done_receiving()) return;
+    if (received > 0 && status.session_id == session) remember_schedule(status.details);
+    if (received == 0 || status.session_id != session || done_receiving()) return;
     const nlohmann::json* last = nullptr;
     if (auto it = status.details.find("end_of_stream");
         it != status.details.end() && it->is_object()) {
@@ -169,7 +174,7 @@ class RecordHandler final : public protocol::MessageHandler {
   }
 
   [[nodiscard]] bool done_receiving() const {
-    return ended || (args_.frames && static_cast<long>(frames.size()) >= *args_.frames);
+    return ended || (args_.frames && received >= *args_.frames);
   }
   [[nodiscard]] bool have_all_metadata() const {
     for (const VersionKey& key : versions_seen) {
@@ -196,7 +201,10 @@ class RecordHandler final : public protocol::MessageHandler {
   }
 
   std::map<VersionKey, protocol::MetadataMessage> metadata;
-  std::vector<protocol::FrameMessage> frames;
+  // Frames received and not yet written (their metadata has not arrived): the recording
+  // itself is on disk, not here.
+  std::deque<protocol::FrameMessage> pending;
+  long received = 0;
   std::optional<protocol::MetadataMessage> latest_metadata;
   std::set<VersionKey> versions_seen;  // metadata versions the kept frames refer to
   Counters counters;
@@ -253,75 +261,17 @@ struct FileCloser {
   void operator()(std::FILE* file) const { std::fclose(file); }
 };
 
-// The recording on disk as it arrives: the kept frames as markerfill CSV in
-// "<out>.recording.csv", flushed after every batch, so that a crash, a full disk or a failing
-// final write loses nothing that was received. A CSV output is this file, renamed at the end.
-class Journal {
- public:
-  explicit Journal(std::string path) : path_(std::move(path)) {}
-  Journal(const Journal&) = delete;
-  Journal& operator=(const Journal&) = delete;
-  ~Journal() {
-    file_.reset();
-    if (!keep_) std::remove(path_.c_str());
+// A recording that never got its header (nothing recorded) leaves no file behind.
+struct OutputGuard {
+  explicit OutputGuard(const formats::TrialWriter& w) : writer(w) {}
+  OutputGuard(const OutputGuard&) = delete;
+  OutputGuard& operator=(const OutputGuard&) = delete;
+  ~OutputGuard() {
+    if (writer.started()) return;
+    std::error_code ignored;
+    std::filesystem::remove(writer.path(), ignored);
   }
-
-  // Creates the file: the check that the output's directory exists and takes files.
-  [[nodiscard]] Expected<void, Error> open() {
-    errno = 0;
-    file_.reset(std::fopen(path_.c_str(), "wb"));
-    if (!file_) return Error{"cannot create " + path_ + ": " + std::strerror(errno)};
-    return {};
-  }
-
-  // Appends `frames` (rows rows() .. of the recording, following `layout`), flushed.
-  [[nodiscard]] Expected<void, Error> append(std::span<const protocol::FrameMessage* const> frames,
-                                             const protocol::MetadataMessage& layout,
-                                             std::int64_t first_frame) {
-    if (frames.empty() && header_written_) return {};
-    const formats::Trial rows = build_trial(frames, layout, first_frame);
-    text_.clear();
-    if (!header_written_) {
-      formats::Result<std::string> header = formats::encode_csv_header(rows, path_);
-      if (!header) return Error{header.error().message};
-      text_ = std::move(header).value();
-    }
-    formats::encode_csv_rows(rows, rows_, text_);
-    errno = 0;
-    if (std::fwrite(text_.data(), 1, text_.size(), file_.get()) != text_.size() ||
-        std::fflush(file_.get()) != 0) {
-      return Error{"writing " + path_ + " failed after " + std::to_string(rows_) +
-                   " frames: " + std::strerror(errno)};
-    }
-    header_written_ = true;
-    rows_ += static_cast<std::int64_t>(frames.size());
-    return {};
-  }
-
-  // Closes the file and renames it to `path` (a CSV output).
-  [[nodiscard]] Expected<void, Error> finish_as(const std::string& path) {
-    errno = 0;
-    if (std::fclose(file_.release()) != 0) {
-      return Error{"closing " + path_ + " failed: " + std::strerror(errno)};
-    }
-    std::error_code ec;
-    std::filesystem::rename(path_, path, ec);
-    if (ec) return Error{"cannot rename " + path_ + " to " + path + ": " + ec.message()};
-    keep_ = true;  // it is the output now
-    return {};
-  }
-
-  void keep() { keep_ = true; }
-  [[nodiscard]] const std::string& path() const { return path_; }
-  [[nodiscard]] std::int64_t rows() const { return rows_; }
-
- private:
-  std::string path_;
-  std::unique_ptr<std::FILE, FileCloser> file_;
-  std::string text_;
-  bool header_written_ = false;
-  bool keep_ = false;
-  std::int64_t rows_ = 0;
+  const formats::TrialWriter& writer;
 };
 
 }  // namespace
@@ -340,19 +290,15 @@ int run_record_command(const RecordArgs& args) {
     return 2;
   }
 
-  // The output is checked before anything is recorded: a mistyped path or an unwritable
-  // directory must not cost a take.
-  std::error_code ec;
-  if (std::filesystem::is_directory(args.output, ec)) {
-    std::fprintf(stderr, "%s: %s is a directory, not a file\n", me, args.output.c_str());
+  // The output is created (and takes a byte) before anything is recorded: a mistyped path, an
+  // unwritable directory or a full disk must not cost a take.
+  formats::Result<formats::TrialWriter> created = formats::TrialWriter::create(args.output);
+  if (!created) {
+    std::fprintf(stderr, "%s: %s\n", me, created.error().message.c_str());
     return 1;
   }
-  Journal journal(args.output + ".recording.csv");
-  if (const Expected<void, Error> opened = journal.open(); !opened) {
-    std::fprintf(stderr, "%s: cannot write %s: %s\n", me, args.output.c_str(),
-                 opened.error().message.c_str());
-    return 1;
-  }
+  formats::TrialWriter writer = std::move(created).value();
+  const OutputGuard output_guard(writer);
   std::unique_ptr<std::FILE, FileCloser> schedule_file;
   if (!args.schedule_out.empty()) {
     errno = 0;
@@ -396,19 +342,20 @@ int run_record_command(const RecordArgs& args) {
   bool stopped = false;
   PublishedMessage message;
   protocol::FrameMessage frame;
-  std::vector<protocol::FrameMessage>& frames = handler.frames;
+  std::deque<protocol::FrameMessage>& pending = handler.pending;
   Counters& counters = handler.counters;
-  // Frames go to the journal in order as soon as the metadata they follow is known; the
+  // Frames go to the file in order as soon as the metadata they follow is known; the
   // recording's marker set is the first frame's, frames of another one cannot join the file.
-  std::size_t journaled = 0;  // frames[0 .. journaled) are in the journal or dropped
   std::optional<protocol::MetadataMessage> layout;
   std::int64_t first_frame = 1;
-  std::vector<std::size_t> kept;  // indices into frames
-  std::vector<const protocol::FrameMessage*> batch;
-  const auto journal_ready = [&]() -> Expected<void, Error> {
+  long written_frames = 0;
+  long filled = 0;
+  std::vector<protocol::FrameMessage> batch;
+  std::vector<const protocol::FrameMessage*> batch_refs;
+  const auto write_ready = [&]() -> formats::Result<void> {
     batch.clear();
-    for (; journaled < frames.size(); ++journaled) {
-      const protocol::FrameMessage& f = frames[journaled];
+    while (!pending.empty()) {
+      protocol::FrameMessage& f = pending.front();
       const protocol::MetadataMessage* m = handler.metadata_of(f.session_id, f.metadata_version);
       if (m == nullptr) break;
       if (!layout) {
@@ -417,23 +364,30 @@ int run_record_command(const RecordArgs& args) {
       }
       if (m->marker_names == layout->marker_names &&
           f.marker_count() == layout->marker_names.size()) {
-        kept.push_back(journaled);
-        batch.push_back(&f);
+        batch.push_back(std::move(f));
       } else {
         ++counters.frames_other_markers;
       }
+      pending.pop_front();
     }
     if (batch.empty()) return {};
-    return journal.append(batch, *layout, first_frame);
+    batch_refs.clear();
+    for (const protocol::FrameMessage& f : batch) batch_refs.push_back(&f);
+    const formats::Trial rows = build_trial(batch_refs, *layout, first_frame);
+    if (!writer.started()) {
+      if (formats::Result<void> started = writer.start(rows); !started) return started;
+    }
+    if (formats::Result<void> appended = writer.append(rows); !appended) return appended;
+    written_frames += static_cast<long>(batch.size());
+    for (engine::SampleState state : rows.states) filled += state == engine::SampleState::filled;
+    return {};
   };
   // Frames received (of --frames when given); drawn only on a terminal.
   std::optional<Progress> progress;
   if (!args.quiet) progress.emplace("markerfill record", args.frames.value_or(0), "frames");
-  const auto journal_failed = [&](const Error& error) {
+  const auto write_failed = [&](const formats::IoError& error) {
     if (progress) progress->finish();
-    journal.keep();
-    std::fprintf(stderr, "%s: %s; stopped (the frames before it are in %s)\n", me,
-                 error.message.c_str(), journal.path().c_str());
+    std::fprintf(stderr, "%s: %s; stopped\n", me, error.message.c_str());
     return 1;
   };
   // Only frames (and the end of the stream) are progress: the daemon's periodic status and
@@ -441,10 +395,18 @@ int run_record_command(const RecordArgs& args) {
   Clock::time_point last_progress = Clock::now();
 
   while (!(handler.done_receiving() && handler.have_all_metadata())) {
+    // Woken at least once a second, so that a pause leaves the file's counts up to date.
+    const Clock::time_point give_up = last_progress + timeout;
+    const Clock::time_point wake = std::min(give_up, Clock::now() + std::chrono::seconds(1));
     const ReceiveOutcome outcome =
-        redis ? redis->receive(last_progress + timeout, message)
-              : receive_published(socket, last_progress + timeout, message);
+        redis ? redis->receive(wake, message) : receive_published(socket, wake, message);
     if (outcome == ReceiveOutcome::timed_out) {
+      if (Clock::now() < give_up) {
+        if (formats::Result<void> counted = writer.refresh_counts(); !counted) {
+          return write_failed(counted.error());
+        }
+        continue;
+      }
       timed_out = true;
       break;
     }
@@ -456,28 +418,29 @@ int run_record_command(const RecordArgs& args) {
       ++handler.counters.decode_errors;
       continue;
     }
-    const std::size_t frames_before = handler.frames.size();
+    const long frames_before = handler.received;
     const bool ended_before = handler.ended;
     handler.set_topic(message.topic);
     protocol::dispatch(message.payload, handler, frame);
-    if (handler.frames.size() != frames_before || handler.ended != ended_before) {
+    if (handler.received != frames_before || handler.ended != ended_before) {
       last_progress = Clock::now();
-      if (progress) progress->update(static_cast<std::int64_t>(handler.frames.size()));
+      if (progress) progress->update(handler.received);
     }
-    if (const Expected<void, Error> written = journal_ready(); !written) {
-      return journal_failed(written.error());
+    if (formats::Result<void> written = write_ready(); !written) {
+      return write_failed(written.error());
     }
   }
   if (progress) progress->finish();
-  if (const Expected<void, Error> written = journal_ready(); !written) {
-    return journal_failed(written.error());
+  if (formats::Result<void> written = write_ready(); !written) {
+    return write_failed(written.error());
   }
   // Frames whose metadata never arrived cannot be labelled.
-  counters.frames_other_markers += static_cast<long>(frames.size() - journaled);
+  counters.frames_other_markers += static_cast<long>(pending.size());
+  pending.clear();
   const std::optional<protocol::MetadataMessage>& latest_metadata = handler.latest_metadata;
   const bool ended = handler.ended;
 
-  if (frames.empty()) {
+  if (handler.received == 0) {
     if (timed_out) {
       std::fprintf(stderr, "%s: no frames of stream '%s' on %s/%s within %ld ms%s\n", me,
                    args.stream.c_str(), args.endpoint.c_str(), args.topic.c_str(), args.timeout_ms,
@@ -492,32 +455,23 @@ int run_record_command(const RecordArgs& args) {
   }
   if (!layout) {
     std::fprintf(stderr,
-                 "%s: no metadata for stream '%s' arrived within %ld ms; cannot label %zu "
+                 "%s: no metadata for stream '%s' arrived within %ld ms; cannot label %ld "
                  "frames\n",
-                 me, args.stream.c_str(), args.timeout_ms, frames.size());
+                 me, args.stream.c_str(), args.timeout_ms, handler.received);
     return 1;
   }
-
-  std::vector<const protocol::FrameMessage*> kept_frames;
-  kept_frames.reserve(kept.size());
-  for (std::size_t i : kept) kept_frames.push_back(&frames[i]);
-  const formats::Trial trial = build_trial(kept_frames, *layout, first_frame);
-  const auto final_write_failed = [&](const std::string& error) {
-    journal.keep();
-    std::fprintf(stderr, "%s: %s; the %zu frames received are in %s\n", me, error.c_str(),
-                 kept.size(), journal.path().c_str());
+  if (!writer.started()) {
+    // No frame was written: the file is the header of the stream's marker set.
+    if (formats::Result<void> started = writer.start(build_trial({}, *layout, first_frame));
+        !started) {
+      std::fprintf(stderr, "%s: %s\n", me, started.error().message.c_str());
+      return 1;
+    }
+  }
+  if (formats::Result<void> finished = writer.finish(); !finished) {
+    std::fprintf(stderr, "%s: %s; the file has the %ld frames written before\n", me,
+                 finished.error().message.c_str(), written_frames);
     return 1;
-  };
-  if (formats::format_from_extension(args.output) == formats::FileFormat::csv) {
-    // The journal is the CSV (its header written now when no frame came).
-    if (const Expected<void, Error> header = journal.append({}, *layout, first_frame); !header) {
-      return final_write_failed(header.error().message);
-    }
-    if (const Expected<void, Error> renamed = journal.finish_as(args.output); !renamed) {
-      return final_write_failed(renamed.error().message);
-    }
-  } else if (formats::Result<void> written = formats::write_trial(args.output, trial); !written) {
-    return final_write_failed(written.error().message);
   }
   std::vector<std::uint32_t> schedule_missing;  // versions between the first and last seen
   if (schedule_file) {
@@ -539,15 +493,13 @@ int run_record_command(const RecordArgs& args) {
   }
   const std::string sessions = describe_session_changes(handler.sequence.session_changes());
   if (!args.quiet) {
-    long filled = 0;
-    for (engine::SampleState s : trial.states) filled += s == engine::SampleState::filled;
     const protocol::MetadataMessage& model = latest_metadata ? *latest_metadata : *layout;
     std::fprintf(stderr,
-                 "markerfill record: %zu frames of %s/%s to %s, %ld samples filled, model "
+                 "markerfill record: %ld frames of %s/%s to %s, %ld samples filled, model "
                  "version %u (%s), %llu lost, %ld decode errors%s%s%s%s; latency capture "
                  "to receipt %s\n",
-                 kept.size(), args.stream.c_str(), args.topic.c_str(), args.output.c_str(), filled,
-                 model.model_version, protocol::to_string(model.model_state),
+                 written_frames, args.stream.c_str(), args.topic.c_str(), args.output.c_str(),
+                 filled, model.model_version, protocol::to_string(model.model_state),
                  static_cast<unsigned long long>(handler.sequence.lost()), counters.decode_errors,
                  counters.frames_other_markers > 0
                      ? (", " + std::to_string(counters.frames_other_markers) +
@@ -573,25 +525,25 @@ int run_record_command(const RecordArgs& args) {
   if (timed_out) {
     std::fprintf(stderr,
                  "%s: no frame of %s/%s for %ld ms before the end of stream; "
-                 "wrote the %zu frames received\n",
-                 me, args.stream.c_str(), args.topic.c_str(), args.timeout_ms, kept.size());
+                 "wrote the %ld frames received\n",
+                 me, args.stream.c_str(), args.topic.c_str(), args.timeout_ms, written_frames);
     return 1;
   }
   if (!sessions.empty() && !args.allow_loss) {
     // The model restarted with the daemon: the file holds two sessions' output.
     std::fprintf(stderr,
                  "%s: the daemon restarted during the recording: %s; %llu frames of %s/%s lost "
-                 "in all; the file has the %zu received (--allow-loss accepts this)\n",
+                 "in all; the file has the %ld received (--allow-loss accepts this)\n",
                  me, sessions.c_str(), static_cast<unsigned long long>(handler.sequence.lost()),
-                 args.stream.c_str(), args.topic.c_str(), kept.size());
+                 args.stream.c_str(), args.topic.c_str(), written_frames);
     return 3;
   }
   if (handler.sequence.lost() > 0 && !args.allow_loss) {
     std::fprintf(stderr,
                  "%s: %llu frames of %s/%s were lost on the way (gaps in the daemon's "
-                 "sequence numbers); the file has the %zu received (--allow-loss accepts this)\n",
+                 "sequence numbers); the file has the %ld received (--allow-loss accepts this)\n",
                  me, static_cast<unsigned long long>(handler.sequence.lost()), args.stream.c_str(),
-                 args.topic.c_str(), kept.size());
+                 args.topic.c_str(), written_frames);
     return 3;
   }
   return 0;

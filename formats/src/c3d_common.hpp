@@ -149,4 +149,19 @@ void put_f32_le(std::vector<std::uint8_t>& out, float value);
 void set_u16_le(std::vector<std::uint8_t>& out, std::size_t offset, std::uint16_t value);
 void set_f32_le(std::vector<std::uint8_t>& out, std::size_t offset, float value);
 
+// The minimal Intel float C3D of write_c3d in pieces, for a file written as its frames arrive.
+// The header block and parameter section of `layout` (labels, rate, units, first frame) with
+// `frames` frames; with `room_for_any_frame_count` the section is sized so that the preamble of
+// every frame count has the same length (it can be rewritten in place once the count is known).
+Result<std::vector<std::uint8_t>> encode_c3d_preamble(const Trial& layout, std::uint64_t frames,
+                                                      double residual_step,
+                                                      bool room_for_any_frame_count,
+                                                      std::string_view name);
+// The residual quantum (|POINT:SCALE|) write_c3d uses for `trial` when its largest known
+// residual is `max_residual`.
+double c3d_residual_step(const Trial& trial, double max_residual);
+// Appends the point words of every frame of `rows` (residuals clamped to 255 steps).
+Result<void> append_c3d_points(const Trial& rows, double residual_step,
+                               std::vector<std::uint8_t>& out, std::string_view name);
+
 }  // namespace markerfill::formats::detail

@@ -510,12 +510,9 @@ Result<std::vector<std::uint8_t>> encode_carried(const Trial& trial,
   return out;
 }
 
-Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::string_view name) {
-  if (const Expected<void, Error> shape = check_shape(trial); !shape) {
-    return io_error(name, "cannot write C3D: " + shape.error().message);
-  }
+// What a minimal C3D of `trial`'s layout (labels, rate, units) cannot hold, whatever its frames.
+Result<void> check_minimal_layout(const Trial& trial, std::string_view name) {
   const std::size_t markers = trial.labels.size();
-  const auto frames = static_cast<std::uint64_t>(trial.positions.rows());
   if (markers > kMaxMarkers) {
     return io_error(name, "cannot write C3D: " + std::to_string(markers) +
                               " markers, the format allows at most 32767");
@@ -525,11 +522,6 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
                     "cannot write C3D: frame numbers start at 1 in C3D, the trial starts at " +
                         std::to_string(trial.first_frame));
   }
-  const auto first = static_cast<std::uint64_t>(trial.first_frame);
-  if (first + frames - (frames > 0 ? 1 : 0) > kMaxFrameNumber) {
-    return io_error(name, "cannot write C3D: frame numbers beyond 2^32 - 1");
-  }
-  const std::uint64_t last = first + frames - 1;  // first - 1 for an empty trial
   if (!std::isfinite(trial.rate_hz) || trial.rate_hz < 0.0 || trial.rate_hz > FLT_MAX) {
     return io_error(name, "cannot write C3D: invalid rate");
   }
@@ -551,35 +543,27 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
   if (trial.units.size() > kMaxStringBytes) {
     return io_error(name, "cannot write C3D: unit name longer than 255 bytes");
   }
+  return {};
+}
 
-  const auto rows = static_cast<std::ptrdiff_t>(frames);
-  const auto columns = static_cast<std::ptrdiff_t>(markers);
-  auto kind_of = [&](std::ptrdiff_t f, std::ptrdiff_t m) { return sample_kind(trial, f, m); };
-  auto known_residual = [&](std::ptrdiff_t f, std::ptrdiff_t m) {
-    if (trial.residuals.size() == 0) {
-      return -1.0;
-    }
-    const double r = trial.residuals(f, m);
-    return std::isfinite(r) && r >= 0.0 ? r : -1.0;
-  };
-  double max_residual = 0.0;
-  for (std::ptrdiff_t f = 0; f < rows; ++f) {
-    for (std::ptrdiff_t m = 0; m < columns; ++m) {
-      if (kind_of(f, m) == Kind::observed) {
-        max_residual = std::max(max_residual, known_residual(f, m));
-      }
-      for (int axis = 0; axis < 3; ++axis) {
-        const double v = trial.positions(f, 3 * m + axis);
-        if (std::isfinite(v) && std::abs(v) > FLT_MAX) {
-          return io_error(name, "cannot write C3D: coordinate out of 32-bit float range");
-        }
-      }
-    }
+}  // namespace
+
+namespace detail {
+
+Result<std::vector<std::uint8_t>> encode_c3d_preamble(const Trial& layout, std::uint64_t frames,
+                                                      double residual_step,
+                                                      bool room_for_any_frame_count,
+                                                      std::string_view name) {
+  if (const Result<void> checked = check_minimal_layout(layout, name); !checked) {
+    return checked.error();
   }
-  const double step = choose_residual_step(trial, max_residual);
-  if (!(step < 1e30)) {
-    return io_error(name, "cannot write C3D: residuals out of range");
+  const std::size_t markers = layout.labels.size();
+  const auto first = static_cast<std::uint64_t>(layout.first_frame);
+  if (first + frames - (frames > 0 ? 1 : 0) > kMaxFrameNumber) {
+    return io_error(name, "cannot write C3D: frame numbers beyond 2^32 - 1");
   }
+  const std::uint64_t last = first + frames - 1;  // first - 1 for an empty trial
+  const double step = residual_step;
 
   // Parameter section, starting in block 2.
   std::vector<std::uint8_t> section;
@@ -591,23 +575,24 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
   writer.group(kPointGroup, "POINT");
   writer.int16(kPointGroup, "USED", {static_cast<std::uint16_t>(markers)}, false);
   writer.real(kPointGroup, "SCALE", static_cast<float>(-step));
-  writer.real(kPointGroup, "RATE", static_cast<float>(trial.rate_hz));
-  if (frames <= 32767) {
+  writer.real(kPointGroup, "RATE", static_cast<float>(layout.rate_hz));
+  const bool short_count = frames <= 32767;
+  if (short_count) {
     writer.int16(kPointGroup, "FRAMES", {static_cast<std::uint16_t>(frames)}, false);
   } else {
     writer.real(kPointGroup, "FRAMES", static_cast<float>(frames));
   }
   const std::size_t data_start_offset = writer.int16(kPointGroup, "DATA_START", {0}, false);
-  writer.text(kPointGroup, "UNITS", trial.units);
+  writer.text(kPointGroup, "UNITS", layout.units);
   if (markers > 0) {
-    writer.string_array(kPointGroup, "LABELS", trial.labels);
-    std::vector<std::string> descriptions = trial.descriptions;
+    writer.string_array(kPointGroup, "LABELS", layout.labels);
+    std::vector<std::string> descriptions = layout.descriptions;
     descriptions.resize(markers);
     writer.string_array(kPointGroup, "DESCRIPTIONS", descriptions);
   }
   writer.group(kAnalogGroup, "ANALOG");
   writer.int16(kAnalogGroup, "USED", {0}, false);
-  writer.real(kAnalogGroup, "RATE", static_cast<float>(trial.rate_hz));
+  writer.real(kAnalogGroup, "RATE", static_cast<float>(layout.rate_hz));
   writer.group(kTrialGroup, "TRIAL");
   const std::uint64_t end_field = last;  // before the start field for an empty trial
   writer.int16(
@@ -620,7 +605,11 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
   // The last entry's offset points at a zero name length, which ends the chain.
   put_u8(section, 0);
   put_u8(section, 0);
-  const std::size_t parameter_blocks = (section.size() + kC3dBlockBytes - 1) / kC3dBlockBytes;
+  // A real POINT:FRAMES takes 2 bytes more than an int16 one: a section sized for it keeps
+  // its length whatever the final count.
+  const std::size_t sized_for =
+      section.size() + (room_for_any_frame_count && short_count ? std::size_t{2} : 0);
+  const std::size_t parameter_blocks = (sized_for + kC3dBlockBytes - 1) / kC3dBlockBytes;
   if (parameter_blocks > 255) {
     return io_error(name, "cannot write C3D: parameter section too large");
   }
@@ -629,10 +618,8 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
   const std::size_t data_start_block = 2 + parameter_blocks;
   detail::set_u16_le(section, data_start_offset, static_cast<std::uint16_t>(data_start_block));
 
-  const std::size_t data_bytes = static_cast<std::size_t>(frames) * markers * 16;
   std::vector<std::uint8_t> out;
-  out.reserve(kC3dBlockBytes + section.size() + data_bytes + kC3dBlockBytes);
-
+  out.reserve(kC3dBlockBytes + section.size());
   // Header block (word numbers as in the C3D manual).
   out.resize(kC3dBlockBytes, 0);
   out[0] = 2;  // parameter section starts in block 2
@@ -645,13 +632,41 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
   detail::set_f32_le(out, 12, static_cast<float>(-step));  // words 7-8
   detail::set_u16_le(out, 16, static_cast<std::uint16_t>(data_start_block));  // word 9
   detail::set_u16_le(out, 18, 0);  // word 10: analog samples per frame
-  detail::set_f32_le(out, 20, static_cast<float>(trial.rate_hz));  // words 11-12
-
+  detail::set_f32_le(out, 20, static_cast<float>(layout.rate_hz));  // words 11-12
   out.insert(out.end(), section.begin(), section.end());
+  return out;
+}
 
-  for (std::ptrdiff_t f = 0; f < rows; ++f) {
+double c3d_residual_step(const Trial& trial, double max_residual) {
+  return choose_residual_step(trial, max_residual);
+}
+
+Result<void> append_c3d_points(const Trial& rows, double residual_step,
+                               std::vector<std::uint8_t>& out, std::string_view name) {
+  const std::ptrdiff_t frames = rows.positions.rows();
+  const std::ptrdiff_t columns = rows.marker_count();
+  const double step = residual_step;
+  auto known_residual = [&](std::ptrdiff_t f, std::ptrdiff_t m) {
+    if (rows.residuals.size() == 0) {
+      return -1.0;
+    }
+    const double r = rows.residuals(f, m);
+    return std::isfinite(r) && r >= 0.0 ? r : -1.0;
+  };
+  for (std::ptrdiff_t f = 0; f < frames; ++f) {
     for (std::ptrdiff_t m = 0; m < columns; ++m) {
-      const Kind kind = kind_of(f, m);
+      for (int axis = 0; axis < 3; ++axis) {
+        const double v = rows.positions(f, 3 * m + axis);
+        if (std::isfinite(v) && std::abs(v) > FLT_MAX) {
+          return io_error(name, "cannot write C3D: coordinate out of 32-bit float range");
+        }
+      }
+    }
+  }
+  out.reserve(out.size() + static_cast<std::size_t>(frames * columns) * 16);
+  for (std::ptrdiff_t f = 0; f < frames; ++f) {
+    for (std::ptrdiff_t m = 0; m < columns; ++m) {
+      const Kind kind = sample_kind(rows, f, m);
       if (kind == Kind::invalid) {
         put_f32_le(out, 0.0F);
         put_f32_le(out, 0.0F);
@@ -660,7 +675,7 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
         continue;
       }
       for (int axis = 0; axis < 3; ++axis) {
-        put_f32_le(out, static_cast<float>(trial.positions(f, 3 * m + axis)));
+        put_f32_le(out, static_cast<float>(rows.positions(f, 3 * m + axis)));
       }
       long residual_word = 0;
       if (kind == Kind::observed) {
@@ -669,6 +684,47 @@ Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::
       }
       put_f32_le(out, static_cast<float>(residual_word));
     }
+  }
+  return {};
+}
+
+}  // namespace detail
+
+namespace {
+
+Result<std::vector<std::uint8_t>> encode_c3d_unchecked(const Trial& trial, std::string_view name) {
+  if (const Expected<void, Error> shape = check_shape(trial); !shape) {
+    return io_error(name, "cannot write C3D: " + shape.error().message);
+  }
+  if (const Result<void> checked = check_minimal_layout(trial, name); !checked) {
+    return checked.error();
+  }
+  const auto frames = static_cast<std::uint64_t>(trial.positions.rows());
+  const auto rows = static_cast<std::ptrdiff_t>(frames);
+  const std::ptrdiff_t columns = trial.marker_count();
+  double max_residual = 0.0;
+  if (trial.residuals.size() != 0) {
+    for (std::ptrdiff_t f = 0; f < rows; ++f) {
+      for (std::ptrdiff_t m = 0; m < columns; ++m) {
+        const double r = trial.residuals(f, m);
+        if (std::isfinite(r) && r >= 0.0 && sample_kind(trial, f, m) == Kind::observed) {
+          max_residual = std::max(max_residual, r);
+        }
+      }
+    }
+  }
+  const double step = choose_residual_step(trial, max_residual);
+  if (!(step < 1e30)) {
+    return io_error(name, "cannot write C3D: residuals out of range");
+  }
+  Result<std::vector<std::uint8_t>> preamble =
+      detail::encode_c3d_preamble(trial, frames, step, false, name);
+  if (!preamble) {
+    return preamble.error();
+  }
+  std::vector<std::uint8_t> out = std::move(preamble.value());
+  if (Result<void> points = detail::append_c3d_points(trial, step, out, name); !points) {
+    return points.error();
   }
   out.resize((out.size() + kC3dBlockBytes - 1) / kC3dBlockBytes * kC3dBlockBytes, 0);
   return out;

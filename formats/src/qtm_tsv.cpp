@@ -8,6 +8,7 @@
 
 #include "lab_table.hpp"
 #include "markerfill/formats/lab_exports.hpp"
+#include "text_encoders.hpp"
 #include "text_fields.hpp"
 
 namespace markerfill::formats {
@@ -157,17 +158,17 @@ Result<Trial> parse_qtm_tsv(std::string_view text, std::string_view source_name,
                                [&] { return parse_unchecked(text, source_name, options); });
 }
 
-Result<std::string> encode_qtm_tsv(const Trial& trial, std::string_view source_name) {
-  if (const Expected<void, Error> shape = check_shape(trial); !shape) {
-    return io_error(source_name, "cannot write QTM TSV: " + shape.error().message);
-  }
+namespace detail {
+
+Result<std::string> encode_qtm_tsv_header(const Trial& layout, std::string_view source_name,
+                                          std::int64_t frames, int count_width) {
+  const Trial& trial = layout;
   // QTM's 3D TSV holds millimetres: positions in another known unit are converted.
   const std::optional<double> mm = millimetres_per_unit(trial.units);
   if (!trial.units.empty() && !mm) {
     return io_error(source_name, "cannot write QTM TSV: unknown length unit " +
                                      detail::quote_field(trial.units) + " (QTM's TSV holds mm)");
   }
-  const double scale = mm.value_or(1.0);
   if (!(trial.rate_hz > 0.0) || !std::isfinite(trial.rate_hz)) {
     return io_error(source_name, "cannot write QTM TSV: the trial states no frame rate");
   }
@@ -179,7 +180,11 @@ Result<std::string> encode_qtm_tsv(const Trial& trial, std::string_view source_n
     }
   }
   std::string out = "FILE_VERSION\t2.0.0\nNO_OF_FRAMES\t";
-  detail::append_integer(out, trial.frame_count());
+  const std::string digits = std::to_string(frames);
+  if (static_cast<int>(digits.size()) < count_width) {
+    out.append(static_cast<std::size_t>(count_width) - digits.size(), '0');
+  }
+  out += digits;
   out += "\nNO_OF_CAMERAS\t0\nNO_OF_MARKERS\t";
   detail::append_integer(out, trial.marker_count());
   out += "\nFREQUENCY\t";
@@ -191,10 +196,17 @@ Result<std::string> encode_qtm_tsv(const Trial& trial, std::string_view source_n
     out += "\t" + label + " X\t" + label + " Y\t" + label + " Z";
   }
   out += '\n';
+  return out;
+}
+
+void append_qtm_tsv_rows(const Trial& rows, std::int64_t index_offset, std::string& out) {
+  const Trial& trial = rows;
+  const double scale = millimetres_per_unit(trial.units).value_or(1.0);
   for (std::ptrdiff_t f = 0; f < trial.frame_count(); ++f) {
-    detail::append_integer(out, trial.first_frame + f);
+    const std::int64_t index = index_offset + f;
+    detail::append_integer(out, trial.first_frame + index);
     out += '\t';
-    detail::append_double(out, static_cast<double>(f) / trial.rate_hz);
+    detail::append_double(out, static_cast<double>(index) / trial.rate_hz);
     for (std::ptrdiff_t m = 0; m < trial.marker_count(); ++m) {
       const bool present = engine::marker_observed(trial.positions, f, m);
       for (int axis = 0; axis < 3; ++axis) {
@@ -204,6 +216,18 @@ Result<std::string> encode_qtm_tsv(const Trial& trial, std::string_view source_n
     }
     out += '\n';
   }
+}
+
+}  // namespace detail
+
+Result<std::string> encode_qtm_tsv(const Trial& trial, std::string_view source_name) {
+  if (const Expected<void, Error> shape = check_shape(trial); !shape) {
+    return io_error(source_name, "cannot write QTM TSV: " + shape.error().message);
+  }
+  Result<std::string> out =
+      detail::encode_qtm_tsv_header(trial, source_name, trial.frame_count(), 0);
+  if (!out) return out.error();
+  detail::append_qtm_tsv_rows(trial, 0, out.value());
   return out;
 }
 

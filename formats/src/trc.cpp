@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "file_io.hpp"
+#include "text_encoders.hpp"
 #include "text_fields.hpp"
 
 namespace markerfill::formats {
@@ -275,12 +276,23 @@ bool has_separator(std::string_view text) {
   return text.find_first_of("\t\r\n") != std::string_view::npos;
 }
 
-// `file_name` goes into the PathFileType line, `source` into error messages.
-Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view file_name,
-                                         std::string_view source) {
-  if (const Expected<void, Error> shape = check_shape(trial); !shape) {
-    return io_error(source, "cannot write TRC: " + shape.error().message);
+// Appends `value`, zero-padded to `width` digits.
+void append_count(std::string& out, std::int64_t value, int width) {
+  const std::string digits = std::to_string(value);
+  if (static_cast<int>(digits.size()) < width) {
+    out.append(static_cast<std::size_t>(width) - digits.size(), '0');
   }
+  out += digits;
+}
+
+}  // namespace
+
+namespace detail {
+
+Result<std::string> encode_trc_header(const Trial& layout, std::string_view file_name,
+                                      std::string_view source, std::int64_t frames,
+                                      int count_width) {
+  const Trial& trial = layout;
   if (trial.units.empty()) {
     return io_error(source, "cannot write TRC: the trial has no length unit (TRC needs one)");
   }
@@ -296,7 +308,6 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
                                   " is empty, padded, or contains a tab or line break");
     }
   }
-  const std::ptrdiff_t frames = trial.positions.rows();
   const std::ptrdiff_t markers = trial.marker_count();
   if (trial.first_frame > std::numeric_limits<std::int64_t>::max() - frames) {
     return io_error(source, "cannot write TRC: frame numbers overflow");
@@ -307,7 +318,6 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
   }
 
   std::string out;
-  out.reserve(static_cast<std::size_t>(frames * (markers * 3 * 12 + 24)) + 256);
   out += "PathFileType\t4\t(X/Y/Z)\t" + display_name + "\n";
   out +=
       "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\t"
@@ -318,7 +328,7 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
   out += '\t';
   detail::append_double(out, origin.camera_rate_hz.value_or(trial.rate_hz));
   out += '\t';
-  detail::append_integer(out, frames);
+  append_count(out, frames, count_width);
   out += '\t';
   detail::append_integer(out, markers);
   out += '\t' + trial.units + '\t';
@@ -326,7 +336,11 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
   out += '\t';
   detail::append_integer(out, origin.orig_data_start_frame.value_or(trial.first_frame));
   out += '\t';
-  detail::append_integer(out, origin.orig_frame_count.value_or(frames));
+  if (origin.orig_frame_count) {
+    detail::append_integer(out, *origin.orig_frame_count);
+  } else {
+    append_count(out, frames, count_width);
+  }
   out += "\nFrame#\tTime";
   for (const std::string& label : trial.labels) {
     out += '\t' + label + "\t\t";
@@ -337,15 +351,24 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
     out += "\tX" + n + "\tY" + n + "\tZ" + n;
   }
   out += "\n\n";
+  return out;
+}
+
+void append_trc_rows(const Trial& rows, std::int64_t index_offset, std::string& out) {
+  const Trial& trial = rows;
+  const std::ptrdiff_t frames = trial.positions.rows();
+  const std::ptrdiff_t markers = trial.marker_count();
+  out.reserve(out.size() + static_cast<std::size_t>(frames * (markers * 3 * 12 + 24)));
   const bool with_times = trial.time_s.size() == static_cast<std::size_t>(frames);
   for (std::ptrdiff_t f = 0; f < frames; ++f) {
-    detail::append_integer(out, trial.first_frame + f);
+    const std::int64_t index = index_offset + f;
+    detail::append_integer(out, trial.first_frame + index);
     out += '\t';
     if (with_times) {
       const double time = trial.time_s[static_cast<std::size_t>(f)];
       if (!std::isnan(time)) detail::append_double(out, time);
     } else if (trial.rate_hz > 0.0) {
-      detail::append_double(out, static_cast<double>(f) / trial.rate_hz);
+      detail::append_double(out, static_cast<double>(index) / trial.rate_hz);
     }
     for (std::ptrdiff_t m = 0; m < markers; ++m) {
       const bool present = engine::marker_observed(trial.positions, f, m);
@@ -358,6 +381,22 @@ Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view fi
     }
     out += '\n';
   }
+}
+
+}  // namespace detail
+
+namespace {
+
+// `file_name` goes into the PathFileType line, `source` into error messages.
+Result<std::string> encode_trc_unchecked(const Trial& trial, std::string_view file_name,
+                                         std::string_view source) {
+  if (const Expected<void, Error> shape = check_shape(trial); !shape) {
+    return io_error(source, "cannot write TRC: " + shape.error().message);
+  }
+  Result<std::string> out =
+      detail::encode_trc_header(trial, file_name, source, trial.positions.rows(), 0);
+  if (!out) return out.error();
+  detail::append_trc_rows(trial, 0, out.value());
   return out;
 }
 

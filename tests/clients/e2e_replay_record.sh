@@ -138,4 +138,43 @@ if filled == 0:
 print(f"e2e: {len(rec)} frames match, {filled} filled samples, "
       f"max |diff| {worst:.3g} mm, sd {worst_sd:.3g} mm")
 PY
+
+# An output that cannot be created fails before record subscribes: exit 1, one line, at once.
+start_s=$(date +%s)
+"$markerfill" record --from "$output_ep" --stream "$stream" --out "$work/no_such_dir/take.c3d" \
+  --timeout-ms 30000 >"$work/badpath.log" 2>&1
+badpath_rc=$?
+[[ $badpath_rc -eq 1 ]] || fail "record to a missing directory exited $badpath_rc: $(cat "$work/badpath.log")"
+[[ $(wc -l <"$work/badpath.log") -eq 1 ]] || fail "not one line: $(cat "$work/badpath.log")"
+(( $(date +%s) - start_s <= 3 )) || fail "record to a missing directory took more than 3 s"
+
+# A write that fails mid-take (the file size limit fails it as a full disk does; SIGXFSZ is
+# ignored so the write returns the error): exit 1, one line, the frames written before it kept
+# in a C3D that reads as a trial of them.
+cut_stream=e2e_cut
+bash -c 'trap "" XFSZ; exec prlimit --fsize=65536 "$@"' _ "$markerfill" record \
+  --from "$output_ep" --stream "$cut_stream" --out "$work/cut.c3d" --timeout-ms 30000 \
+  >"$work/cut.log" 2>&1 &
+record_pid=$!
+sleep 1
+timeout 120 "$markerfill" replay "$input" --to "$input_ep" --stream "$cut_stream" --rate max \
+  --status-from "$output_ep" -q >"$work/replay_cut.log" 2>&1 || fail "replay to $cut_stream failed"
+wait "$record_pid"
+cut_rc=$?
+record_pid=""
+[[ $cut_rc -eq 1 ]] || fail "record past the size limit exited $cut_rc: $(cat "$work/cut.log")"
+grep -q "frames written before it are in the file" "$work/cut.log" ||
+  fail "record did not say the frames are kept: $(cat "$work/cut.log")"
+kept=$(python3 - "$work/cut.c3d" <<'PY'
+import struct, sys
+data = open(sys.argv[1], "rb").read()
+first, last = struct.unpack_from("<HH", data, 6)
+print(last - first + 1)
+PY
+)
+"$markerfill" info "$work/cut.c3d" >"$work/cut_info.log" 2>&1 ||
+  fail "the kept recording does not read: $(cat "$work/cut_info.log")"
+(( kept > 0 )) || fail "no frames kept in cut.c3d"
+grep -q " $kept frames" "$work/cut.log" || fail "record's count differs from the file's $kept: $(cat "$work/cut.log")"
+echo "e2e: record past a full disk kept $kept frames: $(cat "$work/cut.log")"
 echo "1 passed, 0 failed"

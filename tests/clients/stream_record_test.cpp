@@ -1,13 +1,17 @@
 // markerfill record against a test XPUB socket standing in for markerfilld.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <csignal>
+#include <filesystem>
 #include <limits>
 #include <random>
 #include <thread>
+#include <utility>
 #include <vector>
 #include <zmq.hpp>
 
@@ -418,12 +422,20 @@ std::vector<std::string> file_lines(const std::filesystem::path& path) {
   return lines;
 }
 
-// A mistyped path or an unwritable directory is found before the take, not after it.
+// A mistyped path, an unwritable directory or a full disk is found before the take, not after
+// it: the output is created and takes a byte before record subscribes.
 TEST(StreamRecord, UnwritableOutputFailsAtStartWithOneLine) {
   testing::TempDir dir;
   FakeDaemon daemon;
-  for (const std::string& output :
-       {dir.file("no_such_dir/take.c3d").string(), dir.file("").string()}) {
+  std::vector<std::pair<std::string, std::string>> outputs = {
+      {dir.file("no_such_dir/take.c3d").string(), "No such file or directory"},
+      {dir.file("").string(), ""}};
+  if (std::filesystem::exists("/dev/full")) {
+    // A name that resolves to a full device, as a full disk would refuse the first write.
+    std::filesystem::create_symlink("/dev/full", dir.file("full.trc"));
+    outputs.emplace_back(dir.file("full.trc").string(), "not a regular file");
+  }
+  for (const auto& [output, why] : outputs) {
     RecordArgs args;
     args.endpoint = daemon.endpoint;
     args.stream = "take";
@@ -440,8 +452,8 @@ TEST(StreamRecord, UnwritableOutputFailsAtStartWithOneLine) {
     }
     EXPECT_EQ(code, 1);
     ASSERT_EQ(lines.size(), 1U);
-    EXPECT_NE(lines[0].find("cannot write " + output), std::string::npos) << lines[0];
-    EXPECT_NE(lines[0].find("No such file or directory"), std::string::npos) << lines[0];
+    EXPECT_NE(lines[0].find(output), std::string::npos) << lines[0];
+    EXPECT_NE(lines[0].find(why), std::string::npos) << lines[0];
   }
   RecordArgs args;
   args.endpoint = daemon.endpoint;
@@ -454,12 +466,14 @@ TEST(StreamRecord, UnwritableOutputFailsAtStartWithOneLine) {
   EXPECT_EQ(code, 1);
   ASSERT_EQ(lines.size(), 1U);
   EXPECT_NE(lines[0].find("cannot write " + args.schedule_out), std::string::npos) << lines[0];
-  EXPECT_FALSE(std::filesystem::exists(args.output + ".recording.csv"));
+  EXPECT_FALSE(std::filesystem::exists(args.output)) << "nothing recorded, no file left";
 }
 
-// What arrived is on disk while the recording goes on; at the end the CSV output is that file.
+// What arrived is in the output while the recording goes on, in its own format: the CSV's
+// rows at once, and a C3D / TRC reads as the frames so far within a second of the last one
+// (its counts are rewritten then), as a crash of record would leave it.
 TEST(StreamRecord, FramesAreOnDiskAsTheyArrive) {
-  for (const char* extension : {".csv", ".c3d"}) {
+  for (const char* extension : {".csv", ".c3d", ".trc"}) {
     SCOPED_TRACE(extension);
     testing::TempDir dir;
     FakeDaemon daemon;
@@ -468,7 +482,6 @@ TEST(StreamRecord, FramesAreOnDiskAsTheyArrive) {
     args.stream = "disk";
     args.output = dir.file(std::string("disk") + extension).string();
     args.quiet = true;
-    const std::filesystem::path journal = args.output + ".recording.csv";
     int code = -1;
     std::thread recorder([&] { code = run_record_command(args); });
     ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "disk/"));
@@ -480,14 +493,15 @@ TEST(StreamRecord, FramesAreOnDiskAsTheyArrive) {
       sent.push_back(output_frame("disk", s, 3, false, rng));
       testing::publish(daemon.xpub, sent.back());
     }
-    // "# units: mm", the header, 10 rows.
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
-    while (file_lines(journal).size() < 12 && std::chrono::steady_clock::now() < deadline) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    std::ptrdiff_t frames_on_disk = -1;
+    while (frames_on_disk != 10 && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      formats::Result<formats::Trial> so_far = formats::read_trial(args.output);
+      frames_on_disk = so_far.ok() ? so_far->frame_count() : -1;
     }
-    EXPECT_EQ(file_lines(journal).size(), 12U);
-    EXPECT_FALSE(std::filesystem::exists(args.output));
-    expect_recording(journal, sent, metadata);
+    EXPECT_EQ(frames_on_disk, 10);
+    if (std::string(extension) == ".csv") expect_recording(args.output, sent, metadata);
     protocol::EndOfStreamMessage end;
     end.stream = "disk";
     end.session_id = 99;
@@ -495,7 +509,6 @@ TEST(StreamRecord, FramesAreOnDiskAsTheyArrive) {
     testing::publish(daemon.xpub, end);
     recorder.join();
     EXPECT_EQ(code, 0);
-    EXPECT_FALSE(std::filesystem::exists(journal));
     formats::Result<formats::Trial> read = formats::read_trial(args.output);
     ASSERT_TRUE(read.ok()) << read.error().message;
     EXPECT_EQ(read->frame_count(), 10);
@@ -503,65 +516,81 @@ TEST(StreamRecord, FramesAreOnDiskAsTheyArrive) {
   }
 }
 
-// A disk that fills during the take stops record at once, saying where the frames are.
-TEST(StreamRecord, AFullDiskStopsTheRecordingAtOnceWithOneLine) {
-  if (!std::filesystem::exists("/dev/full")) GTEST_SKIP() << "no /dev/full";
-  testing::TempDir dir;
-  FakeDaemon daemon;
-  RecordArgs args;
-  args.endpoint = daemon.endpoint;
-  args.stream = "full";
-  args.output = dir.file("full.trc").string();
-  args.timeout_ms = 20000;
-  std::filesystem::create_symlink("/dev/full", args.output + ".recording.csv");
-  int code = -1;
-  std::vector<std::string> lines;
-  std::thread recorder(
-      [&] { lines = testing::stderr_lines_of([&] { code = run_record_command(args); }); });
-  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "full/"));
-  const auto start = std::chrono::steady_clock::now();
-  testing::publish(daemon.xpub, metadata_for("full", 2));
-  std::mt19937 rng(2);
-  testing::publish(daemon.xpub, output_frame("full", 0, 2, false, rng));
-  recorder.join();
-  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(5));
-  EXPECT_EQ(code, 1);
-  ASSERT_EQ(lines.size(), 1U);
-  EXPECT_NE(lines[0].find("No space left on device"), std::string::npos) << lines[0];
-  EXPECT_NE(lines[0].find("full.trc.recording.csv"), std::string::npos) << lines[0];
-  EXPECT_FALSE(std::filesystem::exists(args.output));
-}
-
-// The final file cannot be written: the frames are still in the journal, and record says so.
-TEST(StreamRecord, AFailedFinalWriteKeepsTheJournal) {
-  testing::TempDir dir;
-  FakeDaemon daemon;
-  RecordArgs args;
-  args.endpoint = daemon.endpoint;
-  args.stream = "last";
-  args.output = dir.file("last.c3d").string();
-  args.frames = 7;
-  // write_trial writes "<out>.partial" first: a directory there makes it fail.
-  std::filesystem::create_directory(args.output + ".partial");
-  int code = -1;
-  std::vector<std::string> lines;
-  std::thread recorder(
-      [&] { lines = testing::stderr_lines_of([&] { code = run_record_command(args); }); });
-  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "last/"));
-  const protocol::MetadataMessage metadata = metadata_for("last", 2);
-  testing::publish(daemon.xpub, metadata);
-  std::mt19937 rng(4);
-  std::vector<protocol::FrameMessage> sent;
-  for (std::uint64_t s = 0; s < 7; ++s) {
-    sent.push_back(output_frame("last", s, 2, true, rng));
-    sent.back().smoothed = false;
-    testing::publish(daemon.xpub, sent.back());
+// Restores the process' file size limit (and SIGXFSZ) when it goes.
+class FileSizeLimit {
+ public:
+  explicit FileSizeLimit(rlim_t bytes) {
+    getrlimit(RLIMIT_FSIZE, &saved_);
+    previous_ = std::signal(SIGXFSZ, SIG_IGN);
+    rlimit limit = saved_;
+    limit.rlim_cur = bytes;
+    setrlimit(RLIMIT_FSIZE, &limit);
   }
-  recorder.join();
-  EXPECT_EQ(code, 1);
-  EXPECT_TRUE(
-      any_line_has(lines, "the 7 frames received are in " + args.output + ".recording.csv"));
-  expect_recording(args.output + ".recording.csv", sent, metadata);
+  FileSizeLimit(const FileSizeLimit&) = delete;
+  FileSizeLimit& operator=(const FileSizeLimit&) = delete;
+  ~FileSizeLimit() {
+    setrlimit(RLIMIT_FSIZE, &saved_);
+    std::signal(SIGXFSZ, previous_);
+  }
+
+ private:
+  rlimit saved_{};
+  void (*previous_)(int) = nullptr;
+};
+
+// A disk that fills during the take (here: the file size limit, which fails a write as a full
+// disk does) stops record at once with one line, exit 1; the frames written before it stay in
+// the output, which reads as a trial of them.
+TEST(StreamRecord, AFullDiskStopsTheRecordingAtOnceAndKeepsTheFramesWritten) {
+  for (const char* extension : {".trc", ".c3d"}) {
+    SCOPED_TRACE(extension);
+    testing::TempDir dir;
+    FakeDaemon daemon;
+    RecordArgs args;
+    args.endpoint = daemon.endpoint;
+    args.stream = "full";
+    args.output = dir.file(std::string("full") + extension).string();
+    args.timeout_ms = 20000;
+    int code = -1;
+    std::vector<std::string> lines;
+    std::thread recorder(
+        [&] { lines = testing::stderr_lines_of([&] { code = run_record_command(args); }); });
+    ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "full/"));
+    const protocol::MetadataMessage metadata = metadata_for("full", 2);
+    testing::publish(daemon.xpub, metadata);
+    std::mt19937 rng(2);
+    testing::publish(daemon.xpub, output_frame("full", 0, 2, false, rng));
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    std::uintmax_t size = 0;
+    while (std::chrono::steady_clock::now() < deadline) {
+      std::error_code ec;
+      size = std::filesystem::file_size(args.output, ec);
+      if (!ec && size > 0) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ASSERT_GT(size, 0U);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    size = std::filesystem::file_size(args.output);
+    {
+      // Room for a few more frames of the 20.
+      const FileSizeLimit limit(static_cast<rlim_t>(size + 400));
+      for (std::uint64_t s = 1; s <= 20; ++s) {
+        testing::publish(daemon.xpub, output_frame("full", s, 2, false, rng));
+      }
+      recorder.join();
+    }
+    EXPECT_EQ(code, 1);
+    ASSERT_EQ(lines.size(), 1U);
+    EXPECT_NE(lines[0].find("File too large"), std::string::npos) << lines[0];
+    EXPECT_NE(lines[0].find(args.output), std::string::npos) << lines[0];
+    formats::Result<formats::Trial> read = formats::read_trial(args.output);
+    ASSERT_TRUE(read.ok()) << read.error().message;
+    EXPECT_GT(read->frame_count(), 1);
+    EXPECT_LT(read->frame_count(), 21);
+    EXPECT_NE(lines[0].find(" " + std::to_string(read->frame_count()) + " frames"),
+              std::string::npos)
+        << lines[0];
+  }
 }
 
 // Frames lost across a model refit take the refit's metadata with them; the daemon republishes
