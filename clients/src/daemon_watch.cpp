@@ -65,11 +65,56 @@ void DaemonWatch::take(const PublishedMessage& message) {
     // An end of stream of a session before a restart is not the end of what we sent last.
     if (!session_ || eos->session_id == *session_) end_seen_ = true;
   } else if (const auto* status = std::get_if<protocol::StatusMessage>(&*decoded)) {
-    if (status->stream == stream_ && status->details.is_object() &&
-        status->details.contains("rejected") && status->details["rejected"].is_string()) {
-      rejection_ = status->details["rejected"].get<std::string>();
+    const nlohmann::json& details = status->details;
+    if (status->stream != stream_ || !details.is_object() || !details.contains("rejected") ||
+        !details["rejected"].is_string()) {
+      return;
     }
+    if (!details.contains("rejected_count")) {
+      rejection_ = details["rejected"].get<std::string>();  // our metadata was refused
+      return;
+    }
+    FrameRejection rejection;
+    if (details["rejected_count"].is_number_unsigned()) {
+      rejection.count = details["rejected_count"].get<std::uint64_t>();
+    }
+    if (details.contains("peer") && details["peer"].is_string()) {
+      rejection.peer = details["peer"].get<std::string>();
+    }
+    if (details.contains("message_type") && details["message_type"].is_string()) {
+      rejection.message_type = details["message_type"].get<std::string>();
+    }
+    bool ours = false;
+    if (rejection.message_type == "end_of_stream") {
+      ours = end_sent_;
+    } else if (const auto frame = details.find("frame");
+               frame != details.end() && frame->is_object() && !sent_.empty()) {
+      const auto sequence = frame->find("sequence");
+      const auto capture = frame->find("capture_time_ns");
+      if (sequence != frame->end() && sequence->is_number_unsigned() && capture != frame->end() &&
+          capture->is_number_integer()) {
+        const auto seq = sequence->get<std::uint64_t>();
+        const std::pair<std::uint64_t, std::int64_t>& slot = sent_[seq % sent_.size()];
+        ours = slot.first == seq && slot.second == capture->get<std::int64_t>() && slot.second != 0;
+      }
+    }
+    if (!ours) return;
+    std::string reason = details["rejected"].get<std::string>();
+    if (reason == "unknown_stream") {
+      unknown_stream_rejection_ = std::move(rejection);
+      metadata_requested_ = true;
+      return;
+    }
+    rejection_ = std::move(reason);
+    frame_rejection_ = std::move(rejection);
   }
+}
+
+void DaemonWatch::note_sent(std::uint64_t sequence, std::int64_t capture_time_ns) {
+  // Covers the frames sent between a rejection and our reading of its notice at any rate.
+  constexpr std::size_t kRemembered = std::size_t{1} << 16;
+  if (sent_.empty()) sent_.assign(kRemembered, {~std::uint64_t{0}, 0});
+  sent_[sequence % sent_.size()] = {sequence, capture_time_ns};
 }
 
 bool DaemonWatch::wait_connected(std::chrono::milliseconds timeout) {

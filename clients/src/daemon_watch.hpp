@@ -4,6 +4,8 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
+#include <vector>
 #include <zmq.hpp>
 
 #include "stream_support.hpp"
@@ -30,6 +32,30 @@ class DaemonWatch {
   // Receives until our end-of-stream or a rejection arrives, or the timeout.
   void wait_for_end(std::chrono::milliseconds timeout);
   [[nodiscard]] const std::optional<std::string>& rejection() const { return rejection_; }
+  // Set with rejection() when the daemon refused frames we sent (not our metadata): how many
+  // it had refused when it told us, and the peer it saw them from.
+  struct FrameRejection {
+    std::uint64_t count = 0;
+    std::string peer;
+    std::string message_type;
+  };
+  [[nodiscard]] const std::optional<FrameRejection>& frame_rejection() const {
+    return frame_rejection_;
+  }
+  // Our frames refused as unknown_stream: the daemon has lost our Metadata (it restarted, or
+  // released the stream after an idle spell); not fatal, the Metadata is sent again
+  // (take_metadata_request), but the frames are gone.
+  [[nodiscard]] const std::optional<FrameRejection>& unknown_stream_rejection() const {
+    return unknown_stream_rejection_;
+  }
+  // True once after each unknown_stream rejection of ours.
+  bool take_metadata_request() { return std::exchange(metadata_requested_, false); }
+  // A frame we sent: a frame rejection notice names its last frame (sequence and capture
+  // time), and only one that names ours is ours (another producer's frames on our stream name
+  // are its own business).
+  void note_sent(std::uint64_t sequence, std::int64_t capture_time_ns);
+  // Our EndOfStream went out: a rejected EndOfStream on our stream is ours from now on.
+  void note_end_sent() { end_sent_ = true; }
   [[nodiscard]] bool end_seen() const { return end_seen_; }
   // Daemon sessions seen after the first (each a restart of the daemon we feed: what it had
   // of our stream, its model and unpublished frames, is gone).
@@ -45,6 +71,12 @@ class DaemonWatch {
   std::string input_port_;  // ":PORT" of the endpoint we send to ("" = not checked)
   std::optional<std::string> setup_error_;
   std::optional<std::string> rejection_;
+  std::optional<FrameRejection> frame_rejection_;
+  std::optional<FrameRejection> unknown_stream_rejection_;
+  bool metadata_requested_ = false;
+  // (sequence, capture time) of the latest frames sent, by sequence modulo its size.
+  std::vector<std::pair<std::uint64_t, std::int64_t>> sent_;
+  bool end_sent_ = false;
   bool connected_ = false;
   bool end_seen_ = false;
   bool foreign_ = false;  // the endpoint is another daemon's output

@@ -81,6 +81,17 @@ class Sender {
   long timeout_ms_;
 };
 
+// What a frame rejection reason means for the producer, as a " (…)" suffix.
+const char* describe_frame_rejection(const std::string& reason) {
+  if (reason == "stream_ended") {
+    return " (the stream had ended, e.g. another producer sent its EndOfStream or it was idle "
+           "past stream_release_ms: a new run starts with Metadata)";
+  }
+  if (reason == "not_stream_owner") return " (another peer owns the stream)";
+  if (reason == "unknown_stream") return " (the daemon has no metadata of the stream)";
+  return "";
+}
+
 }  // namespace
 
 CLI::App* add_replay_command(CLI::App& app, ReplayArgs& args) {
@@ -261,8 +272,19 @@ int run_replay_command(const ReplayArgs& args) {
   std::optional<Progress> progress;
   auto rejected = [&]() {
     if (progress) progress->finish();
-    std::fprintf(stderr, "%s: the daemon rejected stream '%s': %s\n", me, stream.c_str(),
-                 watch.rejection()->c_str());
+    if (const std::optional<DaemonWatch::FrameRejection>& frames = watch.frame_rejection()) {
+      // Input is PULL: the daemon tells on <stream>/status what it did with our frames.
+      std::fprintf(stderr,
+                   "%s: the daemon rejected %llu %s%s of stream '%s' from %s: %s%s; stopped\n", me,
+                   static_cast<unsigned long long>(frames->count),
+                   frames->message_type == "end_of_stream" ? "end-of-stream" : "frame",
+                   frames->count == 1 ? "" : "s", stream.c_str(),
+                   frames->peer.empty() ? "us" : frames->peer.c_str(), watch.rejection()->c_str(),
+                   describe_frame_rejection(*watch.rejection()));
+    } else {
+      std::fprintf(stderr, "%s: the daemon rejected stream '%s': %s\n", me, stream.c_str(),
+                   watch.rejection()->c_str());
+    }
     socket.set(zmq::sockopt::linger, 0);
     return 1;
   };
@@ -340,12 +362,18 @@ int run_replay_command(const ReplayArgs& args) {
         socket.set(zmq::sockopt::linger, 0);
         return 1;
       }
+      if (watch.connected()) watch.note_sent(frame.sequence, frame.capture_time_ns);
       if (!sender.send(frame_bytes)) return unreachable("frame");
       ++sent;
       if (progress) progress->update(static_cast<std::int64_t>(sent));
       if (watch.connected() && sent % 32 == 1) {
         watch.poll();
         if (watch.rejection()) return rejected();
+        if (watch.take_metadata_request()) {
+          // The daemon has lost our Metadata: tell it again, or every frame is refused.
+          if (!sender.send(metadata_bytes)) return unreachable("metadata");
+          ++metadata_sent;
+        }
         if (watch.session_changes() > restarts_seen) {
           // The new daemon knows nothing of the stream: tell it at once, not at the period.
           restarts_seen = watch.session_changes();
@@ -381,6 +409,7 @@ int run_replay_command(const ReplayArgs& args) {
   }
   // An interrupt ends the stream cleanly: the daemon still gets its EndOfStream.
   const bool was_interrupted = interrupted();
+  watch.note_end_sent();
   if (!sender.send(end_bytes) && !was_interrupted) return unreachable("end-of-stream");
   if (watch.connected()) {
     watch.wait_for_end(std::chrono::milliseconds(args.timeout_ms));
@@ -403,6 +432,14 @@ int run_replay_command(const ReplayArgs& args) {
                  was_interrupted ? ", interrupted" : "");
   }
   watch.poll();
+  std::string refused;
+  if (const std::optional<DaemonWatch::FrameRejection>& unknown =
+          watch.unknown_stream_rejection()) {
+    refused = "; it rejected " + std::to_string(unknown->count) + " " +
+              (unknown->message_type == "end_of_stream" ? "end-of-stream" : "frame") +
+              (unknown->count == 1 ? "" : "s") + " as unknown_stream" +
+              describe_frame_rejection("unknown_stream") + ", metadata sent again";
+  }
   if (watch.session_changes() > 0) {
     // Frames the lost session had (its window, its queue, its model) were never published.
     std::string noticed;
@@ -412,13 +449,19 @@ int run_replay_command(const ReplayArgs& args) {
     std::fprintf(stderr,
                  "%s: the daemon at %s restarted %llu time%s during the replay of '%s' (session "
                  "%016llx -> %016llx%s): frames it had of the lost session were never "
-                 "published\n",
+                 "published%s\n",
                  me, args.endpoint.c_str(),
                  static_cast<unsigned long long>(watch.session_changes()),
                  watch.session_changes() == 1 ? "" : "s", stream.c_str(),
                  static_cast<unsigned long long>(watch.first_session().value_or(0)),
-                 static_cast<unsigned long long>(watch.session().value_or(0)), noticed.c_str());
+                 static_cast<unsigned long long>(watch.session().value_or(0)), noticed.c_str(),
+                 refused.c_str());
     return 3;
+  }
+  if (!refused.empty()) {
+    std::fprintf(stderr, "%s: frames of '%s' were lost at %s%s\n", me, stream.c_str(),
+                 args.endpoint.c_str(), refused.c_str());
+    return 1;
   }
   return 0;
 }

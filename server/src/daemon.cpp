@@ -175,6 +175,12 @@ void Daemon::count_rejected(const std::string& reason, std::string_view stream) 
   }
 }
 
+void Daemon::reject_input(const std::string& reason, const protocol::MessageHeader& header) {
+  count_rejected(reason, header.stream);
+  frame_notices_.rejected(header.stream, reason, message_owner(*current_message_), header.type,
+                          bytes_of(*current_message_), received_.steady_ns, received_.wall_ns);
+}
+
 void Daemon::handle_input(const zmq::message_t& message) {
   ++counters_.messages_in;
   dispatch_input(message, Timestamp::now());
@@ -283,7 +289,11 @@ bool Daemon::wants(const protocol::MessageHeader& header) {
       header.type == protocol::MessageType::metadata) {
     if (const auto opening = openings_.find(header.stream); opening != openings_.end()) {
       if (!admission_.may_feed(header.stream, message_owner(*current_message_))) {
-        count_rejected("not_stream_owner", header.stream);
+        if (header.type == protocol::MessageType::metadata) {
+          count_rejected("not_stream_owner", header.stream);
+        } else {
+          reject_input("not_stream_owner", header);
+        }
         return false;
       }
       if (header.type == protocol::MessageType::frame) {
@@ -297,15 +307,15 @@ bool Daemon::wants(const protocol::MessageHeader& header) {
     case protocol::MessageType::frame:
     case protocol::MessageType::end_of_stream:
       if (find_stream(header.stream) == nullptr) {
-        count_rejected("unknown_stream", header.stream);
+        reject_input("unknown_stream", header);
         return false;
       }
       if (ended_streams_.contains(header.stream) && !admission_.admitted(header.stream)) {
-        count_rejected("stream_ended", header.stream);  // a new run starts with metadata
+        reject_input("stream_ended", header);  // a new run starts with metadata
         return false;
       }
       if (!admission_.may_feed(header.stream, message_owner(*current_message_))) {
-        count_rejected("not_stream_owner", header.stream);
+        reject_input("not_stream_owner", header);
         return false;
       }
       if (header.type == protocol::MessageType::frame) {
@@ -530,6 +540,7 @@ int Daemon::run() {
       io, std::chrono::milliseconds(config_.status_interval_ms), [this] {
         const std::int64_t now_ns = wall_time_ns();
         for (auto& [name, processor] : streams_) processor->publish_status(now_ns);
+        frame_notices_.flush(steady_time_ns(), now_ns);
         publish_daemon_status(now_ns, "");
         log_status();
         counters_.input_queue_max_depth = counters_.input_queue_depth;
@@ -706,6 +717,7 @@ void Daemon::shutdown(bool fatal) {
     processor->flush();
     processor->publish_status(now_ns);
   }
+  frame_notices_.flush(steady_time_ns(), now_ns);
   publish_daemon_status(now_ns, "stopped");
   log_status();
   spdlog::info("stopped");

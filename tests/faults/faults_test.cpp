@@ -668,6 +668,96 @@ TEST(Faults, ReplayReportsTheDaemonsRejectionAndExitsNonZero) {
   fs::remove_all(dir);
 }
 
+// The frame rejection notices on <stream>/status received within `total` (issue 19 §5).
+std::vector<nlohmann::json> frame_rejections(zmq::socket_t& sub, const std::string& stream,
+                                             std::chrono::milliseconds total) {
+  std::vector<nlohmann::json> notices;
+  const auto deadline = SteadyClock::now() + total;
+  while (SteadyClock::now() < deadline) {
+    std::optional<Got> got = receive(sub, 100ms);
+    if (!got || got->topic != protocol::topic(stream, protocol::TopicKind::status)) continue;
+    const nlohmann::json& details = std::get<protocol::StatusMessage>(got->message).details;
+    if (details.contains("rejected") && details.contains("rejected_count")) {
+      notices.push_back(details);
+    }
+  }
+  return notices;
+}
+
+// A producer whose frames the daemon refuses learns it: the input is PULL, so the daemon says
+// so on <stream>/status, and replay stops at once, naming the reason, exit 1.
+TEST(Faults, ReplayWhoseFramesAreRejectedExitsNonZeroNamingTheReason) {
+  Daemon daemon({});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  Session watcher(daemon, {"ended/status"});
+  ASSERT_TRUE(watcher.connected());
+  // 1 092 frames at 100 Hz: about 11 s, so the end below lands mid-stream.
+  const Child replay = spawn(
+      MARKERFILL_PATH, {"replay", std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis, "--to",
+                        daemon.input(), "--status-from", daemon.output(), "--stream", "ended",
+                        "--rate", "100", "--metadata-period", "60", "--timeout-ms", "10000"});
+  std::this_thread::sleep_for(1500ms);
+  // Another producer of this host (the same peer on loopback) ends the stream: the replay's
+  // next frames are rejected stream_ended.
+  protocol::EndOfStreamMessage eos;
+  eos.stream = "ended";
+  send(watcher.push, eos);
+  const auto sent_end = SteadyClock::now();
+  const Finished replayed = wait_child(replay, 30s);
+  EXPECT_LT(SteadyClock::now() - sent_end, 5s) << "replay did not stop at once";
+  EXPECT_EQ(replayed.exit_code, 1) << replayed.err;
+  EXPECT_NE(replayed.err.find("stream_ended"), std::string::npos) << replayed.err;
+  EXPECT_NE(replayed.err.find("rejected"), std::string::npos) << replayed.err;
+
+  const std::vector<nlohmann::json> notices = frame_rejections(watcher.sub, "ended", 1s);
+  ASSERT_FALSE(notices.empty());
+  const nlohmann::json& first = notices.front();
+  EXPECT_EQ(first["rejected"], "stream_ended") << first.dump();
+  EXPECT_EQ(first["message_type"], "frame") << first.dump();
+  EXPECT_GE(first["rejected_count"].get<std::uint64_t>(), 1U) << first.dump();
+  EXPECT_FALSE(first["peer"].get<std::string>().empty()) << first.dump();
+  EXPECT_GT(first["frame"]["sequence"].get<std::uint64_t>(), 0U) << first.dump();
+  EXPECT_GT(first["frame"]["capture_time_ns"].get<std::int64_t>(), 0) << first.dump();
+  const std::optional<nlohmann::json> status =
+      daemon_status(watcher.push, watcher.sub, watcher.controls_sent);
+  ASSERT_TRUE(status);
+  EXPECT_GE(count(status, "rejected", "stream_ended"),
+            notices.back()["rejected_count"].get<std::uint64_t>());
+}
+
+// Frames of another peer on a stream are rejected not_stream_owner and told to that peer; the
+// owner's replay sees the notice, knows the frames are not its own, and finishes with exit 0.
+TEST(Faults, AnotherPeersRejectedFramesDoNotStopTheOwnersReplay) {
+  if (!keys::curve_available()) GTEST_SKIP() << "libzmq without CURVE";
+  const std::optional<CurveSetup> keys = make_keys("intruder");
+  ASSERT_TRUE(keys);
+  Daemon daemon({"--curve-key", (keys->dir / "server.key").string(), "--curve-allow",
+                 (keys->dir / "allow").string()});
+  ASSERT_TRUE(daemon.ok()) << daemon.log();
+  const std::string pub = (keys->dir / "server.pub").string();
+  Session bob(daemon, {"owned/status"}, keys->bob);
+  ASSERT_TRUE(bob.connected());
+  const Child replay =
+      spawn(MARKERFILL_PATH, {"replay", std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis,
+                              "--to", daemon.input(), "--status-from", daemon.output(), "--stream",
+                              "owned", "--rate", "200", "--timeout-ms", "20000", "--curve-server",
+                              pub, "--curve-key", (keys->dir / "alice.key").string(), "-q"});
+  std::this_thread::sleep_for(1500ms);
+  for (std::uint64_t s = 0; s < 20; ++s) {
+    protocol::FrameMessage f = frame("owned", 4, 100 + s, static_cast<double>(s));
+    f.capture_time_ns = 1;
+    send(bob.push, f);
+  }
+  const std::vector<nlohmann::json> notices = frame_rejections(bob.sub, "owned", 1s);
+  const Finished replayed = wait_child(replay, 60s);
+  EXPECT_EQ(replayed.exit_code, 0) << replayed.err;
+  ASSERT_FALSE(notices.empty());
+  EXPECT_EQ(notices.front()["rejected"], "not_stream_owner") << notices.front().dump();
+  EXPECT_EQ(notices.front()["peer"], keys->bob.client_public) << notices.front().dump();
+  EXPECT_EQ(notices.back()["frame"]["capture_time_ns"], 1) << notices.back().dump();
+  fs::remove_all(keys->dir);
+}
+
 // ---- 3a. stream openings do not stall other streams (issue 19 §1) ----------------------------
 
 // Capture → receipt latency (ns) and count of a victim stream's live frames.

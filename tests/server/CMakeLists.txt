@@ -8,6 +8,7 @@ markerfill_add_test(server_tests
     config_test.cpp
     stream_processor_test.cpp
     stream_builder_test.cpp
+    frame_rejection_notices_test.cpp
     daemon_end_to_end_test.cpp
     daemon_hostile_input_test.cpp
     daemon_process_test.cpp

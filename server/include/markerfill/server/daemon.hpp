@@ -21,6 +21,7 @@
 #include "markerfill/server/counter_map.hpp"
 #include "markerfill/server/curve_server.hpp"
 #include "markerfill/server/fit_launcher.hpp"
+#include "markerfill/server/frame_rejection_notices.hpp"
 #include "markerfill/server/log_limiter.hpp"
 #include "markerfill/server/output_sink.hpp"
 #include "markerfill/server/publisher.hpp"
@@ -127,6 +128,8 @@ class Daemon final : private protocol::MessageHandler {
   void handle_subscription(std::string_view prefix);
   void count_malformed(protocol::DecodeError error, std::string_view stream);
   void count_rejected(const std::string& reason, std::string_view stream);
+  // A Frame / EndOfStream refused: counted, and told to the producer on <stream>/status.
+  void reject_input(const std::string& reason, const protocol::MessageHeader& header);
   StreamProcessor* find_stream(std::string_view stream);
   void publish_daemon_status(std::int64_t now_ns, std::string_view message);
   void log_status() const;
@@ -147,6 +150,7 @@ class Daemon final : private protocol::MessageHandler {
   XpubSink* xpub_ = nullptr;  // owned by sinks_
   std::vector<std::unique_ptr<OutputSink>> sinks_;
   FanoutPublisher fanout_;
+  FrameRejectionNotices frame_notices_{fanout_, session_id_};
   std::atomic<bool> stop_requested_{false};
   std::int64_t started_ns_ = 0;
   std::int64_t started_steady_ns_ = 0;
