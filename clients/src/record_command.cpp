@@ -119,6 +119,13 @@ class RecordHandler final : public protocol::MessageHandler {
   void on_frame(const protocol::MessageHeader& /*header*/, protocol::FrameMessage& frame) override {
     if (done_receiving()) return;  // only waiting for metadata now
     if (frame.smoothed != smoothed_) return;
+    if (received == 0) {
+      // A session's sequences start at 0, a new run of an ended stream at the next_sequence
+      // its status named: what lies before our first frame was published before we joined.
+      const std::uint64_t expected =
+          run_start && run_start->first == frame.session_id ? run_start->second : 0;
+      joined_late = frame.sequence > expected ? frame.sequence - expected : 0;
+    }
     session = frame.session_id;
     sequence.observe(frame.session_id, frame.sequence, frame.source_frame);
     if (frame.capture_time_ns != 0) latency.record(unix_time_ns() - frame.capture_time_ns);
@@ -140,6 +147,7 @@ class RecordHandler final : public protocol::MessageHandler {
   // when the EndOfStream message itself was lost, and so are lost frames at the very end.
   void on_status(const protocol::MessageHeader& /*header*/,
                  protocol::StatusMessage& status) override {
+    if (received == 0) note_run_start(status);
     if (received > 0 && status.session_id == session) remember_schedule(status.details);
     if (received == 0 || status.session_id != session || done_receiving()) return;
     const nlohmann::json* last = nullptr;
@@ -155,6 +163,15 @@ class RecordHandler final : public protocol::MessageHandler {
     sequence.missing_through(last_sequence);
     ended = true;
     ended_by_status = true;
+  }
+
+  // A status of an ended stream before our first frame: its next run starts at next_sequence.
+  void note_run_start(const protocol::StatusMessage& status) {
+    const nlohmann::json& details = status.details;
+    if (!details.is_object() || !details.contains("end_of_stream")) return;
+    const auto next = details.find("next_sequence");
+    if (next == details.end() || !next->is_number_unsigned()) return;
+    run_start = {status.session_id, next->get<std::uint64_t>()};
   }
 
   // Statuses carry the newest spans of the schedule; the union over all of them is the whole.
@@ -213,7 +230,11 @@ class RecordHandler final : public protocol::MessageHandler {
   std::optional<std::uint64_t> session;
   bool ended = false;
   bool ended_by_status = false;
-  std::map<std::uint32_t, nlohmann::json> schedule;  // model version → span
+  // Frames of the session (of the stream's current run when its start was seen) published
+  // before the first one received: a late join, not a loss.
+  std::uint64_t joined_late = 0;
+  std::optional<std::pair<std::uint64_t, std::uint64_t>> run_start;  // session, first sequence
+  std::map<std::uint32_t, nlohmann::json> schedule;                  // model version → span
   std::int64_t late_swaps = 0;
 
  private:
@@ -221,6 +242,12 @@ class RecordHandler final : public protocol::MessageHandler {
   bool smoothed_;
   const std::string* topic_ = nullptr;
 };
+
+std::string describe_late_join(std::uint64_t frames) {
+  return "joined late: " + std::to_string(frames) + " frame" + (frames == 1 ? "" : "s") +
+         " of this session " + (frames == 1 ? "was" : "were") +
+         " published before the first one recorded";
+}
 
 // The trial of the kept frames, all following `metadata` (same marker names); its frames are
 // numbered from `first_frame`.
@@ -426,6 +453,16 @@ int run_record_command(const RecordArgs& args) {
       last_progress = Clock::now();
       if (progress) progress->update(handler.received);
     }
+    if (frames_before == 0 && handler.received > 0 && handler.joined_late > 0 && !args.quiet) {
+      // Said at once: the technician can still restart the take.
+      const std::string line = std::string(me) + ": " + describe_late_join(handler.joined_late) +
+                               " (started after the stream)";
+      if (progress) {
+        progress->print_line(line);
+      } else {
+        std::fprintf(stderr, "%s\n", line.c_str());
+      }
+    }
     if (formats::Result<void> written = write_ready(); !written) {
       return write_failed(written.error());
     }
@@ -494,22 +531,23 @@ int run_record_command(const RecordArgs& args) {
   const std::string sessions = describe_session_changes(handler.sequence.session_changes());
   if (!args.quiet) {
     const protocol::MetadataMessage& model = latest_metadata ? *latest_metadata : *layout;
-    std::fprintf(stderr,
-                 "markerfill record: %ld frames of %s/%s to %s, %ld samples filled, model "
-                 "version %u (%s), %llu lost, %ld decode errors%s%s%s%s; latency capture "
-                 "to receipt %s\n",
-                 written_frames, args.stream.c_str(), args.topic.c_str(), args.output.c_str(),
-                 filled, model.model_version, protocol::to_string(model.model_state),
-                 static_cast<unsigned long long>(handler.sequence.lost()), counters.decode_errors,
-                 counters.frames_other_markers > 0
-                     ? (", " + std::to_string(counters.frames_other_markers) +
-                        " frames with another marker set dropped")
-                           .c_str()
-                     : "",
-                 ended ? ", end of stream" : (timed_out || stopped ? ", incomplete" : ""),
-                 handler.ended_by_status ? " (from the daemon status)" : "",
-                 sessions.empty() ? "" : (", " + sessions).c_str(),
-                 describe_latency(handler.latency).c_str());
+    std::fprintf(
+        stderr,
+        "markerfill record: %ld frames of %s/%s to %s, %ld samples filled, model "
+        "version %u (%s), %llu lost, %ld decode errors%s%s%s%s%s; latency capture "
+        "to receipt %s\n",
+        written_frames, args.stream.c_str(), args.topic.c_str(), args.output.c_str(), filled,
+        model.model_version, protocol::to_string(model.model_state),
+        static_cast<unsigned long long>(handler.sequence.lost()), counters.decode_errors,
+        counters.frames_other_markers > 0 ? (", " + std::to_string(counters.frames_other_markers) +
+                                             " frames with another marker set dropped")
+                                                .c_str()
+                                          : "",
+        ended ? ", end of stream" : (timed_out || stopped ? ", incomplete" : ""),
+        handler.ended_by_status ? " (from the daemon status)" : "",
+        sessions.empty() ? "" : (", " + sessions).c_str(),
+        handler.joined_late == 0 ? "" : (", " + describe_late_join(handler.joined_late)).c_str(),
+        describe_latency(handler.latency).c_str());
   }
   if (!schedule_missing.empty()) {
     std::string versions;

@@ -223,6 +223,10 @@ class Subscriber:
     ``session_id``: its sequences start at 0 again) is a loss too: it counts the new session's
     first sequence, or the producer's source frames skipped across the change when more, and is
     listed in ``session_changes`` (``session_changed`` is True after one).
+    A subscriber that joins a running stream late does not count what was published before its
+    first frame as lost: ``frames_before_join`` is that number (the first frame's sequence, as
+    a session starts at 0, or from the ``next_sequence`` of a status of the stream's previous,
+    ended run seen before it), 0 for a subscriber that was there from the start.
     """
 
     def __init__(self, endpoint: str, stream: str, kinds: Iterable[str] = ("live",), *,
@@ -244,6 +248,8 @@ class Subscriber:
         self.ended_by: Optional[str] = None
         self._losses = wire.LossCounter()
         self._last_sequence: dict = {}  # smoothed -> (session, last sequence received)
+        self._joined_late: dict = {}  # smoothed -> frames published before the first received
+        self._run_start = None  # (session, first sequence of the next run) from a status
         if is_redis_url(endpoint):
             unsupported = [k for k in self.kinds if k not in ("live", "smoothed", "meta", "eos")]
             if unsupported:
@@ -290,6 +296,10 @@ class Subscriber:
                     raise
                 continue
             if isinstance(message, Frame):
+                if message.smoothed not in self._joined_late:
+                    start = self._run_start
+                    expected = start[1] if start and start[0] == message.session_id else 0
+                    self._joined_late[message.smoothed] = max(0, message.sequence - expected)
                 self._losses.observe(message)
                 self._last_sequence[message.smoothed] = (message.session_id, message.sequence)
                 wire_states = message.states
@@ -299,7 +309,19 @@ class Subscriber:
                 self.metadata = message
             elif isinstance(message, EndOfStream):
                 self.end = message
+            elif isinstance(message, Status) and not self._joined_late:
+                self._note_run_start(message)
             return message
+
+    def _note_run_start(self, status: Status) -> None:
+        """A status of the stream's ended run before our first frame: the next run starts at
+        its ``next_sequence``."""
+        details = status.details
+        if status.stream != self.stream or not isinstance(details, dict):
+            return
+        following = details.get("next_sequence")
+        if isinstance(details.get("end_of_stream"), dict) and isinstance(following, int):
+            self._run_start = (status.session_id, following)
 
     def _status_end(self, status: Status) -> bool:
         """True when ``status`` reports the end of the stream whose frames we received; counts
@@ -325,6 +347,12 @@ class Subscriber:
     def frames_lost(self) -> int:
         """Frames skipped in the daemon's sequence, a daemon restart included."""
         return self._losses.frames_lost
+
+    @property
+    def frames_before_join(self) -> int:
+        """Frames of the daemon session published before the first one received (a late join;
+        not in ``frames_lost``); the larger of the live and smoothed counts."""
+        return max(self._joined_late.values(), default=0)
 
     @property
     def session_changes(self) -> list:

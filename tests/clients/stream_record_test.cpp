@@ -9,6 +9,7 @@
 #include <csignal>
 #include <filesystem>
 #include <limits>
+#include <optional>
 #include <random>
 #include <thread>
 #include <utility>
@@ -329,6 +330,80 @@ TEST(StreamRecord, EndOfStreamLostOnTheWayIsLearntFromTheStatusWithTheTailLoss) 
   // A status naming an end before the frames received is an earlier stream's: ignored, so
   // record keeps waiting (here: until its timeout, exit 1).
   EXPECT_EQ(record_with_gaps({}, false, true, 4).code, 1);
+}
+
+// Frames first .. first + 11 (without `skip`) and an end of stream, to a recorder that joins
+// then; with `ended_at`, a status of the stream's previous run that ended with next_sequence
+// `ended_at` goes first.
+LossRun record_joining_at(std::uint64_t first, std::optional<std::uint64_t> ended_at,
+                          const std::vector<std::uint64_t>& skip = {}) {
+  testing::TempDir dir;
+  FakeDaemon daemon;
+  RecordArgs args;
+  args.endpoint = daemon.endpoint;
+  args.stream = "late";
+  args.output = dir.file("late.csv").string();
+  args.timeout_ms = 1000;
+  LossRun run;
+  std::thread recorder([&] {
+    run.stderr_lines = testing::stderr_lines_of([&] { run.code = run_record_command(args); });
+  });
+  EXPECT_TRUE(testing::wait_for_subscription(daemon.xpub, "late/"));
+  if (ended_at) {
+    protocol::StatusMessage status;
+    status.stream = "late";
+    status.session_id = 99;
+    status.time_ns = 1;
+    status.details = {{"next_sequence", *ended_at},
+                      {"end_of_stream", {{"frame_count", 7}, {"last_sequence", *ended_at - 1}}}};
+    testing::publish(daemon.xpub, status);
+  }
+  testing::publish(daemon.xpub, metadata_for("late", 2));
+  std::mt19937 rng(8);
+  for (std::uint64_t s = first; s < first + 12; ++s) {
+    protocol::FrameMessage frame = output_frame("late", s, 2, false, rng);
+    if (std::find(skip.begin(), skip.end(), s) == skip.end()) testing::publish(daemon.xpub, frame);
+  }
+  protocol::EndOfStreamMessage end;
+  end.stream = "late";
+  end.session_id = 99;
+  end.frame_count = 12;
+  testing::publish(daemon.xpub, end);
+  recorder.join();
+  return run;
+}
+
+// A recorder started after the stream (its first frame is not the session's sequence 0, nor
+// the first of a run whose start it saw) says so at once and in its summary, and counts those
+// frames apart from losses: joining late is the user's choice, so it alone is not exit 3.
+TEST(StreamRecord, ALateJoinIsReportedApartFromLosses) {
+  const LossRun late = record_joining_at(40, std::nullopt);
+  EXPECT_EQ(late.code, 0);
+  const std::string said =
+      "joined late: 40 frames of this session were published before the first one recorded";
+  EXPECT_EQ(std::count_if(late.stderr_lines.begin(), late.stderr_lines.end(),
+                          [&](const std::string& l) { return l.find(said) != std::string::npos; }),
+            2)
+      << "at once and in the summary";
+  EXPECT_TRUE(any_line_has(late.stderr_lines, "12 frames of late/live"));
+  EXPECT_TRUE(any_line_has(late.stderr_lines, "0 lost"));
+
+  const LossRun on_time = record_joining_at(0, std::nullopt);
+  EXPECT_EQ(on_time.code, 0);
+  EXPECT_FALSE(any_line_has(on_time.stderr_lines, "joined late"));
+
+  // The stream's previous run ended at sequence 99: the new run starts at 100.
+  const LossRun next_run = record_joining_at(100, 100);
+  EXPECT_EQ(next_run.code, 0);
+  EXPECT_FALSE(any_line_has(next_run.stderr_lines, "joined late"));
+  const LossRun into_next_run = record_joining_at(103, 100);
+  EXPECT_TRUE(any_line_has(into_next_run.stderr_lines, "joined late: 3 frames of this session"));
+
+  // Losses after the first frame are losses still.
+  const LossRun late_and_lossy = record_joining_at(40, std::nullopt, {45});
+  EXPECT_EQ(late_and_lossy.code, 3);
+  EXPECT_TRUE(any_line_has(late_and_lossy.stderr_lines, "1 lost"));
+  EXPECT_TRUE(any_line_has(late_and_lossy.stderr_lines, said));
 }
 
 TEST(StreamRecord, StatusAndMetadataDoNotResetTheFrameTimeout) {

@@ -156,6 +156,33 @@ def test_subscriber_frames_carry_the_state_values_of_fill():
     pub.close()
 
 
+def test_subscriber_counts_a_late_join_apart_from_losses():
+    def run(first, ended_at=None):
+        pub, endpoint = bound(zmq.PUB)
+        subscriber = markerfill.Subscriber(endpoint, "walk", kinds=("live",), timeout_ms=5000)
+        wait_joined(pub, subscriber)
+        if ended_at is not None:
+            details = {"next_sequence": ended_at,
+                       "end_of_stream": {"frame_count": 3, "last_sequence": ended_at - 1}}
+            pub.send_multipart([b"walk/status", markerfill._core.encode_status(
+                "walk", 0, "", json.dumps(details))])
+        for sequence in range(first, first + 5):
+            pub.send_multipart([b"walk/live", markerfill._core.encode_frame(
+                "walk", sequence, sequence + 1, 5, 1, np.zeros((4, 3)))])
+        pub.send_multipart([b"walk/eos", markerfill._core.encode_end_of_stream("walk", 5, 5)])
+        got = list(subscriber)
+        assert len(got) == 5
+        result = (subscriber.frames_before_join, subscriber.frames_lost)
+        subscriber.close()
+        pub.close()
+        return result
+
+    assert run(0) == (0, 0)
+    assert run(40) == (40, 0)  # joined late: not lost
+    assert run(20, ended_at=20) == (0, 0)  # the first frame of the run after an ended one
+    assert run(23, ended_at=20) == (3, 0)
+
+
 def test_subscriber_ends_at_the_status_that_reports_a_lost_end_of_stream():
     pub, endpoint = bound(zmq.PUB)
     subscriber = markerfill.Subscriber(endpoint, "walk", kinds=("live",), timeout_ms=5000)
