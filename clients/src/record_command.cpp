@@ -288,19 +288,6 @@ struct FileCloser {
   void operator()(std::FILE* file) const { std::fclose(file); }
 };
 
-// A recording that never got its header (nothing recorded) leaves no file behind.
-struct OutputGuard {
-  explicit OutputGuard(const formats::TrialWriter& w) : writer(w) {}
-  OutputGuard(const OutputGuard&) = delete;
-  OutputGuard& operator=(const OutputGuard&) = delete;
-  ~OutputGuard() {
-    if (writer.started()) return;
-    std::error_code ignored;
-    std::filesystem::remove(writer.path(), ignored);
-  }
-  const formats::TrialWriter& writer;
-};
-
 }  // namespace
 
 int run_record_command(const RecordArgs& args) {
@@ -325,7 +312,6 @@ int run_record_command(const RecordArgs& args) {
     return 1;
   }
   formats::TrialWriter writer = std::move(created).value();
-  const OutputGuard output_guard(writer);
   std::unique_ptr<std::FILE, FileCloser> schedule_file;
   if (!args.schedule_out.empty()) {
     errno = 0;

@@ -62,6 +62,7 @@ TrialWriter::TrialWriter(std::filesystem::path path, FileFormat format, int fd)
 
 TrialWriter::TrialWriter(TrialWriter&& other) noexcept
     : path_(std::move(other.path_)),
+      partial_(std::exchange(other.partial_, {})),
       format_(other.format_),
       fd_(std::exchange(other.fd_, -1)),
       layout_(std::move(other.layout_)),
@@ -80,6 +81,7 @@ TrialWriter& TrialWriter::operator=(TrialWriter&& other) noexcept {
   if (this != &other) {
     close_file();
     path_ = std::move(other.path_);
+    partial_ = std::exchange(other.partial_, {});
     format_ = other.format_;
     fd_ = std::exchange(other.fd_, -1);
     layout_ = std::move(other.layout_);
@@ -104,6 +106,12 @@ TrialWriter::~TrialWriter() {
 void TrialWriter::close_file() {
   if (fd_ >= 0) ::close(fd_);
   fd_ = -1;
+  if (!partial_.empty()) {
+    // Never started: nothing was recorded, and whatever the output path held stays.
+    std::error_code ignored;
+    std::filesystem::remove(partial_, ignored);
+    partial_.clear();
+  }
 }
 
 std::size_t TrialWriter::buffer_capacity() const {
@@ -125,13 +133,15 @@ Result<TrialWriter> TrialWriter::create(const std::filesystem::path& path) {
       return io_error(name, "is not a regular file (its header is rewritten in place)");
     }
   }
-  const int fd = ::open(name.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+  std::filesystem::path partial = path;
+  partial += ".partial";
+  const int fd = ::open(partial.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
   if (fd < 0) return io_error(name, "cannot create: " + errno_text(errno));
   TrialWriter writer(path, *format, fd);
+  writer.partial_ = std::move(partial);
   // A full disk or a read-only mount shows on the first byte, not on opening.
   if (const int error = write_fully(fd, "\n", 1, 0); error != 0) {
     writer.close_file();
-    std::filesystem::remove(path, ec);
     return io_error(name, "cannot write: " + errno_text(error));
   }
   if (::ftruncate(fd, 0) != 0) {
@@ -186,6 +196,11 @@ Result<void> TrialWriter::start(const Trial& layout) {
   } catch (const std::bad_alloc&) {
     return io_error(name, "out of memory while writing the header");
   }
+  // The recording has begun: from now on it is the output, under its own name.
+  std::error_code ec;
+  std::filesystem::rename(partial_, path_, ec);
+  if (ec) return io_error(name, "cannot put the recording in place: " + ec.message());
+  partial_.clear();
   started_ = true;
   last_rewrite_ = std::chrono::steady_clock::now();
   return {};

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <csignal>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <optional>
 #include <random>
@@ -535,13 +536,16 @@ TEST(StreamRecord, UnwritableOutputFailsAtStartWithOneLine) {
   args.stream = "take";
   args.output = dir.file("take.csv").string();
   args.schedule_out = dir.file("no_such_dir/schedule.json").string();
+  // An earlier take under the name stays as it was when nothing is recorded.
+  { std::ofstream(args.output) << "earlier take\n"; }
   int code = -1;
   const std::vector<std::string> lines =
       testing::stderr_lines_of([&] { code = run_record_command(args); });
   EXPECT_EQ(code, 1);
   ASSERT_EQ(lines.size(), 1U);
   EXPECT_NE(lines[0].find("cannot write " + args.schedule_out), std::string::npos) << lines[0];
-  EXPECT_FALSE(std::filesystem::exists(args.output)) << "nothing recorded, no file left";
+  EXPECT_EQ(file_lines(args.output), std::vector<std::string>{"earlier take"});
+  EXPECT_FALSE(std::filesystem::exists(args.output + ".partial"));
 }
 
 // What arrived is in the output while the recording goes on, in its own format: the CSV's

@@ -197,12 +197,26 @@ TEST(TrialWriter, RefusesAnUnwritableOutputAtCreation) {
     const Result<TrialWriter> full = TrialWriter::create("/dev/full");
     EXPECT_FALSE(full.ok());
   }
-  // An existing file is replaced, and it stays (empty) once created.
+  // An existing file stays as it was until the recording starts (and when it never does).
   const std::filesystem::path old = dir.path() / "old.trc";
   { std::ofstream(old) << "something"; }
+  {
+    Result<TrialWriter> unused = TrialWriter::create(old);
+    ASSERT_TRUE(unused.ok()) << unused.error().message;
+    EXPECT_EQ(std::filesystem::file_size(old), 9U);
+  }
+  EXPECT_EQ(std::filesystem::file_size(old), 9U);
+  EXPECT_FALSE(std::filesystem::exists(dir.path() / "old.trc.partial"));
   Result<TrialWriter> replaced = TrialWriter::create(old);
   ASSERT_TRUE(replaced.ok()) << replaced.error().message;
-  EXPECT_EQ(std::filesystem::file_size(old), 0U);
+  Trial layout;
+  layout.labels = {"A"};
+  layout.rate_hz = 100.0;
+  layout.units = "mm";
+  layout.positions.resize(0, 3);
+  ASSERT_TRUE(replaced.value().start(layout).ok());
+  EXPECT_NE(std::filesystem::file_size(old), 9U);
+  EXPECT_FALSE(std::filesystem::exists(dir.path() / "old.trc.partial"));
 }
 
 // Restores the file size limit (and SIGXFSZ) of the process when it goes.

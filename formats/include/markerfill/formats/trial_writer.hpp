@@ -26,16 +26,17 @@ namespace markerfill::formats {
 // step of the layout (write_c3d's when it has no residuals) and saturate at 255 steps.
 class TrialWriter {
  public:
-  // Creates (or truncates) `path` and checks that it takes bytes: a probe byte is written and
-  // cut off again. A path that exists and is not a regular file is refused (the header is
-  // rewritten in place), as is an extension of another format.
+  // Creates "<path>.partial" and checks that it takes bytes: a probe byte is written and cut
+  // off again; start renames it to `path` (whatever `path` held stays until then, and a writer
+  // that never started removes it). A path that exists and is not a regular file is refused
+  // (the header is rewritten in place), as is an extension of another format.
   static Result<TrialWriter> create(const std::filesystem::path& path);
 
   TrialWriter(TrialWriter&& other) noexcept;
   TrialWriter& operator=(TrialWriter&& other) noexcept;
   TrialWriter(const TrialWriter&) = delete;
   TrialWriter& operator=(const TrialWriter&) = delete;
-  // Closes the file as it is (counts of the last rewrite).
+  // Closes the file as it is (counts of the last rewrite); one never started is removed.
   ~TrialWriter();
 
   // Writes the header of `layout`: its labels, rate, units, first frame (and for CSV whether
@@ -68,6 +69,7 @@ class TrialWriter {
   void close_file();
 
   std::filesystem::path path_;
+  std::filesystem::path partial_;  // the file until start puts it in place
   FileFormat format_ = FileFormat::csv;
   int fd_ = -1;
   Trial layout_;  // no frames
