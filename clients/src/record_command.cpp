@@ -374,6 +374,14 @@ int run_record_command(const RecordArgs& args) {
       if (!layout) {
         layout = *m;
         first_frame = f.source_frame;
+        // C3D numbers frames from 1: a source counting from 0 (or below) is numbered from 1.
+        if (writer.format() == formats::FileFormat::c3d && first_frame < 1) {
+          if (!args.quiet) {
+            std::fprintf(stderr, "%s: the source's frames start at %lld; C3D numbers them from 1\n",
+                         me, static_cast<long long>(first_frame));
+          }
+          first_frame = 1;
+        }
       }
       if (m->marker_names == layout->marker_names &&
           f.marker_count() == layout->marker_names.size()) {

@@ -225,6 +225,37 @@ TEST(StreamRecord, WaitsForMetadataThatArrivesAfterTheLastFrame) {
   expect_recording(args.output, recorded, metadata);
 }
 
+// C3D numbers frames from 1: a source counting from 0 is recorded from frame 1, not refused.
+TEST(StreamRecord, AC3dOfASourceCountingFromZeroIsNumberedFromOne) {
+  testing::TempDir dir;
+  FakeDaemon daemon;
+  RecordArgs args;
+  args.endpoint = daemon.endpoint;
+  args.stream = "zero";
+  args.output = dir.file("zero.c3d").string();
+  args.frames = 5;
+  args.quiet = true;
+  int code = -1;
+  std::thread recorder([&] { code = run_record_command(args); });
+  ASSERT_TRUE(testing::wait_for_subscription(daemon.xpub, "zero/"));
+  const protocol::MetadataMessage metadata = metadata_for("zero", 3);
+  testing::publish(daemon.xpub, metadata);
+  std::mt19937 rng(5);
+  std::vector<protocol::FrameMessage> sent;
+  for (std::uint64_t s = 0; s < 5; ++s) {
+    sent.push_back(output_frame("zero", s, 3, false, rng));
+    sent.back().source_frame = static_cast<std::int64_t>(s);  // 0, 1, 2, ...
+    testing::publish(daemon.xpub, sent.back());
+  }
+  recorder.join();
+  ASSERT_EQ(code, 0);
+  formats::Result<formats::Trial> read = formats::read_trial(args.output);
+  ASSERT_TRUE(read.ok()) << read.error().message;
+  EXPECT_EQ(read.value().first_frame, 1);
+  ASSERT_EQ(read.value().frame_count(), 5);
+  EXPECT_EQ(read.value().labels, metadata.marker_names);
+}
+
 TEST(StreamRecord, FramesOptionStopsAfterN) {
   for (const long n : {1L, 4L, 9L}) {
     testing::TempDir dir;
