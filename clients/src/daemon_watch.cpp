@@ -71,7 +71,17 @@ void DaemonWatch::take(const PublishedMessage& message) {
       return;
     }
     if (!details.contains("rejected_count")) {
-      rejection_ = details["rejected"].get<std::string>();  // our metadata was refused
+      // Metadata refused: ours unless the notice names other metadata (a daemon that names
+      // none is taken at its word).
+      const auto refused = details.find("metadata");
+      if (metadata_ && refused != details.end() && refused->is_object()) {
+        const bool same = refused->value("version", std::uint64_t{0}) == metadata_->version &&
+                          refused->value("markers", std::uint64_t{0}) == metadata_->markers &&
+                          refused->value("rate_hz", -1.0) == metadata_->rate_hz &&
+                          refused->value("source", std::string()) == metadata_->source;
+        if (!same) return;
+      }
+      rejection_ = details["rejected"].get<std::string>();
       return;
     }
     FrameRejection rejection;
@@ -108,6 +118,11 @@ void DaemonWatch::take(const PublishedMessage& message) {
     rejection_ = std::move(reason);
     frame_rejection_ = std::move(rejection);
   }
+}
+
+void DaemonWatch::note_metadata(const protocol::MetadataMessage& metadata) {
+  metadata_ = SentMetadata{metadata.metadata_version, metadata.marker_names.size(),
+                           metadata.rate_hz, metadata.source};
 }
 
 void DaemonWatch::note_sent(std::uint64_t sequence, std::int64_t capture_time_ns) {

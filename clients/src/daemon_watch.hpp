@@ -8,6 +8,7 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "markerfill/protocol/metadata.hpp"
 #include "stream_support.hpp"
 
 namespace markerfill::clients {
@@ -54,6 +55,9 @@ class DaemonWatch {
   // time), and only one that names ours is ours (another producer's frames on our stream name
   // are its own business).
   void note_sent(std::uint64_t sequence, std::int64_t capture_time_ns);
+  // The Metadata we send: a metadata rejection notice that names other metadata (another
+  // producer's on our stream name) is not ours.
+  void note_metadata(const protocol::MetadataMessage& metadata);
   // Our EndOfStream went out: a rejected EndOfStream on our stream is ours from now on.
   void note_end_sent() { end_sent_ = true; }
   [[nodiscard]] bool end_seen() const { return end_seen_; }
@@ -76,6 +80,13 @@ class DaemonWatch {
   bool metadata_requested_ = false;
   // (sequence, capture time) of the latest frames sent, by sequence modulo its size.
   std::vector<std::pair<std::uint64_t, std::int64_t>> sent_;
+  struct SentMetadata {
+    std::uint64_t version = 0;
+    std::uint64_t markers = 0;
+    double rate_hz = 0.0;
+    std::string source;
+  };
+  std::optional<SentMetadata> metadata_;
   bool end_sent_ = false;
   bool connected_ = false;
   bool end_seen_ = false;

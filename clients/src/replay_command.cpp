@@ -306,6 +306,7 @@ int run_replay_command(const ReplayArgs& args) {
   const Clock::time_point start = Clock::now();
   const auto metadata_period = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(args.metadata_period_s));
+  watch.note_metadata(metadata);
   if (!sender.send(metadata_bytes)) return unreachable("metadata");
   Clock::time_point next_metadata = start + metadata_period;
   long metadata_sent = 1;

@@ -137,14 +137,19 @@ nlohmann::json AdmissionControl::to_json() const {
 
 void publish_rejection_notice(Publisher& publisher, std::uint64_t session_id,
                               std::string_view stream, const std::string& reason,
-                              std::int64_t now_ns) {
+                              const protocol::MetadataMessage& refused, std::int64_t now_ns) {
   if (!protocol::is_valid_stream_name(stream)) return;
   protocol::StatusMessage status;
   status.stream = std::string(stream);
   status.session_id = session_id;
   status.time_ns = now_ns;
   status.message = "rejected: " + reason;
-  status.details = {{"rejected", reason}};
+  status.details = {{"rejected", reason},
+                    {"metadata",
+                     {{"version", refused.metadata_version},
+                      {"markers", refused.marker_names.size()},
+                      {"rate_hz", refused.rate_hz},
+                      {"source", refused.source}}}};
   std::vector<std::byte> bytes;
   if (protocol::encode(status, bytes).ok()) {
     (void)publisher.publish(protocol::topic(stream, protocol::TopicKind::status), bytes);

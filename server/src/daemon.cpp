@@ -259,7 +259,7 @@ void Daemon::collect_built() {
                     built.error.empty() ? "stream gone" : built.error);
       count_rejected("stream_build_failed", built.stream);
       publish_rejection_notice(fanout_, session_id_, built.stream, "stream_build_failed",
-                               wall_time_ns());
+                               opening.metadata, wall_time_ns());
       for (std::size_t i = 0; i < opening.queue.size(); ++i) {
         count_rejected("stream_build_failed", built.stream);
       }
@@ -346,7 +346,7 @@ void Daemon::on_metadata(const protocol::MessageHeader& header,
   // Rejections of a stream's metadata are also told to its <stream>/status subscribers.
   const auto reject_stream = [&](const std::string& reason) {
     count_rejected(reason, stream);
-    publish_rejection_notice(fanout_, session_id_, stream, reason, received_.wall_ns);
+    publish_rejection_notice(fanout_, session_id_, stream, reason, metadata, received_.wall_ns);
   };
   if (static_cast<std::int64_t>(metadata.marker_names.size()) > config_.max_markers) {
     reject_stream("too_many_markers");

@@ -669,16 +669,22 @@ TEST(Faults, ReplayReportsTheDaemonsRejectionAndExitsNonZero) {
 }
 
 // The frame rejection notices on <stream>/status received within `total` (issue 19 §5).
-std::vector<nlohmann::json> frame_rejections(zmq::socket_t& sub, const std::string& stream,
-                                             std::chrono::milliseconds total) {
+// The rejection notices on <stream>/status within `total`: frame rejections (with
+// rejected_count) and, into `metadata_notices` when given, metadata rejections.
+std::vector<nlohmann::json> frame_rejections(
+    zmq::socket_t& sub, const std::string& stream, std::chrono::milliseconds total,
+    std::vector<nlohmann::json>* metadata_notices = nullptr) {
   std::vector<nlohmann::json> notices;
   const auto deadline = SteadyClock::now() + total;
   while (SteadyClock::now() < deadline) {
     std::optional<Got> got = receive(sub, 100ms);
     if (!got || got->topic != protocol::topic(stream, protocol::TopicKind::status)) continue;
     const nlohmann::json& details = std::get<protocol::StatusMessage>(got->message).details;
-    if (details.contains("rejected") && details.contains("rejected_count")) {
+    if (!details.contains("rejected")) continue;
+    if (details.contains("rejected_count")) {
       notices.push_back(details);
+    } else if (metadata_notices != nullptr) {
+      metadata_notices->push_back(details);
     }
   }
   return notices;
@@ -727,6 +733,7 @@ TEST(Faults, ReplayWhoseFramesAreRejectedExitsNonZeroNamingTheReason) {
 
 // Frames of another peer on a stream are rejected not_stream_owner and told to that peer; the
 // owner's replay sees the notice, knows the frames are not its own, and finishes with exit 0.
+// ... nor does another peer's refused Metadata on the stream name (the notice names it).
 TEST(Faults, AnotherPeersRejectedFramesDoNotStopTheOwnersReplay) {
   if (!keys::curve_available()) GTEST_SKIP() << "libzmq without CURVE";
   const std::optional<CurveSetup> keys = make_keys("intruder");
@@ -743,14 +750,22 @@ TEST(Faults, AnotherPeersRejectedFramesDoNotStopTheOwnersReplay) {
                               "owned", "--rate", "200", "--timeout-ms", "20000", "--curve-server",
                               pub, "--curve-key", (keys->dir / "alice.key").string(), "-q"});
   std::this_thread::sleep_for(1500ms);
+  protocol::MetadataMessage intruding = metadata("owned", 4);
+  intruding.source = "intruder";
+  send(bob.push, intruding);
   for (std::uint64_t s = 0; s < 20; ++s) {
     protocol::FrameMessage f = frame("owned", 4, 100 + s, static_cast<double>(s));
     f.capture_time_ns = 1;
     send(bob.push, f);
   }
-  const std::vector<nlohmann::json> notices = frame_rejections(bob.sub, "owned", 1s);
+  std::vector<nlohmann::json> refused_metadata;
+  const std::vector<nlohmann::json> notices =
+      frame_rejections(bob.sub, "owned", 1s, &refused_metadata);
   const Finished replayed = wait_child(replay, 60s);
   EXPECT_EQ(replayed.exit_code, 0) << replayed.err;
+  ASSERT_EQ(refused_metadata.size(), 1u);
+  EXPECT_EQ(refused_metadata.front()["rejected"], "not_stream_owner");
+  EXPECT_EQ(refused_metadata.front()["metadata"]["source"], "intruder");
   ASSERT_FALSE(notices.empty());
   EXPECT_EQ(notices.front()["rejected"], "not_stream_owner") << notices.front().dump();
   EXPECT_EQ(notices.front()["peer"], keys->bob.client_public) << notices.front().dump();

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "markerfill/common/expected.hpp"
+#include "markerfill/protocol/metadata.hpp"
 #include "markerfill/server/config.hpp"
 #include "markerfill/server/publisher.hpp"
 
@@ -76,10 +77,12 @@ class AdmissionControl {
 };
 
 // Tells `stream`'s subscribers that its metadata was refused: a Status on <stream>/status with
-// message "rejected: REASON" and details {"rejected": REASON} (what `markerfill replay` waits
-// for to report the rejection and exit non-zero).
+// message "rejected: REASON" and details {"rejected": REASON, "metadata": {"version",
+// "markers", "rate_hz", "source"}} of the refused Metadata (what `markerfill replay` waits for
+// to report the rejection and exit non-zero, when the metadata is the one it sent: another
+// producer's refused metadata on the same stream name does not stop it).
 void publish_rejection_notice(Publisher& publisher, std::uint64_t session_id,
                               std::string_view stream, const std::string& reason,
-                              std::int64_t now_ns);
+                              const protocol::MetadataMessage& refused, std::int64_t now_ns);
 
 }  // namespace markerfill::server
