@@ -1,6 +1,7 @@
 #include "qtm_server.hpp"
 
 #include <array>
+#include <boost/asio/dispatch.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/write.hpp>
@@ -335,7 +336,7 @@ void QtmServer::accept_next() {
 }
 
 void QtmServer::publish_parameters(std::vector<std::string> labels, double frequency_hz) {
-  asio::post(io_, [this, labels = std::move(labels), frequency_hz]() mutable {
+  asio::dispatch(io_, [this, labels = std::move(labels), frequency_hz]() mutable {
     State& state = *state_;
     const bool changed = !state.have_parameters || state.parameters.labels != labels ||
                          state.parameters.frequency_hz != frequency_hz;
@@ -356,7 +357,7 @@ void QtmServer::publish_parameters(std::vector<std::string> labels, double frequ
 }
 
 void QtmServer::publish_frame(std::shared_ptr<const QtmFrame> frame) {
-  asio::post(io_, [this, frame = std::move(frame)] {
+  asio::dispatch(io_, [this, frame = std::move(frame)] {
     State& state = *state_;
     state.latest = frame;
     std::array<Bytes, 8> encoded{};
@@ -366,7 +367,7 @@ void QtmServer::publish_frame(std::shared_ptr<const QtmFrame> frame) {
 }
 
 void QtmServer::publish_end() {
-  asio::post(io_, [this] {
+  asio::dispatch(io_, [this] {
     State& state = *state_;
     if (state.state != qtm::Event::capture_started) return;
     state.state = qtm::Event::capture_stopped;

@@ -42,8 +42,9 @@ struct QtmServerCounters {
 };
 
 // A Qualisys RT protocol server (TCP, little-endian) on its own I/O thread. The publish_*
-// calls may come from any one thread; each client has its own bounded queue, so a slow client
-// loses frames (counted) without delaying the others.
+// calls may come from any one thread; made on the I/O thread itself (a handler of io_context())
+// they take effect at once, with no hand-off. Each client has its own bounded queue, so a slow
+// client loses frames (counted) without delaying the others.
 class QtmServer {
  public:
   explicit QtmServer(QtmServerOptions options);
@@ -53,6 +54,8 @@ class QtmServer {
 
   Expected<void, Error> start(const std::string& address, std::uint16_t port);
   [[nodiscard]] std::uint16_t port() const { return port_; }
+  // The I/O thread's context, for sources that feed the server from that thread.
+  [[nodiscard]] boost::asio::io_context& io_context() { return io_; }
 
   // New parameters (labels, frequency): a change tells clients capture stopped and started.
   void publish_parameters(std::vector<std::string> labels, double frequency_hz);

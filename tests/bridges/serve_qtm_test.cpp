@@ -654,6 +654,18 @@ TEST(ServeQtmBench, DISABLED_HopLatencyAt240HzWith100Markers) {
       "daemon (receipt -> live publication):                     p50 %.3f ms, p99 %.3f "
       "ms\n",
       percentile(daemon_ms, 0.5), percentile(daemon_ms, 0.99));
+  // Late frames: how many reached the client together with the frame after them.
+  int late = 0;
+  int with_next = 0;
+  for (int t = 0; t + 1 < frames; ++t) {
+    if (published_ns[t] == 0 || client_ns[t] == 0 || client_ns[t] - published_ns[t] < 2'000'000) {
+      continue;
+    }
+    ++late;
+    if (client_ns[t + 1] != 0 && client_ns[t + 1] - client_ns[t] < 500'000) ++with_next;
+  }
+  std::printf("frames later than 2 ms: %d, of which %d arrived with the next frame\n", late,
+              with_next);
   std::printf("%s", read_file(serve_file).c_str());
   std::remove(serve_file.c_str());
   EXPECT_EQ(hop_ms.size(), static_cast<std::size_t>(frames));
