@@ -522,7 +522,8 @@ std::int64_t wall_ns() {
 }
 
 // Added latency of the NatNet hop (UDP datagram sent → daemon receipt) beside the daemon's own
-// (receipt → publication of the live frame), at 240 Hz x 100 markers for 10 s. Not in CI:
+// (receipt → publication of the live frame), at 240 Hz x 100 markers for 10 s once the daemon
+// publishes the stream. Not in CI:
 // build/tests/bridges/bridges_natnet_e2e_test --gtest_also_run_disabled_tests
 //   --gtest_filter='*HopLatency*'
 TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
@@ -549,11 +550,16 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
   while (!server.data_peer() && SteadyClock::now() < deadline) server.serve(20ms);
   ASSERT_TRUE(server.data_peer());
 
+  // Frames 0 .. warm_up - 1 are sent until the daemon publishes the stream (it holds its input
+  // for a moment after it starts listening, then builds the stream's filler): start-up, not the
+  // hop. The timed frames follow them; only their times are recorded.
+  constexpr int max_warm_up = 2 * static_cast<int>(rate_hz);
   // Written here, read by the receiver: the datagram between them is invisible to TSan.
-  std::vector<std::atomic<std::int64_t>> sent_ns(frames);
+  std::vector<std::atomic<std::int64_t>> sent_ns(max_warm_up + frames);
   std::vector<double> hop_ms;
   std::vector<double> daemon_ms;
-  std::vector<std::int64_t> received_ns(frames, 0);
+  std::vector<std::int64_t> received_ns(sent_ns.size(), 0);
+  std::atomic<bool> published{false};
   std::atomic<bool> sending_done{false};
   std::thread receiver([&] {
     // Daemon status keeps arriving, so the end is a deadline after the last frame was sent.
@@ -563,6 +569,7 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
       std::optional<server::test::Received> r = subscriber.receive(100ms);
       if (!r) continue;
       if (const auto* f = std::get_if<protocol::FrameMessage>(&r->message)) {
+        published = true;
         const auto i = static_cast<std::size_t>(f->source_frame);
         if (i < sent_ns.size() && sent_ns[i].load() != 0) {
           hop_ms.push_back(static_cast<double>(f->receive_time_ns - sent_ns[i].load()) / 1e6);
@@ -572,17 +579,34 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
       }
     }
   });
-  const SteadyClock::time_point start = SteadyClock::now();
   std::vector<std::vector<std::byte>> packets;
-  for (int i = 0; i < frames; ++i) {
+  for (int i = 0; i < max_warm_up + frames; ++i) {
     packets.push_back(
         synthetic_frame(i, markers, 1'000'000 + static_cast<std::uint64_t>(i) * 13803));
   }
-  for (int i = 0; i < frames; ++i) {
+  const auto period = std::chrono::microseconds(static_cast<std::int64_t>(1e6 / rate_hz));
+  const SteadyClock::time_point warm_up_start = SteadyClock::now();
+  int warm_up = 0;
+  while (warm_up < max_warm_up && !published) {
+    std::this_thread::sleep_until(warm_up_start + warm_up * period);
+    server.send_to(packets[static_cast<std::size_t>(warm_up)], *server.data_peer());
+    ++warm_up;
+  }
+  if (!published) {
+    sending_done = true;
+    receiver.join();
+    kill(bridge.pid, SIGINT);
+    std::string err;
+    (void)wait_exit(bridge, err, 10s);
+    FAIL() << "the daemon published nothing in " << max_warm_up << " frames\n" << err;
+  }
+  const SteadyClock::time_point start = SteadyClock::now() + period;
+  for (int t = 0; t < frames; ++t) {
+    const auto i = static_cast<std::size_t>(warm_up + t);
     std::this_thread::sleep_until(
-        start + std::chrono::microseconds(static_cast<std::int64_t>(i * 1e6 / rate_hz)));
-    sent_ns[static_cast<std::size_t>(i)] = wall_ns();
-    server.send_to(packets[static_cast<std::size_t>(i)], *server.data_peer());
+        start + std::chrono::microseconds(static_cast<std::int64_t>(t * 1e6 / rate_hz)));
+    sent_ns[i] = wall_ns();
+    server.send_to(packets[i], *server.data_peer());
   }
   sending_done = true;
   receiver.join();
