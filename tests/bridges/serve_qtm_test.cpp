@@ -518,6 +518,95 @@ TEST(BridgeQtm, StreamsServeQtmFramesReconnectsAndFollowsLabelChanges) {
   }
 }
 
+// Smooth synthetic trajectories of `markers` markers M0, M1, ...
+Recording synthetic_recording(int markers, int frames, double rate_hz) {
+  Recording recording;
+  for (int k = 0; k < markers; ++k) {
+    std::string name = "M";
+    name.append(std::to_string(k));
+    recording.names.push_back(std::move(name));
+  }
+  recording.rate_hz = rate_hz;
+  recording.first_frame = 0;
+  recording.frames_mm.resize(frames, 3 * markers);
+  for (int t = 0; t < frames; ++t) {
+    for (int k = 0; k < 3 * markers; ++k) {
+      recording.frames_mm(t, k) = 500.0 * std::sin(0.01 * t + 0.1 * k) + 10.0 * k;
+    }
+  }
+  return recording;
+}
+
+// serve qtm reads the daemon's socket on its I/O thread, woken by ZMQ_FD, which signals only
+// once for everything that arrived meanwhile: a backlog (serve qtm stopped while the daemon
+// published 300 frames, far more than one handler's turn) must reach the client whole, in
+// order, with nothing left behind until a later message.
+TEST(ServeQtmFeed, ABacklogOfDaemonFramesReachesTheClientWhole) {
+  constexpr int frames = 300;
+  const Recording recording = synthetic_recording(20, frames, 240.0);
+  server::test::DaemonThread daemon(server::test::loopback_config());
+  ASSERT_TRUE(daemon.ok());
+  zmq::context_t context(1);
+  const int port = free_tcp_port();
+  const std::string serve_file =
+      testing::TempDir() + "serve_qtm_backlog_" + std::to_string(getpid());
+  const pid_t serve =
+      spawn({MARKERFILL_PATH, "serve", "qtm", "--from", daemon.output(), "--stream", "burst",
+             "--live", "--bind", "127.0.0.1", "--port", std::to_string(port), "--queue-frames",
+             "1000", "--status-period", "0"},
+            serve_file);
+  ASSERT_TRUE(wait_for_text(serve_file, "serving", 1, 10s)) << read_file(serve_file);
+  std::this_thread::sleep_for(700ms);  // subscribed, past the daemon's join window
+  server::test::Producer producer(context, daemon.input());
+  producer.send_metadata("burst", recording);
+  std::this_thread::sleep_for(300ms);
+
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  ASSERT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  timeval timeout{0, 200000};
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+  std::vector<std::byte> command;
+  qtm::encode_text_packet(qtm::PacketType::command, "StreamFrames AllFrames 3D", command);
+  ASSERT_EQ(send(fd, command.data(), command.size(), 0), static_cast<ssize_t>(command.size()));
+  std::this_thread::sleep_for(300ms);
+
+  ASSERT_EQ(kill(serve, SIGSTOP), 0);
+  for (int t = 0; t < frames; ++t) producer.send_frame("burst", recording, t, t);
+  std::this_thread::sleep_for(300ms);  // all of it published and queued towards serve qtm
+  ASSERT_EQ(kill(serve, SIGCONT), 0);
+
+  std::vector<std::uint32_t> received;
+  std::vector<std::byte> buffer(1 << 20);
+  std::size_t used = 0;
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  while (received.size() < frames && std::chrono::steady_clock::now() < deadline) {
+    const ssize_t n = recv(fd, buffer.data() + used, buffer.size() - used, 0);
+    if (n == 0) break;
+    if (n < 0) continue;
+    used += static_cast<std::size_t>(n);
+    std::size_t at = 0;
+    while (true) {
+      auto next =
+          qtm::next_packet(std::span<const std::byte>(buffer).subspan(at, used - at), 1U << 20);
+      if (!next || !next->has_value()) break;
+      if (const auto f = qtm::decode_data(**next)) received.push_back(f->frame_number);
+      at += (*next)->size_bytes;
+    }
+    std::memmove(buffer.data(), buffer.data() + at, used - at);
+    used -= at;
+  }
+  close(fd);
+  kill(serve, SIGINT);
+  EXPECT_EQ(wait_exit(serve, 10s), 0) << read_file(serve_file);
+  ASSERT_EQ(received.size(), static_cast<std::size_t>(frames)) << read_file(serve_file);
+  for (int t = 0; t < frames; ++t) EXPECT_EQ(received[t], static_cast<std::uint32_t>(t));
+  std::remove(serve_file.c_str());
+}
+
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return std::nan("");
   std::sort(v.begin(), v.end());
@@ -539,20 +628,7 @@ TEST(ServeQtmBench, DISABLED_HopLatencyAt240HzWith100Markers) {
   constexpr int markers = 100;
   constexpr double rate_hz = 240.0;
   constexpr int frames = 2400;
-  Recording recording;
-  for (int k = 0; k < markers; ++k) {
-    std::string name = "M";
-    name.append(std::to_string(k));
-    recording.names.push_back(std::move(name));
-  }
-  recording.rate_hz = rate_hz;
-  recording.first_frame = 0;
-  recording.frames_mm.resize(frames, 3 * markers);
-  for (int t = 0; t < frames; ++t) {
-    for (int k = 0; k < 3 * markers; ++k) {
-      recording.frames_mm(t, k) = 500.0 * std::sin(0.01 * t + 0.1 * k) + 10.0 * k;
-    }
-  }
+  const Recording recording = synthetic_recording(markers, frames, rate_hz);
   server::test::DaemonThread daemon(server::test::loopback_config());
   ASSERT_TRUE(daemon.ok());
   zmq::context_t context(1);
