@@ -3,6 +3,7 @@
 #include <atomic>
 #include <boost/asio/posix/stream_descriptor.hpp>
 #include <boost/asio/post.hpp>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -75,7 +76,7 @@ class Feed {
   // ZMQ_EVENTS has no POLLIN before waiting again: a message left behind would wait for the next.
   void take_ready() {
     for (int taken = 0; !stopped_; ++taken) {
-      if ((socket_.get(zmq::sockopt::events) & ZMQ_POLLIN) == 0) {
+      if (!readable()) {
         descriptor_.async_wait(boost::asio::posix::descriptor_base::wait_read,
                                [this](const boost::system::error_code& error) {
                                  if (!error && !stopped_) take_ready();
@@ -90,15 +91,39 @@ class Feed {
     }
   }
 
+  bool readable() {
+    while (true) {
+      try {
+        return (socket_.get(zmq::sockopt::events) & ZMQ_POLLIN) != 0;
+      } catch (const zmq::error_t& e) {
+        if (e.num() == EINTR) continue;
+        std::fprintf(stderr, "%s: cannot read from the daemon: %s\n", me, e.what());
+        stop();
+        return false;
+      }
+    }
+  }
+
+  // One part without waiting (false when none is queued); a signal does not split a message.
+  bool receive_part(zmq::message_t& part) {
+    while (true) {
+      try {
+        return socket_.recv(part, zmq::recv_flags::dontwait).has_value();
+      } catch (const zmq::error_t& e) {
+        if (e.num() != EINTR) throw;
+      }
+    }
+  }
+
   void receive_one() {
     try {
-      if (!socket_.recv(topic_, zmq::recv_flags::dontwait)) return;
+      if (!receive_part(topic_)) return;
       // The remaining parts of a multi-part message arrive atomically with the first.
       std::size_t parts = 1;
       bool more = topic_.more();
       while (more) {
         zmq::message_t& into = parts == 1 ? payload_ : extra_;
-        if (!socket_.recv(into, zmq::recv_flags::dontwait)) break;
+        if (!receive_part(into)) break;
         ++parts;
         more = into.more();
       }
