@@ -9,7 +9,8 @@ find_package(cppzmq REQUIRED)
 markerfill_add_test(bridges_natnet_e2e_test
                     SOURCES bridge_natnet_e2e_test.cpp pcapng_reader.cpp
                             ${CMAKE_SOURCE_DIR}/tests/server/test_support.cpp
-                    LIBS markerfill::bridges markerfill::server markerfill::formats cppzmq)
+                    LIBS markerfill::bridges markerfill::server markerfill::formats
+                         markerfill_test_child_process cppzmq)
 target_include_directories(bridges_natnet_e2e_test PRIVATE ${CMAKE_SOURCE_DIR}/tests/server)
 target_compile_definitions(bridges_natnet_e2e_test PRIVATE
                            MARKERFILL_PATH="$<TARGET_FILE:markerfill>")
@@ -53,7 +54,8 @@ if(EXISTS "${qtm_sdk_dir}/RTProtocol.cpp")
 endif()
 markerfill_add_test(bridges_serve_qtm_test
                     SOURCES serve_qtm_test.cpp ${CMAKE_SOURCE_DIR}/tests/server/test_support.cpp
-                    LIBS markerfill::bridges markerfill::server markerfill::formats cppzmq)
+                    LIBS markerfill::bridges markerfill::server markerfill::formats
+                         markerfill_test_child_process cppzmq)
 target_include_directories(bridges_serve_qtm_test PRIVATE ${CMAKE_SOURCE_DIR}/tests/server)
 target_compile_definitions(bridges_serve_qtm_test PRIVATE
                            MARKERFILL_PATH="$<TARGET_FILE:markerfill>"

@@ -22,6 +22,7 @@
 #include <thread>
 #include <vector>
 
+#include "child_process.hpp"
 #include "markerfill/bridges/natnet_decoder.hpp"
 #include "natnet_test_support.hpp"
 #include "pcapng_reader.hpp"
@@ -33,56 +34,26 @@ namespace {
 using namespace std::chrono_literals;
 using SteadyClock = std::chrono::steady_clock;
 
-struct Child {
-  pid_t pid = -1;
-  int err_fd = -1;
-};
-
-Child spawn(const std::vector<std::string>& args) {
-  int err_pipe[2];
-  if (pipe(err_pipe) != 0) return {};
-  std::vector<std::string> storage = args;
-  storage.insert(storage.begin(), MARKERFILL_PATH);
-  std::vector<char*> argv;
-  for (std::string& a : storage) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t pid = fork();
-  if (pid == 0) {
-    dup2(err_pipe[1], STDERR_FILENO);
-    close(err_pipe[0]);
-    close(err_pipe[1]);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  close(err_pipe[1]);
-  fcntl(err_pipe[0], F_SETFL, O_NONBLOCK);
-  return Child{pid, err_pipe[0]};
+// markerfill with its stderr on a pipe.
+test::ChildProcess spawn(const std::vector<std::string>& args) {
+  std::vector<std::string> argv = args;
+  argv.insert(argv.begin(), MARKERFILL_PATH);
+  test::SpawnOptions options;
+  options.err = test::ChildOutput::pipe;
+  return test::ChildProcess(argv, options);
 }
 
-void drain(int fd, std::string& text) {
-  char buffer[4096];
-  ssize_t n = 0;
-  while ((n = read(fd, buffer, sizeof buffer)) > 0)
-    text.append(buffer, static_cast<std::size_t>(n));
-}
-
-int wait_exit(Child child, std::string& err, std::chrono::milliseconds timeout) {
+// Exit code (-1: killed at the timeout), its stderr appended to `err` as it runs.
+int wait_exit(test::ChildProcess& child, std::string& err, std::chrono::milliseconds timeout) {
   const auto deadline = SteadyClock::now() + timeout;
-  int status = 0;
-  while (SteadyClock::now() < deadline) {
-    drain(child.err_fd, err);
-    if (waitpid(child.pid, &status, WNOHANG) == child.pid) {
-      drain(child.err_fd, err);
-      close(child.err_fd);
-      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    std::this_thread::sleep_for(10ms);
+  std::optional<int> code;
+  while (!code && SteadyClock::now() < deadline) {
+    test::read_available(child.err_fd(), err);
+    code = child.wait(10ms);
   }
-  kill(child.pid, SIGKILL);
-  waitpid(child.pid, &status, 0);
-  drain(child.err_fd, err);
-  close(child.err_fd);
-  return -1;
+  const int result = code ? *code : child.wait_or_kill(0ms);
+  test::read_available(child.err_fd(), err);
+  return result;
 }
 
 // The recorded session: the server's reply to each kind of request, and the frames.
@@ -241,10 +212,11 @@ TEST(BridgeNatNet, RecordedMotiveSessionReachesTheDaemon) {
                                       std::vector<std::string>{"motive/"});
   ASSERT_TRUE(subscriber.wait_until_connected(5s));
 
-  Child bridge = spawn({"bridge", "natnet", "--server", "127.0.0.1", "--local", "127.0.0.1",
-                        "--command-port", std::to_string(server.port()), "--unicast", "--to",
-                        daemon.input(), "--stream", "motive", "--status-period", "0"});
-  ASSERT_GT(bridge.pid, 0);
+  test::ChildProcess bridge =
+      spawn({"bridge", "natnet", "--server", "127.0.0.1", "--local", "127.0.0.1", "--command-port",
+             std::to_string(server.port()), "--unicast", "--to", daemon.input(), "--stream",
+             "motive", "--status-period", "0"});
+  ASSERT_TRUE(bridge.running());
   // Handshake: connect, FrameRate, model definitions, then the data socket's keep-alive.
   const auto deadline = SteadyClock::now() + 10s;
   while (!server.data_peer() && SteadyClock::now() < deadline) server.serve(20ms);
@@ -268,7 +240,7 @@ TEST(BridgeNatNet, RecordedMotiveSessionReachesTheDaemon) {
     if (i == 300) server.send_frame(std::vector<std::byte>(3, std::byte{7}));
   }
   server.serve(300ms);
-  kill(bridge.pid, SIGINT);
+  bridge.signal(SIGINT);
   std::string err;
   EXPECT_EQ(wait_exit(bridge, err, 10s), 0) << err;
 
@@ -335,9 +307,10 @@ TEST(BridgeNatNet, ModelChangeAndRestartBringNewMetadata) {
   server::test::Subscriber subscriber(context, daemon.output(),
                                       std::vector<std::string>{"motive/"});
   ASSERT_TRUE(subscriber.wait_until_connected(5s));
-  Child bridge = spawn({"bridge", "natnet", "--server", "127.0.0.1", "--local", "127.0.0.1",
-                        "--command-port", std::to_string(server.port()), "--unicast", "--to",
-                        daemon.input(), "--stream", "motive", "--status-period", "0"});
+  test::ChildProcess bridge =
+      spawn({"bridge", "natnet", "--server", "127.0.0.1", "--local", "127.0.0.1", "--command-port",
+             std::to_string(server.port()), "--unicast", "--to", daemon.input(), "--stream",
+             "motive", "--status-period", "0"});
   const auto deadline = SteadyClock::now() + 10s;
   while (!server.data_peer() && SteadyClock::now() < deadline) server.serve(20ms);
   ASSERT_TRUE(server.data_peer());
@@ -362,7 +335,7 @@ TEST(BridgeNatNet, ModelChangeAndRestartBringNewMetadata) {
   // The take played again from the start: frame numbers go back.
   for (std::size_t i = 0; i < 50; ++i) server.send_frame(frames[i]);
   server.serve(300ms);
-  kill(bridge.pid, SIGINT);
+  bridge.signal(SIGINT);
   std::string err;
   EXPECT_EQ(wait_exit(bridge, err, 10s), 0) << err;
   EXPECT_EQ(server.requests["4"], 2) << err;
@@ -398,7 +371,7 @@ TEST(BridgeNatNet, ModelChangeAndRestartBringNewMetadata) {
 
 TEST(BridgeNatNet, NoServerIsExitOneAndBadArgumentsExitTwo) {
   std::string err;
-  Child c =
+  test::ChildProcess c =
       spawn({"bridge", "natnet", "--server", "127.0.0.1", "--command-port", "9", "--local",
              "127.0.0.1", "--to", "tcp://127.0.0.1:9", "--stream", "s", "--timeout-ms", "300"});
   EXPECT_EQ(wait_exit(c, err, 10s), 1);
@@ -421,9 +394,9 @@ TEST(BridgeNatNet, NewerServerVersionIsRefusedClearly) {
   FakeServer server(std::move(session));
   server::test::DaemonThread daemon(server::test::loopback_config());
   ASSERT_TRUE(daemon.ok());
-  Child c = spawn({"bridge", "natnet", "--server", "127.0.0.1", "--local", "127.0.0.1",
-                   "--command-port", std::to_string(server.port()), "--to", daemon.input(),
-                   "--stream", "s", "--timeout-ms", "2000"});
+  test::ChildProcess c = spawn({"bridge", "natnet", "--server", "127.0.0.1", "--local", "127.0.0.1",
+                                "--command-port", std::to_string(server.port()), "--to",
+                                daemon.input(), "--stream", "s", "--timeout-ms", "2000"});
   server.serve(1500ms);
   std::string err;
   EXPECT_EQ(wait_exit(c, err, 10s), 1);
@@ -543,9 +516,10 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
   server::test::Subscriber subscriber(context, daemon.output(),
                                       std::vector<std::string>{"bench/live"});
   ASSERT_TRUE(subscriber.wait_until_connected(5s));
-  Child bridge = spawn({"bridge", "natnet", "--server", "127.0.0.1", "--local", "127.0.0.1",
-                        "--command-port", std::to_string(server.port()), "--unicast", "--to",
-                        daemon.input(), "--stream", "bench", "--status-period", "0"});
+  test::ChildProcess bridge =
+      spawn({"bridge", "natnet", "--server", "127.0.0.1", "--local", "127.0.0.1", "--command-port",
+             std::to_string(server.port()), "--unicast", "--to", daemon.input(), "--stream",
+             "bench", "--status-period", "0"});
   const auto deadline = SteadyClock::now() + 10s;
   while (!server.data_peer() && SteadyClock::now() < deadline) server.serve(20ms);
   ASSERT_TRUE(server.data_peer());
@@ -595,7 +569,7 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
   if (!published) {
     sending_done = true;
     receiver.join();
-    kill(bridge.pid, SIGINT);
+    bridge.signal(SIGINT);
     std::string err;
     (void)wait_exit(bridge, err, 10s);
     FAIL() << "the daemon published nothing in " << max_warm_up << " frames\n" << err;
@@ -610,7 +584,7 @@ TEST(BridgeNatNet, DISABLED_HopLatencyAt240HzWith100Markers) {
   }
   sending_done = true;
   receiver.join();
-  kill(bridge.pid, SIGINT);
+  bridge.signal(SIGINT);
   std::string err;
   EXPECT_EQ(wait_exit(bridge, err, 10s), 0) << err;
   std::printf("natnet hop (UDP sent -> daemon receipt): p50 %.3f ms, p99 %.3f ms (%zu frames)\n",

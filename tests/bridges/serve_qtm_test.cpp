@@ -26,6 +26,7 @@
 #include <thread>
 #include <vector>
 
+#include "child_process.hpp"
 #include "markerfill/bridges/qtm_protocol.hpp"
 #include "test_support.hpp"
 
@@ -39,75 +40,17 @@ const std::string peers = MARKERFILL_SHARED_PEERS_DIR;
 const std::string sdk_client = QTM_SDK_CLIENT_PATH;  // empty when the SDK was not built
 const std::string python_client = QTM_PYTHON_CLIENT_PATH;
 
-pid_t spawn(const std::vector<std::string>& args, const std::string& out_file,
-            const std::string& pythonpath = "") {
-  std::vector<std::string> storage = args;
-  std::vector<char*> argv;
-  for (std::string& a : storage) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t pid = fork();
-  if (pid == 0) {
-    const int fd = open(out_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(fd, STDOUT_FILENO);
-    dup2(fd, STDERR_FILENO);
-    close(fd);
-    if (!pythonpath.empty()) setenv("PYTHONPATH", pythonpath.c_str(), 1);
-    execvp(argv[0], argv.data());
-    _exit(127);
-  }
-  return pid;
+// A program with stdout and stderr to `out_file` (PYTHONPATH set when given).
+test::ChildProcess spawn(const std::vector<std::string>& args, const std::string& out_file,
+                         const std::string& pythonpath = "") {
+  test::SpawnOptions options = test::SpawnOptions::to_file(out_file);
+  if (!pythonpath.empty()) options.environment.emplace_back("PYTHONPATH", pythonpath);
+  return test::ChildProcess(args, options);
 }
 
-int wait_exit(pid_t pid, std::chrono::milliseconds timeout) {
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  int status = 0;
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (waitpid(pid, &status, WNOHANG) == pid) {
-      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    std::this_thread::sleep_for(10ms);
-  }
-  kill(pid, SIGKILL);
-  waitpid(pid, &status, 0);
-  return -1;
-}
-
-std::string read_file(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-std::size_t count_of(const std::string& text, const std::string& word) {
-  std::size_t n = 0;
-  for (std::size_t at = text.find(word); at != std::string::npos; at = text.find(word, at + 1)) {
-    ++n;
-  }
-  return n;
-}
-
-bool wait_for_text(const std::string& file, const std::string& word, std::size_t times,
-                   std::chrono::milliseconds timeout) {
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (count_of(read_file(file), word) >= times) return true;
-    std::this_thread::sleep_for(20ms);
-  }
-  return false;
-}
-
-int free_tcp_port() {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
-  socklen_t length = sizeof a;
-  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &length);
-  close(fd);
-  return ntohs(a.sin_port);
-}
+using test::free_tcp_port;
+using test::read_file;
+using test::wait_for_text;
 
 // Debian's python3 when present (qtm_rt needs nothing beyond its standard library).
 std::string python3() {
@@ -253,7 +196,7 @@ class ServeQtm : public testing::Test {
     const int port = free_tcp_port();
     const std::string base = testing::TempDir() + "serve_qtm_" + std::to_string(getpid());
     const std::string serve_file = base + ".serve";
-    const pid_t serve =
+    test::ChildProcess serve =
         spawn({MARKERFILL_PATH, "serve", "qtm", "--from", daemon.output(), "--stream", "qtm",
                "--bind", "127.0.0.1", "--port", std::to_string(port), "--status-period", "0"},
               serve_file);
@@ -264,7 +207,7 @@ class ServeQtm : public testing::Test {
     producer.send_metadata("qtm", *recording);
     std::this_thread::sleep_for(300ms);
 
-    std::vector<pid_t> pids;
+    std::vector<test::ChildProcess> pids;
     std::vector<std::string> files;
     for (const ClientSpec& s : specs) {
       const std::string file = base + "." + s.name;
@@ -311,11 +254,11 @@ class ServeQtm : public testing::Test {
     ASSERT_EQ(got.smoothed.size(), static_cast<std::size_t>(frames));
 
     for (std::size_t i = 0; i < specs.size(); ++i) {
-      EXPECT_EQ(wait_exit(pids[i], 30s), 0) << specs[i].name << ": " << read_file(files[i]);
+      EXPECT_EQ(pids[i].wait_or_kill(30s), 0) << specs[i].name << ": " << read_file(files[i]);
     }
     if (silent >= 0) close(silent);
-    kill(serve, SIGINT);
-    EXPECT_EQ(wait_exit(serve, 10s), 0) << read_file(serve_file);
+    serve.signal(SIGINT);
+    EXPECT_EQ(serve.wait_or_kill(10s), 0) << read_file(serve_file);
     const std::string serve_err = read_file(serve_file);
     std::printf("%s", serve_err.c_str());
     std::remove(serve_file.c_str());
@@ -423,17 +366,17 @@ TEST(BridgeQtm, StreamsServeQtmFramesReconnectsAndFollowsLabelChanges) {
   const int port = free_tcp_port();
   const std::string base = testing::TempDir() + "bridge_qtm_" + std::to_string(getpid());
   auto start_serve = [&](const std::string& file) {
-    const pid_t pid =
+    test::ChildProcess child =
         spawn({MARKERFILL_PATH, "serve", "qtm", "--from", daemon.output(), "--stream", "src",
                "--bind", "127.0.0.1", "--port", std::to_string(port), "--status-period", "0"},
               file);
     EXPECT_TRUE(wait_for_text(file, "serving", 1, 10s)) << read_file(file);
     std::this_thread::sleep_for(700ms);  // the subscription reaches the daemon
-    return pid;
+    return child;
   };
-  const pid_t serve1 = start_serve(base + ".serve1");
+  test::ChildProcess serve1 = start_serve(base + ".serve1");
   const std::string bridge_file = base + ".bridge";
-  const pid_t bridge = spawn(
+  test::ChildProcess bridge = spawn(
       {MARKERFILL_PATH, "bridge", "qtm", "--host", "127.0.0.1", "--port", std::to_string(port - 1),
        "--to", pull_endpoint, "--stream", "br", "--max-backoff", "0.5", "--status-period", "0"},
       bridge_file);
@@ -498,9 +441,9 @@ TEST(BridgeQtm, StreamsServeQtmFramesReconnectsAndFollowsLabelChanges) {
   expect_run(run1, served1, *first);
 
   // serve qtm restarts: the bridge reconnects; the new labels come as a new Metadata.
-  kill(serve1, SIGINT);
-  EXPECT_EQ(wait_exit(serve1, 10s), 0);
-  const pid_t serve2 = start_serve(base + ".serve2");
+  serve1.signal(SIGINT);
+  EXPECT_EQ(serve1.wait_or_kill(10s), 0);
+  test::ChildProcess serve2 = start_serve(base + ".serve2");
   ASSERT_TRUE(wait_for_text(bridge_file, "connected to QTM", 2, 10s)) << read_file(bridge_file);
   const server::test::Collected served2 = play(second, 2);
   const Run run2 = collect_run();
@@ -508,10 +451,10 @@ TEST(BridgeQtm, StreamsServeQtmFramesReconnectsAndFollowsLabelChanges) {
   ASSERT_FALSE(run2.metadata.empty());
   EXPECT_GT(run2.metadata.front().metadata_version, run1.metadata.front().metadata_version);
 
-  kill(bridge, SIGINT);
-  EXPECT_EQ(wait_exit(bridge, 10s), 0) << read_file(bridge_file);
-  kill(serve2, SIGINT);
-  EXPECT_EQ(wait_exit(serve2, 10s), 0);
+  bridge.signal(SIGINT);
+  EXPECT_EQ(bridge.wait_or_kill(10s), 0) << read_file(bridge_file);
+  serve2.signal(SIGINT);
+  EXPECT_EQ(serve2.wait_or_kill(10s), 0);
   std::printf("%s", read_file(bridge_file).c_str());
   for (const char* suffix : {".serve1", ".serve2", ".bridge"}) {
     std::remove((base + suffix).c_str());
@@ -550,7 +493,7 @@ TEST(ServeQtmFeed, ABacklogOfDaemonFramesReachesTheClientWhole) {
   const int port = free_tcp_port();
   const std::string serve_file =
       testing::TempDir() + "serve_qtm_backlog_" + std::to_string(getpid());
-  const pid_t serve =
+  test::ChildProcess serve =
       spawn({MARKERFILL_PATH, "serve", "qtm", "--from", daemon.output(), "--stream", "burst",
              "--live", "--bind", "127.0.0.1", "--port", std::to_string(port), "--queue-frames",
              "1000", "--status-period", "0"},
@@ -574,10 +517,12 @@ TEST(ServeQtmFeed, ABacklogOfDaemonFramesReachesTheClientWhole) {
   ASSERT_EQ(send(fd, command.data(), command.size(), 0), static_cast<ssize_t>(command.size()));
   std::this_thread::sleep_for(300ms);
 
-  ASSERT_EQ(kill(serve, SIGSTOP), 0);
+  ASSERT_TRUE(serve.running());
+  serve.signal(SIGSTOP);
   for (int t = 0; t < frames; ++t) producer.send_frame("burst", recording, t, t);
   std::this_thread::sleep_for(300ms);  // all of it published and queued towards serve qtm
-  ASSERT_EQ(kill(serve, SIGCONT), 0);
+  ASSERT_TRUE(serve.running());
+  serve.signal(SIGCONT);
 
   std::vector<std::uint32_t> received;
   std::vector<std::byte> buffer(1 << 20);
@@ -600,8 +545,8 @@ TEST(ServeQtmFeed, ABacklogOfDaemonFramesReachesTheClientWhole) {
     used -= at;
   }
   close(fd);
-  kill(serve, SIGINT);
-  EXPECT_EQ(wait_exit(serve, 10s), 0) << read_file(serve_file);
+  serve.signal(SIGINT);
+  EXPECT_EQ(serve.wait_or_kill(10s), 0) << read_file(serve_file);
   ASSERT_EQ(received.size(), static_cast<std::size_t>(frames)) << read_file(serve_file);
   for (int t = 0; t < frames; ++t) EXPECT_EQ(received[t], static_cast<std::uint32_t>(t));
   std::remove(serve_file.c_str());
@@ -637,7 +582,7 @@ TEST(ServeQtmBench, DISABLED_HopLatencyAt240HzWith100Markers) {
   ASSERT_TRUE(subscriber.wait_until_connected(5s));
   const int port = free_tcp_port();
   const std::string serve_file = testing::TempDir() + "serve_qtm_bench_" + std::to_string(getpid());
-  const pid_t serve = spawn(
+  test::ChildProcess serve = spawn(
       {MARKERFILL_PATH, "serve", "qtm", "--from", daemon.output(), "--stream", "bench", "--live",
        "--bind", "127.0.0.1", "--port", std::to_string(port), "--status-period", "0"},
       serve_file);
@@ -714,8 +659,8 @@ TEST(ServeQtmBench, DISABLED_HopLatencyAt240HzWith100Markers) {
   subscriber_thread.join();
   client_thread.join();
   close(fd);
-  kill(serve, SIGINT);
-  EXPECT_EQ(wait_exit(serve, 10s), 0) << read_file(serve_file);
+  serve.signal(SIGINT);
+  EXPECT_EQ(serve.wait_or_kill(10s), 0) << read_file(serve_file);
   std::vector<double> hop_ms;
   for (int t = 0; t < frames; ++t) {
     if (published_ns[t] != 0 && client_ns[t] != 0) {

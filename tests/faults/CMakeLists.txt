@@ -3,7 +3,8 @@
 find_package(cppzmq REQUIRED)
 add_executable(faults_tests faults_test.cpp ${CMAKE_CURRENT_SOURCE_DIR}/../server/test_support.cpp)
 target_include_directories(faults_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../server)
-target_link_libraries(faults_tests PRIVATE markerfill::server markerfill::keys markerfill::formats cppzmq
+target_link_libraries(faults_tests PRIVATE markerfill::server markerfill::keys markerfill::formats
+                                           markerfill_test_child_process cppzmq
                                            GTest::gtest GTest::gtest_main Threads::Threads)
 target_compile_definitions(faults_tests PRIVATE
   MARKERFILL_TEST_DATA_DIR="${MARKERFILL_TEST_DATA_DIR}"

@@ -26,6 +26,7 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "child_process.hpp"
 #include "markerfill/keys/curve_keys.hpp"
 #include "markerfill/protocol/codec.hpp"
 #include "markerfill/protocol/topic.hpp"
@@ -38,56 +39,26 @@ namespace {
 using namespace std::chrono_literals;
 using SteadyClock = std::chrono::steady_clock;
 namespace fs = std::filesystem;
+using markerfill::test::ChildOutput;
+using markerfill::test::ChildProcess;
+using markerfill::test::read_until;
+using markerfill::test::SpawnOptions;
 
 const std::string tennis = "ktk_derrick_tennis-serve-nan.c3d";
 
 // ---- processes ---------------------------------------------------------------------------
 
-struct Child {
-  pid_t pid = -1;
-  int err_fd = -1;
-};
-
-// `address_space_bytes` > 0: the child runs under that RLIMIT_AS (as `prlimit --as`).
-Child spawn(const std::string& program, const std::vector<std::string>& args,
-            rlim_t address_space_bytes = 0) {
-  int err_pipe[2];
-  if (pipe(err_pipe) != 0) return {};
-  std::vector<std::string> storage = args;
-  storage.insert(storage.begin(), program);
-  std::vector<char*> argv;
-  for (std::string& a : storage) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t pid = fork();
-  if (pid == 0) {
-    const int null_fd = open("/dev/null", O_WRONLY);
-    dup2(null_fd, STDOUT_FILENO);
-    dup2(err_pipe[1], STDERR_FILENO);
-    close(err_pipe[0]);
-    close(err_pipe[1]);
-    if (address_space_bytes > 0) {
-      const rlimit limit{address_space_bytes, address_space_bytes};
-      if (setrlimit(RLIMIT_AS, &limit) != 0) _exit(126);
-    }
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  close(err_pipe[1]);
-  return Child{pid, err_pipe[0]};
-}
-
-std::string read_until(int fd, const std::string& needle, std::chrono::milliseconds timeout) {
-  std::string text;
-  const auto deadline = SteadyClock::now() + timeout;
-  while (SteadyClock::now() < deadline && text.find(needle) == std::string::npos) {
-    pollfd p{fd, POLLIN, 0};
-    if (poll(&p, 1, 50) <= 0) continue;
-    char buffer[4096];
-    const ssize_t n = read(fd, buffer, sizeof buffer);
-    if (n <= 0) break;
-    text.append(buffer, static_cast<std::size_t>(n));
-  }
-  return text;
+// `program` with stdout to /dev/null and stderr on a pipe; `address_space_bytes` > 0: under
+// that RLIMIT_AS (as `prlimit --as`).
+ChildProcess spawn(const std::string& program, const std::vector<std::string>& args,
+                   rlim_t address_space_bytes = 0) {
+  std::vector<std::string> argv = args;
+  argv.insert(argv.begin(), program);
+  SpawnOptions options;
+  options.out = ChildOutput::null;
+  options.err = ChildOutput::pipe;
+  options.address_space_bytes = address_space_bytes;
+  return ChildProcess(argv, options);
 }
 
 struct Finished {
@@ -95,32 +66,24 @@ struct Finished {
   std::string err;
 };
 
-Finished wait_child(Child child, std::chrono::milliseconds timeout) {
+// Reads its stderr while it runs (a full pipe would block it).
+Finished wait_child(ChildProcess& child, std::chrono::milliseconds timeout) {
   Finished result;
   const auto deadline = SteadyClock::now() + timeout;
-  int status = 0;
-  bool done = false;
-  while (SteadyClock::now() < deadline) {
-    result.err += read_until(child.err_fd, "\x01never", 20ms);
-    if (waitpid(child.pid, &status, WNOHANG) == child.pid) {
-      done = true;
-      break;
-    }
+  std::optional<int> code;
+  while (!code && SteadyClock::now() < deadline) {
+    result.err += read_until(child.err_fd(), "\x01never", 20ms);
+    code = child.wait(0ms);
   }
-  if (!done) {
-    kill(child.pid, SIGKILL);
-    waitpid(child.pid, &status, 0);
-  } else {
-    result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  }
-  result.err += read_until(child.err_fd, "\x01never", 50ms);
-  close(child.err_fd);
+  result.exit_code = code ? *code : child.wait_or_kill(0ms);
+  result.err += read_until(child.err_fd(), "\x01never", 50ms);
   return result;
 }
 
 Finished run(const std::string& program, const std::vector<std::string>& args,
              std::chrono::milliseconds timeout = 60s, rlim_t address_space_bytes = 0) {
-  return wait_child(spawn(program, args, address_space_bytes), timeout);
+  ChildProcess child = spawn(program, args, address_space_bytes);
+  return wait_child(child, timeout);
 }
 
 // markerfilld on ephemeral loopback ports (or the given ones); SIGTERM on destruction.
@@ -133,8 +96,8 @@ class Daemon {
         "200",     "--warmup", "30",       "--output-hwm", "0"};
     args.insert(args.begin(), base.begin(), base.end());
     child_ = spawn(MARKERFILLD_PATH, args);
-    log_ = read_until(child_.err_fd, "listening", 10s);
-    log_ += read_until(child_.err_fd, "\n", 2s);
+    log_ = read_until(child_.err_fd(), "listening", 10s);
+    log_ += read_until(child_.err_fd(), "\n", 2s);
     const std::size_t in = log_.find("input=");
     const std::size_t out = log_.find(" output=");
     const std::size_t end = log_.find(" session=");
@@ -143,17 +106,17 @@ class Daemon {
     output_ = log_.substr(out + 8, end - out - 8);
   }
   ~Daemon() {
-    if (child_.pid > 0 && !stopped_) (void)stop();
+    if (child_.running() && !stopped_) (void)stop();
   }
   Finished stop() {
     stopped_ = true;
-    kill(child_.pid, SIGTERM);
+    child_.signal(SIGTERM);
     return finish();
   }
   // As a crash or the OOM killer would: no flush, no final status.
   Finished kill9() {
     stopped_ = true;
-    kill(child_.pid, SIGKILL);
+    child_.signal(SIGKILL);
     return finish();
   }
   // Keeps reading the daemon's log from now on (kept for stop()), so a chatty daemon never
@@ -162,7 +125,7 @@ class Daemon {
     drain_ = std::thread([this] {
       char buffer[4096];
       while (true) {
-        const ssize_t n = read(child_.err_fd, buffer, sizeof buffer);
+        const ssize_t n = read(child_.err_fd(), buffer, sizeof buffer);
         if (n < 0 && errno == EINTR) continue;
         if (n <= 0) return;  // the daemon exited
         const std::lock_guard lock(drained_mutex_);
@@ -179,26 +142,13 @@ class Daemon {
   Finished finish() {
     if (!drain_.joinable()) return wait_child(child_, 10s);
     Finished result;
-    int status = 0;
-    const auto deadline = SteadyClock::now() + 10s;
-    bool done = false;
-    while (!done && SteadyClock::now() < deadline) {
-      done = waitpid(child_.pid, &status, WNOHANG) == child_.pid;
-      if (!done) std::this_thread::sleep_for(20ms);
-    }
-    if (!done) {
-      kill(child_.pid, SIGKILL);
-      waitpid(child_.pid, &status, 0);
-    } else {
-      result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
+    result.exit_code = child_.wait_or_kill(10s);
     drain_.join();
-    close(child_.err_fd);
     result.err = drained_;
     return result;
   }
 
-  Child child_;
+  ChildProcess child_;
   std::thread drain_;
   std::mutex drained_mutex_;
   std::string drained_;
@@ -480,9 +430,10 @@ TEST(Faults, CurveClientsReplayAndRecordWithKeys) {
   ASSERT_TRUE(daemon.ok()) << daemon.log();
   const std::string pub = (keys->dir / "server.pub").string();
   const fs::path out = keys->dir / "out.csv";
-  Child record = spawn(MARKERFILL_PATH, {"record", "--from", daemon.output(), "--stream", "serve",
-                                         "--out", out.string(), "--curve-server", pub,
-                                         "--curve-key", (keys->dir / "bob.key").string(), "-q"});
+  ChildProcess record =
+      spawn(MARKERFILL_PATH,
+            {"record", "--from", daemon.output(), "--stream", "serve", "--out", out.string(),
+             "--curve-server", pub, "--curve-key", (keys->dir / "bob.key").string(), "-q"});
   std::this_thread::sleep_for(500ms);  // the recorder subscribes first
   const Finished replay =
       run(MARKERFILL_PATH, {"replay", std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis, "--to",
@@ -698,7 +649,7 @@ TEST(Faults, ReplayWhoseFramesAreRejectedExitsNonZeroNamingTheReason) {
   Session watcher(daemon, {"ended/status"});
   ASSERT_TRUE(watcher.connected());
   // 1 092 frames at 100 Hz: about 11 s, so the end below lands mid-stream.
-  const Child replay = spawn(
+  ChildProcess replay = spawn(
       MARKERFILL_PATH, {"replay", std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis, "--to",
                         daemon.input(), "--status-from", daemon.output(), "--stream", "ended",
                         "--rate", "100", "--metadata-period", "60", "--timeout-ms", "10000"});
@@ -744,7 +695,7 @@ TEST(Faults, AnotherPeersRejectedFramesDoNotStopTheOwnersReplay) {
   const std::string pub = (keys->dir / "server.pub").string();
   Session bob(daemon, {"owned/status"}, keys->bob);
   ASSERT_TRUE(bob.connected());
-  const Child replay =
+  ChildProcess replay =
       spawn(MARKERFILL_PATH, {"replay", std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis,
                               "--to", daemon.input(), "--status-from", daemon.output(), "--stream",
                               "owned", "--rate", "200", "--timeout-ms", "20000", "--curve-server",
@@ -973,16 +924,16 @@ TEST(Faults, DaemonRestartMidStreamIsCountedAndReportedByRecordAndReplay) {
   const std::string input = first->input();
   const std::string output = first->output();
   const std::string file = std::string(MARKERFILL_TEST_DATA_DIR) + "/" + tennis;
-  const Child strict =
+  ChildProcess strict =
       spawn(MARKERFILL_PATH, {"record", "--from", output, "--stream", "restart", "--out",
                               (dir / "strict.csv").string(), "--timeout-ms", "20000"});
-  const Child tolerant =
+  ChildProcess tolerant =
       spawn(MARKERFILL_PATH,
             {"record", "--from", output, "--stream", "restart", "--topic", "smoothed", "--out",
              (dir / "tolerant.csv").string(), "--timeout-ms", "20000", "--allow-loss"});
   std::this_thread::sleep_for(1s);  // the subscriptions reach the daemon (slow joiner)
   // 1 092 frames at 100 Hz: the kill lands mid-stream (also at sanitizer speed).
-  const Child replay =
+  ChildProcess replay =
       spawn(MARKERFILL_PATH, {"replay", file, "--to", input, "--status-from", output, "--stream",
                               "restart", "--rate", "100", "--timeout-ms", "10000"});
   std::this_thread::sleep_for(1500ms);
