@@ -24,4 +24,25 @@ std::vector<Gap> find_gaps(const FrameMatrix& frames) {
   return gaps;
 }
 
+std::optional<GapPrediction> prediction_from_fill(const FillResult& fill, Eigen::Index first_frame,
+                                                  const Gap& gap) {
+  if (gap.length_frames <= 0 || gap.start_frame < first_frame ||
+      gap.end_frame() > first_frame + fill.frame_count()) {
+    return std::nullopt;
+  }
+  const Eigen::Index N = fill.marker_count();
+  GapPrediction out;
+  out.positions.resize(gap.length_frames, 3);
+  out.variance.resize(gap.length_frames);
+  for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
+    const Eigen::Index u = gap.start_frame + i - first_frame;
+    const SampleState s = fill.states[static_cast<std::size_t>(u * N + gap.marker)];
+    if (s != SampleState::filled && s != SampleState::coasted) return std::nullopt;
+    out.positions.row(i) = fill.positions.row(u).segment<3>(3 * gap.marker);
+    const double sd = fill.sd(u, gap.marker);
+    out.variance(i) = sd * sd;
+  }
+  return out;
+}
+
 }  // namespace markerfill::engine

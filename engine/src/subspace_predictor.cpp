@@ -142,21 +142,7 @@ std::optional<GapPrediction> SubspacePredictor::predict(const Gap& gap) const {
                              [](Eigen::Index t, const Window& w) { return t < w.first_frame; });
   if (it == windows_.begin()) return std::nullopt;
   const Window& w = *std::prev(it);
-  const FillResult& r = w.result;
-  if (gap.end_frame() > w.first_frame + r.frame_count()) return std::nullopt;
-  const Eigen::Index N = r.marker_count();
-  GapPrediction out;
-  out.positions.resize(gap.length_frames, 3);
-  out.variance.resize(gap.length_frames);
-  for (Eigen::Index i = 0; i < gap.length_frames; ++i) {
-    const Eigen::Index u = gap.start_frame + i - w.first_frame;
-    const SampleState s = r.states[static_cast<std::size_t>(u * N + gap.marker)];
-    if (s != SampleState::filled && s != SampleState::coasted) return std::nullopt;
-    out.positions.row(i) = r.positions.row(u).segment<3>(3 * gap.marker);
-    const double sd = r.sd(u, gap.marker);
-    out.variance(i) = sd * sd;
-  }
-  return out;
+  return prediction_from_fill(w.result, w.first_frame, gap);
 }
 
 }  // namespace markerfill::engine

@@ -46,4 +46,10 @@ using PredictorSet = std::vector<std::unique_ptr<GapPredictor>>;
 // unless all three coordinates are finite). Markers never observed give no gap.
 std::vector<Gap> find_gaps(const FrameMatrix& frames);
 
+// The gap's samples as a fill filled them (`fill` holds the trial's frames from
+// `first_frame` on), its sd² as their variance; std::nullopt unless every sample of the gap was
+// filled or coasted there.
+std::optional<GapPrediction> prediction_from_fill(const FillResult& fill, Eigen::Index first_frame,
+                                                  const Gap& gap);
+
 }  // namespace markerfill::engine
