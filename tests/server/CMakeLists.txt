@@ -27,6 +27,7 @@ target_compile_definitions(server_fleet_tests PRIVATE
 add_dependencies(server_fleet_tests markerfilld markerfill)
 if(MARKERFILL_SANITIZE OR MARKERFILL_TSAN)
   target_compile_definitions(server_fleet_tests PRIVATE MARKERFILL_SANITIZED=1)
+  target_compile_definitions(server_tests PRIVATE MARKERFILL_SANITIZED=1)
 endif()
 
 # The Python client against the real daemon. Needs numpy and pyzmq (python3-numpy,

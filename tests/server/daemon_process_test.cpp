@@ -131,7 +131,12 @@ TEST(DaemonProcess, SigtermMidStreamPublishesEverySmoothedFrameAndExitsZeroWithi
       std::chrono::duration_cast<std::chrono::milliseconds>(SteadyClock::now() - signalled);
   const std::string log = read_all(child.err_fd(), 1000ms);
   EXPECT_EQ(code, 0) << log;
+#if defined(MARKERFILL_SANITIZED)
+  // TSan's process teardown alone takes about a second after the daemon has stopped.
+  EXPECT_LT(took.count(), 2500);
+#else
   EXPECT_LT(took.count(), 1000);
+#endif
   while (std::optional<Received> r = subscriber.receive(500ms)) {
     if (const auto* f = std::get_if<protocol::FrameMessage>(&r->message)) {
       if (f->smoothed) smoothed.push_back(f->sequence);
